@@ -1,0 +1,8 @@
+"""The hydroflex component library (installed as ``hydroflex.components``)."""
+from .signals import Constant, Gain, Ramp, RealInput, RealOutput
+from .translational import (Compliant, Damper, Fixed, Flange, Force, ForceSensor, Mass,
+                            PositionSensor, Rod, SpeedSensor, Spring, SpringDamper)
+from .hydraulic import (P_ATM, CheckValve, Cylinder, FlowSensor, FlowSource, Hose,
+                        HydraulicPort, HydraulicTwoPort, LoadSensingPump, Orifice, PressureSensor,
+                        PressureSource, Pump, ReliefValve, SignalFlowSource, SignalPressureSource,
+                        Tank, VariableOrifice, Volume, bulk_modulus)

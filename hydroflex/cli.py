@@ -1,0 +1,105 @@
+"""The ``hydroflex`` command line: list, describe, simulate and demonstrate the shipped models."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .core import ModelError
+
+
+def _parse_set(items):
+    out = {}
+    for item in items or []:
+        path, sep, value = item.partition("=")
+        if not sep or not path:
+            raise ModelError(f"--set expects PATH=VALUE, got {item!r}")
+        try:
+            out[path.strip()] = float(value)
+        except ValueError:
+            raise ModelError(f"--set {path}: {value!r} is not a number") from None
+    return out
+
+
+def _read_inputs(path):
+    """An input table: CSV with a ``time`` column and one column per input path."""
+    import pandas as pd
+    table = pd.read_csv(path)
+    if "time" not in table.columns:
+        raise ModelError(f"input table {path}: needs a 'time' column")
+    t = table["time"].to_numpy(float)
+    return {c: (t, table[c].to_numpy(float)) for c in table.columns if c != "time"}
+
+
+def cmd_models(args):
+    from .models import list_models
+    for name, doc in list_models().items():
+        print(f"{name:16s} {doc}")
+
+
+def cmd_describe(args):
+    from .compile import compile_model
+    from .models import load_model
+    print(compile_model(load_model(args.model)).summary())
+
+
+def cmd_simulate(args):
+    from .models import load_model
+    from .results import write
+    from .simulate import simulate
+    model = load_model(args.model)
+    params = _parse_set(args.set)
+    inputs = _read_inputs(args.input) if args.input else None
+    ds = simulate(model, args.t_end, args.dt, solver=args.solver, params=params, inputs=inputs,
+                  init=args.init, rtol=args.rtol, atol=args.atol)
+    out = write(ds, args.out)
+    print(f"{args.model}: simulated {float(ds.time[-1]):g} s in {ds.attrs['wall_time']:.3f} s "
+          f"({args.solver if args.solver != 'auto' else ds.attrs['solver']}); wrote {out}")
+
+
+def cmd_demo(args):
+    from .demo import run_demo
+    run_demo(Path(args.out))
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog="hydroflex", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+    sub.add_parser("models", help="list the shipped models").set_defaults(func=cmd_models)
+    d = sub.add_parser("describe", help="compile a model and print its structure")
+    d.add_argument("model")
+    d.set_defaults(func=cmd_describe)
+    s = sub.add_parser("simulate", help="simulate a shipped model and write CSV or netCDF")
+    s.add_argument("model")
+    s.add_argument("--t-end", type=float, default=None, help="end time [s]")
+    s.add_argument("--dt", type=float, default=None, help="output step [s]")
+    s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
+    s.add_argument("--input", metavar="FILE.csv", help="input table (time column + input paths)")
+    s.add_argument("--solver", default="auto", choices=["auto", "idas", "cvodes"])
+    s.add_argument("--init", default="start", choices=["start", "steady"])
+    s.add_argument("--rtol", type=float, default=1e-6)
+    s.add_argument("--atol", type=float, default=1e-6)
+    s.add_argument("--out", required=True, help="result file (.csv outputs, .nc everything)")
+    s.set_defaults(func=cmd_simulate)
+    m = sub.add_parser("demo", help="the main demonstration: simulate the default model, "
+                                    "write plots, CSV and a summary")
+    m.add_argument("--out", default="out", help="output directory")
+    m.set_defaults(func=cmd_demo)
+    return ap
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ModelError, ValueError) as err:
+        print(f"hydroflex: error: {err}", file=sys.stderr)
+        return 2
+    except RuntimeError as err:          # solver failures (SimulationError) and the like
+        print(f"hydroflex: error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,665 @@
+"""Compile: turn a component hierarchy into one small semi-explicit index-1 DAE.
+
+Stages (each logged in ``CompiledModel.log``):
+
+1. flatten      every variable, parameter and equation by dotted path; connection sets give
+                across-equalities and through-sums; an unconnected port's through variables are 0;
+                unconnected signal inputs become model inputs
+2. aliases      ``a = b``, ``a = -b`` and ``a = f(parameters)`` are substituted away
+3. structure    bipartite matching; an under-/over-determined or structurally singular model is
+                reported with the equations and variables involved (Dulmage-Mendelsohn)
+4. index        Pantelides' algorithm differentiates the constraint equations that need it
+5. states       static state selection (dummy derivatives): a matroid-greedy choice of states,
+                preferring variables with user-given start values and the model's own states
+6. BLT/tearing  block-lower-triangular ordering; scalar and small linear blocks are solved
+                explicitly, the rest stays as implicit algebraic equations for IDAS
+
+The result, :class:`CompiledModel`, is ``der(x) = ode(t,x,z,u,p)``, ``0 = alg(t,x,z,u,p)``
+with every original variable available as an expression of ``(t, x, z, u, p)``.
+"""
+from __future__ import annotations
+
+import re
+import sys
+import time as _time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from . import graph
+from .core import Component, ModelError, PortInstance, VarInstance, time
+
+DEFAULT_NOMINALS = {"Pa": 1e6, "m^3/s": 1e-4, "m^3": 1e-4, "N": 1e3, "m": 0.1, "m/s": 0.1,
+                    "rad": 1.0, "rad/s": 1.0, "N.m": 1e3}
+
+
+_SYMBOL = re.compile(r"(?:der\()*[A-Za-z_][\w.]*\)*#\d+")
+
+
+class StructureError(ModelError):
+    """The model's equations do not determine its variables (names what is wrong)."""
+
+
+@dataclass
+class FlatVar:
+    path: str
+    sym: ca.SX
+    unit: str = "1"
+    doc: str = ""
+    start: float = 0.0
+    start_given: bool = False
+    min: float | None = None
+    max: float | None = None
+    nominal: float | None = None
+    kind: str = "variable"          # variable | parameter | input
+    state_priority: int = 0
+    level: int = 0                  # 0: the model's variable, k: its k-th derivative
+    base: int = -1                  # index of the level-0 variable of this family
+
+    @property
+    def scale(self) -> float:
+        if self.nominal:
+            return float(abs(self.nominal))
+        return max(abs(self.start), DEFAULT_NOMINALS.get(self.unit, 1.0))
+
+
+@dataclass
+class Equation:
+    res: ca.SX
+    origin: str                     # "cylinder (Cylinder)" or "connection a.p = b.p"
+    text: str
+    level: int = 0                  # times differentiated by index reduction
+
+    def describe(self, names=None) -> str:
+        txt = self.text
+        if names:
+            txt = _SYMBOL.sub(lambda m: names.get(m.group(0), m.group(0)), txt)
+        if self.level:
+            txt = f"d^{self.level}/dt^{self.level} of [{txt.strip('()')}]"
+        return f"{self.origin}: {txt[:200]}"
+
+
+def _residuals(value, origin: str) -> list[ca.SX]:
+    """``lhs == rhs`` (scalar or vector SX) -> list of residuals ``lhs - rhs``."""
+    if isinstance(value, (list, tuple)):
+        return [r for v in value for r in _residuals(v, origin)]
+    if isinstance(value, (bool, np.bool_)):
+        raise ModelError(f"{origin}: an equation evaluated to the constant {value}; write "
+                         "equations with symbols as `lhs == rhs`")
+    value = ca.SX(value)
+    out = []
+    for k in range(value.numel()):
+        e = value[k]
+        if not e.is_op(ca.OP_EQ):
+            raise ModelError(f"{origin}: equation {str(e)[:80]!r} is not of the form lhs == rhs")
+        out.append(e.dep(0) - e.dep(1))
+    return out
+
+
+# ----------------------------------------------------------------------------- flattening
+class Flat:
+    """The flattened model: variables, parameters, inputs, equations, outputs."""
+
+    def __init__(self, system: Component):
+        self.name = system.name
+        self.vars: list[FlatVar] = []
+        self.params: list[FlatVar] = []
+        self.inputs: list[FlatVar] = []
+        self.eqs: list[Equation] = []
+        self.outputs: list[tuple[str, ca.SX, str, str]] = []
+        self.by_sym: dict[str, FlatVar] = {}
+        self._flatten(system)
+
+    def _register(self, vi: VarInstance, kind=None):
+        fv = FlatVar(vi.path, vi.sym, vi.unit, vi.doc, float(vi.start), vi.start_given,
+                     vi.min, vi.max, vi.decl.nominal, kind or vi.kind, vi.decl.state_priority)
+        (self.params if fv.kind == "parameter" else self.vars).append(fv)
+        self.by_sym[vi.sym.name()] = fv
+        if vi.der_sym is not None:
+            self._register_der(fv, vi.der_sym)
+        return fv
+
+    def _register_der(self, fv: FlatVar, sym):
+        d = FlatVar(f"der({fv.path})", sym, f"({fv.unit})/s", f"time derivative of {fv.path}",
+                    0.0, False, kind="variable", level=fv.level + 1)
+        self.vars.append(d)
+        self.by_sym[sym.name()] = d
+
+    def _flatten(self, system):
+        comps = list(system.walk())
+        ports: list[PortInstance] = []
+        for comp in comps:
+            where = f"{comp.path or system.name} ({type(comp).__name__})"
+            for i, eq in enumerate(comp.equations()):
+                for r in _residuals(eq, where):
+                    self.eqs.append(Equation(r, where, str(eq)))
+            for port in comp._ports.values():
+                if port.owner is comp:
+                    ports.append(port)
+        # declarations are registered after equations() ran, so every der() symbol exists
+        for comp in comps:
+            for vi in comp._decls.values():
+                self._register(vi)
+        # connection sets (union-find over ports)
+        parent = {id(p): id(p) for p in ports}
+        by_id = {id(p): p for p in ports}
+
+        def root(k):
+            while parent[k] != k:
+                parent[k] = parent[parent[k]]
+                k = parent[k]
+            return k
+
+        for comp in comps:
+            for conn in comp._connections:
+                for p in conn:
+                    if id(p) not in parent:
+                        raise ModelError(f"{comp.path or system.name}: port {p.path} belongs to a "
+                                         "component that is not part of this system")
+                for p in conn[1:]:
+                    parent[root(id(p))] = root(id(conn[0]))
+        sets: dict[int, list[PortInstance]] = {}
+        for p in ports:
+            sets.setdefault(root(id(p)), []).append(p)
+        for group in sets.values():
+            self._connection_equations(group, system)
+        for comp in comps:
+            prefix = f"{comp.path}." if comp.path else ""
+            for name, (expr, unit, doc) in comp._outputs.items():
+                self.outputs.append((prefix + name, expr, unit, doc))
+
+    def _connection_equations(self, group, system):
+        ctype = group[0].type
+        is_signal = ctype.causality is not None
+        if is_signal:
+            sources = [p for p in group if p.type.causality == "output"]
+            if len(sources) > 1:
+                raise ModelError("signal outputs connected together: "
+                                 + ", ".join(p.path for p in sources))
+            if not sources:       # only inputs: one model input shared by all of them
+                first = group[0]
+                for name, vi in first.vars.items():
+                    self._register(vi, kind="input")
+                    for other in group[1:]:
+                        self._register(other.vars[name])
+                        self.eqs.append(Equation(other.vars[name].sym - vi.sym,
+                                                 f"connection {other.path} = {first.path}",
+                                                 f"{other.path}.{name} == {first.path}.{name}"))
+                return
+        for p in group:
+            for vi in p.vars.values():
+                self._register(vi)
+        names = "(" + ", ".join(p.path for p in group) + ")"
+        for name, decl in ctype.declarations().items():
+            through = type(decl).__name__ == "Through"
+            syms = [p.vars[name].sym for p in group]
+            if through:
+                what = "unconnected port" if len(group) == 1 else "connection"
+                self.eqs.append(Equation(ca.sum1(ca.vertcat(*syms)), f"{what} {names}",
+                                         f"sum of {name} over {names} == 0"))
+            else:
+                for p, s in zip(group[1:], syms[1:]):
+                    self.eqs.append(Equation(s - syms[0], f"connection {names}",
+                                             f"{p.path}.{name} == {group[0].path}.{name}"))
+
+
+# ----------------------------------------------------------------------------- compiled model
+@dataclass
+class CompiledModel:
+    """``der(x) = ode``, ``0 = alg``; every variable as an expression of (t, x, z, u, p)."""
+
+    name: str
+    t: ca.SX
+    x: ca.SX
+    z: ca.SX
+    u: ca.SX
+    p: ca.SX
+    ode: ca.SX
+    alg: ca.SX
+    states: list[FlatVar]
+    algebraics: list[FlatVar]
+    inputs: list[FlatVar]
+    params: list[FlatVar]
+    variables: list[FlatVar]          # every variable of the flat model (results)
+    var_exprs: ca.SX                  # their values as expressions of (t, x, z, u, p)
+    outputs: list[tuple[str, str, str]]   # (name, unit, doc)
+    out_exprs: ca.SX
+    residual_eqs: list[Equation]      # the implicit equations behind alg
+    log: list[str] = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+    description: str = ""
+    default_experiment: dict = field(default_factory=dict)
+    cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def is_ode(self) -> bool:
+        return self.z.numel() == 0
+
+    def param_index(self, path: str) -> int:
+        for i, fv in enumerate(self.params):
+            if fv.path == path:
+                return i
+        close = [fv.path for fv in self.params if path.split(".")[-1] in fv.path][:8]
+        raise ModelError(f"model {self.name!r} has no parameter {path!r}"
+                         + (f"; did you mean one of {close}?" if close else ""))
+
+    def param_values(self, overrides: dict | None = None) -> np.ndarray:
+        """Parameter vector with ``{path: value}`` overrides, each checked against its bounds."""
+        from .core import _check_number
+        values = np.array([fv.start for fv in self.params], dtype=float)
+        for path, v in (overrides or {}).items():
+            i = self.param_index(path)
+            values[i] = _check_number(f"parameter {path}", v, self.params[i].min,
+                                      self.params[i].max)
+        return values
+
+    def function(self, name: str) -> ca.Function:
+        """Cached CasADi functions of (t, x, z, u, p): 'ode', 'alg', 'vars', 'out'."""
+        if name not in self.cache:
+            args = [self.t, self.x, self.z, self.u, self.p]
+            names = ["t", "x", "z", "u", "p"]
+            expr = {"ode": self.ode, "alg": self.alg, "vars": self.var_exprs,
+                    "out": self.out_exprs}[name]
+            self.cache[name] = ca.Function(name, args, [ca.densify(expr)], names, [name])
+        return self.cache[name]
+
+    def summary(self) -> str:
+        """States, algebraic variables, parameters, equation counts and index-reduction steps."""
+        lines = [f"model {self.name}: {self.stats.get('equations', '?')} equations after "
+                 f"flattening, {len(self.states)} states, {len(self.algebraics)} algebraic "
+                 f"variables (solver sees {'an ODE' if self.is_ode else 'a DAE'}), "
+                 f"{len(self.params)} parameters, {len(self.inputs)} inputs, "
+                 f"{len(self.outputs)} outputs; compiled in {self.stats.get('seconds', 0):.3f} s"]
+        section = lambda title, items: lines.extend([title] + [f"  {s}" for s in items])
+        section("states:", [f"{v.path} [{v.unit}] start {v.start:g}" for v in self.states])
+        section("algebraic variables:", [f"{v.path} [{v.unit}]" for v in self.algebraics])
+        section("inputs:", [f"{v.path} [{v.unit}]" for v in self.inputs])
+        section("parameters:", [f"{v.path} = {v.start:g} [{v.unit}]  {v.doc}" for v in self.params])
+        section("outputs:", [f"{n} [{u}]  {d}" for n, u, d in self.outputs])
+        section("compilation log:", self.log)
+        return "\n".join(lines)
+
+    def __str__(self):
+        return self.summary()
+
+
+def compile_model(system: Component, *, alias: bool = True, max_linear_block: int = 8) -> CompiledModel:
+    """Compile ``system`` (cached on it until its structure changes)."""
+    key = (alias, max_linear_block)
+    cached = system.__dict__.get("_compiled")
+    if cached is not None and cached.stats.get("key") == key:
+        return cached
+    t0 = _time.perf_counter()
+    model = _Compiler(system, alias, max_linear_block).run()
+    model.stats.update(seconds=_time.perf_counter() - t0, key=key)
+    system.__dict__["_compiled"] = model
+    return model
+
+
+class _Compiler:
+    def __init__(self, system, alias, max_linear_block):
+        self.system, self.use_alias, self.max_block = system, alias, max_linear_block
+        self.log: list[str] = []
+
+    # -- helpers
+    def name_map(self):
+        return {fv.sym.name(): fv.path for fv in self.flat.by_sym.values()}
+
+    def describe_vars(self, idx):
+        return ", ".join(sorted(self.V[j].path for j in idx))
+
+    def run(self) -> CompiledModel:
+        flat = self.flat = Flat(self.system)
+        n_eq0 = len(flat.eqs)
+        self.log.append(f"flatten: {len(flat.vars)} variables (with derivatives), "
+                        f"{len(flat.params)} parameters, {len(flat.inputs)} inputs, {n_eq0} equations")
+        self.aliases: dict[str, ca.SX] = {}       # sym name -> expression
+        if self.use_alias:
+            self.eliminate_aliases()
+        self.setup_structure()
+        self.check_structure()
+        self.pantelides()
+        self.select_states()
+        model = self.blt_and_tear()
+        model.stats["equations"] = n_eq0
+        return model
+
+    # -- 2. alias elimination
+    def eliminate_aliases(self):
+        flat = self.flat
+        known_der = {fv.path[4:-1] for fv in flat.vars if fv.level > 0}
+        diffed = {fv.sym.name() for fv in flat.vars if fv.level == 0 and fv.path in known_der}
+        unknown = {fv.sym.name() for fv in flat.vars}
+        subs_v, subs_e = [], []
+        keep = []
+        n_alias = 0
+        for eq in flat.eqs:
+            r = eq.res
+            if subs_v:
+                syms = [s for s in ca.symvar(r) if s.name() in self.aliases]
+                if syms:
+                    r = ca.substitute(r, ca.vertcat(*syms),
+                                      ca.vertcat(*[self.aliases[s.name()] for s in syms]))
+            vs = [s for s in ca.symvar(r) if s.name() in unknown]
+            target = self._alias_target(r, vs, diffed)
+            if target is None:
+                keep.append(Equation(r, eq.origin, eq.text, eq.level))
+                continue
+            v, expr = target
+            # re-express earlier aliases that pointed at v
+            for k, e in list(self.aliases.items()):
+                if ca.depends_on(e, v):
+                    self.aliases[k] = ca.substitute(e, v, expr)
+            self.aliases[v.name()] = expr
+            unknown.discard(v.name())
+            subs_v.append(v)
+            n_alias += 1
+        # substitute all aliases into the kept equations in one pass
+        if self.aliases:
+            names = list(self.aliases)
+            syms = ca.vertcat(*[flat.by_sym[n].sym for n in names])
+            vals = ca.vertcat(*[self.aliases[n] for n in names])
+            res = ca.substitute(ca.vertcat(*[e.res for e in keep]), syms, vals) if keep else ca.SX()
+            out = []
+            for k, e in enumerate(keep):
+                r = ca.simplify(res[k]) if res[k].is_constant() else res[k]
+                if r.is_constant():
+                    if abs(float(r)) > 0:
+                        raise StructureError(f"equation reduces to {float(r):g} == 0 after alias "
+                                             f"elimination: {e.describe(self.name_map())}")
+                    continue
+                out.append(Equation(r, e.origin, e.text, e.level))
+            keep = out
+        flat.eqs = keep
+        self.log.append(f"aliases: {n_alias} variables eliminated by trivial equations")
+
+    def _alias_target(self, r, vs, diffed):
+        """(var, expression) if r is a = +-b + c or a = c (c: parameters only), else None."""
+        if len(vs) not in (1, 2) or not ca.is_linear(r, ca.vertcat(*vs)):
+            return None
+        coeffs = [ca.jacobian(r, v) for v in vs]
+        if not all(c.is_constant() for c in coeffs):
+            return None
+        cv = [float(c) for c in coeffs]
+        if len(vs) == 2 and abs(abs(cv[0]) - abs(cv[1])) > 1e-14 * abs(cv[0]):
+            return None
+        rest = ca.substitute(r, ca.vertcat(*vs), ca.DM.zeros(len(vs)))
+        inputs = {fv.sym.name() for fv in self.flat.inputs}
+        if ca.depends_on(rest, time) or any(s.name() in inputs for s in ca.symvar(rest)):
+            return None
+        # choose which variable to eliminate: never a differentiated one or a derivative
+        order = sorted(range(len(vs)), key=lambda k: self._keep_score(vs[k], diffed))
+        k = order[0]
+        v = vs[k]
+        if v.name() in diffed or self.flat.by_sym[v.name()].level > 0:
+            return None
+        others = sum((cv[j] * vs[j] for j in range(len(vs)) if j != k), ca.SX(0))
+        return v, -(others + rest) / cv[k]
+
+    def _keep_score(self, s, diffed):
+        fv = self.flat.by_sym[s.name()]
+        # lower score = eliminated first: plain port variables before component variables
+        return (s.name() in diffed, fv.level > 0, fv.start_given, fv.path.count(".") <= 1 and
+                "." not in fv.path.split(".")[-1], -len(fv.path))
+
+    # -- 3. structure
+    def setup_structure(self):
+        flat = self.flat
+        elim = set(self.aliases)
+        self.V: list[FlatVar] = [fv for fv in flat.vars if fv.sym.name() not in elim]
+        self.vindex = {fv.sym.name(): j for j, fv in enumerate(self.V)}
+        # derivative links
+        by_path = {fv.path: j for j, fv in enumerate(self.V)}
+        self.A = [-1] * len(self.V)
+        for j, fv in enumerate(self.V):
+            if fv.level > 0:
+                base = by_path.get(fv.path[4:-1])
+                if base is None:
+                    raise ModelError(f"internal: derivative {fv.path} without its variable")
+                self.A[base] = j
+        for j, fv in enumerate(self.V):
+            fv.base = j if fv.level == 0 else -1
+        for j, fv in enumerate(self.V):
+            if self.A[j] >= 0:
+                k, lvl = self.A[j], 1
+                while k >= 0:
+                    self.V[k].base, self.V[k].level = j, lvl
+                    k, lvl = self.A[k], lvl + 1
+        self.E = list(flat.eqs)
+        self.inc = [self.incidence(e.res) for e in self.E]
+
+    def incidence(self, res) -> set[int]:
+        return {self.vindex[s.name()] for s in ca.symvar(res) if s.name() in self.vindex}
+
+    def check_structure(self):
+        """Counts and a perfect matching on variable families (a variable and its derivatives)."""
+        fam = lambda j: self.V[j].base
+        families = sorted({fam(j) for j in range(len(self.V))})
+        finc = [{fam(j) for j in s} for s in self.inc]
+        n_e, n_v = len(self.E), len(families)
+        mc, mr = graph.max_matching(finc, n_e)
+        if len(mr) == n_e == n_v:
+            return
+        over_r, over_c, under_r, under_c = graph.dulmage_mendelsohn(finc, n_e, families, mc, mr)
+        names = self.name_map()
+        msg = [f"model {self.flat.name!r} is not well determined: {n_e} equations for {n_v} "
+               "unknowns" + (" (a structurally singular subset)" if n_e == n_v else "")]
+        if over_r:
+            msg.append(f"over-determined: {len(over_r)} equations for {len(over_c)} variables "
+                       f"[{self.describe_vars(over_c)}]:")
+            msg += ["    " + self.E[i].describe(names) for i in sorted(over_r)[:12]]
+        if under_c:
+            msg.append(f"under-determined: no equation left for "
+                       f"[{self.describe_vars(c for c in under_c if c not in mc)}]; "
+                       f"involved: [{self.describe_vars(under_c)}] in equations:")
+            msg += ["    " + self.E[i].describe(names) for i in sorted(under_r)[:12]]
+        raise StructureError("\n".join(msg))
+
+    # -- 4. Pantelides
+    def new_derivative(self, j: int) -> int:
+        fv = self.V[j]
+        sym = ca.SX.sym(f"der({fv.path})")
+        d = FlatVar(f"der({fv.path})", sym, f"({fv.unit})/s", f"time derivative of {fv.path}",
+                    0.0, False, level=fv.level + 1, base=fv.base)
+        self.V.append(d)
+        self.vindex[sym.name()] = len(self.V) - 1
+        self.flat.by_sym[sym.name()] = d
+        self.A.append(-1)
+        self.A[j] = len(self.V) - 1
+        return self.A[j]
+
+    def differentiate(self, i: int) -> int:
+        eq = self.E[i]
+        js = sorted(self.inc[i])
+        for j in js:
+            if self.A[j] < 0:
+                self.new_derivative(j)
+        syms = [s for s in ca.symvar(eq.res) if s.name() in self.flat.by_sym
+                and self.flat.by_sym[s.name()].kind == "input"]
+        if syms:
+            raise StructureError(f"index reduction would differentiate the input "
+                                 f"{self.flat.by_sym[syms[0].name()].path} in "
+                                 f"{eq.describe(self.name_map())}; give its derivative as a "
+                                 "separate input or add a filter")
+        v = ca.vertcat(*[self.V[j].sym for j in js])
+        dv = ca.vertcat(*[self.V[self.A[j]].sym for j in js])
+        dres = ca.jtimes(eq.res, v, dv) + ca.jacobian(eq.res, time)
+        self.E.append(Equation(dres, eq.origin, eq.text, eq.level + 1))
+        self.inc.append(self.incidence(dres))
+        self.B.append(-1)
+        self.B[i] = len(self.E) - 1
+        return self.B[i]
+
+    def pantelides(self):
+        sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(self.E) + 1000))
+        self.B = [-1] * len(self.E)
+        match_col, match_row = {}, {}
+        n0 = len(self.E)
+        n_diff = 0
+        for k in range(n0):
+            i = k
+            for _ in range(50):
+                seen_cols = set()
+                allowed = lambda c: self.A[c] < 0
+                colored_rows = []
+                ok = self._augment_colored(i, allowed, match_col, match_row, seen_cols, colored_rows)
+                if ok:
+                    break
+                for j in sorted(seen_cols):
+                    self.new_derivative(j)
+                for r in colored_rows:
+                    self.differentiate(r)
+                    n_diff += 1
+                for j in sorted(seen_cols):
+                    match_col[self.A[j]] = self.B[match_col[j]]
+                    match_row[self.B[match_col[j]]] = self.A[j]
+                i = self.B[i]
+            else:
+                raise StructureError(f"index reduction did not terminate at "
+                                     f"{self.E[k].describe(self.name_map())}")
+        self.match_row = match_row
+        self.log.append(f"index reduction (Pantelides): {n_diff} equation differentiations"
+                        + "".join(f"\n    differentiated {self.E[i].describe(self.name_map())}"
+                                  for i in range(n0, len(self.E))))
+
+    def _augment_colored(self, row, allowed, match_col, match_row, seen_cols, colored_rows):
+        """Augmenting path search that records the coloured rows and columns (Pantelides)."""
+        colored_rows.append(row)
+        for c in sorted(self.inc[row]):
+            if allowed(c) and c not in match_col:
+                match_col[c], match_row[row] = row, c
+                return True
+        for c in sorted(self.inc[row]):
+            if allowed(c) and c not in seen_cols:
+                seen_cols.add(c)
+                if self._augment_colored(match_col[c], allowed, match_col, match_row,
+                                         seen_cols, colored_rows):
+                    match_col[c], match_row[row] = row, c
+                    return True
+        return False
+
+    # -- 5. state selection
+    def select_states(self):
+        n_e, n_v = len(self.E), len(self.V)
+        cand = [j for j in range(n_v) if self.A[j] >= 0]
+        noncand = [j for j in range(n_v) if self.A[j] < 0]
+        n_dummy = n_e - len(noncand)
+        col_inc = {j: set() for j in range(n_v)}
+        for i, s in enumerate(self.inc):
+            for j in s:
+                col_inc[j].add(i)
+        mrow, mcol = {}, {}          # row -> col, col -> row
+        for j in noncand:
+            if not graph.augment_from_column(j, col_inc, lambda r: True, mcol, mrow):
+                raise StructureError(f"structurally singular after index reduction at "
+                                     f"{self.V[j].path}")
+
+        def preference(j):      # higher: rather a state
+            fv = self.V[j]
+            base = self.V[fv.base] if fv.base >= 0 else fv
+            return (fv.state_priority + base.state_priority * (fv.level == 0), fv.start_given,
+                    -fv.level)
+        dummies = []
+        for j in sorted(cand, key=preference):
+            if len(dummies) == n_dummy:
+                break
+            if graph.augment_from_column(j, col_inc, lambda r: True, mcol, mrow):
+                dummies.append(j)
+        if len(dummies) != n_dummy:
+            raise StructureError("no consistent choice of states exists (structurally singular "
+                                 "constraint equations)")
+        dset = set(dummies)
+        self.states = [j for j in cand if j not in dset]
+        self.unknowns = noncand + dummies
+        self.eq_of = mcol                 # col -> row
+        if dummies:
+            self.log.append("state selection: dummy (algebraic) states "
+                            + self.describe_vars(j for j in dummies if self.V[j].level == 0)
+                            + "".join("; dummy derivative " + self.V[j].path
+                                      for j in dummies if self.V[j].level > 0))
+        self.log.append("states: " + self.describe_vars(self.states))
+
+    # -- 6. BLT ordering and explicit elimination
+    def blt_and_tear(self) -> CompiledModel:
+        flat = self.flat
+        unk = self.unknowns
+        var_of = {self.eq_of[j]: j for j in unk}          # row -> col
+        rows = sorted(var_of)
+        pos = {r: k for k, r in enumerate(rows)}
+        succ = [[pos[self.eq_of[j]] for j in self.inc[r] if j in self.eq_of and
+                 self.eq_of[j] != r] for r in rows]
+        blocks = graph.tarjan(len(rows), succ)
+        state_syms = [self.V[j].sym for j in self.states]
+        defs: dict[str, ca.SX] = {}
+        z_syms, z_info, alg, alg_eqs = [], [], [], []
+        n_explicit = n_linear_blocks = 0
+        sizes = []
+
+        def resolve(expr):
+            syms = [s for s in ca.symvar(expr) if s.name() in defs]
+            if not syms:
+                return expr
+            return ca.substitute(expr, ca.vertcat(*syms), ca.vertcat(*[defs[s.name()] for s in syms]))
+
+        for block in blocks:
+            brows = [rows[k] for k in block]
+            bcols = [var_of[r] for r in brows]
+            res = resolve(ca.vertcat(*[self.E[r].res for r in brows]))
+            v = ca.vertcat(*[self.V[j].sym for j in bcols])
+            J = ca.jacobian(res, v)
+            linear = not ca.depends_on(J, v)
+            sizes.append(len(brows))
+            if linear and len(brows) <= self.max_block:
+                r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
+                sol = -r0 / J if len(brows) == 1 else -ca.solve(J, r0)
+                for k, j in enumerate(bcols):
+                    defs[self.V[j].sym.name()] = sol[k]
+                n_explicit += len(brows)
+                n_linear_blocks += len(brows) > 1
+            else:
+                for k, j in enumerate(bcols):
+                    z_syms.append(self.V[j].sym)
+                    z_info.append(self.V[j])
+                    alg.append(res[k])
+                    alg_eqs.append(self.E[brows[k]])
+        # the ODE: der(state) is a state, an implicit unknown, or explicit
+        ode = []
+        for j in self.states:
+            d = self.V[self.A[j]]
+            ode.append(defs.get(d.sym.name(), d.sym))
+        # every model variable (including aliases) as an expression of (t, x, z, u, p)
+        results = [fv for fv in flat.vars if fv.level == 0]
+        exprs = []
+        for fv in results:
+            e = self.aliases.get(fv.sym.name(), fv.sym)
+            exprs.append(resolve(e))
+        out_exprs = []
+        for name, e, unit, doc in flat.outputs:
+            e = ca.SX(e)
+            syms = [s for s in ca.symvar(e) if s.name() in self.aliases]
+            if syms:
+                e = ca.substitute(e, ca.vertcat(*syms), ca.vertcat(*[self.aliases[s.name()] for s in syms]))
+            out_exprs.append(resolve(e))
+        names = {fv.sym.name() for fv in flat.params + flat.inputs} | {s.name() for s in state_syms} \
+            | {s.name() for s in z_syms}
+        leftover = [s for e in ode + alg + exprs + out_exprs for s in ca.symvar(ca.SX(e))
+                    if s.name() not in names and not ca.is_equal(s, time)]
+        if leftover:
+            nm = self.name_map()
+            raise StructureError("internal: unresolved symbols " +
+                                 ", ".join(sorted({nm.get(s.name(), s.name()) for s in leftover})))
+        self.log.append(f"BLT: {len(blocks)} blocks (largest {max(sizes, default=0)}); "
+                        f"{n_explicit} variables solved explicitly ({n_linear_blocks} linear "
+                        f"systems), {len(z_syms)} left implicit")
+        vec = lambda xs: ca.vertcat(*xs) if xs else ca.SX(0, 1)
+        return CompiledModel(
+            name=flat.name, t=time, x=vec(state_syms), z=vec(z_syms),
+            u=vec([fv.sym for fv in flat.inputs]), p=vec([fv.sym for fv in flat.params]),
+            ode=vec(ode), alg=vec(alg), states=[self.V[j] for j in self.states],
+            algebraics=z_info, inputs=list(flat.inputs), params=list(flat.params),
+            variables=results, var_exprs=vec(exprs),
+            outputs=[(n, u, d) for n, _, u, d in flat.outputs], out_exprs=vec(out_exprs),
+            residual_eqs=alg_eqs, log=self.log,
+            description=getattr(self.system, "description", ""),
+            default_experiment=dict(getattr(self.system, "default_experiment", {})))

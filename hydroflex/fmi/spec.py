@@ -1,0 +1,66 @@
+"""The narrow interface between the compiler and the FMU exporter.
+
+The exporter never sees a component: it takes an :class:`ExportSpec`, a semi-explicit index-1
+DAE in CasADi SX with the metadata that goes into modelDescription.xml::
+
+    der(x) = ode(t, x, z, u, p)
+         0 = alg(t, x, z, u, p)        (z solved by Newton inside the FMU)
+         y = out(t, x, z, u, p)
+
+All quantities are physical (unscaled) SI values; ``nominal`` carries the scale of each state.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+
+@dataclass
+class VariableInfo:
+    """One scalar variable of the exported model (a state, input, parameter or output)."""
+
+    name: str                   # dotted path, e.g. "cylinder.x" (FMI structured name)
+    unit: str = "1"             # SI unit string, e.g. "Pa", "m^3/s"
+    description: str = ""
+    start: float = 0.0
+    nominal: float = 1.0
+    min: float | None = None
+    max: float | None = None
+
+
+@dataclass
+class ExportSpec:
+    """A compiled model ready for export (see module docstring for the equations)."""
+
+    name: str
+    t: ca.SX
+    x: ca.SX
+    z: ca.SX
+    u: ca.SX
+    p: ca.SX
+    ode: ca.SX
+    alg: ca.SX
+    out: ca.SX
+    states: list[VariableInfo]
+    algebraics: list[VariableInfo]
+    inputs: list[VariableInfo]
+    parameters: list[VariableInfo]
+    outputs: list[VariableInfo]
+    description: str = ""
+    start_time: float = 0.0
+    stop_time: float = 10.0
+    step_size: float = 1e-3
+    tolerance: float = 1e-6
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        pairs = [("x", self.x, self.states), ("z", self.z, self.algebraics),
+                 ("u", self.u, self.inputs), ("p", self.p, self.parameters),
+                 ("out", self.out, self.outputs)]
+        for label, vec, infos in pairs:
+            if vec.numel() != len(infos):
+                raise ValueError(f"ExportSpec {self.name!r}: {label} has {vec.numel()} entries "
+                                 f"but {len(infos)} variable descriptions")
+        if self.ode.numel() != self.x.numel() or self.alg.numel() != self.z.numel():
+            raise ValueError(f"ExportSpec {self.name!r}: ode/alg sizes do not match x/z")

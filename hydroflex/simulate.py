@@ -1,0 +1,323 @@
+"""Simulate: integrate a compiled model with SUNDIALS CVODES (ODE) or IDAS (DAE) through CasADi.
+
+``simulate(model, t_end, dt, ...)`` returns an :class:`xarray.Dataset` over ``time`` with every
+variable by dotted path, the outputs and the inputs, units in ``attrs``.  The compiled model and
+its integrator are cached, so repeated calls with other parameter values rebuild nothing.
+
+Inputs are given per input path as a constant, a table ``(times, values)`` interpolated
+linearly (repeat a time for a step), ``{"t": ..., "v": ..., "hold": True}`` for a
+piecewise-constant table, or a callable ``f(t)``.  Between output points the integrator sees
+each input as the straight line between its values there, so put table breakpoints on the
+output grid to have them exactly.
+"""
+from __future__ import annotations
+
+import json
+import time as _time
+import warnings
+
+import casadi as ca
+import numpy as np
+import xarray as xr
+
+from .compile import CompiledModel, compile_model
+from .core import Component, ModelError
+from .initialize import initial_point
+
+
+class SimulationError(RuntimeError):
+    """The solver failed; ``.partial`` holds the result up to ``.t_reached``."""
+
+    def __init__(self, message, partial=None, t_reached=None, variables=()):
+        super().__init__(message)
+        self.partial, self.t_reached, self.variables = partial, t_reached, list(variables)
+
+
+class BoundsWarning(UserWarning):
+    """A variable left its declared [min, max] range during a run."""
+
+
+# ----------------------------------------------------------------------------- inputs
+def _input_table(path, spec, grid):
+    """Values of one input at the grid points: (left limits, right limits)."""
+    if callable(spec):
+        v = np.array([float(spec(t)) for t in grid])
+        return v, v
+    if np.isscalar(spec):
+        v = np.full(grid.size, float(spec))
+        return v, v
+    hold = False
+    if isinstance(spec, dict):
+        hold = bool(spec.get("hold", False))
+        t, v = spec["t"], spec["v"]
+    else:
+        t, v = spec
+    t = np.asarray(t, float)
+    v = np.asarray(v, float)
+    if t.ndim != 1 or t.shape != v.shape or t.size == 0 or np.any(np.diff(t) < 0):
+        raise ModelError(f"input {path}: expected equally long increasing time and value arrays")
+    if hold:
+        idx = np.searchsorted(t, grid, side="right") - 1
+        right = v[np.clip(idx, 0, None)]
+        idx_l = np.searchsorted(t, grid, side="left") - 1
+        left = v[np.clip(idx_l, 0, None)]
+        return left, right
+    # linear; a repeated time is a step: left limit takes the first, right limit the last value
+    tl, il = np.unique(t, return_index=True)
+    tr, ir = np.unique(t[::-1], return_index=True)
+    right = np.interp(grid, tr, v[::-1][ir])
+    left = np.interp(grid, tl, v[il])
+    return left, right
+
+
+def input_profile(model: CompiledModel, inputs: dict | None, grid: np.ndarray):
+    """Per-interval input line coefficients: (u at points, u0 per interval, slope per interval)."""
+    inputs = dict(inputs or {})
+    names = [fv.path for fv in model.inputs]
+    unknown = set(inputs) - set(names)
+    if unknown:
+        raise ModelError(f"model {model.name!r} has no input {sorted(unknown)[0]!r}; its inputs "
+                         f"are {names}")
+    n = grid.size
+    left = np.zeros((len(names), n))
+    right = np.zeros((len(names), n))
+    for k, fv in enumerate(model.inputs):
+        spec = inputs.get(fv.path, fv.start)
+        left[k], right[k] = _input_table(fv.path, spec, grid)
+    dt = np.diff(grid)
+    u0 = right[:, :-1]
+    slope = (left[:, 1:] - right[:, :-1]) / dt if n > 1 else np.zeros((len(names), 0))
+    return right, u0, slope
+
+
+# ----------------------------------------------------------------------------- integrator
+def _scaled_dae(model: CompiledModel):
+    """The DAE in scaled states (x = Nx*xs, z = Nz*zs), inputs as lines u0 + slope*(t - tk)."""
+    if "scaled_dae" in model.cache:
+        return model.cache["scaled_dae"]
+    nx, nz, nu = model.x.numel(), model.z.numel(), model.u.numel()
+    Nx = ca.DM([fv.scale for fv in model.states]) if nx else ca.DM(0, 1)
+    Nz = ca.DM([fv.scale for fv in model.algebraics]) if nz else ca.DM(0, 1)
+    xs, zs = ca.SX.sym("xs", nx), ca.SX.sym("zs", nz)
+    t = ca.SX.sym("t")
+    shift = ca.SX.sym("t_shift")               # model time = t + t_shift
+    u0, slope, tk = ca.SX.sym("u0", nu), ca.SX.sym("slope", nu), ca.SX.sym("tk")
+    u_now = u0 + slope * (t + shift - tk)
+    old = ca.vertcat(model.t, model.x, model.z, model.u)
+    new = ca.vertcat(t + shift, Nx * xs, Nz * zs, u_now)
+    ode, alg = ca.substitute([model.ode, model.alg], [old], [new])
+    dae = {"x": xs, "t": t, "p": ca.vertcat(model.p, shift), "ode": ode / Nx if nx else ode}
+    if nz:
+        dae.update(z=zs, alg=alg)
+    if nu:
+        dae["u"] = ca.vertcat(u0, slope, tk)
+    model.cache["scaled_dae"] = (dae, np.asarray(Nx).ravel(), np.asarray(Nz).ravel())
+    return model.cache["scaled_dae"]
+
+
+def integrator_for(model: CompiledModel, solver: str, n_steps: int, dt: float, rtol: float,
+                   atol: float, options: dict | None = None) -> ca.Function:
+    """Cached CasADi integrator over the grid dt*(1..n_steps) (model time shifted by t_shift)."""
+    key = ("integrator", solver, n_steps, dt, rtol, atol, json.dumps(options or {}, sort_keys=True))
+    if key not in model.cache:
+        dae, _, _ = _scaled_dae(model)
+        opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 200000,
+                "print_stats": False, "show_eval_warnings": False}
+        if solver == "idas":
+            opts["calc_ic"] = False
+        opts.update(options or {})
+        grid = [dt * k for k in range(1, n_steps + 1)]
+        model.cache[key] = ca.integrator(f"{model.name}_{solver}", solver, dae, 0.0, grid, opts)
+    return model.cache[key]
+
+
+def _choose_solver(model, solver):
+    if solver == "auto":
+        return "cvodes" if model.is_ode else "idas"
+    if solver not in ("idas", "cvodes"):
+        raise ModelError(f"solver must be 'idas', 'cvodes' or 'auto', not {solver!r}")
+    if solver == "cvodes" and not model.is_ode:
+        raise ModelError(f"model {model.name!r} keeps {model.z.numel()} algebraic variables "
+                         f"({', '.join(v.path for v in model.algebraics[:5])}); CVODES needs an "
+                         "ODE: use solver='idas'")
+    return solver
+
+
+# ----------------------------------------------------------------------------- results
+def call_dense(f: ca.Function, *args, stats: dict | None = None):
+    """Evaluate a CasADi function on numpy arrays without DM copies (dense in- and outputs).
+
+    ``stats``, if given, receives the function's statistics (solver counters).
+    """
+    buf, run = f.buffer()
+    keep = []
+    for k, a in enumerate(args):
+        a = np.asfortranarray(a, dtype=float).reshape(f.size1_in(k), f.size2_in(k), order="F")
+        keep.append(a)
+        buf.set_arg(k, memoryview(a.ravel(order="K")))
+    outs = [np.empty((f.size1_out(k), f.size2_out(k)), order="F") for k in range(f.n_out())]
+    for k, o in enumerate(outs):
+        buf.set_res(k, memoryview(o.ravel(order="K")))
+    run()
+    if stats is not None:
+        stats.update(buf.stats())
+    return outs
+
+
+def _mapped(model, name, nt):
+    key = ("map", name, nt)
+    if key not in model.cache:
+        model.cache[key] = model.function(name).map(nt)
+    return model.cache[key]
+
+
+def _dataset(model, grid, X, Z, U, p, meta):
+    nt = grid.size
+    P = np.repeat(p[:, None], nt, axis=1)
+    args = (grid[None, :], X, Z if Z.size else np.zeros((0, nt)), U, P)
+    V, = call_dense(_mapped(model, "vars", nt), *args)
+    Y, = call_dense(_mapped(model, "out", nt), *args)
+    data = {}
+    for k, fv in enumerate(model.variables):
+        data[fv.path] = ("time", V[k], {"units": fv.unit, "long_name": fv.doc})
+    for k, fv in enumerate(model.inputs):
+        data[fv.path] = ("time", U[k], {"units": fv.unit, "long_name": fv.doc or "input"})
+    for k, (name, unit, doc) in enumerate(model.outputs):
+        data[name] = ("time", Y[k], {"units": unit, "long_name": doc or name, "output": 1})
+    ds = xr.Dataset(data, coords={"time": ("time", grid, {"units": "s"})})
+    ds.attrs.update(model=model.name, outputs=json.dumps([o[0] for o in model.outputs]),
+                    parameters=json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
+                    **meta)
+    return ds
+
+
+def _diagnose(model, t, x, z, u, p):
+    """Names of variables that are non-finite, out of bounds or have non-finite derivatives."""
+    args = (t, x, z, u, p)
+    vals = np.asarray(model.function("vars")(*args)).ravel()
+    bad = [fv.path for fv, v in zip(model.variables, vals) if not np.isfinite(v)]
+    out = [f"{fv.path} = {v:.4g} outside [{fv.min}, {fv.max}]"
+           for fv, v in zip(model.variables, vals) if np.isfinite(v) and
+           ((fv.min is not None and v < fv.min) or (fv.max is not None and v > fv.max))]
+    xdot = np.asarray(model.function("ode")(*args)).ravel()
+    bad += [f"der({fv.path})" for fv, v in zip(model.states, xdot) if not np.isfinite(v)]
+    return bad, out
+
+
+def _check_bounds(model, ds):
+    for fv in model.variables:
+        v = ds[fv.path].values
+        lo = fv.min if fv.min is not None else -np.inf
+        hi = fv.max if fv.max is not None else np.inf
+        viol = (v < lo - 1e-9 * max(1, abs(lo))) | (v > hi + 1e-9 * max(1, abs(hi)))
+        if viol.any():
+            k = int(np.argmax(viol))
+            warnings.warn(f"{model.name}: {fv.path} left [{fv.min}, {fv.max}] at t = "
+                          f"{ds.time.values[k]:.6g} s (value {v[k]:.6g} {fv.unit})", BoundsWarning,
+                          stacklevel=3)
+
+
+# ----------------------------------------------------------------------------- simulate
+def simulate(model, t_end: float | None = None, dt: float | None = None, *, solver="auto",
+             rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init="start",
+             fix=None, t0=0.0, options=None) -> xr.Dataset:
+    """Simulate ``model`` (a System or a CompiledModel) from t0 to t_end with output step dt.
+
+    ``rtol``/``atol`` apply to states scaled by their nominal values; ``params`` maps dotted
+    parameter paths to values; ``inputs`` maps input paths to constants, tables or callables
+    (module docstring); ``init`` is "start" or "steady" (see :mod:`hydroflex.initialize`) with
+    ``start``/``fix`` value maps.  Raises :class:`SimulationError` with the partial result when
+    the solver fails.
+    """
+    if isinstance(model, Component):
+        de = model.__dict__.get("default_experiment", {})
+        model = compile_model(model)
+    else:
+        de = model.default_experiment
+    t_end = float(t_end if t_end is not None else de.get("t_end", 10.0))
+    dt = float(dt if dt is not None else de.get("dt", 1e-3))
+    if not (t_end > t0 and dt > 0):
+        raise ModelError(f"need t_end > t0 and dt > 0 (got t0={t0}, t_end={t_end}, dt={dt})")
+    n = int(round((t_end - t0) / dt))
+    if n < 1 or abs(n * dt - (t_end - t0)) > 1e-9 * max(1.0, t_end):
+        raise ModelError(f"t_end - t0 = {t_end - t0:g} s is not a whole number of dt = {dt:g} s")
+    solver = _choose_solver(model, solver)
+    p = model.param_values(params)
+    grid = t0 + dt * np.arange(n + 1)
+    U, u0, slope = input_profile(model, inputs, grid)
+    x0, z0, init_info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix)
+    _, Nx, Nz = _scaled_dae(model)
+    F = integrator_for(model, solver, n, dt, rtol, atol, options)
+    args = {"x0": x0 / Nx, "p": np.r_[p, t0]}
+    if Nz.size:
+        args["z0"] = z0 / Nz
+    if model.u.numel():
+        args["u"] = np.vstack([u0, slope, grid[None, :-1]])
+    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": init,
+            "init_residual": init_info.get("residual", 0.0)}
+    t_wall = _time.perf_counter()
+    stats = {}
+    try:
+        res = dict(zip(F.name_out(), call_dense(
+            F, *[args.get(k, np.zeros((F.size1_in(i), F.size2_in(i))))
+                 for i, k in enumerate(F.name_in())], stats=stats)))
+    except RuntimeError as err:
+        raise _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, options,
+                              meta, err) from None
+    meta["wall_time"] = _time.perf_counter() - t_wall
+    meta["solver_stats"] = json.dumps({k: v for k, v in stats.items()
+                                       if isinstance(v, (int, float, bool, str))})
+    X = np.hstack([x0[:, None], np.asarray(res["xf"]).reshape(-1, n) * Nx[:, None]])
+    Z = np.hstack([z0[:, None], np.asarray(res["zf"]).reshape(-1, n) * Nz[:, None]]) \
+        if Nz.size else np.zeros((0, n + 1))
+    ds = _dataset(model, grid, X, Z, U, p, meta)
+    finite = np.isfinite(X).all(axis=0) & np.isfinite(Z).all(axis=0)
+    if not finite.all():
+        k = int(np.argmin(finite))
+        bad = [fv.path for fv in model.variables if not np.isfinite(ds[fv.path].values[k])]
+        raise SimulationError(f"{model.name}: non-finite values at t = {grid[k]:.6g} s: "
+                              f"{', '.join(bad[:10])}", ds.isel(time=slice(0, k)), grid[k - 1] if k else t0, bad)
+    _check_bounds(model, ds)
+    return ds
+
+
+def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, options, meta, err):
+    """Re-run step by step to find where the solver failed; return a SimulationError."""
+    _, Nx, Nz = _scaled_dae(model)
+    dt = grid[1] - grid[0]
+    step = integrator_for(model, solver, 1, dt, rtol, atol, options)
+    xs, zs = [x0], [z0]
+    x, z = x0, z0
+    t_fail = grid[-1]
+    for k in range(grid.size - 1):
+        a = {"x0": x / Nx, "p": np.r_[p, grid[k]]}
+        if Nz.size:
+            a["z0"] = z / Nz
+        if model.u.numel():
+            a["u"] = np.r_[u0[:, k], slope[:, k], grid[k]]
+        try:
+            r = step(**a)
+        except RuntimeError:
+            t_fail = grid[k]
+            break
+        x = np.asarray(r["xf"]).ravel() * Nx
+        z = np.asarray(r["zf"]).ravel() * Nz if Nz.size else z
+        if not (np.isfinite(x).all() and np.isfinite(z).all()):
+            t_fail = grid[k]
+            break
+        xs.append(x)
+        zs.append(z)
+    m = len(xs)
+    X = np.array(xs).T
+    Z = np.array(zs).T if Nz.size else np.zeros((0, m))
+    partial = _dataset(model, grid[:m], X, Z, U[:, :m], p, dict(meta, failed=1))
+    bad, out = _diagnose(model, grid[m - 1], xs[-1], zs[-1], U[:, m - 1], p)
+    detail = str(err).strip().splitlines()[-1][:300]
+    msg = (f"{model.name}: the {solver.upper()} solver failed after t = {grid[m - 1]:.6g} s "
+           f"(before t = {min(t_fail + dt, grid[-1]):.6g} s)")
+    if bad:
+        msg += f"; non-finite: {', '.join(bad[:10])}"
+    if out:
+        msg += f"; out of bounds: {', '.join(out[:10])}"
+    msg += f". Solver said: {detail}"
+    return SimulationError(msg, partial, float(grid[m - 1]), bad + out)
