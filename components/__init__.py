@@ -6,3 +6,5 @@ from .hydraulic import (P_ATM, CheckValve, Cylinder, FlowSensor, FlowSource, Hos
                         HydraulicPort, HydraulicTwoPort, LoadSensingPump, Orifice, PressureSensor,
                         PressureSource, Pump, ReliefValve, SignalFlowSource, SignalPressureSource,
                         Tank, VariableOrifice, Volume, bulk_modulus)
+from .rotational import (AngleSensor, AngularSpeedSensor, Inertia, RotCompliant, RotDamper,
+                         RotFixed, RotFlange, RotSpring, RotSpringDamper, Torque, TorqueSensor)

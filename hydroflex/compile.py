@@ -76,7 +76,8 @@ class Equation:
         if names:
             txt = _SYMBOL.sub(lambda m: names.get(m.group(0), m.group(0)), txt)
         if self.level:
-            txt = f"d^{self.level}/dt^{self.level} of [{txt.strip('()')}]"
+            inner = txt[1:-1] if txt.startswith("(") and txt.endswith(")") else txt
+            txt = f"d^{self.level}/dt^{self.level} of [{inner}]"
         return f"{self.origin}: {txt[:200]}"
 
 
@@ -114,7 +115,7 @@ class Flat:
     def _register(self, vi: VarInstance, kind=None):
         fv = FlatVar(vi.path, vi.sym, vi.unit, vi.doc, float(vi.start), vi.start_given,
                      vi.min, vi.max, vi.decl.nominal, kind or vi.kind, vi.decl.state_priority)
-        (self.params if fv.kind == "parameter" else self.vars).append(fv)
+        {"parameter": self.params, "input": self.inputs}.get(fv.kind, self.vars).append(fv)
         self.by_sym[vi.sym.name()] = fv
         if vi.der_sym is not None:
             self._register_der(fv, vi.der_sym)
@@ -382,6 +383,8 @@ class _Compiler:
         if not all(c.is_constant() for c in coeffs):
             return None
         cv = [float(c) for c in coeffs]
+        if any(c == 0 for c in cv):      # a variable that cancels out: not a plain alias
+            return None
         if len(vs) == 2 and abs(abs(cv[0]) - abs(cv[1])) > 1e-14 * abs(cv[0]):
             return None
         rest = ca.substitute(r, ca.vertcat(*vs), ca.DM.zeros(len(vs)))
@@ -519,7 +522,7 @@ class _Compiler:
                 raise StructureError(f"index reduction did not terminate at "
                                      f"{self.E[k].describe(self.name_map())}")
         self.match_row = match_row
-        self.log.append(f"index reduction (Pantelides): {n_diff} equation differentiations"
+        self.log.append(f"index reduction (Pantelides): {n_diff} equation(s) differentiated"
                         + "".join(f"\n    differentiated {self.E[i].describe(self.name_map())}"
                                   for i in range(n0, len(self.E))))
 
@@ -581,6 +584,37 @@ class _Compiler:
         self.log.append("states: " + self.describe_vars(self.states))
 
     # -- 6. BLT ordering and explicit elimination
+    @staticmethod
+    def tear(res, syms):
+        """Solve what can be solved explicitly inside an implicit block.
+
+        Each residual k is matched to variable k; where it is linear in that variable with a
+        coefficient free of the block's unknowns, the variable is expressed explicitly and
+        substituted into the rest.  Returns ({sym name: expression in the remaining (tearing)
+        variables}, {k: residual of the k-th equation that stays implicit}).
+        """
+        left = dict(enumerate(res))
+        solved: dict[int, ca.SX] = {}
+        progress = True
+        while progress and len(left) > 1:
+            progress = False
+            unknown = ca.vertcat(*[syms[k] for k in left])
+            for k, r in left.items():
+                c = ca.jacobian(r, syms[k])
+                if ca.depends_on(c, unknown) or c.is_zero():
+                    continue
+                expr = -ca.substitute(r, syms[k], 0) / c
+                del left[k]
+                others = list(left)
+                vals = ca.substitute([left[i] for i in others] + [solved[i] for i in solved],
+                                     [syms[k]], [expr])
+                for i, v in zip(others + list(solved), vals):
+                    (left if i in left else solved)[i] = v
+                solved[k] = expr
+                progress = True
+                break
+        return {syms[k].name(): e for k, e in solved.items()}, left
+
     def blt_and_tear(self) -> CompiledModel:
         flat = self.flat
         unk = self.unknowns
@@ -618,11 +652,18 @@ class _Compiler:
                 n_explicit += len(brows)
                 n_linear_blocks += len(brows) > 1
             else:
+                torn, residuals = self.tear([res[k] for k in range(len(brows))],
+                                            [self.V[j].sym for j in bcols])
+                defs.update(torn)
+                n_explicit += len(torn)
                 for k, j in enumerate(bcols):
-                    z_syms.append(self.V[j].sym)
-                    z_info.append(self.V[j])
-                    alg.append(res[k])
-                    alg_eqs.append(self.E[brows[k]])
+                    if k in residuals:
+                        z_syms.append(self.V[j].sym)
+                        z_info.append(self.V[j])
+                        alg.append(residuals[k])
+                        alg_eqs.append(self.E[brows[k]])
+        if n_torn := sum(len(b) for b in blocks) - n_explicit - len(z_syms):
+            raise StructureError(f"internal: {n_torn} variables lost in tearing")
         # the ODE: der(state) is a state, an implicit unknown, or explicit
         ode = []
         for j in self.states:

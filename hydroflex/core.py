@@ -121,7 +121,8 @@ class VarInstance:
         return f"{self.owner.path}.{self.local}" if self.owner.path else self.local
 
     def set(self, value):
-        self.start = _check_number(self.path, value, self.min, self.max)
+        label = self.path if self.owner.path else f"{type(self.owner).__name__}.{self.local}"
+        self.start = _check_number(label, value, self.min, self.max)
         self.start_given = True
 
     @property

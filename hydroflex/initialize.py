@@ -50,8 +50,8 @@ def initial_point(model, p, u0, t0=0.0, *, mode="start", start=None, fix=None, t
     guess_x = np.array([start.get(fv.path, fv.start) for fv in model.states], float)
     guess_z = np.array([start.get(fv.path, fv.start) for fv in model.algebraics], float)
     w = ca.SX.sym("w", nx + nz)
-    x = w[:nx] * sx
-    z = w[nx:] * sz
+    x = w[:nx] * sx if nx else ca.SX(0, 1)
+    z = w[nx:] * sz if nz else ca.SX(0, 1)
     subst = lambda e: ca.substitute(e, ca.vertcat(model.x, model.z), ca.vertcat(x, z))
     values = subst(model.var_exprs)
 

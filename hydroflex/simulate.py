@@ -62,12 +62,21 @@ def _input_table(path, spec, grid):
         idx_l = np.searchsorted(t, grid, side="left") - 1
         left = v[np.clip(idx_l, 0, None)]
         return left, right
-    # linear; a repeated time is a step: left limit takes the first, right limit the last value
-    tl, il = np.unique(t, return_index=True)
-    tr, ir = np.unique(t[::-1], return_index=True)
-    right = np.interp(grid, tr, v[::-1][ir])
-    left = np.interp(grid, tl, v[il])
-    return left, right
+    # linear; a repeated time is a step: the left limit takes the first, the right the last
+    return _interp_limit(t, v, grid, "left"), _interp_limit(t, v, grid, "right")
+
+
+def _interp_limit(t, v, g, side):
+    """Linear interpolation of the table (t, v) at g, one-sided at repeated times."""
+    if t.size == 1:
+        return np.full(g.size, v[0])
+    if side == "right":
+        i = np.clip(np.searchsorted(t, g, side="right") - 1, 0, t.size - 2)
+    else:
+        i = np.clip(np.searchsorted(t, g, side="left"), 1, t.size - 1) - 1
+    t0, t1, v0, v1 = t[i], t[i + 1], v[i], v[i + 1]
+    w = np.clip((g - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0, 1.0)
+    return np.where(t1 > t0, v0 + w * (v1 - v0), v1 if side == "left" else v0)
 
 
 def input_profile(model: CompiledModel, inputs: dict | None, grid: np.ndarray):
@@ -123,8 +132,6 @@ def integrator_for(model: CompiledModel, solver: str, n_steps: int, dt: float, r
         dae, _, _ = _scaled_dae(model)
         opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 200000,
                 "print_stats": False, "show_eval_warnings": False}
-        if solver == "idas":
-            opts["calc_ic"] = False
         opts.update(options or {})
         grid = [dt * k for k in range(1, n_steps + 1)]
         model.cache[key] = ca.integrator(f"{model.name}_{solver}", solver, dae, 0.0, grid, opts)
@@ -201,7 +208,11 @@ def _diagnose(model, t, x, z, u, p):
            ((fv.min is not None and v < fv.min) or (fv.max is not None and v > fv.max))]
     xdot = np.asarray(model.function("ode")(*args)).ravel()
     bad += [f"der({fv.path})" for fv, v in zip(model.states, xdot) if not np.isfinite(v)]
-    return bad, out
+    # the states changing fastest relative to their size: where a blow-up or stiffness sits
+    rate = np.abs(xdot) / np.maximum(np.abs(np.asarray(x, float)), [fv.scale for fv in model.states])
+    fast = [f"{model.states[k].path} = {x[k]:.4g} (d/dt {xdot[k]:.3g})"
+            for k in np.argsort(-rate)[:3] if np.isfinite(rate[k])]
+    return bad, out, fast
 
 
 def _check_bounds(model, ds):
@@ -246,6 +257,16 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     grid = t0 + dt * np.arange(n + 1)
     U, u0, slope = input_profile(model, inputs, grid)
     x0, z0, init_info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix)
+    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": init,
+            "init_residual": init_info.get("residual", 0.0)}
+    if model.x.numel() == 0:            # purely algebraic: evaluate on the grid
+        if model.z.numel():
+            raise ModelError(f"model {model.name!r} has no states but implicit algebraic "
+                             "equations; add a state or make the equations explicit")
+        empty = np.zeros((0, n + 1))
+        ds = _dataset(model, grid, empty, empty, U, p, dict(meta, solver="none", wall_time=0.0))
+        _check_bounds(model, ds)
+        return ds
     _, Nx, Nz = _scaled_dae(model)
     F = integrator_for(model, solver, n, dt, rtol, atol, options)
     args = {"x0": x0 / Nx, "p": np.r_[p, t0]}
@@ -253,8 +274,6 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         args["z0"] = z0 / Nz
     if model.u.numel():
         args["u"] = np.vstack([u0, slope, grid[None, :-1]])
-    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": init,
-            "init_residual": init_info.get("residual", 0.0)}
     t_wall = _time.perf_counter()
     stats = {}
     try:
@@ -311,7 +330,7 @@ def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, op
     X = np.array(xs).T
     Z = np.array(zs).T if Nz.size else np.zeros((0, m))
     partial = _dataset(model, grid[:m], X, Z, U[:, :m], p, dict(meta, failed=1))
-    bad, out = _diagnose(model, grid[m - 1], xs[-1], zs[-1], U[:, m - 1], p)
+    bad, out, fast = _diagnose(model, grid[m - 1], xs[-1], zs[-1], U[:, m - 1], p)
     detail = str(err).strip().splitlines()[-1][:300]
     msg = (f"{model.name}: the {solver.upper()} solver failed after t = {grid[m - 1]:.6g} s "
            f"(before t = {min(t_fail + dt, grid[-1]):.6g} s)")
@@ -319,5 +338,7 @@ def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, op
         msg += f"; non-finite: {', '.join(bad[:10])}"
     if out:
         msg += f"; out of bounds: {', '.join(out[:10])}"
+    if fast:
+        msg += f"; fastest-changing states: {', '.join(fast)}"
     msg += f". Solver said: {detail}"
     return SimulationError(msg, partial, float(grid[m - 1]), bad + out)

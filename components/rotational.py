@@ -1,0 +1,139 @@
+"""1-D rotational mechanics (MSL Mechanics.Rotational conventions).
+
+A flange carries the absolute angle ``phi`` [rad] and the torque ``tau`` [N.m] that the outside
+exerts on the component through it ("positive into the component").
+An inertia obeys J*der(w) = sum of its flange torques.
+"""
+from __future__ import annotations
+
+from hydroflex.core import Across, Component, Connector, Param, Through, Var, der
+
+from .signals import RealInput, RealOutput
+
+
+class RotFlange(Connector):
+    """Rotational flange: angle phi [rad], torque tau [N.m] on the component."""
+
+    domain = "rotational"
+    phi = Across(0.0, unit="rad", doc="absolute angle")
+    tau = Through(0.0, unit="N.m", doc="torque on the component", nominal=1e3)
+
+
+class Inertia(Component):
+    """Rigid inertia: der(phi) = w, J*der(w) = flange.tau.
+
+    Parameters: J [kg.m^2].  States: phi [rad], w [rad/s].  Connectors: flange.
+    """
+
+    flange = RotFlange()
+    J = Param(1.0, unit="kg.m^2", min=0, doc="moment of inertia")
+    phi = Var(0.0, unit="rad", doc="angle")
+    w = Var(0.0, unit="rad/s", doc="angular velocity")
+
+    def equations(self):
+        yield self.flange.phi == self.phi
+        yield der(self.phi) == self.w
+        yield self.J * der(self.w) == self.flange.tau
+
+
+class RotCompliant(Component):
+    """Partial: phi_rel = flange_b.phi - flange_a.phi, torque tau from a to b."""
+
+    flange_a = RotFlange()
+    flange_b = RotFlange()
+    phi_rel = Var(0.0, unit="rad", doc="relative angle flange_b - flange_a")
+    tau = Var(0.0, unit="N.m", doc="torque in the element", nominal=1e3)
+
+    def equations(self):
+        yield self.phi_rel == self.flange_b.phi - self.flange_a.phi
+        yield self.flange_b.tau == self.tau
+        yield self.flange_a.tau == -self.tau
+        yield from self.law()
+
+    def law(self):
+        return iter(())
+
+
+class RotSpring(RotCompliant):
+    """Torsion spring tau = c*(phi_rel - phi_rel0).  Parameters: c [N.m/rad], phi_rel0 [rad]."""
+
+    c = Param(1e4, unit="N.m/rad", min=0, doc="torsional stiffness")
+    phi_rel0 = Param(0.0, unit="rad", doc="unstretched relative angle")
+
+    def law(self):
+        yield self.tau == self.c * (self.phi_rel - self.phi_rel0)
+
+
+class RotDamper(RotCompliant):
+    """Torsion damper tau = d*der(phi_rel).  Parameters: d [N.m.s/rad]."""
+
+    d = Param(10.0, unit="N.m.s/rad", min=0, doc="damping coefficient")
+
+    def law(self):
+        yield self.tau == self.d * der(self.phi_rel)
+
+
+class RotSpringDamper(RotCompliant):
+    """Torsion spring and damper in parallel.  Parameters: c, d, phi_rel0."""
+
+    c = Param(1e4, unit="N.m/rad", min=0, doc="torsional stiffness")
+    d = Param(10.0, unit="N.m.s/rad", min=0, doc="damping coefficient")
+    phi_rel0 = Param(0.0, unit="rad", doc="unstretched relative angle")
+
+    def law(self):
+        yield self.tau == self.c * (self.phi_rel - self.phi_rel0) + self.d * der(self.phi_rel)
+
+
+class RotFixed(Component):
+    """Ground at angle phi0.  Connectors: flange."""
+
+    flange = RotFlange()
+    phi0 = Param(0.0, unit="rad", doc="fixed angle")
+
+    def equations(self):
+        yield self.flange.phi == self.phi0
+
+
+class Torque(Component):
+    """Torque from a signal on the flange.  Connectors: flange, tau (input) [N.m]."""
+
+    flange = RotFlange()
+    tau = RealInput(doc="torque [N.m]")
+
+    def equations(self):
+        yield self.flange.tau == self.tau.u
+
+
+class AngleSensor(Component):
+    """Absolute angle.  Connectors: flange, phi (output) [rad]."""
+
+    flange = RotFlange()
+    phi = RealOutput()
+
+    def equations(self):
+        yield self.flange.tau == 0
+        yield self.phi.u == self.flange.phi
+
+
+class AngularSpeedSensor(Component):
+    """Absolute angular velocity.  Connectors: flange, w (output) [rad/s]."""
+
+    flange = RotFlange()
+    w = RealOutput()
+
+    def equations(self):
+        yield self.flange.tau == 0
+        yield self.w.u == der(self.flange.phi)
+
+
+class TorqueSensor(Component):
+    """Torque transmitted from flange_a to flange_b.  Connectors: flange_a, flange_b, tau (output)."""
+
+    flange_a = RotFlange()
+    flange_b = RotFlange()
+    tau = RealOutput()
+
+    def equations(self):
+        yield self.flange_a.phi == self.flange_b.phi
+        yield self.flange_a.tau + self.flange_b.tau == 0
+        yield self.tau.u == self.flange_a.tau

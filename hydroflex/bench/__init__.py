@@ -1,0 +1,1 @@
+"""Benchmarks: hydroflex against what users would pick instead (``hydroflex bench``)."""

@@ -1,0 +1,214 @@
+"""The compiler: index reduction against hand-reduced equivalents, and errors in user words."""
+import numpy as np
+import pytest
+
+from hydroflex import (Component, ModelError, Param, StructureError, System, Var, compile_model,
+                       der, simulate)
+from hydroflex.components import (Cylinder, Damper, Fixed, FlowSource, Mass, Orifice,
+                                  PressureSource, Rod, Spring, Tank, Volume)
+
+
+def test_two_volumes_connected_directly_equal_one_volume():
+    """Index 2 (two pressure states, one node): must match a single volume of V1 + V2."""
+    def build(volumes):
+        s = System("vols")
+        s.add(src=FlowSource(Q=2e-5))
+        for k, V in enumerate(volumes):
+            s.add(f"v{k}", Volume(V=V, start={"p": 20e5} if k == 0 else None))
+        s.connect(s.src.port, *[getattr(s, f"v{k}").port for k in range(len(volumes))])
+        return s
+    two, one = build([1e-4, 3e-4]), build([4e-4])
+    c = compile_model(two)
+    assert len(c.states) == 1 and c.is_ode
+    assert "(Pantelides): 1 equation(s) differentiated" in "\n".join(c.log)
+    a = simulate(two, t_end=1.0, dt=1e-3, rtol=1e-10, atol=1e-10)
+    b = simulate(one, t_end=1.0, dt=1e-3, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(a["v0.p"], b["v0.p"], rtol=1e-8)
+    np.testing.assert_allclose(a["v1.p"], a["v0.p"], rtol=1e-12)
+    # the flow splits in proportion to the volumes (same B because both have V_h = 0)
+    np.testing.assert_allclose(a["v1.port.q"] / a["v0.port.q"], 3.0, rtol=1e-6)
+
+
+def _cylinder_on_mass(separate_mass: bool):
+    s = System("lift")
+    cyl = Cylinder(A_a=2e-3, A_b=1e-3, V0_a=1e-4, alpha_air=1e-9, Fs=0, Fc=0, kv=500)
+    s.add(supply=PressureSource(p=60e5), o=Orifice(A=2e-6), cyl=cyl, ground=Fixed(), vent=Tank())
+    s.connect(s.supply.port, s.o.a)
+    s.connect(s.o.b, s.cyl.a)
+    s.connect(s.cyl.b, s.vent.port)
+    s.connect(s.ground.flange, s.cyl.flange_a)
+    if separate_mass:
+        s.add(load=Mass(m=300.0, g_s=-9.81))
+        s.connect(s.cyl.flange_b, s.load.flange)
+    return s
+
+
+def test_cylinder_rod_rigidly_connected_to_a_separate_mass():
+    """The rod's stroke and the load's position are both states until index reduction; the
+    result must equal the hand-reduced single ODE (scipy, written out below)."""
+    from scipy.integrate import solve_ivp
+    s = _cylinder_on_mass(True)
+    c = compile_model(s)
+    assert len(c.states) == 3          # p_a and one position/velocity pair
+    ds = simulate(s, t_end=0.5, dt=1e-3, rtol=1e-10, atol=1e-10,
+                  start={"cyl.x": 0.1, "cyl.p_a": 20e5, "load.v": 0.0})
+    P_ATM, A, m, g, V0 = 1.01325e5, 2e-3, 300.0, 9.81, 1e-4
+    kq = 0.7 * 2e-6 * np.sqrt(2 / 850)
+
+    def f(t, y):
+        x, v, p = y
+        V = A * x + V0
+        dp = 60e5 - p
+        q = kq * dp / (dp * dp + 1e10) ** 0.25
+        return [v, ((p - P_ATM) * A - 500 * v - m * g) / m, 1.5e9 / V * (q - A * v)]
+    ref = solve_ivp(f, (0, 0.5), [0.1, 0.0, 20e5], method="Radau", rtol=1e-11, atol=1e-12,
+                    t_eval=ds.time.values)
+    np.testing.assert_allclose(ds["cyl.x"], ref.y[0], atol=1e-7)
+    np.testing.assert_allclose(ds["load.s"], ref.y[0], atol=1e-7)
+    np.testing.assert_allclose(ds["cyl.p_a"], ref.y[2], rtol=1e-5)
+
+
+def test_two_masses_joined_by_a_rigid_rod():
+    """Index 3: equals one mass m1 + m2 on the spring, and the rod length holds exactly."""
+    s = System("rod")
+    s.add(ground=Fixed(), spring=Spring(c=4e4, s_rel0=0.5), m1=Mass(m=3.0, start={"s": 0.6}),
+          rod=Rod(L=0.25), m2=Mass(m=5.0))
+    s.connect(s.ground.flange, s.spring.flange_a)
+    s.connect(s.spring.flange_b, s.m1.flange, s.rod.flange_a)
+    s.connect(s.rod.flange_b, s.m2.flange)
+    c = compile_model(s)
+    assert len(c.states) == 2 and c.is_ode
+    ds = simulate(s, t_end=1.0, dt=1e-3, rtol=1e-10, atol=1e-10)
+    w = np.sqrt(4e4 / 8.0)
+    t = ds.time.values
+    np.testing.assert_allclose(ds["m1.s"], 0.5 + 0.1 * np.cos(w * t), atol=1e-7)
+    np.testing.assert_allclose(ds["m2.s"] - ds["m1.s"], 0.25, atol=1e-12)
+    np.testing.assert_allclose(ds["m2.v"], ds["m1.v"], atol=1e-10)
+    # the rod's tension f pulls m2 (at flange_b) toward flange_a: m2 * a = -f
+    a = -0.1 * w * w * np.cos(w * t)
+    np.testing.assert_allclose(ds["rod.f"], -5.0 * a, rtol=1e-5, atol=1e-3)
+
+
+def test_spring_mass_sign_convention_static_deflection():
+    s = System("hang")
+    s.add(ground=Fixed(), spring=Spring(c=1e4, s_rel0=1.0), m=Mass(m=10.0, g_s=-9.81),
+          d=Damper(d=500.0))
+    s.connect(s.ground.flange, s.spring.flange_a, s.d.flange_a)
+    s.connect(s.spring.flange_b, s.m.flange, s.d.flange_b)
+    ds = simulate(s, t_end=1.0, dt=1e-2, init="steady")
+    assert float(ds["m.s"][0]) == pytest.approx(1.0 - 10 * 9.81 / 1e4, rel=1e-10)
+    assert float(ds["spring.f"][0]) == pytest.approx(-98.1, rel=1e-10)   # compressed
+
+
+def test_summary_lists_states_parameters_and_steps():
+    c = compile_model(_cylinder_on_mass(True))
+    text = c.summary()
+    for piece in ("states:", "cyl.p_a", "parameters:", "o.A = 2e-06", "Pantelides",
+                  "BLT", "equations after flattening"):
+        assert piece in text
+
+
+# ----------------------------------------------------------------------------- errors
+class Lonely(Component):
+    """A variable with no equation."""
+    x = Var(0.0)
+    y = Var(0.0)
+
+    def equations(self):
+        yield der(self.x) == -self.x
+
+
+class TooMany(Component):
+    x = Var(1.0)
+
+    def equations(self):
+        yield der(self.x) == -self.x
+        yield self.x == 2.0
+
+
+class Singular(Component):
+    a = Var(0.0)
+    b = Var(0.0)
+    c = Var(0.0)
+
+    def equations(self):
+        yield self.a + self.b == 1.0
+        yield 2 * self.a + 2 * self.b == self.c * 0 + 2.0   # structurally misses c
+        yield self.a - self.b == 0.0
+
+
+def _system(comp, name="bad"):
+    s = System(name)
+    s.add(part=comp)
+    return s
+
+
+def test_underdetermined_names_the_variable():
+    with pytest.raises(StructureError, match=r"under-determined.*part\.y"):
+        compile_model(_system(Lonely()))
+
+
+def test_overdetermined_names_the_equations():
+    with pytest.raises(StructureError) as err:
+        compile_model(_system(TooMany()))
+    assert "over-determined" in str(err.value)
+    assert "part (TooMany)" in str(err.value) and "part.x" in str(err.value)
+
+
+def test_structurally_singular_subset_is_reported():
+    with pytest.raises(StructureError, match=r"part\.c"):
+        compile_model(_system(Singular()))
+
+
+def test_connecting_different_domains_is_refused():
+    s = System("mixed")
+    s.add(v=Volume(), m=Mass())
+    with pytest.raises(ModelError, match=r"cannot connect v\.port .* m\.flange"):
+        s.connect(s.v.port, s.m.flange)
+
+
+def test_parameter_out_of_bounds_names_it():
+    with pytest.raises(ModelError, match=r"Volume.*V = -0\.001 is below its minimum"):
+        Volume(V=-1e-3)
+    s = System("s")
+    s.add(v=Volume(), src=FlowSource())
+    s.connect(s.v.port, s.src.port)
+    with pytest.raises(ModelError, match=r"parameter v\.V = -1 is below its minimum"):
+        simulate(s, 1.0, 0.1, params={"v.V": -1})
+    with pytest.raises(ModelError, match=r"no parameter 'v\.Vx'"):
+        simulate(s, 1.0, 0.1, params={"v.Vx": 1})
+    with pytest.raises(ModelError, match=r"Volume .* has no parameter 'Q'"):
+        s.v.Q = 3
+
+
+def test_equation_not_written_with_double_equals():
+    class Bad(Component):
+        x = Var(0.0)
+
+        def equations(self):
+            yield der(self.x) - 1.0
+
+    with pytest.raises(ModelError, match=r"part \(Bad\).*not of the form lhs == rhs"):
+        compile_model(_system(Bad()))
+
+
+def test_der_of_parameter_is_refused():
+    class Bad(Component):
+        k = Param(1.0)
+        x = Var(0.0)
+
+        def equations(self):
+            yield der(self.x) == der(self.k)
+
+    with pytest.raises(ModelError, match=r"der\(\).*not a variable"):
+        compile_model(_system(Bad()))
+
+
+def test_recompile_only_after_structural_change():
+    s = _cylinder_on_mass(True)
+    c1 = compile_model(s)
+    s.o.A = 3e-6                       # a parameter value: no rebuild
+    assert compile_model(s) is c1
+    s.add(extra=Mass(m=1.0))
+    s.connect(s.extra.flange, s.load.flange)
+    assert compile_model(s) is not c1
