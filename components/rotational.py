@@ -101,7 +101,7 @@ class Torque(Component):
     tau = RealInput(doc="torque [N.m]")
 
     def equations(self):
-        yield self.flange.tau == self.tau.u
+        yield self.flange.tau == -self.tau.u      # it drives the connected part in +phi
 
 
 class AngleSensor(Component):

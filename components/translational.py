@@ -106,13 +106,14 @@ class Fixed(Component):
 
 
 class Force(Component):
-    """Force from a signal acting on the flange in +s.  Connectors: flange, f (input) [N]."""
+    """Force from a signal, applied to whatever the flange connects to, in +s.  Connectors:
+    flange, f (input) [N]."""
 
     flange = Flange()
     f = RealInput(doc="force [N]")
 
     def equations(self):
-        yield self.flange.f == self.f.u
+        yield self.flange.f == -self.f.u          # it pushes the connected part in +s
 
 
 class PositionSensor(Component):

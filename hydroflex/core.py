@@ -332,6 +332,9 @@ class Component:
         children = self.__dict__.get("_children", {})
         if item in children:
             return children[item]
+        ports = self.__dict__.get("_ports", {})
+        if item in ports:                   # ports exposed from inner components
+            return ports[item]
         raise AttributeError(f"{type(self).__name__} {self.__dict__.get('_name') or ''!r} has "
                              f"no attribute {item!r}")
 

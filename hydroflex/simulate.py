@@ -79,6 +79,18 @@ def _interp_limit(t, v, g, side):
     return np.where(t1 > t0, v0 + w * (v1 - v0), v1 if side == "left" else v0)
 
 
+def U_left_right_differ(model, inputs, grid):
+    """Boolean (n_inputs, n_points): where an input jumps (left and right limits differ)."""
+    if not model.inputs:
+        return np.zeros((0, grid.size), bool)
+    inputs = inputs or {}
+    out = []
+    for fv in model.inputs:
+        left, right = _input_table(fv.path, inputs.get(fv.path, fv.start), grid)
+        out.append(left != right)
+    return np.array(out)
+
+
 def input_profile(model: CompiledModel, inputs: dict | None, grid: np.ndarray):
     """Per-interval input line coefficients: (u at points, u0 per interval, slope per interval)."""
     inputs = dict(inputs or {})
@@ -268,27 +280,33 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         _check_bounds(model, ds)
         return ds
     _, Nx, Nz = _scaled_dae(model)
-    F = integrator_for(model, solver, n, dt, rtol, atol, options)
-    args = {"x0": x0 / Nx, "p": np.r_[p, t0]}
-    if Nz.size:
-        args["z0"] = z0 / Nz
-    if model.u.numel():
-        args["u"] = np.vstack([u0, slope, grid[None, :-1]])
+    # restart the solver wherever an input jumps (the CVODES/IDAS manuals' advice)
+    jumps = np.flatnonzero(np.any(U_left_right_differ(model, inputs, grid), axis=0))
+    bounds = [0, *[int(k) for k in jumps if 0 < k < n], n]
+    X, Z = np.zeros((Nx.size, n + 1)), np.zeros((Nz.size, n + 1))
+    X[:, 0], Z[:, 0] = x0, z0
     t_wall = _time.perf_counter()
     stats = {}
-    try:
-        res = dict(zip(F.name_out(), call_dense(
-            F, *[args.get(k, np.zeros((F.size1_in(i), F.size2_in(i))))
-                 for i, k in enumerate(F.name_in())], stats=stats)))
-    except RuntimeError as err:
-        raise _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, options,
-                              meta, err) from None
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        F = integrator_for(model, solver, b - a, dt, rtol, atol, options)
+        args = {"x0": X[:, a] / Nx, "z0": Z[:, a] / Nz, "p": np.r_[p, grid[a]]}
+        if model.u.numel():
+            args["u"] = np.vstack([u0[:, a:b], slope[:, a:b], grid[None, a:b]])
+        try:
+            res = dict(zip(F.name_out(), call_dense(
+                F, *[args.get(k) if k in args and args[k].size else
+                     np.zeros((F.size1_in(i), F.size2_in(i))) for i, k in enumerate(F.name_in())],
+                stats=stats)))
+        except RuntimeError as err:
+            raise _locate_failure(model, solver, p, grid, X[:, a], Z[:, a], U, u0, slope, rtol,
+                                  atol, options, meta, err, start=a, X=X, Z=Z) from None
+        X[:, a + 1:b + 1] = res["xf"].reshape(-1, b - a) * Nx[:, None]
+        if Nz.size:
+            Z[:, a + 1:b + 1] = res["zf"].reshape(-1, b - a) * Nz[:, None]
     meta["wall_time"] = _time.perf_counter() - t_wall
+    meta["solver_restarts"] = len(bounds) - 2
     meta["solver_stats"] = json.dumps({k: v for k, v in stats.items()
                                        if isinstance(v, (int, float, bool, str))})
-    X = np.hstack([x0[:, None], np.asarray(res["xf"]).reshape(-1, n) * Nx[:, None]])
-    Z = np.hstack([z0[:, None], np.asarray(res["zf"]).reshape(-1, n) * Nz[:, None]]) \
-        if Nz.size else np.zeros((0, n + 1))
     ds = _dataset(model, grid, X, Z, U, p, meta)
     finite = np.isfinite(X).all(axis=0) & np.isfinite(Z).all(axis=0)
     if not finite.all():
@@ -300,15 +318,18 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     return ds
 
 
-def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, options, meta, err):
-    """Re-run step by step to find where the solver failed; return a SimulationError."""
+def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, options, meta, err,
+                    start=0, X=None, Z=None):
+    """Re-run step by step from grid index ``start`` to find where the solver failed; return a
+    SimulationError carrying the result up to there (``X``, ``Z``: what came before start)."""
     _, Nx, Nz = _scaled_dae(model)
     dt = grid[1] - grid[0]
     step = integrator_for(model, solver, 1, dt, rtol, atol, options)
-    xs, zs = [x0], [z0]
+    xs = [X[:, k] for k in range(start)] + [x0] if X is not None else [x0]
+    zs = [Z[:, k] for k in range(start)] + [z0] if Z is not None else [z0]
     x, z = x0, z0
     t_fail = grid[-1]
-    for k in range(grid.size - 1):
+    for k in range(start, grid.size - 1):
         a = {"x0": x / Nx, "p": np.r_[p, grid[k]]}
         if Nz.size:
             a["z0"] = z / Nz

@@ -1,0 +1,155 @@
+"""Valves, pumps, sensors, hoses and the rotational set against their analytic behaviour."""
+import math
+
+import numpy as np
+import pytest
+
+from hydroflex import System, compile_model, simulate
+from hydroflex.components import (P_ATM, AngleSensor, CheckValve, FlowSensor, FlowSource, Force,
+                                  ForceSensor, Hose, Inertia, LoadSensingPump, Mass, Orifice,
+                                  PositionSensor, PressureSensor, PressureSource, Pump,
+                                  ReliefValve, RotDamper, RotFixed, RotSpring, SignalPressureSource,
+                                  SpeedSensor, Tank, Torque, VariableOrifice, Volume)
+
+STIFF_OIL = dict(B_o=1e9, B_h=1e12, alpha_air=1e-12)
+
+
+def test_pump_flow_eq_4_1_leakage_and_motoring():
+    """Q = eta_vol*n*V_k after the first-order displacement lag; leakage C*(p_out - p_in);
+    a negative displacement reverses the flow (motoring)."""
+    s = System("pump")
+    s.add(tank=Tank(), pump=Pump(n=25.0, V_max=40e-6, eta_vol=0.9, T=0.02, C_leak=1e-12),
+          load=PressureSource(p=100e5))
+    s.connect(s.tank.port, s.pump.a)
+    s.connect(s.pump.b, s.load.port)
+    cmd = ([0, 0.5, 0.5, 1.0], [30e-6, 30e-6, -20e-6, -20e-6])
+    ds = simulate(s, t_end=1.0, dt=1e-3, inputs={"pump.V_cmd.u": cmd}, rtol=1e-9, atol=1e-9,
+                  start={"pump.V_k": 0.0})
+    t = ds.time.values
+    Vk = np.where(t <= 0.5, 30e-6 * (1 - np.exp(-t / 0.02)), 0.0)
+    V05 = 30e-6 * (1 - math.exp(-0.5 / 0.02))
+    Vk = np.where(t > 0.5, -20e-6 + (V05 + 20e-6) * np.exp(-(t - 0.5) / 0.02), Vk)
+    np.testing.assert_allclose(ds["pump.V_k"], Vk, atol=1e-10)
+    leak = 1e-12 * (100e5 - P_ATM)
+    np.testing.assert_allclose(ds["pump.Q"], 0.9 * 25.0 * Vk - leak, atol=1e-10)
+    assert float(ds["pump.Q"][-1]) < 0          # motoring: flow from the load back to tank
+    np.testing.assert_allclose(ds["pump.Q_out.u"], ds["pump.Q"])
+    np.testing.assert_allclose(ds["pump.b.q"], -ds["pump.Q"])   # delivered out of port b
+
+
+def test_command_beyond_max_displacement_is_limited():
+    s = System("pump")
+    s.add(tank=Tank(), pump=Pump(V_max=10e-6, T=1e-3), load=PressureSource(p=50e5))
+    s.connect(s.tank.port, s.pump.a)
+    s.connect(s.pump.b, s.load.port)
+    ds = simulate(s, t_end=0.1, dt=1e-3, inputs={"pump.V_cmd.u": 1.0})
+    assert float(ds["pump.V_k"][-1]) == pytest.approx(10e-6, rel=1e-6)
+
+
+def test_relief_valve_limits_pressure():
+    """A flow source into a volume with a relief valve: the pressure settles where the relief
+    flow equals the source flow, between cracking pressure and cracking + band."""
+    s = System("relief")
+    s.add(src=FlowSource(Q=5e-4), vol=Volume(V=1e-3, start={"p": 10e5}),
+          rv=ReliefValve(p_crack=150e5, p_band=10e5, A=1e-4), tank=Tank())
+    s.connect(s.src.port, s.vol.port, s.rv.a)
+    s.connect(s.rv.b, s.tank.port)
+    ds = simulate(s, t_end=2.0, dt=1e-3)
+    p_end = float(ds["vol.p"][-1])
+    assert 150e5 < p_end - P_ATM < 160e5
+    assert float(ds["rv.q"][-1]) == pytest.approx(5e-4, rel=1e-4)
+    assert float(ds["vol.p"].max()) - P_ATM < 165e5     # no large overshoot
+
+
+def test_check_valve_passes_forward_and_blocks_reverse():
+    s = System("check")
+    s.add(src=SignalPressureSource(), cv=CheckValve(A=1e-5, p_crack=0.5e5, p_band=1e5),
+          sink=PressureSource(p=50e5))
+    s.connect(s.src.port, s.cv.a)
+    s.connect(s.cv.b, s.sink.port)
+    ds = simulate(s, t_end=1.0, dt=1.0, inputs={"src.p_set.u": ([0, 1], [60e5, 40e5])})
+    q_fwd, q_rev = ds["cv.q"].values
+    orifice_fwd = 0.7 * 1e-5 * math.sqrt(2 / 850) * 10e5 / (1e12 + 1e10) ** 0.25
+    assert q_fwd == pytest.approx(orifice_fwd, rel=1e-3)         # fully open at 10 bar
+    assert -1e-4 * orifice_fwd < q_rev < 0                       # only the leakage back
+
+
+def test_variable_orifice_and_flow_sensor():
+    s = System("vo")
+    s.add(src=PressureSource(p=80e5), vo=VariableOrifice(A=2e-5), meter=FlowSensor(),
+          tank=Tank(p=20e5))
+    s.connect(s.src.port, s.vo.a)
+    s.connect(s.vo.b, s.meter.a)
+    s.connect(s.meter.b, s.tank.port)
+    ds = simulate(s, t_end=2.0, dt=1.0, inputs={"vo.opening.u": ([0, 2], [-0.5, 1.5])})
+    full = 0.7 * 2e-5 * math.sqrt(2 / 850) * 60e5 / (36e12 + 1e10) ** 0.25
+    np.testing.assert_allclose(ds["meter.q_meas.u"], [0.0, 0.5 * full, full], rtol=1e-12)
+
+
+def test_load_sensing_pump_tracks_load_pressure_plus_margin():
+    s = System("ls")
+    s.add(tank=Tank(), pump=LoadSensingPump(margin=20e5, dp_band=4e5, T=0.01),
+          vol=Volume(V=5e-4, start={"p": 30e5}), o=Orifice(A=5e-6),
+          load=PressureSource(p=80e5), ls=PressureSensor())
+    s.connect(s.tank.port, s.pump.a)
+    s.connect(s.pump.b, s.vol.port, s.o.a)
+    s.connect(s.o.b, s.load.port, s.ls.port)
+    s.connect(s.ls.p, s.pump.p_LS)
+    ds = simulate(s, t_end=2.0, dt=1e-3)
+    p = float(ds["vol.p"][-1])
+    assert abs(p - (80e5 + 20e5)) < 2e5               # within dp_band/2 of LS + margin
+    assert float(ds["pump.Q"][-1]) == pytest.approx(float(ds["o.q"][-1]), rel=1e-4)
+
+
+def test_pressure_sensor_draws_no_flow_and_hose_delays():
+    s = System("hose")
+    s.add(src=PressureSource(p=100e5), hose=Hose(V=2e-4, A=5e-6),
+          vol=Volume(V=1e-4, start={"p": 10e5}), ps=PressureSensor())
+    s.connect(s.src.port, s.hose.a)
+    s.connect(s.hose.b, s.vol.port, s.ps.port)
+    ds = simulate(s, t_end=1.0, dt=1e-3)
+    np.testing.assert_allclose(ds["ps.p.u"], ds["vol.p"])
+    assert float(ds["ps.port.q"].max()) == 0.0
+    assert float(ds["vol.p"][-1]) == pytest.approx(100e5, rel=1e-3)
+
+
+def test_mechanical_sensors_and_force():
+    """A constant force on a free mass: s = F/(2m) t^2; sensors read it without loading it."""
+    s = System("push")
+    s.add(m=Mass(m=2.0), f=Force(), pos=PositionSensor(), vel=SpeedSensor())
+    s.connect(s.f.flange, s.m.flange, s.pos.flange, s.vel.flange)
+    ds = simulate(s, t_end=1.0, dt=0.01, inputs={"f.f.u": 4.0}, rtol=1e-10, atol=1e-10)
+    t = ds.time.values
+    np.testing.assert_allclose(ds["pos.s.u"], t ** 2, atol=1e-8)
+    np.testing.assert_allclose(ds["vel.v.u"], 2 * t, atol=1e-8)
+
+
+def test_force_sensor_in_line():
+    from hydroflex.components import Fixed, Spring
+    s = System("fs")
+    s.add(ground=Fixed(), spring=Spring(c=1e3), fsens=ForceSensor(), m=Mass(m=1.0, g_s=-9.81))
+    s.connect(s.ground.flange, s.spring.flange_a)
+    s.connect(s.spring.flange_b, s.fsens.flange_a)
+    s.connect(s.fsens.flange_b, s.m.flange)
+    ds = simulate(s, t_end=0.1, dt=0.01, init="steady")
+    # the spring holds the weight: the sensor reads the tension of the line, m*g
+    assert abs(float(ds["fsens.f.u"][0])) == pytest.approx(9.81, rel=1e-9)
+
+
+def test_rotational_inertia_on_torsion_spring():
+    """J on a torsion spring with light damping: frequency sqrt(c/J); a constant torque
+    settles at tau/c."""
+    s = System("rot")
+    s.add(fix=RotFixed(), spring=RotSpring(c=400.0), damper=RotDamper(d=0.4),
+          j=Inertia(J=0.25, start={"phi": 0.0}), tau=Torque(), angle=AngleSensor())
+    s.connect(s.fix.flange, s.spring.flange_a, s.damper.flange_a)
+    s.connect(s.spring.flange_b, s.damper.flange_b, s.j.flange, s.tau.flange, s.angle.flange)
+    ds = simulate(s, t_end=20.0, dt=1e-3, inputs={"tau.tau.u": 8.0}, rtol=1e-9, atol=1e-9)
+    y = ds["angle.phi.u"].values
+    assert y[-1] == pytest.approx(8.0 / 400.0, rel=1e-3)
+    early = y[:2000] - 8.0 / 400.0
+    idx = np.where((early[:-1] < 0) & (early[1:] >= 0))[0]
+    f = (len(idx) - 1) / (ds.time.values[idx[-1]] - ds.time.values[idx[0]])
+    zeta = 0.4 / (2 * math.sqrt(400.0 * 0.25))
+    assert f == pytest.approx(math.sqrt(400 / 0.25) * math.sqrt(1 - zeta ** 2) / (2 * math.pi),
+                              rel=2e-3)
