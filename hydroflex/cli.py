@@ -62,6 +62,11 @@ def cmd_demo(args):
     run_demo(Path(args.out))
 
 
+def cmd_bench(args):
+    from .bench.suite import run
+    run(quick=args.quick, json_path=args.json, cases=args.case or None)
+
+
 def build_parser():
     ap = argparse.ArgumentParser(prog="hydroflex", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -85,6 +90,11 @@ def build_parser():
                                     "write plots, CSV and a summary")
     m.add_argument("--out", default="out", help="output directory")
     m.set_defaults(func=cmd_demo)
+    b = sub.add_parser("bench", help="benchmark hydroflex against hand-written and scipy solvers")
+    b.add_argument("--quick", action="store_true", help="fewer repetitions")
+    b.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    b.add_argument("--case", action="append", help="run only this case (repeatable)")
+    b.set_defaults(func=cmd_bench)
     return ap
 
 

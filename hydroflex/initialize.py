@@ -30,6 +30,56 @@ def _var_index(model):
     return {fv.path: k for k, fv in enumerate(model.variables)}
 
 
+def _problem(model, mode, held_paths):
+    """Cached residual and Jacobian of the initial equations in the scaled unknowns w.
+
+    Function (w, p, u, t, held values, state guesses) -> residuals; plus their labels.
+    """
+    key = ("init", mode, held_paths)
+    if key in model.cache:
+        return model.cache[key]
+    index = _var_index(model)
+    nx, nz = model.x.numel(), model.z.numel()
+    sx = np.array([fv.scale for fv in model.states])
+    sz = np.array([fv.scale for fv in model.algebraics])
+    w = ca.SX.sym("w", nx + nz)
+    held = ca.SX.sym("held", len(held_paths))
+    guess = ca.SX.sym("guess", nx)
+    x = w[:nx] * sx if nx else ca.SX(0, 1)
+    z = w[nx:] * sz if nz else ca.SX(0, 1)
+    subst = lambda e: ca.substitute(e, ca.vertcat(model.x, model.z), ca.vertcat(x, z))
+    values = subst(model.var_exprs)
+    rows, labels = [], []
+    if nz:
+        rows.append(subst(model.alg))
+        labels += [eq.describe() for eq in model.residual_eqs]
+    for k, path in enumerate(held_paths):
+        rows.append((values[index[path]] - held[k]) / model.variables[index[path]].scale)
+        labels.append(f"start value {path}")
+    if mode == "steady":
+        rows.append(subst(model.ode) / sx)
+        labels += [f"der({fv.path}) = 0" for fv in model.states]
+    else:
+        # hold every state that the given start values leave undetermined at its guess
+        sofar = ca.vertcat(*rows) if rows else ca.SX(0, 1)
+        inc = [set() for _ in range(sofar.numel())]
+        if sofar.numel():
+            sp = ca.jacobian(sofar, w).sparsity()
+            for r, c in zip(*sp.get_triplet()):
+                inc[r].add(c)
+        mc, _ = graph.max_matching(inc, len(inc))
+        for k, fv in enumerate(model.states):
+            if k not in mc:
+                rows.append((x[k] - guess[k]) / sx[k])
+                labels.append(f"state {fv.path} held at its start")
+    g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
+    args = [w, model.p, model.u, model.t, held, guess]
+    fun = ca.Function("init_res", args, [g])
+    jac = ca.Function("init_jac", args, [ca.densify(ca.jacobian(g, w))])
+    model.cache[key] = (fun, jac, labels, sx, sz)
+    return model.cache[key]
+
+
 def initial_point(model, p, u0, t0=0.0, *, mode="start", start=None, fix=None, tol=1e-8):
     """Return (x0, z0, info) consistent with ``model``'s equations at time t0.
 
@@ -44,76 +94,45 @@ def initial_point(model, p, u0, t0=0.0, *, mode="start", start=None, fix=None, t
     for path in list(start) + list(fix):
         if path not in index:
             raise ModelError(f"model {model.name!r} has no variable {path!r} to initialise")
-    nx, nz = model.x.numel(), model.z.numel()
-    sx = np.array([fv.scale for fv in model.states])
-    sz = np.array([fv.scale for fv in model.algebraics])
-    guess_x = np.array([start.get(fv.path, fv.start) for fv in model.states], float)
-    guess_z = np.array([start.get(fv.path, fv.start) for fv in model.algebraics], float)
-    w = ca.SX.sym("w", nx + nz)
-    x = w[:nx] * sx if nx else ca.SX(0, 1)
-    z = w[nx:] * sz if nz else ca.SX(0, 1)
-    subst = lambda e: ca.substitute(e, ca.vertcat(model.x, model.z), ca.vertcat(x, z))
-    values = subst(model.var_exprs)
-
-    rows, labels = [], []
-    if nz:
-        rows.append(subst(model.alg))
-        labels += [eq.describe() for eq in model.residual_eqs]
     held = {}
     if mode == "start":
         held = {fv.path: fv.start for fv in model.variables if fv.start_given}
         held.update(start)
     held.update(fix)
-    for path, val in held.items():
-        scale = model.variables[index[path]].scale
-        rows.append((values[index[path]] - val) / scale)
-        labels.append(f"start value {path} = {val:g}")
-    if mode == "steady":
-        rows.append(subst(model.ode) / sx)
-        labels += [f"der({fv.path}) = 0" for fv in model.states]
-    else:
-        # hold every state that the given start values leave undetermined at its start
-        sofar = ca.vertcat(*rows) if rows else ca.SX(0, 1)
-        sp = ca.jacobian(sofar, w).sparsity() if sofar.numel() else None
-        inc = [set() for _ in range(sofar.numel())]
-        if sp is not None:
-            for r, c in zip(*sp.get_triplet()):
-                inc[r].add(c)
-        mc, _ = graph.max_matching(inc, len(inc))
-        for k, fv in enumerate(model.states):
-            if k not in mc:
-                rows.append((x[k] - guess_x[k]) / sx[k])
-                labels.append(f"state {fv.path} held at its start {guess_x[k]:g}")
-    g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
-    pu = ca.vertcat(model.p, model.u)
-    g = ca.substitute(g, ca.vertcat(model.t, pu), ca.vertcat(t0, ca.DM(np.r_[p, u0])))
-    fun = ca.Function("init_res", [w], [g])
-    jac = ca.Function("init_jac", [w], [ca.jacobian(g, w)])
-    w0 = np.r_[guess_x / sx if nx else [], guess_z / sz if nz else []]
-    w0 = np.asarray(w0, float)
-    if w0.size == 0:
-        return np.zeros(0), np.zeros(0), {"residual": 0.0, "nfev": 0}
-
-    J0 = np.asarray(jac(w0))
+    held_paths = tuple(sorted(held))
+    fun, jac, labels, sx, sz = _problem(model, mode, held_paths)
+    nx, nz = sx.size, sz.size
+    if nx + nz == 0:
+        return np.zeros(0), np.zeros(0), {"residual": 0.0, "nfev": 0, "mode": mode}
+    guess_x = np.array([start.get(fv.path, fv.start) for fv in model.states], float)
+    guess_z = np.array([start.get(fv.path, fv.start) for fv in model.algebraics], float)
+    w0 = np.r_[guess_x / sx, guess_z / sz] if nz else guess_x / sx
+    extra = (np.asarray(p, float), np.asarray(u0, float), float(t0),
+             np.array([held[k] for k in held_paths], float), guess_x)
+    f = lambda v: np.asarray(fun(v, *extra)).ravel()
+    J0 = np.asarray(jac(w0, *extra))
     row_scale = 1.0 / np.maximum(np.abs(J0).max(axis=1), 1e-12) if J0.size else np.ones(0)
-    lam = 1e-7                          # pull toward the guess along free directions
-    r = lambda v: np.r_[row_scale * np.asarray(fun(v)).ravel(), lam * (v - w0)]
-    jr = lambda v: np.vstack([row_scale[:, None] * np.asarray(jac(v)), lam * np.eye(v.size)])
-    if not np.all(np.isfinite(r(w0))):
-        bad = [labels[k] for k, v in enumerate(np.asarray(fun(w0)).ravel()) if not np.isfinite(v)]
-        raise InitializationError("initial equations are not finite at the start values: "
-                                  + "; ".join(bad[:6]))
-    sol = least_squares(r, w0, jac=jr, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                        max_nfev=400)
-    res = row_scale * np.asarray(fun(sol.x)).ravel()
-    worst = np.argsort(-np.abs(res))[:6]
-    if not np.all(np.isfinite(res)) or np.max(np.abs(res)) > tol:
+    r0 = f(w0)
+    if not np.all(np.isfinite(r0)):
+        bad = [labels[k] for k, v in enumerate(r0) if not np.isfinite(v)]
+        raise InitializationError(f"model {model.name!r}: initial equations are not finite at "
+                                  "the start values: " + "; ".join(bad[:6]))
+    sol_x, nfev = w0, 0
+    if r0.size and np.max(np.abs(row_scale * r0)) > tol * 1e-3:
+        lam = 1e-7                      # pull toward the guess along free directions
+        r = lambda v: np.r_[row_scale * f(v), lam * (v - w0)]
+        jr = lambda v: np.vstack([row_scale[:, None] * np.asarray(jac(v, *extra)),
+                                  lam * np.eye(v.size)])
+        sol = least_squares(r, w0, jac=jr, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                            max_nfev=400)
+        sol_x, nfev = sol.x, int(sol.nfev)
+    res = row_scale * f(sol_x)
+    if res.size and (not np.all(np.isfinite(res)) or np.max(np.abs(res)) > tol):
+        worst = np.argsort(-np.abs(res))[:6]
         lines = [f"    {labels[k]}  (scaled residual {res[k]:.3g})" for k in worst
                  if not abs(res[k]) <= tol]
         raise InitializationError(f"model {model.name!r}: no consistent initial point "
                                   f"({mode!r} mode); these equations stay violated:\n"
                                   + "\n".join(lines))
-    x0 = sol.x[:nx] * sx
-    z0 = sol.x[nx:] * sz
-    return x0, z0, {"residual": float(np.max(np.abs(res))) if res.size else 0.0,
-                    "nfev": int(sol.nfev), "mode": mode}
+    return sol_x[:nx] * sx, sol_x[nx:] * sz, {
+        "residual": float(np.max(np.abs(res))) if res.size else 0.0, "nfev": nfev, "mode": mode}

@@ -23,6 +23,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
 from .initialize import initial_point
+from .vectorized import VectorFunction
 
 
 class SimulationError(RuntimeError):
@@ -183,27 +184,54 @@ def call_dense(f: ca.Function, *args, stats: dict | None = None):
     return outs
 
 
-def _mapped(model, name, nt):
-    key = ("map", name, nt)
-    if key not in model.cache:
-        model.cache[key] = model.function(name).map(nt)
+def _value_plan(model, everything=True):
+    """How to get each variable's and output's trajectory: copy a state/algebraic/input/
+    parameter row, a constant, or evaluate one of the remaining expressions (vectorised).
+    With ``everything=False`` only the outputs."""
+    key = ("value_plan", everything)
+    if key in model.cache:
+        return model.cache[key]
+    where = {}
+    for src, vec in (("x", model.x), ("z", model.z), ("u", model.u), ("p", model.p)):
+        for i in range(vec.numel()):
+            where[vec[i].name()] = (src, i)
+    plan, computed = [], []
+    exprs = ca.vertcat(model.var_exprs, model.out_exprs) if everything else model.out_exprs
+    for k in range(exprs.numel()):
+        e = exprs[k]
+        if e.is_symbolic() and e.name() in where:
+            plan.append(where[e.name()])
+        elif e.is_constant():
+            plan.append(("c", float(e)))
+        else:
+            plan.append(("f", len(computed)))
+            computed.append(e)
+    args = [model.t, model.x, model.z, model.u, model.p]
+    f = ca.Function("computed", args, [ca.densify(ca.vertcat(*computed)) if computed
+                                       else ca.DM(0, 1)])
+    model.cache[key] = (plan, VectorFunction(f))
     return model.cache[key]
 
 
-def _dataset(model, grid, X, Z, U, p, meta):
+def _dataset(model, grid, X, Z, U, p, meta, everything=True):
     nt = grid.size
-    P = np.repeat(p[:, None], nt, axis=1)
-    args = (grid[None, :], X, Z if Z.size else np.zeros((0, nt)), U, P)
-    V, = call_dense(_mapped(model, "vars", nt), *args)
-    Y, = call_dense(_mapped(model, "out", nt), *args)
+    plan, f = _value_plan(model, everything)
+    P = p[:, None] if f.supported else np.repeat(p[:, None], nt, axis=1)
+    C, = f(grid[None, :], X, Z if Z.size else np.zeros((0, nt)), U, P)
+    rows = {"x": X, "z": Z, "u": U, "p": p[:, None] + np.zeros((1, nt)), "f": C}
+    values = np.array([np.full(nt, ref) if src == "c" else rows[src][ref] for src, ref in plan]) \
+        if plan else np.zeros((0, nt))
+    nv = len(model.variables) if everything else 0
+    V, Y = values[:nv], values[nv:]
     data = {}
-    for k, fv in enumerate(model.variables):
+    for k, fv in enumerate(model.variables[:nv]):
         data[fv.path] = ("time", V[k], {"units": fv.unit, "long_name": fv.doc})
     for k, fv in enumerate(model.inputs):
         data[fv.path] = ("time", U[k], {"units": fv.unit, "long_name": fv.doc or "input"})
     for k, (name, unit, doc) in enumerate(model.outputs):
         data[name] = ("time", Y[k], {"units": unit, "long_name": doc or name, "output": 1})
     ds = xr.Dataset(data, coords={"time": ("time", grid, {"units": "s"})})
+    ds.attrs["_bounds_violations"] = json.dumps(_bounds_violations(model, grid, V) if nv else [])
     ds.attrs.update(model=model.name, outputs=json.dumps([o[0] for o in model.outputs]),
                     parameters=json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
                     **meta)
@@ -227,31 +255,44 @@ def _diagnose(model, t, x, z, u, p):
     return bad, out, fast
 
 
-def _check_bounds(model, ds):
-    for fv in model.variables:
-        v = ds[fv.path].values
+def _bounds_violations(model, grid, V):
+    """[(path, time, value)] for the first excursion of each variable outside [min, max]."""
+    out = []
+    for k, fv in enumerate(model.variables):
+        if fv.min is None and fv.max is None:
+            continue
+        v = V[k]
         lo = fv.min if fv.min is not None else -np.inf
         hi = fv.max if fv.max is not None else np.inf
         viol = (v < lo - 1e-9 * max(1, abs(lo))) | (v > hi + 1e-9 * max(1, abs(hi)))
         if viol.any():
-            k = int(np.argmax(viol))
-            warnings.warn(f"{model.name}: {fv.path} left [{fv.min}, {fv.max}] at t = "
-                          f"{ds.time.values[k]:.6g} s (value {v[k]:.6g} {fv.unit})", BoundsWarning,
-                          stacklevel=3)
+            i = int(np.argmax(viol))
+            out.append((fv.path, float(grid[i]), float(v[i])))
+    return out
+
+
+def _check_bounds(model, ds):
+    for path, t, v in json.loads(ds.attrs.pop("_bounds_violations", "[]")):
+        fv = model.variables[[f.path for f in model.variables].index(path)]
+        warnings.warn(f"{model.name}: {path} left [{fv.min}, {fv.max}] at t = {t:.6g} s "
+                      f"(value {v:.6g} {fv.unit})", BoundsWarning, stacklevel=3)
 
 
 # ----------------------------------------------------------------------------- simulate
 def simulate(model, t_end: float | None = None, dt: float | None = None, *, solver="auto",
              rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init="start",
-             fix=None, t0=0.0, options=None) -> xr.Dataset:
+             fix=None, t0=0.0, options=None, variables="all") -> xr.Dataset:
     """Simulate ``model`` (a System or a CompiledModel) from t0 to t_end with output step dt.
 
     ``rtol``/``atol`` apply to states scaled by their nominal values; ``params`` maps dotted
     parameter paths to values; ``inputs`` maps input paths to constants, tables or callables
     (module docstring); ``init`` is "start" or "steady" (see :mod:`hydroflex.initialize`) with
-    ``start``/``fix`` value maps.  Raises :class:`SimulationError` with the partial result when
+    ``start``/``fix`` value maps; ``variables="outputs"`` returns only the declared outputs and
+    inputs (faster for sweeps).  Raises :class:`SimulationError` with the partial result when
     the solver fails.
     """
+    if variables not in ("all", "outputs"):
+        raise ModelError(f"variables must be 'all' or 'outputs', not {variables!r}")
     if isinstance(model, Component):
         de = model.__dict__.get("default_experiment", {})
         model = compile_model(model)
@@ -307,11 +348,11 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     meta["solver_restarts"] = len(bounds) - 2
     meta["solver_stats"] = json.dumps({k: v for k, v in stats.items()
                                        if isinstance(v, (int, float, bool, str))})
-    ds = _dataset(model, grid, X, Z, U, p, meta)
+    ds = _dataset(model, grid, X, Z, U, p, meta, everything=variables == "all")
     finite = np.isfinite(X).all(axis=0) & np.isfinite(Z).all(axis=0)
     if not finite.all():
         k = int(np.argmin(finite))
-        bad = [fv.path for fv in model.variables if not np.isfinite(ds[fv.path].values[k])]
+        bad = [name for name in ds.data_vars if not np.isfinite(ds[name].values[k])]
         raise SimulationError(f"{model.name}: non-finite values at t = {grid[k]:.6g} s: "
                               f"{', '.join(bad[:10])}", ds.isel(time=slice(0, k)), grid[k - 1] if k else t0, bad)
     _check_bounds(model, ds)
@@ -351,6 +392,7 @@ def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, op
     X = np.array(xs).T
     Z = np.array(zs).T if Nz.size else np.zeros((0, m))
     partial = _dataset(model, grid[:m], X, Z, U[:, :m], p, dict(meta, failed=1))
+    partial.attrs.pop("_bounds_violations", None)
     bad, out, fast = _diagnose(model, grid[m - 1], xs[-1], zs[-1], U[:, m - 1], p)
     detail = str(err).strip().splitlines()[-1][:300]
     msg = (f"{model.name}: the {solver.upper()} solver failed after t = {grid[m - 1]:.6g} s "

@@ -57,6 +57,15 @@ def test_dataset_has_units_and_writes_csv_and_netcdf(tmp_path):
     assert back["p"].attrs["units"] == "Pa"
 
 
+def test_outputs_only_results_match_the_full_ones():
+    rig = hydroflex.load_model("rig")
+    full = simulate(rig, t_end=0.5, dt=1e-3)
+    small = simulate(rig, t_end=0.5, dt=1e-3, variables="outputs")
+    assert set(small.data_vars) == {"x", "v", "p"}
+    for name in small.data_vars:
+        np.testing.assert_array_equal(small[name].values, full[name].values)
+
+
 def _fill_with_input():
     s = System("fill")
     s.add(src=SignalFlowSource(), vol=Volume(V=1e-3, B_o=1e9, B_h=1e12, alpha_air=1e-12,

@@ -1,0 +1,109 @@
+"""``hydroflex bench``: each case runs its competitors side by side in one process and reports
+medians over repeated runs (after a warm-up) and their ratios, plus the machine."""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+
+def _median_time(fn, repeat):
+    fn()                                     # warm-up
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def case_rig(quick=False):
+    """rig, 10 s, 1 ms output, rtol = atol = 1e-6 (scaled): hydroflex vs a hand-written CasADi
+    CVODES integrator vs scipy solve_ivp (BDF, LSODA); results checked against each other."""
+    import hydroflex
+    from hydroflex.simulate import simulate
+    from . import references as ref
+    repeat = 3 if quick else 11
+    t0 = time.perf_counter()
+    rig = hydroflex.load_model("rig")
+    model = hydroflex.compile_model(rig)
+    t_compile = time.perf_counter() - t0
+    ds = {}
+
+    def hydroflex_run():
+        ds["hf"] = simulate(rig, 10.0, 1e-3, rtol=1e-6, atol=1e-6)
+    F, scale = ref.rig_casadi_integrator(rtol=1e-6, atol=1e-6)
+    x0 = np.array(ref.RIG_START) / scale
+
+    def hand_run():
+        ds["hand"] = np.asarray(F(x0=x0)["xf"]) * scale[:, None]
+    out = {"case": "rig", "compile_s": t_compile, "states": len(model.states),
+           "algebraics": len(model.algebraics), "equations": model.stats["equations"]}
+    out["hydroflex_simulate_s"] = _median_time(hydroflex_run, repeat)
+    out["hydroflex_simulate_outputs_only_s"] = _median_time(
+        lambda: simulate(rig, 10.0, 1e-3, rtol=1e-6, atol=1e-6, variables="outputs"), repeat)
+    out["hydroflex_integrator_s"] = statistics.median(
+        [simulate(rig, 10.0, 1e-3).attrs["wall_time"] for _ in range(repeat)])
+    out["casadi_hand_s"] = _median_time(hand_run, repeat)
+    for method in ("BDF", "LSODA"):
+        def scipy_run(method=method):
+            ds[method] = ref.rig_scipy(method=method, rtol=1e-6)[1]
+        out[f"scipy_{method}_s"] = _median_time(scipy_run, 1 if quick else 3)
+    # agreement at t = 10 s, relative to each output's range
+    hf = np.array([ds["hf"][k].values for k in ("x", "v", "p")])
+    dev = {}
+    for name, Y in (("casadi_hand", ds["hand"]), ("scipy_BDF", ds["BDF"]),
+                    ("scipy_LSODA", ds["LSODA"])):
+        Y = np.hstack([np.array(ref.RIG_START)[:, None], Y]) if Y.shape[1] == hf.shape[1] - 1 else Y
+        dev[name] = float(max(np.max(np.abs(hf[k] - Y[k])) / np.ptp(Y[k]) for k in range(3)))
+    out["max_deviation_vs"] = dev
+    out["ratio_simulate_vs_casadi_hand"] = out["hydroflex_simulate_s"] / out["casadi_hand_s"]
+    out["ratio_outputs_only_vs_casadi_hand"] = (out["hydroflex_simulate_outputs_only_s"]
+                                                / out["casadi_hand_s"])
+    out["ratio_integrator_vs_casadi_hand"] = out["hydroflex_integrator_s"] / out["casadi_hand_s"]
+    out["speedup_vs_scipy_BDF"] = out["scipy_BDF_s"] / out["hydroflex_simulate_s"]
+    out["speedup_vs_scipy_LSODA"] = out["scipy_LSODA_s"] / out["hydroflex_simulate_s"]
+    out["goals"] = {
+        "simulate() within 1.5x of hand-written CasADi": out["ratio_simulate_vs_casadi_hand"] <= 1.5,
+        "outputs-only within 1.5x of hand-written CasADi":
+            out["ratio_outputs_only_vs_casadi_hand"] <= 1.5,
+        "simulate() >= 10x faster than scipy BDF": out["speedup_vs_scipy_BDF"] >= 10}
+    return out
+
+
+CASES = {"rig": case_rig}
+
+
+def machine():
+    import casadi
+    return {"python": platform.python_version(), "platform": platform.platform(),
+            "processor": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+            "casadi": casadi.__version__}
+
+
+def format_table(results):
+    lines = []
+    for r in results:
+        lines.append(f"## {r['case']}")
+        for k, v in r.items():
+            if k == "case":
+                continue
+            if isinstance(v, float):
+                v = f"{v * 1e3:.2f} ms" if k.endswith("_s") else f"{v:.3g}"
+            lines.append(f"  {k:34s} {v}")
+    return "\n".join(lines)
+
+
+def run(quick=False, json_path=None, cases=None):
+    results = [CASES[name](quick=quick) for name in (cases or CASES)]
+    report = {"machine": machine(), "quick": quick, "results": results}
+    print(format_table(results))
+    print(f"machine: {json.dumps(report['machine'])}")
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(report, f, indent=2)
+    return report
