@@ -1,0 +1,626 @@
+/* hydroflex FMU core: instance memory, Newton solve of the algebraic variables, directional
+ * derivatives, FMU state snapshots and the embedded stiff solver for Co-Simulation.
+ * SPDX-License-Identifier: MIT
+ */
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "hf_core.h"
+
+#define NX (in->m->nx)
+#define NZ (in->m->nz)
+#define NU (in->m->nu)
+#define NP (in->m->np)
+#define NY (in->m->ny)
+#define NVR(m) (1 + 2 * (m)->nx + (m)->nz + (m)->nu + (m)->np + (m)->ny)
+#define T (in->dyn[HF_D_T])
+#define VALID (in->dyn[HF_D_VALID])
+
+enum { NEWTON_Z_MAX = 50, NEWTON_STAGE_MAX = 8, MAX_STEPS = 1000000 };
+static const double NEWTON_Z_TOL = 1e-10;  /* relative step to (|z| + nominal) */
+static const double KAPPA = 0.03;          /* stage Newton error, in units of the tolerance */
+
+/* ---------------------------------------------------------------- allocation, logging */
+
+static void* zalloc(size_t n, size_t size) { return calloc(n ? n : 1, size); }
+
+static void set_start(HFInstance* in) {
+    const HFModel* m = in->m;
+    memset(in->dyn, 0, in->ndyn * sizeof(double));
+    in->dyn[HF_D_TOL] = m->tolerance;
+    memcpy(in->x, m->start + 1, NX * sizeof(double));
+    memcpy(in->z, m->start + 1 + 2 * NX, (NZ + NU + NP) * sizeof(double));  /* z, u, p contiguous */
+}
+
+HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging, hf_log_fn log, void* env) {
+    HFInstance* in = zalloc(1, sizeof(HFInstance));
+    if (!in) return NULL;
+    in->m = m; in->kind = kind; in->logging = logging; in->log = log; in->env = env;
+    int n = m->nx + m->nz;
+    hf_int sz_arg = 0, sz_res = 0, sz_iw = 0, sz_w = 0;
+    for (int k = 0; k < HF_NFUN; k++) {
+        hf_int a, r, i, w;
+        m->work[k](&a, &r, &i, &w);
+        if (a > sz_arg) sz_arg = a;
+        if (r > sz_res) sz_res = r;
+        if (i > sz_iw) sz_iw = i;
+        if (w > sz_w) sz_w = w;
+    }
+    in->ndyn = HF_D_HEADER + 2 * m->nx + m->nz + m->nu + m->np + m->ny;
+    in->name = zalloc(strlen(name) + 1, 1);
+    in->dyn = zalloc(in->ndyn, sizeof(double));
+    in->arg = zalloc((size_t)sz_arg, sizeof(double*));
+    in->res = zalloc((size_t)sz_res, sizeof(double*));
+    in->iw = zalloc((size_t)sz_iw, sizeof(hf_int));
+    in->w = zalloc((size_t)sz_w, sizeof(double));
+    in->f = zalloc(m->nx, sizeof(double));
+    in->g = zalloc(m->nz, sizeof(double));
+    in->jac = zalloc((size_t)n * n, sizeof(double));
+    in->lu = zalloc((size_t)n * n, sizeof(double));
+    in->piv = zalloc(n, sizeof(int));
+    in->seed = zalloc(n + m->nu + m->np, sizeof(double));
+    in->sens = zalloc(n + m->ny, sizeof(double));
+    in->sol = zalloc(n, sizeof(double));
+    in->K = zalloc(5 * (size_t)m->nx, sizeof(double));
+    in->X0 = zalloc(n, sizeof(double));
+    in->base = zalloc(m->nx, sizeof(double));
+    in->err = zalloc(n, sizeof(double));
+    in->nom = zalloc(n, sizeof(double));
+    if (!in->nom || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac ||
+        !in->lu || !in->piv || !in->seed || !in->sens || !in->sol || !in->K || !in->X0 || !in->base || !in->err) {
+        hf_free(in);
+        return NULL;
+    }
+    strcpy(in->name, name);
+    memcpy(in->nom, m->nominal + 1, m->nx * sizeof(double));
+    memcpy(in->nom + m->nx, m->nominal + 1 + 2 * m->nx, m->nz * sizeof(double));
+    in->x = in->dyn + HF_D_HEADER;
+    in->z = in->x + m->nx;
+    in->u = in->z + m->nz;
+    in->p = in->u + m->nu;
+    in->dx = in->p + m->np;
+    in->y = in->dx + m->nx;
+    set_start(in);
+    return in;
+}
+
+void hf_free(HFInstance* in) {
+    if (!in) return;
+    void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->lu,
+                      in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom};
+    for (size_t k = 0; k < sizeof(blocks) / sizeof(blocks[0]); k++) free(blocks[k]);
+    free(in);
+}
+
+void hf_reset(HFInstance* in) { set_start(in); }
+
+void hf_log(HFInstance* in, int status, const char* category, const char* fmt, ...) {
+    if (!in->log || (status == HF_OK && !in->logging)) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(in->msg, sizeof(in->msg), fmt, ap);
+    va_end(ap);
+    in->log(in, status, category, in->msg);
+}
+
+static void log_error(HFInstance* in, const char* fmt, ...) {
+    if (!in->log) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(in->msg, sizeof(in->msg), fmt, ap);
+    va_end(ap);
+    in->log(in, HF_ERROR, "logStatusError", in->msg);
+}
+
+int hf_class(const HFModel* m, unsigned vr, int* index) {
+    const int sizes[] = {1, m->nx, m->nx, m->nz, m->nu, m->np, m->ny};
+    const int classes[] = {HF_TIME, HF_X, HF_DX, HF_Z, HF_U, HF_P, HF_Y};
+    unsigned first = 0;
+    for (int k = 0; k < 7; k++) {
+        if (vr < first + (unsigned)sizes[k]) {
+            *index = (int)(vr - first);
+            return classes[k];
+        }
+        first += (unsigned)sizes[k];
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------- dense linear algebra */
+
+/* LU with partial pivoting of a column-major n x n matrix; returns 0 or 1 + the singular column */
+static int lu_factor(int n, double* A, int* piv) {
+    for (int k = 0; k < n; k++) {
+        int p = k;
+        for (int i = k + 1; i < n; i++)
+            if (fabs(A[i + k * n]) > fabs(A[p + k * n])) p = i;
+        piv[k] = p;
+        double d = A[p + k * n];
+        if (!(fabs(d) > 0) || !isfinite(d)) return k + 1;
+        if (p != k)
+            for (int j = 0; j < n; j++) {
+                double tmp = A[k + j * n]; A[k + j * n] = A[p + j * n]; A[p + j * n] = tmp;
+            }
+        for (int i = k + 1; i < n; i++) A[i + k * n] /= d;
+        for (int j = k + 1; j < n; j++) {
+            double a = A[k + j * n];
+            if (a != 0)
+                for (int i = k + 1; i < n; i++) A[i + j * n] -= A[i + k * n] * a;
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(int n, const double* A, const int* piv, double* b) {
+    for (int k = 0; k < n; k++) {
+        double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp;
+        for (int i = k + 1; i < n; i++) b[i] -= A[i + k * n] * b[k];
+    }
+    for (int k = n - 1; k >= 0; k--) {
+        b[k] /= A[k + k * n];
+        for (int i = 0; i < k; i++) b[i] -= A[i + k * n] * b[k];
+    }
+}
+
+static int all_finite(const double* v, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* ---------------------------------------------------------------- model evaluation */
+
+static int eval_dae(HFInstance* in, double t, const double* x, const double* z, double* ode, double* alg,
+                    double* out) {
+    in->arg[0] = &t; in->arg[1] = x; in->arg[2] = z; in->arg[3] = in->u; in->arg[4] = in->p;
+    in->res[0] = ode; in->res[1] = alg; in->res[2] = out;
+    if (in->m->fn[HF_DAE](in->arg, in->res, in->iw, in->w, 0)) return 0;
+    return all_finite(ode, NX) && (!alg || all_finite(alg, NZ)) && (!out || all_finite(out, NY));
+}
+
+static int eval_jac(HFInstance* in, double t, const double* x, const double* z) {
+    in->arg[0] = &t; in->arg[1] = x; in->arg[2] = z; in->arg[3] = in->u; in->arg[4] = in->p;
+    in->res[0] = in->jac;
+    int n = NX + NZ;
+    return !in->m->fn[HF_JAC](in->arg, in->res, in->iw, in->w, 0) && all_finite(in->jac, n * n);
+}
+
+/* factor d(alg)/dz at (t, x, z) into in->lu */
+static int factor_gz(HFInstance* in) {
+    int n = NX + NZ;
+    if (!eval_jac(in, T, in->x, in->z)) {
+        log_error(in, "non-finite Jacobian of the model at t = %g", T);
+        return 0;
+    }
+    for (int j = 0; j < NZ; j++)
+        for (int i = 0; i < NZ; i++) in->lu[i + j * NZ] = in->jac[(NX + i) + (NX + j) * n];
+    int k = lu_factor(NZ, in->lu, in->piv);
+    if (k) {
+        log_error(in, "d(alg)/dz is singular at t = %g (column of %s)", T, in->m->names[1 + 2 * NX + k - 1]);
+        return 0;
+    }
+    return 1;
+}
+
+static double norm2(const double* v, int n) {
+    double s = 0;
+    for (int i = 0; i < n; i++) s += v[i] * v[i];
+    return sqrt(s);
+}
+
+/* Newton with backtracking for 0 = alg(t, x, z, u, p), starting from the current z;
+ * leaves der(x) and y evaluated at the solution */
+static int solve_z(HFInstance* in) {
+    const double* nom = in->m->nominal + 1 + 2 * NX;
+    if (!eval_dae(in, T, in->x, in->z, in->dx, in->g, in->y)) {
+        log_error(in, "the model evaluates to NaN or Inf at t = %g", T);
+        return HF_ERROR;
+    }
+    for (int it = 0; it < NEWTON_Z_MAX; it++) {
+        double r0 = norm2(in->g, NZ);
+        if (r0 == 0) return HF_OK;  /* also the case nz = 0 */
+        if (!factor_gz(in)) return HF_ERROR;
+        for (int i = 0; i < NZ; i++) in->sol[i] = -in->g[i];
+        lu_solve(NZ, in->lu, in->piv, in->sol);
+        double lambda = 1, r1 = INFINITY, *zt = in->X0;
+        for (int ls = 0; ls <= 10; ls++, lambda *= 0.5) {
+            r1 = INFINITY;
+            for (int i = 0; i < NZ; i++) zt[i] = in->z[i] + lambda * in->sol[i];
+            if (eval_dae(in, T, in->x, zt, in->dx, in->g, in->y) && (r1 = norm2(in->g, NZ)) <= (1 - 1e-4 * lambda) * r0)
+                break;
+        }
+        if (!isfinite(r1)) break;
+        double step = 0;
+        for (int i = 0; i < NZ; i++) {
+            double s = fabs(zt[i] - in->z[i]) / (fabs(zt[i]) + nom[i]);
+            if (s > step) step = s;
+        }
+        memcpy(in->z, zt, NZ * sizeof(double));
+        if (step <= NEWTON_Z_TOL) return HF_OK;
+    }
+    log_error(in, "Newton iteration for the algebraic variables did not converge at t = %g (|alg| = %g)", T,
+              norm2(in->g, NZ));
+    return HF_ERROR;
+}
+
+int hf_update(HFInstance* in) {
+    if (VALID) return HF_OK;
+    int status = solve_z(in);
+    if (status == HF_OK) VALID = 1;
+    return status;
+}
+
+/* ---------------------------------------------------------------- get / set */
+
+static const char* class_name(int cls) {
+    switch (cls) {
+        case HF_TIME: return "the independent variable";
+        case HF_X: return "a state";
+        case HF_DX: return "a derivative";
+        case HF_Z: return "an algebraic variable";
+        case HF_U: return "an input";
+        case HF_P: return "a parameter";
+        default: return "an output";
+    }
+}
+
+int hf_get(HFInstance* in, const unsigned* vr, size_t n, double* values) {
+    int idx, need = 0;
+    for (size_t k = 0; k < n; k++) {
+        int cls = hf_class(in->m, vr[k], &idx);
+        if (!cls) {
+            log_error(in, "invalid value reference %u", vr[k]);
+            return HF_ERROR;
+        }
+        need |= cls & (HF_DX | HF_Z | HF_Y);
+    }
+    if (need && hf_update(in) != HF_OK) return HF_ERROR;
+    for (size_t k = 0; k < n; k++) {
+        int cls = hf_class(in->m, vr[k], &idx);
+        const double* src = cls == HF_TIME ? &T : cls == HF_X ? in->x : cls == HF_DX ? in->dx : cls == HF_Z ? in->z
+                          : cls == HF_U ? in->u : cls == HF_P ? in->p : in->y;
+        values[k] = src[idx];
+    }
+    return HF_OK;
+}
+
+int hf_set(HFInstance* in, const unsigned* vr, size_t n, const double* values, int settable, const char* where) {
+    const HFModel* m = in->m;
+    int idx;
+    for (size_t k = 0; k < n; k++) {
+        int cls = hf_class(m, vr[k], &idx);
+        if (!cls) {
+            log_error(in, "invalid value reference %u", vr[k]);
+            return HF_ERROR;
+        }
+        const char* name = m->names[vr[k]];
+        if (!(cls & settable)) {
+            log_error(in, "%s (value reference %u) is %s and cannot be set %s", name, vr[k], class_name(cls), where);
+            return HF_ERROR;
+        }
+        double v = values[k];
+        if (!isfinite(v)) {
+            log_error(in, "%s (value reference %u): value %g is not finite", name, vr[k], v);
+            return HF_ERROR;
+        }
+        if (v < m->min[vr[k]] || v > m->max[vr[k]]) {
+            log_error(in, "%s (value reference %u): value %g is outside its bounds [%g, %g]", name, vr[k], v,
+                      m->min[vr[k]], m->max[vr[k]]);
+            return HF_ERROR;
+        }
+    }
+    for (size_t k = 0; k < n; k++) {
+        int cls = hf_class(m, vr[k], &idx);
+        double* dst = cls == HF_X ? in->x : cls == HF_Z ? in->z : cls == HF_U ? in->u : in->p;
+        if (dst[idx] != values[k]) VALID = 0;
+        dst[idx] = values[k];
+    }
+    return HF_OK;
+}
+
+int hf_set_time(HFInstance* in, double t) {
+    if (!isfinite(t)) {
+        log_error(in, "time %g is not finite", t);
+        return HF_ERROR;
+    }
+    if (t != T) VALID = 0;
+    T = t;
+    return HF_OK;
+}
+
+int hf_set_states(HFInstance* in, const double* x, size_t n) {
+    if (n != (size_t)NX) {
+        log_error(in, "expected %d continuous states but got %zu", NX, n);
+        return HF_ERROR;
+    }
+    for (int i = 0; i < NX; i++)
+        if (!isfinite(x[i])) {
+            log_error(in, "state %s (value reference %d): value %g is not finite", in->m->names[1 + i], 1 + i, x[i]);
+            return HF_ERROR;
+        }
+    if (memcmp(in->x, x, NX * sizeof(double))) VALID = 0;
+    memcpy(in->x, x, NX * sizeof(double));
+    return HF_OK;
+}
+
+/* ---------------------------------------------------------------- directional derivatives */
+
+static int eval_fwd(HFInstance* in) {
+    double t = T;
+    int n = NX + NZ;
+    in->arg[0] = &t; in->arg[1] = in->x; in->arg[2] = in->z; in->arg[3] = in->u; in->arg[4] = in->p;
+    in->arg[5] = in->seed; in->arg[6] = in->seed + NX; in->arg[7] = in->seed + n; in->arg[8] = in->seed + n + NU;
+    in->res[0] = in->sens; in->res[1] = in->sens + NX; in->res[2] = in->sens + n;
+    return !in->m->fn[HF_FWD](in->arg, in->res, in->iw, in->w, 0);
+}
+
+/* total derivative along the DAE: dz = -(d alg/dz)^-1 (d alg/d(x,u,p)) * seed */
+int hf_directional(HFInstance* in, const unsigned* unknowns, size_t nun, const unsigned* knowns, size_t nk,
+                   const double* seed, double* sens) {
+    const HFModel* m = in->m;
+    int idx, n = NX + NZ;
+    for (size_t k = 0; k < nk; k++)
+        if (!(hf_class(m, knowns[k], &idx) & (HF_X | HF_U | HF_P))) {
+            log_error(in, "directional derivative: value reference %u (%s) is not a known (state, input or parameter)",
+                      knowns[k], hf_class(m, knowns[k], &idx) ? m->names[knowns[k]] : "invalid");
+            return HF_ERROR;
+        }
+    for (size_t k = 0; k < nun; k++)
+        if (!(hf_class(m, unknowns[k], &idx) & (HF_DX | HF_Z | HF_Y))) {
+            log_error(in, "directional derivative: value reference %u (%s) is not an unknown (derivative, algebraic "
+                      "variable or output)", unknowns[k], hf_class(m, unknowns[k], &idx) ? m->names[unknowns[k]] : "invalid");
+            return HF_ERROR;
+        }
+    if (hf_update(in) != HF_OK) return HF_ERROR;
+    memset(in->seed, 0, (n + NU + NP) * sizeof(double));
+    for (size_t k = 0; k < nk; k++) {
+        int cls = hf_class(m, knowns[k], &idx);
+        in->seed[idx + (cls == HF_X ? 0 : cls == HF_U ? n : n + NU)] += seed[k];
+    }
+    if (!eval_fwd(in)) goto fail;
+    if (NZ > 0) {
+        if (!factor_gz(in)) return HF_ERROR;
+        for (int i = 0; i < NZ; i++) in->seed[NX + i] = -in->sens[NX + i];
+        lu_solve(NZ, in->lu, in->piv, in->seed + NX);
+        if (!eval_fwd(in)) goto fail;
+    }
+    for (size_t k = 0; k < nun; k++) {
+        int cls = hf_class(m, unknowns[k], &idx);
+        sens[k] = cls == HF_DX ? in->sens[idx] : cls == HF_Z ? in->seed[NX + idx] : in->sens[n + idx];
+    }
+    return HF_OK;
+fail:
+    log_error(in, "directional derivative: evaluation failed at t = %g", T);
+    return HF_ERROR;
+}
+
+int hf_dependencies(HFInstance* in, unsigned vr, int initial, const int** idx, size_t* n) {
+    int i, cls = hf_class(in->m, vr, &i);
+    if (!(cls & (HF_DX | HF_Y))) {
+        log_error(in, "dependencies: value reference %u (%s) is not an output or a state derivative", vr,
+                  cls ? in->m->names[vr] : "invalid");
+        return HF_ERROR;
+    }
+    const int* ptr = initial ? in->m->ini_ptr : in->m->dep_ptr;
+    *idx = (initial ? in->m->ini_idx : in->m->dep_idx) + ptr[vr];
+    *n = (size_t)(ptr[vr + 1] - ptr[vr]);
+    return HF_OK;
+}
+
+/* ---------------------------------------------------------------- embedded solver (Co-Simulation)
+ * SDIRK4 of Hairer & Wanner (Solving ODEs II, Table IV.6.5): 5 stages, gamma = 1/4, L-stable and
+ * stiffly accurate (order 4, embedded order 3), applied to the index-1 DAE directly: every stage
+ * solves X_i = x_n + h sum_j a_ij K_j with K_i = ode(X_i, Z_i), 0 = alg(X_i, Z_i) by simplified
+ * Newton with the analytic Jacobian at (t_n, x_n, z_n). The local error estimate is filtered by
+ * (I - h gamma J)^-1 (Shampine) so that stiff components do not force tiny steps. Tolerances:
+ * rtol = the FMU tolerance, atol_i = rtol * nominal_i. */
+
+#define NS 5
+static const double GAM = 0.25;
+static const double SA[NS][NS] = {
+    {0.25, 0, 0, 0, 0},
+    {0.5, 0.25, 0, 0, 0},
+    {17.0 / 50, -1.0 / 25, 0.25, 0, 0},
+    {371.0 / 1360, -137.0 / 2720, 15.0 / 544, 0.25, 0},
+    {25.0 / 24, -49.0 / 48, 125.0 / 16, -85.0 / 12, 0.25}};
+static const double SC[NS] = {0.25, 0.75, 11.0 / 20, 0.5, 1.0};
+static const double SE[NS] = {-3.0 / 16, -27.0 / 32, 25.0 / 32, 0, 0.25};  /* b - b_hat */
+
+/* weighted RMS norm of v with scale rtol * (nominal + max(|a|, |b|)) */
+static double wrms(const double* v, const double* a, const double* b, const double* nom, int n, double rtol) {
+    double s = 0;
+    for (int i = 0; i < n; i++) {
+        double sc = rtol * (nom[i] + fmax(fabs(a[i]), fabs(b[i])));
+        s += (v[i] / sc) * (v[i] / sc);
+    }
+    return n ? sqrt(s / n) : 0;
+}
+
+/* one SDIRK step of size h from (t, x, z); the stage unknowns end in in->X0 = [x_n+1; z_n+1].
+ * Returns 0 and the error norm, or -1 if a stage Newton iteration failed. */
+static int sdirk_step(HFInstance* in, double t, double h, double* errn) {
+    const int n = NX + NZ;
+    const double rtol = in->dyn[HF_D_TOL];
+    double *X = in->X0, *Z = in->X0 + NX, *nom = in->nom, hg = h * GAM, eta = 1;
+    memcpy(Z, in->z, NZ * sizeof(double));
+    for (int s = 0; s < NS; s++) {
+        double* Ks = in->K + s * NX;
+        for (int i = 0; i < NX; i++) {
+            double acc = 0;
+            for (int j = 0; j < s; j++) acc += SA[s][j] * in->K[j * NX + i];
+            in->base[i] = in->x[i] + h * acc;
+            X[i] = in->base[i] + hg * (s == 0 ? in->dx[i] : in->K[(s - 1) * NX + i]);
+        }
+        double dn_prev = 0;
+        int converged = 0;
+        for (int k = 0; k < NEWTON_STAGE_MAX && !converged; k++) {
+            if (!eval_dae(in, t + SC[s] * h, X, Z, in->f, in->g, NULL)) return -1;
+            for (int i = 0; i < NX; i++) in->sol[i] = -(X[i] - in->base[i] - hg * in->f[i]);
+            for (int i = 0; i < NZ; i++) in->sol[NX + i] = -in->g[i];
+            lu_solve(n, in->lu, in->piv, in->sol);
+            for (int i = 0; i < n; i++) X[i] += in->sol[i];
+            double dn = wrms(in->sol, X, X, nom, n, rtol);
+            if (k > 0) {
+                double theta = dn / dn_prev;
+                if (theta >= 0.99) return -1;
+                eta = theta / (1 - theta);
+            } else {
+                eta = pow(fmax(eta, DBL_EPSILON), 0.8);
+            }
+            converged = eta * dn <= KAPPA || dn == 0;
+            dn_prev = dn;
+        }
+        if (!converged) return -1;
+        for (int i = 0; i < NX; i++) Ks[i] = (X[i] - in->base[i]) / hg;
+    }
+    for (int i = 0; i < NX; i++) {
+        double e = 0;
+        for (int s = 0; s < NS; s++) e += SE[s] * in->K[s * NX + i];
+        in->err[i] = h * e;
+    }
+    memset(in->err + NX, 0, NZ * sizeof(double));
+    lu_solve(n, in->lu, in->piv, in->err);
+    *errn = wrms(in->err, in->x, X, nom, NX, rtol);
+    return isfinite(*errn) ? 0 : -1;
+}
+
+/* Newton matrix [I - h gamma d(ode)/dx, -h gamma d(ode)/dz; d(alg)/dx, d(alg)/dz] into in->lu */
+static int factor_newton(HFInstance* in, double h) {
+    const int n = NX + NZ;
+    for (int j = 0; j < n; j++)
+        for (int i = 0; i < n; i++) {
+            double a = in->jac[i + j * n];
+            in->lu[i + j * n] = i < NX ? (i == j) - h * GAM * a : a;
+        }
+    return lu_factor(n, in->lu, in->piv) == 0;
+}
+
+int hf_do_step(HFInstance* in, double t_comm, double H, double* last_time) {
+    const double t_end = t_comm + H, rtol = in->dyn[HF_D_TOL];
+    const double* nom = in->m->nominal + 1;
+    int steps = 0, rejected = 0, jac_fresh = 0;
+    T = t_comm;
+    *last_time = T;
+    if (hf_update(in) != HF_OK) return HF_ERROR;
+    double h = in->dyn[HF_D_H];
+    if (!(h > 0)) {  /* first step: h = 0.01 |x| / |der(x)| in the weighted norm */
+        double d0 = wrms(in->x, in->x, in->x, nom, NX, rtol), d1 = wrms(in->dx, in->x, in->x, nom, NX, rtol);
+        h = d1 > 0 ? 0.01 * d0 / d1 : H;
+        h = fmin(fmax(h, 1e-10), H);
+    }
+    while (T < t_end) {
+        const double hmin = 1e-14 * fmax(1, fabs(T)), h_wanted = h;
+        int clipped = T + 1.1 * h >= t_end;
+        if (clipped) h = t_end - T;
+        if (++steps > MAX_STEPS) {
+            hf_log(in, HF_DISCARD, "logStatusDiscard", "doStep: more than %d internal steps at t = %g", MAX_STEPS, T);
+            return HF_DISCARD;
+        }
+        if (!jac_fresh && !(jac_fresh = eval_jac(in, T, in->x, in->z))) {
+            hf_log(in, HF_DISCARD, "logStatusDiscard", "doStep: non-finite Jacobian at t = %g", T);
+            return HF_DISCARD;
+        }
+        double errn = INFINITY;
+        int ok = factor_newton(in, h) && sdirk_step(in, T, h, &errn) == 0;
+        /* a step must not end where the model is not finite */
+        ok = ok && eval_dae(in, clipped ? t_end : T + h, in->X0, in->X0 + NX, in->f, in->g, NULL);
+        if (ok && errn <= 1) {
+            T = clipped ? t_end : T + h;
+            memcpy(in->x, in->X0, NX * sizeof(double));
+            memcpy(in->z, in->X0 + NX, NZ * sizeof(double));
+            VALID = 0;
+            jac_fresh = 0;
+            double fac = errn > 0 ? fmin(5, fmax(0.2, 0.9 * pow(errn, -0.25))) : 5;
+            h = clipped && fac >= 1 ? fmax(h * fac, h_wanted) : h * fac;
+            if (hf_update(in) != HF_OK) return HF_ERROR;  /* z polished, der(x) at the new point */
+            *last_time = T;
+        } else {
+            rejected++;
+            h *= ok ? fmax(0.2, 0.9 * pow(errn, -0.25)) : 0.25;
+        }
+        if (h < hmin) {
+            hf_log(in, HF_DISCARD, "logStatusDiscard", "doStep: step size %g below the minimum at t = %g (%s)", h, T,
+                   ok ? "error test failed" : "Newton iteration failed");
+            return HF_DISCARD;
+        }
+    }
+    in->dyn[HF_D_H] = h;
+    hf_log(in, HF_OK, "logEvents", "doStep to t = %g: %d internal steps, %d rejected", T, steps, rejected);
+    return HF_OK;
+}
+
+/* ---------------------------------------------------------------- FMU state */
+
+typedef struct {
+    const HFModel* model;
+    size_t n;
+    double dyn[];
+} HFState;
+
+static const char MAGIC[8] = "HFSTATE1";
+
+static uint64_t token_hash(const char* s) {
+    uint64_t h = 1469598103934665603ULL;  /* FNV-1a */
+    while (*s) h = (h ^ (unsigned char)*s++) * 1099511628211ULL;
+    return h;
+}
+
+void* hf_state_get(HFInstance* in, void* previous) {
+    HFState* s = previous ? previous : malloc(sizeof(HFState) + in->ndyn * sizeof(double));
+    if (!s) {
+        log_error(in, "getFMUState: out of memory");
+        return NULL;
+    }
+    s->model = in->m;
+    s->n = in->ndyn;
+    memcpy(s->dyn, in->dyn, in->ndyn * sizeof(double));
+    return s;
+}
+
+int hf_state_set(HFInstance* in, const void* state) {
+    const HFState* s = state;
+    if (!s || s->model != in->m || s->n != in->ndyn) {
+        log_error(in, "setFMUState: the state was not created by this FMU");
+        return HF_ERROR;
+    }
+    memcpy(in->dyn, s->dyn, in->ndyn * sizeof(double));
+    return HF_OK;
+}
+
+size_t hf_state_size(const HFInstance* in) { return 16 + in->ndyn * sizeof(double); }
+
+int hf_state_serialize(HFInstance* in, const void* state, unsigned char* bytes, size_t size) {
+    const HFState* s = state;
+    if (!s || s->model != in->m || size < hf_state_size(in)) {
+        log_error(in, "serializeFMUState: invalid state or buffer of %zu bytes (need %zu)", size, hf_state_size(in));
+        return HF_ERROR;
+    }
+    uint64_t h = token_hash(in->m->token);
+    memcpy(bytes, MAGIC, 8);
+    memcpy(bytes + 8, &h, 8);
+    memcpy(bytes + 16, s->dyn, in->ndyn * sizeof(double));
+    return HF_OK;
+}
+
+void* hf_state_deserialize(HFInstance* in, const unsigned char* bytes, size_t size) {
+    uint64_t h = token_hash(in->m->token);
+    if (!bytes || size != hf_state_size(in) || memcmp(bytes, MAGIC, 8) || memcmp(bytes + 8, &h, 8)) {
+        log_error(in, "deserializeFMUState: %zu bytes are not a serialized state of this FMU (%zu expected)", size,
+                  hf_state_size(in));
+        return NULL;
+    }
+    HFState* s = malloc(sizeof(HFState) + in->ndyn * sizeof(double));
+    if (!s) {
+        log_error(in, "deserializeFMUState: out of memory");
+        return NULL;
+    }
+    s->model = in->m;
+    s->n = in->ndyn;
+    memcpy(s->dyn, bytes + 16, in->ndyn * sizeof(double));
+    return s;
+}

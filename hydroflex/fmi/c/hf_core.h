@@ -1,0 +1,107 @@
+/* hydroflex FMU core: the FMI-version independent part of an exported model.
+ *
+ * The generated model.c describes one semi-explicit index-1 DAE
+ *     der(x) = ode(t, x, z, u, p),   0 = alg(t, x, z, u, p),   y = out(t, x, z, u, p)
+ * through an HFModel table and three CasADi-generated functions (dae, jac, fwd).
+ * fmi2Functions.c / fmi3Functions.c map the FMI calls onto this API.
+ *
+ * Value references (identical in FMI 2.0 and 3.0), blocks in this order:
+ *   0 time | x (nx) | der(x) (nx) | z (nz) | u (nu) | p (np) | y (ny)
+ *
+ * No global mutable state: everything lives in the HFInstance.
+ * SPDX-License-Identifier: MIT
+ */
+#ifndef HF_CORE_H
+#define HF_CORE_H
+
+#include <stddef.h>
+
+typedef long long int hf_int;  /* casadi_int of the generated code */
+typedef int (*hf_fn)(const double** arg, double** res, hf_int* iw, double* w, int mem);
+typedef int (*hf_work_fn)(hf_int* sz_arg, hf_int* sz_res, hf_int* sz_iw, hf_int* sz_w);
+
+/* CasADi functions:  dae: (t,x,z,u,p) -> (ode, alg, out)
+ *                    jac: (t,x,z,u,p) -> d[ode;alg]/d[x;z], dense, column-major
+ *                    fwd: (t,x,z,u,p,dx,dz,du,dp) -> (dode, dalg, dout) */
+enum { HF_DAE, HF_JAC, HF_FWD, HF_NFUN };
+
+/* status codes: the values of fmi2Status and fmi3Status */
+enum { HF_OK = 0, HF_WARNING = 1, HF_DISCARD = 2, HF_ERROR = 3, HF_FATAL = 4 };
+
+/* variable classes, used as masks for what may be set in an FMI state */
+enum { HF_TIME = 1, HF_X = 2, HF_DX = 4, HF_Z = 8, HF_U = 16, HF_P = 32, HF_Y = 64 };
+
+typedef enum { HF_ME = 0, HF_CS = 1 } HFKind;
+
+typedef struct {
+    const char *identifier, *token;
+    int nx, nz, nu, np, ny;
+    const char *const *names;  /* per value reference */
+    const double *start, *min, *max, *nominal;  /* per value reference; min/max +-INFINITY if unbounded */
+    double tolerance;          /* DefaultExperiment tolerance (relative) */
+    int has_me, has_cs;
+    hf_fn fn[HF_NFUN];
+    hf_work_fn work[HF_NFUN];
+    /* dependencies per value reference, CSR: knowns of vr are dep_idx[dep_ptr[vr] .. dep_ptr[vr+1]-1];
+     * run-time (Outputs / Derivatives) and initialization (InitialUnknowns) tables */
+    const int *dep_ptr, *dep_idx, *ini_ptr, *ini_idx;
+} HFModel;
+
+typedef struct HFInstance HFInstance;
+typedef void (*hf_log_fn)(HFInstance* inst, int status, const char* category, const char* message);
+
+/* dynamic part (what an FMU state snapshot copies):
+ * [mode, t, tol, h_next, stop_time, stop_defined, valid, spare | x | z | u | p | dx | y] */
+enum { HF_D_MODE, HF_D_T, HF_D_TOL, HF_D_H, HF_D_STOP, HF_D_STOPDEF, HF_D_VALID, HF_D_HEADER = 8 };
+
+struct HFInstance {
+    const HFModel* m;
+    char* name;
+    HFKind kind;
+    int logging;
+    hf_log_fn log;
+    void* env;        /* FMI layer data (callbacks, instance environment) */
+    size_t ndyn;
+    double* dyn;
+    double *x, *z, *u, *p, *dx, *y;  /* views into dyn */
+    /* work memory */
+    const double** arg;
+    double** res;
+    hf_int* iw;
+    double* w;
+    double *f, *g, *jac, *lu, *seed, *sens, *sol;
+    int* piv;
+    double *K, *X0, *base, *err, *nom;  /* embedded solver; nom: nominals of [x; z] */
+    char msg[1024];
+};
+
+/* the model table, defined in the generated model.c */
+extern const HFModel hf_model;
+
+HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging, hf_log_fn log, void* env);
+void hf_free(HFInstance* inst);
+void hf_reset(HFInstance* inst);  /* back to start values, time 0 */
+void hf_log(HFInstance* inst, int status, const char* category, const char* fmt, ...);
+
+int hf_class(const HFModel* m, unsigned vr, int* index);  /* class of a value reference, 0 if invalid */
+int hf_update(HFInstance* inst);  /* solve z, evaluate der(x) and y if not valid */
+int hf_get(HFInstance* inst, const unsigned* vr, size_t n, double* values);
+int hf_set(HFInstance* inst, const unsigned* vr, size_t n, const double* values, int settable, const char* where);
+int hf_set_time(HFInstance* inst, double t);
+int hf_set_states(HFInstance* inst, const double* x, size_t n);
+int hf_directional(HFInstance* inst, const unsigned* unknowns, size_t nu, const unsigned* knowns, size_t nk,
+                   const double* seed, double* sens);
+int hf_dependencies(HFInstance* inst, unsigned vr, int initial, const int** idx, size_t* n);
+
+/* Co-Simulation: integrate from the current time over h (embedded SDIRK solver).
+ * On failure the instance stays at *last_time, the last accepted internal step. */
+int hf_do_step(HFInstance* inst, double t_comm, double h, double* last_time);
+
+/* FMU state snapshots: an opaque copy of dyn, serialized with a header */
+void* hf_state_get(HFInstance* inst, void* previous);
+int hf_state_set(HFInstance* inst, const void* state);
+size_t hf_state_size(const HFInstance* inst);
+int hf_state_serialize(HFInstance* inst, const void* state, unsigned char* bytes, size_t size);
+void* hf_state_deserialize(HFInstance* inst, const unsigned char* bytes, size_t size);
+
+#endif

@@ -1,0 +1,198 @@
+"""FMU export of an :class:`~hydroflex.fmi.spec.ExportSpec` (FMI 2.0 / 3.0, Model Exchange and Co-Simulation).
+
+The FMU is C code, built here with gcc into a self-contained shared library (libc and libm only):
+
+* ``model_casadi.inc``: CasADi-generated ``hf_dae`` (ode, alg, out), ``hf_jac`` (d[ode;alg]/d[x;z])
+  and ``hf_fwd`` (forward directional derivatives), all static, with per-instance work arrays;
+* ``model.c``: generated tables (names, start, bounds, nominals, dependencies) in an ``HFModel``;
+* ``hf_core.c``: hand-written Newton solve of z, directional derivatives, FMU state and the
+  embedded SDIRK4 stiff solver for Co-Simulation;
+* ``fmi2Functions.c`` / ``fmi3Functions.c``: the FMI API and its state machine.
+
+The sources ship in ``sources/`` (with ``buildDescription.xml`` for FMI 3.0, ``<SourceFiles>``
+for FMI 2.0) so that the FMU can be rebuilt on another platform.
+"""
+from __future__ import annotations
+
+import datetime
+import hashlib
+import math
+import os
+import platform
+import re
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from importlib import metadata
+from pathlib import Path
+
+import casadi as ca
+
+from . import modeldescription as md
+from .spec import ExportSpec
+
+C_DIR = Path(__file__).parent / "c"
+HEADERS = {"2.0": ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
+           "3.0": ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
+KINDS = {"me": ["me"], "cs": ["cs"], "both": ["me", "cs"]}
+CFLAGS = ["-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", "-Wall", "-Wno-unused-function"]
+
+
+def export_fmu(spec: ExportSpec, path, fmi_version: str = "2.0", kind: str = "both") -> Path:
+    """Export ``spec`` as an FMU at ``path`` and return the path.
+
+    fmi_version: "2.0" or "3.0"; kind: "me" (Model Exchange), "cs" (Co-Simulation) or "both".
+    Raises ValueError for a spec that cannot be exported (the message names the variable) and
+    RuntimeError if the C compiler fails.
+    """
+    fmi_version = {"2": "2.0", "3": "3.0"}.get(str(fmi_version), str(fmi_version))
+    if fmi_version not in HEADERS:
+        raise ValueError(f"fmi_version must be '2.0' or '3.0', not {fmi_version!r}")
+    if kind not in KINDS:
+        raise ValueError(f"kind must be 'me', 'cs' or 'both', not {kind!r}")
+    if not (0 < spec.tolerance < 1 and spec.step_size > 0 and spec.stop_time > spec.start_time):
+        raise ValueError(f"ExportSpec {spec.name!r}: DefaultExperiment needs 0 < tolerance < 1, step_size > 0 and "
+                         f"stop_time > start_time")
+    kinds = KINDS[kind]
+    identifier = re.sub(r"\W", "_", spec.name, flags=re.ASCII)
+    if not identifier or identifier[0].isdigit():
+        identifier = "m_" + identifier
+    rows = md.variables(spec)
+    run, initial = md.dependencies(spec)
+    casadi_code = _casadi_code(spec)
+    token = "{" + str(uuid.UUID(bytes=hashlib.sha256(
+        "\n".join([casadi_code, fmi_version, kind, identifier] + [f"{v.name} {v.unit} {v.info}" for v in rows])
+        .encode()).digest()[:16])) + "}"
+    tool = f"hydroflex {_version()} (CasADi {ca.__version__})"
+    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    functions = "fmi2Functions.c" if fmi_version == "2.0" else "fmi3Functions.c"
+    compiled = [functions, "hf_core.c", "model.c"]
+    if fmi_version == "2.0":
+        xml = md.fmi2(spec, rows, run, initial, token, identifier, kinds, compiled, tool, date)
+    else:
+        xml = md.fmi3(spec, rows, run, initial, token, identifier, kinds, tool, date)
+    sources = {name: (C_DIR / name).read_text() for name in [functions, "hf_core.c", "hf_core.h"] + HEADERS[fmi_version]}
+    sources["model_casadi.inc"] = casadi_code
+    sources["model.c"] = _model_c(spec, rows, run, initial, identifier, token, kinds)
+    if fmi_version == "3.0":
+        sources["buildDescription.xml"] = md.build_description(identifier, compiled)
+    path = Path(path)
+    with tempfile.TemporaryDirectory(prefix="hydroflex_fmu_") as tmp:
+        src = Path(tmp) / "sources"
+        src.mkdir()
+        for name, text in sources.items():
+            (src / name).write_text(text)
+        binary = Path(tmp) / f"{identifier}.so"
+        _compile(src, compiled, binary)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("modelDescription.xml", xml)
+            for name, text in sources.items():
+                zf.writestr(f"sources/{name}", text)
+            zf.write(binary, f"binaries/{_platform(fmi_version)}/{identifier}.so")
+    return path
+
+
+def _version() -> str:
+    try:
+        return metadata.version("hydroflex")
+    except metadata.PackageNotFoundError:
+        return "dev"
+
+
+def _platform(fmi_version: str) -> str:
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        raise RuntimeError(f"export builds the binary for the host; {platform.system()} {platform.machine()} is not "
+                           f"supported yet (only Linux x86_64). The sources/ of the FMU build elsewhere.")
+    return "linux64" if fmi_version == "2.0" else "x86_64-linux"
+
+
+def _compile(src: Path, files: list[str], binary: Path) -> None:
+    cc = os.environ.get("CC", "gcc")
+    if not shutil.which(cc):
+        raise RuntimeError(f"C compiler {cc!r} not found (set CC)")
+    cmd = [cc, *CFLAGS, "-I", str(src), *[str(src / f) for f in files], "-o", str(binary), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode:
+        raise RuntimeError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{proc.stderr}")
+
+
+def _casadi_code(spec: ExportSpec) -> str:
+    """C code of hf_dae, hf_jac and hf_fwd (dense outputs, see c/hf_core.h)."""
+    t, x, z, u, p = spec.t, spec.x, spec.z, spec.u, spec.p
+    args = [t, x, z, u, p]
+    seeds = [ca.SX.sym(name, v.numel()) for name, v in (("dx", x), ("dz", z), ("du", u), ("dp", p))]
+    v, dv = ca.vertcat(x, z, u, p), ca.vertcat(*seeds)
+    opts = {"cse": True}
+    functions = [
+        ca.Function("hf_dae", args, [ca.densify(e) for e in (spec.ode, spec.alg, spec.out)], opts),
+        ca.Function("hf_jac", args, [ca.densify(ca.jacobian(ca.vertcat(spec.ode, spec.alg), ca.vertcat(x, z)))],
+                    opts),
+        ca.Function("hf_fwd", args + seeds, [ca.densify(ca.jtimes(e, v, dv)) for e in (spec.ode, spec.alg, spec.out)],
+                    opts),
+    ]
+    free = [f.name() + ": " + ", ".join(map(str, f.free_sx())) for f in functions if f.has_free()]
+    if free:
+        raise ValueError(f"ExportSpec {spec.name!r}: equations use symbols that are not t, x, z, u or p: {free}")
+    cg = ca.CodeGenerator("model_casadi.c", {"with_header": False})
+    for f in functions:
+        cg.add(f)
+    return cg.dump()
+
+
+def _c_double(v: float) -> str:
+    return ("-INFINITY" if v < 0 else "INFINITY") if math.isinf(v) else repr(float(v))
+
+
+def _c_array(ctype: str, name: str, values: list[str]) -> str:
+    body = ",\n    ".join(", ".join(values[i:i + 8]) for i in range(0, len(values), 8)) if values else "0"
+    return f"static const {ctype} {name}[] = {{\n    {body}}};\n"
+
+
+def _csr(rows: list[md.Var], deps: dict[int, list[int]]) -> tuple[list[str], list[str]]:
+    ptr, idx = [0], []
+    for v in rows:
+        idx += deps.get(v.vr, [])
+        ptr.append(len(idx))
+    return [str(k) for k in ptr], [str(k) for k in idx]
+
+
+def _model_c(spec, rows, run, initial, identifier, token, kinds) -> str:
+    def column(attr, default):
+        out = []
+        for v in rows:
+            value = getattr(v.info, attr, None) if v.info is not None else None
+            out.append(_c_double(default if value is None else value))
+        return out
+
+    dep_ptr, dep_idx = _csr(rows, run)
+    ini_ptr, ini_idx = _csr(rows, initial)
+    sizes = ", ".join(str(e.numel()) for e in (spec.x, spec.z, spec.u, spec.p, spec.out))
+    names = ",\n    ".join(f'"{v.name}"' for v in rows)
+    return f"""/* {identifier}: generated by hydroflex from the model {spec.name!r}; do not edit.
+ * Value references: 0 time | x | der(x) | z | u | p | y (see hf_core.h). */
+#include <math.h>
+
+#include "hf_core.h"
+
+#define CASADI_SYMBOL_EXPORT static
+#include "model_casadi.inc"
+
+static const char* const names[] = {{
+    {names}}};
+{_c_array("double", "start", column("start", 0.0))}{_c_array("double", "vmin", column("min", -math.inf))}\
+{_c_array("double", "vmax", column("max", math.inf))}{_c_array("double", "nominal", column("nominal", 1.0))}\
+{_c_array("int", "dep_ptr", dep_ptr)}{_c_array("int", "dep_idx", dep_idx)}\
+{_c_array("int", "ini_ptr", ini_ptr)}{_c_array("int", "ini_idx", ini_idx)}
+const HFModel hf_model = {{
+    "{identifier}", "{token}",
+    {sizes},
+    names, start, vmin, vmax, nominal,
+    {_c_double(spec.tolerance)},
+    {int("me" in kinds)}, {int("cs" in kinds)},
+    {{hf_dae, hf_jac, hf_fwd}},
+    {{hf_dae_work, hf_jac_work, hf_fwd_work}},
+    dep_ptr, dep_idx, ini_ptr, ini_idx}};
+"""

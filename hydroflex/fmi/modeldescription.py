@@ -1,0 +1,266 @@
+"""modelDescription.xml (FMI 2.0 and 3.0) and buildDescription.xml of an exported model.
+
+Variables are listed in value-reference order (see ``c/hf_core.h``)::
+
+    0 time | x | der(x) | z | u | p | y
+
+so the FMI 2.0 ModelVariables index of a variable is its value reference + 1.
+"""
+from __future__ import annotations
+
+import math
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .spec import ExportSpec, VariableInfo
+from .units import DISPLAY, derivative_unit, parse_unit
+
+_NAME = re.compile(r"^[A-Za-z_]\w*(\[\d+(,\d+)*\])?(\.[A-Za-z_]\w*(\[\d+(,\d+)*\])?)*$", re.ASCII)
+
+LOG_CATEGORIES = {
+    "logEvents": "internal steps of doStep (with loggingOn)",
+    "logStatusWarning": "warnings",
+    "logStatusDiscard": "discarded communication steps",
+    "logStatusError": "errors: misuse of the API, failed Newton iterations",
+    "logStatusFatal": "fatal errors",
+}
+
+
+@dataclass
+class Var:
+    """One row of ModelVariables."""
+
+    vr: int
+    cls: str                 # "time", "x", "dx", "z", "u", "p" or "y"
+    name: str
+    unit: str
+    description: str
+    info: VariableInfo | None = None
+    state: int | None = None  # value reference of the state, for derivatives
+
+
+def variables(spec: ExportSpec) -> list[Var]:
+    """All variables in value-reference order; ValueError naming the variable if the spec is unusable."""
+    rows = [Var(0, "time", "time", "s", "simulation time")]
+    groups = [("x", spec.states), ("dx", spec.states), ("z", spec.algebraics), ("u", spec.inputs),
+              ("p", spec.parameters), ("y", spec.outputs)]
+    for cls, infos in groups:
+        for k, info in enumerate(infos):
+            if cls == "dx":
+                rows.append(Var(len(rows), cls, f"der({info.name})", derivative_unit(info.unit),
+                                f"time derivative of {info.description or info.name}", state=1 + k))
+            else:
+                rows.append(Var(len(rows), cls, info.name, info.unit, info.description, info=info))
+    seen = {}
+    for v in rows:
+        if v.info is None:
+            continue
+        where = f"ExportSpec {spec.name!r}: variable {v.name!r}"
+        if not _NAME.match(v.name) or v.name == "time":
+            raise ValueError(f"{where}: not a legal FMI structured name (dotted identifiers, e.g. 'cylinder.x'), "
+                             f"and 'time' is reserved")
+        if v.name in seen:
+            raise ValueError(f"{where} is declared twice (as {seen[v.name]} and {v.cls})")
+        seen[v.name] = v.cls
+        try:
+            parse_unit(v.unit)
+        except ValueError as e:
+            raise ValueError(f"{where}: {e}") from None
+        lo = -math.inf if v.info.min is None else v.info.min
+        hi = math.inf if v.info.max is None else v.info.max
+        if not (math.isfinite(v.info.nominal) and v.info.nominal > 0):
+            raise ValueError(f"{where}: nominal {v.info.nominal} must be positive and finite")
+        if v.cls != "y" and not (math.isfinite(v.info.start) and lo <= v.info.start <= hi):
+            raise ValueError(f"{where}: start {v.info.start} is not finite or outside [{lo}, {hi}]")
+    return rows
+
+
+def dependencies(spec: ExportSpec) -> tuple[dict[int, list[int]], dict[int, list[int]]]:
+    """Structural dependencies of der(x) and y, with z eliminated through the implicit function.
+
+    Returns (run, initial): value reference -> value references of the knowns; run-time knowns are
+    states and inputs, initial knowns also the parameters. From the CasADi Jacobian sparsity, where
+    the rootfinder propagates the exact structure of dz/d(x, u, p).
+    """
+    nx, nz, nu, np_ = (spec.x.numel(), spec.z.numel(), spec.u.numel(), spec.p.numel())
+    known = ca.vertcat(spec.x, spec.u, spec.p)
+    unknown = ca.vertcat(spec.ode, spec.out)
+    if nz == 0:
+        sp = ca.Function("deps", [known, spec.t], [unknown]).jac_sparsity(0, 0)
+    else:
+        g = ca.Function("g", [spec.z, ca.vertcat(spec.t, known)], [spec.alg])
+        rf = ca.rootfinder("rf", "newton", g)
+        k, t = ca.MX.sym("k", known.numel()), ca.MX.sym("t")
+        z = rf(ca.MX.zeros(nz), ca.vertcat(t, k))
+        f = ca.Function("f", [spec.t, known, spec.z], [unknown])
+        sp = ca.Function("deps", [k, t], [f(t, k, z)]).jac_sparsity(0, 0)
+    x_vr = list(range(1, 1 + nx))
+    u_vr = list(range(1 + 2 * nx + nz, 1 + 2 * nx + nz + nu))
+    p_vr = list(range(1 + 2 * nx + nz + nu, 1 + 2 * nx + nz + nu + np_))
+    col_vr = x_vr + u_vr + p_vr
+    row_vr = list(range(1 + nx, 1 + 2 * nx)) + list(range(1 + 2 * nx + nz + nu + np_, 1 + 2 * nx + nz + nu + np_
+                                                            + spec.out.numel()))
+    run: dict[int, list[int]] = {vr: [] for vr in row_vr}
+    initial: dict[int, list[int]] = {vr: [] for vr in row_vr}
+    for r, c in zip(*sp.get_triplet()):
+        initial[row_vr[r]].append(col_vr[c])
+        if c < nx + nu:
+            run[row_vr[r]].append(col_vr[c])
+    return ({vr: sorted(v) for vr, v in run.items()}, {vr: sorted(v) for vr, v in initial.items()})
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def _attributes(v: Var, fmi3: bool) -> tuple[dict, dict]:
+    """(variable attributes, type attributes) of one variable."""
+    var = {"name": v.name, "valueReference": str(v.vr)}
+    if v.description:
+        var["description"] = v.description
+    typ = {"unit": v.unit}
+    causality, variability, initial = {
+        "time": ("independent", "continuous", None), "x": ("local", "continuous", "exact"),
+        "dx": ("local", "continuous", "calculated"), "z": ("local", "continuous", "approx"),
+        "u": ("input", "continuous", None), "p": ("parameter", "tunable", "exact"),
+        "y": ("output", "continuous", "calculated")}[v.cls]
+    var.update(causality=causality, variability=variability)
+    if initial:
+        var["initial"] = initial
+    if v.info is not None:
+        if v.cls != "y":
+            typ["start"] = _fmt(v.info.start)
+        if v.info.nominal != 1.0 or v.cls in ("x", "z"):
+            typ["nominal"] = _fmt(v.info.nominal)
+        if v.info.min is not None:
+            typ["min"] = _fmt(v.info.min)
+        if v.info.max is not None:
+            typ["max"] = _fmt(v.info.max)
+    if v.state is not None:
+        typ["derivative"] = str(v.state if fmi3 else v.state + 1)
+    if fmi3:
+        var.update(typ)
+        return var, {}
+    return var, typ
+
+
+def _units(root: ET.Element, rows: list[Var]) -> None:
+    units = ET.SubElement(root, "UnitDefinitions")
+    for name in sorted({v.unit for v in rows}):
+        exps, factor = parse_unit(name)
+        unit = ET.SubElement(units, "Unit", name=name)
+        base = {k: str(e) for k, e in exps.items()}
+        if factor != 1.0:
+            base["factor"] = _fmt(factor)
+        ET.SubElement(unit, "BaseUnit", base)
+        for display, f in DISPLAY.get(name, []):
+            ET.SubElement(unit, "DisplayUnit", name=display, factor=_fmt(f))
+
+
+def _header(root: ET.Element, spec: ExportSpec, rows: list[Var]) -> None:
+    _units(root, rows)
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text in LOG_CATEGORIES.items():
+        ET.SubElement(cats, "Category", name=name, description=text)
+    ET.SubElement(root, "DefaultExperiment", startTime=_fmt(spec.start_time), stopTime=_fmt(spec.stop_time),
+                  tolerance=_fmt(spec.tolerance), stepSize=_fmt(spec.step_size))
+
+
+def _common(spec: ExportSpec, fmi_version: str, token: str, tool: str, date: str) -> ET.Element:
+    attrs = {"fmiVersion": fmi_version, "modelName": spec.name}
+    attrs["instantiationToken" if fmi_version == "3.0" else "guid"] = token
+    if spec.description:
+        attrs["description"] = spec.description
+    attrs.update(generationTool=tool, generationDateAndTime=date, variableNamingConvention="structured")
+    if fmi_version == "2.0":
+        attrs["numberOfEventIndicators"] = "0"
+    return ET.Element("fmiModelDescription", attrs)
+
+
+def _deps(known: list[int], offset: int) -> dict:
+    return {"dependencies": " ".join(str(k + offset) for k in known),
+            "dependenciesKind": " ".join("dependent" for _ in known)}
+
+
+def _tostring(root: ET.Element) -> str:
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def fmi2(spec, rows, run, initial, token, identifier, kinds, sources, tool, date) -> str:
+    """FMI 2.0 modelDescription.xml."""
+    root = _common(spec, "2.0", token, tool, date)
+    caps = dict(modelIdentifier=identifier, needsExecutionTool="false", canBeInstantiatedOnlyOncePerProcess="false",
+                canNotUseMemoryManagementFunctions="true", canGetAndSetFMUstate="true", canSerializeFMUstate="true",
+                providesDirectionalDerivative="true")
+    for kind in kinds:
+        if kind == "me":
+            el = ET.SubElement(root, "ModelExchange", dict(caps, completedIntegratorStepNotNeeded="true"))
+        else:
+            el = ET.SubElement(root, "CoSimulation", dict(
+                caps, canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
+                maxOutputDerivativeOrder="0", canRunAsynchronuously="false"))
+        files = ET.SubElement(el, "SourceFiles")
+        for name in sources:
+            ET.SubElement(files, "File", name=name)
+    _header(root, spec, rows)
+    mv = ET.SubElement(root, "ModelVariables")
+    for v in rows:
+        var, typ = _attributes(v, fmi3=False)
+        sv = ET.SubElement(mv, "ScalarVariable", var)
+        ET.SubElement(sv, "Real", typ)
+    ms = ET.SubElement(root, "ModelStructure")
+    for tag, cls in (("Outputs", "y"), ("Derivatives", "dx")):
+        group = [v for v in rows if v.cls == cls]
+        if group:
+            el = ET.SubElement(ms, tag)
+            for v in group:
+                ET.SubElement(el, "Unknown", index=str(v.vr + 1), **_deps(run[v.vr], 1))
+    unknowns = [v for v in rows if v.cls in ("dx", "y")]
+    if unknowns:
+        el = ET.SubElement(ms, "InitialUnknowns")
+        for v in unknowns:
+            ET.SubElement(el, "Unknown", index=str(v.vr + 1), **_deps(initial[v.vr], 1))
+    return _tostring(root)
+
+
+def fmi3(spec, rows, run, initial, token, identifier, kinds, tool, date) -> str:
+    """FMI 3.0 modelDescription.xml."""
+    root = _common(spec, "3.0", token, tool, date)
+    caps = dict(modelIdentifier=identifier, needsExecutionTool="false", canBeInstantiatedOnlyOncePerProcess="false",
+                canGetAndSetFMUState="true", canSerializeFMUState="true", providesDirectionalDerivatives="true")
+    for kind in kinds:
+        if kind == "me":
+            ET.SubElement(root, "ModelExchange", dict(caps, needsCompletedIntegratorStep="false"))
+        else:
+            ET.SubElement(root, "CoSimulation", dict(
+                caps, canHandleVariableCommunicationStepSize="true", maxOutputDerivativeOrder="0",
+                hasEventMode="true"))
+    _header(root, spec, rows)
+    mv = ET.SubElement(root, "ModelVariables")
+    for v in rows:
+        var, _ = _attributes(v, fmi3=True)
+        ET.SubElement(mv, "Float64", var)
+    ms = ET.SubElement(root, "ModelStructure")
+    for tag, cls in (("Output", "y"), ("ContinuousStateDerivative", "dx")):
+        for v in rows:
+            if v.cls == cls:
+                ET.SubElement(ms, tag, valueReference=str(v.vr), **_deps(run[v.vr], 0))
+    for v in rows:
+        if v.cls in ("dx", "y"):
+            ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr), **_deps(initial[v.vr], 0))
+    return _tostring(root)
+
+
+def build_description(identifier: str, sources: list[str]) -> str:
+    """FMI 3.0 sources/buildDescription.xml."""
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    config = ET.SubElement(root, "BuildConfiguration", modelIdentifier=identifier)
+    files = ET.SubElement(config, "SourceFileSet", language="C99")
+    for name in sources:
+        ET.SubElement(files, "SourceFile", name=name)
+    ET.SubElement(config, "Library", name="m", description="libm (the only dependency besides libc)")
+    return _tostring(root)
