@@ -8,3 +8,4 @@ from .hydraulic import (P_ATM, CheckValve, Cylinder, FlowSensor, FlowSource, Hos
                         Tank, VariableOrifice, Volume, bulk_modulus)
 from .rotational import (AngleSensor, AngularSpeedSensor, Inertia, RotCompliant, RotDamper,
                          RotFixed, RotFlange, RotSpring, RotSpringDamper, Torque, TorqueSensor)
+from . import planar

@@ -543,26 +543,58 @@ class _Compiler:
         return False
 
     # -- 5. state selection
+    def numeric_incidence(self):
+        """The incidence without the entries that vanish at the start values (with the
+        parameter values): states and pivots are chosen where they are nonzero there."""
+        res = ca.vertcat(*[e.res for e in self.E])
+        syms = [fv.sym for fv in self.V] + [fv.sym for fv in self.flat.params + self.flat.inputs]
+        vals = [fv.start for fv in self.V] + [fv.start for fv in self.flat.params + self.flat.inputs]
+        J = ca.Function("J", [ca.vertcat(*syms[:len(self.V)]), ca.vertcat(*syms[len(self.V):]),
+                              time], [ca.jacobian(res, ca.vertcat(*syms[:len(self.V)]))])
+        Jn = J(vals[:len(self.V)], vals[len(self.V):], 0.0)
+        inc = [set() for _ in self.E]
+        rows, cols = Jn.sparsity().get_triplet()
+        for r, c, v in zip(rows, cols, Jn.nonzeros()):
+            if v != 0 and np.isfinite(v):
+                inc[r].add(c)
+        return inc
+
     def select_states(self):
         n_e, n_v = len(self.E), len(self.V)
         cand = [j for j in range(n_v) if self.A[j] >= 0]
         noncand = [j for j in range(n_v) if self.A[j] < 0]
         n_dummy = n_e - len(noncand)
-        col_inc = {j: set() for j in range(n_v)}
-        for i, s in enumerate(self.inc):
-            for j in s:
-                col_inc[j].add(i)
-        mrow, mcol = {}, {}          # row -> col, col -> row
-        for j in noncand:
-            if not graph.augment_from_column(j, col_inc, lambda r: True, mcol, mrow):
-                raise StructureError(f"structurally singular after index reduction at "
-                                     f"{self.V[j].path}")
+        for attempt, inc in enumerate((self.numeric_incidence(), self.inc)):
+            col_inc = {j: set() for j in range(n_v)}
+            for i, s in enumerate(inc):
+                for j in s:
+                    col_inc[j].add(i)
+            mrow, mcol = {}, {}          # row -> col, col -> row
+            if all(graph.augment_from_column(j, col_inc, lambda r: True, mcol, mrow)
+                   for j in noncand):
+                break
+            if attempt == 0:
+                self.log.append("state selection: singular at the start values; using the "
+                                "structure alone (give guesses near the real configuration)")
+        else:
+            raise StructureError("structurally singular after index reduction")
+
+        # a velocity w with an equation der(p) = w inherits the preference of its position p,
+        # so that a position and its own velocity become states together
+        partner = {}
+        for i, inc in enumerate(self.inc):
+            if len(inc) == 2 and self.E[i].level == 0:
+                d, w = sorted(inc, key=lambda j: -self.V[j].level)
+                if self.V[d].level == 1 and self.V[w].level == 0 and \
+                        ca.is_linear(self.E[i].res, ca.vertcat(self.V[d].sym, self.V[w].sym)):
+                    partner[w] = self.V[d].base
 
         def preference(j):      # higher: rather a state
             fv = self.V[j]
             base = self.V[fv.base] if fv.base >= 0 else fv
-            return (fv.state_priority + base.state_priority * (fv.level == 0), fv.start_given,
-                    -fv.level)
+            pos = self.V[partner[j]] if j in partner else fv
+            return (fv.state_priority + base.state_priority * (fv.level == 0),
+                    fv.start_given or pos.start_given, -fv.level)
         dummies = []
         for j in sorted(cand, key=preference):
             if len(dummies) == n_dummy:

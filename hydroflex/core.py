@@ -120,10 +120,11 @@ class VarInstance:
     def path(self) -> str:
         return f"{self.owner.path}.{self.local}" if self.owner.path else self.local
 
-    def set(self, value):
+    def set(self, value, fixed=True):
+        """Set the value (parameter) or start value (variable); ``fixed=False``: a guess only."""
         label = self.path if self.owner.path else f"{type(self.owner).__name__}.{self.local}"
         self.start = _check_number(label, value, self.min, self.max)
-        self.start_given = True
+        self.start_given = self.start_given or fixed
 
     @property
     def value(self) -> float:
@@ -194,6 +195,8 @@ class PortInstance:
             self.vars[k].set(v)
 
     def __getattr__(self, item):
+        if "vars" not in self.__dict__:      # while unpickling or copying
+            raise AttributeError(item)
         try:
             return self.__dict__["vars"][item].sym
         except KeyError:
@@ -212,12 +215,14 @@ class PortInstance:
 class Component:
     """Base of every component and system.
 
-    ``Component(name=None, start={"x": 0.1}, **parameters)``: keyword arguments set parameter
-    values (validated against their bounds); ``start`` sets start values of variables, which the
-    initialisation then holds fixed.
+    ``Component(name=None, start={"x": 0.1}, guess={"y": 2.0}, **parameters)``: keyword
+    arguments set parameter values (validated against their bounds); ``start`` sets start
+    values of variables, which the initialisation then holds fixed; ``guess`` sets start values
+    that only guide the initialisation (e.g. which assembly of a linkage).
     """
 
-    def __init__(self, name: str | None = None, *, start: dict | None = None, **params):
+    def __init__(self, name: str | None = None, *, start: dict | None = None,
+                 guess: dict | None = None, **params):
         self.__dict__.update(_decls={}, _ports={}, _children={}, _connections=[], _outputs={},
                              _name=name, _parent=None)
         for klass in reversed(type(self).__mro__):
@@ -230,6 +235,8 @@ class Component:
             self._lookup(k, "parameter").set(v)
         for k, v in (start or {}).items():
             self._lookup(k, "variable").set(v)
+        for k, v in (guess or {}).items():
+            self._lookup(k, "variable").set(v, fixed=False)
 
     # -- naming
     @property
@@ -263,10 +270,10 @@ class Component:
             self._lookup(k, "parameter").set(v)
         return self
 
-    def set_start(self, **starts):
-        """Set (and fix) start values of variables by local name; returns self."""
+    def set_start(self, fixed=True, **starts):
+        """Set start values of variables by local name (held fixed, or guesses); returns self."""
         for k, v in starts.items():
-            self._lookup(k, "variable").set(v)
+            self._lookup(k, "variable").set(v, fixed=fixed)
         return self
 
     # -- composition

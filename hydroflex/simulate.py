@@ -339,8 +339,16 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
                      np.zeros((F.size1_in(i), F.size2_in(i))) for i, k in enumerate(F.name_in())],
                 stats=stats)))
         except RuntimeError as err:
-            raise _locate_failure(model, solver, p, grid, X[:, a], Z[:, a], U, u0, slope, rtol,
-                                  atol, options, meta, err, start=a, X=X, Z=Z) from None
+            found = _locate_failure(model, solver, p, grid, X[:, a], Z[:, a], U, u0, slope, rtol,
+                                    atol, options, meta, err, start=a, X=X, Z=Z)
+            if isinstance(found, SimulationError):
+                raise found from None
+            X, Z = found
+            warnings.warn(f"{model.name}: the {solver.upper()} run over the whole grid failed "
+                          f"({str(err).strip().splitlines()[-1][:120]}); restarting the solver at "
+                          "every output point got through", RuntimeWarning, stacklevel=2)
+            meta["solver_fallback"] = "restarted at every output point"
+            break
         X[:, a + 1:b + 1] = res["xf"].reshape(-1, b - a) * Nx[:, None]
         if Nz.size:
             Z[:, a + 1:b + 1] = res["zf"].reshape(-1, b - a) * Nz[:, None]
@@ -362,7 +370,8 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
 def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, options, meta, err,
                     start=0, X=None, Z=None):
     """Re-run step by step from grid index ``start`` to find where the solver failed; return a
-    SimulationError carrying the result up to there (``X``, ``Z``: what came before start)."""
+    SimulationError carrying the result up to there (``X``, ``Z``: what came before start), or
+    the whole (X, Z) if restarting the solver at every output point gets through."""
     _, Nx, Nz = _scaled_dae(model)
     dt = grid[1] - grid[0]
     step = integrator_for(model, solver, 1, dt, rtol, atol, options)
@@ -391,6 +400,8 @@ def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, op
     m = len(xs)
     X = np.array(xs).T
     Z = np.array(zs).T if Nz.size else np.zeros((0, m))
+    if m == grid.size:      # restarting at every output point got through: not a failure
+        return X, Z
     partial = _dataset(model, grid[:m], X, Z, U[:, :m], p, dict(meta, failed=1))
     partial.attrs.pop("_bounds_violations", None)
     bad, out, fast = _diagnose(model, grid[m - 1], xs[-1], zs[-1], U[:, m - 1], p)
