@@ -1,0 +1,68 @@
+"""``hydroflex export`` and ``hydroflex crosscheck``: register them with :func:`register_cli`."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..core import ModelError
+
+
+def _fmi(value: str) -> str:
+    v = {"2": "2.0", "3": "3.0", "2.0": "2.0", "3.0": "3.0"}.get(value)
+    if v is None:
+        raise ModelError(f"--fmi must be 2 or 3, not {value!r}")
+    return v
+
+
+def cmd_export(args):
+    from ..models import load_model
+    from .bridge import export_model
+
+    if Path(args.out).suffix != ".fmu":
+        raise ModelError(f"--out {args.out}: the file name must end in .fmu")
+    try:
+        path = export_model(load_model(args.model), args.out, _fmi(args.fmi), args.kind, outputs=args.output,
+                            parameters=args.parameter)
+    except ValueError as err:
+        raise ModelError(str(err)) from None
+    print(f"{args.model}: wrote {path} (FMI {_fmi(args.fmi)}, {args.kind})")
+
+
+def cmd_crosscheck(args):
+    from .crosscheck import crosscheck
+
+    try:
+        summary = crosscheck(args.model, fmi_versions=[_fmi(v) for v in args.fmi or ["2", "3"]],
+                             kinds=args.kind or ["me", "cs"], cs_step=args.cs_step, t_end=args.t_end,
+                             dt=args.dt)
+    except ValueError as err:
+        raise ModelError(str(err)) from None
+    text = json.dumps(summary, indent=2)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text + "\n")
+    if not summary["ok"]:
+        raise SystemExit(1)
+
+
+def register_cli(subparsers) -> None:
+    """Add the ``export`` and ``crosscheck`` commands to an argparse subparsers object."""
+    e = subparsers.add_parser("export", help="export a shipped model as an FMU")
+    e.add_argument("model", help="shipped model name (hydroflex models)")
+    e.add_argument("--fmi", default="2", choices=["2", "3"], help="FMI version")
+    e.add_argument("--kind", default="both", choices=["me", "cs", "both"], help="Model Exchange, Co-Simulation or both")
+    e.add_argument("--out", required=True, metavar="FILE.fmu")
+    e.add_argument("--output", action="extend", nargs="+", metavar="NAME",
+                   help="outputs or variable paths to expose (default: the declared outputs)")
+    e.add_argument("--parameter", action="extend", nargs="+", metavar="PATH",
+                   help="parameters to expose as tunable (default: all)")
+    e.set_defaults(func=cmd_export)
+    c = subparsers.add_parser("crosscheck", help="export, run the FMUs through fmpy and compare with the native solver")
+    c.add_argument("model", help="shipped model name (hydroflex models)")
+    c.add_argument("--fmi", action="extend", nargs="+", choices=["2", "3"], help="FMI versions (default: 2 3)")
+    c.add_argument("--kind", action="extend", nargs="+", choices=["me", "cs"], help="kinds (default: me cs)")
+    c.add_argument("--cs-step", type=float, default=1e-3, help="CS communication step [s]")
+    c.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the model's)")
+    c.add_argument("--dt", type=float, default=None, help="output step [s] (default: the model's)")
+    c.add_argument("--json", metavar="FILE", help="also write the summary to FILE")
+    c.set_defaults(func=cmd_crosscheck)

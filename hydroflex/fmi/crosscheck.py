@@ -1,0 +1,207 @@
+"""Cross-check exported FMUs against the native solver: export, run through fmpy, compare.
+
+``crosscheck(model)`` exports the model (one FMU per FMI version, with ME and CS), runs it through
+fmpy (Model Exchange with fmpy's CVode at the FMU's DefaultExperiment tolerance; Co-Simulation at
+the communication step ``cs_step`` with the embedded solver), runs the native hydroflex
+simulation at rtol = atol = 1e-8 and returns a JSON-able summary: per FMI version x kind, the
+largest deviation of every output relative to the output's range in the native result, with the
+target (ME 1e-4, CS 1e-3), the ``fmpy.validation.validate_fmu`` problems, the export time and
+the wall times / real-time factors (wall time / simulated time) of fmpy and of the native solver.
+
+Inputs are piecewise constant: each input is a constant or a table ``(times, values)`` meaning
+"value ``values[i]`` from ``times[i]`` on" (a zero-order hold).  Both sides see exactly that
+signal: the native solver restarts at the steps, fmpy gets a table with a repeated time at each
+step, where its ME loop stops and resets CVode and its CS loop starts a communication step.  The
+step times must lie on the output grid (multiples of ``dt`` and of ``cs_step``).  Linearly
+interpolated inputs are not offered on purpose: fmpy's CVode would step over their kinks and CS
+holds inputs over a communication step, so neither side would see the same signal as the other.
+At a step, the CS rows of fmpy show the outputs before the new input is applied; those instants
+are left out of the CS comparison (``excluded_points``).
+"""
+from __future__ import annotations
+
+import json
+import tempfile
+import time as _time
+from pathlib import Path
+
+import numpy as np
+
+from ..core import Component, ModelError
+
+TARGETS = {"me": 1e-4, "cs": 1e-3}
+FMI_TYPES = {"me": "ModelExchange", "cs": "CoSimulation"}
+
+
+def _version(v) -> str:
+    v = {"2": "2.0", "3": "3.0"}.get(str(v), str(v))
+    if v not in ("2.0", "3.0"):
+        raise ModelError(f"FMI version must be 2.0 or 3.0, not {v!r}")
+    return v
+
+
+def _compiled(model):
+    from ..compile import CompiledModel, compile_model
+    from ..models import load_model
+
+    if isinstance(model, str):
+        model = load_model(model)
+    if isinstance(model, Component):
+        return compile_model(model)
+    if not isinstance(model, CompiledModel):
+        raise ModelError(f"crosscheck needs a model name, a System or a CompiledModel, not {type(model).__name__}")
+    return model
+
+
+def _steps(model, inputs, grid_steps):
+    """{path: (times, values)} piecewise-constant input tables checked against the grids."""
+    names = [fv.path for fv in model.inputs]
+    unknown = set(inputs or {}) - set(names)
+    if unknown:
+        raise ModelError(f"model {model.name!r} has no input {sorted(unknown)[0]!r}; its inputs are {names}")
+    out = {}
+    for fv in model.inputs:
+        spec = (inputs or {}).get(fv.path, fv.start)
+        if np.isscalar(spec):
+            t, v = np.array([0.0]), np.array([float(spec)])
+        else:
+            t, v = (np.atleast_1d(np.asarray(a, float)) for a in spec)
+            if t.ndim != 1 or t.shape != v.shape or t.size == 0 or np.any(np.diff(t) <= 0):
+                raise ModelError(f"input {fv.path}: expected strictly increasing step times and as many values")
+        for h in grid_steps:
+            k = t / h
+            if np.any(np.abs(k - np.round(k)) > 1e-6):
+                raise ModelError(f"input {fv.path}: step times {t.tolist()} must be multiples of {h:g} s")
+        out[fv.path] = (t, v)
+    return out
+
+
+def _fmpy_table(tables, t_end):
+    """The structured array fmpy wants: a repeated time at every step."""
+    times = sorted({0.0, t_end, *[float(x) for t, _ in tables.values() for x in t if 0 < x < t_end]})
+    rows = []
+    for k, tk in enumerate(times):
+        held = [float(v[max(np.searchsorted(t, tk, side="right") - 1, 0)]) for t, v in tables.values()]
+        before = [float(v[max(np.searchsorted(t, tk, side="left") - 1, 0)]) for t, v in tables.values()]
+        if 0 < k < len(times) - 1 and held != before:
+            rows.append((tk, *before))
+        rows.append((tk, *held))
+    return np.array(rows, dtype=[("time", float)] + [(n, float) for n in tables])
+
+
+def _on_grid(res, grid, names):
+    """fmpy rows at the grid times (the last row of each time, i.e. after an event)."""
+    t = res["time"]
+    idx = np.searchsorted(t, grid + 1e-9 * max(1.0, grid[-1]), side="right") - 1
+    if np.any(idx < 0) or np.any(np.abs(t[np.clip(idx, 0, None)] - grid) > 1e-9 * max(1.0, grid[-1])):
+        raise RuntimeError("fmpy result does not contain every output time")
+    return {n: np.asarray(res[n])[idx] for n in names}
+
+
+def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1e-3, t_end=None, dt=None,
+               params=None, inputs=None, out_dir=None, *, fmus=None, rtol=1e-8, verbose=False) -> dict:
+    """Cross-check the FMUs of ``model`` (a shipped model name, a System or a CompiledModel).
+
+    ``cs_step`` [s]: CS communication step; ``t_end``/``dt`` [s]: horizon and output step (default:
+    the model's default experiment); ``params``: {path: value} set in both; ``inputs``: {path:
+    constant | (step times, values)} (module docstring); ``out_dir``: where the FMUs are written
+    (default: a temporary directory); ``fmus``: {version: path} of already exported FMUs (kind
+    both) to check instead of exporting; ``rtol``: native tolerance (atol the same).
+    Returns the summary dict (``summary["ok"]``: every target met and no validation problem).
+    """
+    from fmpy import extract, read_model_description, simulate_fmu
+    from fmpy.validation import validate_fmu
+
+    from ..simulate import simulate
+    from .bridge import export_model
+
+    cm = _compiled(model)
+    versions = [_version(v) for v in fmi_versions]
+    bad = [k for k in kinds if k not in TARGETS]
+    if bad or not kinds:
+        raise ModelError(f"kinds must be among {sorted(TARGETS)}, got {list(kinds)}")
+    de = cm.default_experiment
+    t_end = float(t_end if t_end is not None else de.get("t_end", 10.0))
+    dt = float(dt if dt is not None else de.get("dt", 1e-3))
+    if "cs" in kinds and abs(dt / cs_step - round(dt / cs_step)) > 1e-6:
+        raise ModelError(f"dt = {dt:g} s must be a multiple of cs_step = {cs_step:g} s")
+    tables = _steps(cm, inputs, [dt] + ([cs_step] if "cs" in kinds else []))
+    params = dict(params or {})
+    unknown = set(params) - {fv.path for fv in cm.params}
+    if unknown:
+        raise ModelError(f"model {cm.name!r} has no parameter {sorted(unknown)[0]!r}")
+    names = [n for n, _, _ in cm.outputs] or [fv.path for fv in cm.states]
+
+    native_in = {p: {"t": t, "v": v, "hold": True} for p, (t, v) in tables.items()}
+    kw = dict(params=params, inputs=native_in, rtol=rtol, atol=rtol, variables="outputs")
+    simulate(cm, t_end, dt, **kw)                     # build and cache the integrator
+    ds = simulate(cm, t_end, dt, **kw)
+    grid = ds.time.values
+    native = {n: ds[n].values for n in names}
+    jumps = np.zeros(grid.size, bool)
+    for t, _ in tables.values():
+        jumps |= np.isin(np.round(grid / dt), np.round(t[t > 0] / dt))
+    summary = {"model": cm.name, "t_end": t_end, "dt": dt, "cs_step": cs_step, "native_rtol": rtol,
+               "native": {"solver": ds.attrs["solver"], "wall_time": ds.attrs["wall_time"],
+                          "rtf": ds.attrs["wall_time"] / t_end},
+               "inputs": {p: {"t": t.tolist(), "v": v.tolist()} for p, (t, v) in tables.items()},
+               "targets": TARGETS, "results": {}, "ok": True}
+    fmu_table = _fmpy_table(tables, t_end) if tables else None
+    with tempfile.TemporaryDirectory(prefix="hydroflex_xcheck_") as tmp:
+        root = Path(out_dir) if out_dir else Path(tmp)
+        for version in versions:
+            entry = {}
+            if fmus and version in fmus:
+                path, entry["export_time"] = Path(fmus[version]), None
+            else:
+                t0 = _time.perf_counter()
+                path = export_model(cm, root / f"{cm.name}_fmi{version[0]}.fmu", version, "both",
+                                    outputs=names, t_end=t_end, dt=dt)
+                entry["export_time"] = _time.perf_counter() - t0
+            entry["fmu"] = path.name
+            tunable = {v.name for v in read_model_description(str(path)).modelVariables
+                       if v.causality == "parameter" and v.variability == "tunable"}
+            if set(params) - tunable:
+                raise ModelError(f"FMU {path.name}: {sorted(set(params) - tunable)[0]!r} is not a tunable "
+                                 f"parameter of it, so it cannot be set as in the native run")
+            entry["validation"] = [str(p) for p in validate_fmu(str(path))]
+            unzipped = extract(str(path), unzipdir=str(Path(tmp) / f"x{version[0]}"))
+            for kind in kinds:
+                run = dict(fmi_type=FMI_TYPES[kind], stop_time=t_end, output_interval=dt if kind == "me"
+                           else cs_step, start_values=params, input=fmu_table, output=names)
+                t0 = _time.perf_counter()
+                res = simulate_fmu(unzipped, **run)
+                wall = _time.perf_counter() - t0
+                got = _on_grid(res, grid, names)
+                mask = ~jumps if kind == "cs" else np.ones(grid.size, bool)
+                dev = {n: float(np.max(np.abs(got[n] - native[n])[mask]) / (np.ptp(native[n]) or 1.0))
+                       for n in names}
+                worst = max(dev, key=dev.get)
+                ok = dev[worst] <= TARGETS[kind] and not entry["validation"]
+                entry[kind] = {"max_deviation": dev[worst], "worst_output": worst, "deviation": dev,
+                               "target": TARGETS[kind], "ok": ok, "wall_time": wall, "rtf": wall / t_end,
+                               "fmpy_over_native": wall / max(ds.attrs["wall_time"], 1e-12),
+                               "excluded_points": int((~mask).sum())}
+                summary["ok"] &= ok
+            summary["ok"] &= not entry["validation"]
+            summary["results"][version] = entry
+    if verbose:
+        print(json.dumps(summary, indent=2))
+    return summary
+
+
+def table(summaries) -> str:
+    """A markdown table (model x FMI version x kind -> max deviation, target, rtf) of summaries."""
+    lines = ["| model | FMI | kind | max deviation (worst output) | target | validation | export [s] | "
+             "fmpy wall/sim | native wall/sim |", "|---|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        for version, e in s["results"].items():
+            for kind in ("me", "cs"):
+                if kind not in e:
+                    continue
+                r = e[kind]
+                export = "-" if e["export_time"] is None else f"{e['export_time']:.2f}"
+                lines.append(f"| {s['model']} | {version} | {kind} | {r['max_deviation']:.2e} ({r['worst_output']}) | "
+                             f"{r['target']:g} | {len(e['validation'])} problems | {export} | {r['rtf']:.2e} | "
+                             f"{s['native']['rtf']:.2e} |")
+    return "\n".join(lines)
