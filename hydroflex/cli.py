@@ -95,6 +95,10 @@ def build_parser():
     b.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     b.add_argument("--case", action="append", help="run only this case (repeatable)")
     b.set_defaults(func=cmd_bench)
+    from .fmi.cli import register_cli as register_fmi
+    from .sweep import register_cli as register_sweep
+    register_fmi(sub)
+    register_sweep(sub)
     return ap
 
 

@@ -1,0 +1,680 @@
+"""Parameter sweeps: one compiled model, many runs, one Dataset over ``(run, time)``.
+
+    ds = sweep("rig", grid={"orifice.A": [5e-6, 1e-5, 2e-5]}, t_end=2.0, dt=1e-3)
+    ds["x"].sel(run=ds["orifice.A"] == 1e-5)          # or ds.set_index(run="orifice.A")
+
+Build once, solve many: the model is compiled once (once per worker process), a swept parameter
+is a value of the CasADi parameter vector ``p`` of the cached integrator, and every run is
+initialised by :func:`hydroflex.initialize.initial_point`, as in :func:`hydroflex.simulate`.
+
+Executors (results do not depend on the executor or the number of workers):
+
+``serial``     one :func:`simulate` call per run.
+``threads``    in this process; the runs of a chunk integrate side by side in CasADi's thread map
+               (``Function.map(n, "thread", workers)``). A Python thread pool does not help:
+               CasADi's buffer calls hold the GIL, and its DM calls release it but are not safe
+               when two threads use one integrator. Initialisation and result evaluation stay
+               serial Python, which bounds the speed-up.
+``processes``  a spawned process pool; each process receives the compiled model once (pickled)
+               and caches it with its integrators.
+``dask``       ``dask.distributed``: a LocalCluster of ``workers`` processes, or the scheduler at
+               ``scheduler``.
+An existing ``concurrent.futures`` executor or ``distributed.Client`` may be given as
+``executor`` to reuse warm workers.
+
+A run that fails (solver, initialisation) is recorded with ``status`` "failed", its error
+message and its partial data (NaN after the failure); the others go on. With ``out=DIR`` each
+finished chunk is written to ``DIR/chunks/`` at once and the result to ``DIR/sweep.nc``; called
+again with the same arguments, the sweep computes only the runs that are not there yet.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import inspect
+import itertools
+import json
+import multiprocessing
+import os
+import pickle
+import time as _time
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import xarray as xr
+
+from .compile import CompiledModel, compile_model
+from .core import Component, ModelError
+from .initialize import InitializationError, initial_point
+from .simulate import (SimulationError, U_left_right_differ, _check_bounds, _choose_solver,
+                       _dataset, _scaled_dae, input_profile, integrator_for, simulate)
+
+EXECUTORS = ("serial", "threads", "processes", "dask")
+SIMULATE_OPTIONS = ("solver", "rtol", "atol", "init", "start", "fix", "t0", "options")
+SCENARIO_KEYS = ("t_end", "dt", "inputs", "params", "outputs", "metrics")
+_DEFAULTS = {k: v.default for k, v in inspect.signature(simulate).parameters.items()
+             if k in SIMULATE_OPTIONS}
+
+
+# ----------------------------------------------------------------------------- one chunk of runs
+@dataclass(frozen=True)
+class Settings:
+    """What every run of a sweep shares; ``simulate`` keyword arguments plus the outputs."""
+
+    t_end: float
+    dt: float
+    outputs: tuple
+    variables: str = "outputs"          # simulate(variables=...): "outputs" or "all"
+    params: dict = field(default_factory=dict)
+    inputs: dict | None = None
+    sim: dict = field(default_factory=dict)
+
+    def get(self, option):
+        """A simulate option: given for this sweep or simulate's default."""
+        return self.sim.get(option, _DEFAULTS[option])
+
+    @property
+    def grid(self):
+        """The output times [s], checked as simulate checks them."""
+        t0 = self.get("t0")
+        n = int(round((self.t_end - t0) / self.dt)) if self.dt > 0 else 0
+        if not self.t_end > t0 or n < 1 or abs(n * self.dt - (self.t_end - t0)) > \
+                1e-9 * max(1.0, self.t_end):
+            raise ModelError(f"need t_end > t0 and t_end - t0 a whole number of dt > 0 (got "
+                             f"t0={t0}, t_end={self.t_end}, dt={self.dt})")
+        return t0 + self.dt * np.arange(n + 1)
+
+    def simulate(self, model, row):
+        return simulate(model, self.t_end, self.dt, params={**self.params, **row},
+                        inputs=self.inputs, variables=self.variables, **self.sim)
+
+
+def _outputs_of(ds, names, nt):
+    """(len(names), nt) array of a run's outputs; NaN past the end of a partial result."""
+    Y = np.full((len(names), nt), np.nan)
+    for k, name in enumerate(names):
+        v = ds[name].values
+        Y[k, :v.size] = v
+    return Y
+
+
+def _run_one(model, s: Settings, i, row):
+    """One run through :func:`simulate`: (index, status, error, warning, outputs)."""
+    nt = s.grid.size
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            ds = s.simulate(model, row)
+            result = (i, "ok", "", _outputs_of(ds, s.outputs, nt))
+        except SimulationError as err:
+            Y = _outputs_of(err.partial, s.outputs, nt) if err.partial is not None \
+                else np.full((len(s.outputs), nt), np.nan)
+            result = (i, "failed", str(err), Y)
+        except ModelError as err:
+            if not isinstance(err, InitializationError):
+                raise                     # a bad argument: the same for every run
+            result = (i, "failed", str(err), np.full((len(s.outputs), nt), np.nan))
+        except Exception as err:          # anything else a run raises stays with that run
+            result = (i, "failed", f"{type(err).__name__}: {err}",
+                      np.full((len(s.outputs), nt), np.nan))
+    return result[:3] + ("; ".join(str(w.message) for w in caught),) + result[3:]
+
+
+def _run_batch(model, s: Settings, rows, threads):
+    """The runs of a chunk side by side in CasADi's thread map, segment by segment as simulate
+    integrates (restarts at input jumps); a run that does not come out finite is re-run alone
+    through simulate, which reports its failure."""
+    solver = _choose_solver(model, s.get("solver"))
+    grid, t0 = s.grid, s.get("t0")
+    n = grid.size - 1
+    U, u0, slope = input_profile(model, s.inputs, grid)
+    _, Nx, Nz = _scaled_dae(model)
+    runs, done = [], {}
+    for i, row in rows:
+        p = model.param_values({**s.params, **row})
+        try:
+            x0, z0, _ = initial_point(model, p, U[:, 0], t0, mode=s.get("init"),
+                                      start=s.get("start"), fix=s.get("fix"))
+        except Exception:
+            done[i] = _run_one(model, s, i, row)
+            continue
+        runs.append((i, row, p, x0, z0))
+    c = len(runs)
+    X, Z = np.full((c, Nx.size, n + 1), np.nan), np.full((c, Nz.size, n + 1), np.nan)
+    for j, (_, _, _, x0, z0) in enumerate(runs):
+        X[j, :, 0], Z[j, :, 0] = x0, z0
+    P = np.array([r[2] for r in runs]).T.reshape(len(model.params), c)
+    jumps = np.flatnonzero(np.any(U_left_right_differ(model, s.inputs, grid), axis=0))
+    bounds = [0, *[int(k) for k in jumps if 0 < k < n], n]
+    for a, b in zip(bounds[:-1], bounds[1:]) if c else []:
+        F = integrator_for(model, solver, b - a, s.dt, s.get("rtol"), s.get("atol"),
+                           s.get("options"))
+        key = ("sweep_map", id(F), c, threads)
+        if key not in model.cache:
+            model.cache[key] = (F, F.map(c, "thread", threads))
+        Fm = model.cache[key][1]
+        args = {"x0": (X[:, :, a] / Nx).T, "z0": (Z[:, :, a] / Nz).T,
+                "p": np.vstack([P, np.full((1, c), grid[a])])}
+        if model.u.numel():
+            args["u"] = np.tile(np.vstack([u0[:, a:b], slope[:, a:b], grid[None, a:b]]), (1, c))
+        res = dict(zip(Fm.name_out(), _call_nan(Fm, [
+            args[k] if k in args and args[k].size else np.zeros((Fm.size1_in(q), Fm.size2_in(q)))
+            for q, k in enumerate(Fm.name_in())])))
+        X[:, :, a + 1:b + 1] = res["xf"].reshape(Nx.size, c, b - a).transpose(1, 0, 2) \
+            * Nx[None, :, None]
+        if Nz.size:
+            Z[:, :, a + 1:b + 1] = res["zf"].reshape(Nz.size, c, b - a).transpose(1, 0, 2) \
+                * Nz[None, :, None]
+    everything = s.variables == "all"
+    for j, (i, row, p, _, _) in enumerate(runs):
+        if not (np.isfinite(X[j]).all() and np.isfinite(Z[j]).all()):
+            done[i] = _run_one(model, s, i, row)
+            continue
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ds = _dataset(model, grid, X[j], Z[j], U, p, {}, everything=everything)
+            _check_bounds(model, ds)
+        done[i] = (i, "ok", "", "; ".join(str(w.message) for w in caught),
+                   _outputs_of(ds, s.outputs, grid.size))
+    return [done[i] for i, _ in rows]
+
+
+def _call_nan(f, args):
+    """call_dense with NaN-filled outputs: CasADi's thread map does not raise when one of its
+    evaluations fails, it leaves that run's outputs unwritten past the failure."""
+    buf, run = f.buffer()
+    keep = [np.asfortranarray(a, dtype=float).reshape(f.size1_in(k), f.size2_in(k), order="F")
+            for k, a in enumerate(args)]
+    for k, a in enumerate(keep):
+        buf.set_arg(k, memoryview(a.ravel(order="K")))
+    outs = [np.full((f.size1_out(k), f.size2_out(k)), np.nan, order="F") for k in range(f.n_out())]
+    for k, o in enumerate(outs):
+        buf.set_res(k, memoryview(o.ravel(order="K")))
+    try:
+        run()
+    except RuntimeError:        # a failed evaluation raised after all: every run is re-checked
+        for o in outs:
+            o[...] = np.nan
+    return outs
+
+
+def run_chunk(model, s: Settings, rows, threads=1):
+    """Solve ``rows`` [(run index, {path: value})]: a list of (index, status, error, warning,
+    outputs (n_outputs, n_time))."""
+    if threads > 1 and model.x.numel():
+        return _run_batch(model, s, rows, threads)
+    return [_run_one(model, s, i, row) for i, row in rows]
+
+
+# ----------------------------------------------------------------------------- worker processes
+@dataclass(frozen=True)
+class _Job:
+    """A sweep as a worker process receives it: the pickled compiled model and the settings."""
+
+    key: str
+    model: bytes
+    settings: Settings
+
+
+_WORKER_MODELS: dict[str, CompiledModel] = {}
+
+
+def _pack(model: CompiledModel, s: Settings) -> _Job:
+    bare = replace(model, cache={})
+    with ca.global_pickle_context():
+        blob = pickle.dumps(bare)
+    try:
+        pickle.dumps(s)
+    except Exception as err:
+        raise ModelError(f"the sweep's inputs or options cannot be sent to worker processes "
+                         f"({err}); use constants, tables or module-level functions") from None
+    return _Job(hashlib.sha256(blob).hexdigest(), blob, s)
+
+
+def _remote_chunk(job: _Job, rows):
+    """Worker side: unpickle the model once per process, then solve the rows."""
+    if job.key not in _WORKER_MODELS:
+        with ca.global_unpickle_context():
+            _WORKER_MODELS[job.key] = pickle.loads(job.model)
+    return run_chunk(_WORKER_MODELS[job.key], job.settings, rows)
+
+
+# ----------------------------------------------------------------------------- the sweep
+def _resolve_model(model) -> CompiledModel:
+    if isinstance(model, str):
+        from .models import load_model
+        model = load_model(model)
+    if isinstance(model, Component):
+        model = compile_model(model)
+    if not isinstance(model, CompiledModel):
+        raise ModelError(f"sweep needs a System, a CompiledModel or a shipped model name, not "
+                         f"{type(model).__name__}")
+    return model
+
+
+def _scenario(scenario, model) -> dict:
+    """A scenario's values: a mapping or object with any of SCENARIO_KEYS, or a callable
+    ``scenario(model)`` returning one."""
+    if scenario is None:
+        return {}
+    if callable(scenario) and not isinstance(scenario, dict):
+        scenario = scenario(model)
+    get = scenario.get if isinstance(scenario, dict) else lambda k: getattr(scenario, k, None)
+    return {k: get(k) for k in SCENARIO_KEYS if get(k) is not None}
+
+
+def _table(model, grid, samples):
+    """(paths, values (n_runs, n_paths)) from a grid {path: values} or a samples table."""
+    if (grid is None) == (samples is None):
+        raise ModelError("sweep needs exactly one of grid={path: values} or samples=table")
+    if grid is not None:
+        paths = list(grid)
+        values = list(itertools.product(*[np.atleast_1d(np.asarray(grid[p], float))
+                                          for p in paths]))
+    else:
+        if hasattr(samples, "to_dict") and hasattr(samples, "columns"):     # a DataFrame
+            samples = {c: samples[c].to_numpy() for c in samples.columns}
+        if isinstance(samples, (list, tuple)):                             # list of dicts
+            paths = list(samples[0]) if samples else []
+            samples = {p: [row[p] for row in samples] for p in paths}
+        paths = list(samples)
+        cols = [np.atleast_1d(np.asarray(samples[p], float)) for p in paths]
+        if len({c.size for c in cols}) > 1:
+            raise ModelError("samples: every parameter needs the same number of values (got "
+                             + ", ".join(f"{p}: {c.size}" for p, c in zip(paths, cols)) + ")")
+        values = list(zip(*cols))
+    for p in paths:
+        model.param_index(p)                     # names the parameter if there is none
+    values = np.array(values, float).reshape(-1, len(paths))
+    if not paths or not len(values):
+        raise ModelError("sweep: the grid or samples table has no runs")
+    return paths, values
+
+
+def _output_meta(model, names):
+    """{name: (units, long_name)} and the simulate(variables=...) mode the outputs need."""
+    decl = {n: (u, d or n) for n, u, d in model.outputs}
+    inputs = {fv.path: (fv.unit, fv.doc or "input") for fv in model.inputs}
+    variables = {fv.path: (fv.unit, fv.doc) for fv in model.variables}
+    meta = {}
+    for name in names:
+        found = decl.get(name) or inputs.get(name) or variables.get(name)
+        if found is None:
+            raise ModelError(f"model {model.name!r} has no output, input or variable {name!r}; "
+                             f"its outputs are {list(decl)}")
+        meta[name] = found
+    mode = "outputs" if all(n in decl or n in inputs for n in names) else "all"
+    return meta, mode
+
+
+def _fingerprint(model, s: Settings, paths, values) -> str:
+    """What must match for ``out/`` to be resumed: model structure, settings, inputs, table."""
+    grid = s.grid
+    U = np.concatenate([a.ravel() for a in input_profile(model, s.inputs, grid)])
+    desc = {"model": [model.name, [(fv.path, fv.start) for fv in model.params],
+                      [fv.path for fv in model.states], [fv.path for fv in model.algebraics],
+                      [o[0] for o in model.outputs]],
+            "settings": [s.t_end, s.dt, list(s.outputs), s.variables, sorted(s.params.items()),
+                         json.dumps(s.sim, sort_keys=True, default=repr)],
+            "inputs": hashlib.sha256(U.tobytes()).hexdigest(),
+            "paths": paths, "values": values.tolist()}
+    return hashlib.sha256(json.dumps(desc, default=repr).encode()).hexdigest()
+
+
+class _Store:
+    """``out/``: sweep.json (what the sweep is), chunks/*.nc (finished runs), sweep.nc."""
+
+    def __init__(self, out, fingerprint, manifest):
+        self.dir = Path(out)
+        self.chunks = self.dir / "chunks"
+        self.chunks.mkdir(parents=True, exist_ok=True)
+        path = self.dir / "sweep.json"
+        if path.exists():
+            old = json.loads(path.read_text())
+            if old.get("fingerprint") != fingerprint:
+                raise ModelError(f"{self.dir} holds a different sweep (model, table or settings "
+                                 "differ); give another out directory or remove it")
+        else:
+            path.write_text(json.dumps({"fingerprint": fingerprint, **manifest}, indent=1))
+
+    def load(self) -> list[xr.Dataset]:
+        parts = []
+        for f in sorted(self.chunks.glob("runs-*.nc")):
+            with xr.open_dataset(f) as ds:
+                parts.append(ds.load())
+        return parts
+
+    def save(self, ds: xr.Dataset):
+        runs = ds.run.values
+        path = self.chunks / f"runs-{runs.min():07d}-{runs.max():07d}.nc"
+        tmp = path.with_suffix(".tmp")
+        ds.to_netcdf(tmp)
+        os.replace(tmp, path)        # a chunk file is complete or absent
+
+
+class _Results:
+    """The sweep's results, filled chunk by chunk in run order: outputs (run, output, time),
+    status, error and warning per run."""
+
+    def __init__(self, s: Settings, meta, paths, values):
+        self.s, self.meta, self.paths, self.values = s, meta, paths, values
+        n = len(values)
+        self.Y = np.full((n, len(s.outputs), s.grid.size), np.nan)
+        self.text = {key: np.full(n, "", dtype=object) for key in ("status", "error", "warning")}
+        self.done = np.zeros(n, bool)
+
+    def add(self, results):
+        for i, status, error, warning, Y in results:
+            self.Y[i] = Y
+            self.text["status"][i], self.text["error"][i], self.text["warning"][i] = \
+                status, error, warning
+            self.done[i] = True
+
+    def add_dataset(self, ds):
+        idx = ds.run.values.astype(int)
+        for k, name in enumerate(self.s.outputs):
+            self.Y[idx, k] = ds[name].values
+        for key, arr in self.text.items():
+            arr[idx] = ds[key].values.astype(str)
+        self.done[idx] = True
+
+    def dataset(self, idx=None) -> xr.Dataset:
+        """All runs, or the runs ``idx``, as a Dataset over (run, time)."""
+        idx = np.arange(len(self.values)) if idx is None else np.asarray(idx, int)
+        data = {name: (("run", "time"), self.Y[idx, k],
+                       {"units": self.meta[name][0], "long_name": self.meta[name][1]})
+                for k, name in enumerate(self.s.outputs)}
+        data.update({key: ("run", arr[idx]) for key, arr in self.text.items()})
+        coords = {"run": idx, "time": ("time", self.s.grid, {"units": "s"})}
+        coords.update({p: ("run", self.values[idx, k]) for k, p in enumerate(self.paths)})
+        return xr.Dataset(data, coords=coords)
+
+
+def _chunks(todo, size):
+    return [todo[k:k + size] for k in range(0, len(todo), size)]
+
+
+def _progress(total, initial, enabled, name):
+    from tqdm.auto import tqdm
+    return tqdm(total=total, initial=initial, unit="run", desc=f"sweep {name}",
+                disable=None if enabled is None else not enabled)
+
+
+def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=None, dt=None,
+          inputs=None, params=None, metrics=None, executor="serial", workers=None,
+          scheduler=None, out=None, chunk=None, progress=None, **simulate_options) -> xr.Dataset:
+    """Simulate ``model`` once per row of a parameter table; one Dataset over (run, time).
+
+    ``model``: System, CompiledModel or shipped model name. ``grid``: {path: values}, every
+    combination (the last path varies fastest); ``samples``: {path: values} of equal length, a
+    list of {path: value} or a DataFrame, one run per row. ``outputs``: names of declared
+    outputs, inputs or variables (default: the declared outputs). ``t_end``, ``dt`` [s],
+    ``inputs``, ``params`` (fixed for every run) and further ``simulate`` options
+    (solver, rtol, atol, init, start, fix, t0, options) are shared by all runs.
+    ``scenario``: a mapping or object with any of t_end, dt, inputs, params, outputs, metrics
+    (or a callable ``scenario(model)`` returning one); explicit arguments take precedence.
+    ``metrics(ds_run) -> {name: float}`` is called on each successful run's Dataset (its
+    outputs over time) and adds one variable per name along ``run``.
+    ``executor``: "serial", "threads", "processes", "dask" or an existing
+    concurrent.futures executor or distributed.Client; ``workers``: threads or processes
+    (default: the CPU count); ``scheduler``: a Dask scheduler address. ``out``: directory for
+    incremental results and resuming; ``chunk``: runs per task; ``progress``: show a bar
+    (default: when on a terminal).
+
+    The result has the outputs over (run, time), the swept parameters as coordinates along
+    ``run``, ``status`` ("ok", "failed", "metrics_failed"), ``error`` and ``warning`` per run.
+    """
+    unknown = set(simulate_options) - set(SIMULATE_OPTIONS)
+    if unknown:
+        raise ModelError(f"sweep got unexpected option {sorted(unknown)[0]!r}; simulate options "
+                         f"are {list(SIMULATE_OPTIONS)}")
+    model = _resolve_model(model)
+    sc = _scenario(scenario, model)
+    pick = lambda value, key, default=None: value if value is not None else sc.get(key, default)
+    de = model.default_experiment
+    outputs = tuple(pick(outputs, "outputs", [o[0] for o in model.outputs]))
+    if not outputs:
+        raise ModelError(f"model {model.name!r} declares no outputs; pass outputs=[...]")
+    meta, mode = _output_meta(model, outputs)
+    s = Settings(float(pick(t_end, "t_end", de.get("t_end", 10.0))),
+                 float(pick(dt, "dt", de.get("dt", 1e-3))), outputs, mode,
+                 dict(pick(params, "params", {})), pick(inputs, "inputs"), simulate_options)
+    metrics = pick(metrics, "metrics")
+    paths, values = _table(model, grid, samples)
+    clash = set(paths) & (set(outputs) | {"status", "error", "warning", "run", "time"})
+    if clash:
+        raise ModelError(f"swept parameter {sorted(clash)[0]!r} clashes with a result name")
+    rows = [dict(zip(paths, map(float, v))) for v in values]
+    for i, row in enumerate(rows):          # bad values fail here, naming run and parameter
+        try:
+            model.param_values({**s.params, **row})
+        except ModelError as err:
+            raise ModelError(f"run {i}: {err}") from None
+    store = None
+    if out is not None:
+        store = _Store(out, _fingerprint(model, s, paths, values),
+                       {"model": model.name, "parameters": paths, "runs": len(rows)})
+    results = _Results(s, meta, paths, values)
+    for part in store.load() if store else []:
+        results.add_dataset(part)
+    todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
+    workers = int(workers or os.cpu_count() or 1)
+
+    def on_done(chunk_results):
+        results.add(chunk_results)
+        if store:
+            store.save(results.dataset([r[0] for r in chunk_results]))
+
+    with _progress(len(rows), int(results.done.sum()), progress, model.name) as bar:
+        if todo:
+            _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar)
+    ds = results.dataset()
+    ds.attrs.update(model=model.name, t_end=s.t_end, dt=s.dt, swept=json.dumps(paths),
+                    outputs=json.dumps(list(outputs)),
+                    parameters=json.dumps(dict(s.params)), runs=len(rows))
+    if metrics is not None:
+        ds = _add_metrics(ds, metrics)
+    if store:
+        tmp = store.dir / "sweep.nc.tmp"
+        ds.to_netcdf(tmp)
+        os.replace(tmp, store.dir / "sweep.nc")
+    return ds
+
+
+def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
+    """Run the todo rows in chunks on the executor; ``on_done(results)`` as each chunk ends."""
+    kind = executor if isinstance(executor, str) else (
+        "dask" if type(executor).__module__.startswith("distributed") else "pool")
+    if kind not in EXECUTORS + ("pool",):
+        raise ModelError(f"executor must be one of {list(EXECUTORS)}, a concurrent.futures "
+                         f"executor or a distributed.Client, not {executor!r}")
+    if scheduler is not None and kind != "dask":
+        raise ModelError("scheduler= needs executor='dask'")
+    local = kind in ("serial", "threads")
+    if chunk:
+        size = int(chunk)
+    elif local:
+        size = max(16, 4 * workers)
+    else:                       # about four tasks per worker, at most 32 runs each
+        size = max(1, min(32, -(-len(todo) // (4 * workers))))
+    pieces = _chunks(todo, size)
+    if local:
+        threads = workers if kind == "threads" else 1
+        for piece in pieces:
+            on_done(run_chunk(model, s, piece, threads))
+            bar.update(len(piece))
+        return
+    job = _pack(model, s)
+    if kind == "dask":
+        _execute_dask(job, pieces, executor, workers, scheduler, on_done, bar)
+        return
+    own = kind == "processes"
+    pool = cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) \
+        if own else executor
+    futures = [pool.submit(_remote_chunk, job, piece) for piece in pieces]
+    try:
+        for fut in cf.as_completed(futures):
+            results = fut.result()
+            on_done(results)
+            bar.update(len(results))
+    finally:
+        for fut in futures:
+            fut.cancel()
+        if own:
+            pool.shutdown(cancel_futures=True)
+
+
+def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
+    import logging
+
+    from distributed import Client, LocalCluster, as_completed
+    own = isinstance(client, str)
+    if own:
+        client = Client(scheduler) if scheduler else Client(LocalCluster(
+            n_workers=workers, threads_per_worker=1, dashboard_address=None,
+            silence_logs=logging.ERROR))
+    try:
+        job_f = client.scatter(job, broadcast=True)
+        futures = [client.submit(_remote_chunk, job_f, piece, pure=False) for piece in pieces]
+        for _, results in as_completed(futures, with_results=True):
+            on_done(results)
+            bar.update(len(results))
+    finally:
+        if own:
+            cluster = client.cluster
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+def _add_metrics(ds, metrics):
+    """Per-run metrics(ds_run) -> {name: float} as variables along run; NaN where not ok."""
+    n = ds.sizes["run"]
+    values: dict[str, np.ndarray] = {}
+    status, error = ds["status"].values.copy(), ds["error"].values.copy()
+    for k in range(n):
+        if status[k] != "ok":
+            continue
+        try:
+            got = {name: float(v) for name, v in metrics(ds.isel(run=k)).items()}
+        except Exception as err:
+            status[k], error[k] = "metrics_failed", f"metrics: {type(err).__name__}: {err}"
+            continue
+        for name, v in got.items():
+            if name in ds.variables:
+                raise ModelError(f"metric {name!r} clashes with a result variable of the sweep")
+            values.setdefault(name, np.full(n, np.nan))[k] = v
+    ds = ds.assign({name: ("run", v) for name, v in values.items()})
+    ds["status"], ds["error"] = ("run", status), ("run", error)
+    return ds
+
+
+# ----------------------------------------------------------------------------- command line
+def _parse_assignments(items, option, many):
+    out = {}
+    for item in items or []:
+        path, sep, text = item.partition("=")
+        if not sep or not path.strip():
+            raise ModelError(f"{option} expects PATH={'v1,v2,...' if many else 'VALUE'}, got "
+                             f"{item!r}")
+        try:
+            if many and text.count(":") == 2:           # lo:hi:n, n values evenly spaced
+                lo, hi, num = text.split(":")
+                out[path.strip()] = list(np.linspace(float(lo), float(hi), int(num)))
+            elif many:
+                out[path.strip()] = [float(v) for v in text.split(",")]
+            else:
+                out[path.strip()] = float(text)
+        except ValueError:
+            raise ModelError(f"{option} {path}: {text!r} is not a number list") from None
+    return out
+
+
+def _load_scenario(spec):
+    import importlib
+    mod, sep, name = spec.partition(":")
+    try:
+        return getattr(importlib.import_module(mod), name) if sep else None
+    except (ImportError, AttributeError) as err:
+        raise ModelError(f"--scenario {spec}: {err}") from None
+
+
+def _cmd_sweep(args):
+    scenario = _load_scenario(args.scenario) if args.scenario else None
+    if args.scenario and scenario is None:
+        raise ModelError(f"--scenario expects MODULE:NAME, got {args.scenario!r}")
+    t = _time.perf_counter()
+    ds = sweep(args.model, scenario, grid=_parse_assignments(args.grid, "--grid", True),
+               params=_parse_assignments(args.set, "--set", False) or None,
+               outputs=args.output, t_end=args.t_end, dt=args.dt, executor=args.executor,
+               workers=args.workers, scheduler=args.scheduler, out=args.out)
+    ok = int((ds["status"] == "ok").sum())
+    print(f"{args.model}: {ds.sizes['run']} runs ({ok} ok, {ds.sizes['run'] - ok} failed) in "
+          f"{_time.perf_counter() - t:.2f} s; wrote {Path(args.out) / 'sweep.nc'}")
+
+
+def register_cli(subparsers):
+    """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
+    s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; write "
+                                            "DIR/sweep.nc (resumable)")
+    s.add_argument("model")
+    s.add_argument("--grid", action="append", required=True, metavar="PATH=v1,v2,...",
+                   help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
+    s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
+    s.add_argument("--output", action="append", help="result variable (default: the outputs)")
+    s.add_argument("--scenario", metavar="MODULE:NAME", help="scenario object or callable")
+    s.add_argument("--t-end", type=float, default=None, help="end time [s]")
+    s.add_argument("--dt", type=float, default=None, help="output step [s]")
+    s.add_argument("--executor", default="serial", choices=EXECUTORS)
+    s.add_argument("--workers", type=int, default=None, help="threads or processes")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: local)")
+    s.add_argument("--out", required=True, help="result directory (chunks/, sweep.nc)")
+    s.set_defaults(func=_cmd_sweep)
+    return s
+
+
+# ----------------------------------------------------------------------------- benchmark
+def benchmark_sweep(n_runs=64, t_end=10.0, dt=1e-3, workers=2, model="rig",
+                    path="orifice.A", values=(5e-6, 2e-5), repeat=3) -> dict:
+    """Throughput [runs/s] of an ``n_runs`` sweep of ``path`` over ``values`` (lo, hi), per
+    executor; "cold" includes starting the pool or cluster, "warm" reuses one. Best of
+    ``repeat``. Also the time of one ``simulate`` call [s] and the sweep's serial overhead per
+    run [s] over it, the speed-ups over serial and the largest difference from serial."""
+    from distributed import Client, LocalCluster
+    m = _resolve_model(model)
+    grid = {path: np.linspace(values[0], values[1], n_runs)}
+    kw = dict(grid=grid, t_end=t_end, dt=dt, progress=False)
+
+    def best(fn):
+        times, ds = [], None
+        for _ in range(repeat):
+            t = _time.perf_counter()
+            ds = fn()
+            times.append(_time.perf_counter() - t)
+        return min(times), ds
+
+    simulate(m, t_end, dt, variables="outputs")
+    t_sim = best(lambda: [simulate(m, t_end, dt, variables="outputs", params={path: v})
+                          for v in grid[path][:8]])[0] / 8
+    timing, results = {}, {}
+    for name in ("serial", "threads", "processes", "dask"):
+        timing[name], results[name] = best(lambda: sweep(m, executor=name, workers=workers, **kw))
+    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        sweep(m, executor=pool, **dict(kw, grid={path: grid[path][:2 * workers]}))
+        timing["processes_warm"], results["processes_warm"] = best(
+            lambda: sweep(m, executor=pool, **kw))
+    with LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None) as cl, \
+            Client(cl) as client:
+        sweep(m, executor=client, **dict(kw, grid={path: grid[path][:2 * workers]}))
+        timing["dask_warm"], results["dask_warm"] = best(lambda: sweep(m, executor=client, **kw))
+    ref = results["serial"]
+    outs = json.loads(ref.attrs["outputs"])
+    return {"n_runs": n_runs, "workers": workers, "simulate_s": t_sim,
+            "overhead_per_run_s": timing["serial"] / n_runs - t_sim,
+            "runs_per_s": {k: n_runs / v for k, v in timing.items()},
+            "speedup": {k: timing["serial"] / v for k, v in timing.items()},
+            "max_diff": {k: max(float(np.nanmax(np.abs(ds[o].values - ref[o].values)))
+                                for o in outs) for k, ds in results.items()}}

@@ -1,0 +1,177 @@
+"""Sweeps: agreement with single simulate calls, executors, failures, resuming, physics, CLI."""
+import argparse
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import hydroflex
+import hydroflex.sweep as hs
+from hydroflex import Component, ModelError, Param, System, Var, compile_model, der, simulate
+from hydroflex.sweep import register_cli, sweep
+
+AREAS = [5e-6, 1e-5, 2e-5]
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return compile_model(hydroflex.load_model("rig"))
+
+
+class KBlowup(Component):
+    """dx/dt = k x^2, x(0) = 1: x = 1/(1 - k t) blows up at t = 1/k."""
+    x = Var(1.0, max=1e6)
+    k = Param(1.0, unit="1/s")
+
+    def equations(self):
+        yield der(self.x) == self.k * self.x ** 2
+
+
+def blowup():
+    s = System("blowup")
+    s.add(part=KBlowup())
+    s.output("x", s.part.x, "1", "state")
+    return s
+
+
+def test_runs_equal_individual_simulate_calls(rig):
+    ds = sweep(rig, grid={"orifice.A": AREAS}, t_end=1.0, dt=1e-3, progress=False)
+    assert ds["x"].dims == ("run", "time") and ds.sizes["run"] == 3
+    assert list(ds["orifice.A"].values) == AREAS and ds["p"].attrs["units"] == "Pa"
+    assert list(ds["status"].values) == ["ok"] * 3
+    for k, area in enumerate(AREAS):
+        ref = simulate(rig, 1.0, 1e-3, params={"orifice.A": area})
+        for name in ("x", "v", "p"):
+            np.testing.assert_array_equal(ds[name].isel(run=k).values, ref[name].values)
+
+
+def test_results_do_not_depend_on_executor_or_workers(rig):
+    kw = dict(grid={"orifice.A": AREAS, "load.m": [400.0, 600.0]}, t_end=0.5, dt=1e-3,
+              progress=False)
+    ref = sweep(rig, executor="serial", **kw)
+    assert ref.sizes["run"] == 6 and list(ref["load.m"].values[:2]) == [400.0, 600.0]
+    for executor, workers in (("threads", 2), ("threads", 3), ("processes", 2), ("dask", 2)):
+        ds = sweep(rig, executor=executor, workers=workers, chunk=2, **kw)
+        for name in ("x", "v", "p", "orifice.A", "load.m"):
+            np.testing.assert_array_equal(ds[name].values, ref[name].values, err_msg=executor)
+
+
+@pytest.mark.parametrize("executor", ["serial", "threads"])
+def test_a_failed_run_is_recorded_and_the_others_go_on(executor):
+    ks = [0.5, 2.0, 0.25, 4.0]        # blow-up at t = 2, 0.5, 4, 0.25 s; t_end = 1 s
+    ds = sweep(blowup(), samples={"part.k": ks}, t_end=1.0, dt=0.01, rtol=1e-9, atol=1e-9,
+               executor=executor, workers=2, progress=False)
+    assert list(ds["status"].values) == ["ok", "failed", "ok", "failed"]
+    for k in (1, 3):
+        assert "part.x" in ds["error"].values[k] and "failed after t = " in ds["error"].values[k]
+        x = ds["x"].isel(run=k).values
+        reached = np.isfinite(x)
+        t_fail = 1 / ks[k]
+        assert 0.9 * t_fail < ds.time.values[reached][-1] < t_fail     # partial data kept
+        assert np.isnan(x[-1])
+    t = ds.time.values
+    for k in (0, 2):
+        assert ds["error"].values[k] == ""
+        np.testing.assert_allclose(ds["x"].isel(run=k), 1 / (1 - ks[k] * t), rtol=1e-6)
+
+
+def test_resume_after_interruption_computes_only_the_missing_runs(rig, tmp_path, monkeypatch):
+    kw = dict(grid={"orifice.A": np.linspace(5e-6, 2e-5, 8)}, t_end=0.3, dt=1e-3, chunk=2,
+              out=tmp_path, progress=False)
+    fresh = sweep(rig, **dict(kw, out=None))
+    real, computed = hs.run_chunk, []
+
+    def counting(model, s, rows, threads=1, stop_after=None):
+        if stop_after is not None and len(computed) >= stop_after:
+            raise KeyboardInterrupt
+        computed.extend(i for i, _ in rows)
+        return real(model, s, rows, threads)
+
+    monkeypatch.setattr(hs, "run_chunk", lambda *a: counting(*a, stop_after=4))
+    with pytest.raises(KeyboardInterrupt):
+        sweep(rig, **kw)
+    assert computed == [0, 1, 2, 3] and len(list((tmp_path / "chunks").glob("*.nc"))) == 2
+    monkeypatch.setattr(hs, "run_chunk", counting)
+    ds = sweep(rig, **kw)
+    assert computed == list(range(8))                      # 4..7 only on resuming
+    for name in ("x", "v", "p", "orifice.A"):
+        np.testing.assert_array_equal(ds[name].values, fresh[name].values)
+    on_disk = xr.open_dataset(tmp_path / "sweep.nc")
+    np.testing.assert_array_equal(on_disk["x"].values, fresh["x"].values)
+    on_disk.close()
+    sweep(rig, **kw)
+    assert len(computed) == 8                              # all done: nothing recomputed
+    with pytest.raises(ModelError, match="different sweep"):
+        sweep(rig, **dict(kw, t_end=0.2))
+
+
+def test_larger_orifice_area_rises_faster(rig):
+    def rise_time(ds):      # to 90 % of the stroke change [s]
+        x = ds["x"].values
+        return {"t90": float(ds.time[np.argmax(x >= x[0] + 0.9 * (x[-1] - x[0]))])}
+
+    scenario = {"t_end": 3.0, "dt": 1e-3, "metrics": rise_time}
+    areas = np.geomspace(4e-6, 4e-5, 5)
+    ds = sweep(rig, scenario, grid={"orifice.A": areas}, executor="threads", workers=2,
+               progress=False)
+    t90 = ds["t90"].values
+    assert ds["t90"].dims == ("run",) and np.all(np.diff(t90) < 0), t90
+    assert np.all(np.diff(ds["x"].sel(time=0.05).values) > 0)
+    # every run settles where the force balance (p_s - p_atm) A_a = m g + c (x - s0) holds,
+    # to within the static friction band Fs / c
+    x_eq = 0.1 + ((100e5 - 101325) * 2e-3 - 500 * 9.81) / 1e5
+    assert np.all(np.abs(ds["x"].isel(time=-1).values - x_eq) < 1500 / 1e5)
+
+
+def test_bad_arguments_are_named(rig):
+    with pytest.raises(ModelError, match="no parameter 'orifice.B'"):
+        sweep(rig, grid={"orifice.B": [1.0]}, progress=False)
+    with pytest.raises(ModelError, match="run 1: .*orifice.A"):
+        sweep(rig, samples=[{"orifice.A": 1e-5}, {"orifice.A": -1e-5}], progress=False)
+    with pytest.raises(ModelError, match="exactly one of grid"):
+        sweep(rig, grid={"orifice.A": [1e-5]}, samples={"orifice.A": [1e-5]})
+    with pytest.raises(ModelError, match="same number of values"):
+        sweep(rig, samples={"orifice.A": [1e-5, 2e-5], "load.m": [500.0]})
+    with pytest.raises(ModelError, match="no output, input or variable 'y'"):
+        sweep(rig, grid={"orifice.A": [1e-5]}, outputs=["y"])
+    with pytest.raises(ModelError, match="executor must be one of"):
+        sweep(rig, grid={"orifice.A": [1e-5]}, t_end=0.01, executor="mpi", progress=False)
+
+
+def test_variable_outputs_and_samples_table(rig):
+    ds = sweep(rig, samples={"orifice.A": [1e-5, 2e-5], "supply.p": [80e5, 120e5]},
+               outputs=["orifice.q", "x"], t_end=0.2, dt=1e-3, progress=False)
+    ref = simulate(rig, 0.2, 1e-3, params={"orifice.A": 2e-5, "supply.p": 120e5})
+    np.testing.assert_array_equal(ds["orifice.q"].isel(run=1).values, ref["orifice.q"].values)
+    assert ds["orifice.q"].attrs["units"] == "m^3/s"
+
+
+def test_cli_round_trip(tmp_path):
+    code = ("import argparse, sys; from hydroflex.sweep import register_cli; "
+            "ap = argparse.ArgumentParser(); register_cli(ap.add_subparsers()); "
+            "a = ap.parse_args(sys.argv[1:]); a.func(a)")
+    out = tmp_path / "s"
+    r = subprocess.run([sys.executable, "-c", code, "sweep", "rig", "--grid",
+                        "orifice.A=1e-5,2e-5", "--grid", "load.m=400:600:3", "--t-end", "0.2",
+                        "--dt", "1e-3", "--executor", "threads", "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "6 runs (6 ok, 0 failed)" in r.stdout
+    with xr.open_dataset(out / "sweep.nc") as ds:
+        assert ds.sizes == {"run": 6, "time": 201}
+        assert list(ds["load.m"].values) == [400.0, 500.0, 600.0] * 2
+    ap = argparse.ArgumentParser()
+    register_cli(ap.add_subparsers())
+    args = ap.parse_args(["sweep", "rig", "--grid", "orifice.A=abc", "--out", str(out)])
+    with pytest.raises(ModelError, match="orifice.A: 'abc' is not a number list"):
+        args.func(args)
+
+
+def test_an_argument_error_stops_the_sweep_instead_of_failing_every_run(rig):
+    with pytest.raises(ModelError, match="solver must be"):
+        sweep(rig, grid={"orifice.A": AREAS}, t_end=0.1, dt=1e-3, solver="euler",
+              progress=False)
+    with pytest.raises(ModelError, match="whole number of dt"):
+        sweep(rig, grid={"orifice.A": AREAS}, t_end=0.1, dt=0.03, progress=False)
