@@ -9,3 +9,5 @@ from .hydraulic import (P_ATM, CheckValve, Cylinder, FlowSensor, FlowSource, Hos
 from .rotational import (AngleSensor, AngularSpeedSensor, Inertia, RotCompliant, RotDamper,
                          RotFixed, RotFlange, RotSpring, RotSpringDamper, Torque, TorqueSensor)
 from . import planar
+from .actuators import PlanarCylinder
+from .vehicle import Tyre

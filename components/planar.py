@@ -19,9 +19,9 @@ class Frame(Connector):
     """Planar frame: x, y [m], phi [rad]; fx, fy [N], tau [N.m] on the component (world frame)."""
 
     domain = "planar"
-    x = Across(0.0, unit="m", doc="x position", nominal=1.0)
-    y = Across(0.0, unit="m", doc="y position", nominal=1.0)
-    phi = Across(0.0, unit="rad", doc="angle")
+    x = Across(0.0, unit="m", doc="x position", nominal=1.0, state_priority=-1)
+    y = Across(0.0, unit="m", doc="y position", nominal=1.0, state_priority=-1)
+    phi = Across(0.0, unit="rad", doc="angle", state_priority=-1)
     fx = Through(0.0, unit="N", doc="force x on the component", nominal=1e3)
     fy = Through(0.0, unit="N", doc="force y on the component", nominal=1e3)
     tau = Through(0.0, unit="N.m", doc="torque on the component", nominal=1e3)
@@ -177,8 +177,11 @@ class Revolute(Component):
     k = Param(0.0, unit="N.m/rad", min=0, doc="rotational stiffness")
     c = Param(0.0, unit="N.m.s/rad", min=0, doc="rotational damping")
     phi_rel0 = Param(0.0, unit="rad", doc="unstretched relative angle")
-    phi_rel = Var(0.0, unit="rad", doc="relative angle frame_b - frame_a")
-    w_rel = Var(0.0, unit="rad/s", doc="relative angular velocity", nominal=0.1)
+    # joint coordinates make the best states (as Modelica's StateSelect.prefer)
+    phi_rel = Var(0.0, unit="rad", doc="relative angle frame_b - frame_a", state_priority=1)
+    w_rel = Var(0.0, unit="rad/s", doc="relative angular velocity", nominal=0.1,
+                state_priority=1)
+    a_rel = Var(0.0, unit="rad/s^2", doc="relative angular acceleration", nominal=1.0)
 
     def joint_torque(self):
         """Torque [N.m] the joint's spring-damper takes at frame_b (exerts -that on body b)."""
@@ -190,6 +193,7 @@ class Revolute(Component):
         yield b.y == a.y
         yield self.phi_rel == b.phi - a.phi
         yield self.w_rel == der(self.phi_rel)
+        yield self.a_rel == der(self.w_rel)
         yield a.fx + b.fx == 0
         yield a.fy + b.fy == 0
         yield b.tau == self.joint_torque()
@@ -210,8 +214,9 @@ class Prismatic(Component):
     k = Param(0.0, unit="N/m", min=0, doc="stiffness")
     c = Param(0.0, unit="N.s/m", min=0, doc="damping")
     s0 = Param(0.0, unit="m", doc="unstretched position")
-    s = Var(0.0, unit="m", doc="position along the axis", nominal=0.1)
-    v = Var(0.0, unit="m/s", doc="velocity along the axis", nominal=0.1)
+    s = Var(0.0, unit="m", doc="position along the axis", nominal=0.1, state_priority=1)
+    v = Var(0.0, unit="m/s", doc="velocity along the axis", nominal=0.1, state_priority=1)
+    a = Var(0.0, unit="m/s^2", doc="acceleration along the axis", nominal=1.0)
     f = Var(0.0, unit="N", doc="axial force in the joint (tension positive)", nominal=1e3)
 
     def equations(self):
@@ -221,6 +226,7 @@ class Prismatic(Component):
         yield b.y == a.y + wy * self.s
         yield b.phi == a.phi
         yield self.v == der(self.s)
+        yield self.a == der(self.v)
         yield a.fx + b.fx == 0
         yield a.fy + b.fy == 0
         yield a.tau + b.tau + cross(wx * self.s, wy * self.s, b.fx, b.fy) == 0
@@ -232,8 +238,9 @@ class LineForce(Component):
     """A massless line between two frames with a 1-D flange pair, so that a translational
     element (a hydraulic Cylinder, a spring) acts along it.
 
-    flange_b.s - flange_a.s = |r_b - r_a| (flange_a.s = 0); the flange forces act on the
-    frames along the unit vector from a to b; no torques.  Connectors: frame_a, frame_b,
+    flange_b.s - flange_a.s = |r_b - r_a| (flange_a.s = 0); the force a flange receives is
+    passed on to its frame's body along the unit vector e from a to b (the massless line is
+    in balance: (f_a + f_b) e + frame_a.f + frame_b.f = 0); no torques.  Connectors: frame_a, frame_b,
     flange_a, flange_b (translational).
     """
 
@@ -252,8 +259,8 @@ class LineForce(Component):
         yield self.flange_b.s == self.length
         yield b.fx == -self.flange_b.f * ex
         yield b.fy == -self.flange_b.f * ey
-        yield a.fx == self.flange_a.f * ex
-        yield a.fy == self.flange_a.f * ey
+        yield a.fx == -self.flange_a.f * ex
+        yield a.fy == -self.flange_a.f * ey
         yield a.tau == 0
         yield b.tau == 0
 

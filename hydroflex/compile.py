@@ -589,12 +589,19 @@ class _Compiler:
                         ca.is_linear(self.E[i].res, ca.vertcat(self.V[d].sym, self.V[w].sym)):
                     partner[w] = self.V[d].base
 
-        def preference(j):      # higher: rather a state
+        def preference(j):
+            """Sort key, lowest first made a dummy: second and higher derivatives, then no
+            user-fixed start value, then lower declared state priority; ties: the variables
+            declared later first; a position before its own velocity (der(p) or a w with
+            der(p) = w), so that positions and their velocities stay states together."""
             fv = self.V[j]
-            base = self.V[fv.base] if fv.base >= 0 else fv
-            pos = self.V[partner[j]] if j in partner else fv
-            return (fv.state_priority + base.state_priority * (fv.level == 0),
-                    fv.start_given or pos.start_given, -fv.level)
+            if j in partner:
+                pos, order = partner[j], 1
+            else:
+                pos, order = (fv.base, fv.level) if fv.base >= 0 else (j, fv.level)
+            pv = self.V[pos]
+            return (order < 2, fv.start_given or pv.start_given,
+                    max(fv.state_priority, pv.state_priority), -pos, order)
         dummies = []
         for j in sorted(cand, key=preference):
             if len(dummies) == n_dummy:
@@ -716,7 +723,8 @@ class _Compiler:
             out_exprs.append(resolve(e))
         names = {fv.sym.name() for fv in flat.params + flat.inputs} | {s.name() for s in state_syms} \
             | {s.name() for s in z_syms}
-        leftover = [s for e in ode + alg + exprs + out_exprs for s in ca.symvar(ca.SX(e))
+        everything = ca.vertcat(*[ca.SX(e) for e in ode + alg + exprs + out_exprs])
+        leftover = [s for s in ca.symvar(everything)
                     if s.name() not in names and not ca.is_equal(s, time)]
         if leftover:
             nm = self.name_map()

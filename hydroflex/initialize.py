@@ -14,6 +14,8 @@ so a residual below ``tol`` means "consistent to ``tol`` of each variable's scal
 """
 from __future__ import annotations
 
+import fnmatch
+
 import casadi as ca
 import numpy as np
 from scipy.optimize import least_squares
@@ -30,12 +32,12 @@ def _var_index(model):
     return {fv.path: k for k, fv in enumerate(model.variables)}
 
 
-def _problem(model, mode, held_paths):
+def _problem(model, mode, held_paths, free=()):
     """Cached residual and Jacobian of the initial equations in the scaled unknowns w.
 
     Function (w, p, u, t, held values, state guesses) -> residuals; plus their labels.
     """
-    key = ("init", mode, held_paths)
+    key = ("init", mode, held_paths, free)
     if key in model.cache:
         return model.cache[key]
     index = _var_index(model)
@@ -57,8 +59,10 @@ def _problem(model, mode, held_paths):
         rows.append((values[index[path]] - held[k]) / model.variables[index[path]].scale)
         labels.append(f"start value {path}")
     if mode == "steady":
-        rows.append(subst(model.ode) / sx)
-        labels += [f"der({fv.path}) = 0" for fv in model.states]
+        keep = [k for k, fv in enumerate(model.states) if fv.path not in free]
+        if keep:
+            rows.append(ca.vertcat(*[subst(model.ode[k]) / sx[k] for k in keep]))
+        labels += [f"der({model.states[k].path}) = 0" for k in keep]
     else:
         # hold every state that the given start values leave undetermined at its guess
         sofar = ca.vertcat(*rows) if rows else ca.SX(0, 1)
@@ -80,11 +84,14 @@ def _problem(model, mode, held_paths):
     return model.cache[key]
 
 
-def initial_point(model, p, u0, t0=0.0, *, mode="start", start=None, fix=None, tol=1e-8):
+def initial_point(model, p, u0, t0=0.0, *, mode="start", start=None, fix=None, free=(),
+                  tol=1e-8):
     """Return (x0, z0, info) consistent with ``model``'s equations at time t0.
 
     ``start``: {path: value} extra start values (held in mode "start", guesses in "steady");
-    ``fix``: {path: value} values held in mode "steady".
+    ``fix``: {path: value} values held in mode "steady"; ``free``: state paths or glob
+    patterns whose derivative is not forced to zero in "steady" (e.g. the pressures of
+    chambers closed by leaking valves, which the load then determines).
     """
     if mode not in ("start", "steady"):
         raise ModelError(f"init must be 'start' or 'steady', not {mode!r}")
@@ -100,7 +107,12 @@ def initial_point(model, p, u0, t0=0.0, *, mode="start", start=None, fix=None, t
         held.update(start)
     held.update(fix)
     held_paths = tuple(sorted(held))
-    fun, jac, labels, sx, sz = _problem(model, mode, held_paths)
+    patterns = [free] if isinstance(free, str) else list(free)
+    free_paths = tuple(sorted(fv.path for fv in model.states
+                              if any(fnmatch.fnmatchcase(fv.path, pat) for pat in patterns)))
+    if patterns and not free_paths:
+        raise ModelError(f"model {model.name!r}: no state matches free={patterns}")
+    fun, jac, labels, sx, sz = _problem(model, mode, held_paths, free_paths)
     nx, nz = sx.size, sz.size
     if nx + nz == 0:
         return np.zeros(0), np.zeros(0), {"residual": 0.0, "nfev": 0, "mode": mode}

@@ -147,3 +147,6 @@ def test_pendulum_on_revolute_spring_frequency_and_line_force():
     ds = hf.simulate(s, t_end=0.1, dt=1e-3, init="steady")
     assert float(ds["mass.y"][0]) == pytest.approx(1.0 - 1.0 - 5.0 * G / 1e4, abs=1e-10)
     assert float(ds["spring.f"][0]) == pytest.approx(5.0 * G, rel=1e-9)   # tension
+    # the line passes the weight to the support above it (and nothing to the guide)
+    assert float(ds["top.frame.fy"][0]) == pytest.approx(-5.0 * G, rel=1e-9)
+    assert abs(float(ds["ground.frame.fy"][0])) < 1e-9
