@@ -303,7 +303,7 @@ class Pump(Component):
     V_max = Param(45e-6, unit="m^3", min=0, doc="maximum displacement per revolution")
     eta_vol = Param(0.95, unit="1", min=0, max=1, doc="volumetric efficiency")
     T = Param(0.05, unit="s", min=1e-4, doc="displacement response time constant")
-    C_leak = Param(0.0, unit="m^3/(s.Pa)", min=0, doc="leakage coefficient outlet -> inlet")
+    C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="leakage coefficient outlet -> inlet")
     V_k = Var(0.0, unit="m^3", doc="displacement per revolution", nominal=1e-5)
     Q = Var(0.0, unit="m^3/s", doc="delivered flow (after leakage)", nominal=1e-4)
 
@@ -337,7 +337,7 @@ class LoadSensingPump(Component):
     dp_band = Param(5e5, unit="Pa", min=1, doc="compensator proportional band")
     p_max = Param(200e5, unit="Pa", min=0, doc="pressure cut-off")
     T = Param(0.03, unit="s", min=1e-4, doc="displacement response time constant")
-    C_leak = Param(0.0, unit="m^3/(s.Pa)", min=0, doc="leakage coefficient outlet -> inlet")
+    C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="leakage coefficient outlet -> inlet")
     eps = Var(0.0, unit="1", doc="displacement fraction 0..1")
     Q = Var(0.0, unit="m^3/s", doc="delivered flow", nominal=1e-4)
 
