@@ -333,7 +333,11 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         F = integrator_for(model, solver, b - a, dt, rtol, atol, options)
         args = {"x0": X[:, a] / Nx, "z0": Z[:, a] / Nz, "p": np.r_[p, grid[a]]}
         if model.u.numel():
-            args["u"] = np.vstack([u0[:, a:b], slope[:, a:b], grid[None, a:b]])
+            # one reference time per segment, so that u changes (and CasADi stops the solver)
+            # only where an input's line really changes
+            ref = grid[a]
+            args["u"] = np.vstack([u0[:, a:b] + slope[:, a:b] * (ref - grid[None, a:b]),
+                                   slope[:, a:b], np.full((1, b - a), ref)])
         try:
             res = dict(zip(F.name_out(), call_dense(
                 F, *[args.get(k) if k in args and args[k].size else
