@@ -1,0 +1,1 @@
+"""Machine models: compositions of library components with their parameter sets."""

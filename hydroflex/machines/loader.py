@@ -1,0 +1,346 @@
+"""The IHA-machine of the thesis: a 4-tonne compact wheel loader with a flexible boom (ch. 4).
+
+Everything the thesis gives comes from THESIS_DATA.md (Tables 4.1-4.4); everything it does not
+give (joint coordinates, bores, strokes, valve and pump sizes) is chosen here for a plausible
+4-tonne compact loader, each with its reason, in the one parameter set ``GEOMETRY`` / ``HYDRAULICS``.
+
+Coordinates: x forward, y up, metres; the world origin is the front tyre contact on the ground.
+Chassis points are given in the chassis frame, whose origin is the front axle (hub) and which
+pitches with the machine. Boom points are given in the boom frame (origin at the boom pivot,
+x along the boom towards the attachment pin); attachment points in the attachment frame
+(origin at the boom tip pin, x forward when the tool is level).
+
+Parallel pairs of cylinders (lift, tilt, stabilizer) are modelled as one cylinder of twice
+the area of one (the planar model has one side).
+
+Status (work in progress, not yet a shipped model): the mechanics compile (about 5 s) and
+start at static equilibrium with the ground reactions equal to the weight; ``loader_prop``
+compiles (about 10 s) and initialises, but IDAS needs minutes per simulated second on it, so
+it is not registered in ``hydroflex.models`` yet. The flexible boom is a rigid bar until the
+GBE beam is wired in.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hydroflex.core import System
+
+G = 9.81
+
+# ----------------------------------------------------------------------------- parameter set
+CHASSIS = {
+    "wheelbase": 2.286,          # m, Table 4.1
+    "wheel_radius": 0.546,       # m, Table 4.1
+    "tyre_k": 2 * 1.5e6,         # N/m, Table 4.1, two tyres per axle in the planar model
+    "tyre_c": 2 * 3e4,           # N s/m, Table 4.1, two tyres per axle
+    "wheel_mass": 2 * 100.0,     # kg, Table 4.1, two wheels per axle
+    "front_mass": 1617.0,        # kg, Table 4.2
+    "rear_mass": 2436.0,         # kg, Table 4.2
+    # CoMs in the chassis frame: the front body sits over and behind the front axle, the
+    # rear body (engine, counterweight) ahead of the rear axle; chosen so the static axle
+    # loads split about 45/55 unladen, as on compact loaders.
+    "front_com": (-0.30, 0.45),
+    "rear_com": (-1.75, 0.40),
+    "front_I": 1617.0 * (1.2 ** 2 + 1.0 ** 2) / 12,   # kg m^2, a 1.2 m x 1.0 m block
+    "rear_I": 2436.0 * (2.0 ** 2 + 1.2 ** 2) / 12,    # kg m^2, a 2.0 m x 1.2 m block
+}
+
+GEOMETRY = {
+    # boom pivot on the front body (chassis frame): high and just behind the front axle,
+    # typical of compact loaders with a Z-bar linkage
+    "boom_pivot": (-0.35, 1.25),
+    "boom_length": 2.2,                  # m, Table 4.3 (rigid boom x)
+    "boom_mass": 250.0,                  # kg, Table 4.3
+    "boom_angle0": math.radians(-20.0),  # carry position: boom 20 deg below horizontal
+    # lift cylinder: base low on the front body, rod eye under the boom 0.9 m out
+    "lift_base": (0.05, 0.45),           # chassis frame
+    "lift_eye": (0.90, -0.18),           # boom frame
+    # tilt linkage (Z-bar): the bar pivots on top of the boom, its upper end takes the tilt
+    # cylinder rod, its lower end the link beam to the attachment
+    "bar_pivot": (1.55, 0.30),           # boom frame
+    "bar_half": 0.185,                   # m, half of the 370 mm bar (Table 4.3)
+    "bar_mass": 20.0,                    # kg, Table 4.3
+    "link_length": 0.457,                # m, Table 4.3 (link beam y)
+    "link_mass": 2.7,                    # kg, Table 4.3
+    "tilt_base": (0.50, 0.25),           # boom frame: the tilt cylinder rides on the boom
+    # attachment (tool frame): 300 kg, Table 4.3; pins in the attachment frame
+    "att_mass": 300.0,
+    "att_com": (0.15, 0.30),
+    "att_I": 300.0 * (0.35 ** 2 + 0.68 ** 2) / 12,
+    "att_link_pin": (0.0, 0.55),
+    "att_flex_root": (0.30, 0.25),       # where the flexible boom is clamped
+    "att_angle0": 0.0,                   # tool frame level
+    # flexible boom (crane extension): Table 4.3 and ch. 4.1.2
+    "flex_length": 1.5,
+    "flex_mass": 50.0,
+    "flex_n": 10,
+    "flex_k": 320990.0 * 180 / math.pi,  # N m/rad per joint (thesis: 320 990 N m/deg)
+    "flex_c": 283.28 * 180 / math.pi,    # N m s/rad per joint (thesis: 283.28 N m/(deg/s))
+    "tip_load": 100.0,                   # kg, the real test (ch. 4.1.2)
+    # stabilizer cylinder: between the front body and the boom, beside the lift cylinders
+    "stab_base": (0.25, 0.55),           # chassis frame
+    "stab_eye": (0.60, 0.20),            # boom frame
+}
+
+CYLINDERS = {
+    # Bores and strokes chosen for a 4 t compact loader (not given by the thesis); each
+    # keeps the cylinder inside its stroke over the scenarios (checked in the tests).
+    # lift: 2 x (80/45 mm), stroke 0.8 m -> holds the laden boom at ~50-60 bar
+    "lift": dict(A_a=2 * math.pi / 4 * 0.080 ** 2, A_b=2 * math.pi / 4 * (0.080 ** 2 - 0.045 ** 2),
+                 stroke=0.80, L0=0.40, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.015)),
+    # tilt: 2 x (70/40 mm), stroke 0.45 m
+    "tilt": dict(A_a=2 * math.pi / 4 * 0.070 ** 2, A_b=2 * math.pi / 4 * (0.070 ** 2 - 0.040 ** 2),
+                 stroke=0.45, L0=0.72, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
+    # stabilizer: 2 x (53.5/30 mm), stroke 0.5 m. Its piston chamber is joined to the tilt
+    # piston chamber: lifting the boom extends it by 0.632 m/rad while the tool stays level
+    # only if the tilt cylinder retracts by 0.369 m/rad (geometry at the carry position), so
+    # A_a(stab) = 0.369/0.632 * A_a(tilt) = 4.50e-3 m^2 keeps the tool level to first order.
+    "stab": dict(A_a=2 * math.pi / 4 * 0.0535 ** 2, A_b=2 * math.pi / 4 * (0.0535 ** 2 - 0.030 ** 2),
+                 stroke=0.50, L0=0.50, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
+}
+# friction: Table 4.4 (F_s, F_c, k_v, v_s; k_tanh = 4000, i = 2 for all)
+
+
+def _rot(a, u, v):
+    return np.array([u * math.cos(a) - v * math.sin(a), u * math.sin(a) + v * math.cos(a)])
+
+
+def assembly(alpha=None, beta=None, pitch=0.0, front_defl=-0.0075, G_=GEOMETRY, C=CHASSIS):
+    """Closed-form positions of the linkage for boom angle alpha and tool angle beta [rad]
+    (world frame): used as guesses for the initialisation and for drawing."""
+    from scipy.optimize import brentq
+    alpha = G_["boom_angle0"] if alpha is None else alpha
+    beta = G_["att_angle0"] if beta is None else beta
+    hub = np.array([0.0, C["wheel_radius"] + front_defl])
+    ch = lambda p: hub + _rot(pitch, *p)              # chassis frame -> world
+    P0 = ch(G_["boom_pivot"])
+    bo = lambda p: P0 + _rot(pitch + alpha, *p)       # boom frame -> world
+    P1 = bo((G_["boom_length"], 0.0))
+    at = lambda p: P1 + _rot(beta, *p)                # attachment frame -> world
+    Q0 = bo(G_["bar_pivot"])
+    A2 = at(G_["att_link_pin"])
+    err = lambda g: np.linalg.norm(Q0 + _rot(g, G_["bar_half"], 0) - A2) - G_["link_length"]
+    gs = np.linspace(-math.pi / 2 - 0.6, -math.pi / 2 + 1.2, 400)   # the lower assembly
+    e = [err(g) for g in gs]
+    k = next(i for i in range(len(gs) - 1) if e[i] * e[i + 1] < 0)
+    gamma = brentq(err, gs[k], gs[k + 1])
+    D = Q0 + _rot(gamma, G_["bar_half"], 0)
+    U = Q0 + _rot(gamma, -G_["bar_half"], 0)
+    flex_root = at(G_["att_flex_root"])
+    return {"hub": hub, "P0": P0, "P1": P1, "Q0": Q0, "U": U, "D": D, "A2": A2,
+            "gamma": gamma, "alpha": alpha, "beta": beta, "pitch": pitch,
+            "lift_base": ch(G_["lift_base"]), "lift_eye": bo(G_["lift_eye"]),
+            "tilt_base": bo(G_["tilt_base"]), "stab_base": ch(G_["stab_base"]),
+            "stab_eye": bo(G_["stab_eye"]), "att_com": at(G_["att_com"]),
+            "flex_root": flex_root,
+            "flex_tip": flex_root + _rot(beta, G_["flex_length"], 0),
+            "rear_hub": hub + _rot(pitch, -C["wheelbase"], 0),
+            "front_com": ch(C["front_com"]), "rear_com": ch(C["rear_com"])}
+
+
+# ----------------------------------------------------------------------------- mechanics
+def _point(s, name, frame, offset, guess_xy=None, guess_phi=None):
+    """A FixedTranslation from ``frame`` by ``offset`` (in that frame); returns its frame_b."""
+    from hydroflex.components import planar as pl
+    s.add(name, pl.FixedTranslation(rx=float(offset[0]), ry=float(offset[1])))
+    part = getattr(s, name)
+    s.connect(frame, part.frame_a)
+    return part.frame_b
+
+
+def _guess_body(xy, phi):
+    return {"x": float(xy[0]), "y": float(xy[1]), "phi": float(phi)}
+
+
+def _flexible_boom(s, root_frame, A, G_):
+    """The crane extension: GBE beam (thesis ch. 3) clamped at root_frame, point load at tip."""
+    from hydroflex.components import planar as pl
+    GBEBeam = None                            # rigid placeholder until the GBE beam lands
+    if GBEBeam is not None:
+        s.add(flex=GBEBeam(n=G_["flex_n"], L=G_["flex_length"], M=G_["flex_mass"],
+                           k=G_["flex_k"], c=G_["flex_c"], angle=float(A["beta"]),
+                           origin=tuple(float(v) for v in A["flex_root"])))
+        s.connect(root_frame, s.flex.frame_a)
+        tip = s.flex.frame_b
+    else:
+        mid = A["flex_root"] + _rot(A["beta"], G_["flex_length"] / 2, 0)
+        s.add(flex_root=pl.Bar(m=G_["flex_mass"], L=G_["flex_length"],
+                               guess=_guess_body(mid, A["beta"])))
+        s.connect(root_frame, s.flex_root.frame_a)
+        tip = s.flex_root.frame_b
+    s.add(load=pl.PointMass(m=G_["tip_load"], guess=dict(zip("xy", map(float, A["flex_tip"])))))
+    s.connect(tip, s.load.frame)
+    return tip
+
+
+def build_mechanics(s: System, G_=GEOMETRY, C=CHASSIS, CY=CYLINDERS):
+    """Chassis on tyres, boom, Z-bar tilt linkage, attachment, flexible boom with its load,
+    and the lift, tilt and stabilizer cylinders (their hydraulic ports left to the caller)."""
+    from hydroflex.components import PlanarCylinder, Tyre
+    from hydroflex.components import planar as pl
+    A = assembly(G_=G_, C=C)
+    r, wb = C["wheel_radius"], C["wheelbase"]
+    # chassis: pitch about the front contact, rear wheels slide, tyres spring (ch. 4.1.1)
+    s.add(ground=pl.Fixed(), rear_ground=pl.Fixed(x0=-wb), pitch=pl.Revolute(),
+          front_tyre=Tyre(k=C["tyre_k"], c=C["tyre_c"], m=C["wheel_mass"], r=r,
+                          guess_deflection=-0.0075),
+          slide=pl.Prismatic(ex=1.0, ey=0.0),
+          rear_tyre=Tyre(k=C["tyre_k"], c=C["tyre_c"], m=C["wheel_mass"], r=r,
+                         guess_deflection=-0.0075),
+          rear_axle=pl.Revolute())
+    s.connect(s.ground.frame, s.pitch.frame_a)
+    s.connect(s.pitch.frame_b, s.front_tyre.frame_a)
+    s.connect(s.rear_ground.frame, s.slide.frame_a)
+    s.connect(s.slide.frame_b, s.rear_tyre.frame_a)
+    chassis = s.front_tyre.frame_b                      # chassis frame = front axle
+    s.add(front_body=pl.Body(m=C["front_mass"], I=C["front_I"],
+                             guess=_guess_body(A["front_com"], 0.0)),
+          rear_body=pl.Body(m=C["rear_mass"], I=C["rear_I"],
+                            guess=_guess_body(A["rear_com"], 0.0)))
+    s.connect(_point(s, "to_front_com", chassis, C["front_com"]), s.front_body.frame)
+    s.connect(_point(s, "to_rear_com", chassis, C["rear_com"]), s.rear_body.frame)
+    s.connect(_point(s, "to_rear_axle", chassis, (-wb, 0.0)), s.rear_axle.frame_a)
+    s.connect(s.rear_axle.frame_b, s.rear_tyre.frame_b)
+    # boom on its pivot
+    alpha, beta = A["alpha"], A["beta"]
+    s.add(boom_joint=pl.Revolute(start={"phi_rel": float(alpha)}),
+          boom=pl.Bar(m=G_["boom_mass"], L=G_["boom_length"],
+                      guess=_guess_body((A["P0"] + A["P1"]) / 2, alpha)))
+    s.connect(_point(s, "to_boom_pivot", chassis, G_["boom_pivot"]), s.boom_joint.frame_a)
+    s.connect(s.boom_joint.frame_b, s.boom.frame_a)
+    boom_pt = lambda name, p: _point(s, name, s.boom.frame_a, p)
+    # attachment (tool frame) on the boom tip pin
+    att_com = np.array(G_["att_com"])
+    s.add(att_joint=pl.Revolute(guess={"phi_rel": float(beta - alpha)}),
+          attachment=pl.Body(m=G_["att_mass"], I=G_["att_I"],
+                             start={"phi": float(beta)}, guess=_guess_body(A["att_com"], beta)))
+    s.connect(s.boom.frame_b, s.att_joint.frame_a)
+    s.connect(s.att_joint.frame_b, _point(s, "att_pin", s.attachment.frame, -att_com))
+    att_pt = lambda name, p: _point(s, name, s.attachment.frame, np.array(p) - att_com)
+    # Z-bar: bar pivoting on the boom, link beam to the attachment
+    g = A["gamma"]
+    s.add(bar_joint=pl.Revolute(guess={"phi_rel": float(g - alpha)}),
+          bar=pl.Bar(m=G_["bar_mass"], L=2 * G_["bar_half"], guess=_guess_body(A["Q0"], g)),
+          link_a=pl.Revolute(), link_b=pl.Revolute(),
+          link=pl.Bar(m=G_["link_mass"], L=G_["link_length"],
+                      guess=_guess_body((A["D"] + A["A2"]) / 2,
+                                        math.atan2(*(A["A2"] - A["D"])[::-1]))))
+    s.connect(boom_pt("to_bar_pivot", G_["bar_pivot"]), s.bar_joint.frame_a)
+    s.connect(s.bar_joint.frame_b, _point(s, "bar_centre", s.bar.frame_a, (G_["bar_half"], 0)))
+    s.connect(s.bar.frame_b, s.link_a.frame_a)
+    s.connect(s.link_a.frame_b, s.link.frame_a)
+    s.connect(s.link.frame_b, s.link_b.frame_a)
+    s.connect(s.link_b.frame_b, att_pt("att_link_pin", G_["att_link_pin"]))
+    # cylinders between frames
+    def cylinder(name, base_frame, eye_frame, base, eye, spec):
+        x0 = float(np.linalg.norm(eye - base) - spec["L0"])
+        if not 0.02 < x0 < spec["stroke"] - 0.02:
+            raise ValueError(f"loader geometry: {name} cylinder starts at x = {x0:.3f} m, "
+                             f"outside its stroke 0..{spec['stroke']} m")
+        s.add(name, PlanarCylinder(L0=spec["L0"], A_a=spec["A_a"], A_b=spec["A_b"],
+                                   stroke=spec["stroke"], guess={"x": x0}, **spec["friction"]))
+        cyl = getattr(s, name)
+        s.connect(base_frame, cyl.frame_a)
+        s.connect(eye_frame, cyl.frame_b)
+        return cyl
+    cylinder("lift", _point(s, "to_lift_base", chassis, G_["lift_base"]),
+             boom_pt("to_lift_eye", G_["lift_eye"]), A["lift_base"], A["lift_eye"], CY["lift"])
+    cylinder("tilt", boom_pt("to_tilt_base", G_["tilt_base"]), s.bar.frame_a,
+             A["tilt_base"], A["U"], CY["tilt"])
+    cylinder("stab", _point(s, "to_stab_base", chassis, G_["stab_base"]),
+             boom_pt("to_stab_eye", G_["stab_eye"]), A["stab_base"], A["stab_eye"], CY["stab"])
+    tip = _flexible_boom(s, att_pt("to_flex_root", G_["att_flex_root"]), A, G_)
+    return A, tip
+
+
+def mechanics_only():
+    """The loader's mechanics with every cylinder chamber closed (a test fixture)."""
+    s = System("loader_mechanics")
+    build_mechanics(s)
+    return s
+
+
+# ----------------------------------------------------------------------------- hydraulics
+HYDRAULICS = {
+    "tank_p": 1.01325e5,          # Pa, vented reservoir
+    "supply_V": 1.0e-3,           # m^3, pump outlet, hoses to the valves (1 l)
+    "hose_V": 0.5e-3,             # m^3, hose volume per cylinder chamber (eq. 4.3 V_h)
+    "relief_p": 200e5,            # Pa, main relief: a 4 t loader's work hydraulics
+    # LS pump: 45 cm^3 at 2000 rpm = 90 l/min max (no more than the valves can pass), margin
+    # 20 bar (a common LS setting)
+    "ls_V_max": 45e-6, "ls_margin": 20e5,
+    # prop valves: defaults of components.valves.ProportionalValve43 (~50 l/min at 15 bar)
+}
+
+
+def _hydraulic_outputs(s):
+    lam = CYLINDERS["tilt"]["A_b"] / CYLINDERS["tilt"]["A_a"]
+    s.output("tilt_x", s.tilt.cyl.x, "m", "tilt cylinder stroke")
+    s.output("tilt_v", s.tilt.cyl.v, "m/s", "tilt cylinder velocity")
+    s.output("lift_x", s.lift.cyl.x, "m", "lift cylinder stroke")
+    s.output("lift_v", s.lift.cyl.v, "m/s", "lift cylinder velocity")
+    for cyl in ("tilt", "lift"):
+        for ch in "AB":
+            s.output(f"{cyl}_p{ch}", getattr(getattr(s, cyl).cyl, f"p_{ch.lower()}"), "Pa",
+                     f"{cyl} chamber {ch} pressure")
+    s.output("P_L", 2 * (s.tilt.cyl.p_a - lam * s.tilt.cyl.p_b) / (1 + lam), "Pa",
+             "tilt load pressure, eq. 6.1")
+    s.output("tyre_front", s.front_tyre.deflection, "m", "front tyre deflection (< 0 compressed)")
+    s.output("tyre_rear", s.rear_tyre.deflection, "m", "rear tyre deflection (< 0 compressed)")
+
+
+def _mechanical_outputs(s, tip):
+    from hydroflex.components import planar as pl
+    s.add(imu=pl.AccelerationSensor())
+    s.connect(tip, s.imu.frame)
+    s.output("azimuth", tip.phi - s.attachment.phi, "rad",
+             "boom bending: tip frame angle relative to the tool frame")
+    s.output("tip_acc", s.imu.ay.u, "m/s^2", "boom tip vertical acceleration (IMU)")
+    s.output("boom_angle", s.boom_joint.phi_rel, "rad", "boom angle to the chassis")
+    s.output("tool_angle", s.attachment.phi, "rad", "tool frame angle (0 = level)")
+
+
+def loader_prop():
+    """The loader with a load-sensing pump and proportional valves (loader-prop)."""
+    from hydroflex.components import (LoadSensingPump, ReliefValve, Tank, Volume)
+    from hydroflex.components.valves import MaxSelect, ProportionalValve43
+    H = HYDRAULICS
+    s = System("loader_prop", description="IHA wheel loader, flexible boom; load-sensing "
+                                          "pump and proportional 4/3 valves (thesis ch. 4)")
+    A, tip = build_mechanics(s)
+    s.add(tank=Tank(p=H["tank_p"]),
+          pump=LoadSensingPump(V_max=H["ls_V_max"], margin=H["ls_margin"]),
+          supply=Volume(V=H["supply_V"], guess={"p": 30e5}),
+          relief=ReliefValve(p_crack=H["relief_p"]),
+          lift_valve=ProportionalValve43(), tilt_valve=ProportionalValve43(),
+          ls=MaxSelect(n=2))
+    s.connect(s.tank.port, s.pump.a, s.relief.b, s.lift_valve.T, s.tilt_valve.T, s.stab.b)
+    s.connect(s.pump.b, s.supply.port, s.relief.a, s.lift_valve.P, s.tilt_valve.P)
+    s.connect(s.lift_valve.A, s.lift.a)
+    s.connect(s.lift_valve.B, s.lift.b)
+    s.connect(s.tilt_valve.A, s.tilt.a, s.stab.a)        # hydraulic levelling
+    s.connect(s.tilt_valve.B, s.tilt.b)
+    s.connect(s.lift_valve.p_LS, s.ls.u0)
+    s.connect(s.tilt_valve.p_LS, s.ls.u1)
+    s.connect(s.ls.y, s.pump.p_LS)
+    for cyl in ("lift", "tilt", "stab"):
+        getattr(s, cyl).cyl.set(V_h_a=H["hose_V"], V_h_b=H["hose_V"])
+    _mechanical_outputs(s, tip)
+    _hydraulic_outputs(s)
+    s.output("p_supply", s.supply.p, "Pa", "supply pressure")
+    s.default_experiment.update(t_end=10.0, dt=1e-3)
+    return s
+
+
+def static_init(model_name):
+    """Arguments for ``simulate`` that start the loader at rest at its carry position with the
+    valves closed: the rod sides at 10 bar (their pre-charge), the piston sides at whatever
+    holds the load, tyres compressed by the weight."""
+    free = ["lift.cyl.p_a", "tilt.cyl.p_a", "stab.cyl.p_a", "lift.cyl.p_b", "tilt.cyl.p_b",
+            "stab.cyl.p_b"]
+    return dict(init="steady", free=free,
+                fix={"boom_joint.phi_rel": GEOMETRY["boom_angle0"],
+                     "attachment.phi": GEOMETRY["att_angle0"],
+                     "lift.cyl.p_b": 10e5, "tilt.cyl.p_b": 10e5})
