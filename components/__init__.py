@@ -3,7 +3,8 @@ from .signals import Constant, Gain, Ramp, RealInput, RealOutput
 from .translational import (Compliant, Damper, Fixed, Flange, Force, ForceSensor, Mass,
                             PositionSensor, Rod, SpeedSensor, Spring, SpringDamper)
 from .hydraulic import (P_ATM, CheckValve, Cylinder, FlowSensor, FlowSource, Hose,
-                        HydraulicPort, HydraulicTwoPort, LoadSensingPump, Orifice, PressureSensor,
+                        HydraulicPort, HydraulicTwoPort, LoadSensingPump, Orifice, PistonVolume,
+                        PressureSensor,
                         PressureSource, Pump, ReliefValve, SignalFlowSource, SignalPressureSource,
                         Tank, VariableOrifice, Volume, bulk_modulus)
 from .rotational import (AngleSensor, AngularSpeedSensor, Inertia, RotCompliant, RotDamper,

@@ -136,6 +136,32 @@ class Volume(OilParams, Component):
         yield self.port.p == self.p
 
 
+class PistonVolume(OilParams, Component):
+    """Variable oil volume behind a piston of area A moved by a flange (eq. 4.2, 4.3):
+
+    V = V0 + A*s,  dp/dt = B(V, p)/V * (port.q - A*der(s)),  flange.f = -(p - P_ATM)*A
+    (the oil pushes what the flange carries toward +s with (p - P_ATM)*A).
+
+    Parameters: A [m^2], V0 [m^3] volume at s = 0, V_h [m^3] hose share, B_o, B_h [Pa],
+    alpha_air [-].  States: p [Pa].  Connectors: port (hydraulic), flange (translational).
+    """
+
+    port = HydraulicPort()
+    flange = Flange(doc="piston: s = 0 at volume V0")
+    A = Param(1e-3, unit="m^2", min=1e-9, doc="piston area")
+    V0 = Param(1e-4, unit="m^3", min=1e-12, doc="volume at s = 0")
+    V_h = Param(0.0, unit="m^3", min=0, doc="hose share of the volume (eq. 4.4)")
+    p = Var(P_ATM, unit="Pa", min=0, nominal=1e6, doc="pressure")
+    V = Var(1e-4, unit="m^3", nominal=1e-4, doc="oil volume")
+
+    def equations(self):
+        yield self.V == self.V0 + self.A * self.flange.s
+        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air)
+        yield der(self.p) == B / self.V * (self.port.q - self.A * der(self.flange.s))
+        yield self.port.p == self.p
+        yield self.flange.f == -(self.p - P_ATM) * self.A
+
+
 class Orifice(HydraulicTwoPort):
     """Sharp-edged orifice, turbulent law with a smooth laminar transition.
 

@@ -153,3 +153,35 @@ def test_rotational_inertia_on_torsion_spring():
     zeta = 0.4 / (2 * math.sqrt(400.0 * 0.25))
     assert f == pytest.approx(math.sqrt(400 / 0.25) * math.sqrt(1 - zeta ** 2) / (2 * math.pi),
                               rel=2e-3)
+
+
+def test_piston_volume_is_a_hydraulic_spring():
+    """A mass on an oil column of variable volume: frequency sqrt(B A^2 / (V m)), and it holds
+    the weight at p - P_ATM = m g / A."""
+    from hydroflex.components import Fixed, PistonVolume
+    m, A, V0 = 200.0, 1e-3, 2e-4
+    s = System("column")
+    s.add(col=PistonVolume(A=A, V0=V0, B_o=1.2e9, B_h=1e12, alpha_air=1e-12),
+          m=Mass(m=m, g_s=-9.81))
+    s.connect(s.col.flange, s.m.flange)
+    eq = simulate(s, t_end=0.1, dt=1e-3, init="steady", fix={"m.s": 0.0})
+    assert float(eq["col.p"][0]) - P_ATM == pytest.approx(m * 9.81 / A, rel=1e-9)
+    p_eq = float(eq["col.p"][0])
+    ds = simulate(s, t_end=1.0, dt=1e-4, rtol=1e-10, atol=1e-10,
+                  start={"m.s": 0.0, "m.v": 0.01, "col.p": p_eq})
+    y = ds["m.v"].values
+    idx = np.where((y[:-1] < 0) & (y[1:] >= 0))[0]
+    f = (len(idx) - 1) / (ds.time.values[idx[-1]] - ds.time.values[idx[0]])
+    assert f == pytest.approx(math.sqrt(1.2e9 * A * A / (V0 * m)) / (2 * math.pi), rel=2e-3)
+
+
+def test_rotational_sensors_and_inertia_torque():
+    """J*dw/dt = tau: the speed sensor reads tau/J*t, the torque sensor the torque it passes."""
+    from hydroflex.components import AngularSpeedSensor, TorqueSensor
+    s = System("spin")
+    s.add(tau=Torque(), ts=TorqueSensor(), j=Inertia(J=0.5), w=AngularSpeedSensor())
+    s.connect(s.tau.flange, s.ts.flange_a)
+    s.connect(s.ts.flange_b, s.j.flange, s.w.flange)
+    ds = simulate(s, t_end=1.0, dt=0.01, inputs={"tau.tau.u": 2.0}, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(ds["w.w.u"], 4.0 * ds.time.values, atol=1e-8)
+    np.testing.assert_allclose(np.abs(ds["ts.tau.u"]), 2.0, rtol=1e-12)
