@@ -1,0 +1,228 @@
+"""Linearise a compiled model at an operating point; modes and frequency responses.
+
+For ``der(x) = f(t, x, z, u, p)``, ``0 = g(t, x, z, u, p)``, ``y = h(t, x, z, u, p)`` the
+algebraic variables are eliminated by the implicit function theorem (g_z regular for an
+index-1 DAE): dz = -g_z^{-1} (g_x dx + g_u du), so
+
+    A = f_x - f_z g_z^{-1} g_x,   B = f_u - f_z g_z^{-1} g_u,
+    C = h_x - h_z g_z^{-1} g_x,   D = h_u - h_z g_z^{-1} g_u
+
+with exact CasADi Jacobians, in the model's own (unscaled SI) units.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .compile import CompiledModel, compile_model
+from .core import Component, ModelError
+from .initialize import initial_point
+
+__all__ = ["StateSpace", "Modes", "FrequencyResponse", "linearize", "operating_point", "modes",
+           "frequency_response"]
+
+
+@dataclass
+class StateSpace:
+    """dx = A dx + B du, dy = C dx + D du about (x0, u0, y0); names and units per row/column."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: list[str]
+    inputs: list[str]
+    outputs: list[str]
+    state_units: list[str] = field(default_factory=list)
+    input_units: list[str] = field(default_factory=list)
+    output_units: list[str] = field(default_factory=list)
+    x0: np.ndarray | None = None
+    u0: np.ndarray | None = None
+    y0: np.ndarray | None = None
+
+    def to_scipy(self):
+        """The same system as a :class:`scipy.signal.StateSpace`."""
+        from scipy.signal import StateSpace as _SS
+        return _SS(self.A, self.B, self.C, self.D)
+
+
+@dataclass
+class Modes:
+    """Modes of A, sorted by natural frequency (one entry per complex-conjugate pair).
+
+    frequency [Hz] = |lambda|/(2 pi) (undamped natural frequency); damping = -Re(lambda)/|lambda|
+    [-]; shape: right eigenvectors (columns, in state units); participation: |l_k r_k| per state
+    (left times right eigenvector, unit-free, each column sums to 1).
+    """
+
+    eigenvalues: np.ndarray
+    frequency: np.ndarray
+    damping: np.ndarray
+    shape: np.ndarray
+    participation: np.ndarray
+    states: list[str]
+
+    def dominant(self, k: int, count: int = 3) -> list[tuple[str, float]]:
+        """The ``count`` states taking part most in mode k, with their participation."""
+        order = np.argsort(-self.participation[:, k])[:count]
+        return [(self.states[i], float(self.participation[i, k])) for i in order]
+
+    def table(self) -> str:
+        """One line per mode: frequency, damping ratio and the dominant states."""
+        return "\n".join(f"{f:10.4g} Hz  zeta {z:8.4f}  " + ", ".join(
+            f"{s} {p:.2f}" for s, p in self.dominant(k)) for k, (f, z) in
+            enumerate(zip(self.frequency, self.damping)))
+
+
+@dataclass
+class FrequencyResponse:
+    """H(j 2 pi f) = C (j w I - A)^-1 B + D for one input and one output.
+
+    freq [Hz]; H complex [output unit / input unit]; magnitude |H|; phase [deg], unwrapped.
+    """
+
+    freq: np.ndarray
+    H: np.ndarray
+    input: str
+    output: str
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        return np.abs(self.H)
+
+    @property
+    def phase(self) -> np.ndarray:
+        return np.degrees(np.unwrap(np.angle(self.H)))
+
+
+def _compiled(model) -> CompiledModel:
+    return compile_model(model) if isinstance(model, Component) else model
+
+
+def operating_point(model, params=None, u0=None, t=0.0, *, mode="steady", fix=None, start=None):
+    """(x0, z0) from hydroflex's initialisation: by default the static equilibrium
+    (all derivatives zero) with the ``fix``ed values held; ``mode="start"`` for the start values."""
+    model = _compiled(model)
+    p = model.param_values(params)
+    u = _input_vector(model, u0)
+    x0, z0, _ = initial_point(model, p, u, t, mode=mode, fix=fix, start=start)
+    return x0, z0
+
+
+def _input_vector(model, u0):
+    if u0 is None:
+        return np.array([fv.start for fv in model.inputs], float)
+    if isinstance(u0, dict):
+        names = [fv.path for fv in model.inputs]
+        unknown = set(u0) - set(names)
+        if unknown:
+            raise ModelError(f"model {model.name!r} has no input {sorted(unknown)[0]!r}; its "
+                             f"inputs are {names}")
+        return np.array([float(u0.get(fv.path, fv.start)) for fv in model.inputs])
+    return np.asarray(u0, float).reshape(-1)
+
+
+def _output_exprs(model, outputs):
+    """(expressions, names, units) of the requested outputs: declared outputs or variable paths."""
+    declared = {name: (k, unit) for k, (name, unit, _) in enumerate(model.outputs)}
+    variables = {fv.path: (k, fv.unit) for k, fv in enumerate(model.variables)}
+    if outputs is None:
+        if not model.outputs:
+            return model.x, [fv.path for fv in model.states], [fv.unit for fv in model.states]
+        outputs = [name for name, _, _ in model.outputs]
+    exprs, units = [], []
+    for name in outputs:
+        if name in declared:
+            k, unit = declared[name]
+            exprs.append(model.out_exprs[k])
+        elif name in variables:
+            k, unit = variables[name]
+            exprs.append(model.var_exprs[k])
+        else:
+            raise ModelError(f"model {model.name!r} has no output or variable {name!r}")
+        units.append(unit)
+    return (ca.vertcat(*exprs) if exprs else ca.SX(0, 1)), list(outputs), units
+
+
+def linearize(model, x0=None, z0=None, u0=None, params=None, t=0.0, outputs=None) -> StateSpace:
+    """State-space model (A, B, C, D) of ``model`` at (x0, z0, u0, params, t).
+
+    x0 [state units] defaults to :func:`operating_point` (static equilibrium); z0 is solved
+    from the algebraic equations at x0 if not given (from the algebraics' start values);
+    u0 is a vector or {input path: value}; outputs are declared output names or variable
+    paths (default: the declared outputs, or the states if there are none).
+    """
+    model = _compiled(model)
+    p = model.param_values(params)
+    u = _input_vector(model, u0)
+    nx, nz = model.x.numel(), model.z.numel()
+    if x0 is None:
+        x0, z_eq = operating_point(model, params, u, t)
+        z0 = z_eq if z0 is None else z0
+    x0 = np.asarray(x0, float).reshape(-1)
+    if x0.size != nx:
+        raise ModelError(f"x0 has {x0.size} entries, model {model.name!r} has {nx} states")
+    if nz and z0 is None:
+        z = ca.SX.sym("z", nz)
+        g = ca.Function("g", [z, model.x, model.u, model.p, model.t],
+                        [ca.substitute(model.alg, model.z, z)])
+        solve = ca.rootfinder("z0", "newton", g, {"abstol": 1e-12})
+        z0 = np.asarray(solve(np.array([fv.start for fv in model.algebraics]), x0, u, p, t)
+                        ).reshape(-1)
+    z0 = np.zeros(0) if not nz else np.asarray(z0, float).reshape(-1)
+    h, names, units = _output_exprs(model, outputs)
+    args = [model.t, model.x, model.z, model.u, model.p]
+    jac = lambda e, v: ca.densify(ca.jacobian(e, v)) if v.numel() and e.numel() \
+        else ca.DM.zeros(e.numel(), v.numel())
+    blocks = ca.Function("lin", args, [jac(e, v) for e in (model.ode, model.alg, h)
+                                       for v in (model.x, model.z, model.u)] + [h])
+    vals = [np.asarray(b, float).reshape(b.shape) for b in blocks(t, x0, z0, u, p)]
+    (fx, fz, fu, gx, gz, gu, hx, hz, hu), y0 = vals[:9], vals[9].reshape(-1)
+    A, B, C, D = fx, fu, hx, hu
+    if nz:
+        Sx, Su = np.linalg.solve(gz, gx), np.linalg.solve(gz, gu) if gu.size else gu
+        A, C = fx - fz @ Sx, hx - hz @ Sx
+        if u.size:
+            B, D = fu - fz @ Su, hu - hz @ Su
+    A, B, C, D = (np.asarray(M, float).reshape(shape) for M, shape in
+                  ((A, (nx, nx)), (B, (nx, u.size)), (C, (len(names), nx)),
+                   (D, (len(names), u.size))))
+    return StateSpace(A, B, C, D, [fv.path for fv in model.states],
+                      [fv.path for fv in model.inputs], names, [fv.unit for fv in model.states],
+                      [fv.unit for fv in model.inputs], units, x0, u, y0)
+
+
+def modes(ss: StateSpace) -> Modes:
+    """Eigen-analysis of ss.A: natural frequencies [Hz], damping ratios [-], mode shapes and
+    participation factors, one mode per complex pair (and one per real eigenvalue)."""
+    lam, R = np.linalg.eig(ss.A)
+    L = np.linalg.inv(R)                         # rows: left eigenvectors, L @ R = I
+    keep = [k for k in range(lam.size) if lam[k].imag >= 0]
+    wn = np.abs(lam[keep])
+    zeta = np.where(wn > 0, -lam[keep].real / np.where(wn > 0, wn, 1.0), 1.0)
+    P = np.abs(L[keep, :].T * R[:, keep])
+    P = P / np.maximum(P.sum(axis=0, keepdims=True), 1e-300)
+    order = np.argsort(wn, kind="stable")
+    keep = np.asarray(keep)[order]
+    return Modes(lam[keep], wn[order] / (2 * np.pi), zeta[order], R[:, keep], P[:, order],
+                 list(ss.states))
+
+
+def _index(names, key, what):
+    if isinstance(key, (int, np.integer)):
+        return int(key)
+    if key not in names:
+        raise ModelError(f"no {what} {key!r}; the state-space model has {what}s {names}")
+    return names.index(key)
+
+
+def frequency_response(ss: StateSpace, input, output, freqs) -> FrequencyResponse:
+    """H(j 2 pi f) from ``input`` to ``output`` (names or indices) at ``freqs`` [Hz]."""
+    i, o = _index(ss.inputs, input, "input"), _index(ss.outputs, output, "output")
+    f = np.asarray(freqs, float).reshape(-1)
+    b, c, d = ss.B[:, i], ss.C[o, :], ss.D[o, i]
+    eye = np.eye(ss.A.shape[0])
+    H = np.array([c @ np.linalg.solve(2j * np.pi * fk * eye - ss.A, b) + d for fk in f])
+    return FrequencyResponse(f, H, ss.inputs[i], ss.outputs[o])
