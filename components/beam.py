@@ -65,12 +65,10 @@ K_THESIS = 320990.0 / DEG            # N.m/rad, n = 10, L = 1.5 m
 C_THESIS = 283.28 / DEG              # N.m.s/rad
 EI_THESIS = K_THESIS * 1.5 / 10      # N.m^2
 CORRECTION = 1.0 / 24.0
-COMPILE_OPTIONS = {"max_linear_block": 100_000}
-"""Pass to ``compile_model(system, **COMPILE_OPTIONS)`` for a model with a GBEBeam.
-
-The chain's accelerations and constraint forces form one linear block of about 10*n unknowns;
-with the default ``max_linear_block=8`` the compiler tears it by repeated substitution, which
-does not finish in minutes at n = 10.  Solving it symbolically takes about 1 s at n = 10."""
+COMPILE_OPTIONS: dict = {}
+"""Compiler options for models with a GBEBeam: none any more.  The chain's accelerations and
+constraint forces form one linear block of about 10*n unknowns, which the compiler now leaves
+to IDAS (n = 10 compiles in under a second)."""
 
 
 class BendingJoint(Component):

@@ -690,6 +690,15 @@ class _Compiler:
                     defs[self.V[j].sym.name()] = sol[k]
                 n_explicit += len(brows)
                 n_linear_blocks += len(brows) > 1
+            elif linear:
+                # a large linear block (a multibody chain's accelerations and constraint
+                # forces): symbolic elimination would grow the expressions without bound, so
+                # IDAS solves it (its Newton iteration converges in one step on it)
+                for k, j in enumerate(bcols):
+                    z_syms.append(self.V[j].sym)
+                    z_info.append(self.V[j])
+                    alg.append(res[k])
+                    alg_eqs.append(self.E[brows[k]])
             else:
                 torn, residuals = self.tear([res[k] for k in range(len(brows))],
                                             [self.V[j].sym for j in bcols])

@@ -64,13 +64,20 @@ def _problem(model, mode, held_paths, free=()):
             rows.append(ca.vertcat(*[subst(model.ode[k]) / sx[k] for k in keep]))
         labels += [f"der({model.states[k].path}) = 0" for k in keep]
     else:
-        # hold every state that the given start values leave undetermined at its guess
-        sofar = ca.vertcat(*rows) if rows else ca.SX(0, 1)
-        inc = [set() for _ in range(sofar.numel())]
-        if sofar.numel():
-            sp = ca.jacobian(sofar, w).sparsity()
+        # hold every state that the given start values leave undetermined at its guess.
+        # The algebraic equations determine z from x (index 1), so a held value determines a
+        # state it depends on directly, or through z (any state the algebraic equations hold)
+        held_rows = ca.vertcat(*rows[1:] if nz else rows) if len(rows) > (1 if nz else 0) \
+            else ca.SX(0, 1)
+        alg_x = set()
+        if nz:
+            sp = ca.jacobian(rows[0], w[:nx]).sparsity() if nx else None
+            alg_x = set(sp.get_triplet()[1]) if sp is not None else set()
+        inc = [set() for _ in range(held_rows.numel())]
+        if held_rows.numel():
+            sp = ca.jacobian(held_rows, w).sparsity()
             for r, c in zip(*sp.get_triplet()):
-                inc[r].add(c)
+                inc[r] |= {c} if c < nx else alg_x
         mc, _ = graph.max_matching(inc, len(inc))
         for k, fv in enumerate(model.states):
             if k not in mc:
@@ -138,6 +145,16 @@ def initial_point(model, p, u0, t0=0.0, *, mode="start", start=None, fix=None, f
         sol = least_squares(r, w0, jac=jr, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
                             max_nfev=400)
         sol_x, nfev = sol.x, int(sol.nfev)
+        # polish without the pull toward the guess: minimum-norm Gauss-Newton steps converge
+        # onto the solution set nearest to the regularised point
+        for _ in range(8):
+            r_now = row_scale * f(sol_x)
+            if not np.all(np.isfinite(r_now)) or np.max(np.abs(r_now)) <= tol * 1e-3:
+                break
+            J = row_scale[:, None] * np.asarray(jac(sol_x, *extra))
+            step = np.linalg.lstsq(J, -r_now, rcond=None)[0]
+            sol_x = sol_x + step
+            nfev += 1
     res = row_scale * f(sol_x)
     if res.size and (not np.all(np.isfinite(res)) or np.max(np.abs(res)) > tol):
         worst = np.argsort(-np.abs(res))[:6]

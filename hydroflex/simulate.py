@@ -145,6 +145,11 @@ def integrator_for(model: CompiledModel, solver: str, n_steps: int, dt: float, r
         dae, _, _ = _scaled_dae(model)
         opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 200000,
                 "print_stats": False, "show_eval_warnings": False}
+        if solver == "idas":
+            # algebraic unknowns (accelerations, constraint forces) are exact to the Newton
+            # tolerance at each step; leaving them out of the error test avoids step-size
+            # collapse on mechanisms (IDASetSuppressAlg)
+            opts["suppress_algebraic"] = True
         opts.update(options or {})
         grid = [dt * k for k in range(1, n_steps + 1)]
         model.cache[key] = ca.integrator(f"{model.name}_{solver}", solver, dae, 0.0, grid, opts)
