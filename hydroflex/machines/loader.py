@@ -13,11 +13,12 @@ x along the boom towards the attachment pin); attachment points in the attachmen
 Parallel pairs of cylinders (lift, tilt, stabilizer) are modelled as one cylinder of twice
 the area of one (the planar model has one side).
 
-Status (work in progress, not yet a shipped model): the mechanics compile (about 5 s) and
-start at static equilibrium with the ground reactions equal to the weight; ``loader_prop``
-compiles (about 10 s) and initialises, but IDAS needs minutes per simulated second on it, so
-it is not registered in ``hydroflex.models`` yet. The flexible boom is a rigid bar until the
-GBE beam is wired in.
+Status (work in progress, not yet a shipped model): the mechanics compile in about 1 s and
+start at static equilibrium with the ground reactions equal to the weight (2 s at rest in
+about 20 ms); ``loader_prop`` compiles in about 2 s and initialises at rest, but after 0.07 s
+the tilt chamber pressure collapses and the tool falls (not yet understood: the closed
+chambers alone hold), so it is not registered in ``hydroflex.models`` yet. The flexible boom
+is a rigid bar until the GBE beam (components/beam.py) is wired in.
 """
 from __future__ import annotations
 
@@ -311,8 +312,10 @@ def loader_prop():
                                           "pump and proportional 4/3 valves (thesis ch. 4)")
     A, tip = build_mechanics(s)
     s.add(tank=Tank(p=H["tank_p"]),
-          pump=LoadSensingPump(V_max=H["ls_V_max"], margin=H["ls_margin"]),
-          supply=Volume(V=H["supply_V"], guess={"p": 30e5}),
+          # guesses near the stand-by point (tank + margin + half the compensator band): the
+          # entrained-air modulus vanishes at 0 Pa, which makes p = 0 a false steady state
+          pump=LoadSensingPump(V_max=H["ls_V_max"], margin=H["ls_margin"], guess={"eps": 0.02}),
+          supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"] + H["ls_margin"] + 2.5e5}),
           relief=ReliefValve(p_crack=H["relief_p"]),
           lift_valve=ProportionalValve43(), tilt_valve=ProportionalValve43(),
           ls=MaxSelect(n=2))
