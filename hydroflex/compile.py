@@ -521,7 +521,6 @@ class _Compiler:
             else:
                 raise StructureError(f"index reduction did not terminate at "
                                      f"{self.E[k].describe(self.name_map())}")
-        self.match_row = match_row
         self.log.append(f"index reduction (Pantelides): {n_diff} equation(s) differentiated"
                         + "".join(f"\n    differentiated {self.E[i].describe(self.name_map())}"
                                   for i in range(n0, len(self.E))))

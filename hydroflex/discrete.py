@@ -39,7 +39,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError, _check_number
 from .initialize import initial_point
-from .simulate import (SimulationError, U_left_right_differ, _check_bounds, _choose_solver, _dataset, _diagnose,
+from .simulate import (SimulationError, input_jumps, _check_bounds, _choose_solver, _dataset, _diagnose,
                        _input_table, _scaled_dae, call_dense, input_profile, integrator_for)
 
 __all__ = ["Block", "Controller", "simulate_closed_loop"]
@@ -528,7 +528,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                                                  zip(controller.params, pc)})}
 
     # table inputs that jump inside a sample: that sample restarts the solver there
-    jumps = np.flatnonzero(np.any(U_left_right_differ(model, plant_in, grid)[L.tab_rows], axis=0)) \
+    jumps = np.flatnonzero(np.any(input_jumps(model, plant_in, grid)[L.tab_rows], axis=0)) \
         if L.tab_rows else []
     cuts = {}
     for g in jumps:

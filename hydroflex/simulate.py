@@ -80,7 +80,7 @@ def _interp_limit(t, v, g, side):
     return np.where(t1 > t0, v0 + w * (v1 - v0), v1 if side == "left" else v0)
 
 
-def U_left_right_differ(model, inputs, grid):
+def input_jumps(model, inputs, grid):
     """Boolean (n_inputs, n_points): where an input jumps (left and right limits differ)."""
     if not model.inputs:
         return np.zeros((0, grid.size), bool)
@@ -328,7 +328,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         return ds
     _, Nx, Nz = _scaled_dae(model)
     # restart the solver wherever an input jumps (the CVODES/IDAS manuals' advice)
-    jumps = np.flatnonzero(np.any(U_left_right_differ(model, inputs, grid), axis=0))
+    jumps = np.flatnonzero(np.any(input_jumps(model, inputs, grid), axis=0))
     bounds = [0, *[int(k) for k in jumps if 0 < k < n], n]
     X, Z = np.zeros((Nx.size, n + 1)), np.zeros((Nz.size, n + 1))
     X[:, 0], Z[:, 0] = x0, z0

@@ -49,7 +49,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
 from .initialize import InitializationError, initial_point
-from .simulate import (SimulationError, U_left_right_differ, _check_bounds, _choose_solver,
+from .simulate import (SimulationError, input_jumps, _check_bounds, _choose_solver,
                        _dataset, _scaled_dae, input_profile, integrator_for, simulate)
 
 EXECUTORS = ("serial", "threads", "processes", "dask")
@@ -147,7 +147,7 @@ def _run_batch(model, s: Settings, rows, threads):
     for j, (_, _, _, x0, z0) in enumerate(runs):
         X[j, :, 0], Z[j, :, 0] = x0, z0
     P = np.array([r[2] for r in runs]).T.reshape(len(model.params), c)
-    jumps = np.flatnonzero(np.any(U_left_right_differ(model, s.inputs, grid), axis=0))
+    jumps = np.flatnonzero(np.any(input_jumps(model, s.inputs, grid), axis=0))
     bounds = [0, *[int(k) for k in jumps if 0 < k < n], n]
     for a, b in zip(bounds[:-1], bounds[1:]) if c else []:
         F = integrator_for(model, solver, b - a, s.dt, s.get("rtol"), s.get("atol"),
