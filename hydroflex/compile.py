@@ -622,6 +622,45 @@ class _Compiler:
         self.log.append("states: " + self.describe_vars(self.states))
 
     # -- 6. BLT ordering and explicit elimination
+    def start_value(self, expr):
+        """Numeric value of an expression at the start values (variables) and parameters."""
+        syms = [s for s in ca.symvar(expr)]
+        vals = [self.flat.by_sym[s.name()].start if s.name() in self.flat.by_sym else 0.0
+                for s in syms]
+        return np.asarray(ca.Function("v", [ca.vertcat(*syms)], [ca.densify(expr)])(vals)) \
+            if syms else np.asarray(ca.DM(expr))
+
+    def solve_linear(self, J, b):
+        """x with J x = b, by symbolic Gaussian elimination whose row pivots are chosen by
+        partial pivoting on J at the start values (a symbolic QR without pivoting loses all
+        digits on blocks mixing compliances of 1e-13 with ones)."""
+        n = J.shape[0]
+        A = [[J[i, j] for j in range(n)] for i in range(n)]
+        rhs = [b[i] for i in range(n)]
+        An = np.array(self.start_value(J), dtype=float)
+        for k in range(n):
+            piv = k + int(np.argmax(np.abs(An[k:, k])))
+            A[k], A[piv] = A[piv], A[k]
+            rhs[k], rhs[piv] = rhs[piv], rhs[k]
+            An[[k, piv]] = An[[piv, k]]
+            for i in range(k + 1, n):
+                if An[i, k] == 0 and A[i][k].is_zero():
+                    continue
+                f = A[i][k] / A[k][k]
+                fn = An[i, k] / An[k, k] if An[k, k] != 0 else 0.0
+                for j in range(k, n):
+                    A[i][j] = A[i][j] - f * A[k][j]
+                An[i, k:] -= fn * An[k, k:]
+                rhs[i] = rhs[i] - f * rhs[k]
+        x = [None] * n
+        for i in reversed(range(n)):
+            acc = rhs[i]
+            for j in range(i + 1, n):
+                if not A[i][j].is_zero():
+                    acc = acc - A[i][j] * x[j]
+            x[i] = acc / A[i][i]
+        return ca.vertcat(*x)
+
     @staticmethod
     def tear(res, syms):
         """Solve what can be solved explicitly inside an implicit block.
@@ -684,7 +723,7 @@ class _Compiler:
             sizes.append(len(brows))
             if linear and len(brows) <= self.max_block:
                 r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
-                sol = -r0 / J if len(brows) == 1 else -ca.solve(J, r0)
+                sol = -r0 / J if len(brows) == 1 else self.solve_linear(J, -r0)
                 for k, j in enumerate(bcols):
                     defs[self.V[j].sym.name()] = sol[k]
                 n_explicit += len(brows)

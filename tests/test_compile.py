@@ -4,7 +4,7 @@ import pytest
 
 from hydroflex import (Component, ModelError, Param, StructureError, System, Var, compile_model,
                        der, simulate)
-from hydroflex.components import (Cylinder, Damper, Fixed, FlowSource, Mass, Orifice,
+from hydroflex.components import (Cylinder, Damper, Fixed, FlowSource, Mass, Orifice, Tank,
                                   PressureSource, Rod, Spring, Tank, Volume)
 
 
@@ -212,3 +212,26 @@ def test_recompile_only_after_structural_change():
     s.add(extra=Mass(m=1.0))
     s.connect(s.extra.flange, s.load.flange)
     assert compile_model(s) is not c1
+
+
+def test_two_cylinders_on_one_node_conserve_oil():
+    """Two piston chambers joined directly (index 2) with a leak to tank: the explicit
+    solution of the node's linear block must keep the flow balance (a symbolic solve
+    without pivoting lost it to cancellation and the run exploded)."""
+    s = System("node")
+    s.add(c1=Cylinder(A_a=2e-3, A_b=1e-3, Fs=0, Fc=0, kv=100, start={"x": 0.2, "p_a": 20e5}),
+          c2=Cylinder(A_a=1e-3, A_b=5e-4, Fs=0, Fc=0, kv=100, start={"x": 0.1}),
+          m1=Mass(m=100, g_s=-9.81), m2=Mass(m=50, g_s=-9.81), ground=Fixed(),
+          leak=Orifice(A=1e-7), tank=Tank(), v1=Tank(), v2=Tank())
+    s.connect(s.ground.flange, s.c1.flange_a, s.c2.flange_a)
+    s.connect(s.c1.flange_b, s.m1.flange)
+    s.connect(s.c2.flange_b, s.m2.flange)
+    s.connect(s.c1.a, s.c2.a, s.leak.a)
+    s.connect(s.leak.b, s.tank.port)
+    s.connect(s.c1.b, s.v1.port)
+    s.connect(s.c2.b, s.v2.port)
+    ds = simulate(s, t_end=0.5, dt=1e-3, rtol=1e-9, atol=1e-9)
+    node = ds["c1.a.q"] + ds["c2.a.q"] + ds["leak.a.q"]
+    assert float(np.abs(node).max()) < 1e-12
+    np.testing.assert_allclose(ds["c2.p_a"], ds["c1.p_a"])
+    assert 0.0 < float(ds["c1.x"].min()) and float(ds["c1.x"].max()) < 0.21   # stays physical
