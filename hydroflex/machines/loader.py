@@ -13,12 +13,11 @@ x along the boom towards the attachment pin); attachment points in the attachmen
 Parallel pairs of cylinders (lift, tilt, stabilizer) are modelled as one cylinder of twice
 the area of one (the planar model has one side).
 
-Status (work in progress, not yet a shipped model): the mechanics compile in about 1 s and
-start at static equilibrium with the ground reactions equal to the weight (2 s at rest in
-about 20 ms); ``loader_prop`` compiles in about 2 s and initialises at rest, but after 0.07 s
-the tilt chamber pressure collapses and the tool falls (not yet understood: the closed
-chambers alone hold), so it is not registered in ``hydroflex.models`` yet. The flexible boom
-is a rigid bar until the GBE beam (components/beam.py) is wired in.
+Status (work in progress, not yet a shipped model): ``loader_prop`` (mechanics with the
+n = 10 GBE boom, LS pump, proportional valves, hydraulic levelling) compiles in about 4 s
+to 38 states and 228 algebraic variables, starts at static equilibrium and runs the
+lift-tilt step (10 s) in about 0.25 s of solver time. Still to do before it is registered in
+``hydroflex.models``: the digital variant, FMU export at this size, the drawing and the CLI.
 """
 from __future__ import annotations
 
@@ -158,19 +157,12 @@ def _guess_body(xy, phi):
 def _flexible_boom(s, root_frame, A, G_):
     """The crane extension: GBE beam (thesis ch. 3) clamped at root_frame, point load at tip."""
     from hydroflex.components import planar as pl
-    GBEBeam = None                            # rigid placeholder until the GBE beam lands
-    if GBEBeam is not None:
-        s.add(flex=GBEBeam(n=G_["flex_n"], L=G_["flex_length"], M=G_["flex_mass"],
-                           k=G_["flex_k"], c=G_["flex_c"], angle=float(A["beta"]),
-                           origin=tuple(float(v) for v in A["flex_root"])))
-        s.connect(root_frame, s.flex.frame_a)
-        tip = s.flex.frame_b
-    else:
-        mid = A["flex_root"] + _rot(A["beta"], G_["flex_length"] / 2, 0)
-        s.add(flex_root=pl.Bar(m=G_["flex_mass"], L=G_["flex_length"],
-                               guess=_guess_body(mid, A["beta"])))
-        s.connect(root_frame, s.flex_root.frame_a)
-        tip = s.flex_root.frame_b
+    from hydroflex.components.beam import GBEBeam
+    s.add(flex=GBEBeam(n=G_["flex_n"], L=G_["flex_length"], M=G_["flex_mass"],
+                       k=G_["flex_k"], c=G_["flex_c"], x0=float(A["flex_root"][0]),
+                       y0=float(A["flex_root"][1]), phi0=float(A["beta"])))
+    s.connect(root_frame, s.flex.frame_a)
+    tip = s.flex.frame_b
     s.add(load=pl.PointMass(m=G_["tip_load"], guess=dict(zip("xy", map(float, A["flex_tip"])))))
     s.connect(tip, s.load.frame)
     return tip
