@@ -5,19 +5,31 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .core import ModelError
 
 
-def _parse_set(items):
+def parse_assignments(items, option="--set", many=False):
+    """``PATH=VALUE`` options -> {path: value}; with ``many``, ``PATH=v1,v2,...`` or
+    ``PATH=lo:hi:n`` -> {path: [values]}.  Bad input raises ModelError naming the path."""
     out = {}
     for item in items or []:
-        path, sep, value = item.partition("=")
-        if not sep or not path:
-            raise ModelError(f"--set expects PATH=VALUE, got {item!r}")
+        path, sep, text = item.partition("=")
+        if not sep or not path.strip():
+            raise ModelError(f"{option} expects PATH={'v1,v2,...' if many else 'VALUE'}, got "
+                             f"{item!r}")
         try:
-            out[path.strip()] = float(value)
+            if many and text.count(":") == 2:           # lo:hi:n, n values evenly spaced
+                lo, hi, num = text.split(":")
+                out[path.strip()] = list(np.linspace(float(lo), float(hi), int(num)))
+            elif many:
+                out[path.strip()] = [float(v) for v in text.split(",")]
+            else:
+                out[path.strip()] = float(text)
         except ValueError:
-            raise ModelError(f"--set {path}: {value!r} is not a number") from None
+            raise ModelError(f"{option} {path}: {text!r} is not a number"
+                             + (" list" if many else "")) from None
     return out
 
 
@@ -48,7 +60,7 @@ def cmd_simulate(args):
     from .results import write
     from .simulate import simulate
     model = load_model(args.model)
-    params = _parse_set(args.set)
+    params = parse_assignments(args.set)
     inputs = _read_inputs(args.input) if args.input else None
     ds = simulate(model, args.t_end, args.dt, solver=args.solver, params=params, inputs=inputs,
                   init=args.init, rtol=args.rtol, atol=args.atol)

@@ -144,7 +144,6 @@ class Flat:
                 self._register(vi)
         # connection sets (union-find over ports)
         parent = {id(p): id(p) for p in ports}
-        by_id = {id(p): p for p in ports}
 
         def root(k):
             while parent[k] != k:
@@ -332,12 +331,11 @@ class _Compiler:
         known_der = {fv.path[4:-1] for fv in flat.vars if fv.level > 0}
         diffed = {fv.sym.name() for fv in flat.vars if fv.level == 0 and fv.path in known_der}
         unknown = {fv.sym.name() for fv in flat.vars}
-        subs_v, subs_e = [], []
         keep = []
         n_alias = 0
         for eq in flat.eqs:
             r = eq.res
-            if subs_v:
+            if self.aliases:
                 syms = [s for s in ca.symvar(r) if s.name() in self.aliases]
                 if syms:
                     r = ca.substitute(r, ca.vertcat(*syms),
@@ -354,7 +352,6 @@ class _Compiler:
                     self.aliases[k] = ca.substitute(e, v, expr)
             self.aliases[v.name()] = expr
             unknown.discard(v.name())
-            subs_v.append(v)
             n_alias += 1
         # substitute all aliases into the kept equations in one pass
         if self.aliases:

@@ -39,7 +39,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError, _check_number
 from .initialize import initial_point
-from .simulate import (SimulationError, input_jumps, _check_bounds, _choose_solver, _dataset, _diagnose,
+from .simulate import (failure, input_jumps, _check_bounds, _choose_solver, _dataset, _diagnose,
                        _input_table, _scaled_dae, call_dense, input_profile, integrator_for)
 
 __all__ = ["Block", "Controller", "simulate_closed_loop"]
@@ -632,7 +632,7 @@ def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, ac
     """Build the SimulationError: the result up to the last finite point, located to dt inside
     the failing sample by re-running it one output step at a time."""
     nx, nz, nd, ny = L.sizes()
-    m, N = L.m, D.shape[1]
+    m = L.m
     if fail is None:                        # non-finite values without a solver error
         good = np.isfinite(Xall).all(axis=0) & np.isfinite(Sg).all(axis=0)
         j = int(np.argmin(good))
@@ -685,13 +685,6 @@ def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, ac
     bad, out, fast = _diagnose(model, grid[last], Xall[:nx, last], Xall[nx:, last], U[:, last], p)
     bad_c = [f"{ctrl.name}.{s['name']}" for s, v in zip(ctrl.signals, Sg[:, min(last + 1, Sg.shape[1] - 1)])
              if not np.isfinite(v)]
-    msg = (f"{model.name} under controller {ctrl.name}: the {L.solver.upper()} solver failed after "
-           f"t = {grid[last]:.6g} s")
-    if bad + bad_c:
-        msg += f"; non-finite: {', '.join((bad + bad_c)[:10])}"
-    if out:
-        msg += f"; out of bounds: {', '.join(out[:10])}"
-    if fast:
-        msg += f"; fastest-changing states: {', '.join(fast)}"
-    msg += f". Solver said: {detail}"
-    return SimulationError(msg, partial, float(grid[last]), bad + bad_c + out)
+    head = (f"{model.name} under controller {ctrl.name}: the {L.solver.upper()} solver failed "
+            f"after t = {grid[last]:.6g} s")
+    return failure(head, detail, partial, float(grid[last]), bad + bad_c, out, fast)

@@ -415,14 +415,19 @@ def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, op
     partial = _dataset(model, grid[:m], X, Z, U[:, :m], p, dict(meta, failed=1))
     partial.attrs.pop("_bounds_violations", None)
     bad, out, fast = _diagnose(model, grid[m - 1], xs[-1], zs[-1], U[:, m - 1], p)
-    detail = str(err).strip().splitlines()[-1][:300]
-    msg = (f"{model.name}: the {solver.upper()} solver failed after t = {grid[m - 1]:.6g} s "
-           f"(before t = {min(t_fail + dt, grid[-1]):.6g} s)")
+    head = (f"{model.name}: the {solver.upper()} solver failed after t = {grid[m - 1]:.6g} s "
+            f"(before t = {min(t_fail + dt, grid[-1]):.6g} s)")
+    return failure(head, err, partial, float(grid[m - 1]), bad, out, fast)
+
+
+def failure(head, err, partial, t_reached, bad, out, fast) -> SimulationError:
+    """A SimulationError whose message lists what went wrong (see :func:`_diagnose`)."""
+    msg = head
     if bad:
         msg += f"; non-finite: {', '.join(bad[:10])}"
     if out:
         msg += f"; out of bounds: {', '.join(out[:10])}"
     if fast:
         msg += f"; fastest-changing states: {', '.join(fast)}"
-    msg += f". Solver said: {detail}"
-    return SimulationError(msg, partial, float(grid[m - 1]), bad + out)
+    msg += f". Solver said: {str(err).strip().splitlines()[-1][:300]}"
+    return SimulationError(msg, partial, t_reached, bad + out)

@@ -49,6 +49,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
 from .initialize import InitializationError, initial_point
+from .cli import parse_assignments
 from .simulate import (SimulationError, input_jumps, _check_bounds, _choose_solver,
                        _dataset, _scaled_dae, input_profile, integrator_for, simulate)
 
@@ -573,26 +574,6 @@ def _add_metrics(ds, metrics):
 
 
 # ----------------------------------------------------------------------------- command line
-def _parse_assignments(items, option, many):
-    out = {}
-    for item in items or []:
-        path, sep, text = item.partition("=")
-        if not sep or not path.strip():
-            raise ModelError(f"{option} expects PATH={'v1,v2,...' if many else 'VALUE'}, got "
-                             f"{item!r}")
-        try:
-            if many and text.count(":") == 2:           # lo:hi:n, n values evenly spaced
-                lo, hi, num = text.split(":")
-                out[path.strip()] = list(np.linspace(float(lo), float(hi), int(num)))
-            elif many:
-                out[path.strip()] = [float(v) for v in text.split(",")]
-            else:
-                out[path.strip()] = float(text)
-        except ValueError:
-            raise ModelError(f"{option} {path}: {text!r} is not a number list") from None
-    return out
-
-
 def _load_scenario(spec):
     import importlib
     mod, sep, name = spec.partition(":")
@@ -607,8 +588,8 @@ def _cmd_sweep(args):
     if args.scenario and scenario is None:
         raise ModelError(f"--scenario expects MODULE:NAME, got {args.scenario!r}")
     t = _time.perf_counter()
-    ds = sweep(args.model, scenario, grid=_parse_assignments(args.grid, "--grid", True),
-               params=_parse_assignments(args.set, "--set", False) or None,
+    ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True),
+               params=parse_assignments(args.set, "--set", False) or None,
                outputs=args.output, t_end=args.t_end, dt=args.dt, executor=args.executor,
                workers=args.workers, scheduler=args.scheduler, out=args.out)
     ok = int((ds["status"] == "ok").sum())

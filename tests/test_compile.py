@@ -4,7 +4,7 @@ import pytest
 
 from hydroflex import (Component, ModelError, Param, StructureError, System, Var, compile_model,
                        der, simulate)
-from hydroflex.components import (Cylinder, Damper, Fixed, FlowSource, Mass, Orifice, Tank,
+from hydroflex.components import (Cylinder, Damper, Fixed, FlowSource, Mass, Orifice,
                                   PressureSource, Rod, Spring, Tank, Volume)
 
 

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from hydroflex import System, compile_model, simulate
+from hydroflex import System, simulate
 from hydroflex.components import (P_ATM, AngleSensor, CheckValve, FlowSensor, FlowSource, Force,
                                   ForceSensor, Hose, Inertia, LoadSensingPump, Mass, Orifice,
                                   PositionSensor, PressureSensor, PressureSource, Pump,
@@ -158,7 +158,7 @@ def test_rotational_inertia_on_torsion_spring():
 def test_piston_volume_is_a_hydraulic_spring():
     """A mass on an oil column of variable volume: frequency sqrt(B A^2 / (V m)), and it holds
     the weight at p - P_ATM = m g / A."""
-    from hydroflex.components import Fixed, PistonVolume
+    from hydroflex.components import PistonVolume
     m, A, V0 = 200.0, 1e-3, 2e-4
     s = System("column")
     s.add(col=PistonVolume(A=A, V0=V0, B_o=1.2e9, B_h=1e12, alpha_air=1e-12),

@@ -142,7 +142,6 @@ def test_pid_anti_windup():
     """Constant error 1 for 1 s, then -1: the clamped integrator stops at the limit and the
     output leaves saturation at once; without anti-windup it stays saturated for ~1 s;
     back-calculation settles at I = hi + 1/kb."""
-    n = 100
     e = np.r_[np.ones(50), -np.ones(50)]
     hi = 0.5
     y_clamp, ds = run(PID(kp=0.0, ki=1.0, lo=-10, hi=hi, antiwindup="clamp"), e)
@@ -176,7 +175,6 @@ def test_command_shaper_fig_6_1():
 def test_on_and_off_delays():
     """Off-delay 0.1 s (valves close 0.1 s after the joystick returns) and on-delay 0.3 s,
     counted in samples: exact timing at Ts = 20 ms."""
-    n = 60
     u = np.r_[np.zeros(5), np.ones(20), np.zeros(35)]         # true on samples 5..24
     y, _ = run(OffDelay(0.1), u)
     np.testing.assert_array_equal(y, np.r_[np.zeros(5), np.ones(25), np.zeros(30)])

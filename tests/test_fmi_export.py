@@ -11,7 +11,6 @@ import shutil
 import subprocess
 import threading
 import zipfile
-import xml.etree.ElementTree as ET
 
 import casadi as ca
 import numpy as np
