@@ -399,7 +399,7 @@ class PumpMotor(Component):
     T = Param(0.05, unit="s", min=1e-4, doc="displacement response time constant")
     # 3 l/min at 200 bar (95 % volumetric efficiency at full displacement); ~0.45 l/min at
     # the 30 bar standby, which the real pump had to make up (thesis fig. 8.17).  Unit
-    # "m^3/s.Pa" is m^3/(s.Pa) in the unit grammar of hydroflex.fmi.units (no parentheses)
+    # "m^3/s.Pa" is m^3/(s.Pa) in the unit grammar of hydroflex.units (no parentheses)
     C_leak = Param(2.5e-12, unit="m^3/s.Pa", min=0, doc="internal leakage coefficient b -> a")
     eps = Var(0.0, unit="1", doc="displacement fraction -1..1", nominal=1.0)
     Q = Var(0.0, unit="m^3/s", doc="delivered flow (after leakage)", nominal=1e-4)

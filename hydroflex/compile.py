@@ -28,7 +28,8 @@ import casadi as ca
 import numpy as np
 
 from . import graph
-from .core import Component, ModelError, PortInstance, VarInstance, time
+from .core import Component, ModelError, PortInstance, VarInstance, derivative_name, time
+from .units import derivative_unit
 
 DEFAULT_NOMINALS = {"Pa": 1e6, "m^3/s": 1e-4, "m^3": 1e-4, "N": 1e3, "m": 0.1, "m/s": 0.1,
                     "rad": 1.0, "rad/s": 1.0, "N.m": 1e3}
@@ -122,7 +123,7 @@ class Flat:
         return fv
 
     def _register_der(self, fv: FlatVar, sym):
-        d = FlatVar(f"der({fv.path})", sym, f"({fv.unit})/s", f"time derivative of {fv.path}",
+        d = FlatVar(derivative_name(fv.path), sym, derivative_unit(fv.unit), f"time derivative of {fv.path}",
                     0.0, False, kind="variable", level=fv.level + 1)
         self.vars.append(d)
         self.by_sym[sym.name()] = d
@@ -459,8 +460,8 @@ class _Compiler:
     # -- 4. Pantelides
     def new_derivative(self, j: int) -> int:
         fv = self.V[j]
-        sym = ca.SX.sym(f"der({fv.path})")
-        d = FlatVar(f"der({fv.path})", sym, f"({fv.unit})/s", f"time derivative of {fv.path}",
+        sym = ca.SX.sym(derivative_name(fv.path))
+        d = FlatVar(derivative_name(fv.path), sym, derivative_unit(fv.unit), f"time derivative of {fv.path}",
                     0.0, False, level=fv.level + 1, base=fv.base)
         self.V.append(d)
         self.vindex[sym.name()] = len(self.V) - 1

@@ -131,6 +131,17 @@ class VarInstance:
         return self.start
 
 
+def derivative_name(path: str) -> str:
+    """The name of the time derivative of the variable ``path``: ``der(x)``, then ``der(x,2)``,
+    ``der(x,3)`` (the structured naming of FMI and Modelica)."""
+    if path.startswith("der(") and path.endswith(")"):
+        inner, _, order = path[4:-1].rpartition(",")
+        if inner and order.isdigit():
+            return f"der({inner},{int(order) + 1})"
+        return f"der({path[4:-1]},2)"
+    return f"der({path})"
+
+
 def der(expr):
     """Time derivative of a variable or of an expression of variables (parameters are constant)."""
     expr = ca.SX(expr)

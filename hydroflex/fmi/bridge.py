@@ -6,13 +6,39 @@ from pathlib import Path
 import casadi as ca
 
 from ..compile import CompiledModel, compile_model
-from ..core import Component, ModelError
+from ..core import Component, ModelError, derivative_name
 from .spec import ExportSpec, VariableInfo
 
 
-def _info(fv, name=None) -> VariableInfo:
-    return VariableInfo(name or fv.path, fv.unit, fv.doc, float(fv.start), fv.scale, fv.min,
-                        fv.max)
+def _info(fv, name=None, start=None) -> VariableInfo:
+    return VariableInfo(name or fv.path, fv.unit, fv.doc,
+                        float(fv.start if start is None else start), fv.scale, fv.min, fv.max)
+
+
+def _algebraic_name(path, model):
+    """An algebraic's FMI name: its path, except for a state's derivative solved as an
+    algebraic unknown (``der(a.w)`` of the state ``a.w``), which the FMU already declares as the
+    derivative: that copy is named ``a.der_w`` (``a.der2_w`` for ``der(a.w,2)``)."""
+    if path not in {derivative_name(fv.path) for fv in model.states}:
+        return path
+    inner, _, order = path[4:-1].rpartition(",")
+    if not (inner and order.isdigit()):
+        inner, order = path[4:-1], "1"
+    parent, _, leaf = inner.rpartition(".")
+    name = f"der{'' if order == '1' else order}_{leaf}"
+    return f"{parent}.{name}" if parent else name
+
+
+def _initial_values(model: CompiledModel):
+    """The FMU's start values of the states and algebraics: the model's own consistent
+    initial point (static equilibrium for the loaders) at the default parameters and inputs,
+    so that an FMU starts where ``hydroflex.simulate`` starts."""
+    import numpy as np
+
+    from ..initialize import initial_point
+    u0 = np.array([fv.start for fv in model.inputs], float)
+    x0, z0, _ = initial_point(model, model.param_values(None), u0, 0.0)
+    return x0, z0
 
 
 def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None,
@@ -63,11 +89,14 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
         return ca.substitute(e, ca.vertcat(*[s for s, _ in hidden]),
                              ca.DM([v for _, v in hidden]))
     vec = lambda xs: ca.vertcat(*xs) if xs else ca.SX(0, 1)
+    x0, z0 = _initial_values(model)
     return ExportSpec(
         name=model.name, t=model.t, x=model.x, z=model.z, u=model.u,
         p=vec([fv.sym for fv in shown]), ode=fixp(model.ode), alg=fixp(model.alg),
-        out=fixp(vec(out_exprs)), states=[_info(fv) for fv in model.states],
-        algebraics=[_info(fv) for fv in model.algebraics],
+        out=fixp(vec(out_exprs)),
+        states=[_info(fv, start=v) for fv, v in zip(model.states, x0)],
+        algebraics=[_info(fv, name=_algebraic_name(fv.path, model), start=v)
+                    for fv, v in zip(model.algebraics, z0)],
         inputs=[_info(fv) for fv in model.inputs], parameters=[_info(fv) for fv in shown],
         outputs=out_info, description=model.description,
         stop_time=float(t_end or de.get("t_end", 10.0)), step_size=float(dt or de.get("dt", 1e-3)),

@@ -119,6 +119,12 @@ def _compile(src: Path, files: list[str], binary: Path) -> None:
         raise RuntimeError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{proc.stderr}")
 
 
+def _jacobian(spec: ExportSpec):
+    """d[ode; alg]/d[x; z], sparse: generated dense, its zeros made gcc take minutes on the
+    loaders (the C side scatters the nonzeros, ``jac_colind``/``jac_row`` in model.c)."""
+    return ca.jacobian(ca.vertcat(spec.ode, spec.alg), ca.vertcat(spec.x, spec.z))
+
+
 def _casadi_code(spec: ExportSpec) -> str:
     """C code of hf_dae, hf_jac and hf_fwd (dense outputs, see c/hf_core.h)."""
     t, x, z, u, p = spec.t, spec.x, spec.z, spec.u, spec.p
@@ -128,8 +134,7 @@ def _casadi_code(spec: ExportSpec) -> str:
     opts = {"cse": True}
     functions = [
         ca.Function("hf_dae", args, [ca.densify(e) for e in (spec.ode, spec.alg, spec.out)], opts),
-        ca.Function("hf_jac", args, [ca.densify(ca.jacobian(ca.vertcat(spec.ode, spec.alg), ca.vertcat(x, z)))],
-                    opts),
+        ca.Function("hf_jac", args, [_jacobian(spec)], opts),
         ca.Function("hf_fwd", args + seeds, [ca.densify(ca.jtimes(e, v, dv)) for e in (spec.ode, spec.alg, spec.out)],
                     opts),
     ]
@@ -168,6 +173,7 @@ def _model_c(spec, rows, run, initial, identifier, token, kinds) -> str:
         return out
 
     dep_ptr, dep_idx = _csr(rows, run)
+    sp = _jacobian(spec).sparsity()
     ini_ptr, ini_idx = _csr(rows, initial)
     sizes = ", ".join(str(e.numel()) for e in (spec.x, spec.z, spec.u, spec.p, spec.out))
     names = ",\n    ".join(f'"{v.name}"' for v in rows)
@@ -185,7 +191,9 @@ static const char* const names[] = {{
 {_c_array("double", "start", column("start", 0.0))}{_c_array("double", "vmin", column("min", -math.inf))}\
 {_c_array("double", "vmax", column("max", math.inf))}{_c_array("double", "nominal", column("nominal", 1.0))}\
 {_c_array("int", "dep_ptr", dep_ptr)}{_c_array("int", "dep_idx", dep_idx)}\
-{_c_array("int", "ini_ptr", ini_ptr)}{_c_array("int", "ini_idx", ini_idx)}
+{_c_array("int", "ini_ptr", ini_ptr)}{_c_array("int", "ini_idx", ini_idx)}\
+{_c_array("int", "jac_colind", [str(k) for k in sp.colind()])}\
+{_c_array("int", "jac_row", [str(k) for k in sp.row()])}
 const HFModel hf_model = {{
     "{identifier}", "{token}",
     {sizes},
@@ -194,5 +202,6 @@ const HFModel hf_model = {{
     {int("me" in kinds)}, {int("cs" in kinds)},
     {{hf_dae, hf_jac, hf_fwd}},
     {{hf_dae_work, hf_jac_work, hf_fwd_work}},
-    dep_ptr, dep_idx, ini_ptr, ini_idx}};
+    dep_ptr, dep_idx, ini_ptr, ini_idx,
+    {sp.nnz()}, jac_colind, jac_row}};
 """

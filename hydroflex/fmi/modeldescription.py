@@ -15,10 +15,14 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from ..core import derivative_name
+from ..units import DISPLAY, derivative_unit, parse_unit
 from .spec import ExportSpec, VariableInfo
-from .units import DISPLAY, derivative_unit, parse_unit
 
-_NAME = re.compile(r"^[A-Za-z_]\w*(\[\d+(,\d+)*\])?(\.[A-Za-z_]\w*(\[\d+(,\d+)*\])?)*$", re.ASCII)
+_PATH = r"[A-Za-z_]\w*(\[\d+(,\d+)*\])?(\.[A-Za-z_]\w*(\[\d+(,\d+)*\])?)*"
+# structured naming: a dotted path, or der(path) / der(path,k) (index reduction's dummy
+# derivatives are variables of their own)
+_NAME = re.compile(rf"^({_PATH}|der\({_PATH}(,[1-9]\d*)?\))$", re.ASCII)
 
 LOG_CATEGORIES = {
     "logEvents": "internal steps of doStep (with loggingOn)",
@@ -50,7 +54,7 @@ def variables(spec: ExportSpec) -> list[Var]:
     for cls, infos in groups:
         for k, info in enumerate(infos):
             if cls == "dx":
-                rows.append(Var(len(rows), cls, f"der({info.name})", derivative_unit(info.unit),
+                rows.append(Var(len(rows), cls, derivative_name(info.name), derivative_unit(info.unit),
                                 f"time derivative of {info.description or info.name}", state=1 + k))
             else:
                 rows.append(Var(len(rows), cls, info.name, info.unit, info.description, info=info))

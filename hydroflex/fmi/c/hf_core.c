@@ -61,6 +61,7 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->f = zalloc(m->nx, sizeof(double));
     in->g = zalloc(m->nz, sizeof(double));
     in->jac = zalloc((size_t)n * n, sizeof(double));
+    in->jnz = zalloc(m->jac_nnz > 0 ? (size_t)m->jac_nnz : 1, sizeof(double));
     in->lu = zalloc((size_t)n * n, sizeof(double));
     in->piv = zalloc(n, sizeof(int));
     in->seed = zalloc(n + m->nu + m->np, sizeof(double));
@@ -71,7 +72,8 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->base = zalloc(m->nx, sizeof(double));
     in->err = zalloc(n, sizeof(double));
     in->nom = zalloc(n, sizeof(double));
-    if (!in->nom || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac ||
+    in->rs = zalloc(n > 0 ? n : 1, sizeof(double));
+    if (!in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz ||
         !in->lu || !in->piv || !in->seed || !in->sens || !in->sol || !in->K || !in->X0 || !in->base || !in->err) {
         hf_free(in);
         return NULL;
@@ -91,8 +93,8 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
 
 void hf_free(HFInstance* in) {
     if (!in) return;
-    void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->lu,
-                      in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom};
+    void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->jnz, in->lu,
+                      in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom, in->rs};
     for (size_t k = 0; k < sizeof(blocks) / sizeof(blocks[0]); k++) free(blocks[k]);
     free(in);
 }
@@ -133,8 +135,20 @@ int hf_class(const HFModel* m, unsigned vr, int* index) {
 
 /* ---------------------------------------------------------------- dense linear algebra */
 
-/* LU with partial pivoting of a column-major n x n matrix; returns 0 or 1 + the singular column */
-static int lu_factor(int n, double* A, int* piv) {
+/* LU with partial pivoting of the equilibrated column-major n x n matrix diag(rs) A diag(cs):
+ * columns scaled by the nominals cs (the unknowns' scale), rows then by their largest entry
+ * (rs, returned); without it the loaders' force and acceleration columns, 1e6 apart, made an
+ * exact zero pivot.  Returns 0 or 1 + the singular column. */
+static int lu_factor(int n, double* A, int* piv, double* rs, const double* cs) {
+    for (int i = 0; i < n; i++) rs[i] = 0;
+    for (int j = 0; j < n; j++)
+        for (int i = 0; i < n; i++) {
+            A[i + j * n] *= cs[j];
+            if (fabs(A[i + j * n]) > rs[i]) rs[i] = fabs(A[i + j * n]);
+        }
+    for (int i = 0; i < n; i++) rs[i] = rs[i] > 0 && isfinite(rs[i]) ? 1 / rs[i] : 1;
+    for (int j = 0; j < n; j++)
+        for (int i = 0; i < n; i++) A[i + j * n] *= rs[i];
     for (int k = 0; k < n; k++) {
         int p = k;
         for (int i = k + 1; i < n; i++)
@@ -156,7 +170,9 @@ static int lu_factor(int n, double* A, int* piv) {
     return 0;
 }
 
-static void lu_solve(int n, const double* A, const int* piv, double* b) {
+/* solve A y = b with the factors of lu_factor (same rs, cs); b is overwritten by y */
+static void lu_solve(int n, const double* A, const int* piv, const double* rs, const double* cs, double* b) {
+    for (int i = 0; i < n; i++) b[i] *= rs[i];
     for (int k = 0; k < n; k++) {
         double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp;
         for (int i = k + 1; i < n; i++) b[i] -= A[i + k * n] * b[k];
@@ -165,6 +181,7 @@ static void lu_solve(int n, const double* A, const int* piv, double* b) {
         b[k] /= A[k + k * n];
         for (int i = 0; i < k; i++) b[i] -= A[i + k * n] * b[k];
     }
+    for (int i = 0; i < n; i++) b[i] *= cs[i];
 }
 
 static int all_finite(const double* v, int n) {
@@ -185,9 +202,16 @@ static int eval_dae(HFInstance* in, double t, const double* x, const double* z, 
 
 static int eval_jac(HFInstance* in, double t, const double* x, const double* z) {
     in->arg[0] = &t; in->arg[1] = x; in->arg[2] = z; in->arg[3] = in->u; in->arg[4] = in->p;
-    in->res[0] = in->jac;
+    in->res[0] = in->jnz;
     int n = NX + NZ;
-    return !in->m->fn[HF_JAC](in->arg, in->res, in->iw, in->w, 0) && all_finite(in->jac, n * n);
+    const HFModel* m = in->m;
+    if (in->m->fn[HF_JAC](in->arg, in->res, in->iw, in->w, 0) || !all_finite(in->jnz, m->jac_nnz))
+        return 0;
+    memset(in->jac, 0, (size_t)n * n * sizeof(double));
+    for (int j = 0; j < n; j++)
+        for (int k = m->jac_colind[j]; k < m->jac_colind[j + 1]; k++)
+            in->jac[m->jac_row[k] + (size_t)j * n] = in->jnz[k];
+    return 1;
 }
 
 /* factor d(alg)/dz at (t, x, z) into in->lu */
@@ -199,7 +223,7 @@ static int factor_gz(HFInstance* in) {
     }
     for (int j = 0; j < NZ; j++)
         for (int i = 0; i < NZ; i++) in->lu[i + j * NZ] = in->jac[(NX + i) + (NX + j) * n];
-    int k = lu_factor(NZ, in->lu, in->piv);
+    int k = lu_factor(NZ, in->lu, in->piv, in->rs, in->nom + NX);
     if (k) {
         log_error(in, "d(alg)/dz is singular at t = %g (column of %s)", T, in->m->names[1 + 2 * NX + k - 1]);
         return 0;
@@ -226,7 +250,7 @@ static int solve_z(HFInstance* in) {
         if (r0 == 0) return HF_OK;  /* also the case nz = 0 */
         if (!factor_gz(in)) return HF_ERROR;
         for (int i = 0; i < NZ; i++) in->sol[i] = -in->g[i];
-        lu_solve(NZ, in->lu, in->piv, in->sol);
+        lu_solve(NZ, in->lu, in->piv, in->rs, in->nom + NX, in->sol);
         double lambda = 1, r1 = INFINITY, *zt = in->X0;
         for (int ls = 0; ls <= 10; ls++, lambda *= 0.5) {
             r1 = INFINITY;
@@ -386,7 +410,7 @@ int hf_directional(HFInstance* in, const unsigned* unknowns, size_t nun, const u
     if (NZ > 0) {
         if (!factor_gz(in)) return HF_ERROR;
         for (int i = 0; i < NZ; i++) in->seed[NX + i] = -in->sens[NX + i];
-        lu_solve(NZ, in->lu, in->piv, in->seed + NX);
+        lu_solve(NZ, in->lu, in->piv, in->rs, in->nom + NX, in->seed + NX);
         if (!eval_fwd(in)) goto fail;
     }
     for (size_t k = 0; k < nun; k++) {
@@ -462,7 +486,7 @@ static int sdirk_step(HFInstance* in, double t, double h, double* errn) {
             if (!eval_dae(in, t + SC[s] * h, X, Z, in->f, in->g, NULL)) return -1;
             for (int i = 0; i < NX; i++) in->sol[i] = -(X[i] - in->base[i] - hg * in->f[i]);
             for (int i = 0; i < NZ; i++) in->sol[NX + i] = -in->g[i];
-            lu_solve(n, in->lu, in->piv, in->sol);
+            lu_solve(n, in->lu, in->piv, in->rs, in->nom, in->sol);
             for (int i = 0; i < n; i++) X[i] += in->sol[i];
             double dn = wrms(in->sol, X, X, nom, n, rtol);
             if (k > 0) {
@@ -484,7 +508,7 @@ static int sdirk_step(HFInstance* in, double t, double h, double* errn) {
         in->err[i] = h * e;
     }
     memset(in->err + NX, 0, NZ * sizeof(double));
-    lu_solve(n, in->lu, in->piv, in->err);
+    lu_solve(n, in->lu, in->piv, in->rs, in->nom, in->err);
     *errn = wrms(in->err, in->x, X, nom, NX, rtol);
     return isfinite(*errn) ? 0 : -1;
 }
@@ -497,7 +521,7 @@ static int factor_newton(HFInstance* in, double h) {
             double a = in->jac[i + j * n];
             in->lu[i + j * n] = i < NX ? (i == j) - h * GAM * a : a;
         }
-    return lu_factor(n, in->lu, in->piv) == 0;
+    return lu_factor(n, in->lu, in->piv, in->rs, in->nom) == 0;
 }
 
 int hf_do_step(HFInstance* in, double t_comm, double H, double* last_time) {

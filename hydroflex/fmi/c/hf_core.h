@@ -21,7 +21,8 @@ typedef int (*hf_fn)(const double** arg, double** res, hf_int* iw, double* w, in
 typedef int (*hf_work_fn)(hf_int* sz_arg, hf_int* sz_res, hf_int* sz_iw, hf_int* sz_w);
 
 /* CasADi functions:  dae: (t,x,z,u,p) -> (ode, alg, out)
- *                    jac: (t,x,z,u,p) -> d[ode;alg]/d[x;z], dense, column-major
+ *                    jac: (t,x,z,u,p) -> the nonzeros of d[ode;alg]/d[x;z], column-major
+ *                         in the pattern jac_colind / jac_row (compressed columns)
  *                    fwd: (t,x,z,u,p,dx,dz,du,dp) -> (dode, dalg, dout) */
 enum { HF_DAE, HF_JAC, HF_FWD, HF_NFUN };
 
@@ -45,6 +46,10 @@ typedef struct {
     /* dependencies per value reference, CSR: knowns of vr are dep_idx[dep_ptr[vr] .. dep_ptr[vr+1]-1];
      * run-time (Outputs / Derivatives) and initialization (InitialUnknowns) tables */
     const int *dep_ptr, *dep_idx, *ini_ptr, *ini_idx;
+    /* sparsity of the Jacobian (CCS): the nonzeros of column j are jac_colind[j] ..
+     * jac_colind[j+1]-1, in the rows jac_row[...] */
+    int jac_nnz;
+    const int *jac_colind, *jac_row;
 } HFModel;
 
 typedef struct HFInstance HFInstance;
@@ -69,9 +74,10 @@ struct HFInstance {
     double** res;
     hf_int* iw;
     double* w;
-    double *f, *g, *jac, *lu, *seed, *sens, *sol;
+    double *f, *g, *jac, *jnz, *lu, *seed, *sens, *sol;  /* jac dense, jnz its nonzeros */
     int* piv;
     double *K, *X0, *base, *err, *nom;  /* embedded solver; nom: nominals of [x; z] */
+    double* rs;       /* row scales of the factored matrix in lu (equilibration) */
     char msg[1024];
 };
 
