@@ -430,7 +430,7 @@ class _Loop:
 
 def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float | None = None, *,
                          connect: dict, measure: dict, params=None, controller_params=None,
-                         inputs=None, init="start", start=None, fix=None, controller_init=None,
+                         inputs=None, init=None, start=None, fix=None, free=(), controller_init=None,
                          solver="auto", rtol=1e-6, atol=1e-6, options=None, loop="mapaccum",
                          t0=0.0, variables="all") -> xr.Dataset:
     """Simulate ``plant`` (System or CompiledModel) under the sampled-data ``controller``.
@@ -518,10 +518,11 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                    slope[tr].reshape(len(tr), N, m).transpose(0, 2, 1).reshape(len(tr) * m, N, order="F")
                    if tr else np.zeros((0, N)),
                    C[:, :-1]])
-    x0, z0, info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix)
+    x0, z0, info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix,
+                                 free=free)
     y_before = [model.inputs[r].start if r >= 0 else 0.0 for r in L.cmd_rows]
     acc0 = np.r_[x0, z0, controller.state_values(controller_init), y_before]
-    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": init,
+    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": info["mode"],
             "init_residual": info.get("residual", 0.0), "controller": controller.name,
             "Ts": Ts, "loop": loop, "connect": json.dumps(connect), "measure": json.dumps(measure),
             "controller_parameters": json.dumps({q["path"]: float(v) for q, v in

@@ -91,15 +91,32 @@ def _problem(model, mode, held_paths, free=()):
     return model.cache[key]
 
 
-def initial_point(model, p, u0, t0=0.0, *, mode="start", start=None, fix=None, free=(),
+def model_initialization(model):
+    """The model's own initialisation, ``System.default_experiment["init"]``: a mode
+    (``"start"`` or ``"steady"``) or a dict ``{"mode": ..., "fix": ..., "free": ...}``."""
+    spec = getattr(model, "default_experiment", {}).get("init", "start")
+    spec = {"mode": spec} if isinstance(spec, str) else dict(spec)
+    return {"mode": spec.get("mode", "start"), "fix": dict(spec.get("fix") or {}),
+            "free": tuple(spec.get("free") or ())}
+
+
+def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free=(),
                   tol=1e-8):
     """Return (x0, z0, info) consistent with ``model``'s equations at time t0.
+
+    ``mode=None`` (and no ``fix``/``free``) takes the model's own initialisation
+    (:func:`model_initialization`: the loaders start at static equilibrium that way).
 
     ``start``: {path: value} extra start values (held in mode "start", guesses in "steady");
     ``fix``: {path: value} values held in mode "steady"; ``free``: state paths or glob
     patterns whose derivative is not forced to zero in "steady" (e.g. the pressures of
     chambers closed by leaking valves, which the load then determines).
     """
+    if mode is None:
+        own = model_initialization(model)
+        mode = own["mode"]
+        if fix is None and not free:
+            fix, free = own["fix"], own["free"]
     if mode not in ("start", "steady"):
         raise ModelError(f"init must be 'start' or 'steady', not {mode!r}")
     start = dict(start or {})

@@ -18,7 +18,7 @@ import numpy as np
 
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
-from .initialize import initial_point
+from .initialize import initial_point, model_initialization
 
 __all__ = ["StateSpace", "Modes", "FrequencyResponse", "linearize", "operating_point", "modes",
            "frequency_response"]
@@ -101,13 +101,18 @@ def _compiled(model) -> CompiledModel:
     return compile_model(model) if isinstance(model, Component) else model
 
 
-def operating_point(model, params=None, u0=None, t=0.0, *, mode="steady", fix=None, start=None):
+def operating_point(model, params=None, u0=None, t=0.0, *, mode="steady", fix=None, start=None,
+                    free=()):
     """(x0, z0) from hydroflex's initialisation: by default the static equilibrium
-    (all derivatives zero) with the ``fix``ed values held; ``mode="start"`` for the start values."""
+    (all derivatives zero) with the ``fix``ed values held -- the model's own ``fix``/``free``
+    when it starts at equilibrium and none are given; ``mode="start"`` for the start values."""
     model = _compiled(model)
     p = model.param_values(params)
     u = _input_vector(model, u0)
-    x0, z0, _ = initial_point(model, p, u, t, mode=mode, fix=fix, start=start)
+    own = model_initialization(model)
+    if mode == "steady" and own["mode"] == "steady" and fix is None and not free:
+        fix, free = own["fix"], own["free"]
+    x0, z0, _ = initial_point(model, p, u, t, mode=mode, fix=fix, start=start, free=free)
     return x0, z0
 
 

@@ -285,13 +285,14 @@ def _check_bounds(model, ds):
 
 # ----------------------------------------------------------------------------- simulate
 def simulate(model, t_end: float | None = None, dt: float | None = None, *, solver="auto",
-             rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init="start",
+             rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init=None,
              fix=None, free=(), t0=0.0, options=None, variables="all") -> xr.Dataset:
     """Simulate ``model`` (a System or a CompiledModel) from t0 to t_end with output step dt.
 
     ``rtol``/``atol`` apply to states scaled by their nominal values; ``params`` maps dotted
     parameter paths to values; ``inputs`` maps input paths to constants, tables or callables
-    (module docstring); ``init`` is "start" or "steady" (see :mod:`hydroflex.initialize`) with
+    (module docstring); ``init`` is "start" or "steady" (see :mod:`hydroflex.initialize`; None:
+    the model's own, e.g. static equilibrium for the loaders) with
     ``start``/``fix`` value maps and ``free`` states; ``variables="outputs"`` returns only the declared outputs and
     inputs (faster for sweeps).  Raises :class:`SimulationError` with the partial result when
     the solver fails.
@@ -316,7 +317,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     U, u0, slope = input_profile(model, inputs, grid)
     x0, z0, init_info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix,
                                       free=free)
-    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": init,
+    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": init_info["mode"],
             "init_residual": init_info.get("residual", 0.0)}
     if model.x.numel() == 0:            # purely algebraic: evaluate on the grid
         if model.z.numel():

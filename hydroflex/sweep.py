@@ -54,7 +54,7 @@ from .simulate import (SimulationError, input_jumps, _check_bounds, _choose_solv
                        _dataset, _scaled_dae, input_profile, integrator_for, simulate)
 
 EXECUTORS = ("serial", "threads", "processes", "dask")
-SIMULATE_OPTIONS = ("solver", "rtol", "atol", "init", "start", "fix", "t0", "options")
+SIMULATE_OPTIONS = ("solver", "rtol", "atol", "init", "start", "fix", "free", "t0", "options")
 SCENARIO_KEYS = ("t_end", "dt", "inputs", "params", "outputs", "metrics")
 _DEFAULTS = {k: v.default for k, v in inspect.signature(simulate).parameters.items()
              if k in SIMULATE_OPTIONS}
@@ -138,7 +138,8 @@ def _run_batch(model, s: Settings, rows, threads):
         p = model.param_values({**s.params, **row})
         try:
             x0, z0, _ = initial_point(model, p, U[:, 0], t0, mode=s.get("init"),
-                                      start=s.get("start"), fix=s.get("fix"))
+                                      start=s.get("start"), fix=s.get("fix"),
+                                      free=s.get("free") or ())
         except Exception:
             done[i] = _run_one(model, s, i, row)
             continue
