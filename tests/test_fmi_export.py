@@ -597,3 +597,30 @@ def test_plain_c_importer_under_valgrind(fmu, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "All heap blocks were freed" in proc.stderr
     assert float(proc.stdout.split()[1]) > 0.1  # the piston moved
+
+
+def test_embedded_lu_solves_badly_scaled_systems_that_need_row_swaps(tmp_path):
+    """The C solver's dense LU (hf_core.c) against numpy: a random system whose columns differ by
+    1e6 in scale (forces next to accelerations, as in the loaders) and that needs pivoting."""
+    from hydroflex.fmi.export import C_DIR
+    src = (C_DIR / "hf_core.c").read_text()
+    code = src[src.index("static int lu_factor"):src.index("static int all_finite")]
+    (tmp_path / "lu.c").write_text("#include <math.h>\n" + code.replace("static ", ""))
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-o", str(tmp_path / "lu.so"),
+                    str(tmp_path / "lu.c"), "-lm"], check=True)
+    lib = ctypes.CDLL(str(tmp_path / "lu.so"))
+    rng = np.random.default_rng(3)
+    n = 60
+    A = rng.standard_normal((n, n)) * (rng.random((n, n)) < 0.2) + np.diag(1e-3 * np.ones(n))
+    cs = 10.0 ** rng.integers(-3, 4, n)           # column scales
+    A = A / cs[None, :]
+    b = rng.standard_normal(n)
+    dbl = ctypes.c_double
+    M = (dbl * (n * n))(*A.ravel(order="F"))
+    piv, rs = (ctypes.c_int * n)(), (dbl * n)()
+    assert lib.lu_factor(n, M, piv, rs, (dbl * n)(*cs)) == 0
+    y = (dbl * n)(*b)
+    lib.lu_solve(n, M, piv, rs, (dbl * n)(*cs), y)
+    exact = np.linalg.solve(A, b)
+    assert np.max(np.abs(np.array(y) - exact) / cs) < 1e-9 * np.max(np.abs(exact) / cs)
+    assert list(piv) != list(range(n))             # rows were swapped

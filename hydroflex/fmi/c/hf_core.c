@@ -173,10 +173,12 @@ static int lu_factor(int n, double* A, int* piv, double* rs, const double* cs) {
 /* solve A y = b with the factors of lu_factor (same rs, cs); b is overwritten by y */
 static void lu_solve(int n, const double* A, const int* piv, const double* rs, const double* cs, double* b) {
     for (int i = 0; i < n; i++) b[i] *= rs[i];
+    /* lu_factor swaps whole rows (the multipliers too), as LAPACK does: permute first */
     for (int k = 0; k < n; k++) {
         double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp;
-        for (int i = k + 1; i < n; i++) b[i] -= A[i + k * n] * b[k];
     }
+    for (int k = 0; k < n; k++)
+        for (int i = k + 1; i < n; i++) b[i] -= A[i + k * n] * b[k];
     for (int k = n - 1; k >= 0; k--) {
         b[k] /= A[k + k * n];
         for (int i = 0; i < k; i++) b[i] -= A[i + k * n] * b[k];
