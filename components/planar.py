@@ -11,7 +11,7 @@ import casadi as ca
 
 from hydroflex.core import Across, Component, Connector, Param, Through, Var, der
 
-from .signals import RealOutput
+from .signals import RealInput, RealOutput
 from .translational import Flange
 
 
@@ -144,6 +144,33 @@ class PointMass(Component):
         yield der(self.y) == self.vy
         yield self.m * der(self.vx) == f.fx + self.m * self.g_x
         yield self.m * der(self.vy) == f.fy + self.m * self.g_y
+
+
+class ExternalLoad(Component):
+    """A load applied at a frame from outside: an added point mass m_add (kg, a signal, so a
+    load can be picked up mid-run) and an external force (f_x, f_y) [N] in the world frame.
+
+    The frame receives f = m_add*(a - g) - F_ext (the added mass moves with the frame); with
+    all inputs zero it does nothing.  Inputs: m_add [kg], f_x, f_y [N].  Parameters: g_x,
+    g_y [m/s^2].  Variables: vx, vy [m/s] the frame's velocity.
+    """
+
+    frame = Frame()
+    m_add = RealInput(doc="added mass [kg]")
+    f_x = RealInput(doc="external force x [N]")
+    f_y = RealInput(doc="external force y [N]")
+    g_x = Param(0.0, unit="m/s^2", doc="gravity x")
+    g_y = Param(-9.81, unit="m/s^2", doc="gravity y")
+    vx = Var(0.0, unit="m/s", doc="velocity x", nominal=0.1)
+    vy = Var(0.0, unit="m/s", doc="velocity y", nominal=0.1)
+
+    def equations(self):
+        f = self.frame
+        yield self.vx == der(f.x)
+        yield self.vy == der(f.y)
+        yield f.fx == self.m_add.u * (der(self.vx) - self.g_x) - self.f_x.u
+        yield f.fy == self.m_add.u * (der(self.vy) - self.g_y) - self.f_y.u
+        yield f.tau == 0
 
 
 class FixedTranslation(Component):

@@ -259,7 +259,10 @@ class OnOffValve(_MeteringParams, HydraulicTwoPort):
     A = Param(6.5e-7, unit="m^2", min=0, doc="flow area when open")
     # fast 2/2 seat valves of digital hydraulics switch in 5-20 ms
     T_sw = Param(0.01, unit="s", min=1e-5, doc="switching time")
-    A_leak = Param(0.0, unit="m^2", min=0, doc="area when closed")   # seat valves: leak-tight
+    # seat valves are leak-tight in practice: 1e-12 m^2 passes 0.01 ml/s at 200 bar.  Not 0:
+    # a closed valve whose flow does not depend on its pressures at all made IDAS's sparse
+    # LU (CSparse) meet exact zero pivots on the digital loader
+    A_leak = Param(1e-12, unit="m^2", min=0, doc="area when closed")
     y = Var(0.0, unit="1", doc="opening 0..1", nominal=1.0)
 
     DELTA = 0.05
@@ -291,14 +294,14 @@ class DigitalFlowControlUnit(Component):
 
     Constructor: n (5), A1 [m^2] (6.5e-7: 31*A1 = 20 mm^2, the same 41-58 l/min at 10-20 bar
     as a proportional edge), areas (list, overrides n and A1), T_sw [s] (0.01), A_leak [m^2]
-    (0), and any metering parameter (Cd, rho, dp_t, p_cav, w_cav) applied to every valve.
+    (1e-12, see OnOffValve), and any metering parameter (Cd, rho, dp_t, p_cav, w_cav) applied to every valve.
     States: v{i}.y.  Connectors: a, b (hydraulic); u0 .. u{n-1} (inputs: valve states 0/1,
     i.e. the ports ``v{i}.cmd``, model inputs ``name.v{i}.cmd.u``); flow (output, m^3/s a -> b,
     the variable ``name.meter.q_meas.u``).
     Parameters per valve by path: ``name.v3.A``, ``name.v3.T_sw``.
     """
 
-    def __init__(self, name=None, *, n=5, A1=6.5e-7, areas=None, T_sw=0.01, A_leak=0.0, **kw):
+    def __init__(self, name=None, *, n=5, A1=6.5e-7, areas=None, T_sw=0.01, A_leak=1e-12, **kw):
         metering = {k: kw.pop(k) for k in ("Cd", "rho", "dp_t", "p_cav", "w_cav") if k in kw}
         super().__init__(name, **kw)
         if areas is None:
@@ -332,7 +335,7 @@ class DigitalValveSystem4(Component):
     Lifting opens PA and BT; lowering with the pump-motor too (gravity drives); pressing mode
     PB and AT (thesis ch. 6).
 
-    Constructor: n, A1, areas, T_sw as DigitalFlowControlUnit (same for all four), or
+    Constructor: n, A1, areas, T_sw, A_leak as DigitalFlowControlUnit (same for all four), or
     ``units={"AT": dict(A1=...), ...}`` to size one unit differently.
     Connectors: P, T, A, B (hydraulic); p_P, p_A, p_B, p_T (outputs, Pa); the valve states are
     the inputs ``name.PA.v{i}.cmd.u`` etc. (ports PA.u0 ...).
@@ -340,7 +343,8 @@ class DigitalValveSystem4(Component):
 
     EDGES = (("PA", "P", "A"), ("AT", "A", "T"), ("PB", "P", "B"), ("BT", "B", "T"))
 
-    def __init__(self, name=None, *, n=5, A1=6.5e-7, areas=None, T_sw=0.01, units=None, **kw):
+    def __init__(self, name=None, *, n=5, A1=6.5e-7, areas=None, T_sw=0.01, A_leak=1e-12,
+                 units=None, **kw):
         super().__init__(name, **kw)
         units = dict(units or {})
         unknown = set(units) - {e for e, _, _ in self.EDGES}
@@ -348,7 +352,7 @@ class DigitalValveSystem4(Component):
             raise ModelError(f"DigitalValveSystem4 {name or ''!r}: unknown unit(s) "
                              f"{sorted(unknown)}; they are PA, AT, PB, BT")
         for edge, _, _ in self.EDGES:
-            opts = dict(n=n, A1=A1, areas=areas, T_sw=T_sw)
+            opts = dict(n=n, A1=A1, areas=areas, T_sw=T_sw, A_leak=A_leak)
             opts.update(units.get(edge, {}))
             self.add(edge, DigitalFlowControlUnit(**opts))
         for port in "PABT":

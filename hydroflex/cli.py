@@ -69,6 +69,17 @@ def cmd_simulate(args):
           f"({args.solver if args.solver != 'auto' else ds.attrs['solver']}); wrote {out}")
 
 
+def cmd_draw(args):
+    from .draw import NoFramesError, draw
+    from .models import load_model
+    model = load_model(args.model)
+    try:
+        draw(model, time=args.time, out=args.out, title=f"{args.model} at t = {args.time:g} s")
+    except NoFramesError:
+        raise ModelError(f"model {args.model!r} has no planar frames to draw") from None
+    print(f"{args.model}: drew t = {args.time:g} s; wrote {args.out}")
+
+
 def cmd_demo(args):
     from .demo import run_demo
     run_demo(Path(args.out))
@@ -93,11 +104,17 @@ def build_parser():
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     s.add_argument("--input", metavar="FILE.csv", help="input table (time column + input paths)")
     s.add_argument("--solver", default="auto", choices=["auto", "idas", "cvodes"])
-    s.add_argument("--init", default="start", choices=["start", "steady"])
+    s.add_argument("--init", default=None, choices=["start", "steady"],
+                   help="initialisation (default: the model's own; the loaders start at rest)")
     s.add_argument("--rtol", type=float, default=1e-6)
     s.add_argument("--atol", type=float, default=1e-6)
     s.add_argument("--out", required=True, help="result file (.csv outputs, .nc everything)")
     s.set_defaults(func=cmd_simulate)
+    w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")
+    w.add_argument("model")
+    w.add_argument("--out", required=True, metavar="FILE.png", help="image file (.png, .svg, .pdf)")
+    w.add_argument("--time", type=float, default=0.0, help="time of the drawing [s]")
+    w.set_defaults(func=cmd_draw)
     m = sub.add_parser("demo", help="the main demonstration: simulate the default model, "
                                     "write plots, CSV and a summary")
     m.add_argument("--out", default="out", help="output directory")

@@ -34,7 +34,19 @@ def rig():
     return m
 
 
-MODELS = {"rig": rig}
+def loader_prop():
+    """The thesis's wheel loader: flexible boom, load-sensing pump, proportional valves."""
+    from .machines.loader import loader_prop as build
+    return build()
+
+
+def loader_digital():
+    """The thesis's wheel loader: flexible boom, pump-motor, digital flow-control units."""
+    from .machines.loader import loader_digital as build
+    return build()
+
+
+MODELS = {"rig": rig, "loader-prop": loader_prop, "loader-digital": loader_digital}
 
 
 def list_models() -> dict[str, str]:

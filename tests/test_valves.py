@@ -303,7 +303,7 @@ def test_ls_circuit_lifts_lowers_and_holds():
 # ----------------------------------------------------------------------------- DFCU
 def dfcu_bench(**kw):
     s = System("dfcu")
-    s.add(src=SignalPressureSource(), dfcu=DigitalFlowControlUnit(**kw),
+    s.add(src=SignalPressureSource(), dfcu=DigitalFlowControlUnit(A_leak=0.0, **kw),
           sink=SignalPressureSource())
     s.connect(s.src.port, s.dfcu.a)
     s.connect(s.dfcu.b, s.sink.port)
@@ -362,7 +362,7 @@ def test_on_off_valve_switching_ramp():
     follows the area; y never leaves 0..1."""
     T_sw = 0.01
     s = System("sw")
-    s.add(src=PressureSource(p=50e5), valve=OnOffValve(A=1e-6, T_sw=T_sw), tank=Tank())
+    s.add(src=PressureSource(p=50e5), valve=OnOffValve(A=1e-6, T_sw=T_sw, A_leak=0.0), tank=Tank())
     s.connect(s.src.port, s.valve.a)
     s.connect(s.valve.b, s.tank.port)
     cmd = {"t": [0.0, 0.05, 0.1], "v": [1.0, 0.0, 0.0], "hold": True}
@@ -389,7 +389,7 @@ def test_digital_valve_system_lifts_with_pump_motor():
     p_a = P_ATM + m * 9.81 / A_a
     s = System("digi")
     s.add(tank=Tank(), pump=PumpMotor(), supply=Volume(V=5e-4, start={"p": 60e5}),
-          dvs=DigitalValveSystem4(),
+          dvs=DigitalValveSystem4(A_leak=0.0),   # ideal seats: exact flows
           cyl=Cylinder(A_a=A_a, A_b=A_b, stroke=0.6, start={"x": 0.1, "p_a": p_a,
                                                              "p_b": P_ATM}),
           load=Mass(m=m, g_s=-9.81, start={"v": 0.0}), ground=Fixed())

@@ -75,32 +75,37 @@ def case_rig(quick=False):
     return out
 
 
-def case_loader_prop(quick=False):
-    """loader-prop (work in progress), open loop: 0.2 on the tilt valve for 2 s of a 10 s run;
-    compile time, model size and the real-time factor on one core."""
-    from hydroflex.compile import compile_model
-    from hydroflex.machines.loader import loader_prop, static_init
+def case_loader(variant, quick=False):
+    """A loader variant, open loop: the tilt extended for 2 s of a 10 s run (0.2 on the
+    spool, or the P-A/B-T paths open with the pump at 20 %); compile time, model size, the
+    real-time factor on one core, and where the time goes (integrator vs the rest)."""
+    import hydroflex
+    from hydroflex.machines.loader import tilt_step_inputs
     from hydroflex.simulate import simulate
     t0 = time.perf_counter()
-    system = loader_prop()
-    model = compile_model(system)
-    out = {"case": "loader_prop", "compile_s": time.perf_counter() - t0,
-           "states": len(model.states), "algebraics": len(model.algebraics)}
-    step = ([0, 2, 2, 4, 4, 10], [0, 0, 0.2, 0.2, 0, 0])
-    walls = []
+    model = hydroflex.compile_model(hydroflex.load_model(variant))
+    out = {"case": variant, "compile_s": time.perf_counter() - t0,
+           "states": len(model.states), "algebraics": len(model.algebraics),
+           "equations": model.stats["equations"]}
+    inputs = tilt_step_inputs(variant)
+    walls, inits = [], []
 
     def run():
-        ds = simulate(system, 10.0, 1e-3, inputs={"tilt_valve.cmd.u": step},
-                      **static_init("loader_prop"), variables="outputs")
+        t = time.perf_counter()
+        ds = simulate(model, 10.0, 1e-3, inputs=inputs, variables="outputs")
         walls.append(ds.attrs["wall_time"])
+        inits.append(time.perf_counter() - t - ds.attrs["wall_time"])
     out["simulate_10s_s"] = _median_time(run, 1 if quick else 3)
-    out["integrator_10s_s"] = statistics.median(walls)
+    out["integrator_10s_s"] = statistics.median(walls[1:])
+    out["init_and_output_s"] = statistics.median(inits[1:])
     out["real_time_factor_simulate"] = 10.0 / out["simulate_10s_s"]
     out["real_time_factor_integrator"] = 10.0 / out["integrator_10s_s"]
     return out
 
 
-CASES = {"rig": case_rig, "loader_prop": case_loader_prop}
+CASES = {"rig": case_rig,
+         "loader-prop": lambda quick=False: case_loader("loader-prop", quick),
+         "loader-digital": lambda quick=False: case_loader("loader-digital", quick)}
 
 
 def machine():

@@ -38,11 +38,13 @@ CHASSIS = {
     "wheel_mass": 2 * 100.0,     # kg, Table 4.1, two wheels per axle
     "front_mass": 1617.0,        # kg, Table 4.2
     "rear_mass": 2436.0,         # kg, Table 4.2
-    # CoMs in the chassis frame: the front body sits over and behind the front axle, the
-    # rear body (engine, counterweight) ahead of the rear axle; chosen so the static axle
-    # loads split about 45/55 unladen, as on compact loaders.
+    # CoMs in the chassis frame: the front body sits over and behind the front axle; the
+    # rear body (engine, counterweight at the back) has its CoM 0.21 m behind the rear axle.
+    # Static axle loads of the model at the carry position (tyre spring forces, loader-prop):
+    # 47/53 % front/rear without the tip load, 51/49 % with the 100 kg tip load (front tyres
+    # 8.7 mm, rear 8.3 mm compressed); compact loaders carry 40-50 % on the front axle unladen.
     "front_com": (-0.30, 0.45),
-    "rear_com": (-1.75, 0.40),
+    "rear_com": (-2.50, 0.40),
     "front_I": 1617.0 * (1.2 ** 2 + 1.0 ** 2) / 12,   # kg m^2, a 1.2 m x 1.0 m block
     "rear_I": 2436.0 * (2.0 ** 2 + 1.2 ** 2) / 12,    # kg m^2, a 2.0 m x 1.2 m block
 }
@@ -54,22 +56,30 @@ GEOMETRY = {
     "boom_length": 2.2,                  # m, Table 4.3 (rigid boom x)
     "boom_mass": 250.0,                  # kg, Table 4.3
     "boom_angle0": math.radians(-20.0),  # carry position: boom 20 deg below horizontal
-    # lift cylinder: base low on the front body, rod eye under the boom 0.9 m out
-    "lift_base": (0.05, 0.45),           # chassis frame
-    "lift_eye": (0.90, -0.18),           # boom frame
-    # tilt linkage (Z-bar): the bar pivots on top of the boom, its upper end takes the tilt
-    # cylinder rod, its lower end the link beam to the attachment
-    "bar_pivot": (1.55, 0.30),           # boom frame
+    # lift cylinder: base low on the front-body tower, 0.2 m behind and 1.35 m below the
+    # boom pivot (0.44 m above the ground), rod eye on a bracket under the boom 0.53 m out.
+    # Its stroke (CYLINDERS) spans boom angles -52.5..+28.5 deg (tool pin 0.05 m to 2.8 m
+    # above the ground) with a moment arm of 0.40-0.55 m (0.55 m at the carry position).
+    "lift_base": (-0.55, -0.10),         # chassis frame
+    "lift_eye": (0.53, -0.16),           # boom frame
+    # tilt linkage (Z-bar): the bar pivots on a bracket on top of the boom, its upper end
+    # takes the tilt cylinder rod, its lower end the link beam to the attachment. With the
+    # 370 mm bar (185 mm arms) the link pin must sit low on the tool frame (0.20 m above the
+    # boom tip pin) for the tool to turn through 86 deg relative to the boom, -30..+56 deg
+    # (carry: +20 deg), over the tilt stroke with transmission angles >= 29 deg (>= 52 deg
+    # at carry with the tool +-20 deg); the levelling needs -28.5..+52.5 deg over the boom's
+    # range. (The 0.55 m of an earlier layout passed a dead point 13 deg below level.)
+    "bar_pivot": (1.69, 0.29),           # boom frame
     "bar_half": 0.185,                   # m, half of the 370 mm bar (Table 4.3)
     "bar_mass": 20.0,                    # kg, Table 4.3
     "link_length": 0.457,                # m, Table 4.3 (link beam y)
     "link_mass": 2.7,                    # kg, Table 4.3
-    "tilt_base": (0.50, 0.25),           # boom frame: the tilt cylinder rides on the boom
+    "tilt_base": (1.00, 0.27),           # boom frame: the tilt cylinder rides on the boom
     # attachment (tool frame): 300 kg, Table 4.3; pins in the attachment frame
     "att_mass": 300.0,
     "att_com": (0.15, 0.30),
     "att_I": 300.0 * (0.35 ** 2 + 0.68 ** 2) / 12,
-    "att_link_pin": (0.0, 0.55),
+    "att_link_pin": (0.0, 0.20),
     "att_flex_root": (0.30, 0.25),       # where the flexible boom is clamped
     "att_angle0": 0.0,                   # tool frame level
     # flexible boom (crane extension): Table 4.3 and ch. 4.1.2
@@ -79,26 +89,39 @@ GEOMETRY = {
     "flex_k": 320990.0 * 180 / math.pi,  # N m/rad per joint (thesis: 320 990 N m/deg)
     "flex_c": 283.28 * 180 / math.pi,    # N m s/rad per joint (thesis: 283.28 N m/(deg/s))
     "tip_load": 100.0,                   # kg, the real test (ch. 4.1.2)
-    # stabilizer cylinder: between the front body and the boom, beside the lift cylinders
-    "stab_base": (0.25, 0.55),           # chassis frame
-    "stab_eye": (0.60, 0.20),            # boom frame
+    # stabilizer cylinder: between the front-body tower and a bracket under the boom, just
+    # behind and beside the lift cylinders (extends as the boom lifts, 0.38 m/rad at carry).
+    # Placed so that its stroke rate follows the tilt's over the boom's range: with the
+    # levelling (CYLINDERS["stab"]) the tool stays level within 0.9 deg from -52.5 to +28.5 deg
+    # (kinematics, incompressible oil).
+    "stab_base": (-0.44, 0.12),          # chassis frame
+    "stab_eye": (0.37, -0.16),           # boom frame
 }
 
 CYLINDERS = {
     # Bores and strokes chosen for a 4 t compact loader (not given by the thesis); each
     # keeps the cylinder inside its stroke over the scenarios (checked in the tests).
-    # lift: 2 x (80/45 mm), stroke 0.8 m -> holds the laden boom at ~50-60 bar
-    "lift": dict(A_a=2 * math.pi / 4 * 0.080 ** 2, A_b=2 * math.pi / 4 * (0.080 ** 2 - 0.045 ** 2),
-                 stroke=0.80, L0=0.40, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.015)),
-    # tilt: 2 x (70/40 mm), stroke 0.45 m
+    # L0 (pin to pin, fully retracted) = stroke + 0.20-0.28 m (heads, piston, rod eye); x at
+    # the carry position: lift 0.285, tilt 0.177, stab 0.180 m.
+    # lift: 2 x (56/40 mm), stroke 0.72 m = boom -52.5..+28.5 deg; holds the boom at carry
+    # with the 100 kg tip load at 46 bar piston side (39 bar without it; 200 bar relief:
+    # ~2.5 t at the tool pin). The 40 mm rod keeps a buckling margin of 2 at 1.64 m extended.
+    "lift": dict(A_a=2 * math.pi / 4 * 0.056 ** 2, A_b=2 * math.pi / 4 * (0.056 ** 2 - 0.040 ** 2),
+                 stroke=0.72, L0=0.92, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.015)),
+    # tilt: 2 x (70/40 mm), stroke 0.27 m = tool -30..+56 deg relative to the boom (the
+    # 185 mm bar arm turns through 0.37 m at most); 0.19 m/rad at carry, holds the tool
+    # at 26 bar piston side (the real machine's tilt: close to 30 bar, ch. 8)
     "tilt": dict(A_a=2 * math.pi / 4 * 0.070 ** 2, A_b=2 * math.pi / 4 * (0.070 ** 2 - 0.040 ** 2),
-                 stroke=0.45, L0=0.72, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
-    # stabilizer: 2 x (53.5/30 mm), stroke 0.5 m. Its piston chamber is joined to the tilt
-    # piston chamber: lifting the boom extends it by 0.632 m/rad while the tool stays level
-    # only if the tilt cylinder retracts by 0.369 m/rad (geometry at the carry position), so
-    # A_a(stab) = 0.369/0.632 * A_a(tilt) = 4.50e-3 m^2 keeps the tool level to first order.
-    "stab": dict(A_a=2 * math.pi / 4 * 0.0535 ** 2, A_b=2 * math.pi / 4 * (0.0535 ** 2 - 0.030 ** 2),
-                 stroke=0.50, L0=0.50, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
+                 stroke=0.27, L0=0.55, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
+    # stabilizer: 2 x (50/28 mm), stroke 0.52 m (covers the lift's range with 8 mm to spare at
+    # each end). Its piston chamber is joined to the tilt piston chamber: lifting the boom
+    # extends it by 0.381 m/rad while the tool stays level only if the tilt cylinder retracts
+    # by 0.1915 m/rad (assembly() at the carry position), so A_a(stab) = 0.1915/0.381 *
+    # A_a(tilt) = 3.87e-3 m^2 (2 x 49.7 mm) keeps the tool level to first order; the 50 mm bore
+    # gives 3.93e-3 m^2, 1.4 % more (the tool drops 0.014 rad per rad of boom lift at carry).
+    # Rod 28 mm: rod/piston side area ratio 0.69, close to the tilt's 0.67.
+    "stab": dict(A_a=2 * math.pi / 4 * 0.050 ** 2, A_b=2 * math.pi / 4 * (0.050 ** 2 - 0.028 ** 2),
+                 stroke=0.52, L0=0.755, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
 }
 # friction: Table 4.4 (F_s, F_c, k_v, v_s; k_tanh = 4000, i = 2 for all)
 
@@ -261,11 +284,34 @@ HYDRAULICS = {
     "supply_V": 1.0e-3,           # m^3, pump outlet, hoses to the valves (1 l)
     "hose_V": 0.5e-3,             # m^3, hose volume per cylinder chamber (eq. 4.3 V_h)
     "relief_p": 200e5,            # Pa, main relief: a 4 t loader's work hydraulics
+    "port_relief_p": 250e5,       # Pa, tilt port reliefs, above the main relief as usual
     # LS pump: 45 cm^3 at 2000 rpm = 90 l/min max (no more than the valves can pass), margin
     # 20 bar (a common LS setting)
     "ls_V_max": 45e-6, "ls_margin": 20e5,
     # prop valves: defaults of components.valves.ProportionalValve43 (~50 l/min at 15 bar)
+    # except the overlap: 2 % (a valve meant for closed-loop use; with the default 10 % the
+    # pressure feedback of eq. 6.3, a few % of spool, stays inside the deadband)
+    "valve_x_lap": 0.02,
+    # digital machine (ch. 7): pump-motor 30 cm^3 at 2000 rpm = 60 l/min, with leakage (the
+    # thesis found its pump model lacked it); DFCUs of 5 binary-coded seat valves,
+    # A1 = 0.65 mm^2, so 31*A1 = 20 mm^2: 41 l/min at 10 bar, as one proportional edge
+    "pm_V_max": 30e-6, "pm_C_leak": 2.5e-12,
+    "dfcu_n": 5, "dfcu_A1": 6.5e-7, "dfcu_T_sw": 0.01,
 }
+
+
+def _tilt_port_valves(s, H):
+    """Hydraulic levelling: the stabilizer's chambers are joined to the tilt's (A to A, B to
+    B: master and slave), so the tool keeps its angle while the boom moves.  The two rod
+    ratios differ by 3 %, and lowering drives the tilt against its closed valve, so each tilt
+    port has a relief to tank and an anti-cavitation (refill) check valve from tank, as a
+    loader's tilt section has.  Returns the tank-side ports."""
+    from hydroflex.components import CheckValve, ReliefValve
+    for port in "AB":
+        s.add(f"tilt_{port}_relief", ReliefValve(p_crack=H["port_relief_p"], A=2e-5))
+        s.add(f"tilt_{port}_refill", CheckValve(p_crack=0.3e5, A=5e-5))
+    return [getattr(s, f"tilt_{port}_{k}").b if k == "relief" else
+            getattr(s, f"tilt_{port}_{k}").a for port in "AB" for k in ("relief", "refill")]
 
 
 def _hydraulic_outputs(s):
@@ -286,8 +332,8 @@ def _hydraulic_outputs(s):
 
 def _mechanical_outputs(s, tip):
     from hydroflex.components import planar as pl
-    s.add(imu=pl.AccelerationSensor())
-    s.connect(tip, s.imu.frame)
+    s.add(imu=pl.AccelerationSensor(), tip_load=pl.ExternalLoad())
+    s.connect(tip, s.imu.frame, s.tip_load.frame)     # scenarios add mass or force at the tip
     s.output("azimuth", tip.phi - s.attachment.phi, "rad",
              "boom bending: tip frame angle relative to the tool frame")
     s.output("tip_acc", s.imu.ay.u, "m/s^2", "boom tip vertical acceleration (IMU)")
@@ -309,14 +355,16 @@ def loader_prop():
           pump=LoadSensingPump(V_max=H["ls_V_max"], margin=H["ls_margin"], guess={"eps": 0.02}),
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"] + H["ls_margin"] + 2.5e5}),
           relief=ReliefValve(p_crack=H["relief_p"]),
-          lift_valve=ProportionalValve43(), tilt_valve=ProportionalValve43(),
+          lift_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
+          tilt_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
           ls=MaxSelect(n=2))
-    s.connect(s.tank.port, s.pump.a, s.relief.b, s.lift_valve.T, s.tilt_valve.T, s.stab.b)
+    s.connect(s.tank.port, s.pump.a, s.relief.b, s.lift_valve.T, s.tilt_valve.T,
+              *_tilt_port_valves(s, H))
     s.connect(s.pump.b, s.supply.port, s.relief.a, s.lift_valve.P, s.tilt_valve.P)
     s.connect(s.lift_valve.A, s.lift.a)
     s.connect(s.lift_valve.B, s.lift.b)
-    s.connect(s.tilt_valve.A, s.tilt.a, s.stab.a)        # hydraulic levelling
-    s.connect(s.tilt_valve.B, s.tilt.b)
+    s.connect(s.tilt_valve.A, s.tilt.a, s.stab.a, s.tilt_A_relief.a, s.tilt_A_refill.b)
+    s.connect(s.tilt_valve.B, s.tilt.b, s.stab.b, s.tilt_B_relief.a, s.tilt_B_refill.b)
     s.connect(s.lift_valve.p_LS, s.ls.u0)
     s.connect(s.tilt_valve.p_LS, s.ls.u1)
     s.connect(s.ls.y, s.pump.p_LS)
@@ -325,17 +373,75 @@ def loader_prop():
     _mechanical_outputs(s, tip)
     _hydraulic_outputs(s)
     s.output("p_supply", s.supply.p, "Pa", "supply pressure")
-    s.default_experiment.update(t_end=10.0, dt=1e-3)
+    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init())
     return s
 
 
-def static_init(model_name):
-    """Arguments for ``simulate`` that start the loader at rest at its carry position with the
-    valves closed: the rod sides at 10 bar (their pre-charge), the piston sides at whatever
-    holds the load, tyres compressed by the weight."""
+def loader_digital():
+    """The loader with a pump-motor and digital flow-control units (loader-digital)."""
+    from hydroflex.components import ReliefValve, Tank, Volume
+    from hydroflex.components.valves import DigitalValveSystem4, PumpMotor
+    H = HYDRAULICS
+    s = System("loader_digital", description="IHA wheel loader, flexible boom; variable-"
+                                             "displacement pump-motor and four DFCUs of five "
+                                             "on/off valves per motion (thesis ch. 7)")
+    A, tip = build_mechanics(s)
+    dfcu = dict(n=H["dfcu_n"], A1=H["dfcu_A1"], T_sw=H["dfcu_T_sw"])
+    s.add(tank=Tank(p=H["tank_p"]),
+          pump=PumpMotor(V_max=H["pm_V_max"], C_leak=H["pm_C_leak"]),
+          supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"]}),
+          relief=ReliefValve(p_crack=H["relief_p"]),
+          lift_valves=DigitalValveSystem4(**dfcu), tilt_valves=DigitalValveSystem4(**dfcu))
+    s.connect(s.tank.port, s.pump.a, s.relief.b, s.lift_valves.T, s.tilt_valves.T,
+              *_tilt_port_valves(s, H))
+    s.connect(s.pump.b, s.supply.port, s.relief.a, s.lift_valves.P, s.tilt_valves.P)
+    s.connect(s.lift_valves.A, s.lift.a)
+    s.connect(s.lift_valves.B, s.lift.b)
+    s.connect(s.tilt_valves.A, s.tilt.a, s.stab.a, s.tilt_A_relief.a, s.tilt_A_refill.b)
+    s.connect(s.tilt_valves.B, s.tilt.b, s.stab.b, s.tilt_B_relief.a, s.tilt_B_refill.b)
+    for cyl in ("lift", "tilt", "stab"):
+        getattr(s, cyl).cyl.set(V_h_a=H["hose_V"], V_h_b=H["hose_V"])
+    _mechanical_outputs(s, tip)
+    _hydraulic_outputs(s)
+    s.output("p_supply", s.supply.p, "Pa", "supply pressure")
+    s.output("Q_pump", s.pump.Q, "m^3/s", "pump-motor flow into the supply (< 0 motoring)")
+    s.output("Q_meas", s.pump.Q_out.u, "m^3/s", "supply flow meter (gear meter on the pump)")
+    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init())
+    return s
+
+
+def valve_inputs(motion, path, state, n=None):
+    """{input path: state} opening (1) or closing (0) every valve of one flow path of the
+    digital machine, e.g. ``valve_inputs("tilt", "PA", 1)``; a table (times, values) works
+    as ``state`` too."""
+    if motion not in ("lift", "tilt") or path not in ("PA", "AT", "PB", "BT"):
+        raise ValueError(f"valve_inputs: motion is 'lift' or 'tilt' and path one of PA, AT, PB, "
+                         f"BT (got {motion!r}, {path!r})")
+    n = HYDRAULICS["dfcu_n"] if n is None else n
+    return {f"{motion}_valves.{path}.v{i}.cmd.u": state for i in range(n)}
+
+
+def tilt_step_inputs(variant, level=0.2, t_on=2.0, duration=2.0):
+    """Open-loop inputs that extend the tilt cylinder from t_on for ``duration`` [s]:
+    loader-prop, ``level`` on the tilt spool (the thesis's 0.2 step); loader-digital, the
+    tilt's P-A and B-T paths open and the pump-motor at ``level`` of its displacement."""
+    t = [0.0, t_on, t_on, t_on + duration, t_on + duration, t_on + duration + 1.0]
+    on = lambda v: (t, [0.0, 0.0, v, v, 0.0, 0.0])
+    if variant in ("loader-prop", "loader_prop"):
+        return {"tilt_valve.cmd.u": on(level)}
+    if variant in ("loader-digital", "loader_digital"):
+        return {**valve_inputs("tilt", "PA", on(1.0)), **valve_inputs("tilt", "BT", on(1.0)),
+                "pump.eps_cmd.u": on(level)}
+    raise ValueError(f"tilt_step_inputs: no loader variant {variant!r}")
+
+
+def static_init(model_name=None):
+    """The loaders' own initialisation (``default_experiment["init"]``): at rest at the carry
+    position with the valves closed, the rod sides at 10 bar (their pre-charge), the piston
+    sides at whatever holds the load, tyres compressed by the weight."""
     free = ["lift.cyl.p_a", "tilt.cyl.p_a", "stab.cyl.p_a", "lift.cyl.p_b", "tilt.cyl.p_b",
             "stab.cyl.p_b"]
-    return dict(init="steady", free=free,
+    return dict(mode="steady", free=free,
                 fix={"boom_joint.phi_rel": GEOMETRY["boom_angle0"],
                      "attachment.phi": GEOMETRY["att_angle0"],
                      "lift.cyl.p_b": 10e5, "tilt.cyl.p_b": 10e5})
