@@ -59,6 +59,10 @@ def cmd_simulate(args):
     from .models import load_model
     from .results import write
     from .simulate import simulate
+    if args.scenario:
+        return _simulate_scenario(args)
+    if args.damping or args.shaping:
+        raise ModelError("--damping and --shaping go with --scenario")
     model = load_model(args.model)
     params = parse_assignments(args.set)
     inputs = _read_inputs(args.input) if args.input else None
@@ -67,6 +71,25 @@ def cmd_simulate(args):
     out = write(ds, args.out)
     print(f"{args.model}: simulated {float(ds.time[-1]):g} s in {ds.attrs['wall_time']:.3f} s "
           f"({args.solver if args.solver != 'auto' else ds.attrs['solver']}); wrote {out}")
+
+
+def _simulate_scenario(args):
+    """``hydroflex simulate MODEL --scenario NAME [--damping on|off] [--shaping]``."""
+    import json
+
+    from .experiments import METRIC_UNITS, run_scenario
+    from .results import write
+    if args.input or args.t_end or args.dt:
+        raise ModelError("--scenario sets the inputs and the horizon; drop --input/--t-end/--dt")
+    ds = run_scenario(args.model, args.scenario, (args.damping or "on") == "on", args.shaping,
+                      params=parse_assignments(args.set) or None)
+    out = write(ds, args.out)
+    print(f"{args.model} {args.scenario} (damping {args.damping or 'on'}"
+          f"{', command shaping' if args.shaping else ''}): {float(ds.time[-1]):g} s in "
+          f"{ds.attrs['wall_time_total']:.2f} s; wrote {out}")
+    for k, v in json.loads(ds.attrs["metrics"]).items():
+        unit, f = METRIC_UNITS.get(k, ("s", 1.0))
+        print(f"  {k:16s} {v * f:.4g} {unit}")
 
 
 def cmd_draw(args):
@@ -109,6 +132,11 @@ def build_parser():
     s.add_argument("--rtol", type=float, default=1e-6)
     s.add_argument("--atol", type=float, default=1e-6)
     s.add_argument("--out", required=True, help="result file (.csv outputs, .nc everything)")
+    s.add_argument("--scenario", help="a thesis experiment on a loader under its controller "
+                                      "(lift-tilt, lower-tilt, added-mass, impulse, lift, lower)")
+    s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
+                                                            "default on)")
+    s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
     s.set_defaults(func=cmd_simulate)
     w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")
     w.add_argument("model")

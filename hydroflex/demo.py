@@ -1,59 +1,74 @@
-"""The main job: simulate the built-in default model, write its plot, CSV and a summary."""
+"""The main job: the thesis's headline experiment on both built-in loaders.
+
+``hydroflex demo --out DIR``: lift-tilt (0.2 on the tilt joystick for 2 s), open loop vs load-
+pressure feedback, on loader-prop (eq. 6.3) and loader-digital (eq. 6.5), each starting at
+static equilibrium.  Writes per machine the overlay figure ``<machine>_lift-tilt.png`` and the
+datasets ``<machine>_lift-tilt_<off|on>.nc``, the metrics table ``summary.md``, and prints it.
+"""
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
-from .compile import compile_model
-from .models import load_model
-from .results import to_csv
-from .simulate import simulate
+SIGNALS = [("azimuth", 1e3, "mrad", "boom bending (azimuth)"),
+           ("tilt_v", 1e3, "mm/s", "tilt cylinder velocity"),
+           ("tilt_pB", 1e-5, "bar", "tilt rod-side pressure"),
+           ("tyre_front", 1e3, "mm", "front tyre deflection")]
 
 
-def plot_outputs(ds, path, title):
-    """One panel per declared output over time, saved as PNG."""
+def plot_overlay(runs, path, title):
+    """Open loop vs damped, one panel per signal of SIGNALS, saved as PNG."""
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from .results import output_names
-    names = output_names(ds)
-    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(8, 2.2 * len(names)))
-    for ax, name in zip(axes if len(names) > 1 else [axes], names):
-        ax.plot(ds.time, ds[name])
-        ax.set_ylabel(f"{name} [{ds[name].attrs.get('units', '')}]")
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(8, 9))
+    axes = fig.subplots(len(SIGNALS), 1, sharex=True)
+    for ax, (name, f, unit, label) in zip(axes, SIGNALS):
+        for damping, style in ((False, dict(color="0.45", lw=1.0, label="open loop")),
+                               (True, dict(color="C3", lw=1.2, label="pressure feedback"))):
+            ds = runs[damping]
+            ax.plot(ds.time, ds[name] * f, **style)
+        ax.set_ylabel(f"{label}\n[{unit}]", fontsize=8)
         ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time [s]")
-    import textwrap
-    fig.suptitle(textwrap.fill(title, 90), fontsize=10)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
-def run_demo(out: Path, model_name: str = "rig"):
+def run_demo(out: Path, scenario: str = "lift-tilt"):
+    from . import experiments as E
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    system = load_model(model_name)
-    t0 = time.perf_counter()
-    model = compile_model(system)
-    t_compile = time.perf_counter() - t0
-    ds = simulate(system, 10.0, 1e-3)
-    ds_a = simulate(system, 10.0, 1e-3, params={"orifice.A": 2e-5})
-    csv = to_csv(ds, out / f"{model_name}.csv")
-    ds.to_netcdf(out / f"{model_name}.nc")
-    png = plot_outputs(ds, out / f"{model_name}.png", f"{model_name}: {system.description}")
-    lines = [f"# hydroflex demo: {model_name}", "",
-             f"{len(model.states)} states, {len(model.algebraics)} algebraic variables after "
-             f"compilation (compiled in {t_compile:.3f} s); 10 s simulated in "
-             f"{ds.attrs['wall_time'] * 1e3:.1f} ms with {ds.attrs['solver'].upper()}", "",
-             "| output | t = 0 | t = 10 s (orifice.A = 1e-5) | t = 10 s (orifice.A = 2e-5) |",
-             "|---|---|---|---|"]
-    for name in ("x", "v", "p"):
-        u = ds[name].attrs["units"]
-        lines.append(f"| {name} [{u}] | {float(ds[name][0]):.6g} | {float(ds[name][-1]):.6g} | "
-                     f"{float(ds_a[name][-1]):.6g} |")
-    lines += ["", f"files: {csv.name}, {model_name}.nc, {png.name}"]
+    rows, files, sizes = [], [], []
+    for machine in E.MACHINES:
+        t0 = time.perf_counter()
+        model = E.plant(machine)
+        sizes.append(f"{machine}: {len(model.states)} states, {len(model.algebraics)} algebraic "
+                     f"variables, compiled in {time.perf_counter() - t0:.1f} s")
+        runs = {}
+        for damping in (False, True):
+            ds = E.run_scenario(machine, scenario, damping)
+            runs[damping] = ds
+            nc = out / f"{machine}_{scenario}_{'on' if damping else 'off'}.nc"
+            ds.to_netcdf(nc)
+            files.append(nc.name)
+            rows.append({"machine": machine, "scenario": scenario,
+                         "damping": "on" if damping else "off", **json.loads(ds.attrs["metrics"]),
+                         "wall_time": ds.attrs["wall_time_total"],
+                         "real_time_factor": E.SCENARIOS[scenario].t_end / ds.attrs["wall_time_total"]})
+        png = plot_overlay(runs, out / f"{machine}_{scenario}.png",
+                           f"{machine}, {scenario}: {E.SCENARIOS[scenario].description}")
+        files.append(png.name)
+    lines = [f"# hydroflex demo: {scenario}, open loop vs pressure feedback", "",
+             E.SCENARIOS[scenario].description + "; both machines start at static equilibrium.",
+             "", *[f"- {s}" for s in sizes], "", E.format_table(rows), "",
+             "Metrics after the command stops (hydroflex.experiments); RTF: simulated time / "
+             "wall time of the closed-loop run.", "", "files: " + ", ".join(files)]
     text = "\n".join(lines)
     (out / "summary.md").write_text(text + "\n")
     print(text)
-    return ds
+    return rows

@@ -103,9 +103,59 @@ def case_loader(variant, quick=False):
     return out
 
 
+def case_closed_loop(quick=False):
+    """Both loaders under their controllers, every scenario, damping on: wall time of the
+    closed-loop call (plant compiled before) and the real-time factor on one core (compare
+    the open-loop cases: the difference is the solver restart at every 20 ms sample)."""
+    from hydroflex import experiments as E
+    out = {"case": "closed_loop"}
+    for machine in E.MACHINES:
+        t0 = time.perf_counter()
+        model = E.plant(machine)
+        out[f"{machine}.compile_s"] = time.perf_counter() - t0
+        out[f"{machine}.states"] = len(model.states)
+        out[f"{machine}.algebraics"] = len(model.algebraics)
+        for name in (["lift-tilt"] if quick else E.SCENARIOS):
+            walls = []
+            for _ in range(1 if quick else 2):
+                ds = E.run_scenario(machine, name, True)
+                walls.append(ds.attrs["wall_time_total"])
+            wall = min(walls)
+            out[f"{machine}.{name}.wall_s"] = wall
+            out[f"{machine}.{name}.real_time_factor"] = E.SCENARIOS[name].t_end / wall
+    out["goals"] = {"digital loader with its controller >= 100x real time (lift-tilt)":
+                    out["loader-digital.lift-tilt.real_time_factor"] >= 100,
+                    "compile under 10 s": max(out[f"{m}.compile_s"] for m in E.MACHINES) < 10}
+    return out
+
+
+def case_gbe_scaling(quick=False):
+    """Cost of one simulation as the flexible boom is refined: a GBE cantilever (L = 1.5 m,
+    M = 50 kg, 100 kg tip mass, gravity on) released from its undeflected shape, 2 s at
+    1 ms output; compile time, size and simulate wall time for n = 5, 10, 20, 40."""
+    import hydroflex
+    from hydroflex.components import planar as pl
+    from hydroflex.components.beam import COMPILE_OPTIONS, GBEBeam
+    out = {"case": "gbe_scaling"}
+    for n in ((5, 10) if quick else (5, 10, 20, 40)):
+        s = hydroflex.System(f"cantilever{n}")
+        s.add(ground=pl.Fixed(), beam=GBEBeam(n=n, L=1.5, M=50.0, curvature_correction=True),
+              tip=pl.PointMass(m=100.0, guess={"x": 1.5}))
+        s.connect(s.ground.frame, s.beam.frame_a)
+        s.connect(s.beam.frame_b, s.tip.frame)
+        t0 = time.perf_counter()
+        model = hydroflex.compile_model(s, **COMPILE_OPTIONS)
+        out[f"n{n}.compile_s"] = time.perf_counter() - t0
+        out[f"n{n}.states"], out[f"n{n}.algebraics"] = len(model.states), len(model.algebraics)
+        out[f"n{n}.simulate_2s_s"] = _median_time(
+            lambda: hydroflex.simulate(model, 2.0, 1e-3, variables="outputs"), 1 if quick else 3)
+    return out
+
+
 CASES = {"rig": case_rig,
          "loader-prop": lambda quick=False: case_loader("loader-prop", quick),
-         "loader-digital": lambda quick=False: case_loader("loader-digital", quick)}
+         "loader-digital": lambda quick=False: case_loader("loader-digital", quick),
+         "closed_loop": case_closed_loop, "gbe_scaling": case_gbe_scaling}
 
 
 def machine():

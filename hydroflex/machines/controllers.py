@@ -1,0 +1,207 @@
+"""The thesis's two controllers (ch. 6), as sampled-data controllers at Ts = 20 ms.
+
+``prop_controller``: the proportional machine.  Open loop the joystick goes to the spool;
+closed loop (eq. 6.3) the tilt spool gets y = u - k_PL*HP(P_L), P_L the tilt load pressure
+(eq. 6.1) high-passed against the static load (eq. 6.2, tau = 0.17 s); optionally the
+command-shaping reference generator of fig. 6.1 (w_c = 10 rad/s) in front.
+
+``digital_controller``: the digital machine's pump controller (ch. 6.2), per motion
+(:class:`MotionLogic`) and for the pump (:class:`PumpControl`):
+
+- valve logic: a motion engages on its joystick (lift before tilt, never both); extending
+  opens P-A and B-T; retracting opens P-A and B-T with the pump-motor motoring (gravity drives)
+  when p_A is above ``p_lower``, else pressing mode P-B and A-T.  A path opens only when the
+  pressure difference over it is below ``dp_open`` (10 bar) and closes 0.1 s after the joystick
+  returns to zero;
+- pressure control: stand-by 30 bar with the valves closed; before a path opens the supply
+  pressure is brought to the chamber pressure;
+- displacement control while a path is open: Q_ref = joystick*Q_max, and with damping the
+  vibration term of eq. (6.5), Q_cmd = Q_ref - k_vib*HP(P_L) - Q_meas, through a PI to the pump
+  displacement (feed-forward Q_ref/(n*V_max));
+- vibration detection: while |HP(P_L)| exceeds ``P_vib`` and for 0.3 s after, the motion stays
+  engaged (displacement control, valves open) after the joystick returns to zero.
+
+The gains are tuned on the plant here (see ``docs/experiments.md``); the thesis gives no values.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from hydroflex.components.control import (CommandShaper, HighPass, LoadPressure, OffDelay,
+                                          Saturation)
+from hydroflex.discrete import Block, Controller
+
+from .loader import CYLINDERS, HYDRAULICS
+
+TS = 0.02                               # s, the real-time target's sample time (ch. 6)
+LAM = {c: CYLINDERS[c]["A_b"] / CYLINDERS[c]["A_a"] for c in ("lift", "tilt")}
+PATHS = ("PA", "AT", "PB", "BT")
+
+
+def prop_controller(damping=True, shaping=False, k_PL=1.2e-7, w_c=10.0, Ts=TS):
+    """The proportional machine's controller: spool commands from the joysticks.
+
+    Inputs ``j_lift``, ``j_tilt`` (joysticks, -1..1) and the measurements ``tilt_pA``,
+    ``tilt_pB`` [Pa]; outputs ``lift_spool``, ``tilt_spool`` (-1..1).  ``k_PL`` [1/Pa]:
+    spool fraction per pascal of high-passed load pressure (tunable ``k_PL``, 0 = open
+    loop); ``shaping``: the command shaper with bandwidth ``w_c`` [rad/s] on both joysticks.
+    """
+    c = Controller("prop", Ts=Ts)
+    j_lift = c.input("j_lift", doc="lift joystick -1..1", default=0.0)
+    j_tilt = c.input("j_tilt", doc="tilt joystick -1..1", default=0.0)
+    pA, pB = c.input("tilt_pA", "Pa"), c.input("tilt_pB", "Pa")
+    PL = c.add("PL", LoadPressure(lam=LAM["tilt"]), pA, pB)                  # eq. (6.1)
+    hp = c.add("hp", HighPass(tau=0.17), PL)                                 # eq. (6.2)
+    if shaping:
+        j_lift = c.add("shape_lift", CommandShaper(w_c=w_c), j_lift)
+        j_tilt = c.add("shape_tilt", CommandShaper(w_c=w_c), j_tilt)
+    k = c.param("k_PL", k_PL if damping else 0.0, unit="1/Pa", doc="load-pressure feedback gain")
+    c.output("lift_spool", c.add("sat_lift", Saturation(-1, 1), j_lift))
+    c.output("tilt_spool", c.add("sat_tilt", Saturation(-1, 1), j_tilt - k * hp))   # eq. (6.3)
+    return c
+
+
+PROP_CONNECT = {"lift_spool": "lift_valve.cmd.u", "tilt_spool": "tilt_valve.cmd.u"}
+PROP_MEASURE = {"tilt_pA": "tilt_pA", "tilt_pB": "tilt_pB"}
+
+
+class MotionLogic(Block):
+    """Valve logic of one motion (ch. 6.2).  Inputs: joystick, engage permission (0/1: the
+    other motion is not engaged), vibration flag (0/1), supply pressure, p_A, p_B [Pa].
+    Returns a dict: ``engaged``, ``open`` (0/1), ``to_A`` (1: the supply side is A, paths P-A
+    and B-T; 0: pressing mode P-B and A-T), ``dir`` (+1 extend, -1 retract), ``p_port`` [Pa]
+    (the chamber the supply connects to) and the path states ``PA``, ``AT``, ``PB``, ``BT``."""
+
+    def __init__(self, dp_open=10e5, p_lower=20e5, T_close=0.1, deadband=0.02):
+        self.dp_open, self.p_lower, self.T_close, self.deadband = dp_open, p_lower, T_close, deadband
+
+    def build(self, b, j, allowed, vib, p_s, pA, pB):
+        dp_open = b.param("dp_open", self.dp_open, unit="Pa", doc="largest dp over an opening path")
+        p_lower = b.param("p_lower", self.p_lower, unit="Pa",
+                          doc="p_A above which lowering is driven by gravity (pump motoring)")
+        dead = b.param("deadband", self.deadband, doc="joystick deadband")
+        moving = ca.fabs(j) > dead
+        held = b.add("close_delay", OffDelay(T=self.T_close), moving)         # 0.1 s close delay
+        engaged_prev = b.state("engaged", 0.0)
+        # engage only when allowed; once engaged, stay while held or vibrating
+        engaged = ca.logic_or(ca.logic_and(allowed, moving),
+                              ca.logic_and(engaged_prev, ca.logic_or(held, vib))) * 1
+        d_prev = b.state("dir", 1.0, doc="last commanded direction")
+        d = ca.if_else(moving, ca.sign(j), d_prev)
+        to_A_prev = b.state("to_A", 1.0)
+        # the path is chosen when the motion engages and kept while it stays engaged
+        choose = ca.logic_and(engaged, ca.logic_not(engaged_prev))
+        to_A = ca.if_else(choose, ca.logic_or(d > 0, pA > p_lower) * 1, to_A_prev)
+        p_port = ca.if_else(to_A, pA, pB)
+        open_prev = b.state("open", 0.0)
+        is_open = ca.logic_and(engaged, ca.logic_or(open_prev, ca.fabs(p_s - p_port) < dp_open)) * 1
+        for x, nxt in ((engaged_prev, engaged), (d_prev, d), (to_A_prev, to_A),
+                       (open_prev, is_open)):
+            b.update(x, nxt)
+        out = {"engaged": engaged, "open": is_open, "to_A": to_A, "dir": d, "p_port": p_port,
+               "PA": is_open * to_A, "BT": is_open * to_A,
+               "PB": is_open * (1 - to_A), "AT": is_open * (1 - to_A)}
+        return out                      # recorded as signals <block>.<key>
+
+
+class PumpControl(Block):
+    """Pump-motor displacement command (ch. 6.2).  Inputs: displacement-control flag (a path
+    is open), supply side (1: A), Q_ref [m^3/s] (signed: > 0 into the open chamber's supply
+    side ... see the module docstring), vibration term k_vib*HP(P_L) [m^3/s], Q_meas [m^3/s],
+    target pressure [Pa], supply pressure [Pa].  Output: eps_cmd (-1..1).
+
+    Displacement control: eps = Q_ref/Q_full + (kp*e + I)/Q_full, e = Q_cmd - Q_meas with
+    Q_cmd = Q_ref - vib; pressure control: eps = kp_p*(p_target - p_s).  The integrator
+    runs only in displacement control (reset otherwise)."""
+
+    def __init__(self, Q_full, kp=0.5, ki=20.0, kp_p=1e-8):
+        self.Q_full, self.kp, self.ki, self.kp_p = Q_full, kp, ki, kp_p
+
+    def build(self, b, disp, q_ref, vib, q_meas, p_target, p_s):
+        Q_full = b.param("Q_full", self.Q_full, unit="m^3/s", doc="pump flow at full displacement")
+        kp = b.param("kp", self.kp, doc="flow loop proportional gain")
+        ki = b.param("ki", self.ki, unit="1/s", doc="flow loop integral gain")
+        kp_p = b.param("kp_p", self.kp_p, unit="1/Pa", doc="pressure loop gain")
+        I = b.state("I", 0.0, doc="flow loop integral [m^3/s]")
+        e = q_ref - vib - q_meas                                              # eq. (6.5)
+        eps_disp = (q_ref + kp * e + I) / Q_full
+        eps_pres = kp_p * (p_target - p_s)
+        eps = ca.fmin(ca.fmax(ca.if_else(disp, eps_disp, eps_pres), -1), 1)
+        b.update(I, ca.if_else(disp, I + ki * b.Ts * e, 0))
+        b.signal("e", e, "m^3/s", "flow error")
+        b.signal("I", I, "m^3/s")
+        return eps
+
+
+def digital_controller(damping=True, k_vib=1e-10, P_vib=3e5, Ts=TS):
+    """The digital machine's pump controller (module docstring).
+
+    Inputs ``j_lift``, ``j_tilt`` (joysticks -1..1) and the measurements ``p_supply``,
+    ``lift_pA``, ``lift_pB``, ``tilt_pA``, ``tilt_pB`` [Pa], ``Q_meas`` [m^3/s]; outputs
+    ``eps_cmd`` (pump-motor displacement) and the path states ``lift_PA`` ... ``tilt_BT``.
+    ``k_vib`` [m^3/(s.Pa)]: vibration feedback gain (0 = no damping); ``P_vib`` [Pa]: the
+    vibration-detection threshold on |HP(P_L)|.
+    """
+    H = HYDRAULICS
+    q_full = H["pm_V_max"] * 2000 / 60
+    c = Controller("digital", Ts=Ts)
+    j = {m: c.input(f"j_{m}", doc=f"{m} joystick -1..1", default=0.0) for m in ("lift", "tilt")}
+    p_s = c.input("p_supply", "Pa")
+    p = {(m, ch): c.input(f"{m}_p{ch}", "Pa") for m in ("lift", "tilt") for ch in "AB"}
+    q_meas = c.input("Q_meas", "m^3/s")
+    k = c.param("k_vib", k_vib if damping else 0.0, unit="m^3/s.Pa",
+                doc="vibration feedback gain (eq. 6.5)")
+    thr = c.param("P_vib", P_vib, unit="Pa", doc="vibration-detection threshold")
+    q_max = c.param("Q_max", q_full, unit="m^3/s", doc="flow at full joystick")
+    p_standby = c.param("p_standby", H["tank_p"] + 30e5, unit="Pa", doc="stand-by pressure")
+    logic, hp = {}, {}
+    lift_engaged = None
+    for m in ("lift", "tilt"):
+        PL = c.add(f"{m}_PL", LoadPressure(lam=LAM[m]), p[m, "A"], p[m, "B"])
+        hp[m] = c.add(f"{m}_hp", HighPass(tau=0.17), PL)
+        vib_now = (ca.fabs(hp[m]) > thr) * (k > 0)
+        vib = c.add(f"{m}_vib", OffDelay(T=0.3), vib_now)                   # 0.3 s hold
+        # lift and tilt never together: tilt engages only while lift is not engaged (and
+        # lift only while the tilt joystick is not the larger one)
+        if m == "lift":
+            allowed = ca.logic_not(ca.logic_and(ca.fabs(j["tilt"]) > ca.fabs(j["lift"]),
+                                                ca.fabs(j["tilt"]) > 0.02)) * 1
+        else:
+            allowed = 1 - lift_engaged
+        logic[m] = c.add(f"{m}_logic", MotionLogic(), j[m], allowed, vib, p_s, p[m, "A"],
+                         p[m, "B"])
+        if m == "lift":
+            lift_engaged = logic[m]["engaged"]
+    L, T = logic["lift"], logic["tilt"]
+    lift_on = L["engaged"]
+    pick = lambda key: ca.if_else(lift_on, L[key], T[key])
+    disp = ca.logic_or(L["open"], T["open"]) * 1
+    to_A = pick("to_A")
+    # flow into the supply side's chamber: + extends (A) or presses (B); motoring lowering
+    # (to_A with a retract command) gives Q_ref < 0
+    j_on = ca.if_else(lift_on, j["lift"], j["tilt"])
+    q_ref = q_max * ca.if_else(to_A, j_on, -j_on)
+    # damping: more P_L means the A chamber is being compressed; take flow out of A
+    vib_term = k * ca.if_else(lift_on, hp["lift"], hp["tilt"]) * (2 * to_A - 1)
+    engaged = ca.logic_or(L["engaged"], T["engaged"])
+    p_target = ca.if_else(engaged, pick("p_port"), p_standby)
+    eps = c.add("pump", PumpControl(Q_full=q_full), disp, q_ref, vib_term, q_meas, p_target, p_s)
+    c.output("eps_cmd", eps)
+    for m, lg in logic.items():
+        for path in PATHS:
+            c.output(f"{m}_{path}", lg[path])
+    return c
+
+
+def digital_connect(n=None):
+    """Controller output -> plant inputs of the digital machine (a path drives its n valves)."""
+    from .loader import valve_inputs
+    out = {"eps_cmd": "pump.eps_cmd.u"}
+    for m in ("lift", "tilt"):
+        for path in PATHS:
+            out[f"{m}_{path}"] = list(valve_inputs(m, path, 1, n))
+    return out
+
+
+DIGITAL_MEASURE = {"p_supply": "p_supply", "lift_pA": "lift_pA", "lift_pB": "lift_pB",
+                   "tilt_pA": "tilt_pA", "tilt_pB": "tilt_pB", "Q_meas": "Q_meas"}
