@@ -12,7 +12,7 @@ Metrics (:func:`vibration_metrics`), all after the command stops (or the load ar
 
 ``peak_azimuth``   max |r| [rad];       ``rms_azimuth``  RMS of r [rad];
 ``zeta``           damping ratio from the logarithmic decrement of r's successive peaks;
-``settling_time``  time from t_stop until |r| stays below ``band`` [s] (default 0.2 mrad);
+``settling_time``  time from t_stop until |r| stays below ``band`` [s] (default 0.05 mrad);
 ``peak_tip_acc``   max |tip_acc| [m/s^2];  ``rms_tyre_front`` / ``rms_tyre_rear`` RMS of the
                    tyre deflections about their final values [m];
 ``min_pressure``   the lowest chamber pressure of the run [Pa] (cavitation risk; absolute).
@@ -158,7 +158,7 @@ def damping_ratio(r, min_fraction=0.05):
     return delta / math.sqrt(4 * math.pi ** 2 + delta ** 2)
 
 
-def vibration_metrics(ds, t_stop, band=2e-4):
+def vibration_metrics(ds, t_stop, band=5e-5):
     """The metrics of the module docstring from a dataset with the loader outputs."""
     t = ds.time.values
     after = t >= t_stop

@@ -42,7 +42,7 @@ def _initial_values(model: CompiledModel):
 
 
 def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None,
-                    tolerance=1e-6) -> ExportSpec:
+                    tolerance=None) -> ExportSpec:
     """An ExportSpec of a System or CompiledModel.
 
     ``outputs``: names of declared outputs and/or variable paths to expose (default: the
@@ -100,7 +100,7 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
         inputs=[_info(fv) for fv in model.inputs], parameters=[_info(fv) for fv in shown],
         outputs=out_info, description=model.description,
         stop_time=float(t_end or de.get("t_end", 10.0)), step_size=float(dt or de.get("dt", 1e-3)),
-        tolerance=tolerance)
+        tolerance=float(tolerance or de.get("tolerance", 1e-6)))
 
 
 def export_model(model, path, fmi_version="2.0", kind="both", *, outputs=None, parameters=None,

@@ -104,7 +104,8 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
 
     ``cs_step`` [s]: CS communication step; ``t_end``/``dt`` [s]: horizon and output step (default:
     the model's default experiment); ``params``: {path: value} set in both; ``inputs``: {path:
-    constant | (step times, values)} (module docstring); ``out_dir``: where the FMUs are written
+    constant | (step times, values)} (module docstring; default: the model's
+    ``default_experiment["check_inputs"]``, if any); ``out_dir``: where the FMUs are written
     (default: a temporary directory); ``fmus``: {version: path} of already exported FMUs (kind
     both) to check instead of exporting; ``rtol``: native tolerance (atol the same).
     Returns the summary dict (``summary["ok"]``: every target met and no validation problem).
@@ -125,6 +126,8 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
     dt = float(dt if dt is not None else de.get("dt", 1e-3))
     if "cs" in kinds and abs(dt / cs_step - round(dt / cs_step)) > 1e-6:
         raise ModelError(f"dt = {dt:g} s must be a multiple of cs_step = {cs_step:g} s")
+    if inputs is None:                  # the model's own excitation (the loaders: a tilt step)
+        inputs = de.get("check_inputs")
     tables = _steps(cm, inputs, [dt] + ([cs_step] if "cs" in kinds else []))
     params = dict(params or {})
     unknown = set(params) - {fv.path for fv in cm.params}

@@ -373,7 +373,10 @@ def loader_prop():
     _mechanical_outputs(s, tip)
     _hydraulic_outputs(s)
     s.output("p_supply", s.supply.p, "Pa", "supply pressure")
-    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init())
+    # tolerance: the FMUs' DefaultExperiment tolerance; at 1e-6 fmpy's CVode missed the 1e-4
+    # cross-check target on the nearly still lift velocity
+    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init(), tolerance=1e-7,
+                              check_inputs=_zoh(tilt_step_inputs(s.name)))
     return s
 
 
@@ -406,7 +409,10 @@ def loader_digital():
     s.output("p_supply", s.supply.p, "Pa", "supply pressure")
     s.output("Q_pump", s.pump.Q, "m^3/s", "pump-motor flow into the supply (< 0 motoring)")
     s.output("Q_meas", s.pump.Q_out.u, "m^3/s", "supply flow meter (gear meter on the pump)")
-    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init())
+    # tolerance: the FMUs' DefaultExperiment tolerance; at 1e-7 fmpy's CVode missed the 1e-4
+    # cross-check target on the nearly still lift velocity (1.4e-4 of its range)
+    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init(), tolerance=1e-8,
+                              check_inputs=_zoh(tilt_step_inputs(s.name)))
     return s
 
 
@@ -419,6 +425,16 @@ def valve_inputs(motion, path, state, n=None):
                          f"BT (got {motion!r}, {path!r})")
     n = HYDRAULICS["dfcu_n"] if n is None else n
     return {f"{motion}_valves.{path}.v{i}.cmd.u": state for i in range(n)}
+
+
+def _zoh(tables):
+    """Step tables (times with repeated instants) -> "value from times[i] on" tables, the
+    form of hydroflex.fmi.crosscheck."""
+    out = {}
+    for path, (t, v) in tables.items():
+        keep = [k for k in range(len(t)) if k + 1 == len(t) or t[k + 1] != t[k]]
+        out[path] = ([float(t[k]) for k in keep], [float(v[k]) for k in keep])
+    return out
 
 
 def tilt_step_inputs(variant, level=0.2, t_on=2.0, duration=2.0):
