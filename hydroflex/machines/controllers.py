@@ -112,9 +112,11 @@ class PumpControl(Block):
 
     Displacement control: eps = Q_ref/Q_full + (kp*e + I)/Q_full, e = Q_cmd - Q_meas with
     Q_cmd = Q_ref - vib; pressure control: eps = kp_p*(p_target - p_s).  The integrator
-    runs only in displacement control (reset otherwise)."""
+    runs only in displacement control (reset otherwise).  kp = 0.3, ki = 5 1/s: with the
+    thesis-like ki = 20 1/s the integral's lag at the 5-8 Hz tilt-column and pitch modes turned
+    the vibration term into an excitation (limit cycles; notebook 05, docs/experiments.md)."""
 
-    def __init__(self, Q_full, kp=0.5, ki=20.0, kp_p=1e-8):
+    def __init__(self, Q_full, kp=0.3, ki=5.0, kp_p=1e-8):
         self.Q_full, self.kp, self.ki, self.kp_p = Q_full, kp, ki, kp_p
 
     def build(self, b, disp, q_ref, vib, q_meas, p_target, p_s):
