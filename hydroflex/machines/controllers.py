@@ -106,9 +106,9 @@ class MotionLogic(Block):
 
 class PumpControl(Block):
     """Pump-motor displacement command (ch. 6.2).  Inputs: displacement-control flag (a path
-    is open), supply side (1: A), Q_ref [m^3/s] (signed: > 0 into the open chamber's supply
-    side ... see the module docstring), vibration term k_vib*HP(P_L) [m^3/s], Q_meas [m^3/s],
-    target pressure [Pa], supply pressure [Pa].  Output: eps_cmd (-1..1).
+    is open), Q_ref [m^3/s] (pump flow wanted: > 0 pumping, < 0 motoring), vibration term
+    k_vib*HP(P_L) [m^3/s], Q_meas [m^3/s], target pressure [Pa], supply pressure [Pa].
+    Output: eps_cmd (-1..1).
 
     Displacement control: eps = Q_ref/Q_full + (kp*e + I)/Q_full, e = Q_cmd - Q_meas with
     Q_cmd = Q_ref - vib; pressure control: eps = kp_p*(p_target - p_s).  The integrator
