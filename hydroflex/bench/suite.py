@@ -152,10 +152,37 @@ def case_gbe_scaling(quick=False):
     return out
 
 
+def case_fmu(quick=False):
+    """The exported FMUs (FMI 2.0, ME and CS at 1 ms) of the rig and loader-digital under fmpy
+    vs the native solver, from hydroflex.fmi.crosscheck: max deviation and the real-time
+    factors both ways (the loader with its tilt-step excitation)."""
+    from hydroflex.fmi import crosscheck
+    out = {"case": "fmu"}
+    for name in ("rig", "loader-digital"):
+        s = crosscheck(name, fmi_versions=("2.0",))
+        e = s["results"]["2.0"]
+        out[f"{name}.export_s"] = e["export_time"]
+        out[f"{name}.native_wall_s"] = s["native"]["wall_time"]
+        for kind in ("me", "cs"):
+            out[f"{name}.{kind}.max_deviation"] = e[kind]["max_deviation"]
+            out[f"{name}.{kind}.fmpy_wall_s"] = e[kind]["wall_time"]
+            out[f"{name}.{kind}.fmpy_over_native"] = e[kind]["fmpy_over_native"]
+    return out
+
+
+def case_sweep(quick=False):
+    """Sweeps of the rig (hydroflex.sweep.benchmark_sweep): runs per second serial, threads,
+    processes and Dask LocalCluster on 2 workers, and the speed-ups over serial."""
+    from hydroflex.sweep import benchmark_sweep
+    return {"case": "sweep", **benchmark_sweep(n_runs=16 if quick else 64,
+                                               repeat=1 if quick else 3)}
+
+
 CASES = {"rig": case_rig,
          "loader-prop": lambda quick=False: case_loader("loader-prop", quick),
          "loader-digital": lambda quick=False: case_loader("loader-digital", quick),
-         "closed_loop": case_closed_loop, "gbe_scaling": case_gbe_scaling}
+         "closed_loop": case_closed_loop, "gbe_scaling": case_gbe_scaling, "fmu": case_fmu,
+         "sweep": case_sweep}
 
 
 def machine():
