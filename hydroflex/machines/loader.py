@@ -314,6 +314,20 @@ def _tilt_port_valves(s, H):
             getattr(s, f"tilt_{port}_{k}").a for port in "AB" for k in ("relief", "refill")]
 
 
+def _work_lines(s, lift_valve, tilt_valve, H):
+    """The lines both variants share: tank and supply (pump, relief, the valves' P and T), the
+    valves' work ports A and B to the cylinders with the hose volumes, and the levelling."""
+    s.connect(s.tank.port, s.pump.a, s.relief.b, lift_valve.T, tilt_valve.T,
+              *_tilt_port_valves(s, H))
+    s.connect(s.pump.b, s.supply.port, s.relief.a, lift_valve.P, tilt_valve.P)
+    s.connect(lift_valve.A, s.lift.a)
+    s.connect(lift_valve.B, s.lift.b)
+    s.connect(tilt_valve.A, s.tilt.a, s.stab.a, s.tilt_A_relief.a, s.tilt_A_refill.b)
+    s.connect(tilt_valve.B, s.tilt.b, s.stab.b, s.tilt_B_relief.a, s.tilt_B_refill.b)
+    for cyl in ("lift", "tilt", "stab"):
+        getattr(s, cyl).cyl.set(V_h_a=H["hose_V"], V_h_b=H["hose_V"])
+
+
 def _hydraulic_outputs(s):
     lam = CYLINDERS["tilt"]["A_b"] / CYLINDERS["tilt"]["A_a"]
     s.output("tilt_x", s.tilt.cyl.x, "m", "tilt cylinder stroke")
@@ -358,18 +372,10 @@ def loader_prop():
           lift_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
           tilt_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
           ls=MaxSelect(n=2))
-    s.connect(s.tank.port, s.pump.a, s.relief.b, s.lift_valve.T, s.tilt_valve.T,
-              *_tilt_port_valves(s, H))
-    s.connect(s.pump.b, s.supply.port, s.relief.a, s.lift_valve.P, s.tilt_valve.P)
-    s.connect(s.lift_valve.A, s.lift.a)
-    s.connect(s.lift_valve.B, s.lift.b)
-    s.connect(s.tilt_valve.A, s.tilt.a, s.stab.a, s.tilt_A_relief.a, s.tilt_A_refill.b)
-    s.connect(s.tilt_valve.B, s.tilt.b, s.stab.b, s.tilt_B_relief.a, s.tilt_B_refill.b)
+    _work_lines(s, s.lift_valve, s.tilt_valve, H)
     s.connect(s.lift_valve.p_LS, s.ls.u0)
     s.connect(s.tilt_valve.p_LS, s.ls.u1)
     s.connect(s.ls.y, s.pump.p_LS)
-    for cyl in ("lift", "tilt", "stab"):
-        getattr(s, cyl).cyl.set(V_h_a=H["hose_V"], V_h_b=H["hose_V"])
     _mechanical_outputs(s, tip)
     _hydraulic_outputs(s)
     s.output("p_supply", s.supply.p, "Pa", "supply pressure")
@@ -395,15 +401,7 @@ def loader_digital():
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"]}),
           relief=ReliefValve(p_crack=H["relief_p"]),
           lift_valves=DigitalValveSystem4(**dfcu), tilt_valves=DigitalValveSystem4(**dfcu))
-    s.connect(s.tank.port, s.pump.a, s.relief.b, s.lift_valves.T, s.tilt_valves.T,
-              *_tilt_port_valves(s, H))
-    s.connect(s.pump.b, s.supply.port, s.relief.a, s.lift_valves.P, s.tilt_valves.P)
-    s.connect(s.lift_valves.A, s.lift.a)
-    s.connect(s.lift_valves.B, s.lift.b)
-    s.connect(s.tilt_valves.A, s.tilt.a, s.stab.a, s.tilt_A_relief.a, s.tilt_A_refill.b)
-    s.connect(s.tilt_valves.B, s.tilt.b, s.stab.b, s.tilt_B_relief.a, s.tilt_B_refill.b)
-    for cyl in ("lift", "tilt", "stab"):
-        getattr(s, cyl).cyl.set(V_h_a=H["hose_V"], V_h_b=H["hose_V"])
+    _work_lines(s, s.lift_valves, s.tilt_valves, H)
     _mechanical_outputs(s, tip)
     _hydraulic_outputs(s)
     s.output("p_supply", s.supply.p, "Pa", "supply pressure")
