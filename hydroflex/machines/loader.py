@@ -13,11 +13,11 @@ x along the boom towards the attachment pin); attachment points in the attachmen
 Parallel pairs of cylinders (lift, tilt, stabilizer) are modelled as one cylinder of twice
 the area of one (the planar model has one side).
 
-Status (work in progress, not yet a shipped model): ``loader_prop`` (mechanics with the
-n = 10 GBE boom, LS pump, proportional valves, hydraulic levelling) compiles in about 4 s
-to 38 states and 228 algebraic variables, starts at static equilibrium and runs the
-lift-tilt step (10 s) in about 0.25 s of solver time. Still to do before it is registered in
-``hydroflex.models``: the digital variant, FMU export at this size, the drawing and the CLI.
+The two variants, shipped as ``loader-prop`` and ``loader-digital`` (``hydroflex.models``):
+``loader_prop`` (load-sensing pump, proportional 4/3 valves) compiles in about 4 s to 38
+states and 236 algebraic variables, ``loader_digital`` (pump-motor, four DFCUs per motion) in
+about 6 s to 74 and 236; both start at static equilibrium (their ``default_experiment``) and
+run a 10 s open-loop tilt step 60-75x faster than real time (``hydroflex bench``).
 """
 from __future__ import annotations
 
