@@ -2,7 +2,6 @@
 
     python docs/make_experiments_table.py        (from the repository root; a few minutes)
 """
-import json
 import pathlib
 import platform
 
@@ -22,13 +21,8 @@ Regenerate with `python docs/make_experiments_table.py`.
 
 def main():
     rows = E.metrics_table()
-    shaped = []
-    for name in ("lift-tilt", "lower-tilt"):
-        ds = E.run_scenario("loader-prop", name, True, shaping=True)
-        m = json.loads(ds.attrs["metrics"])
-        shaped.append({"machine": "loader-prop", "scenario": name, "damping": "on + shaping",
-                       **m, "wall_time": ds.attrs["wall_time_total"],
-                       "real_time_factor": E.SCENARIOS[name].t_end / ds.attrs["wall_time_total"]})
+    shaped = [E.metrics_row(E.run_scenario("loader-prop", name, True, shaping=True))
+              for name in ("lift-tilt", "lower-tilt")]
     text = "\n".join([HEAD.format(machine=platform.processor() or platform.machine()),
                       E.format_table(rows + shaped), ""])
     path = pathlib.Path(__file__).with_name("experiments.md")

@@ -7,7 +7,6 @@ datasets ``<machine>_lift-tilt_<off|on>.nc``, the metrics table ``summary.md``, 
 """
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -49,17 +48,13 @@ def run_demo(out: Path, scenario: str = "lift-tilt"):
         model = E.plant(machine)
         sizes.append(f"{machine}: {len(model.states)} states, {len(model.algebraics)} algebraic "
                      f"variables, compiled in {time.perf_counter() - t0:.1f} s")
-        runs = {}
-        for damping in (False, True):
-            ds = E.run_scenario(machine, scenario, damping)
-            runs[damping] = ds
+        found = {}
+        rows += E.metrics_table([machine], [scenario], runs=found)
+        runs = {damping: found[machine, scenario, damping] for damping in (False, True)}
+        for damping, ds in runs.items():
             nc = out / f"{machine}_{scenario}_{'on' if damping else 'off'}.nc"
             ds.to_netcdf(nc)
             files.append(nc.name)
-            rows.append({"machine": machine, "scenario": scenario,
-                         "damping": "on" if damping else "off", **json.loads(ds.attrs["metrics"]),
-                         "wall_time": ds.attrs["wall_time_total"],
-                         "real_time_factor": E.SCENARIOS[scenario].t_end / ds.attrs["wall_time_total"]})
         png = plot_overlay(runs, out / f"{machine}_{scenario}.png",
                            f"{machine}, {scenario}: {E.SCENARIOS[scenario].description}")
         files.append(png.name)

@@ -184,10 +184,19 @@ METRIC_UNITS = {"peak_azimuth": ("mrad", 1e3), "rms_azimuth": ("mrad", 1e3), "ze
                 "min_pressure": ("bar", 1e-5)}
 
 
+def metrics_row(ds) -> dict:
+    """One table row of a :func:`run_scenario` dataset: machine, scenario, damping ("off",
+    "on", "on + shaping"), the metrics, the wall time [s] and the real-time factor."""
+    a = ds.attrs
+    damping = ("on" if a["damping"] else "off") + (" + shaping" if a["shaping"] else "")
+    return {"machine": a["machine"], "scenario": a["scenario"], "damping": damping,
+            **json.loads(a["metrics"]), "wall_time": a["wall_time_total"],
+            "real_time_factor": SCENARIOS[a["scenario"]].t_end / a["wall_time_total"]}
+
+
 def metrics_table(machines=MACHINES, scenarios=None, *, shaping=False, runs=None):
-    """Open loop vs damped for every scenario and machine: a list of rows (dicts) with the
-    metrics and the wall time; ``runs`` (a dict) collects the datasets by (machine, scenario,
-    damping)."""
+    """Open loop vs damped for every scenario and machine: a list of :func:`metrics_row`
+    rows; ``runs`` (a dict) collects the datasets by (machine, scenario, damping)."""
     rows = []
     for machine in machines:
         for name in scenarios or SCENARIOS:
@@ -195,11 +204,7 @@ def metrics_table(machines=MACHINES, scenarios=None, *, shaping=False, runs=None
                 ds = run_scenario(machine, name, damping, shaping and machine == "loader-prop")
                 if runs is not None:
                     runs[machine, name, damping] = ds
-                m = json.loads(ds.attrs["metrics"])
-                rows.append({"machine": machine, "scenario": name,
-                             "damping": "on" if damping else "off", **m,
-                             "wall_time": ds.attrs["wall_time_total"],
-                             "real_time_factor": SCENARIOS[name].t_end / ds.attrs["wall_time_total"]})
+                rows.append(metrics_row(ds))
     return rows
 
 

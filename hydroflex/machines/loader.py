@@ -449,7 +449,7 @@ def tilt_step_inputs(variant, level=0.2, t_on=2.0, duration=2.0):
     raise ValueError(f"tilt_step_inputs: no loader variant {variant!r}")
 
 
-def static_init(model_name=None):
+def static_init():
     """The loaders' own initialisation (``default_experiment["init"]``): at rest at the carry
     position with the valves closed, the rod sides at 10 bar (their pre-charge), the piston
     sides at whatever holds the load, tyres compressed by the weight."""
