@@ -17,10 +17,18 @@ zero-order hold::
 ``t_k = t0 + k*Ts`` the controller reads the measurements (plant outputs or variables at
 ``t_k``, computed with the commands held from the previous sample, so there is no algebraic
 loop) and the table inputs at ``t_k``, updates, and its commands are held while the plant
-integrates over ``[t_k, t_k + Ts]`` (one CVODES/IDAS run with ``m = Ts/dt`` output points).
-One sample is one MX function; ``loop="mapaccum"`` (default) composes N of them with
-``Function.mapaccum`` and makes one call, ``loop="python"`` calls it once per sample (slower,
-but it can locate a failure inside a sample and still return the partial result).
+integrates over ``[t_k, t_k + Ts]``. Two engines run that loop:
+
+- ``engine="native"`` (the default where it builds, :mod:`hydroflex.native`): plant,
+  measurements and controller as generated C in one SUNDIALS IDA run that stops at each t_k
+  and keeps its step-size and order history across samples (6-8x faster on the loaders);
+- ``engine="casadi"``: one CVODES/IDAS run per sample with ``m = Ts/dt`` output points as one
+  MX function; ``loop="mapaccum"`` composes N of them with ``Function.mapaccum`` and makes one
+  call, ``loop="python"`` calls it once per sample (slower, but it can locate a failure inside
+  a sample). This engine is differentiable (CasADi sensitivities through the loop).
+
+On a failure either engine re-runs the failing sample one output step at a time and returns
+the partial result.
 
 Results: one :class:`xarray.Dataset` over ``time`` (step ``dt``) with every plant variable and
 output as :func:`hydroflex.simulate` gives them, and every controller signal as
@@ -444,7 +452,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                          connect: dict, measure: dict, params=None, controller_params=None,
                          inputs=None, init=None, start=None, fix=None, free=(), controller_init=None,
                          solver="auto", rtol=1e-6, atol=1e-6, options=None, loop="mapaccum",
-                         t0=0.0, variables="all") -> xr.Dataset:
+                         engine="auto", t0=0.0, variables="all") -> xr.Dataset:
     """Simulate ``plant`` (System or CompiledModel) under the sampled-data ``controller``.
 
     ``connect`` maps controller outputs to plant input paths (zero-order hold), or to a list
@@ -457,11 +465,16 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     must be whole numbers. ``params``/``controller_params``: values by dotted path (no
     rebuild); ``init``/``start``/``fix`` initialise the plant as in ``simulate`` with the
     commands at the plant inputs' start values; ``controller_init``: initial discrete states.
-    ``loop``: "mapaccum" (one call for the whole run) or "python" (one call per sample).
+    ``engine``: "native" runs the loop in C (:mod:`hydroflex.native`: SUNDIALS IDA keeps its
+    history across samples, much faster), "casadi" as CasADi functions, where ``loop`` says
+    "mapaccum" (one call for the whole run) or "python" (one call per sample); "auto" (default)
+    takes "native" where it builds here. ``ds.attrs["engine"]`` says which ran.
     Raises :class:`SimulationError` with the partial result (controller signals included).
     """
     if loop not in ("mapaccum", "python"):
         raise ModelError(f"loop must be 'mapaccum' or 'python', not {loop!r}")
+    if engine not in ("auto", "native", "casadi"):
+        raise ModelError(f"engine must be 'auto', 'native' or 'casadi', not {engine!r}")
     model = compile_model(plant) if isinstance(plant, Component) else plant
     Ts = controller.Ts
     dt = float(dt) if dt is not None else (Ts / round(Ts / 1e-3) if Ts > 1e-3 else Ts)
@@ -472,6 +485,9 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     if N < 1 or abs(N * Ts - (t_end - t0)) > 1e-9 * max(1.0, abs(t_end)):
         raise ModelError(f"t_end - t0 = {t_end - t0:g} s is not a whole number of Ts = {Ts:g} s")
     solver = _choose_solver(model, solver)
+    if options and engine == "native":
+        raise ModelError("solver options= apply to the CasADi engine; use engine='casadi'")
+    user_options = options
     connect = {o: tuple(v) if isinstance(v, (list, tuple)) else (v,)
                for o, v in dict(connect or {}).items()}
     measure = dict(measure or {})
@@ -510,7 +526,8 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     in_index = {fv.path: k for k, fv in enumerate(model.inputs)}
     stepped = {in_index[t] for targets in connect.values() for t in targets if t in in_index}
     stepped |= set(np.flatnonzero(np.any(input_jumps(model, plant_in, grid), axis=1)))
-    if solver == "idas" and not _inputs_reach_algebraics(model, stepped):
+    reach_algebraics = _inputs_reach_algebraics(model, stepped)
+    if solver == "idas" and not reach_algebraics:
         # the commands (and any table input that jumps) act through states only (a spool, a
         # valve opening), so the previous sample's z stays consistent: skip IDAS's search
         # for consistent initial values at every sample restart and start at a step the
@@ -570,12 +587,29 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
             chunks.append((k, n, ()))
             k += n
     meta["solver_restarts_inside_samples"] = sum(len(c) for c in cuts.values())
+    native = _native_loop(L, engine, user_options, meta)
 
     ACC, TRAJ = np.zeros((acc0.size, N)), np.zeros(((nx + nz) * m, N))
     S = np.zeros((len(controller.signals), N))
     wall = _time.perf_counter()
     fail, a, done_k = None, acc0, 0
     P, PC = np.repeat(p[:, None], N, axis=1), np.repeat(pc[:, None], N, axis=1)
+    if native is not None:
+        flags = _line_flags(u0[L.tab_rows], slope[L.tab_rows], dt)
+        flags[[g for g in jumps if g < N * m]] = 2
+        ACC, TRAJ, S, status = native.run(acc0, D, flags, p, pc, rtol, atol, dt,
+                                          reinit_each_sample=reach_algebraics)
+        done_k, flag = int(status[0]), int(status[1])
+        if flag:
+            fail = (done_k, RuntimeError(f"IDA returned flag {flag} at t = {status[2]:.6g} s "
+                                         "(-3: error test failures, -4: no Newton convergence)"))
+        meta["solver_stats"] = json.dumps({"samples": N, "nsteps": int(status[3]),
+                                           "nfevals": int(status[4]), "njevals": int(status[5]),
+                                           "netfails": int(status[6]), "nncfails": int(status[7]),
+                                           "dt": dt, "points_per_sample": m,
+                                           "restarts": int((flags == 2).sum())
+                                           + (N if reach_algebraics else 0)})
+        chunks = []
     for k0, n, cut in chunks:
         if loop == "mapaccum" and not cut and n > 1:
             try:
@@ -599,9 +633,10 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
         if fail is not None or not np.isfinite(a).all():
             break
     meta["wall_time"] = _time.perf_counter() - wall
-    # CVODES/IDAS counters are not reachable through the composed MX function; what is known:
-    meta["solver_stats"] = json.dumps({"samples": N, "solver_calls": N + sum(map(len, cuts.values())),
-                                       "dt": dt, "points_per_sample": m})
+    if native is None:
+        # CVODES/IDAS counters are not reachable through the composed MX function; what is known:
+        meta["solver_stats"] = json.dumps({"samples": N, "solver_calls": N + sum(map(len, cuts.values())),
+                                           "dt": dt, "points_per_sample": m})
 
     # assemble: plant on the dt grid, controller signals held
     Xall = np.empty((nx + nz, N * m + 1))
@@ -634,6 +669,48 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     return ds
 
 
+def _line_flags(u0, slope, dt):
+    """Per output interval of the table inputs (rows of ``u0``/``slope``): 0 where every row
+    continues the line of the interval before (to rounding), 1 where one takes a new line."""
+    n = u0.shape[1] if u0.ndim == 2 else 0
+    flags = np.zeros(n, dtype=np.int32)
+    if n < 2 or not u0.shape[0]:
+        return flags
+    size = np.maximum(np.abs(u0).max(axis=1, keepdims=True), 1e-300)
+    s0, s1 = slope[:, :-1], slope[:, 1:]
+    kink = np.abs(s1 - s0) > 1e-9 * np.maximum(np.abs(s0), np.abs(s1)) + 1e-13 * size / dt
+    off = np.abs(u0[:, 1:] - (u0[:, :-1] + s0 * dt)) > 1e-12 * size
+    flags[1:] = np.any(kink | off, axis=0)
+    return flags
+
+
+def _native_loop(L, engine, options, meta):
+    """The compiled loop of ``L`` for engine "native"/"auto", or None for the CasADi engine
+    (meta records which, and why not native)."""
+    meta["engine"] = "casadi"
+    if engine == "casadi" or (engine == "auto" and options):
+        return None
+    from . import native
+    if not hasattr(L, "native"):
+        if getattr(L.ctrl, "native", True) is False:
+            L.native = native.NativeError(f"controller {L.ctrl.name} ({type(L.ctrl).__name__}) "
+                                          "runs in Python, the compiled loop cannot call it")
+        else:
+            try:
+                L.native = native.NativeLoop(L)
+            except native.NativeError as err:
+                L.native = err
+            except RuntimeError as err:          # CasADi could not generate C for a part
+                L.native = native.NativeError(str(err).strip().splitlines()[-1][:300])
+    if isinstance(L.native, native.NativeError):
+        if engine == "native":
+            raise ModelError(f"the native closed-loop engine is not available: {L.native}")
+        meta["engine_note"] = f"native engine not available: {L.native}"[:500]
+        return None
+    meta["engine"], meta["solver"] = "native", "idas"
+    return L.native
+
+
 def _controller_inputs(ctrl, L, meas, ctab):
     names = [i["name"] for i in ctrl.inputs]
     cin = np.zeros(len(names))
@@ -647,11 +724,10 @@ def _controller_inputs(ctrl, L, meas, ctab):
 def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables):
     nx = model.x.numel()
     ds = _dataset(model, grid, Xall[:nx], Xall[nx:], U, p, meta, everything=variables == "all")
-    for k, s in enumerate(ctrl.signals):
-        ds[f"{ctrl.name}.{s['name']}"] = ("time", Sg[k], {
-            "units": s["unit"], "long_name": s["doc"] or s["name"], "controller": ctrl.name,
-            "kind": s["kind"], "sample_time": ctrl.Ts})
-    return ds
+    signals = {f"{ctrl.name}.{s['name']}": xr.Variable("time", Sg[k], {
+        "units": s["unit"], "long_name": s["doc"] or s["name"], "controller": ctrl.name,
+        "kind": s["kind"], "sample_time": ctrl.Ts}) for k, s in enumerate(ctrl.signals)}
+    return ds.assign(signals)              # one merge, not one per signal
 
 
 def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, acc0, C, variables):

@@ -18,6 +18,7 @@ import fnmatch
 
 import casadi as ca
 import numpy as np
+from scipy.linalg import lstsq
 from scipy.optimize import least_squares
 
 from . import graph
@@ -136,6 +137,15 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
                               if any(fnmatch.fnmatchcase(fv.path, pat) for pat in patterns)))
     if patterns and not free_paths:
         raise ModelError(f"model {model.name!r}: no state matches free={patterns}")
+    # the same question has the same answer: a repeated run (open loop vs damped, a sweep
+    # over controller gains) does not solve the static equilibrium again
+    memo = model.cache.setdefault("initial_points", {})
+    key = (mode, held_paths, tuple(float(held[k]) for k in held_paths), free_paths,
+           tuple(sorted((k, float(v)) for k, v in start.items())),
+           np.asarray(p, float).tobytes(), np.asarray(u0, float).tobytes(), float(t0), tol)
+    if key in memo:
+        x0, z0, info = memo[key]
+        return x0.copy(), z0.copy(), dict(info)
     fun, jac, labels, sx, sz = _problem(model, mode, held_paths, free_paths)
     nx, nz = sx.size, sz.size
     if nx + nz == 0:
@@ -169,7 +179,9 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
             if not np.all(np.isfinite(r_now)) or np.max(np.abs(r_now)) <= tol * 1e-3:
                 break
             J = row_scale[:, None] * np.asarray(jac(sol_x, *extra))
-            step = np.linalg.lstsq(J, -r_now, rcond=None)[0]
+            # minimum-norm solution by complete orthogonal factorisation (gelsy: several
+            # times faster than the SVD of numpy's lstsq at loader size)
+            step = lstsq(J, -r_now, lapack_driver="gelsy", check_finite=False)[0]
             sol_x = sol_x + step
             nfev += 1
     res = row_scale * f(sol_x)
@@ -180,5 +192,9 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
         raise InitializationError(f"model {model.name!r}: no consistent initial point "
                                   f"({mode!r} mode); these equations stay violated:\n"
                                   + "\n".join(lines))
-    return sol_x[:nx] * sx, sol_x[nx:] * sz, {
-        "residual": float(np.max(np.abs(res))) if res.size else 0.0, "nfev": nfev, "mode": mode}
+    out = (sol_x[:nx] * sx, sol_x[nx:] * sz,
+           {"residual": float(np.max(np.abs(res))) if res.size else 0.0, "nfev": nfev, "mode": mode})
+    if len(memo) >= 64:
+        memo.pop(next(iter(memo)))
+    memo[key] = out
+    return out[0].copy(), out[1].copy(), dict(out[2])

@@ -1,5 +1,6 @@
 """Sampled-data closed loop: against an independent scipy implementation, ZOH timing,
-mapaccum vs Python loop, parameters without rebuilding, failures with partial results."""
+mapaccum vs Python loop, parameters without rebuilding, failures with partial results; each
+physics check on both engines (the compiled C loop and the CasADi functions)."""
 import json
 
 import casadi as ca
@@ -14,6 +15,10 @@ from hydroflex.components import (Damper, Fixed, Force, Mass, Orifice, SignalFlo
 from hydroflex.components.control import PID, LowPass
 from hydroflex.components.signals import RealInput
 from hydroflex.discrete import Controller, simulate_closed_loop
+from hydroflex.native import available
+
+NATIVE, WHY_NOT = available()
+ENGINES = [pytest.param("native", marks=pytest.mark.skipif(not NATIVE, reason=WHY_NOT)), "casadi"]
 
 M, C, D = 10.0, 100.0, 20.0
 GAINS = dict(kp=200.0, ki=300.0, kd=20.0, Tf=0.01, lo=-60.0, hi=60.0)
@@ -40,9 +45,10 @@ def pid_controller(**gains):
     return c
 
 
-def run(loop="mapaccum", **kw):
+def run(loop="mapaccum", engine="casadi", **kw):
     args = dict(t_end=2.0, dt=DT, connect={"F": "force.f.u"}, measure={"x": "x"},
-                inputs={"ref": REF, "dist.f.u": DIST}, rtol=1e-10, atol=1e-10, loop=loop)
+                inputs={"ref": REF, "dist.f.u": DIST}, rtol=1e-10, atol=1e-10, loop=loop,
+                engine=engine)
     args.update(kw)
     return simulate_closed_loop(kw.pop("plant", msd()), kw.pop("ctrl", pid_controller()),
                                 **{k: v for k, v in args.items() if k not in ("plant", "ctrl")})
@@ -80,22 +86,25 @@ def scipy_reference(t_end=2.0):
     return np.array(ts), np.array(xs), np.array(Fs)
 
 
-def test_pid_position_loop_matches_an_independent_scipy_loop():
-    ds = run()
+@pytest.mark.parametrize("engine", ENGINES)
+def test_pid_position_loop_matches_an_independent_scipy_loop(engine):
+    ds = run(engine=engine)
+    assert ds.attrs["engine"] == engine
     t, x, F = scipy_reference()
     np.testing.assert_allclose(ds.time.values, t, atol=1e-12)
     assert np.max(np.abs(ds["x"].values - x)) < 1e-7 * np.ptp(x)
     m = round(TS / DT)
     np.testing.assert_allclose(ds["pos.F"].values[:-1:m], F, atol=1e-6 * 60)
     assert ds["pos.F"].attrs["units"] == "N" and ds["pos.F"].attrs["sample_time"] == TS
-    assert ds.attrs["controller"] == "pos" and ds.attrs["loop"] == "mapaccum"
+    assert ds.attrs["controller"] == "pos"
     assert {"pos.ref", "pos.x", "pos.pid", "pos.pid.I", "pos.pid.D"} <= set(ds.data_vars)
     assert abs(float(ds["x"].sel(time=1.0)) - 0.1) < 5e-3     # tracks before the disturbance
     assert ds.attrs["solver_restarts_inside_samples"] == 1     # at the mid-sample table step
 
 
-def test_commands_are_held_between_samples():
-    ds = run(t_end=0.6)
+@pytest.mark.parametrize("engine", ENGINES)
+def test_commands_are_held_between_samples(engine):
+    ds = run(t_end=0.6, engine=engine)
     m = round(TS / DT)
     u = ds["force.f.u"].values
     jumps = np.flatnonzero(np.diff(u) != 0) + 1
@@ -107,7 +116,7 @@ def test_commands_are_held_between_samples():
 
 def test_mapaccum_and_python_loop_agree():
     a, b = run(), run(loop="python")
-    assert b.attrs["loop"] == "python"
+    assert b.attrs["loop"] == "python" and a.attrs["engine"] == b.attrs["engine"] == "casadi"
     for name in ("x", "mass.v", "pos.F", "pos.pid.I"):
         np.testing.assert_allclose(a[name].values, b[name].values, rtol=1e-12, atol=1e-14)
 
@@ -134,15 +143,17 @@ class Blowup(Component):
         yield der(self.x) == self.u.u * self.x ** 2
 
 
-@pytest.mark.parametrize("loop", ["mapaccum", "python"])
-def test_failing_closed_loop_reports_time_and_keeps_the_partial_result(loop):
+@pytest.mark.parametrize("engine, loop", [
+    pytest.param("native", "mapaccum", marks=pytest.mark.skipif(not NATIVE, reason=WHY_NOT)),
+    ("casadi", "mapaccum"), ("casadi", "python")])
+def test_failing_closed_loop_reports_time_and_keeps_the_partial_result(engine, loop):
     s = System("blow")
     s.add(b=Blowup())
     c = Controller("c", Ts=TS)
     c.output("u", ca.if_else(c.time >= 0.5, 1.0, 0.0))       # x(t) = 1/(1.5 - t) after 0.5 s
     with pytest.raises(SimulationError) as info:
         simulate_closed_loop(s, c, t_end=3.0, dt=DT, connect={"u": "b.u.u"}, measure={},
-                             loop=loop)
+                             loop=loop, engine=engine)
     err = info.value
     assert 1.4 < err.t_reached < 1.5 and "t = 1.4" in str(err)
     part = err.partial
@@ -154,7 +165,8 @@ def test_failing_closed_loop_reports_time_and_keeps_the_partial_result(loop):
     assert "b.x" in str(err)
 
 
-def test_hydraulic_pressure_control_settles_on_the_orifice_law():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_hydraulic_pressure_control_settles_on_the_orifice_law(engine):
     """A PI flow command holds a 1 l volume at 50 bar against an orifice to tank; in steady
     state the source flow is the orifice flow Cd*A*sqrt(2*dp/rho)."""
     s = System("vol")
@@ -166,7 +178,7 @@ def test_hydraulic_pressure_control_settles_on_the_orifice_law():
     e = (c.param("p_set", 50e5, "Pa") - p) / 1e5                # error in bar
     c.output("Q", c.add("pi", PID(kp=2e-6, ki=2e-5, lo=0.0, hi=1e-3), e), "m^3/s")
     ds = simulate_closed_loop(s, c, t_end=4.0, connect={"Q": "src.Q_set.u"},
-                              measure={"p": "vol.p"})
+                              measure={"p": "vol.p"}, engine=engine)
     model = compile_model(s)
     rho, Cd = (model.params[model.param_index(k)].start for k in ("ori.rho", "ori.Cd"))
     dp = float(ds["vol.p"][-1]) - float(ds["tank.port.p"][-1])
@@ -187,14 +199,15 @@ class Implicit(Component):
         yield self.y ** 3 + self.y == self.u.u
 
 
-def test_dae_plant_with_idas():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_dae_plant_with_idas(engine):
     s = System("imp")
     s.add(i=Implicit())
     model = compile_model(s)
     c = Controller("c", Ts=TS)
     c.output("u", 2.0 + 0 * c.input("x"))                     # a constant command
     ds = simulate_closed_loop(s, c, t_end=1.0, connect={"u": "i.u.u"}, measure={"x": "i.x"},
-                              rtol=1e-9, atol=1e-9)
+                              rtol=1e-9, atol=1e-9, engine=engine)
     ref = hf.simulate(s, t_end=1.0, dt=1e-3, inputs={"i.u.u": 2.0}, rtol=1e-9, atol=1e-9)
     if model.is_ode:
         pytest.skip("the compiler solved the cubic explicitly")

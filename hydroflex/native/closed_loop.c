@@ -1,0 +1,291 @@
+/* The compiled closed-loop engine: a hydroflex plant (semi-explicit DAE in scaled variables)
+ * integrated by SUNDIALS IDA (sparse KLU LU, analytic Jacobian) under a sampled-data
+ * controller (zero-order hold), all in one C call.
+ *
+ * The model functions come from CasADi's code generator, compiled into two other libraries
+ * (the plant's, shared by every controller, and the loop's) and passed as function pointers:
+ *   hf_res(t, y, yp, p, u) -> r            r = [yp_x - ode(x, z); alg(x, z)]   (scaled y)
+ *   hf_jac(t, y, p, u, cj) -> M            dr/dy + cj dr/dyp, sparse CSC (its own pattern)
+ *   hf_ctrl(tk, y, xd, yh, ucol0, ctab, p, pc) -> (xd_next, y_cmd, signals)
+ *   hf_uvec(y_cmd, u0col, slcol, tk, off) -> u   the DAE input vector of one output interval
+ *
+ * Unlike one solver call per sample, IDA keeps its history across sample instants: it stops
+ * exactly at each t_k (IDASetStopTime) and continues with the new held commands. This is
+ * valid when the commands act through states only (a spool, a valve opening, a displacement
+ * lag), so the algebraic variables stay consistent; otherwise (flag reinit_each_sample) and at
+ * a jump of a table input, IDA is reinitialised and IDACalcIC corrects the algebraics.
+ */
+#include <stdlib.h>
+#include <string.h>
+#include <math.h>
+
+#include <ida/ida.h>
+#include <ida/ida_ls.h>
+#include <nvector/nvector_serial.h>
+#include <sunmatrix/sunmatrix_sparse.h>
+#include <sundials/sundials_context.h>
+
+/* CasADi's generated code uses these types unless told otherwise */
+typedef double casadi_real;
+typedef long long int casadi_int;
+typedef int (*hf_eval)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+typedef int (*hf_work)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+typedef const casadi_int *(*hf_sparsity)(casadi_int);
+
+/* declared here so that klu.h (sunlinsol_klu.h includes it) need not be on the include path */
+SUNLinearSolver SUNLinSol_KLU(N_Vector y, SUNMatrix A, SUNContext sunctx);
+
+typedef struct {               /* one generated CasADi function with its work arrays */
+  hf_eval f;
+  const casadi_real **arg;
+  casadi_real **res;
+  casadi_int *iw;
+  casadi_real *w;
+} hf_fun;
+
+static int fun_init(hf_fun *F, void *f, void *work_fn) {
+  hf_work work = (hf_work)work_fn;
+  casadi_int n_arg, n_res, n_iw, n_w;
+  if (work(&n_arg, &n_res, &n_iw, &n_w)) return -1;
+  F->f = (hf_eval)f;
+  F->arg = calloc(n_arg > 0 ? n_arg : 1, sizeof(*F->arg));
+  F->res = calloc(n_res > 0 ? n_res : 1, sizeof(*F->res));
+  F->iw = calloc(n_iw > 0 ? n_iw : 1, sizeof(*F->iw));
+  F->w = calloc(n_w > 0 ? n_w : 1, sizeof(*F->w));
+  return (F->arg && F->res && F->iw && F->w) ? 0 : -1;
+}
+
+static void fun_free(hf_fun *F) {
+  free(F->arg); free(F->res); free(F->iw); free(F->w);
+}
+
+typedef struct {
+  hf_fun res, jac;
+  const casadi_int *sp;        /* the Jacobian's pattern (CasADi's compressed form) */
+  int dense;
+  const double *p;             /* [p; t_shift = 0] */
+  const double *u;             /* the DAE input vector of the current interval */
+  double *yp0;                 /* scratch: a zero vector */
+} hf_user;
+
+static int residual(realtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *user_data) {
+  hf_user *U = (hf_user *)user_data;
+  double tt = t;
+  U->res.arg[0] = &tt;
+  U->res.arg[1] = N_VGetArrayPointer(yy);
+  U->res.arg[2] = N_VGetArrayPointer(yp);
+  U->res.arg[3] = U->p;
+  U->res.arg[4] = U->u;
+  U->res.res[0] = N_VGetArrayPointer(rr);
+  if (U->res.f(U->res.arg, U->res.res, U->res.iw, U->res.w, 0)) return -1;
+  /* a non-finite residual is recoverable: IDA retries with a smaller step */
+  sunindextype n = N_VGetLength(rr);
+  double *r = N_VGetArrayPointer(rr);
+  for (sunindextype i = 0; i < n; i++)
+    if (!isfinite(r[i])) return 1;
+  return 0;
+}
+
+static int jacobian(realtype t, realtype cj, N_Vector yy, N_Vector yp, N_Vector rr, SUNMatrix J,
+                    void *user_data, N_Vector t1, N_Vector t2, N_Vector t3) {
+  (void)yp; (void)rr; (void)t1; (void)t2; (void)t3;
+  hf_user *U = (hf_user *)user_data;
+  double tt = t, c = cj;
+  U->jac.arg[0] = &tt;
+  U->jac.arg[1] = N_VGetArrayPointer(yy);
+  U->jac.arg[2] = U->p;
+  U->jac.arg[3] = U->u;
+  U->jac.arg[4] = &c;
+  U->jac.res[0] = SM_DATA_S(J);
+  /* IDA zeroes the whole sparse matrix, pattern included, before it asks for a Jacobian */
+  const casadi_int *sp = U->sp, nr = sp[0], nc = sp[1];
+  const casadi_int nnz = U->dense ? nr * nc : sp[2 + nc];
+  for (casadi_int j = 0; j <= nc; j++) SM_INDEXPTRS_S(J)[j] = U->dense ? j * nr : sp[2 + j];
+  for (casadi_int i = 0; i < nnz; i++) SM_INDEXVALS_S(J)[i] = U->dense ? i % nr : sp[3 + nc + i];
+  return U->jac.f(U->jac.arg, U->jac.res, U->jac.iw, U->jac.w, 0) ? -1 : 0;
+}
+
+static void add_counts(void *mem, double *counts) {
+  long v[5] = {0, 0, 0, 0, 0};
+  IDAGetNumSteps(mem, &v[0]);
+  IDAGetNumResEvals(mem, &v[1]);
+  IDAGetNumJacEvals(mem, &v[2]);
+  IDAGetNumErrTestFails(mem, &v[3]);
+  IDAGetNumNonlinSolvConvFails(mem, &v[4]);
+  for (int i = 0; i < 5; i++) counts[i] += (double)v[i];
+}
+
+/* funs: hf_res, hf_res_work, hf_jac, hf_jac_work, hf_jac_sparsity_out, hf_ctrl, hf_ctrl_work,
+ *       hf_uvec, hf_uvec_work (the generated functions and their work-size queries)
+ * Layout of the arrays (column-major, as numpy order="F"):
+ *   sizes  = [nx, nz, nd, ny, nu, nt, nc, m, N, reinit_each_sample, ns]
+ *   acc0   [nx+nz+nd+ny]          x0, z0 (unscaled), controller states, commands before t0
+ *   D      [1+2*nt*m+nc, N]       per sample: t_k, table-input lines (u0, slope per interval),
+ *                                 the controller's table inputs at t_k
+ *   flags  [N*m]                  per output interval: 0 the table inputs continue the line of
+ *                                 the interval before, 1 a new line (a kink), 2 a jump
+ *   scale  [nx+nz]                nominal values (y = scale * y_scaled)
+ *   p      [np+1], pc [npc], tol = [rtol, atol, dt, max_steps]
+ * Results:
+ *   ACC    [nx+nz+nd+ny, N]       after each sample: x, z, xd_next, commands held over it
+ *   TRAJ   [(nx+nz)*m, N]         x, z at the m output points of each sample
+ *   S      [ns, N]                the controller's signals at each sample
+ *   status [8]                    samples done, IDA flag (0 ok), time reached, and IDA's
+ *                                 steps, residual evaluations, Jacobians, error-test failures,
+ *                                 Newton convergence failures (summed over reinitialisations)
+ * Returns 0 on success, the (negative) IDA flag otherwise; the arrays hold what was done.
+ */
+int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, const double *D,
+                   const int *flags,
+                   const double *scale, const double *p, const double *pc, const double *tol,
+                   double *ACC, double *TRAJ, double *S, double *status) {
+  const long nx = sizes[0], nz = sizes[1], nd = sizes[2], ny = sizes[3], nu = sizes[4];
+  const long nt = sizes[5], nc = sizes[6], m = sizes[7], N = sizes[8];
+  const int reinit_each_sample = (int)sizes[9];
+  const long ns = sizes[10];
+  const long n = nx + nz, nacc = nx + nz + nd + ny, nD = 1 + 2 * nt * m + nc;
+  const long nuv = nu > 0 ? 2 * nu + 1 : 0;
+  const double rtol = tol[0], atol = tol[1], dt = tol[2];
+  int flag = 0;
+  long k_done = 0;
+  double counts[5] = {0, 0, 0, 0, 0};
+  double t = D[0];
+  for (int i = 0; i < 8; i++) status[i] = 0;
+  status[2] = t;
+
+  SUNContext sunctx = NULL;
+  if (SUNContext_Create(NULL, &sunctx)) { status[1] = -100; return -100; }
+  hf_user U;
+  hf_fun ctrl, uvec;
+  memset(&U, 0, sizeof U);
+  if (fun_init(&U.res, funs[0], funs[1]) || fun_init(&U.jac, funs[2], funs[3]) ||
+      fun_init(&ctrl, funs[5], funs[6]) || fun_init(&uvec, funs[7], funs[8])) {
+    status[1] = -101; return -101;
+  }
+  /* CasADi's pattern: [nrow, ncol, colind[ncol+1], row[nnz]], or [nrow, ncol, 1] if dense */
+  const casadi_int *sp = ((hf_sparsity)funs[4])(0);
+  const int dense = sp[2] == 1;
+  const casadi_int nnz = dense ? sp[0] * sp[1] : sp[2 + sp[1]];
+  double *y = calloc(n, sizeof(double)), *xd = calloc(nd > 0 ? nd : 1, sizeof(double));
+  double *yh = calloc(ny > 0 ? ny : 1, sizeof(double)), *xd_next = calloc(nd > 0 ? nd : 1, sizeof(double));
+  double *y_new = calloc(ny > 0 ? ny : 1, sizeof(double));
+  double *u = calloc(nuv > 0 ? nuv : 1, sizeof(double));
+  double *zero = calloc(n, sizeof(double));
+  N_Vector yy = N_VNew_Serial(n, sunctx), yp = N_VNew_Serial(n, sunctx), id = N_VNew_Serial(n, sunctx);
+  N_Vector rr = N_VNew_Serial(n, sunctx);
+  SUNMatrix A = SUNSparseMatrix(n, n, nnz, CSC_MAT, sunctx);
+  SUNLinearSolver LS = NULL;
+  int initialised = 0;
+  void *mem = IDACreate(sunctx);
+  if (!y || !xd || !yh || !xd_next || !y_new || !u || !zero || !yy || !yp || !id || !rr || !A || !mem) {
+    flag = -102; goto done;
+  }
+  U.sp = sp;
+  U.dense = dense;
+  U.p = p;
+  U.u = u;
+  U.yp0 = zero;
+
+  /* start: y scaled, yp_x = ode (the residual with yp = 0 is -ode), yp_z = 0 */
+  for (long i = 0; i < n; i++) y[i] = acc0[i] / scale[i];
+  memcpy(xd, acc0 + n, nd * sizeof(double));
+  memcpy(yh, acc0 + n + nd, ny * sizeof(double));
+  double *Y = N_VGetArrayPointer(yy), *YP = N_VGetArrayPointer(yp), *ID = N_VGetArrayPointer(id);
+  for (long i = 0; i < n; i++) { Y[i] = y[i]; YP[i] = 0.0; ID[i] = i < nx ? 1.0 : 0.0; }
+
+
+  for (long k = 0; k < N; k++) {
+    const double *Dk = D + k * nD;
+    const double tk = Dk[0];
+    const double *u0t = Dk + 1, *slt = Dk + 1 + nt * m, *ctab = Dk + 1 + 2 * nt * m;
+    /* the controller at t_k: measurements of the plant as it is, commands held before */
+    double ttk = tk;
+    ctrl.arg[0] = &ttk; ctrl.arg[1] = Y; ctrl.arg[2] = xd; ctrl.arg[3] = yh;
+    ctrl.arg[4] = u0t; ctrl.arg[5] = ctab; ctrl.arg[6] = p; ctrl.arg[7] = pc;
+    ctrl.res[0] = xd_next; ctrl.res[1] = y_new; ctrl.res[2] = S + k * ns;
+    if (ctrl.f(ctrl.arg, ctrl.res, ctrl.iw, ctrl.w, 0)) { flag = -103; goto done; }
+    memcpy(yh, y_new, ny * sizeof(double));
+    double t_stop = tk;
+    for (long j = 0; j < m; j++) {
+      const long g = k * m + j;
+      const double off = j * dt;
+      const double tout = D[0] + (g + 1) * dt;   /* the same arithmetic for every interval */
+      const int changed = j == 0 || flags[g] >= 1;
+      if (changed && nuv) {
+        uvec.arg[0] = yh; uvec.arg[1] = u0t + j * nt; uvec.arg[2] = slt + j * nt;
+        uvec.arg[3] = &ttk; uvec.arg[4] = &off;
+        uvec.res[0] = u;
+        if (uvec.f(uvec.arg, uvec.res, uvec.iw, uvec.w, 0)) { flag = -104; goto done; }
+      }
+      const int restart = !initialised || flags[g] == 2 || (j == 0 && reinit_each_sample);
+      if (restart) {
+        if (!initialised) {
+          residual(t, yy, yp, rr, &U);               /* yp = 0 here: r_x = -ode */
+          double *R = N_VGetArrayPointer(rr);
+          for (long i = 0; i < nx; i++) YP[i] = -R[i];
+          if (IDAInit(mem, residual, t, yy, yp)) { flag = -105; goto done; }
+          IDASStolerances(mem, rtol, atol);
+          IDASetUserData(mem, &U);
+          IDASetId(mem, id);
+          IDASetSuppressAlg(mem, SUNTRUE);
+          IDASetMaxNumSteps(mem, (long)tol[3]);
+          LS = SUNLinSol_KLU(yy, A, sunctx);
+          if (!LS || IDASetLinearSolver(mem, LS, A) || IDASetJacFn(mem, jacobian)) {
+            flag = -106; goto done;
+          }
+          initialised = 1;
+        } else {
+          for (long i = 0; i < n; i++) YP[i] = 0.0;
+          residual(t, yy, yp, rr, &U);
+          double *R = N_VGetArrayPointer(rr);
+          for (long i = 0; i < nx; i++) YP[i] = -R[i];
+          add_counts(mem, counts);
+          if (IDAReInit(mem, t, yy, yp)) { flag = -107; goto done; }
+        }
+        if (nz > 0 && (flags[g] == 2 || reinit_each_sample)) {
+          flag = IDACalcIC(mem, IDA_YA_YDP_INIT, tout);
+          if (flag < 0) goto done;
+          flag = 0;
+        }
+      }
+      if (changed || restart) {
+        /* stop at the end of the sample or where the table inputs take a new line */
+        long jj = j + 1;
+        while (jj < m && flags[k * m + jj] == 0) jj++;
+        t_stop = D[0] + (k * m + jj) * dt;
+        IDASetStopTime(mem, t_stop);
+      }
+      realtype tret = t;
+      flag = IDASolve(mem, tout, &tret, yy, yp, IDA_NORMAL);
+      t = tret;
+      if (flag < 0) goto done;
+      flag = 0;
+      double *traj = TRAJ + k * (n * m) + j * n;
+      for (long i = 0; i < n; i++) traj[i] = Y[i] * scale[i];
+    }
+    double *acc = ACC + k * nacc;
+    for (long i = 0; i < n; i++) acc[i] = Y[i] * scale[i];
+    memcpy(acc + n, xd_next, nd * sizeof(double));
+    memcpy(acc + n + nd, yh, ny * sizeof(double));
+    memcpy(xd, xd_next, nd * sizeof(double));
+    k_done = k + 1;
+  }
+
+done:
+  if (mem && initialised) add_counts(mem, counts);
+  status[0] = (double)k_done;
+  status[1] = flag;
+  status[2] = t;
+  for (int i = 0; i < 5; i++) status[3 + i] = counts[i];
+  if (mem) IDAFree(&mem);
+  if (LS) SUNLinSolFree(LS);
+  if (A) SUNMatDestroy(A);
+  if (yy) N_VDestroy(yy);
+  if (yp) N_VDestroy(yp);
+  if (id) N_VDestroy(id);
+  if (rr) N_VDestroy(rr);
+  free(y); free(xd); free(yh); free(xd_next); free(y_new); free(u); free(zero);
+  fun_free(&U.res); fun_free(&U.jac); fun_free(&ctrl); fun_free(&uvec);
+  SUNContext_Free(&sunctx);
+  return flag;
+}

@@ -1,0 +1,69 @@
+"""The compiled closed-loop engine (hydroflex.native) against the CasADi engine on the loader,
+its input-line bookkeeping, and its error reporting. (The small closed loops of
+test_closed_loop.py run on both engines against independent references.)"""
+import json
+
+import numpy as np
+import pytest
+
+from hydroflex import ModelError, experiments
+from hydroflex.discrete import _line_flags, simulate_closed_loop
+from hydroflex.native import available
+
+NATIVE, WHY_NOT = available()
+pytestmark = pytest.mark.skipif(not NATIVE, reason=WHY_NOT)
+
+
+def _run(machine, name, engine, t_end):
+    sc = experiments.scenario(name)
+    ctrl, connect, measure = experiments.controller(machine, damping=True)
+    return simulate_closed_loop(experiments.plant(machine), ctrl, t_end, 1e-3, connect=connect,
+                                measure=measure, inputs={**sc.joystick, **sc.plant_inputs},
+                                variables="outputs", engine=engine)
+
+
+@pytest.mark.parametrize("machine, name, t_end", [("loader-prop", "lift-tilt", 4.0),
+                                                  ("loader-digital", "lift-tilt", 4.0),
+                                                  ("loader-prop", "added-mass", 3.0)])
+def test_native_engine_agrees_with_one_solver_call_per_sample(machine, name, t_end):
+    """Two different integrations of the same sampled-data loop (IDA with its history kept
+    across samples vs a fresh IDAS run per sample) at rtol = atol = 1e-6: every output within
+    1 % of its range, the vibration within 1 % of its peak, the commands the same. added-mass
+    ramps a table input inside samples (new input lines without a restart)."""
+    a, b = _run(machine, name, "native", t_end), _run(machine, name, "casadi", t_end)
+    assert a.attrs["engine"] == "native" and b.attrs["engine"] == "casadi"
+    for o in json.loads(b.attrs["outputs"]):
+        span = np.ptp(b[o].values)
+        if span > 0:
+            assert np.max(np.abs(a[o].values - b[o].values)) < 1e-2 * span, o
+    az = b["azimuth"].values - b["azimuth"].values[0]
+    dev = np.max(np.abs(a["azimuth"].values - b["azimuth"].values))
+    assert dev < 1e-2 * np.max(np.abs(az))
+    stats = json.loads(a.attrs["solver_stats"])
+    assert stats["nsteps"] > 0 and stats["samples"] == round(t_end / 0.02)
+
+
+def test_line_flags_mark_breakpoints_not_rounding():
+    dt = 1e-3
+    t = dt * np.arange(101)
+    ramp = np.interp(t, [0.0, 0.02, 0.05], [0.0, 100.0, 100.0])      # rounding in every slope
+    u0, slope = ramp[None, :-1], (np.diff(ramp) / dt)[None, :]
+    flags = _line_flags(u0, slope, dt)
+    assert list(np.flatnonzero(flags)) == [20]                      # the ramp ends at 20 ms
+    still = np.zeros((1, 100))
+    assert not _line_flags(still, still, dt).any()
+    small = np.where(np.arange(100) < 50, 1e4, 1e-3)[None, :]       # a much gentler line
+    u = np.concatenate([[0.0], np.cumsum(small[0, :-1] * dt)])[None, :]
+    assert list(np.flatnonzero(_line_flags(u, small, dt))) == [50]
+
+
+def test_native_engine_refuses_casadi_options():
+    sc = experiments.scenario("lift-tilt")
+    ctrl, connect, measure = experiments.controller("loader-prop", damping=False)
+    with pytest.raises(ModelError, match="engine='casadi'"):
+        simulate_closed_loop(experiments.plant("loader-prop"), ctrl, 0.2, 1e-3, connect=connect,
+                             measure=measure, inputs=sc.joystick, engine="native",
+                             options={"max_order": 2})
+    with pytest.raises(ModelError, match="engine must be"):
+        simulate_closed_loop(experiments.plant("loader-prop"), ctrl, 0.2, 1e-3, connect=connect,
+                             measure=measure, inputs=sc.joystick, engine="fast")
