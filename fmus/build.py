@@ -1,4 +1,4 @@
-"""Build the FMUs of every shipped model into this directory and regenerate README.md.
+"""Build the FMUs of every shipped model and controller into this directory and regenerate README.md.
 
     python fmus/build.py [OUT_DIR]
 """

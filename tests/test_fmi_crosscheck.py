@@ -10,7 +10,7 @@ import hydroflex as hf
 from hydroflex.components import Damper, Fixed, Mass, Spring
 from hydroflex.components.translational import Force
 from hydroflex.core import ModelError
-from hydroflex.fmi import build_shipped, crosscheck, export_model
+from hydroflex.fmi import SHIPPED_CONTROLLERS, build_shipped, crosscheck, crosscheck_controller, export_model
 from hydroflex.fmi.cli import register_cli
 from hydroflex.models import MODELS
 
@@ -25,7 +25,8 @@ def shipped(tmp_path_factory):
 
 def test_shipped_fmus_rebuild_and_readme_is_current(shipped):
     out, paths = shipped
-    assert sorted(p.name for p in paths) == sorted(f"{m}_fmi{v}.fmu" for m in MODELS for v in (2, 3))
+    assert sorted(p.name for p in paths) == sorted(f"{m}_fmi{v}.fmu" for m in [*MODELS, *SHIPPED_CONTROLLERS]
+                                                   for v in (2, 3))
     assert (out / "README.md").read_text() == (ROOT / "fmus" / "README.md").read_text(), \
         "fmus/README.md is stale: run python fmus/build.py"
 
@@ -42,6 +43,21 @@ def test_shipped_fmus_cross_check(shipped, model):
         assert e["me"]["max_deviation"] < 1e-4 and e["cs"]["max_deviation"] < 1e-3
         assert set(e["me"]["deviation"]) == {n for n, _, _ in hf.compile_model(hf.load_model(model)).outputs}
     json.dumps(s)   # JSON-able
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED_CONTROLLERS))
+def test_shipped_controller_fmus_cross_check(shipped, name):
+    """Under fmpy (ME time events, CS at Ts/2) equal to Controller.simulate within 1e-12 of each
+    signal's scale, every output and recorded signal; validation clean."""
+    out, _ = shipped
+    s = crosscheck_controller(name, fmus={v: out / f"{name}_fmi{v[0]}.fmu" for v in ("2.0", "3.0")})
+    assert s["ok"], json.dumps(s, indent=1)
+    for version in ("2.0", "3.0"):
+        e = s["results"][version]
+        assert e["validation"] == []
+        for kind in ("me", "cs"):
+            assert e[kind]["max_deviation"] < 1e-12 and e[kind]["samples"] >= 100
+    json.dumps(s)
 
 
 def forced():
@@ -119,8 +135,15 @@ def test_cli_export(tmp_path, capsys):
         run_cli("export", "rig", "--out", str(tmp_path / "a.fmu"), "--output", "nope")
     with pytest.raises(ModelError, match="must end in .fmu"):
         run_cli("export", "rig", "--out", str(tmp_path / "a.zip"))
-    with pytest.raises(ModelError, match="no model 'loader'"):
+    with pytest.raises(ModelError, match="no model 'loader'.*prop-controller"):
         run_cli("export", "loader", "--out", str(tmp_path / "a.fmu"))
+    ctl = tmp_path / "prop3.fmu"
+    run_cli("export", "prop-controller", "--fmi", "3", "--kind", "me", "--out", str(ctl))
+    md = read_model_description(str(ctl))
+    assert md.fmiVersion == "3.0" and md.modelExchange is not None and md.coSimulation is None
+    assert [u.variable.name for u in md.outputs] == ["lift_spool", "tilt_spool"]
+    with pytest.raises(ModelError, match="--output and --parameter are for plant models"):
+        run_cli("export", "digital-controller", "--out", str(tmp_path / "d.fmu"), "--parameter", "k_vib")
 
 
 def test_cli_crosscheck_json_and_exit_code(tmp_path, capsys, monkeypatch):
@@ -134,3 +157,6 @@ def test_cli_crosscheck_json_and_exit_code(tmp_path, capsys, monkeypatch):
         run_cli("crosscheck", "rig", "--fmi", "2", "--kind", "cs", "--t-end", "2")
     assert info.value.code == 1
     assert not json.loads(capsys.readouterr().out)["ok"]
+    run_cli("crosscheck", "prop-controller", "--fmi", "3", "--t-end", "1")
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["ok"] and printed["cs_step"] == 0.01 and list(printed["results"]) == ["3.0"]

@@ -1,4 +1,7 @@
-"""``hydroflex export`` and ``hydroflex crosscheck``: register them with :func:`register_cli`."""
+"""``hydroflex export`` and ``hydroflex crosscheck``: register them with :func:`register_cli`.
+
+Both take a shipped model (``hydroflex models``: rig, loader-prop, loader-digital) or a shipped
+discrete controller (``hydroflex.fmi.SHIPPED_CONTROLLERS``: prop-controller, digital-controller)."""
 from __future__ import annotations
 
 import json
@@ -14,14 +17,36 @@ def _fmi(value: str) -> str:
     return v
 
 
-def cmd_export(args):
+def _is_controller(name: str) -> bool:
+    from .controller import SHIPPED_CONTROLLERS
+    return name in SHIPPED_CONTROLLERS
+
+
+def _load(name: str):
     from ..models import load_model
+    from .controller import SHIPPED_CONTROLLERS
+    try:
+        return load_model(name)
+    except ModelError as err:
+        raise ModelError(f"{err}; shipped controllers: {sorted(SHIPPED_CONTROLLERS)}") from None
+
+
+def cmd_export(args):
     from .bridge import export_model
 
     if Path(args.out).suffix != ".fmu":
         raise ModelError(f"--out {args.out}: the file name must end in .fmu")
+    if _is_controller(args.model):
+        from .controller import load_controller, spec_from_controller
+        from .export import export_fmu
+        if args.output or args.parameter:
+            raise ModelError(f"{args.model}: --output and --parameter are for plant models; a controller FMU "
+                             f"exposes all its outputs and parameters")
+        path = export_fmu(spec_from_controller(load_controller(args.model)), args.out, _fmi(args.fmi), args.kind)
+        print(f"{args.model}: wrote {path} (FMI {_fmi(args.fmi)}, {args.kind})")
+        return
     try:
-        path = export_model(load_model(args.model), args.out, _fmi(args.fmi), args.kind, outputs=args.output,
+        path = export_model(_load(args.model), args.out, _fmi(args.fmi), args.kind, outputs=args.output,
                             parameters=args.parameter)
     except ValueError as err:
         raise ModelError(str(err)) from None
@@ -29,12 +54,20 @@ def cmd_export(args):
 
 
 def cmd_crosscheck(args):
-    from .crosscheck import crosscheck
+    from .crosscheck import crosscheck, crosscheck_controller
 
     try:
-        summary = crosscheck(args.model, fmi_versions=[_fmi(v) for v in args.fmi or ["2", "3"]],
-                             kinds=args.kind or ["me", "cs"], cs_step=args.cs_step, t_end=args.t_end,
-                             dt=args.dt)
+        if _is_controller(args.model):
+            if args.dt is not None:
+                raise ModelError("--dt is for plant models (a controller is compared at its samples)")
+            summary = crosscheck_controller(args.model, fmi_versions=[_fmi(v) for v in args.fmi or ["2", "3"]],
+                                            kinds=args.kind or ["me", "cs"], cs_step=args.cs_step,
+                                            t_end=args.t_end or 2.0)
+        else:
+            _load(args.model)          # an unknown name: the error lists the models and controllers
+            summary = crosscheck(args.model, fmi_versions=[_fmi(v) for v in args.fmi or ["2", "3"]],
+                                 kinds=args.kind or ["me", "cs"], cs_step=args.cs_step or 1e-3,
+                                 t_end=args.t_end, dt=args.dt)
     except ValueError as err:
         raise ModelError(str(err)) from None
     text = json.dumps(summary, indent=2)
@@ -47,8 +80,9 @@ def cmd_crosscheck(args):
 
 def register_cli(subparsers) -> None:
     """Add the ``export`` and ``crosscheck`` commands to an argparse subparsers object."""
-    e = subparsers.add_parser("export", help="export a shipped model as an FMU")
-    e.add_argument("model", help="shipped model name (hydroflex models)")
+    e = subparsers.add_parser("export", help="export a shipped model or controller as an FMU")
+    e.add_argument("model", help="shipped model name (hydroflex models) or controller (prop-controller, "
+                                 "digital-controller)")
     e.add_argument("--fmi", default="2", choices=["2", "3"], help="FMI version")
     e.add_argument("--kind", default="both", choices=["me", "cs", "both"], help="Model Exchange, Co-Simulation or both")
     e.add_argument("--out", required=True, metavar="FILE.fmu")
@@ -58,10 +92,12 @@ def register_cli(subparsers) -> None:
                    help="parameters to expose as tunable (default: all)")
     e.set_defaults(func=cmd_export)
     c = subparsers.add_parser("crosscheck", help="export, run the FMUs through fmpy and compare with the native solver")
-    c.add_argument("model", help="shipped model name (hydroflex models)")
+    c.add_argument("model", help="shipped model name (hydroflex models) or controller (prop-controller, "
+                                 "digital-controller: compared with Controller.simulate)")
     c.add_argument("--fmi", action="extend", nargs="+", choices=["2", "3"], help="FMI versions (default: 2 3)")
     c.add_argument("--kind", action="extend", nargs="+", choices=["me", "cs"], help="kinds (default: me cs)")
-    c.add_argument("--cs-step", type=float, default=1e-3, help="CS communication step [s]")
+    c.add_argument("--cs-step", type=float, default=None,
+                   help="CS communication step [s] (default 1 ms; for a controller Ts/2)")
     c.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the model's)")
     c.add_argument("--dt", type=float, default=None, help="output step [s] (default: the model's)")
     c.add_argument("--json", metavar="FILE", help="also write the summary to FILE")

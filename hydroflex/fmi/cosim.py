@@ -25,6 +25,13 @@ from at ``t_k``.
 
 Inputs are held over each communication step (zero-order hold): a table ``(times, values)`` is
 interpolated linearly (a repeated time is a step, the right limit is taken) and sampled at ``t_k``.
+
+A sampled controller FMU exported by hydroflex (``export_fmu(controller)``) samples at the start of
+its doStep, with the inputs it was given: put it first in ``order`` (Gauss-Seidel) and the plant
+gets the command computed from the plant's outputs at ``t_k`` for ``[t_k, t_k + h]``, which is the
+zero-order hold of :func:`hydroflex.discrete.simulate_closed_loop` (``h`` = Ts or Ts/k;
+``tests/test_fmi_cosim_loader.py``). Its outputs in row ``t_k + h`` are then those it computed at
+the last sample before ``t_k + h``.
 """
 from __future__ import annotations
 

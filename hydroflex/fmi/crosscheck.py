@@ -208,3 +208,102 @@ def table(summaries) -> str:
                              f"{r['target']:g} | {len(e['validation'])} problems | {export} | {r['rtf']:.2e} | "
                              f"{s['native']['rtf']:.2e} |")
     return "\n".join(lines)
+
+
+CONTROLLER_TARGET = 1e-12     # the same arithmetic: only the rounding of C against CasADi's VM
+
+
+def _controller_tables(ctrl, t_end, seed=0):
+    """Default excitation of a controller: every input a linearly interpolated table of seeded
+    random values every 0.1 s, in a range by unit (pressures 1-10 MPa, flows +-1 l/s, else +-1)."""
+    rng = np.random.default_rng(seed)
+    tt = np.linspace(0.0, t_end, int(round(t_end / 0.1)) + 1)
+    ranges = {"Pa": (1e6, 1e7), "m^3/s": (-1e-3, 1e-3)}
+    return {i["name"]: (tt, rng.uniform(*ranges.get(i["unit"], (-1.0, 1.0)), tt.size)) for i in ctrl.inputs}
+
+
+def crosscheck_controller(controller, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=None, t_end=2.0,
+                          inputs=None, out_dir=None, *, fmus=None) -> dict:
+    """Cross-check the FMUs of a discrete controller (a Controller or a shipped controller name)
+    against :meth:`Controller.simulate`: ME under fmpy (time events; the rows after each event)
+    and CS at the communication step ``cs_step`` (default Ts/2; the samples inside a step see the
+    inputs of its start), every output and recorded signal, deviation relative to
+    max(1, max |signal|), target 1e-12. ``inputs``: {name: (times, values)} linearly
+    interpolated (default: seeded random tables, :func:`_controller_tables`); ``fmus``:
+    {version: path} to check instead of exporting. Returns a JSON-able summary."""
+    from fmpy import read_model_description, simulate_fmu
+    from fmpy.validation import validate_fmu
+
+    from ..discrete import Controller
+    from .controller import load_controller, spec_from_controller
+    from .export import export_fmu
+
+    ctrl = load_controller(controller) if isinstance(controller, str) else controller
+    if not isinstance(ctrl, Controller):
+        raise ModelError(f"crosscheck_controller needs a Controller or a shipped controller name, not "
+                         f"{type(controller).__name__}")
+    Ts = ctrl.Ts
+    h = float(cs_step or Ts / 2)
+    n_out = int(round(t_end / h))
+    if abs(n_out * h - t_end) > 1e-9 * max(1.0, t_end):
+        raise ModelError(f"t_end = {t_end:g} s must be a whole number of cs_step = {h:g} s")
+    tabs = inputs if inputs is not None else _controller_tables(ctrl, t_end)
+    unknown = set(tabs) - {i["name"] for i in ctrl.inputs}
+    if unknown:
+        raise ModelError(f"controller {ctrl.name} has no input {sorted(unknown)[0]!r}")
+    tt = np.unique(np.concatenate([np.asarray(t, float) for t, _ in tabs.values()] + [[0.0, t_end]]))
+    signal = {n: np.interp(tt, *(np.asarray(a, float) for a in tab)) for n, tab in tabs.items()}
+    table = np.array(list(zip(tt, *signal.values())), dtype=[("time", float)] + [(n, float) for n in signal])
+    spec = spec_from_controller(ctrl)
+    names = list(ctrl.outputs) + [v.name for v in spec.discrete.signal_info]
+
+    def ref(n, sample_times):
+        t0 = _time.perf_counter()
+        ds = ctrl.simulate(n, inputs={k: np.interp(sample_times, tt, v) for k, v in signal.items()})
+        return ds, _time.perf_counter() - t0
+
+    summary = {"model": ctrl.name, "Ts": Ts, "t_end": t_end, "cs_step": h, "target": CONTROLLER_TARGET,
+               "results": {}, "ok": True}
+    with tempfile.TemporaryDirectory(prefix="hydroflex_xcheck_") as tmp:
+        root = Path(out_dir) if out_dir else Path(tmp)
+        for version in [_version(v) for v in fmi_versions]:
+            entry = {}
+            if fmus and version in fmus:
+                path, entry["export_time"] = Path(fmus[version]), None
+            else:
+                t0 = _time.perf_counter()
+                path = export_fmu(spec, root / f"{ctrl.name}_fmi{version[0]}.fmu", version, "both")
+                entry["export_time"] = _time.perf_counter() - t0
+            entry["fmu"] = path.name
+            if {v.name for v in read_model_description(str(path)).modelVariables} < set(names):
+                raise ModelError(f"FMU {path.name} is not an FMU of controller {ctrl.name}")
+            entry["validation"] = [str(p) for p in validate_fmu(str(path))]
+            for kind in kinds:
+                t0 = _time.perf_counter()
+                res = simulate_fmu(str(path), fmi_type=FMI_TYPES[kind], stop_time=t_end, input=table, output=names,
+                                   output_interval=Ts / 2 if kind == "me" else h)
+                wall = _time.perf_counter() - t0
+                t = res["time"]
+                if kind == "me":       # the row after each event; sample k holds on [t_k, t_k+1)
+                    keep = np.r_[t[1:] != t[:-1], True]
+                    k = np.floor(t / Ts + 1e-9).astype(int)
+                    sampled = None
+                else:                  # read at t: the last sample before t; inputs of the step's start
+                    keep = np.ones(t.size, bool)
+                    k = np.maximum(np.ceil(t / Ts - 1e-9).astype(int) - 1, 0)
+                    sampled = np.floor(Ts * np.arange(k.max() + 1) / h + 1e-9) * h
+                ds, native = ref(k.max() + 1, Ts * np.arange(k.max() + 1) if sampled is None else sampled)
+                dev = {}
+                for name in names:
+                    r = ds[name].values
+                    dev[name] = float(np.max(np.abs(np.asarray(res[name])[keep] - r[k[keep]])) /
+                                      max(1.0, float(np.abs(r).max())))
+                worst = max(dev, key=dev.get)
+                ok = dev[worst] <= CONTROLLER_TARGET and not entry["validation"]
+                entry[kind] = {"max_deviation": dev[worst], "worst_output": worst, "deviation": dev, "ok": ok,
+                               "target": CONTROLLER_TARGET, "samples": int(k.max() + 1), "wall_time": wall,
+                               "rtf": wall / t_end, "native_wall_time": native}
+                summary["ok"] &= ok
+            summary["ok"] &= not entry["validation"]
+            summary["results"][version] = entry
+    return summary

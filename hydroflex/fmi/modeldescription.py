@@ -2,9 +2,9 @@
 
 Variables are listed in value-reference order (see ``c/hf_core.h``)::
 
-    0 time | x | der(x) | z | u | p | y
+    0 time | x | der(x) | z | u | p | y | xd | yd | sd
 
-so the FMI 2.0 ModelVariables index of a variable is its value reference + 1.
+(xd, yd, sd: discrete states, discrete outputs and signals of a sampled part), so the FMI 2.0 ModelVariables index of a variable is its value reference + 1.
 """
 from __future__ import annotations
 
@@ -33,12 +33,15 @@ LOG_CATEGORIES = {
 }
 
 
+CALCULATED = ("y", "yd", "sd")   # no start value: computed by the FMU
+
+
 @dataclass
 class Var:
     """One row of ModelVariables."""
 
     vr: int
-    cls: str                 # "time", "x", "dx", "z", "u", "p" or "y"
+    cls: str                 # "time", "x", "dx", "z", "u", "p", "y", "xd", "yd" or "sd"
     name: str
     unit: str
     description: str
@@ -51,6 +54,9 @@ def variables(spec: ExportSpec) -> list[Var]:
     rows = [Var(0, "time", "time", "s", "simulation time")]
     groups = [("x", spec.states), ("dx", spec.states), ("z", spec.algebraics), ("u", spec.inputs),
               ("p", spec.parameters), ("y", spec.outputs)]
+    if spec.discrete is not None:
+        d = spec.discrete
+        groups += [("xd", d.states), ("yd", d.outputs), ("sd", d.signal_info)]
     for cls, infos in groups:
         for k, info in enumerate(infos):
             if cls == "dx":
@@ -77,7 +83,7 @@ def variables(spec: ExportSpec) -> list[Var]:
         hi = math.inf if v.info.max is None else v.info.max
         if not (math.isfinite(v.info.nominal) and v.info.nominal > 0):
             raise ValueError(f"{where}: nominal {v.info.nominal} must be positive and finite")
-        if v.cls != "y" and not (math.isfinite(v.info.start) and lo <= v.info.start <= hi):
+        if v.cls not in CALCULATED and not (math.isfinite(v.info.start) and lo <= v.info.start <= hi):
             raise ValueError(f"{where}: start {v.info.start} is not finite or outside [{lo}, {hi}]")
     return rows
 
@@ -113,6 +119,22 @@ def dependencies(spec: ExportSpec) -> tuple[dict[int, list[int]], dict[int, list
         initial[row_vr[r]].append(col_vr[c])
         if c < nx + nu:
             run[row_vr[r]].append(col_vr[c])
+    if spec.discrete is not None:
+        # discrete outputs: on the inputs at the samples (direct feed-through at the events); at
+        # initialization also on the parameters and the discrete states' start values
+        d = spec.discrete
+        ny, nd = spec.out.numel(), d.xd.numel()
+        first = 1 + 2 * nx + nz + nu + np_ + ny
+        xd_vr = list(range(first, first + nd))
+        yd_vr = list(range(first + nd, first + nd + d.out.numel()))
+        dsp = ca.jacobian(d.out, ca.vertcat(spec.u, spec.p, d.xd)).sparsity()
+        cols = u_vr + p_vr + xd_vr
+        for vr in yd_vr:
+            run[vr], initial[vr] = [], []
+        for r, c in zip(*dsp.get_triplet()):
+            initial[yd_vr[r]].append(cols[c])
+            if c < nu:
+                run[yd_vr[r]].append(cols[c])
     return ({vr: sorted(v) for vr, v in run.items()}, {vr: sorted(v) for vr, v in initial.items()})
 
 
@@ -130,12 +152,13 @@ def _attributes(v: Var, fmi3: bool) -> tuple[dict, dict]:
         "time": ("independent", "continuous", None), "x": ("local", "continuous", "exact"),
         "dx": ("local", "continuous", "calculated"), "z": ("local", "continuous", "approx"),
         "u": ("input", "continuous", None), "p": ("parameter", "tunable", "exact"),
-        "y": ("output", "continuous", "calculated")}[v.cls]
+        "y": ("output", "continuous", "calculated"), "xd": ("local", "discrete", "exact"),
+        "yd": ("output", "discrete", "calculated"), "sd": ("local", "discrete", "calculated")}[v.cls]
     var.update(causality=causality, variability=variability)
     if initial:
         var["initial"] = initial
     if v.info is not None:
-        if v.cls != "y":
+        if v.cls not in CALCULATED:
             typ["start"] = _fmt(v.info.start)
         if v.info.nominal != 1.0 or v.cls in ("x", "z"):
             typ["nominal"] = _fmt(v.info.nominal)
@@ -217,13 +240,13 @@ def fmi2(spec, rows, run, initial, token, identifier, kinds, sources, tool, date
         sv = ET.SubElement(mv, "ScalarVariable", var)
         ET.SubElement(sv, "Real", typ)
     ms = ET.SubElement(root, "ModelStructure")
-    for tag, cls in (("Outputs", "y"), ("Derivatives", "dx")):
-        group = [v for v in rows if v.cls == cls]
+    for tag, cls in (("Outputs", ("y", "yd")), ("Derivatives", ("dx",))):
+        group = [v for v in rows if v.cls in cls]
         if group:
             el = ET.SubElement(ms, tag)
             for v in group:
                 ET.SubElement(el, "Unknown", index=str(v.vr + 1), **_deps(run[v.vr], 1))
-    unknowns = [v for v in rows if v.cls in ("dx", "y")]
+    unknowns = [v for v in rows if v.cls in ("dx", "y", "yd")]
     if unknowns:
         el = ET.SubElement(ms, "InitialUnknowns")
         for v in unknowns:
@@ -249,12 +272,12 @@ def fmi3(spec, rows, run, initial, token, identifier, kinds, tool, date) -> str:
         var, _ = _attributes(v, fmi3=True)
         ET.SubElement(mv, "Float64", var)
     ms = ET.SubElement(root, "ModelStructure")
-    for tag, cls in (("Output", "y"), ("ContinuousStateDerivative", "dx")):
+    for tag, cls in (("Output", ("y", "yd")), ("ContinuousStateDerivative", ("dx",))):
         for v in rows:
-            if v.cls == cls:
+            if v.cls in cls:
                 ET.SubElement(ms, tag, valueReference=str(v.vr), **_deps(run[v.vr], 0))
     for v in rows:
-        if v.cls in ("dx", "y"):
+        if v.cls in ("dx", "y", "yd"):
             ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr), **_deps(initial[v.vr], 0))
     return _tostring(root)
 

@@ -8,6 +8,15 @@ DAE in CasADi SX with the metadata that goes into modelDescription.xml::
          y = out(t, x, z, u, p)
 
 All quantities are physical (unscaled) SI values; ``nominal`` carries the scale of each state.
+
+A sampled (discrete-time) part, :class:`DiscretePart`, is updated at the sample instants
+``t_k = t_start + k*Ts`` (time events) and holds its outputs in between (zero-order hold)::
+
+    xd(t_k+) = next(t_k, xd, u(t_k), p),   yd = out(t_k, xd, u(t_k), p),   sd = signals(...)
+
+It is what a hydroflex discrete :class:`~hydroflex.discrete.Controller` exports to
+(:func:`hydroflex.fmi.spec_from_controller`); for now a model has either continuous states or a
+sampled part, not both (a plant and its controller are two FMUs, connected by a master).
 """
 from __future__ import annotations
 
@@ -27,6 +36,32 @@ class VariableInfo:
     nominal: float = 1.0
     min: float | None = None
     max: float | None = None
+
+
+@dataclass
+class DiscretePart:
+    """The sampled part of an exported model: ``next``, ``out`` and ``signals`` are SX expressions of
+    the ExportSpec's t, u, p and of ``xd`` (the discrete states at the sample)."""
+
+    Ts: float                   # sample time [s]
+    xd: ca.SX
+    next: ca.SX
+    out: ca.SX
+    signals: ca.SX
+    states: list[VariableInfo]  # start = the value before the first sample
+    outputs: list[VariableInfo]
+    signal_info: list[VariableInfo]
+
+    def __post_init__(self):
+        for label, vec, infos in (("xd", self.xd, self.states), ("out", self.out, self.outputs),
+                                  ("signals", self.signals, self.signal_info)):
+            if vec.numel() != len(infos):
+                raise ValueError(f"DiscretePart: {label} has {vec.numel()} entries but {len(infos)} variable "
+                                 f"descriptions")
+        if self.next.numel() != self.xd.numel():
+            raise ValueError("DiscretePart: next and xd sizes differ")
+        if not (self.Ts > 0):
+            raise ValueError(f"DiscretePart: sample time Ts = {self.Ts} must be positive")
 
 
 @dataclass
@@ -53,6 +88,7 @@ class ExportSpec:
     step_size: float = 1e-3
     tolerance: float = 1e-6
     extra: dict = field(default_factory=dict)
+    discrete: DiscretePart | None = None
 
     def __post_init__(self):
         pairs = [("x", self.x, self.states), ("z", self.z, self.algebraics),
@@ -64,3 +100,7 @@ class ExportSpec:
                                  f"but {len(infos)} variable descriptions")
         if self.ode.numel() != self.x.numel() or self.alg.numel() != self.z.numel():
             raise ValueError(f"ExportSpec {self.name!r}: ode/alg sizes do not match x/z")
+        if self.discrete is not None and (self.x.numel() or self.z.numel()):
+            raise ValueError(f"ExportSpec {self.name!r}: a sampled part together with continuous states or "
+                             f"algebraic variables is not supported (export the plant and the controller as "
+                             f"two FMUs and connect them in a co-simulation master)")

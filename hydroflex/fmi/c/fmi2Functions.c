@@ -163,7 +163,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     if (toleranceDefined) in->dyn[HF_D_TOL] = tolerance;
     in->dyn[HF_D_STOPDEF] = stopTimeDefined != 0;
     in->dyn[HF_D_STOP] = stopTime;
-    return (fmi2Status)hf_set_time(in, startTime);
+    hf_set_start_time(in, startTime);  /* also the first sample instant */
+    return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
@@ -208,7 +209,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     NOT_NULL(vr);
     NOT_NULL(value);
     int mode = MODE(in);
-    int mask = mode & (Instantiated | InitializationMode) ? HF_X | HF_Z | HF_U | HF_P
+    int mask = mode & (Instantiated | InitializationMode) ? HF_X | HF_Z | HF_U | HF_P | HF_XD
              : mode == ContinuousTimeMode ? HF_U : HF_U | HF_P;
     char where[64];
     snprintf(where, sizeof(where), "in state %s", state_name(mode));
@@ -312,13 +313,16 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* info) {
     BEGIN(EventMode);
     NOT_NULL(info);
-    info->newDiscreteStatesNeeded = fmi2False;  /* the model has no discrete states (yet) */
+    /* the only events are the samples of the sampled part (time events): take the one due now */
+    int status = hf_update(in);
+    if (status == HF_OK) status = hf_tick(in);
+    info->newDiscreteStatesNeeded = status == HF_OK && hf_tick_due(in);
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
     info->valuesOfContinuousStatesChanged = fmi2False;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0;
-    return check(in, hf_update(in));
+    info->nextEventTimeDefined = in->m->Ts > 0;
+    info->nextEventTime = in->m->Ts > 0 ? hf_next_tick(in) : 0;
+    return check(in, status);
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {

@@ -3,8 +3,10 @@
  * Every function checks its instance state against the FMI 3.0 state machine and its arguments;
  * misuse returns fmi3Error with a log message and leaves the instance unchanged. Failures of the
  * model evaluation itself (Newton for z, NaN) move the instance to Terminated, as the standard
- * asks after fmi3Error. Co-Simulation supports eventModeUsed (there are no events yet, so the
- * Event Mode only lets the importer change tunable parameters).
+ * asks after fmi3Error. The only events are the samples of a sampled part (time events at
+ * t_start + k*Ts): Model Exchange takes them in fmi3UpdateDiscreteStates, Co-Simulation inside
+ * fmi3DoStep (so eventHandlingNeeded is never set; with eventModeUsed the Event Mode lets the
+ * importer change tunable parameters, and fmi3UpdateDiscreteStates takes a sample due then).
  * SPDX-License-Identifier: MIT
  */
 #include <math.h>
@@ -162,7 +164,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     if (toleranceDefined) in->dyn[HF_D_TOL] = tolerance;
     in->dyn[HF_D_STOPDEF] = stopTimeDefined != 0;
     in->dyn[HF_D_STOP] = stopTime;
-    hf_set_time(in, startTime);
+    hf_set_start_time(in, startTime);  /* also the first sample instant */
     SET_MODE(in, InitializationMode);
     return fmi3OK;
 }
@@ -219,7 +221,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     NOT_NULL(valueReferences);
     NOT_NULL(values);
     int mode = MODE(in);
-    int mask = mode & (Instantiated | InitializationMode) ? HF_X | HF_Z | HF_U | HF_P
+    int mask = mode & (Instantiated | InitializationMode) ? HF_X | HF_Z | HF_U | HF_P | HF_XD
              : mode == ContinuousTimeMode ? HF_U : HF_U | HF_P;
     char where[64];
     snprintf(where, sizeof(where), "in state %s", state_name(mode));
@@ -265,7 +267,7 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
     return no_variables(in, valueReferences, nValueReferences, __func__);
 }
 
-/* clocks: none yet (the sampled controllers will bring them) */
+/* clocks: none (a sampled part is exported with time events, not with FMI 3.0 clocks) */
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         fmi3Clock values[]) {
     (void)values;
@@ -466,7 +468,7 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
     BEGIN(EventMode);
-    return fmi3OK;  /* no discrete states */
+    return fmi3OK;  /* no clocked partitions: the samples are taken in fmi3UpdateDiscreteStates */
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean* discreteStatesNeedUpdate,
@@ -480,13 +482,15 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean* discrete
     NOT_NULL(valuesOfContinuousStatesChanged);
     NOT_NULL(nextEventTimeDefined);
     NOT_NULL(nextEventTime);
-    *discreteStatesNeedUpdate = fmi3False;
+    int status = hf_update(in);
+    if (status == HF_OK) status = hf_tick(in);  /* the sample due now, if any */
+    *discreteStatesNeedUpdate = status == HF_OK && hf_tick_due(in);
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
     *valuesOfContinuousStatesChanged = fmi3False;
-    *nextEventTimeDefined = fmi3False;
-    *nextEventTime = 0;
-    return check(in, hf_update(in));
+    *nextEventTimeDefined = in->m->Ts > 0;
+    *nextEventTime = in->m->Ts > 0 ? hf_next_tick(in) : 0;
+    return check(in, status);
 }
 
 /* ------------------------------------------------------------------------------------ Model Exchange */

@@ -1,5 +1,6 @@
 /* hydroflex FMU core: instance memory, Newton solve of the algebraic variables, directional
- * derivatives, FMU state snapshots and the embedded stiff solver for Co-Simulation.
+ * derivatives, FMU state snapshots, the samples of a sampled part (time events) and the embedded
+ * stiff solver for Co-Simulation.
  * SPDX-License-Identifier: MIT
  */
 #include <float.h>
@@ -17,7 +18,10 @@
 #define NU (in->m->nu)
 #define NP (in->m->np)
 #define NY (in->m->ny)
-#define NVR(m) (1 + 2 * (m)->nx + (m)->nz + (m)->nu + (m)->np + (m)->ny)
+#define ND (in->m->nd)
+#define NQ (in->m->nq)
+#define NSG (in->m->ns)
+#define VR_XD(m) (1 + 2 * (m)->nx + (m)->nz + (m)->nu + (m)->np + (m)->ny)  /* first discrete state */
 #define T (in->dyn[HF_D_T])
 #define VALID (in->dyn[HF_D_VALID])
 
@@ -28,6 +32,7 @@ static const double KAPPA = 0.03;          /* stage Newton error, in units of th
 /* ---------------------------------------------------------------- allocation, logging */
 
 static void* zalloc(size_t n, size_t size) { return calloc(n ? n : 1, size); }
+static int preview(HFInstance* in);
 
 static void set_start(HFInstance* in) {
     const HFModel* m = in->m;
@@ -35,6 +40,7 @@ static void set_start(HFInstance* in) {
     in->dyn[HF_D_TOL] = m->tolerance;
     memcpy(in->x, m->start + 1, NX * sizeof(double));
     memcpy(in->z, m->start + 1 + 2 * NX, (NZ + NU + NP) * sizeof(double));  /* z, u, p contiguous */
+    memcpy(in->xd, m->start + VR_XD(m), ND * sizeof(double));
 }
 
 HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging, hf_log_fn log, void* env) {
@@ -51,7 +57,7 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
         if (i > sz_iw) sz_iw = i;
         if (w > sz_w) sz_w = w;
     }
-    in->ndyn = HF_D_HEADER + 2 * m->nx + m->nz + m->nu + m->np + m->ny;
+    in->ndyn = HF_D_HEADER + 2 * m->nx + m->nz + m->nu + m->np + m->ny + m->nd + m->nq + m->ns;
     in->name = zalloc(strlen(name) + 1, 1);
     in->dyn = zalloc(in->ndyn, sizeof(double));
     in->arg = zalloc((size_t)sz_arg, sizeof(double*));
@@ -73,7 +79,8 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->err = zalloc(n, sizeof(double));
     in->nom = zalloc(n, sizeof(double));
     in->rs = zalloc(n > 0 ? n : 1, sizeof(double));
-    if (!in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz ||
+    in->xdn = zalloc(m->nd, sizeof(double));
+    if (!in->xdn || !in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz ||
         !in->lu || !in->piv || !in->seed || !in->sens || !in->sol || !in->K || !in->X0 || !in->base || !in->err) {
         hf_free(in);
         return NULL;
@@ -87,6 +94,9 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->p = in->u + m->nu;
     in->dx = in->p + m->np;
     in->y = in->dx + m->nx;
+    in->xd = in->y + m->ny;
+    in->yd = in->xd + m->nd;
+    in->sd = in->yd + m->nq;
     set_start(in);
     return in;
 }
@@ -94,7 +104,8 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
 void hf_free(HFInstance* in) {
     if (!in) return;
     void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->jnz, in->lu,
-                      in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom, in->rs};
+                      in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom, in->rs,
+                      in->xdn};
     for (size_t k = 0; k < sizeof(blocks) / sizeof(blocks[0]); k++) free(blocks[k]);
     free(in);
 }
@@ -120,10 +131,10 @@ static void log_error(HFInstance* in, const char* fmt, ...) {
 }
 
 int hf_class(const HFModel* m, unsigned vr, int* index) {
-    const int sizes[] = {1, m->nx, m->nx, m->nz, m->nu, m->np, m->ny};
-    const int classes[] = {HF_TIME, HF_X, HF_DX, HF_Z, HF_U, HF_P, HF_Y};
+    const int sizes[] = {1, m->nx, m->nx, m->nz, m->nu, m->np, m->ny, m->nd, m->nq, m->ns};
+    const int classes[] = {HF_TIME, HF_X, HF_DX, HF_Z, HF_U, HF_P, HF_Y, HF_XD, HF_YD, HF_SD};
     unsigned first = 0;
-    for (int k = 0; k < 7; k++) {
+    for (int k = 0; k < 10; k++) {
         if (vr < first + (unsigned)sizes[k]) {
             *index = (int)(vr - first);
             return classes[k];
@@ -291,6 +302,9 @@ static const char* class_name(int cls) {
         case HF_Z: return "an algebraic variable";
         case HF_U: return "an input";
         case HF_P: return "a parameter";
+        case HF_XD: return "a discrete state";
+        case HF_YD: return "a discrete output";
+        case HF_SD: return "a discrete signal";
         default: return "an output";
     }
 }
@@ -303,13 +317,17 @@ int hf_get(HFInstance* in, const unsigned* vr, size_t n, double* values) {
             log_error(in, "invalid value reference %u", vr[k]);
             return HF_ERROR;
         }
-        need |= cls & (HF_DX | HF_Z | HF_Y);
+        need |= cls & (HF_DX | HF_Z | HF_Y | HF_YD | HF_SD);
     }
-    if (need && hf_update(in) != HF_OK) return HF_ERROR;
+    if ((need & (HF_DX | HF_Z | HF_Y)) && hf_update(in) != HF_OK) return HF_ERROR;
+    /* before the first sample, the discrete outputs are those the first sample will give with the
+     * present inputs and parameters (so that they are defined in Initialization Mode) */
+    if ((need & (HF_YD | HF_SD)) && in->dyn[HF_D_TICKS] == 0 && preview(in) != HF_OK) return HF_ERROR;
     for (size_t k = 0; k < n; k++) {
         int cls = hf_class(in->m, vr[k], &idx);
         const double* src = cls == HF_TIME ? &T : cls == HF_X ? in->x : cls == HF_DX ? in->dx : cls == HF_Z ? in->z
-                          : cls == HF_U ? in->u : cls == HF_P ? in->p : in->y;
+                          : cls == HF_U ? in->u : cls == HF_P ? in->p : cls == HF_Y ? in->y : cls == HF_XD ? in->xd
+                          : cls == HF_YD ? in->yd : in->sd;
         values[k] = src[idx];
     }
     return HF_OK;
@@ -342,7 +360,7 @@ int hf_set(HFInstance* in, const unsigned* vr, size_t n, const double* values, i
     }
     for (size_t k = 0; k < n; k++) {
         int cls = hf_class(m, vr[k], &idx);
-        double* dst = cls == HF_X ? in->x : cls == HF_Z ? in->z : cls == HF_U ? in->u : in->p;
+        double* dst = cls == HF_X ? in->x : cls == HF_Z ? in->z : cls == HF_U ? in->u : cls == HF_XD ? in->xd : in->p;
         if (dst[idx] != values[k]) VALID = 0;
         dst[idx] = values[k];
     }
@@ -357,6 +375,12 @@ int hf_set_time(HFInstance* in, double t) {
     if (t != T) VALID = 0;
     T = t;
     return HF_OK;
+}
+
+void hf_set_start_time(HFInstance* in, double t) {
+    hf_set_time(in, t);
+    in->dyn[HF_D_T0] = t;
+    in->dyn[HF_D_TICKS] = 0;
 }
 
 int hf_set_states(HFInstance* in, const double* x, size_t n) {
@@ -435,6 +459,42 @@ int hf_dependencies(HFInstance* in, unsigned vr, int initial, const int** idx, s
     const int* ptr = initial ? in->m->ini_ptr : in->m->dep_ptr;
     *idx = (initial ? in->m->ini_idx : in->m->dep_idx) + ptr[vr];
     *n = (size_t)(ptr[vr + 1] - ptr[vr]);
+    return HF_OK;
+}
+
+/* ---------------------------------------------------------------- sampled part */
+
+/* the tolerance of "now is t_k": samples are never closer than Ts, times are sums of steps */
+static double tick_tol(const HFInstance* in) { return 1e-9 * fmax(1.0, fabs(in->dyn[HF_D_T])); }
+
+double hf_next_tick(const HFInstance* in) {
+    if (!(in->m->Ts > 0)) return INFINITY;
+    return in->dyn[HF_D_T0] + in->dyn[HF_D_TICKS] * in->m->Ts;
+}
+
+int hf_tick_due(const HFInstance* in) { return hf_next_tick(in) <= in->dyn[HF_D_T] + tick_tol(in); }
+
+/* evaluate the sample at the current time: xd of the next sample into xdn, yd and sd */
+static int eval_tick(HFInstance* in) {
+    double t = T;
+    in->arg[0] = &t; in->arg[1] = in->xd; in->arg[2] = in->u; in->arg[3] = in->p;
+    in->res[0] = in->xdn; in->res[1] = in->yd; in->res[2] = in->sd;
+    if (in->m->fn[HF_TICK](in->arg, in->res, in->iw, in->w, 0) || !all_finite(in->xdn, ND) || !all_finite(in->yd, NQ)
+        || !all_finite(in->sd, NSG)) {
+        log_error(in, "the sampled part evaluates to NaN or Inf at t = %g", T);
+        return HF_ERROR;
+    }
+    return HF_OK;
+}
+
+static int preview(HFInstance* in) { return in->m->Ts > 0 ? eval_tick(in) : HF_OK; }
+
+int hf_tick(HFInstance* in) {
+    if (!hf_tick_due(in)) return HF_OK;
+    if (eval_tick(in) != HF_OK) return HF_ERROR;
+    memcpy(in->xd, in->xdn, ND * sizeof(double));
+    in->dyn[HF_D_TICKS] += 1;
+    hf_log(in, HF_OK, "logEvents", "sample %.0f at t = %.17g", in->dyn[HF_D_TICKS] - 1, T);
     return HF_OK;
 }
 
@@ -526,7 +586,7 @@ static int factor_newton(HFInstance* in, double h) {
     return lu_factor(n, in->lu, in->piv, in->rs, in->nom) == 0;
 }
 
-int hf_do_step(HFInstance* in, double t_comm, double H, double* last_time) {
+static int integrate(HFInstance* in, double t_comm, double H, double* last_time) {
     const double t_end = t_comm + H, rtol = in->dyn[HF_D_TOL];
     const double* nom = in->m->nominal + 1;
     int steps = 0, rejected = 0, jac_fresh = 0;
@@ -578,6 +638,31 @@ int hf_do_step(HFInstance* in, double t_comm, double H, double* last_time) {
     in->dyn[HF_D_H] = h;
     hf_log(in, HF_OK, "logEvents", "doStep to t = %g: %d internal steps, %d rejected", T, steps, rejected);
     return HF_OK;
+}
+
+/* the continuous part from the current time to t (nothing to integrate without states) */
+static int advance(HFInstance* in, double t, double* last_time) {
+    if (NX + NZ > 0) return integrate(in, T, t - T, last_time);
+    if (t != T) VALID = 0;
+    T = t;
+    *last_time = T;
+    return HF_OK;
+}
+
+int hf_do_step(HFInstance* in, double t_comm, double H, double* last_time) {
+    if (!(in->m->Ts > 0)) return integrate(in, t_comm, H, last_time);
+    const double t_end = t_comm + H;
+    T = t_comm;
+    *last_time = T;
+    for (;;) {
+        if (hf_tick(in) != HF_OK) return HF_ERROR;      /* the sample due now, with the inputs of now */
+        double next = hf_next_tick(in);
+        if (next >= t_end - tick_tol(in)) break;        /* a sample at t_end is the next step's */
+        int status = advance(in, next, last_time);
+        if (status != HF_OK) return status;
+        T = next;                                       /* exactly on the sample grid */
+    }
+    return advance(in, t_end, last_time);
 }
 
 /* ---------------------------------------------------------------- FMU state */

@@ -2,11 +2,15 @@
  *
  * The generated model.c describes one semi-explicit index-1 DAE
  *     der(x) = ode(t, x, z, u, p),   0 = alg(t, x, z, u, p),   y = out(t, x, z, u, p)
- * through an HFModel table and three CasADi-generated functions (dae, jac, fwd).
- * fmi2Functions.c / fmi3Functions.c map the FMI calls onto this API.
+ * and optionally a sampled (discrete-time) part, updated at the sample instants
+ * t_k = t_start + k*Ts (time events):
+ *     (xd, yd, sd) <- sample(t_k, xd, u(t_k), p)
+ * xd: discrete states, yd: discrete outputs (held until the next sample: a zero-order hold),
+ * sd: recorded internal signals; through an HFModel table and four CasADi-generated functions
+ * (dae, jac, fwd, sample). fmi2Functions.c / fmi3Functions.c map the FMI calls onto this API.
  *
  * Value references (identical in FMI 2.0 and 3.0), blocks in this order:
- *   0 time | x (nx) | der(x) (nx) | z (nz) | u (nu) | p (np) | y (ny)
+ *   0 time | x (nx) | der(x) (nx) | z (nz) | u (nu) | p (np) | y (ny) | xd (nd) | yd (nq) | sd (ns)
  *
  * No global mutable state: everything lives in the HFInstance.
  * SPDX-License-Identifier: MIT
@@ -23,20 +27,24 @@ typedef int (*hf_work_fn)(hf_int* sz_arg, hf_int* sz_res, hf_int* sz_iw, hf_int*
 /* CasADi functions:  dae: (t,x,z,u,p) -> (ode, alg, out)
  *                    jac: (t,x,z,u,p) -> the nonzeros of d[ode;alg]/d[x;z], column-major
  *                         in the pattern jac_colind / jac_row (compressed columns)
- *                    fwd: (t,x,z,u,p,dx,dz,du,dp) -> (dode, dalg, dout) */
-enum { HF_DAE, HF_JAC, HF_FWD, HF_NFUN };
+ *                    fwd: (t,x,z,u,p,dx,dz,du,dp) -> (dode, dalg, dout)
+                   sample: (t,xd,u,p) -> (xd at the next sample, yd, sd) */
+enum { HF_DAE, HF_JAC, HF_FWD, HF_TICK, HF_NFUN };
 
 /* status codes: the values of fmi2Status and fmi3Status */
 enum { HF_OK = 0, HF_WARNING = 1, HF_DISCARD = 2, HF_ERROR = 3, HF_FATAL = 4 };
 
 /* variable classes, used as masks for what may be set in an FMI state */
-enum { HF_TIME = 1, HF_X = 2, HF_DX = 4, HF_Z = 8, HF_U = 16, HF_P = 32, HF_Y = 64 };
+enum { HF_TIME = 1, HF_X = 2, HF_DX = 4, HF_Z = 8, HF_U = 16, HF_P = 32, HF_Y = 64, HF_XD = 128, HF_YD = 256,
+       HF_SD = 512 };
 
 typedef enum { HF_ME = 0, HF_CS = 1 } HFKind;
 
 typedef struct {
     const char *identifier, *token;
     int nx, nz, nu, np, ny;
+    int nd, nq, ns;            /* sampled part: discrete states, discrete outputs, signals */
+    double Ts;                 /* sample time [s]; 0: no sampled part */
     const char *const *names;  /* per value reference */
     const double *start, *min, *max, *nominal;  /* per value reference; min/max +-INFINITY if unbounded */
     double tolerance;          /* DefaultExperiment tolerance (relative) */
@@ -56,8 +64,10 @@ typedef struct HFInstance HFInstance;
 typedef void (*hf_log_fn)(HFInstance* inst, int status, const char* category, const char* message);
 
 /* dynamic part (what an FMU state snapshot copies):
- * [mode, t, tol, h_next, stop_time, stop_defined, valid, spare | x | z | u | p | dx | y] */
-enum { HF_D_MODE, HF_D_T, HF_D_TOL, HF_D_H, HF_D_STOP, HF_D_STOPDEF, HF_D_VALID, HF_D_HEADER = 8 };
+ * [mode, t, tol, h_next, stop_time, stop_defined, valid, ticks, t_start, spare | x | z | u | p | dx | y | xd | yd | sd]
+ * ticks: the samples taken so far (the next one is at t_start + ticks*Ts) */
+enum { HF_D_MODE, HF_D_T, HF_D_TOL, HF_D_H, HF_D_STOP, HF_D_STOPDEF, HF_D_VALID, HF_D_TICKS, HF_D_T0,
+       HF_D_HEADER = 10 };
 
 struct HFInstance {
     const HFModel* m;
@@ -68,7 +78,8 @@ struct HFInstance {
     void* env;        /* FMI layer data (callbacks, instance environment) */
     size_t ndyn;
     double* dyn;
-    double *x, *z, *u, *p, *dx, *y;  /* views into dyn */
+    double *x, *z, *u, *p, *dx, *y, *xd, *yd, *sd;  /* views into dyn */
+    double* xdn;      /* discrete states of the next sample (work) */
     /* work memory */
     const double** arg;
     double** res;
@@ -94,14 +105,23 @@ int hf_update(HFInstance* inst);  /* solve z, evaluate der(x) and y if not valid
 int hf_get(HFInstance* inst, const unsigned* vr, size_t n, double* values);
 int hf_set(HFInstance* inst, const unsigned* vr, size_t n, const double* values, int settable, const char* where);
 int hf_set_time(HFInstance* inst, double t);
+void hf_set_start_time(HFInstance* inst, double t);  /* setupExperiment / enterInitializationMode */
 int hf_set_states(HFInstance* inst, const double* x, size_t n);
 int hf_directional(HFInstance* inst, const unsigned* unknowns, size_t nu, const unsigned* knowns, size_t nk,
                    const double* seed, double* sens);
 int hf_dependencies(HFInstance* inst, unsigned vr, int initial, const int** idx, size_t* n);
 
-/* Co-Simulation: integrate from the current time over h (embedded SDIRK solver).
+/* Co-Simulation: integrate from the current time over h (embedded SDIRK solver), taking the
+ * samples t_k in [t_comm, t_comm + h) on the way (one at t_comm + h is left to the next step,
+ * which starts with the inputs of that instant).
  * On failure the instance stays at *last_time, the last accepted internal step. */
 int hf_do_step(HFInstance* inst, double t_comm, double h, double* last_time);
+
+/* the sampled part: is a sample due at the current time, the time of the next sample (INFINITY
+ * if there is no sampled part), and take the sample (tick) at the current time */
+int hf_tick_due(const HFInstance* inst);
+double hf_next_tick(const HFInstance* inst);
+int hf_tick(HFInstance* inst);
 
 /* FMU state snapshots: an opaque copy of dyn, serialized with a header */
 void* hf_state_get(HFInstance* inst, void* previous);
