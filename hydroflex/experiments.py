@@ -15,7 +15,20 @@ Metrics (:func:`vibration_metrics`), all after the command stops (or the load ar
 ``settling_time``  time from t_stop until |r| stays below ``band`` [s] (default 0.05 mrad);
 ``peak_tip_acc``   max |tip_acc| [m/s^2];  ``rms_tyre_front`` / ``rms_tyre_rear`` RMS of the
                    tyre deflections about their final values [m];
-``min_pressure``   the lowest chamber pressure of the run [Pa] (cavitation risk; absolute).
+``min_pressure``   the lowest chamber pressure of the run [Pa] (cavitation risk; absolute);
+``first_swing``    max |r| in the first ``first`` s after t_stop (default 0.3 s: a period or more of
+                   the 3-8 Hz boom, pitch and oil-column modes) [rad];
+``rms_late``       RMS of r after t_stop + ``first`` [rad]: the oscillation *after* the first
+                   swing, the part the thesis says the feedback damps (ch. 8);
+``min_pB_after``   the lowest rod-side (B) pressure of lift and tilt after t_stop [Pa].
+
+``rms_azimuth`` over the whole residual is dominated by the first swing (in the scenarios
+89-99.7 % of its square), so it measures mostly what the feedback does *not* damp; read it
+with ``first_swing`` and ``rms_late``.
+
+For the pump-motor machine, :func:`pump_flow_metrics` measures how far the displacement loop
+follows its flow command (the saturation of pump-motor lowering, ch. 8.2) and
+:func:`saturation_fraction` the time a signal spends at its limit.
 """
 from __future__ import annotations
 
@@ -75,11 +88,24 @@ SCENARIOS = {s.name: s for s in [
 ]}
 
 
+# Scenarios outside the open-loop-vs-damped table (metrics_table runs SCENARIOS only).
+EXTRA_SCENARIOS = {s.name: s for s in [
+    # pump-motor lowering twice as fast as "lower" (ch. 8.2: the flow saturates); for
+    # loader-digital only: on loader-prop the boom reaches its lowest position within 2 s
+    Scenario("lower-fast", "-0.5 on the lift joystick from 2 s for 2 s, with a 0.5 s initial "
+             "ramp (loader-digital)", 10.0, 4.0, {"j_lift": _step(2.0, 4.0, -0.5, ramp=0.5)}),
+]}
+
+
 def scenario(name) -> Scenario:
+    """The scenario called ``name`` (SCENARIOS, then EXTRA_SCENARIOS); a Scenario passes."""
+    if isinstance(name, Scenario):
+        return name
     try:
-        return SCENARIOS[name]
+        return SCENARIOS[name] if name in SCENARIOS else EXTRA_SCENARIOS[name]
     except KeyError:
-        raise ModelError(f"no scenario {name!r}; scenarios: {sorted(SCENARIOS)}") from None
+        raise ModelError(f"no scenario {name!r}; scenarios: "
+                         f"{sorted(SCENARIOS) + sorted(EXTRA_SCENARIOS)}") from None
 
 
 _PLANTS: dict = {}
@@ -96,28 +122,43 @@ def plant(machine):
     return _PLANTS[machine]
 
 
+_CONTROLLERS: dict = {}
+
+
 def controller(machine, damping=True, shaping=False, **gains):
     """The thesis's controller of ``machine`` with the plant wiring: (controller, connect,
-    measure)."""
+    measure). Built once per (machine, damping, shaping, gains) and process, so repeated runs
+    reuse its compiled closed loop (do not modify the returned controller; build your own with
+    ``hydroflex.machines.controllers``)."""
     from .machines import controllers as C
+    key = (machine, bool(damping), bool(shaping), tuple(sorted(gains.items())))
+    if key in _CONTROLLERS:
+        return _CONTROLLERS[key]
     if machine == "loader-prop":
-        return C.prop_controller(damping=damping, shaping=shaping, **gains), C.PROP_CONNECT, \
+        got = C.prop_controller(damping=damping, shaping=shaping, **gains), C.PROP_CONNECT, \
             C.PROP_MEASURE
-    if machine == "loader-digital":
+    elif machine == "loader-digital":
         if shaping:
             raise ModelError("command shaping is a proportional-machine option (fig. 6.1)")
-        return C.digital_controller(damping=damping, **gains), C.digital_connect(), \
+        got = C.digital_controller(damping=damping, **gains), C.digital_connect(), \
             C.DIGITAL_MEASURE
-    raise ModelError(f"no loader {machine!r}; the machines are {list(MACHINES)}")
+    else:
+        raise ModelError(f"no loader {machine!r}; the machines are {list(MACHINES)}")
+    _CONTROLLERS[key] = got
+    return got
 
 
 def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
-                 controller_params=None, gains=None, dt=1e-3, variables="outputs", loop="mapaccum"):
-    """Run scenario ``name`` on ``machine`` under its controller, damping on or off.
+                 controller_params=None, gains=None, dt=1e-3, variables="outputs", loop="mapaccum",
+                 engine="auto"):
+    """Run scenario ``name`` (a name of :func:`scenario`, or a :class:`Scenario`) on
+    ``machine`` under its controller, damping on or off (``loop``, ``engine``: as in
+    :func:`hydroflex.simulate_closed_loop`).
 
     Returns the closed-loop dataset (plant outputs, controller signals) with ``attrs``:
-    ``scenario``, ``machine``, ``damping``, ``shaping``, ``metrics`` (JSON) and
-    ``wall_time_total`` [s] (the whole call, the plant compiled beforehand).
+    ``scenario``, ``machine``, ``damping``, ``shaping``, ``t_end``, ``t_stop``, ``metrics``
+    (JSON) and ``wall_time_total`` [s] (the whole call, the plant compiled beforehand; a
+    first run of a controller also generates and compiles its C loop, ``native_build_time``).
     """
     from .discrete import simulate_closed_loop
     sc = scenario(name)
@@ -127,9 +168,10 @@ def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
     t0 = _time.perf_counter()
     ds = simulate_closed_loop(model, ctrl, sc.t_end, dt, connect=connect, measure=measure,
                               params=params, controller_params=controller_params, inputs=inputs,
-                              variables=variables, loop=loop)
-    ds.attrs.update(scenario=name, machine=machine, damping=int(bool(damping)),
-                    shaping=int(bool(shaping)), wall_time_total=_time.perf_counter() - t0)
+                              variables=variables, loop=loop, engine=engine)
+    ds.attrs.update(scenario=sc.name, machine=machine, damping=int(bool(damping)),
+                    shaping=int(bool(shaping)), t_end=sc.t_end, t_stop=sc.t_stop,
+                    wall_time_total=_time.perf_counter() - t0)
     ds.attrs["metrics"] = json.dumps(vibration_metrics(ds, sc.t_stop))
     return ds
 
@@ -158,7 +200,7 @@ def damping_ratio(r, min_fraction=0.05):
     return delta / math.sqrt(4 * math.pi ** 2 + delta ** 2)
 
 
-def vibration_metrics(ds, t_stop, band=5e-5):
+def vibration_metrics(ds, t_stop, band=5e-5, first=0.3):
     """The metrics of the module docstring from a dataset with the loader outputs."""
     t = ds.time.values
     after = t >= t_stop
@@ -175,23 +217,75 @@ def vibration_metrics(ds, t_stop, band=5e-5):
         out[f"rms_tyre_{tyre}"] = float(np.sqrt(np.mean((y[after] - y[final].mean()) ** 2)))
     out["min_pressure"] = float(min(ds[n].values.min() for n in
                                     ("lift_pA", "lift_pB", "tilt_pA", "tilt_pB")))
+    early = t[after] < t_stop + first
+    out["first_swing"] = float(np.abs(r[early]).max()) if early.any() else math.nan
+    out["rms_late"] = float(np.sqrt(np.mean(r[~early] ** 2))) if (~early).any() else math.nan
+    out["min_pB_after"] = float(min(ds[n].values[after].min() for n in ("lift_pB", "tilt_pB")))
+    return out
+
+
+def saturation_fraction(x, limit, rel_tol=1e-3, where=None):
+    """The fraction of the samples of ``x`` at its limit, |x| >= limit*(1 - rel_tol), among
+    those where ``where`` (a boolean array, default all) holds; NaN if there are none."""
+    x = np.asarray(x, dtype=float)
+    where = np.ones(x.shape, bool) if where is None else np.asarray(where, bool)
+    if not where.any():
+        return math.nan
+    return float(np.mean(np.abs(x[where]) >= limit * (1 - rel_tol)))
+
+
+def pump_flow_metrics(ds, t0, t1=None, prefix="digital", p_low=2e5):
+    """How the pump-motor's displacement loop follows its flow command between t0 and t1
+    [s] (default: to the end), on the samples where a path is open (displacement control),
+    from a loader-digital :func:`run_scenario` dataset:
+
+    ``disp_fraction``       the fraction of [t0, t1] in displacement control;
+    ``eps_saturated``       the fraction of those samples with |eps_cmd| at its limit 1;
+    ``p_supply_low``        the fraction with p_supply below ``p_low`` (2 bar absolute): the
+                            supply is cavitating, the pump-motor asks for more oil than the
+                            load pushes out (pump-motor lowering: gravity supplies the flow);
+    ``eps_peak``            the largest |eps_cmd| of those samples (1 = the limit);
+    ``q_cmd_rms``, ``q_err_rms``  RMS of the flow command Q_cmd = Q_ref - k_vib*HP(P_L)
+                            (eq. 6.5) and of the loop error Q_cmd - Q_meas [m^3/s];
+    ``vib_rms``             RMS of the vibration term k_vib*HP(P_L) [m^3/s].
+    The controller signals are the held samples (one value per Ts); NaN where there is no
+    displacement control."""
+    t = ds.time.values
+    t1 = t[-1] if t1 is None else t1
+    g = lambda n: ds[f"{prefix}.{n}"].values
+    win = (t >= t0) & (t <= t1)
+    disp = win & (np.maximum(g("lift_logic.open"), g("tilt_logic.open")) > 0.5)
+    out = {"disp_fraction": float(disp.sum() / max(win.sum(), 1))}
+    if not disp.any():
+        return {**out, **dict.fromkeys(("eps_saturated", "p_supply_low", "eps_peak",
+                                        "q_cmd_rms", "q_err_rms", "vib_rms"), math.nan)}
+    rms = lambda x: float(np.sqrt(np.mean(np.square(x[disp]))))
+    # Q_meas as the controller saw it (sampled, held); Q_cmd - Q_meas is the loop's error e
+    out.update(eps_saturated=saturation_fraction(g("eps_cmd"), 1.0, where=disp),
+               p_supply_low=float(np.mean(ds["p_supply"].values[disp] < p_low)),
+               eps_peak=float(np.abs(g("eps_cmd")[disp]).max()),
+               q_cmd_rms=rms(g("pump.Q_cmd")), q_err_rms=rms(g("pump.e")), vib_rms=rms(g("pump.vib")))
     return out
 
 
 METRIC_UNITS = {"peak_azimuth": ("mrad", 1e3), "rms_azimuth": ("mrad", 1e3), "zeta": ("", 1.0),
                 "settling_time": ("s", 1.0), "peak_tip_acc": ("m/s^2", 1.0),
                 "rms_tyre_front": ("mm", 1e3), "rms_tyre_rear": ("mm", 1e3),
-                "min_pressure": ("bar", 1e-5)}
+                "min_pressure": ("bar", 1e-5), "first_swing": ("mrad", 1e3),
+                "rms_late": ("mrad", 1e3), "min_pB_after": ("bar", 1e-5)}
 
 
 def metrics_row(ds) -> dict:
     """One table row of a :func:`run_scenario` dataset: machine, scenario, damping ("off",
-    "on", "on + shaping"), the metrics, the wall time [s] and the real-time factor."""
+    "on", "on + shaping"), the metrics, the wall time [s] and the real-time factor (of the
+    run itself: a first run's one-time C build is left out)."""
     a = ds.attrs
+    run = a["wall_time_total"] - a.get("native_build_time", 0.0)
     damping = ("on" if a["damping"] else "off") + (" + shaping" if a["shaping"] else "")
     return {"machine": a["machine"], "scenario": a["scenario"], "damping": damping,
-            **json.loads(a["metrics"]), "wall_time": a["wall_time_total"],
-            "real_time_factor": SCENARIOS[a["scenario"]].t_end / a["wall_time_total"]}
+            **json.loads(a["metrics"]), "wall_time": run,
+            "real_time_factor": (a["t_end"] if "t_end" in a else scenario(a["scenario"]).t_end)
+            / run}
 
 
 def metrics_table(machines=MACHINES, scenarios=None, *, shaping=False, runs=None):

@@ -47,6 +47,87 @@ def test_vibration_metrics_of_a_known_signal():
     assert m["min_pressure"] == 5e5 and m["rms_tyre_front"] < 1e-15
 
 
+def test_first_swing_and_late_residual_of_a_known_signal():
+    """The split at t_stop + first: the first swing is the initial amplitude; the late RMS is
+    the envelope's, a^2/2*exp(-2*sigma*t) averaged over [first, T] (cos^2 -> 1/2 over the
+    many periods); a rod-side dip before t_stop does not count in min_pB_after."""
+    zeta, f, a, first = 0.05, 5.0, 1e-3, 0.3
+    tr, r = decaying(zeta, f, a, t_end=9.0)
+    t = np.r_[np.arange(0, 1.0, 1e-3), 1.0 + tr]
+    az = np.r_[np.zeros(1000), r]
+    pB = np.where(t < 1.0, 0.2e5, 3e5 + 1e5 * np.cos(t))       # dip before t_stop only
+    zeros = np.zeros_like(t)
+    ds = xr.Dataset({"azimuth": ("time", az), "tip_acc": ("time", zeros),
+                     "tyre_front": ("time", zeros), "tyre_rear": ("time", zeros),
+                     "lift_pA": ("time", zeros + 5e5), "tilt_pA": ("time", zeros + 5e5),
+                     "lift_pB": ("time", pB), "tilt_pB": ("time", pB + 1e5)},
+                    coords={"time": t})
+    m = E.vibration_metrics(ds, 1.0, first=first)
+    assert m["first_swing"] == pytest.approx(a, rel=1e-3)
+    sigma, T = zeta * 2 * math.pi * f, tr[-1]
+    mean_sq = a ** 2 / 2 * (math.exp(-2 * sigma * first) - math.exp(-2 * sigma * T)) \
+        / (2 * sigma * (T - first))
+    assert m["rms_late"] == pytest.approx(math.sqrt(mean_sq), rel=0.03)
+    assert m["rms_late"] < m["rms_azimuth"]
+    assert m["min_pB_after"] == pytest.approx(3e5 + 1e5 * math.cos(math.pi), rel=1e-4)
+    assert m["min_pressure"] == pytest.approx(0.2e5)
+
+
+def test_saturation_fraction_of_a_clipped_sine():
+    """A sine of amplitude 1.5 clipped to +-1 sits at the limit where |sin| >= 1/1.5: a
+    fraction 1 - (2/pi)*asin(1/1.5) of a whole number of periods."""
+    t = np.linspace(0, 4, 400001)
+    x = np.clip(1.5 * np.sin(2 * math.pi * t), -1, 1)
+    expected = 1 - 2 / math.pi * math.asin(1 / 1.5)
+    assert E.saturation_fraction(x, 1.0) == pytest.approx(expected, abs=1e-3)
+    first_half = t < 0.5                                      # the positive half: same share
+    assert E.saturation_fraction(x, 1.0, where=first_half) == pytest.approx(expected, abs=2e-3)
+    assert E.saturation_fraction(0.5 * x, 1.0) == 0.0
+    assert math.isnan(E.saturation_fraction(x, 1.0, where=np.zeros_like(t, bool)))
+
+
+def test_pump_flow_metrics_of_hand_built_signals():
+    """Displacement control from 1 s to 3 s of a 4 s record; inside it eps_cmd sits at -1 for
+    a quarter of the time, the supply is below 2 bar for half, the vibration term is a sine of
+    amplitude 2e-4 and the loop error a constant 1e-4: the fractions and RMS values follow."""
+    dt = 1e-3
+    t = np.arange(0, 4 + dt / 2, dt)
+    open_ = ((t >= 1) & (t < 3)).astype(float)
+    eps = np.where((t >= 1) & (t < 1.5), -1.0, -0.4)
+    p_s = np.where((t >= 2) & (t < 3), 1e5, 40e5)
+    vib = 2e-4 * np.sin(2 * math.pi * 5 * t)
+    q_cmd = -3e-4 - vib
+    e = np.full_like(t, 1e-4)
+    ds = xr.Dataset({"digital.lift_logic.open": ("time", open_),
+                     "digital.tilt_logic.open": ("time", 0 * t), "digital.eps_cmd": ("time", eps),
+                     "p_supply": ("time", p_s), "digital.pump.vib": ("time", vib),
+                     "digital.pump.Q_cmd": ("time", q_cmd), "digital.pump.e": ("time", e)},
+                    coords={"time": t})
+    m = E.pump_flow_metrics(ds, 0.0)
+    assert m["disp_fraction"] == pytest.approx(0.5, abs=1e-3)
+    assert m["eps_saturated"] == pytest.approx(0.25, abs=1e-3)
+    assert m["p_supply_low"] == pytest.approx(0.5, abs=1e-3)
+    assert m["vib_rms"] == pytest.approx(2e-4 / math.sqrt(2), rel=1e-3)
+    assert m["q_cmd_rms"] == pytest.approx(math.sqrt(3e-4 ** 2 + 2e-4 ** 2 / 2), rel=1e-3)
+    assert m["q_err_rms"] == pytest.approx(1e-4, rel=1e-9) and m["eps_peak"] == 1.0
+    late = E.pump_flow_metrics(ds, 3.5)                     # no displacement control there
+    assert late["disp_fraction"] == 0 and math.isnan(late["eps_saturated"])
+
+
+def test_a_scenario_object_is_accepted_and_its_row_uses_its_own_horizon():
+    """run_scenario takes a Scenario as well as a name (sweeps build their own); the row's
+    real-time factor comes from the dataset's own t_end, not the named table."""
+    sc = E.Scenario("probe", "a custom programme", 3.0, 1.0, {"j_tilt": ([0, 100], [0, 0])})
+    assert E.scenario(sc) is sc
+    assert E.scenario("lower-fast") is E.EXTRA_SCENARIOS["lower-fast"]
+    assert "lower-fast" not in E.SCENARIOS                  # not in the open/damped table
+    metrics = {"rms_azimuth": 1e-5}
+    ds = xr.Dataset(attrs=dict(machine="loader-prop", scenario="probe", damping=1, shaping=0,
+                               metrics=json.dumps(metrics), wall_time_total=0.5, t_end=3.0))
+    row = E.metrics_row(ds)
+    assert row["scenario"] == "probe" and row["real_time_factor"] == pytest.approx(6.0)
+
+
 def test_unknown_scenario_and_machine_are_named():
     with pytest.raises(Exception, match="no scenario 'jump'"):
         E.scenario("jump")
@@ -104,3 +185,32 @@ def test_cli_runs_a_scenario_and_prints_its_metrics(tmp_path, capsys):
     run = pd.read_csv(out)
     assert run["time"].iloc[-1] == pytest.approx(E.SCENARIOS["added-mass"].t_end)
     assert main(["simulate", "loader-prop", "--scenario", "nope", "--out", str(out)]) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["lift", "lower"])
+def test_digital_damping_lowers_the_oscillation_after_the_first_swing(name):
+    """Thesis ch. 8.2 on the lift motion: with the vibration term the residual after the first
+    swing and the tyre motion are smaller than open loop (same pump loop, same command)."""
+    off, on = (json.loads(E.run_scenario("loader-digital", name, d).attrs["metrics"])
+               for d in (False, True))
+    assert on["rms_late"] < 0.8 * off["rms_late"]
+    assert on["rms_tyre_front"] < off["rms_tyre_front"]
+
+
+@pytest.mark.slow
+def test_pump_motor_lowering_at_half_speed_stays_inside_the_displacement_limit():
+    """Finding (d) as the model has it: lowering at -0.5 the pump-motor motors at about half
+    displacement, the vibration term never drives eps_cmd to its limit, the supply never
+    cavitates (it is held up by the boom's weight) and the damping still works."""
+    runs = {d: E.run_scenario("loader-digital", "lower-fast", d) for d in (False, True)}
+    from hydroflex.machines.loader import HYDRAULICS
+    q_full = HYDRAULICS["pm_V_max"] * 2000 / 60
+    t = runs[True].time.values
+    moving = (t >= 2.5) & (t <= 4.0)
+    assert np.mean(runs[True]["Q_meas"].values[moving]) == pytest.approx(-0.5 * q_full, rel=0.05)
+    f = E.pump_flow_metrics(runs[True], 2.5, 4.0)
+    assert f["disp_fraction"] == 1.0 and f["vib_rms"] > 0
+    assert f["eps_saturated"] == 0.0 and f["p_supply_low"] == 0.0
+    off, on = (json.loads(runs[d].attrs["metrics"]) for d in (False, True))
+    assert on["rms_late"] < off["rms_late"]

@@ -21,7 +21,8 @@ command-shaping reference generator of fig. 6.1 (w_c = 10 rad/s) in front.
 - vibration detection: while |HP(P_L)| exceeds ``P_vib`` and for 0.3 s after, the motion stays
   engaged (displacement control, valves open) after the joystick returns to zero.
 
-The gains are tuned on the plant here (see ``docs/experiments.md``); the thesis gives no values.
+The gains are tuned on the plant here (the gain search in ``docs/experiments.md``); the thesis
+gives no values for the digital machine.
 """
 from __future__ import annotations
 
@@ -112,11 +113,22 @@ class PumpControl(Block):
 
     Displacement control: eps = Q_ref/Q_full + (kp*e + I)/Q_full, e = Q_cmd - Q_meas with
     Q_cmd = Q_ref - vib; pressure control: eps = kp_p*(p_target - p_s).  The integrator
-    runs only in displacement control (reset otherwise).  kp = 0.3, ki = 5 1/s: with the
-    thesis-like ki = 20 1/s the integral's lag at the 5-8 Hz tilt-column and pitch modes turned
-    the vibration term into an excitation (limit cycles; notebook 05, docs/experiments.md)."""
+    runs only in displacement control (reset otherwise).
 
-    def __init__(self, Q_full, kp=0.3, ki=5.0, kp_p=1e-8):
+    The vibration term is not fed forward: it reaches the pump only through the loop
+    (kp*e + I), so the loop's closed-flow response sets how much of the demanded damping flow
+    the pump delivers, and how late.  For the pump's 50 ms displacement lag at Ts = 20 ms the
+    delivered/demanded flow is, at 8 Hz (the lift's oil-column/boom mode while lifting) and
+    3 Hz: kp = 0.3, ki = 5: 0.11 lagging 114 deg, 0.27 at 86 deg; kp = 1, ki = 5: 0.38 at
+    83 deg, 0.51 at 42 deg; kp = 0.3, ki = 20: 0.17 at 173 deg.  A lag beyond 90 deg feeds
+    energy in: with kp = 0.3 the damping raised the 8 Hz oscillation during lifting (azimuth
+    std over the last 1.5 s of the command +74 % at k_vib = 3e-10) and with ki = 20 it
+    limit-cycled (notebook 05).
+    Hence kp = 1 (the flow loop closes at about the pump's own bandwidth, ~3 Hz) and
+    ki = 5 1/s (the integrator only trims leakage; Q_ref is fed forward).  kp = 2 damped no
+    better and made the open-loop stop harsher (gain search, docs/experiments.md)."""
+
+    def __init__(self, Q_full, kp=1.0, ki=5.0, kp_p=1e-8):
         self.Q_full, self.kp, self.ki, self.kp_p = Q_full, kp, ki, kp_p
 
     def build(self, b, disp, q_ref, vib, q_meas, p_target, p_s):
@@ -130,19 +142,33 @@ class PumpControl(Block):
         eps_pres = kp_p * (p_target - p_s)
         eps = ca.fmin(ca.fmax(ca.if_else(disp, eps_disp, eps_pres), -1), 1)
         b.update(I, ca.if_else(disp, I + ki * b.Ts * e, 0))
+        b.signal("Q_cmd", q_ref - vib, "m^3/s", "flow command Q_ref - k_vib*HP(P_L), eq. (6.5)")
+        b.signal("vib", vib, "m^3/s", "vibration term k_vib*HP(P_L)")
         b.signal("e", e, "m^3/s", "flow error")
         b.signal("I", I, "m^3/s")
         return eps
 
 
-def digital_controller(damping=True, k_vib=1e-10, P_vib=3e5, Ts=TS):
+def digital_controller(damping=True, k_vib=2e-10, P_vib=3e5, Ts=TS, kp=1.0, ki=5.0):
     """The digital machine's pump controller (module docstring).
 
     Inputs ``j_lift``, ``j_tilt`` (joysticks -1..1) and the measurements ``p_supply``,
     ``lift_pA``, ``lift_pB``, ``tilt_pA``, ``tilt_pB`` [Pa], ``Q_meas`` [m^3/s]; outputs
     ``eps_cmd`` (pump-motor displacement) and the path states ``lift_PA`` ... ``tilt_BT``.
     ``k_vib`` [m^3/(s.Pa)]: vibration feedback gain (0 = no damping); ``P_vib`` [Pa]: the
-    vibration-detection threshold on |HP(P_L)|.
+    vibration-detection threshold on |HP(P_L)|; ``kp``, ``ki`` [1/s]: the flow loop's PI
+    (:class:`PumpControl`; also the tunable ``pump.kp``, ``pump.ki``).
+
+    k_vib = 2e-10 m^3/(s.Pa) (12 l/min per 10 bar of high-passed load pressure) with kp = 1:
+    from the gain search over lift-tilt, lift and lower (docs/experiments.md) it cuts the
+    residual after the first swing by 43-54 % in all three and the tyre motion by a third,
+    without raising the peak tip acceleration;
+    pump-motor lowering (P-A open: the lift's A side and the supply volume in one column)
+    starts a sustained ~3 Hz oscillation from about 4.5e-10, so 2e-10 keeps a gain margin
+    above 2 there.  The old
+    k_vib = 1e-10 with kp = 0.3 passed a tenth of the demand at 8 Hz, lagging 114 deg, and made
+    lifting worse.  P_vib = 3 bar and the 0.3 s hold (ch. 6.2) were left: at these gains
+    P_vib = 1 or 10 bar and a 1 s hold changed no metric by more than a few per cent.
     """
     H = HYDRAULICS
     q_full = H["pm_V_max"] * 2000 / 60
@@ -187,7 +213,8 @@ def digital_controller(damping=True, k_vib=1e-10, P_vib=3e5, Ts=TS):
     vib_term = k * ca.if_else(lift_on, hp["lift"], hp["tilt"]) * (2 * to_A - 1)
     engaged = ca.logic_or(L["engaged"], T["engaged"])
     p_target = ca.if_else(engaged, pick("p_port"), p_standby)
-    eps = c.add("pump", PumpControl(Q_full=q_full), disp, q_ref, vib_term, q_meas, p_target, p_s)
+    eps = c.add("pump", PumpControl(Q_full=q_full, kp=kp, ki=ki), disp, q_ref, vib_term, q_meas,
+                p_target, p_s)
     c.output("eps_cmd", eps)
     for m, lg in logic.items():
         for path in PATHS:
