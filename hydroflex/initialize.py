@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import lstsq
 from scipy.optimize import least_squares
+from threadpoolctl import ThreadpoolController
 
 from . import graph
 from .core import ModelError
@@ -101,6 +102,9 @@ def model_initialization(model):
             "free": tuple(spec.get("free") or ())}
 
 
+_BLAS = ThreadpoolController()
+
+
 def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free=(),
                   tol=1e-8):
     """Return (x0, z0, info) consistent with ``model``'s equations at time t0.
@@ -163,27 +167,30 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
         bad = [labels[k] for k, v in enumerate(r0) if not np.isfinite(v)]
         raise InitializationError(f"model {model.name!r}: initial equations are not finite at "
                                   "the start values: " + "; ".join(bad[:6]))
-    sol_x, nfev = w0, 0
-    if r0.size and np.max(np.abs(row_scale * r0)) > tol * 1e-3:
-        lam = 1e-7                      # pull toward the guess along free directions
-        r = lambda v: np.r_[row_scale * f(v), lam * (v - w0)]
-        jr = lambda v: np.vstack([row_scale[:, None] * np.asarray(jac(v, *extra)),
-                                  lam * np.eye(v.size)])
-        sol = least_squares(r, w0, jac=jr, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                            max_nfev=400)
-        sol_x, nfev = sol.x, int(sol.nfev)
-        # polish without the pull toward the guess: minimum-norm Gauss-Newton steps converge
-        # onto the solution set nearest to the regularised point
-        for _ in range(8):
-            r_now = row_scale * f(sol_x)
-            if not np.all(np.isfinite(r_now)) or np.max(np.abs(r_now)) <= tol * 1e-3:
-                break
-            J = row_scale[:, None] * np.asarray(jac(sol_x, *extra))
-            # minimum-norm solution by complete orthogonal factorisation (gelsy: several
-            # times faster than the SVD of numpy's lstsq at loader size)
-            step = lstsq(J, -r_now, lapack_driver="gelsy", check_finite=False)[0]
-            sol_x = sol_x + step
-            nfev += 1
+    # one BLAS thread: the same point whatever the process's BLAS threading (a sweep on Dask
+    # workers, which run single-threaded BLAS, equals the serial sweep bit for bit)
+    with _BLAS.limit(limits=1, user_api="blas"):
+        sol_x, nfev = w0, 0
+        if r0.size and np.max(np.abs(row_scale * r0)) > tol * 1e-3:
+            lam = 1e-7                      # pull toward the guess along free directions
+            r = lambda v: np.r_[row_scale * f(v), lam * (v - w0)]
+            jr = lambda v: np.vstack([row_scale[:, None] * np.asarray(jac(v, *extra)),
+                                      lam * np.eye(v.size)])
+            sol = least_squares(r, w0, jac=jr, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                                max_nfev=400)
+            sol_x, nfev = sol.x, int(sol.nfev)
+            # polish without the pull toward the guess: minimum-norm Gauss-Newton steps converge
+            # onto the solution set nearest to the regularised point
+            for _ in range(8):
+                r_now = row_scale * f(sol_x)
+                if not np.all(np.isfinite(r_now)) or np.max(np.abs(r_now)) <= tol * 1e-3:
+                    break
+                J = row_scale[:, None] * np.asarray(jac(sol_x, *extra))
+                # minimum-norm solution by complete orthogonal factorisation (gelsy: several
+                # times faster than the SVD of numpy's lstsq at loader size)
+                step = lstsq(J, -r_now, lapack_driver="gelsy", check_finite=False)[0]
+                sol_x = sol_x + step
+                nfev += 1
     res = row_scale * f(sol_x)
     if res.size and (not np.all(np.isfinite(res)) or np.max(np.abs(res)) > tol):
         worst = np.argsort(-np.abs(res))[:6]
