@@ -7,6 +7,19 @@ Build once, solve many: the model is compiled once (once per worker process), a 
 is a value of the CasADi parameter vector ``p`` of the cached integrator, and every run is
 initialised by :func:`hydroflex.initialize.initial_point`, as in :func:`hydroflex.simulate`.
 
+A thesis experiment on a loader under its controller sweeps the same way (closed loop,
+:func:`hydroflex.discrete.simulate_closed_loop`), with the scenario metrics per run::
+
+    ds = sweep("loader-digital", "lift-tilt", grid={"digital.k_vib": [0.5e-10, 1e-10, 2e-10],
+                                                    "load.m": [100.0, 200.0],
+                                                    "init.boom_joint.phi_rel": [-0.35, 0.0]})
+    ds["rms_azimuth"]                                  # along run, next to status and error
+
+Paths: plant parameters, controller parameters prefixed by the controller's name (or
+``controller.``), values held by the static initialisation prefixed by ``init.``. The
+controller object is kept per process, so the closed loop it compiles on the plant
+(``model.cache``) is built once per process or worker and reused by every later run.
+
 Executors (results do not depend on the executor or the number of workers):
 
 ``serial``     one :func:`simulate` call per run.
@@ -14,7 +27,9 @@ Executors (results do not depend on the executor or the number of workers):
                (``Function.map(n, "thread", workers)``). A Python thread pool does not help:
                CasADi's buffer calls hold the GIL, and its DM calls release it but are not safe
                when two threads use one integrator. Initialisation and result evaluation stay
-               serial Python, which bounds the speed-up.
+               serial Python, which bounds the speed-up. Closed-loop scenario runs go one
+               after another (simulate_closed_loop's buffer calls hold the GIL): run them in
+               parallel with processes or Dask.
 ``processes``  a spawned process pool; each process receives the compiled model once (pickled)
                and caches it with its integrators.
 ``dask``       ``dask.distributed``: a LocalCluster of ``workers`` processes, or the scheduler at
@@ -205,10 +220,235 @@ def _call_nan(f, args):
 
 def run_chunk(model, s: Settings, rows, threads=1):
     """Solve ``rows`` [(run index, {path: value})]: a list of (index, status, error, warning,
-    outputs (n_outputs, n_time))."""
+    outputs (n_outputs, n_time)[, metrics {name: value}])."""
+    if isinstance(s, ClosedLoop):
+        # one after another: simulate_closed_loop's buffer calls hold the GIL, so threads
+        # would not run side by side (processes and Dask do)
+        return [_run_closed_loop(model, s, i, row) for i, row in rows]
     if threads > 1 and model.x.numel():
         return _run_batch(model, s, rows, threads)
     return [_run_one(model, s, i, row) for i, row in rows]
+
+
+# ----------------------------------------------------------------------------- closed-loop scenarios
+INIT_PREFIX = "init."
+CONTROLLER_ALIAS = "controller."
+CLOSED_LOOP_OPTIONS = ("solver", "rtol", "atol", "options", "engine")
+# SI units of the per-run metrics (hydroflex.experiments.vibration_metrics and the run's wall time)
+METRIC_SI = {"t_stop": ("s", "time the residual is measured from"),
+             "peak_azimuth": ("rad", "peak residual azimuth"),
+             "rms_azimuth": ("rad", "RMS residual azimuth"),
+             "zeta": ("1", "damping ratio (logarithmic decrement)"),
+             "settling_time": ("s", "settling time after t_stop"),
+             "peak_tip_acc": ("m/s^2", "peak tip acceleration after t_stop"),
+             "rms_tyre_front": ("m", "RMS front tyre deflection about its final value"),
+             "rms_tyre_rear": ("m", "RMS rear tyre deflection about its final value"),
+             "min_pressure": ("Pa", "lowest chamber pressure"),
+             "wall_time": ("s", "wall time of the run (not executor-independent)")}
+_CONTROLLERS: dict = {}
+
+
+def machine_of(model) -> str:
+    """The loader variant ("loader-prop", "loader-digital") of a machine name or its compiled
+    plant; ModelError for anything else."""
+    from .experiments import MACHINES
+    name = model if isinstance(model, str) else getattr(model, "name", repr(model))
+    machine = name.replace("_", "-")
+    if machine not in MACHINES:
+        raise ModelError(f"a named scenario runs a loader under its controller; {name!r} is none "
+                         f"of {list(MACHINES)} (for other models give scenario= as a mapping)")
+    return machine
+
+
+def closed_loop_controller(machine, damping=True, shaping=False):
+    """(controller, connect, measure) of ``machine``, built once per process: the compiled
+    closed loop is cached on the plant per controller object (``model.cache``), so reusing
+    the object is what makes every later run of a sweep skip the loop's construction."""
+    from .experiments import controller
+    key = (machine, bool(damping), bool(shaping))
+    if key not in _CONTROLLERS:
+        _CONTROLLERS[key] = controller(machine, bool(damping), bool(shaping))
+    return _CONTROLLERS[key]
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """What every run of a closed-loop scenario sweep shares (picklable, sent to workers).
+
+    A swept or fixed path is one of: a plant parameter (``"load.m"``); a controller parameter,
+    prefixed by the controller's name or by ``"controller."`` (``"prop.k_PL"``,
+    ``"digital.k_vib"``, ``"controller.k_vib"``); a value the static initialisation holds,
+    prefixed by ``"init."`` (``"init.boom_joint.phi_rel"``: the start boom angle [rad],
+    ``"init.attachment.phi"``: the tool angle)."""
+
+    machine: str
+    scenario: str
+    damping: bool
+    shaping: bool
+    t_end: float
+    dt: float
+    outputs: tuple
+    variables: str = "outputs"
+    params: dict = field(default_factory=dict)       # fixed values, any of the path kinds
+    sim: dict = field(default_factory=dict)          # solver, rtol, atol, options
+
+    @property
+    def grid(self):
+        n = int(round(self.t_end / self.dt))
+        return self.dt * np.arange(n + 1)
+
+    def controller(self):
+        return closed_loop_controller(self.machine, self.damping, self.shaping)
+
+    def split(self, row):
+        """{path: value} -> (plant parameters, controller parameters, init values)."""
+        ctrl = self.controller()[0]
+        plant, cparams, init = {}, {}, {}
+        for path, v in {**self.params, **row}.items():
+            kind, key = classify_path(ctrl, path)
+            {"plant": plant, "controller": cparams, "init": init}[kind][key] = v
+        return plant, cparams, init
+
+    def run(self, model, row):
+        """One closed-loop run: the simulate_closed_loop Dataset (raises SimulationError)."""
+        from .discrete import simulate_closed_loop
+        from .experiments import scenario
+        from .initialize import model_initialization
+        ctrl, connect, measure = self.controller()
+        sc = scenario(self.scenario)
+        plant, cparams, init = self.split(row)
+        own = model_initialization(model)
+        kw = (dict(init=own["mode"], fix={**own["fix"], **init}, free=own["free"])
+              if own["mode"] == "steady" else dict(init="start", start=init))
+        return simulate_closed_loop(model, ctrl, self.t_end, self.dt, connect=connect,
+                                    measure=measure, params=plant, controller_params=cparams,
+                                    inputs={**sc.joystick, **sc.plant_inputs},
+                                    variables=self.variables, **kw, **self.sim)
+
+    def metrics(self, ds):
+        from .experiments import scenario, vibration_metrics
+        return vibration_metrics(ds, scenario(self.scenario).t_stop)
+
+
+def classify_path(ctrl, path):
+    """("plant" | "controller" | "init", key) of a closed-loop sweep path (no checks)."""
+    for prefix in (ctrl.name + ".", CONTROLLER_ALIAS):
+        if path.startswith(prefix):
+            return "controller", path[len(prefix):]
+    if path.startswith(INIT_PREFIX):
+        return "init", path[len(INIT_PREFIX):]
+    return "plant", path
+
+
+def _check_closed_loop_path(model, ctrl, path):
+    kind, key = classify_path(ctrl, path)
+    if kind == "plant":
+        model.param_index(path)             # names the parameter if there is none
+    elif kind == "controller":
+        if key not in {q["path"] for q in ctrl.params}:
+            ctrl.param_values({key: 0.0})   # raises, naming the parameter and the others
+    elif key not in {fv.path for fv in model.variables}:
+        raise ModelError(f"{path}: model {model.name!r} has no variable {key!r} to hold at "
+                         "the initialisation (init.<variable path>, e.g. "
+                         "init.boom_joint.phi_rel)")
+
+
+def _check_closed_loop_row(model, cl: ClosedLoop, row):
+    plant, cparams, init = cl.split(row)
+    model.param_values(plant)
+    cl.controller()[0].param_values(cparams)
+    for key, v in init.items():
+        if not np.isfinite(v):
+            raise ModelError(f"init.{key}: {v!r} is not a finite number")
+
+
+def _closed_loop_meta(model, ctrl, names):
+    """{name: (units, long_name)} and the variables mode for plant names and controller
+    signals ``"<controller>.<signal>"``."""
+    sig = {f"{ctrl.name}.{s['name']}": (s["unit"], s["doc"] or s["name"]) for s in ctrl.signals}
+    plant_names = [n for n in names if n not in sig]
+    meta, mode = _output_meta(model, plant_names) if plant_names else ({}, "outputs")
+    return {n: sig[n] if n in sig else meta[n] for n in names}, mode
+
+
+def _run_closed_loop(model, cl: ClosedLoop, i, row):
+    """One closed-loop run: (index, status, error, warning, outputs, metrics)."""
+    from .initialize import InitializationError
+    nt = cl.grid.size
+    t = _time.perf_counter()
+    metrics = {}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            ds = cl.run(model, row)
+            metrics = cl.metrics(ds)
+            result = (i, "ok", "", _outputs_of(ds, cl.outputs, nt))
+        except SimulationError as err:
+            Y = _outputs_of(err.partial, cl.outputs, nt) if err.partial is not None \
+                else np.full((len(cl.outputs), nt), np.nan)
+            result = (i, "failed", str(err), Y)
+        except InitializationError as err:
+            result = (i, "failed", f"initialisation: {err}", np.full((len(cl.outputs), nt), np.nan))
+        except ModelError:
+            raise                           # an argument error: stop the sweep
+        except Exception as err:            # anything else a run raises stays with that run
+            result = (i, "failed", f"{type(err).__name__}: {err}",
+                      np.full((len(cl.outputs), nt), np.nan))
+    metrics = {k: float(v) for k, v in metrics.items()}
+    metrics["wall_time"] = _time.perf_counter() - t
+    return result[:3] + ("; ".join(str(w.message) for w in caught),) + result[3:] + (metrics,)
+
+
+def _closed_loop_fingerprint(model, cl: ClosedLoop, paths, values) -> str:
+    from .experiments import scenario
+    ctrl = cl.controller()[0]
+    desc = {"model": [model.name, [(fv.path, fv.start) for fv in model.params],
+                      [fv.path for fv in model.states], [fv.path for fv in model.algebraics]],
+            "controller": [ctrl.name, ctrl.Ts, [(q["path"], q["value"]) for q in ctrl.params],
+                           [s["path"] for s in ctrl.states], list(ctrl.outputs)],
+            "scenario": repr(scenario(cl.scenario)),
+            "settings": [cl.machine, cl.scenario, cl.damping, cl.shaping, cl.t_end, cl.dt,
+                         list(cl.outputs), cl.variables, sorted(cl.params.items()),
+                         json.dumps(cl.sim, sort_keys=True, default=repr)],
+            "paths": paths, "values": values.tolist()}
+    return hashlib.sha256(json.dumps(desc, default=repr).encode()).hexdigest()
+
+
+def _closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping, shaping,
+                       options):
+    """(plant, ClosedLoop, meta) of a named scenario sweep, every argument checked."""
+    from .experiments import plant, scenario
+    from .discrete import simulate_closed_loop
+    known = set(CLOSED_LOOP_OPTIONS) & set(inspect.signature(simulate_closed_loop).parameters)
+    unknown = set(options) - known
+    if unknown:
+        raise ModelError(f"a closed-loop scenario sweep got unexpected option "
+                         f"{sorted(unknown)[0]!r}; its options are {sorted(known)} "
+                         "(the start is the static equilibrium; hold values with init.<path>)")
+    machine = machine_of(model)
+    model = plant(machine) if isinstance(model, (str, Component)) else model
+    sc = scenario(scenario_name)
+    ctrl = closed_loop_controller(machine, True if damping is None else damping, shaping)[0]
+    t_end = float(sc.t_end if t_end is None else t_end)
+    dt = float(1e-3 if dt is None else dt)
+    m, n = ctrl.Ts / dt, t_end / ctrl.Ts
+    if not (dt > 0 and abs(m - round(m)) < 1e-9 * m and round(m) >= 1
+            and abs(n - round(n)) < 1e-9 * max(n, 1.0) and round(n) >= 1):
+        raise ModelError(f"need dt dividing the controller's Ts = {ctrl.Ts:g} s and t_end a whole "
+                         f"number of Ts (got t_end={t_end:g}, dt={dt:g})")
+    if t_end < sc.t_stop + 1.0:
+        raise ModelError(f"scenario {scenario_name!r}: t_end = {t_end:g} s leaves no residual to "
+                         f"measure; it must be at least t_stop + 1 s = {sc.t_stop + 1.0:g} s")
+    if outputs is None:
+        outputs = [o[0] for o in model.outputs] + [f"{ctrl.name}.{o}" for o in ctrl.outputs]
+    meta, mode = _closed_loop_meta(model, ctrl, list(outputs))
+    params = dict(params or {})
+    for path in params:
+        _check_closed_loop_path(model, ctrl, path)
+    cl = ClosedLoop(machine, scenario_name, True if damping is None else bool(damping),
+                    bool(shaping), t_end, dt, tuple(outputs), mode, params, dict(options))
+    _check_closed_loop_row(model, cl, {})
+    return model, cl, meta
 
 
 # ----------------------------------------------------------------------------- worker processes
@@ -268,8 +508,9 @@ def _scenario(scenario, model) -> dict:
     return {k: get(k) for k in SCENARIO_KEYS if get(k) is not None}
 
 
-def _table(model, grid, samples):
-    """(paths, values (n_runs, n_paths)) from a grid {path: values} or a samples table."""
+def _table(model, grid, samples, check=None):
+    """(paths, values (n_runs, n_paths)) from a grid {path: values} or a samples table;
+    ``check(path)`` raises for a path that names nothing (default: a model parameter)."""
     if (grid is None) == (samples is None):
         raise ModelError("sweep needs exactly one of grid={path: values} or samples=table")
     if grid is not None:
@@ -281,6 +522,10 @@ def _table(model, grid, samples):
             samples = {c: samples[c].to_numpy() for c in samples.columns}
         if isinstance(samples, (list, tuple)):                             # list of dicts
             paths = list(samples[0]) if samples else []
+            for k, row in enumerate(samples):
+                if set(row) != set(paths):
+                    raise ModelError(f"samples: row {k} sets {sorted(row)}, row 0 sets "
+                                     f"{sorted(paths)}; every row needs the same paths")
             samples = {p: [row[p] for row in samples] for p in paths}
         paths = list(samples)
         cols = [np.atleast_1d(np.asarray(samples[p], float)) for p in paths]
@@ -289,7 +534,7 @@ def _table(model, grid, samples):
                              + ", ".join(f"{p}: {c.size}" for p, c in zip(paths, cols)) + ")")
         values = list(zip(*cols))
     for p in paths:
-        model.param_index(p)                     # names the parameter if there is none
+        (check or model.param_index)(p)          # names the parameter if there is none
     values = np.array(values, float).reshape(-1, len(paths))
     if not paths or not len(values):
         raise ModelError("sweep: the grid or samples table has no runs")
@@ -366,13 +611,21 @@ class _Results:
         n = len(values)
         self.Y = np.full((n, len(s.outputs), s.grid.size), np.nan)
         self.text = {key: np.full(n, "", dtype=object) for key in ("status", "error", "warning")}
+        self.scalars: dict[str, np.ndarray] = {}        # per-run metrics of closed-loop runs
         self.done = np.zeros(n, bool)
 
+    def _scalar(self, name):
+        if name not in self.scalars:
+            self.scalars[name] = np.full(len(self.values), np.nan)
+        return self.scalars[name]
+
     def add(self, results):
-        for i, status, error, warning, Y in results:
+        for i, status, error, warning, Y, *rest in results:
             self.Y[i] = Y
             self.text["status"][i], self.text["error"][i], self.text["warning"][i] = \
                 status, error, warning
+            for name, v in (rest[0] if rest else {}).items():
+                self._scalar(name)[i] = v
             self.done[i] = True
 
     def add_dataset(self, ds):
@@ -381,6 +634,9 @@ class _Results:
             self.Y[idx, k] = ds[name].values
         for key, arr in self.text.items():
             arr[idx] = ds[key].values.astype(str)
+        for name, var in ds.data_vars.items():
+            if var.dims == ("run",) and name not in self.text:
+                self._scalar(name)[idx] = var.values
         self.done[idx] = True
 
     def dataset(self, idx=None) -> xr.Dataset:
@@ -390,6 +646,9 @@ class _Results:
                        {"units": self.meta[name][0], "long_name": self.meta[name][1]})
                 for k, name in enumerate(self.s.outputs)}
         data.update({key: ("run", arr[idx]) for key, arr in self.text.items()})
+        data.update({name: ("run", arr[idx], dict(zip(("units", "long_name"),
+                                                      METRIC_SI.get(name, ("", name)))))
+                     for name, arr in self.scalars.items()})
         coords = {"run": idx, "time": ("time", self.s.grid, {"units": "s"})}
         coords.update({p: ("run", self.values[idx, k]) for k, p in enumerate(self.paths)})
         return xr.Dataset(data, coords=coords)
@@ -406,8 +665,9 @@ def _progress(total, initial, enabled, name):
 
 
 def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=None, dt=None,
-          inputs=None, params=None, metrics=None, executor="serial", workers=None,
-          scheduler=None, out=None, chunk=None, progress=None, **simulate_options) -> xr.Dataset:
+          inputs=None, params=None, metrics=None, damping=None, shaping=False,
+          executor="serial", workers=None, scheduler=None, out=None, chunk=None, progress=None,
+          **simulate_options) -> xr.Dataset:
     """Simulate ``model`` once per row of a parameter table; one Dataset over (run, time).
 
     ``model``: System, CompiledModel or shipped model name. ``grid``: {path: values}, every
@@ -426,9 +686,53 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     incremental results and resuming; ``chunk``: runs per task; ``progress``: show a bar
     (default: when on a terminal).
 
+    **Named closed-loop scenarios.** With ``scenario`` the name of a thesis experiment
+    (``hydroflex.experiments.SCENARIOS``: "lift-tilt", "added-mass", ...) and ``model`` a
+    loader ("loader-prop", "loader-digital" or its compiled plant), every run is that
+    scenario under the machine's controller (``damping``: feedback on, default; ``shaping``:
+    the command shaper, loader-prop), started at static equilibrium. Paths in ``grid``,
+    ``samples`` and ``params``: plant parameters (``"load.m"``), controller parameters
+    prefixed by the controller's name or ``"controller."`` (``"prop.k_PL"``,
+    ``"digital.k_vib"``), and values the static initialisation holds, prefixed by
+    ``"init."`` (``"init.boom_joint.phi_rel"``: the start boom angle [rad]). ``outputs``
+    (default: the plant's outputs and the controller's commands) may name controller signals
+    (``"prop.tilt_spool"``); ``t_end`` defaults to the scenario's, ``dt`` to 1 ms; options:
+    solver, rtol, atol, options (and engine, where simulate_closed_loop has it). Each run adds the scenario metrics of
+    :func:`hydroflex.experiments.vibration_metrics` (SI units) and its ``wall_time`` along
+    ``run``. The closed loop is compiled once per process (per worker) and reused.
+
     The result has the outputs over (run, time), the swept parameters as coordinates along
     ``run``, ``status`` ("ok", "failed", "metrics_failed"), ``error`` and ``warning`` per run.
     """
+    if isinstance(scenario, str):
+        if inputs is not None:
+            raise ModelError("a named scenario sets the inputs; drop inputs=")
+        plant, s, meta = _closed_loop_setup(model, scenario, outputs, t_end, dt, params,
+                                            damping, shaping, simulate_options)
+        ctrl = s.controller()[0]
+        paths, values = _table(plant, grid, samples,
+                               lambda p: _check_closed_loop_path(plant, ctrl, p))
+        clash = set(paths) & (set(s.outputs) | set(METRIC_SI) |
+                              {"status", "error", "warning", "run", "time"})
+        if clash:
+            raise ModelError(f"swept parameter {sorted(clash)[0]!r} clashes with a result name")
+        rows = [dict(zip(paths, map(float, v))) for v in values]
+        for i, row in enumerate(rows):      # bad values fail here, naming run and parameter
+            try:
+                _check_closed_loop_row(plant, s, row)
+            except ModelError as err:
+                raise ModelError(f"run {i}: {err}") from None
+        fingerprint = _closed_loop_fingerprint(plant, s, paths, values)
+        from .experiments import scenario as _named
+        attrs = dict(model=plant.name, machine=s.machine, scenario=scenario,
+                     damping=int(s.damping), shaping=int(s.shaping),
+                     t_stop=_named(scenario).t_stop, t_end=s.t_end, dt=s.dt,
+                     controller=ctrl.name, controller_sample_time=ctrl.Ts)
+        return _run_sweep(plant, s, meta, paths, values, rows, fingerprint, attrs, metrics,
+                          executor, workers, scheduler, out, chunk, progress)
+    if damping is not None or shaping:
+        raise ModelError("damping= and shaping= go with a named closed-loop scenario "
+                         "(scenario='lift-tilt', ...)")
     unknown = set(simulate_options) - set(SIMULATE_OPTIONS)
     if unknown:
         raise ModelError(f"sweep got unexpected option {sorted(unknown)[0]!r}; simulate options "
@@ -455,10 +759,19 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
             model.param_values({**s.params, **row})
         except ModelError as err:
             raise ModelError(f"run {i}: {err}") from None
+    attrs = dict(model=model.name, t_end=s.t_end, dt=s.dt)
+    return _run_sweep(model, s, meta, paths, values, rows, _fingerprint(model, s, paths, values),
+                      attrs, metrics, executor, workers, scheduler, out, chunk, progress)
+
+
+def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics, executor,
+               workers, scheduler, out, chunk, progress):
+    """The part every sweep shares: resume from ``out``, run what is missing chunk by chunk
+    (saving each), assemble, add the user's metrics, write ``out/sweep.nc``."""
     store = None
     if out is not None:
-        store = _Store(out, _fingerprint(model, s, paths, values),
-                       {"model": model.name, "parameters": paths, "runs": len(rows)})
+        store = _Store(out, fingerprint, {"model": model.name, "parameters": paths,
+                                          "runs": len(rows)})
     results = _Results(s, meta, paths, values)
     for part in store.load() if store else []:
         results.add_dataset(part)
@@ -474,8 +787,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
         if todo:
             _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar)
     ds = results.dataset()
-    ds.attrs.update(model=model.name, t_end=s.t_end, dt=s.dt, swept=json.dumps(paths),
-                    outputs=json.dumps(list(outputs)),
+    ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(s.outputs)),
                     parameters=json.dumps(dict(s.params)), runs=len(rows))
     if metrics is not None:
         ds = _add_metrics(ds, metrics)
@@ -498,6 +810,8 @@ def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
     local = kind in ("serial", "threads")
     if chunk:
         size = int(chunk)
+    elif isinstance(s, ClosedLoop):     # a run takes seconds: small chunks, saved as they end
+        size = 1 if local else max(1, min(4, -(-len(todo) // (4 * workers))))
     elif local:
         size = max(16, 4 * workers)
     else:                       # about four tasks per worker, at most 32 runs each
@@ -585,17 +899,29 @@ def _load_scenario(spec):
 
 
 def _cmd_sweep(args):
-    scenario = _load_scenario(args.scenario) if args.scenario else None
-    if args.scenario and scenario is None:
-        raise ModelError(f"--scenario expects MODULE:NAME, got {args.scenario!r}")
+    named = None
+    if args.scenario and ":" not in args.scenario:      # a thesis experiment by name
+        from .experiments import scenario as _named
+        named = _named(args.scenario).name
+    elif args.damping or args.shaping:
+        raise ModelError("--damping and --shaping go with a named --scenario (lift-tilt, ...)")
+    scenario = named or (_load_scenario(args.scenario) if args.scenario else None)
     t = _time.perf_counter()
+    extra = {} if named is None else dict(damping=(args.damping or "on") == "on",
+                                          shaping=args.shaping)
     ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True),
                params=parse_assignments(args.set, "--set", False) or None,
                outputs=args.output, t_end=args.t_end, dt=args.dt, executor=args.executor,
-               workers=args.workers, scheduler=args.scheduler, out=args.out)
+               workers=args.workers, scheduler=args.scheduler, out=args.out, **extra)
     ok = int((ds["status"] == "ok").sum())
     print(f"{args.model}: {ds.sizes['run']} runs ({ok} ok, {ds.sizes['run'] - ok} failed) in "
           f"{_time.perf_counter() - t:.2f} s; wrote {Path(args.out) / 'sweep.nc'}")
+    if named is not None and "rms_azimuth" in ds:
+        best = int(np.nanargmin(np.where(ds["status"] == "ok", ds["rms_azimuth"], np.nan))) \
+            if ok else None
+        if best is not None:
+            at = ", ".join(f"{p}={float(ds[p][best]):.4g}" for p in json.loads(ds.attrs["swept"]))
+            print(f"  lowest rms_azimuth {float(ds['rms_azimuth'][best]) * 1e3:.4g} mrad at {at}")
 
 
 def register_cli(subparsers):
@@ -607,7 +933,14 @@ def register_cli(subparsers):
                    help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
     s.add_argument("--output", action="append", help="result variable (default: the outputs)")
-    s.add_argument("--scenario", metavar="MODULE:NAME", help="scenario object or callable")
+    s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
+                   help="a thesis experiment on a loader under its controller (lift-tilt, "
+                        "lower-tilt, added-mass, impulse, lift, lower; grid paths: plant "
+                        "parameters, <controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
+                        "init.boom_joint.phi_rel), or a scenario object or callable")
+    s.add_argument("--damping", choices=["on", "off"],
+                   help="pressure feedback (with a named --scenario; default on)")
+    s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
     s.add_argument("--t-end", type=float, default=None, help="end time [s]")
     s.add_argument("--dt", type=float, default=None, help="output step [s]")
     s.add_argument("--executor", default="serial", choices=EXECUTORS)
@@ -660,3 +993,60 @@ def benchmark_sweep(n_runs=64, t_end=10.0, dt=1e-3, workers=2, model="rig",
             "speedup": {k: timing["serial"] / v for k, v in timing.items()},
             "max_diff": {k: max(float(np.nanmax(np.abs(ds[o].values - ref[o].values)))
                                 for o in outs) for k, ds in results.items()}}
+
+
+def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="lift-tilt",
+                                path=None, values=None, workers=2, t_end=None,
+                                repeat=1) -> dict:
+    """Throughput [runs/s] of an ``n_runs`` closed-loop scenario sweep (default: the digital
+    loader's lift-tilt over its feedback gain k_vib) per executor, as
+    :func:`benchmark_sweep` reports it: "cold" includes starting the pool or cluster (and
+    building the closed loop in each worker), "warm" reuses one that has run it. Also one
+    closed-loop ``simulate_closed_loop`` call [s] (the loop built before) and the serial
+    overhead per run over it."""
+    from distributed import Client, LocalCluster
+
+    from .experiments import plant
+    from .tuning import gain_path
+    model = plant(machine_of(machine))
+    path = path or gain_path(machine)
+    if values is None:
+        values = (0.5e-10, 2e-10) if "k_vib" in path else (0.5e-7, 3e-7)
+    grid = {path: np.linspace(values[0], values[1], n_runs)}
+    kw = dict(grid=grid, t_end=t_end, outputs=["azimuth", "tilt_pA"], progress=False)
+
+    def best(fn):
+        times, ds = [], None
+        for _ in range(repeat):
+            t = _time.perf_counter()
+            ds = fn()
+            times.append(_time.perf_counter() - t)
+        return min(times), ds
+
+    _, cl, _ = _closed_loop_setup(model, scenario, ["azimuth"], t_end, None, {}, True, False, {})
+    cl.run(model, {path: grid[path][0]})                 # builds the loop in this process
+    t_sim = best(lambda: [cl.run(model, {path: v}) for v in grid[path][:2]])[0] / 2
+    timing, results = {}, {}
+    for name in ("serial", "threads", "processes", "dask"):
+        timing[name], results[name] = best(lambda: sweep(model, scenario, executor=name,
+                                                         workers=workers, **kw))
+    warm = dict(kw, grid={path: grid[path][:workers]})
+    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        sweep(model, scenario, executor=pool, chunk=1, **warm)
+        timing["processes_warm"], results["processes_warm"] = best(
+            lambda: sweep(model, scenario, executor=pool, **kw))
+    with LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None) as c, \
+            Client(c) as client:
+        sweep(model, scenario, executor=client, chunk=1, **warm)
+        timing["dask_warm"], results["dask_warm"] = best(
+            lambda: sweep(model, scenario, executor=client, **kw))
+    ref = results["serial"]
+    return {"n_runs": n_runs, "machine": machine_of(machine), "scenario": scenario,
+            "swept": path, "t_end": cl.t_end, "workers": workers, "simulate_s": t_sim,
+            "overhead_per_run_s": timing["serial"] / n_runs - t_sim,
+            "runs_per_s": {k: n_runs / v for k, v in timing.items()},
+            "speedup": {k: timing["serial"] / v for k, v in timing.items()},
+            "failed_runs": {k: int((ds["status"] != "ok").sum()) for k, ds in results.items()},
+            "max_diff": {k: max(float(np.nanmax(np.abs(ds[o].values - ref[o].values)))
+                                for o in ("azimuth", "tilt_pA", "rms_azimuth"))
+                         for k, ds in results.items()}}

@@ -132,6 +132,8 @@ def test_bad_arguments_are_named(rig):
         sweep(rig, samples=[{"orifice.A": 1e-5}, {"orifice.A": -1e-5}], progress=False)
     with pytest.raises(ModelError, match="exactly one of grid"):
         sweep(rig, grid={"orifice.A": [1e-5]}, samples={"orifice.A": [1e-5]})
+    with pytest.raises(ModelError, match="row 1 sets .*every row needs the same paths"):
+        sweep(rig, samples=[{"orifice.A": 1e-5}, {"orifice.A": 1e-5, "load.m": 500.0}])
     with pytest.raises(ModelError, match="same number of values"):
         sweep(rig, samples={"orifice.A": [1e-5, 2e-5], "load.m": [500.0]})
     with pytest.raises(ModelError, match="no output, input or variable 'y'"):
@@ -175,3 +177,95 @@ def test_an_argument_error_stops_the_sweep_instead_of_failing_every_run(rig):
               progress=False)
     with pytest.raises(ModelError, match="whole number of dt"):
         sweep(rig, grid={"orifice.A": AREAS}, t_end=0.1, dt=0.03, progress=False)
+
+
+# ----------------------------------------------------------------------------- closed-loop scenarios
+@pytest.fixture(scope="module")
+def prop_plant():
+    from hydroflex import experiments as E
+    return E.plant("loader-prop")
+
+
+def test_closed_loop_scenario_sweep_matches_single_runs_on_every_executor(prop_plant):
+    """A thesis scenario under the controller: each run equals a run_scenario call over the
+    same horizon, the metrics are vibration_metrics of it, a run whose initialisation fails
+    is recorded (the others go on), and processes give the same numbers as serial."""
+    import json
+
+    from hydroflex import experiments as E
+    from hydroflex.machines.loader import GEOMETRY
+    carry = GEOMETRY["boom_angle0"]
+    samples = {"prop.k_PL": [0.0, 2.4e-7, 2.4e-7],
+               "init.boom_joint.phi_rel": [carry, carry, 1.2]}    # 69 deg: above the lift stroke
+    kw = dict(samples=samples, t_end=5.0, outputs=["azimuth", "tilt_pA", "prop.tilt_spool"],
+              progress=False)
+    ds = sweep("loader-prop", "lift-tilt", **kw)
+    assert list(ds["status"].values) == ["ok", "ok", "failed"]
+    assert "initialisation" in ds["error"].values[2] and np.isnan(ds["azimuth"][2]).all()
+    assert np.isnan(ds["rms_azimuth"][2]) and ds.attrs["scenario"] == "lift-tilt"
+    ref = E.run_scenario("loader-prop", "lift-tilt", True, controller_params={"k_PL": 2.4e-7})
+    ref = ref.sel(time=ds.time)                          # the first 5 s of the 10 s run
+    for name in ("azimuth", "tilt_pA", "prop.tilt_spool"):
+        np.testing.assert_allclose(ds[name][1].values, ref[name].values, rtol=1e-9, atol=1e-12)
+    expect = E.vibration_metrics(ref, E.SCENARIOS["lift-tilt"].t_stop)
+    for name in ("rms_azimuth", "peak_azimuth", "zeta", "min_pressure"):
+        assert float(ds[name][1]) == pytest.approx(expect[name], rel=1e-9), name
+    assert json.loads(ds.attrs["swept"]) == ["prop.k_PL", "init.boom_joint.phi_rel"]
+    # pressure feedback damps the residual oscillation (thesis ch. 8)
+    assert float(ds["rms_azimuth"][1]) < 0.8 * float(ds["rms_azimuth"][0])
+    other = sweep("loader-prop", "lift-tilt", executor="processes", workers=2, chunk=1, **kw)
+    for name in ("azimuth", "tilt_pA", "prop.tilt_spool", "rms_azimuth", "zeta", "status"):
+        np.testing.assert_array_equal(other[name].values, ds[name].values, err_msg=name)
+
+
+def test_closed_loop_sweep_resumes_with_its_metrics(prop_plant, tmp_path, monkeypatch):
+    kw = dict(grid={"prop.k_PL": [1.2e-7], "load.m": [100.0, 150.0]}, t_end=5.0,
+              outputs=["azimuth"], out=tmp_path, progress=False)
+    first = sweep("loader-prop", "lift-tilt", **kw)
+    assert first["load.m"].values.tolist() == [100.0, 150.0]
+    assert np.all(np.isfinite(first["rms_azimuth"].values))
+
+    def no_runs(*args):
+        raise AssertionError("a finished run was computed again")
+    monkeypatch.setattr(hs, "_run_closed_loop", no_runs)
+    again = sweep("loader-prop", "lift-tilt", **kw)
+    for name in ("azimuth", "rms_azimuth", "zeta", "settling_time"):
+        np.testing.assert_array_equal(again[name].values, first[name].values)
+    assert again["rms_azimuth"].attrs["units"] == "rad"
+    with pytest.raises(ModelError, match="different sweep"):
+        sweep("loader-prop", "lift-tilt", **dict(kw, damping=False))
+
+
+def test_closed_loop_bad_arguments_are_named(prop_plant):
+    with pytest.raises(ModelError, match="no parameter 'k_PX'"):
+        sweep("loader-prop", "lift-tilt", grid={"prop.k_PX": [1.0]}, progress=False)
+    with pytest.raises(ModelError, match="no parameter 'load.mass'"):
+        sweep("loader-prop", "lift-tilt", grid={"load.mass": [1.0]}, progress=False)
+    with pytest.raises(ModelError, match="init.boom.angle: .*no variable 'boom.angle'"):
+        sweep("loader-prop", "lift-tilt", grid={"init.boom.angle": [0.1]}, progress=False)
+    with pytest.raises(ModelError, match="run 1: .*load.m"):
+        sweep("loader-prop", "lift-tilt", samples={"load.m": [100.0, -5.0]}, progress=False)
+    with pytest.raises(ModelError, match="no scenario 'jump'"):
+        sweep("loader-prop", "jump", grid={"load.m": [100.0]}, progress=False)
+    with pytest.raises(ModelError, match="at least t_stop"):
+        sweep("loader-prop", "lift-tilt", grid={"load.m": [100.0]}, t_end=4.0, progress=False)
+    with pytest.raises(ModelError, match="none of"):
+        sweep("rig", "lift-tilt", grid={"orifice.A": [1e-5]}, progress=False)
+    with pytest.raises(ModelError, match="damping= and shaping= go with"):
+        sweep("rig", grid={"orifice.A": [1e-5]}, damping=True, progress=False)
+
+
+def test_closed_loop_cli(prop_plant, tmp_path, capsys):
+    ap = argparse.ArgumentParser()
+    register_cli(ap.add_subparsers())
+    out = tmp_path / "cl"
+    args = ap.parse_args(["sweep", "loader-prop", "--scenario", "lift-tilt", "--grid",
+                          "controller.k_PL=0,2.4e-7", "--t-end", "5", "--output", "azimuth",
+                          "--out", str(out)])
+    args.func(args)
+    text = capsys.readouterr().out
+    assert "2 runs (2 ok, 0 failed)" in text and "lowest rms_azimuth" in text
+    assert "controller.k_PL=2.4e-07" in text           # feedback on beats open loop
+    with xr.open_dataset(out / "sweep.nc") as ds:
+        assert ds["controller.k_PL"].values.tolist() == [0.0, 2.4e-7]
+        assert ds["rms_azimuth"].dims == ("run",) and ds.attrs["machine"] == "loader-prop"

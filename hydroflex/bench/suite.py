@@ -104,25 +104,54 @@ def case_loader(variant, quick=False):
 
 
 def case_closed_loop(quick=False):
-    """Both loaders under their controllers, every scenario, damping on: wall time of the
-    closed-loop call (plant compiled before) and the real-time factor on one core (compare
-    the open-loop cases: the difference is the solver restart at every 20 ms sample)."""
+    """Both loaders under their controllers, every scenario, damping on: wall time of the whole
+    closed-loop call (plant compiled before) and the real-time factor on one core, on the
+    native engine (C, IDA keeps its history across samples); lift-tilt also on the CasADi
+    engine (one IDAS call per 20 ms sample) side by side. ``native_build_s``: generating and
+    compiling the C on a machine that has not built it before (an empty cache)."""
+    import tempfile
     from hydroflex import experiments as E
-    out = {"case": "closed_loop"}
+    from hydroflex import native
+    out = {"case": "closed_loop", "native_available": native.available()[0]}
     for machine in E.MACHINES:
         t0 = time.perf_counter()
         model = E.plant(machine)
         out[f"{machine}.compile_s"] = time.perf_counter() - t0
         out[f"{machine}.states"] = len(model.states)
         out[f"{machine}.algebraics"] = len(model.algebraics)
-        for name in (["lift-tilt"] if quick else E.SCENARIOS):
-            walls = []
-            for _ in range(1 if quick else 2):
-                ds = E.run_scenario(machine, name, True)
-                walls.append(ds.attrs["wall_time_total"])
-            wall = min(walls)
-            out[f"{machine}.{name}.wall_s"] = wall
-            out[f"{machine}.{name}.real_time_factor"] = E.SCENARIOS[name].t_end / wall
+        if out["native_available"]:
+            with tempfile.TemporaryDirectory() as tmp:
+                old = os.environ.get("HYDROFLEX_CACHE")
+                os.environ["HYDROFLEX_CACHE"] = tmp
+                model.cache.pop("native_plant", None)
+                try:
+                    ctrl, connect, measure = E.controller(machine, True)
+                    for k in [k for k in model.cache if isinstance(k, tuple) and k[0] == "closed_loop"]:
+                        del model.cache[k]
+                    t0 = time.perf_counter()
+                    E.run_scenario(machine, "lift-tilt", True)
+                    out[f"{machine}.native_build_s"] = time.perf_counter() - t0
+                finally:
+                    if old is None:
+                        os.environ.pop("HYDROFLEX_CACHE")
+                    else:
+                        os.environ["HYDROFLEX_CACHE"] = old
+        names = ["lift-tilt"] if quick else list(E.SCENARIOS)
+        for name in names:
+            engines = ["auto", "casadi"] if name == "lift-tilt" else ["auto"]
+            for engine in engines:
+                walls = []
+                for _ in range(1 if quick else 3):
+                    ds = E.run_scenario(machine, name, True, engine=engine)
+                    walls.append(ds.attrs["wall_time_total"])
+                tag = "" if engine == "auto" else ".casadi"
+                wall = min(walls)
+                out[f"{machine}.{name}{tag}.wall_s"] = wall
+                out[f"{machine}.{name}{tag}.real_time_factor"] = ds.attrs["t_end"] / wall
+                out[f"{machine}.{name}{tag}.engine"] = ds.attrs["engine"]
+        if f"{machine}.lift-tilt.casadi.wall_s" in out:
+            out[f"{machine}.lift-tilt.native_speedup"] = (out[f"{machine}.lift-tilt.casadi.wall_s"]
+                                                          / out[f"{machine}.lift-tilt.wall_s"])
     out["goals"] = {"digital loader with its controller >= 100x real time (lift-tilt)":
                     out["loader-digital.lift-tilt.real_time_factor"] >= 100,
                     "compile under 10 s": max(out[f"{m}.compile_s"] for m in E.MACHINES) < 10}
@@ -171,11 +200,23 @@ def case_fmu(quick=False):
 
 
 def case_sweep(quick=False):
-    """Sweeps of the rig (hydroflex.sweep.benchmark_sweep): runs per second serial, threads,
-    processes and Dask LocalCluster on 2 workers, and the speed-ups over serial."""
-    from hydroflex.sweep import benchmark_sweep
-    return {"case": "sweep", **benchmark_sweep(n_runs=16 if quick else 64,
-                                               repeat=1 if quick else 3)}
+    """Sweeps, in one run: 64 runs of the rig (hydroflex.sweep.benchmark_sweep) and 16 runs of
+    the digital loader's lift-tilt scenario under its controller over k_vib
+    (benchmark_closed_loop_sweep): runs per second serial, threads, processes and Dask
+    LocalCluster on 2 workers (cold: pool or cluster started by the sweep; warm: reused), the
+    speed-ups over serial, the per-run overhead over a single simulate call and the largest
+    difference from serial. ``quick``: 16 rig runs, 4 loader runs of 6 s, one repetition."""
+    from hydroflex.sweep import benchmark_closed_loop_sweep, benchmark_sweep
+    rig = benchmark_sweep(n_runs=16 if quick else 64, repeat=1 if quick else 3)
+    loader = benchmark_closed_loop_sweep(n_runs=4 if quick else 16, t_end=6.0 if quick else None,
+                                         repeat=1)
+    out = {"case": "sweep", **rig,
+           **{f"loader_digital.{k}": v for k, v in loader.items()}}
+    best = lambda r: max(r["speedup"][k] for k in ("processes_warm", "dask_warm"))
+    out["goals"] = {"rig: parallel speed-up on 2 workers >= 1.8x (warm pool)": best(rig) >= 1.8,
+                    "loader-digital closed loop: parallel speed-up on 2 workers >= 1.8x "
+                    "(warm pool)": best(loader) >= 1.8}
+    return out
 
 
 CASES = {"rig": case_rig,

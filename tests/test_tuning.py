@@ -1,0 +1,70 @@
+"""Gain tuning: the grid-search analysis on known landscapes, a small real search, and the
+sensitivity gradient through the closed loop against finite differences."""
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from hydroflex import ModelError
+from hydroflex import experiments as E
+from hydroflex.tuning import ANGLE_PATH, MASS_PATH, ClosedLoopCost, analyse, grid_search
+
+GAINS = np.linspace(0.0, 4e-7, 9)
+ANGLES = np.radians([-35.0, -20.0, 0.0])
+MASSES = np.array([50.0, 100.0, 200.0])
+
+
+def landscape(best):
+    """A sweep-like Dataset over gain x angle x mass with objective (g - best(a, m))^2 + c."""
+    g, a, m = (x.ravel() for x in np.meshgrid(GAINS, ANGLES, MASSES, indexing="ij"))
+    obj = ((g - best(a, m)) / 1e-7) ** 2 + 1.0 + 0.1 * m / 100
+    return xr.Dataset({"rms_azimuth": ("run", obj), "status": ("run", np.full(g.size, "ok"))},
+                      coords={"run": np.arange(g.size), "prop.k_PL": ("run", g),
+                              ANGLE_PATH: ("run", a), MASS_PATH: ("run", m)})
+
+
+def test_analysis_finds_a_gain_that_does_not_depend_on_angle_and_mass():
+    res = analyse(landscape(lambda a, m: 2.2e-7 + 0 * a), "prop.k_PL")
+    assert not res.depends and res.single_gain == pytest.approx(2e-7)
+    assert res.cost.dims == ("gain", "angle_deg", "mass") and len(res.best) == 9
+    for row in res.best:
+        assert row["best_gain"] == pytest.approx(2e-7)
+        assert row["refined_gain"] == pytest.approx(2.2e-7, rel=1e-9)   # the parabola's vertex
+    assert sorted({round(r["angle_deg"], 6) for r in res.best}) == [-35.0, -20.0, 0.0]
+
+
+def test_analysis_sees_a_gain_that_depends_on_the_mass():
+    res = analyse(landscape(lambda a, m: 1e-9 * m + 0 * a), "prop.k_PL")   # 0.5e-7 .. 2e-7
+    assert res.depends, res.reason
+    best = {(round(r["angle_deg"]), r["mass"]): r["best_gain"] for r in res.best}
+    assert best[-20, 50.0] == pytest.approx(0.5e-7) and best[-20, 200.0] == pytest.approx(2e-7)
+    assert max(r["regret"] for r in res.best) > 0.05
+
+
+def test_small_real_search_prefers_feedback_to_open_loop():
+    gs = grid_search("loader-prop", [0.0, 2.4e-7], t_end=5.0, progress=False)
+    assert gs.runs == 2 and gs.best[0]["best_gain"] == 2.4e-7
+    assert gs.best[0]["angle_deg"] == pytest.approx(-20.0) and "prop.k_PL" in gs.summary()
+    with pytest.raises(ModelError, match="objective 'rms_tilt'"):
+        grid_search("loader-prop", [0.0, 1e-7], t_end=5.0, objective="rms_tilt",
+                    progress=False)
+    with pytest.raises(ModelError, match="at least two increasing"):
+        grid_search("loader-prop", [1e-7], t_end=5.0)
+
+
+def test_sensitivity_gradient_matches_central_differences_and_the_plain_run():
+    cost = ClosedLoopCost("loader-prop", "lift-tilt", {"load.m": 150.0}, t_end=5.0)
+    k = 1.8e-7
+    J, dJ = cost.gradient(k)
+    h = 1e-3 * k
+    fd = (cost.cost(k + h) - cost.cost(k - h)) / (2 * h)
+    assert dJ == pytest.approx(fd, rel=2e-2) and dJ < 0          # more gain, less residual
+    # J is the residual energy the metrics report, of an independent plain run
+    ref = E.run_scenario("loader-prop", "lift-tilt", True, params={"load.m": 150.0},
+                         controller_params={"k_PL": k}).sel(time=slice(0, 5.0))
+    rms = E.vibration_metrics(ref, E.SCENARIOS["lift-tilt"].t_stop)["rms_azimuth"]
+    assert J == pytest.approx(rms ** 2, rel=1e-3)
+    assert cost.n_gradient == 1 and cost.n_cost >= 3
+    with pytest.raises(ModelError, match="mode must be"):
+        ClosedLoopCost("loader-prop", mode="backward")
