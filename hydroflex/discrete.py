@@ -697,7 +697,9 @@ def _native_loop(L, engine, options, meta):
                                           "runs in Python, the compiled loop cannot call it")
         else:
             try:
+                t0 = _time.perf_counter()
                 L.native = native.NativeLoop(L)
+                meta["native_build_time"] = _time.perf_counter() - t0
             except native.NativeError as err:
                 L.native = err
             except RuntimeError as err:          # CasADi could not generate C for a part
