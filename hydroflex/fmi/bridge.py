@@ -168,10 +168,20 @@ def interface_markdown(path) -> str:
             lines += ["none", ""]
             continue
         lines += ["| name | unit | start | description |", "|---|---|---|---|"]
-        lines += [f"| `{v.name}` | {v.unit or ''} | {'' if v.start is None else f'{float(v.start):g}'} | "
-                  f"{v.description or ''} |" for v in rows]
+        lines += [f"| `{v.name}` | {v.unit or ''} | {_start_text(v)} | {v.description or ''} |"
+                  for v in rows]
         lines.append("")
     return "\n".join(lines)
+
+
+def _start_text(v) -> str:
+    """A start value for the README: rounding noise of an equilibrium (below 1e-12 of the
+    variable's nominal) shows as 0, so the README does not change with the BLAS kernel."""
+    if v.start is None:
+        return ""
+    value = float(v.start)
+    scale = abs(float(getattr(v, "nominal", None) or 1.0))
+    return "0" if abs(value) < 1e-12 * scale else f"{value:g}"
 
 
 def build_shipped(out_dir, models=None, readme=True, controllers=None) -> list[Path]:
