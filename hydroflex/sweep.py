@@ -952,39 +952,50 @@ def register_cli(subparsers):
 
 
 # ----------------------------------------------------------------------------- benchmark
+def _best(fn, repeat):
+    """(shortest wall time of ``repeat`` calls of ``fn``, the last result)."""
+    times, ds = [], None
+    for _ in range(repeat):
+        t = _time.perf_counter()
+        ds = fn()
+        times.append(_time.perf_counter() - t)
+    return min(times), ds
+
+
+def _time_executors(run, warm_up, workers, repeat):
+    """Wall time and result of ``run(executor)`` per executor: serial, threads, processes and
+    dask (cold: the sweep starts its own pool or cluster) and warm (a pool / LocalCluster that
+    has run ``warm_up(executor)`` first)."""
+    from distributed import Client, LocalCluster
+    timing, results = {}, {}
+    for name in ("serial", "threads", "processes", "dask"):
+        timing[name], results[name] = _best(lambda: run(name), repeat)
+    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        warm_up(pool)
+        timing["processes_warm"], results["processes_warm"] = _best(lambda: run(pool), repeat)
+    with LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None) as cl, \
+            Client(cl) as client:
+        warm_up(client)
+        timing["dask_warm"], results["dask_warm"] = _best(lambda: run(client), repeat)
+    return timing, results
+
+
 def benchmark_sweep(n_runs=64, t_end=10.0, dt=1e-3, workers=2, model="rig",
                     path="orifice.A", values=(5e-6, 2e-5), repeat=3) -> dict:
     """Throughput [runs/s] of an ``n_runs`` sweep of ``path`` over ``values`` (lo, hi), per
     executor; "cold" includes starting the pool or cluster, "warm" reuses one. Best of
     ``repeat``. Also the time of one ``simulate`` call [s] and the sweep's serial overhead per
     run [s] over it, the speed-ups over serial and the largest difference from serial."""
-    from distributed import Client, LocalCluster
     m = _resolve_model(model)
     grid = {path: np.linspace(values[0], values[1], n_runs)}
     kw = dict(grid=grid, t_end=t_end, dt=dt, progress=False)
-
-    def best(fn):
-        times, ds = [], None
-        for _ in range(repeat):
-            t = _time.perf_counter()
-            ds = fn()
-            times.append(_time.perf_counter() - t)
-        return min(times), ds
-
     simulate(m, t_end, dt, variables="outputs")
-    t_sim = best(lambda: [simulate(m, t_end, dt, variables="outputs", params={path: v})
-                          for v in grid[path][:8]])[0] / 8
-    timing, results = {}, {}
-    for name in ("serial", "threads", "processes", "dask"):
-        timing[name], results[name] = best(lambda: sweep(m, executor=name, workers=workers, **kw))
-    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        sweep(m, executor=pool, **dict(kw, grid={path: grid[path][:2 * workers]}))
-        timing["processes_warm"], results["processes_warm"] = best(
-            lambda: sweep(m, executor=pool, **kw))
-    with LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None) as cl, \
-            Client(cl) as client:
-        sweep(m, executor=client, **dict(kw, grid={path: grid[path][:2 * workers]}))
-        timing["dask_warm"], results["dask_warm"] = best(lambda: sweep(m, executor=client, **kw))
+    t_sim = _best(lambda: [simulate(m, t_end, dt, variables="outputs", params={path: v})
+                           for v in grid[path][:8]], repeat)[0] / 8
+    timing, results = _time_executors(
+        lambda ex: sweep(m, executor=ex, workers=workers, **kw),
+        lambda ex: sweep(m, executor=ex, **dict(kw, grid={path: grid[path][:2 * workers]})),
+        workers, repeat)
     ref = results["serial"]
     outs = json.loads(ref.attrs["outputs"])
     return {"n_runs": n_runs, "workers": workers, "simulate_s": t_sim,
@@ -1004,8 +1015,6 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
     building the closed loop in each worker), "warm" reuses one that has run it. Also one
     closed-loop ``simulate_closed_loop`` call [s] (the loop built before) and the serial
     overhead per run over it."""
-    from distributed import Client, LocalCluster
-
     from .experiments import plant
     from .tuning import gain_path
     model = plant(machine_of(machine))
@@ -1014,32 +1023,13 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
         values = (0.5e-10, 2e-10) if "k_vib" in path else (0.5e-7, 3e-7)
     grid = {path: np.linspace(values[0], values[1], n_runs)}
     kw = dict(grid=grid, t_end=t_end, outputs=["azimuth", "tilt_pA"], progress=False)
-
-    def best(fn):
-        times, ds = [], None
-        for _ in range(repeat):
-            t = _time.perf_counter()
-            ds = fn()
-            times.append(_time.perf_counter() - t)
-        return min(times), ds
-
     _, cl, _ = _closed_loop_setup(model, scenario, ["azimuth"], t_end, None, {}, True, False, {})
     cl.run(model, {path: grid[path][0]})                 # builds the loop in this process
-    t_sim = best(lambda: [cl.run(model, {path: v}) for v in grid[path][:2]])[0] / 2
-    timing, results = {}, {}
-    for name in ("serial", "threads", "processes", "dask"):
-        timing[name], results[name] = best(lambda: sweep(model, scenario, executor=name,
-                                                         workers=workers, **kw))
+    t_sim = _best(lambda: [cl.run(model, {path: v}) for v in grid[path][:2]], repeat)[0] / 2
     warm = dict(kw, grid={path: grid[path][:workers]})
-    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        sweep(model, scenario, executor=pool, chunk=1, **warm)
-        timing["processes_warm"], results["processes_warm"] = best(
-            lambda: sweep(model, scenario, executor=pool, **kw))
-    with LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None) as c, \
-            Client(c) as client:
-        sweep(model, scenario, executor=client, chunk=1, **warm)
-        timing["dask_warm"], results["dask_warm"] = best(
-            lambda: sweep(model, scenario, executor=client, **kw))
+    timing, results = _time_executors(
+        lambda ex: sweep(model, scenario, executor=ex, workers=workers, **kw),
+        lambda ex: sweep(model, scenario, executor=ex, chunk=1, **warm), workers, repeat)
     ref = results["serial"]
     return {"n_runs": n_runs, "machine": machine_of(machine), "scenario": scenario,
             "swept": path, "t_end": cl.t_end, "workers": workers, "simulate_s": t_sim,
