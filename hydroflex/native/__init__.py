@@ -170,7 +170,7 @@ class NativeLoop:
 
     def __init__(self, L):
         from ..simulate import _scaled_dae
-        driver_lib, self.run_c = _driver()
+        _, self.run_c = _driver()
         md = L.model
         self.L = L
         nx, nz, nd, ny = L.sizes()
