@@ -21,7 +21,8 @@ integrates over ``[t_k, t_k + Ts]``. Two engines run that loop:
 
 - ``engine="native"`` (the default where it builds, :mod:`hydroflex.native`): plant,
   measurements and controller as generated C in one SUNDIALS IDA run that stops at each t_k
-  and keeps its step-size and order history across samples (6-8x faster on the loaders);
+  and keeps its step-size and order history across samples (4-5x faster on the loaders,
+  docs/bench.md);
 - ``engine="casadi"``: one CVODES/IDAS run per sample with ``m = Ts/dt`` output points as one
   MX function; ``loop="mapaccum"`` composes N of them with ``Function.mapaccum`` and makes one
   call, ``loop="python"`` calls it once per sample (slower, but it can locate a failure inside
