@@ -7,12 +7,11 @@ import math
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description, simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Model, FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
-from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
+
+from fmu_instance import Logged
 
 from hydroflex.core import ModelError
 from hydroflex.fmi import export_fmu, load_controller, spec_from_controller
@@ -183,67 +182,14 @@ def test_export_errors_name_the_problem(tmp_path):
 # ------------------------------------------------------------------ misuse and FMU state
 
 
-class Instance:
-    """An fmpy instance with its log messages collected."""
-
-    def __init__(self, path, version, kind):
-        md = read_model_description(path)
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.v3, self.log = version == "3.0", []
-        cls = {("2.0", "cs"): FMU2Slave, ("2.0", "me"): FMU2Model, ("3.0", "cs"): FMU3Slave,
-               ("3.0", "me"): FMU3Model}[version, kind]
-        self.fmu = cls(guid=md.guid, unzipDirectory=extract(path), instanceName="test",
-                       modelIdentifier=(md.coSimulation or md.modelExchange).modelIdentifier)
-        if self.v3:
-            self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.log.append(msg.decode()))
-        else:
-            self.cb = fmi2CallbackFunctions(
-                logger=fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: self.log.append(msg.decode())),
-                allocateMemory=fmi2CallbackAllocateMemoryTYPE(calloc), freeMemory=fmi2CallbackFreeMemoryTYPE(free))
-            self.fmu.instantiate(callbacks=self.cb)
-        self.c = self.fmu.component
-
-    def start(self, **values):
-        if self.v3:
-            self.fmu.enterInitializationMode(startTime=0.0)
-        else:
-            self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-        self.set(**values)
-        self.fmu.exitInitializationMode()
-
-    def get(self, *names):
-        vrs = [self.vr[n] for n in names]
-        return self.fmu.getFloat64(vrs) if self.v3 else self.fmu.getReal(vrs)
-
-    def set(self, **values):
-        vrs = [self.vr[n] for n in values]
-        return self.fmu.setFloat64(vrs, list(values.values())) if self.v3 else \
-            self.fmu.setReal(vrs, list(values.values()))
-
-    def run(self, t0, n, h, inputs):
-        out = []
-        for k in range(n):
-            self.set(**{name: f(t0 + k * h) for name, f in inputs.items()})
-            self.fmu.doStep(t0 + k * h, h)
-            out.append(self.get("lift_spool", "tilt_spool", "hp"))
-        return np.array(out)
-
-    def fails(self, call, *args, expect, **kwargs):
-        n = len(self.log)
-        with pytest.raises(FMICallException) as info:
-            call(*args, **kwargs)
-        assert info.value.status == 3
-        assert any(expect in m for m in self.log[n:]), (expect, self.log[n:])
-
-
+SPOOLS = ("lift_spool", "tilt_spool", "hp")
 INPUTS = {"j_tilt": lambda t: 0.3 * math.sin(7 * t), "tilt_pA": lambda t: 5e6 + 1e6 * math.sin(31 * t),
           "tilt_pB": lambda t: 1e6}
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 def test_misuse_returns_error_and_names_the_problem(fmu, version):
-    a = Instance(fmu("prop", version), version, "cs")
+    a = Logged(fmu("prop", version), version, "cs", start=False)
     f, c, v3 = a.fmu, a.c, a.v3
     get = f.fmi3GetFloat64 if v3 else f.fmi2GetReal
     a.fails(a.set, **{"hp.tau": 0.0}, expect="hp.tau (value reference")          # below its minimum
@@ -260,21 +206,19 @@ def test_misuse_returns_error_and_names_the_problem(fmu, version):
     a.fails(f.doStep, 0.0, 0.0, expect="must be positive")
     with pytest.raises(FMICallException):
         get(None, vr, 1, out, *([1] if v3 else []))
-    b = Instance(fmu("prop", version), version, "cs")      # a is unharmed: it runs like a fresh one
-    b.start()
-    assert np.array_equal(a.run(0.0, 30, TS / 2, INPUTS), b.run(0.0, 30, TS / 2, INPUTS))
+    b = Logged(fmu("prop", version), version, "cs")      # a is unharmed: it runs like a fresh one
+    assert np.array_equal(a.run(0.0, 30, TS / 2, SPOOLS, INPUTS), b.run(0.0, 30, TS / 2, SPOOLS, INPUTS))
     assert b.log == []
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmu_state_round_trip_is_exact(fmu, version):
-    a = Instance(fmu("prop", version), version, "cs")
-    a.start()
-    a.run(0.0, 13, TS / 2, INPUTS)
+    a = Logged(fmu("prop", version), version, "cs")
+    a.run(0.0, 13, TS / 2, SPOOLS, INPUTS)
     state = a.fmu.getFMUState()
-    first = a.run(13 * TS / 2, 20, TS / 2, INPUTS)
+    first = a.run(13 * TS / 2, 20, TS / 2, SPOOLS, INPUTS)
     a.fmu.setFMUState(state)
-    assert np.array_equal(a.run(13 * TS / 2, 20, TS / 2, INPUTS), first)
+    assert np.array_equal(a.run(13 * TS / 2, 20, TS / 2, SPOOLS, INPUTS), first)
     a.fmu.freeFMUState(state)
     assert a.log == []
 
@@ -283,7 +227,7 @@ def test_fmu_state_round_trip_is_exact(fmu, version):
 def test_model_exchange_event_loop_by_hand(fmu, version):
     """A hand-written ME loop: nextEventTime is the next sample, the update happens once per
     instant (repeated event iterations at the same time do not sample again)."""
-    a = Instance(fmu("prop", version), version, "me")
+    a = Logged(fmu("prop", version), version, "me", start=False)
     f = a.fmu
     a.start(j_tilt=0.2, tilt_pA=5e6, tilt_pB=1e6)
     update = f.updateDiscreteStates if a.v3 else f.newDiscreteStates
