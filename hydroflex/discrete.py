@@ -590,54 +590,18 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     meta["solver_restarts_inside_samples"] = sum(len(c) for c in cuts.values())
     native = _native_loop(L, engine, user_options, meta)
 
-    ACC, TRAJ = np.zeros((acc0.size, N)), np.zeros(((nx + nz) * m, N))
-    S = np.zeros((len(controller.signals), N))
     wall = _time.perf_counter()
-    fail, a, done_k = None, acc0, 0
-    P, PC = np.repeat(p[:, None], N, axis=1), np.repeat(pc[:, None], N, axis=1)
     if native is not None:
         flags = _line_flags(u0[L.tab_rows], slope[L.tab_rows], dt)
         flags[[g for g in jumps if g < N * m]] = 2
-        ACC, TRAJ, S, status = native.run(acc0, D, flags, p, pc, rtol, atol, dt,
-                                          reinit_each_sample=reach_algebraics)
-        done_k, flag = int(status[0]), int(status[1])
-        if flag:
-            fail = (done_k, RuntimeError(f"IDA returned flag {flag} at t = {status[2]:.6g} s "
-                                         "(-3: error test failures, -4: no Newton convergence)"))
-        meta["solver_stats"] = json.dumps({"samples": N, "nsteps": int(status[3]),
-                                           "nfevals": int(status[4]), "njevals": int(status[5]),
-                                           "netfails": int(status[6]), "nncfails": int(status[7]),
-                                           "dt": dt, "points_per_sample": m,
-                                           "restarts": int((flags == 2).sum())
-                                           + (N if reach_algebraics else 0)})
-        chunks = []
-    for k0, n, cut in chunks:
-        if loop == "mapaccum" and not cut and n > 1:
-            try:
-                out = call_dense(L.mapped(n), a, D[:, k0:k0 + n], P[:, :n], PC[:, :n])
-                ACC[:, k0:k0 + n], TRAJ[:, k0:k0 + n], S[:, k0:k0 + n] = out
-                a, done_k = ACC[:, k0 + n - 1], k0 + n
-                continue
-            except RuntimeError:           # rerun sample by sample to locate the failure
-                meta["loop_fallback"] = "mapaccum failed; rerun per sample to locate the failure"
-        F = L.sample_function(cut)
-        for k in range(k0, k0 + n):
-            try:
-                outs = call_dense(F, a, D[:, k], p, pc)
-            except RuntimeError as err:
-                fail = (k, err)
-                break
-            ACC[:, k], TRAJ[:, k], S[:, k] = (o.ravel() for o in outs)
-            a, done_k = ACC[:, k], k + 1
-            if not np.isfinite(a).all():
-                break
-        if fail is not None or not np.isfinite(a).all():
-            break
-    meta["wall_time"] = _time.perf_counter() - wall
-    if native is None:
+        ACC, TRAJ, S, fail, done_k, stats = _run_native(native, acc0, D, flags, p, pc, rtol, atol,
+                                                        dt, reach_algebraics)
+    else:
+        ACC, TRAJ, S, fail, done_k = _run_casadi(L, chunks, loop, acc0, D, p, pc, meta)
         # CVODES/IDAS counters are not reachable through the composed MX function; what is known:
-        meta["solver_stats"] = json.dumps({"samples": N, "solver_calls": N + sum(map(len, cuts.values())),
-                                           "dt": dt, "points_per_sample": m})
+        stats = {"solver_calls": N + sum(map(len, cuts.values()))}
+    meta["wall_time"] = _time.perf_counter() - wall
+    meta["solver_stats"] = json.dumps({"samples": N, **stats, "dt": dt, "points_per_sample": m})
 
     # assemble: plant on the dt grid, controller signals held
     Xall = np.empty((nx + nz, N * m + 1))
@@ -668,6 +632,57 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     ds = _results(model, controller, grid, Xall, U, Sg, p, meta, variables)
     _check_bounds(model, ds)
     return ds
+
+
+def _run_native(native, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample):
+    """The whole loop in C: (ACC, TRAJ, S, fail, samples done, solver counters)."""
+    ACC, TRAJ, S, status = native.run(acc0, D, flags, p, pc, rtol, atol, dt,
+                                      reinit_each_sample=reinit_each_sample)
+    done_k, flag = int(status[0]), int(status[1])
+    fail = None
+    if flag:
+        fail = (done_k, RuntimeError(f"IDA returned flag {flag} at t = {status[2]:.6g} s "
+                                     "(-3: error test failures, -4: no Newton convergence)"))
+    N = D.shape[1]
+    stats = {"nsteps": int(status[3]), "nfevals": int(status[4]), "njevals": int(status[5]),
+             "netfails": int(status[6]), "nncfails": int(status[7]),
+             "restarts": int((flags == 2).sum()) + (N if reinit_each_sample else 0)}
+    return ACC, TRAJ, S, fail, done_k, stats
+
+
+def _run_casadi(L, chunks, loop, acc0, D, p, pc, meta):
+    """The loop as CasADi functions, chunk by chunk ((first sample, samples, cuts)): one
+    mapaccum call per chunk, or one call per sample (loop="python", a chunk with solver
+    restarts inside its sample, or to locate a failure). (ACC, TRAJ, S, fail, samples done)."""
+    nx, nz, _, _ = L.sizes()
+    N, m = D.shape[1], L.m
+    ACC, TRAJ = np.zeros((acc0.size, N)), np.zeros(((nx + nz) * m, N))
+    S = np.zeros((len(L.ctrl.signals), N))
+    fail, a, done_k = None, acc0, 0
+    P, PC = np.repeat(p[:, None], N, axis=1), np.repeat(pc[:, None], N, axis=1)
+    for k0, n, cut in chunks:
+        if loop == "mapaccum" and not cut and n > 1:
+            try:
+                out = call_dense(L.mapped(n), a, D[:, k0:k0 + n], P[:, :n], PC[:, :n])
+                ACC[:, k0:k0 + n], TRAJ[:, k0:k0 + n], S[:, k0:k0 + n] = out
+                a, done_k = ACC[:, k0 + n - 1], k0 + n
+                continue
+            except RuntimeError:           # rerun sample by sample to locate the failure
+                meta["loop_fallback"] = "mapaccum failed; rerun per sample to locate the failure"
+        F = L.sample_function(cut)
+        for k in range(k0, k0 + n):
+            try:
+                outs = call_dense(F, a, D[:, k], p, pc)
+            except RuntimeError as err:
+                fail = (k, err)
+                break
+            ACC[:, k], TRAJ[:, k], S[:, k] = (o.ravel() for o in outs)
+            a, done_k = ACC[:, k], k + 1
+            if not np.isfinite(a).all():
+                break
+        if fail is not None or not np.isfinite(a).all():
+            break
+    return ACC, TRAJ, S, fail, done_k
 
 
 def _line_flags(u0, slope, dt):
