@@ -122,17 +122,13 @@ def available() -> tuple[bool, str]:
 
 
 def _codegen(name: str, functions: list[ca.Function]) -> dict[str, str]:
+    """{file name: C source} of ``functions`` generated together."""
     with tempfile.TemporaryDirectory() as tmp:
-        cwd = os.getcwd()
-        os.chdir(tmp)
-        try:
-            cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-            for f in functions:
-                cg.add(f)
-            cg.generate()
-            return {f"{name}.c": Path(f"{name}.c").read_text()}
-        finally:
-            os.chdir(cwd)
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in functions:
+            cg.add(f)
+        cg.generate(tmp + os.sep)          # into tmp, not the working directory
+        return {f"{name}.c": (Path(tmp) / f"{name}.c").read_text()}
 
 
 def _plant_functions(model):
