@@ -28,8 +28,8 @@ Executors (results do not depend on the executor or the number of workers):
                CasADi's buffer calls hold the GIL, and its DM calls release it but are not safe
                when two threads use one integrator. Initialisation and result evaluation stay
                serial Python, which bounds the speed-up. Closed-loop scenario runs go one
-               after another (simulate_closed_loop's buffer calls hold the GIL): run them in
-               parallel with processes or Dask.
+               after another (only their native C loop releases the GIL; the initial point
+               and the results are Python): run them in parallel with processes or Dask.
 ``processes``  a spawned process pool; each process receives the compiled model once (pickled)
                and caches it with its integrators.
 ``dask``       ``dask.distributed``: a LocalCluster of ``workers`` processes, or the scheduler at
@@ -222,8 +222,8 @@ def run_chunk(model, s: Settings, rows, threads=1):
     """Solve ``rows`` [(run index, {path: value})]: a list of (index, status, error, warning,
     outputs (n_outputs, n_time)[, metrics {name: value}])."""
     if isinstance(s, ClosedLoop):
-        # one after another: simulate_closed_loop's buffer calls hold the GIL, so threads
-        # would not run side by side (processes and Dask do)
+        # one after another: outside its native C loop a closed-loop run is Python holding
+        # the GIL, so threads would mostly wait (processes and Dask run side by side)
         return [_run_closed_loop(model, s, i, row) for i, row in rows]
     if threads > 1 and model.x.numel():
         return _run_batch(model, s, rows, threads)
