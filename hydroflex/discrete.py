@@ -48,7 +48,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError, _check_number
 from .initialize import initial_point
-from .simulate import (failure, input_jumps, _check_bounds, _choose_solver, _dataset, _diagnose,
+from .simulate import (failure, input_jumps, inputs_reach_algebraics, _check_bounds, _choose_solver, _dataset, _diagnose,
                        _input_table, _scaled_dae, call_dense, input_profile, integrator_for)
 
 __all__ = ["Block", "Controller", "simulate_closed_loop"]
@@ -324,15 +324,6 @@ def _plant_value_exprs(model: CompiledModel, path: str):
                      + (f"; did you mean one of {close[:8]}?" if close else ""))
 
 
-def _inputs_reach_algebraics(model, rows) -> bool:
-    """Whether one of the plant inputs ``rows`` appears in the algebraic equations (then a step
-    of it changes the consistent z, and IDAS must search it at the restart)."""
-    rows = sorted(int(r) for r in rows)
-    if not rows or model.z.numel() == 0:
-        return False
-    return bool(ca.jacobian_sparsity(model.alg, model.u[rows]).nnz())
-
-
 class _Loop:
     """The plumbing between one plant and one controller (cached per layout)."""
 
@@ -527,7 +518,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     in_index = {fv.path: k for k, fv in enumerate(model.inputs)}
     stepped = {in_index[t] for targets in connect.values() for t in targets if t in in_index}
     stepped |= set(np.flatnonzero(np.any(input_jumps(model, plant_in, grid), axis=1)))
-    reach_algebraics = _inputs_reach_algebraics(model, stepped)
+    reach_algebraics = inputs_reach_algebraics(model, stepped)
     if solver == "idas" and not reach_algebraics:
         # the commands (and any table input that jumps) act through states only (a spool, a
         # valve opening), so the previous sample's z stays consistent: skip IDAS's search

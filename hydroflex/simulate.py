@@ -156,6 +156,24 @@ def integrator_for(model: CompiledModel, solver: str, n_steps: int, dt: float, r
     return model.cache[key]
 
 
+def inputs_reach_algebraics(model, rows) -> bool:
+    """Whether one of the plant inputs ``rows`` appears in the algebraic equations (then a step
+    of it changes the consistent z, and IDAS must search it at the restart)."""
+    rows = sorted(int(r) for r in rows)
+    if not rows or model.z.numel() == 0:
+        return False
+    return bool(ca.jacobian_sparsity(model.alg, model.u[rows]).nnz())
+
+
+def _run_segment(model, solver, n, dt, rtol, atol, options, args, stats):
+    """One integrator call over n output steps: {output name: array}."""
+    F = integrator_for(model, solver, n, dt, rtol, atol, options)
+    return dict(zip(F.name_out(), call_dense(
+        F, *[args.get(k) if k in args and args[k].size else
+             np.zeros((F.size1_in(i), F.size2_in(i))) for i, k in enumerate(F.name_in())],
+        stats=stats)))
+
+
 def _choose_solver(model, solver):
     if solver == "auto":
         return "cvodes" if model.is_ode else "idas"
@@ -329,14 +347,20 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         return ds
     _, Nx, Nz = _scaled_dae(model)
     # restart the solver wherever an input jumps (the CVODES/IDAS manuals' advice)
-    jumps = np.flatnonzero(np.any(input_jumps(model, inputs, grid), axis=0))
+    jumping = input_jumps(model, inputs, grid)
+    jumps = np.flatnonzero(np.any(jumping, axis=0))
     bounds = [0, *[int(k) for k in jumps if 0 < k < n], n]
+    # IDAS searches consistent algebraics at the start of each run (IDACalcIC). Where that
+    # search fails (a stiff start, e.g. a flexible beam released under gravity) the run is
+    # tried again without it if the start is consistent anyway: the initial point is, and
+    # after a jump so are the algebraics unless the jumping inputs enter their equations.
+    search_after_jumps = solver == "idas" and inputs_reach_algebraics(
+        model, np.flatnonzero(np.any(jumping, axis=1)))
     X, Z = np.zeros((Nx.size, n + 1)), np.zeros((Nz.size, n + 1))
     X[:, 0], Z[:, 0] = x0, z0
     t_wall = _time.perf_counter()
     stats = {}
     for a, b in zip(bounds[:-1], bounds[1:]):
-        F = integrator_for(model, solver, b - a, dt, rtol, atol, options)
         args = {"x0": X[:, a] / Nx, "z0": Z[:, a] / Nz, "p": np.r_[p, grid[a]]}
         if model.u.numel():
             # one reference time per segment, so that u changes (and CasADi stops the solver)
@@ -344,11 +368,17 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
             ref = grid[a]
             args["u"] = np.vstack([u0[:, a:b] + slope[:, a:b] * (ref - grid[None, a:b]),
                                    slope[:, a:b], np.full((1, b - a), ref)])
+        consistent = solver == "idas" and not (a > 0 and search_after_jumps) \
+            and "calc_ic" not in (options or {})
         try:
-            res = dict(zip(F.name_out(), call_dense(
-                F, *[args.get(k) if k in args and args[k].size else
-                     np.zeros((F.size1_in(i), F.size2_in(i))) for i, k in enumerate(F.name_in())],
-                stats=stats)))
+            try:
+                res = _run_segment(model, solver, b - a, dt, rtol, atol, options, args, stats)
+            except RuntimeError as err:
+                if not (consistent and "IDACalcIC" in str(err)):
+                    raise
+                res = _run_segment(model, solver, b - a, dt, rtol, atol,
+                                   {**(options or {}), "calc_ic": False}, args, stats)
+                meta["solver_fallback"] = "started without IDACalcIC (consistent start)"
         except RuntimeError as err:
             found = _locate_failure(model, solver, p, grid, X[:, a], Z[:, a], U, u0, slope, rtol,
                                     atol, options, meta, err, start=a, X=X, Z=Z)

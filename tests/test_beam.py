@@ -119,3 +119,16 @@ def test_root_angle_comes_from_the_parent():
                  np.asarray(tilted.function("vars")(0, x0, z0, [], tilted.param_values())).ravel()))
     assert (v["tip.x"], v["tip.y"]) == pytest.approx((L * math.cos(0.6), L * math.sin(0.6)), abs=1e-9)
     assert first_mode(tilted, {})[0] == pytest.approx(first_mode(flat, {})[0], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_fine_beam_released_under_its_load_settles_on_the_static_deflection():
+    """n = 20, tip load released from the straight shape: IDAS's consistent-value search fails
+    on that stiff start, the run then starts without it (the start is consistent) instead of
+    restarting at every output point, and the tip settles on P*L^3/(3*EI)."""
+    _, model = cantilever(20, tip_g=9.81)
+    ds = hf.simulate(model, 3.0, 1e-3, init="start")
+    assert "every output point" not in ds.attrs.get("solver_fallback", "")
+    ref = MT * 9.81 * L ** 3 / (3 * EI_THESIS)
+    assert float(-ds["tip.y"][-1]) == pytest.approx(ref, rel=1e-3)
+    assert float(-ds["tip.y"].min()) > ref                      # it swung past the static point
