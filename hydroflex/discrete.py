@@ -595,7 +595,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     meta["solver_stats"] = json.dumps({"samples": N, **stats, "dt": dt, "points_per_sample": m})
 
     # assemble: plant on the dt grid, controller signals held
-    Xall = np.empty((nx + nz, N * m + 1))
+    Xall = np.empty((nx + nz, N * m + 1), order="F")   # TRAJ's own layout: a plain copy
     Xall[:, 0] = np.r_[x0, z0]
     Xall[:, 1:] = TRAJ.reshape(nx + nz, m * N, order="F")
     Y = np.hstack([acc0[nx + nz + nd:, None], ACC[nx + nz + nd:]])     # commands held from t_k

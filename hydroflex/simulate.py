@@ -236,16 +236,23 @@ def _value_plan(model, everything=True):
     return model.cache[key]
 
 
-def _dataset(model, grid, X, Z, U, p, meta, everything=True):
+def _values(model, grid, X, Z, U, p, everything=True):
+    """(V, Y): every variable's trajectory (none unless ``everything``) and the outputs'."""
     nt = grid.size
     plan, f = _value_plan(model, everything)
     P = p[:, None] if f.supported else np.repeat(p[:, None], nt, axis=1)
     C, = f(grid[None, :], X, Z if Z.size else np.zeros((0, nt)), U, P)
-    rows = {"x": X, "z": Z, "u": U, "p": p[:, None] + np.zeros((1, nt)), "f": C}
-    values = np.array([np.full(nt, ref) if src == "c" else rows[src][ref] for src, ref in plan]) \
-        if plan else np.zeros((0, nt))
+    rows = {"x": X, "z": Z, "u": U, "f": C}
+    values = np.empty((len(plan), nt))
+    for k, (src, ref) in enumerate(plan):
+        values[k] = ref if src == "c" else p[ref] if src == "p" else rows[src][ref]
     nv = len(model.variables) if everything else 0
-    V, Y = values[:nv], values[nv:]
+    return values[:nv], values[nv:]
+
+
+def _dataset(model, grid, X, Z, U, p, meta, everything=True):
+    V, Y = _values(model, grid, X, Z, U, p, everything)
+    nv = V.shape[0]
     data = {}
     for k, fv in enumerate(model.variables[:nv]):
         data[fv.path] = ("time", V[k], {"units": fv.unit, "long_name": fv.doc})
@@ -295,7 +302,12 @@ def _bounds_violations(model, grid, V):
 
 
 def _check_bounds(model, ds):
-    for path, t, v in json.loads(ds.attrs.pop("_bounds_violations", "[]")):
+    _warn_bounds(model, json.loads(ds.attrs.pop("_bounds_violations", "[]")))
+
+
+def _warn_bounds(model, violations):
+    """A BoundsWarning per (path, time, value) of :func:`_bounds_violations`."""
+    for path, t, v in violations:
         fv = model.variables[[f.path for f in model.variables].index(path)]
         warnings.warn(f"{model.name}: {path} left [{fv.min}, {fv.max}] at t = {t:.6g} s "
                       f"(value {v:.6g} {fv.unit})", BoundsWarning, stacklevel=3)

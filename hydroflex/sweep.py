@@ -22,7 +22,10 @@ controller object is kept per process, so the closed loop it compiles on the pla
 
 Executors (results do not depend on the executor or the number of workers):
 
-``serial``     one :func:`simulate` call per run.
+``serial``     in this process, one run after another: the runs of a chunk go through the
+               integrator :func:`simulate` uses as one CasADi map, their outputs evaluated
+               without building a Dataset per run; a run that does not come out finite is
+               re-run alone through :func:`simulate`, which reports its failure.
 ``threads``    in this process; the runs of a chunk integrate side by side in CasADi's thread map
                (``Function.map(n, "thread", workers)``). A Python thread pool does not help:
                CasADi's buffer calls hold the GIL, and its DM calls release it but are not safe
@@ -65,8 +68,9 @@ from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
 from .initialize import InitializationError, initial_point
 from .cli import parse_assignments
-from .simulate import (SimulationError, input_jumps, _check_bounds, _choose_solver,
-                       _dataset, _scaled_dae, input_profile, integrator_for, simulate)
+from .simulate import (SimulationError, input_jumps, _bounds_violations, _choose_solver,
+                       _scaled_dae, _values, _warn_bounds, input_profile, integrator_for,
+                       simulate)
 
 EXECUTORS = ("serial", "threads", "processes", "dask")
 SIMULATE_OPTIONS = ("solver", "rtol", "atol", "init", "start", "fix", "free", "t0", "options")
@@ -140,9 +144,9 @@ def _run_one(model, s: Settings, i, row):
 
 
 def _run_batch(model, s: Settings, rows, threads):
-    """The runs of a chunk side by side in CasADi's thread map, segment by segment as simulate
-    integrates (restarts at input jumps); a run that does not come out finite is re-run alone
-    through simulate, which reports its failure."""
+    """The runs of a chunk through one CasADi map of the integrator (``threads`` > 1: its thread
+    map), segment by segment as simulate integrates (restarts at input jumps); a run that does
+    not come out finite is re-run alone through simulate, which reports its failure."""
     solver = _choose_solver(model, s.get("solver"))
     grid, t0 = s.grid, s.get("t0")
     n = grid.size - 1
@@ -171,7 +175,7 @@ def _run_batch(model, s: Settings, rows, threads):
                            s.get("options"))
         key = ("sweep_map", id(F), c, threads)
         if key not in model.cache:
-            model.cache[key] = (F, F.map(c, "thread", threads))
+            model.cache[key] = (F, F.map(c, "thread", threads) if threads > 1 else F.map(c))
         Fm = model.cache[key][1]
         args = {"x0": (X[:, :, a] / Nx).T, "z0": (Z[:, :, a] / Nz).T,
                 "p": np.vstack([P, np.full((1, c), grid[a])])}
@@ -186,16 +190,21 @@ def _run_batch(model, s: Settings, rows, threads):
             Z[:, :, a + 1:b + 1] = res["zf"].reshape(Nz.size, c, b - a).transpose(1, 0, 2) \
                 * Nz[None, :, None]
     everything = s.variables == "all"
+    where = {**{fv.path: ("V", k) for k, fv in enumerate(model.variables)},
+             **{fv.path: ("U", k) for k, fv in enumerate(model.inputs)},
+             **{o[0]: ("Y", k) for k, o in enumerate(model.outputs)}}
     for j, (i, row, p, _, _) in enumerate(runs):
         if not (np.isfinite(X[j]).all() and np.isfinite(Z[j]).all()):
             done[i] = _run_one(model, s, i, row)
             continue
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            ds = _dataset(model, grid, X[j], Z[j], U, p, {}, everything=everything)
-            _check_bounds(model, ds)
+            V, Y = _values(model, grid, X[j], Z[j], U, p, everything=everything)
+            if everything:
+                _warn_bounds(model, _bounds_violations(model, grid, V))
+        rows_of = {"V": V, "U": U, "Y": Y}
         done[i] = (i, "ok", "", "; ".join(str(w.message) for w in caught),
-                   _outputs_of(ds, s.outputs, grid.size))
+                   np.array([rows_of[where[name][0]][where[name][1]] for name in s.outputs]))
     return [done[i] for i, _ in rows]
 
 
@@ -225,7 +234,7 @@ def run_chunk(model, s: Settings, rows, threads=1):
         # one after another: outside its native C loop a closed-loop run is Python holding
         # the GIL, so threads would mostly wait (processes and Dask run side by side)
         return [_run_closed_loop(model, s, i, row) for i, row in rows]
-    if threads > 1 and model.x.numel():
+    if model.x.numel():
         return _run_batch(model, s, rows, threads)
     return [_run_one(model, s, i, row) for i, row in rows]
 
@@ -778,9 +787,9 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
     workers = int(workers or os.cpu_count() or 1)
 
-    def on_done(chunk_results):
+    def on_done(chunk_results, persist=True):
         results.add(chunk_results)
-        if store:
+        if store and persist:
             store.save(results.dataset([r[0] for r in chunk_results]))
 
     with _progress(len(rows), int(results.done.sum()), progress, model.name) as bar:
@@ -830,17 +839,40 @@ def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
     own = kind == "processes"
     pool = cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) \
         if own else executor
-    futures = [pool.submit(_remote_chunk, job, piece) for piece in pieces]
+    futures = {}
     try:
+        for piece in pieces:
+            try:
+                futures[pool.submit(_remote_chunk, job, piece)] = piece
+            except RuntimeError as err:     # a broken pool takes no more work
+                _lost(piece, err, s, on_done)
+                bar.update(len(piece))
         for fut in cf.as_completed(futures):
-            results = fut.result()
-            on_done(results)
+            try:
+                results = fut.result()
+            except ModelError:
+                raise                       # a bad argument: the same for every run
+            except Exception as err:        # the worker died or the pool broke
+                _lost(futures[fut], err, s, on_done)
+                results = futures[fut]
+            else:
+                on_done(results)
             bar.update(len(results))
     finally:
         for fut in futures:
             fut.cancel()
         if own:
             pool.shutdown(cancel_futures=True)
+
+
+def _lost(piece, err, s, on_done):
+    """Record the runs of a chunk whose worker failed as failed (not saved: a resumed sweep
+    computes them again) and warn; the other chunks go on."""
+    msg = f"worker failed: {type(err).__name__}: {err}"
+    warnings.warn(f"sweep: runs {[i for i, _ in piece]} not computed ({msg})", RuntimeWarning,
+                  stacklevel=4)
+    on_done([(i, "failed", msg, "", np.full((len(s.outputs), s.grid.size), np.nan))
+             for i, _ in piece], persist=False)
 
 
 def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
@@ -853,10 +885,21 @@ def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
             n_workers=workers, threads_per_worker=1, dashboard_address=None,
             silence_logs=logging.ERROR))
     try:
-        job_f = client.scatter(job, broadcast=True)
-        futures = [client.submit(_remote_chunk, job_f, piece, pure=False) for piece in pieces]
-        for _, results in as_completed(futures, with_results=True):
-            on_done(results)
+        # hash=False: a key of its own, so a warm cluster releasing an earlier sweep's copy of
+        # the same job cannot take this one with it
+        job_f = client.scatter(job, broadcast=True, hash=False)
+        futures = {client.submit(_remote_chunk, job_f, piece, pure=False): piece
+                   for piece in pieces}
+        for fut in as_completed(futures):
+            try:
+                results = fut.result()
+            except ModelError:
+                raise
+            except Exception as err:        # a lost worker or a cancelled task
+                _lost(futures[fut], err, s, on_done)
+                results = futures[fut]
+            else:
+                on_done(results)
             bar.update(len(results))
     finally:
         if own:

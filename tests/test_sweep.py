@@ -1,7 +1,9 @@
 """Sweeps: agreement with single simulate calls, executors, failures, resuming, physics, CLI."""
 import argparse
+import concurrent.futures as cf
 import subprocess
 import sys
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import pytest
@@ -105,6 +107,45 @@ def test_resume_after_interruption_computes_only_the_missing_runs(rig, tmp_path,
     assert len(computed) == 8                              # all done: nothing recomputed
     with pytest.raises(ModelError, match="different sweep"):
         sweep(rig, **dict(kw, t_end=0.2))
+
+
+class LosesRunTwo(cf.ThreadPoolExecutor):
+    """An executor whose worker "dies" on the chunk holding run 2."""
+
+    def submit(self, fn, job, rows):
+        if any(i == 2 for i, _ in rows):
+            fut = cf.Future()
+            fut.set_exception(BrokenProcessPool("a worker process terminated abruptly"))
+            return fut
+        return super().submit(fn, job, rows)
+
+
+def test_a_lost_worker_fails_its_runs_only_and_a_resume_computes_them(rig, tmp_path):
+    kw = dict(grid={"orifice.A": np.linspace(5e-6, 2e-5, 6)}, t_end=0.3, dt=1e-3, chunk=2,
+              out=tmp_path, progress=False)
+    fresh = sweep(rig, **dict(kw, out=None))
+    with LosesRunTwo(2) as pool, pytest.warns(RuntimeWarning, match=r"runs \[2, 3\]"):
+        ds = sweep(rig, executor=pool, **kw)
+    assert list(ds["status"].values) == ["ok", "ok", "failed", "failed", "ok", "ok"]
+    assert "worker failed: BrokenProcessPool" in ds["error"].values[2]
+    assert np.isnan(ds["x"].isel(run=2)).all()
+    ok = [0, 1, 4, 5]
+    np.testing.assert_array_equal(ds["x"].isel(run=ok).values, fresh["x"].isel(run=ok).values)
+    again = sweep(rig, **kw)                               # the lost runs were not saved
+    assert list(again["status"].values) == ["ok"] * 6
+    np.testing.assert_array_equal(again["x"].values, fresh["x"].values)
+
+
+def test_a_warm_dask_client_serves_one_sweep_after_another(rig):
+    from distributed import Client, LocalCluster
+    kw = dict(grid={"orifice.A": AREAS}, t_end=0.3, dt=1e-3, chunk=1, progress=False)
+    ref = sweep(rig, **kw)
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        for _ in range(4):               # the same job each time: one scattered copy per sweep
+            ds = sweep(rig, executor=client, **kw)
+            assert list(ds["status"].values) == ["ok"] * 3
+            np.testing.assert_array_equal(ds["x"].values, ref["x"].values)
 
 
 def test_larger_orifice_area_rises_faster(rig):
