@@ -48,6 +48,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError, _check_number
 from .initialize import initial_point
+from .vectorized import VectorFunction
 from .simulate import (failure, input_jumps, inputs_reach_algebraics, _check_bounds, _choose_solver, _dataset, _diagnose,
                        _input_table, _scaled_dae, call_dense, input_profile, integrator_for)
 
@@ -444,7 +445,8 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                          connect: dict, measure: dict, params=None, controller_params=None,
                          inputs=None, init=None, start=None, fix=None, free=(), controller_init=None,
                          solver="auto", rtol=1e-6, atol=1e-6, options=None, loop="mapaccum",
-                         engine="auto", t0=0.0, variables="all") -> xr.Dataset:
+                         engine="auto", t0=0.0, variables="all",
+                         sensitivities=()) -> xr.Dataset:
     """Simulate ``plant`` (System or CompiledModel) under the sampled-data ``controller``.
 
     ``connect`` maps controller outputs to plant input paths (zero-order hold), or to a list
@@ -461,6 +463,9 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     history across samples, much faster), "casadi" as CasADi functions, where ``loop`` says
     "mapaccum" (one call for the whole run) or "python" (one call per sample); "auto" (default)
     takes "native" where it builds here. ``ds.attrs["engine"]`` says which ran.
+    ``sensitivities``: controller parameters (``"k_vib"`` or ``"digital.k_vib"``) whose forward
+    sensitivities IDAS integrates along (native engine): each declared output ``o`` gets
+    ``ds[sensitivity_name(o, "<controller>.<param>")]``, d(o)/d(param) on the output grid.
     Raises :class:`SimulationError` with the partial result (controller signals included).
     """
     if loop not in ("mapaccum", "python"):
@@ -479,6 +484,12 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     solver = _choose_solver(model, solver)
     if options and engine == "native":
         raise ModelError("solver options= apply to the CasADi engine; use engine='casadi'")
+    sens_index = _sensitivity_params(controller, sensitivities)
+    if sens_index and (engine == "casadi" or options):
+        raise ModelError("sensitivities= need the native engine (engine='native' or 'auto', "
+                         "no solver options=)")
+    if sens_index:
+        engine = "native"
     user_options = options
     connect = {o: tuple(v) if isinstance(v, (list, tuple)) else (v,)
                for o, v in dict(connect or {}).items()}
@@ -585,8 +596,13 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     if native is not None:
         flags = _line_flags(u0[L.tab_rows], slope[L.tab_rows], dt)
         flags[[g for g in jumps if g < N * m]] = 2
-        ACC, TRAJ, S, fail, done_k, stats = _run_native(native, acc0, D, flags, p, pc, rtol, atol,
-                                                        dt, reach_algebraics)
+        scale = [abs(pc[j]) if pc[j] != 0 else 1.0 for j in sens_index]
+        dirs = np.zeros((len(pc), len(sens_index)))
+        for c, (j, sc) in enumerate(zip(sens_index, scale)):
+            dirs[j, c] = sc                 # relative directions: sensitivities of order y
+        ACC, TRAJ, S, fail, done_k, stats, sens = _run_native(
+            native, acc0, D, flags, p, pc, rtol, atol, dt, reach_algebraics,
+            dirs if sens_index else None)
     else:
         ACC, TRAJ, S, fail, done_k = _run_casadi(L, chunks, loop, acc0, D, p, pc, meta)
         # CVODES/IDAS counters are not reachable through the composed MX function; what is known:
@@ -622,13 +638,88 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                        acc0, C, variables)
     ds = _results(model, controller, grid, Xall, U, Sg, p, meta, variables)
     _check_bounds(model, ds)
+    if sens_index:
+        ds = ds.assign(_output_sensitivities(model, controller, L, native, grid, Xall, U, p, pc,
+                                             C, ACC, sens, dirs, sens_index, scale))
     return ds
 
 
-def _run_native(native, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample):
-    """The whole loop in C: (ACC, TRAJ, S, fail, samples done, solver counters)."""
-    ACC, TRAJ, S, status = native.run(acc0, D, flags, p, pc, rtol, atol, dt,
-                                      reinit_each_sample=reinit_each_sample)
+def sensitivity_name(output, param) -> str:
+    """The Dataset variable of d(output)/d(param) (``param`` "<controller>.<name>")."""
+    return f"d_{output}_d_{param}"
+
+
+def _sensitivity_params(ctrl, names):
+    """Indices into the controller's parameters of the ``sensitivities=`` names."""
+    if isinstance(names, str):
+        names = [names]
+    paths = [q["path"] for q in ctrl.params]
+    out = []
+    for name in names or ():
+        short = name[len(ctrl.name) + 1:] if name.startswith(ctrl.name + ".") else name
+        if short not in paths:
+            raise ModelError(f"sensitivities: controller {ctrl.name} has no parameter {name!r}; "
+                             f"its parameters are {paths}")
+        out.append(paths.index(short))
+    return out
+
+
+def _output_sensitivities(model, ctrl, L, native, grid, Xall, U, p, pc, C, ACC, sens, dirs,
+                          sens_index, scale):
+    """{sensitivity_name: Variable}: d(output)/d(param) from the state sensitivities and the
+    held commands' (the final point's commands by the controller step's derivative)."""
+    ACCS, TRAJS = sens
+    nx, nz, nd, ny = L.sizes()
+    n, m, N = nx + nz, L.m, ACC.shape[1]
+    key = "output_sensitivity"
+    if key not in model.cache:
+        dx, dz, du = (ca.SX.sym(nm, v.numel()) for nm, v in (("dx", model.x), ("dz", model.z),
+                                                             ("du", model.u)))
+        d = ca.jtimes(model.out_exprs, ca.vertcat(model.x, model.z, model.u),
+                      ca.vertcat(dx, dz, du))
+        model.cache[key] = VectorFunction(ca.Function(
+            "out_sens", [model.t, model.x, model.z, model.u, model.p, dx, dz, du],
+            [ca.densify(d)]))
+    f = model.cache[key]
+    csens, _ = native.sensitivity_functions()
+    _, Nx, Nz = _scaled_dae(model)
+    sc = np.r_[Nx, Nz]
+    idx = np.minimum(np.arange(grid.size) // m, N)
+    p_ext = np.r_[p, 0.0]
+    a = ACC[:, -1]
+    out = {}
+    for c, j in enumerate(sens_index):
+        XS = np.zeros((n, grid.size))
+        XS[:, 1:] = TRAJS[:, :, c].reshape(n, m * N, order="F")
+        yhS = ACCS[n + nd:, :, c]
+        # the commands computed at t_N (held at the final point) and their sensitivity
+        _, yhS_N = csens(grid[-1], a[:n] / sc, ACC[n:n + nd, -1], a[n + nd:],
+                         U[L.tab_rows, -1] if L.tab_rows else ca.DM(0, 1), C[:, -1], p_ext, pc,
+                         ACCS[:n, -1, c] / sc, ACCS[n:n + nd, -1, c], yhS[:, -1], dirs[:, c])
+        Yh = np.hstack([yhS, np.asarray(yhS_N).reshape(-1, 1)])
+        US = np.zeros_like(U)
+        for r, jj in L.driven.items():
+            US[r] = Yh[jj][idx]
+        P = p[:, None] if f.supported else np.repeat(p[:, None], grid.size, axis=1)
+        D = f(grid[None, :], Xall[:nx], Xall[nx:], U, P, XS[:nx], XS[nx:], US)[0] / scale[c]
+        q = ctrl.params[j]
+        path = f"{ctrl.name}.{q['path']}"
+        for k, (name, unit, _) in enumerate(model.outputs):
+            out[sensitivity_name(name, path)] = xr.Variable("time", D[k], {
+                "units": f"({unit})/({q.get('unit') or '1'})",
+                "long_name": f"d({name})/d({path})", "sensitivity_of": name,
+                "with_respect_to": path})
+    return out
+
+
+def _run_native(native, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample,
+                directions=None):
+    """The whole loop in C: (ACC, TRAJ, S, fail, samples done, solver counters, (ACCS, TRAJS)
+    or None)."""
+    got = native.run(acc0, D, flags, p, pc, rtol, atol, dt,
+                     reinit_each_sample=reinit_each_sample, directions=directions)
+    ACC, TRAJ, S, status = got[:4]
+    sens = got[4:] or None
     done_k, flag = int(status[0]), int(status[1])
     fail = None
     if flag:
@@ -638,7 +729,7 @@ def _run_native(native, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sampl
     stats = {"nsteps": int(status[3]), "nfevals": int(status[4]), "njevals": int(status[5]),
              "netfails": int(status[6]), "nncfails": int(status[7]),
              "restarts": int((flags == 2).sum()) + (N if reinit_each_sample else 0)}
-    return ACC, TRAJ, S, fail, done_k, stats
+    return ACC, TRAJ, S, fail, done_k, stats, sens
 
 
 def _run_casadi(L, chunks, loop, acc0, D, p, pc, meta):

@@ -16,16 +16,23 @@ Beyond the thesis, :func:`tune_gradient` minimises the residual oscillation ener
     J(k) = mean over t >= t_stop of r(t)^2,   r = azimuth - (its mean over the last second)
 
 (``rms_azimuth**2`` of :func:`hydroflex.experiments.vibration_metrics`, the same residual)
-with its exact derivative dJ/dk from CasADi's forward (or adjoint) sensitivities through the
-IDAS integrators of the whole sampled loop: :class:`ClosedLoopCost` takes the loop that
-:func:`hydroflex.discrete.simulate_closed_loop` composes with ``mapaccum`` (one MX function
-per 20 ms sample: an IDAS call and the controller step), feeds the gain in symbolically and
-differentiates J through it; scipy's L-BFGS-B uses the exact gradient.
+with its exact derivative dJ/dk from forward sensitivities through the IDAS integration of
+the whole sampled loop; scipy's L-BFGS-B uses the exact gradient. :class:`ClosedLoopCost` has
+two engines:
 
-The sensitivity path needs IDAS to compute consistent initial values at every sample restart
-(``calc_ic``; the plain closed loop skips it for speed): without it the forward sensitivity
-solve fails at the first sample where the command depends on the gain. J then differs from
-the plain run's ``rms_azimuth**2`` by the solver tolerance (checked when the cost is built).
+``native`` (default)  :func:`hydroflex.discrete.simulate_closed_loop` with
+                      ``sensitivities=[gain]``: the compiled loop integrates dy/dk with IDAS's
+                      forward sensitivities between the samples, from CasADi-generated
+                      directional derivatives of the plant's residual, and carries them
+                      through each controller step (its CasADi derivative), one run with
+                      sensitivities costing about 1.6 plain runs.
+``casadi``            the loop that simulate_closed_loop composes with ``mapaccum`` (one MX
+                      function per 20 ms sample: an IDAS call and the controller step), the
+                      gain fed in symbolically, J differentiated by CasADi (``mode``
+                      "forward" or "adjoint") through its IDAS integrators. It needs IDAS's
+                      consistent-initialisation search at every sample restart (``calc_ic``)
+                      and fails where that search does (the digital loader, large gains);
+                      each gradient costs tens of seconds. Kept as the independent check.
 """
 from __future__ import annotations
 
@@ -202,13 +209,14 @@ class ClosedLoopCost:
     the feedback gain k, with dJ/dk by CasADi sensitivities through the closed loop.
 
     ``condition``: fixed values as in a closed-loop sweep (``"load.m"``,
-    ``"init.boom_joint.phi_rel"``, ``"prop.hp.tau"``, ...); ``mode``: "forward" (forward
-    sensitivities, one direction) or "adjoint" (reverse mode through the integrators).
+    ``"init.boom_joint.phi_rel"``, ``"prop.hp.tau"``, ...); ``engine``: "native" or "casadi"
+    (module docstring); ``mode`` (casadi engine): "forward" (forward sensitivities, one
+    direction) or "adjoint" (reverse mode through the integrators).
     Counters: ``n_cost`` and ``n_gradient`` evaluations, ``time_cost`` and ``time_gradient``
     [s]; ``reference`` is the plain run's ``rms_azimuth**2`` at the gain it was built at."""
 
     def __init__(self, machine, scenario="lift-tilt", condition=None, *, damping=True,
-                 t_end=None, dt=1e-3, mode="forward", rtol=1e-6, atol=1e-6):
+                 t_end=None, dt=1e-3, mode="forward", engine="native", rtol=1e-6, atol=1e-6):
         from .discrete import simulate_closed_loop  # noqa: F401  (the loop it composes)
         from .experiments import scenario as named
         from .initialize import initial_point, model_initialization
@@ -216,7 +224,16 @@ class ClosedLoopCost:
         from .sweep import _closed_loop_setup, classify_path
         if mode not in ("forward", "adjoint"):
             raise ModelError(f"mode must be 'forward' or 'adjoint', not {mode!r}")
+        if engine not in ("native", "casadi"):
+            raise ModelError(f"engine must be 'native' or 'casadi', not {engine!r}")
+        if engine == "native" and mode == "adjoint":
+            raise ModelError("mode='adjoint' needs engine='casadi' (the native engine "
+                             "integrates forward sensitivities)")
+        self.engine = engine
         condition = dict(condition or {})
+        if engine == "native":
+            self._init_native(machine, scenario, condition, damping, t_end, dt, rtol, atol)
+            return
         model, cl, _ = _closed_loop_setup(machine, scenario, ["azimuth"], t_end, dt, condition,
                                           damping, False,
                                           {"options": {"calc_ic": True}, "rtol": rtol,
@@ -298,6 +315,42 @@ class ClosedLoopCost:
                                f"gives rms_azimuth^2 = {self.reference:.6g}; the layout of the "
                                "closed loop (hydroflex.discrete._Loop) has changed")
 
+    def _init_native(self, machine, scenario, condition, damping, t_end, dt, rtol, atol):
+        from .experiments import scenario as named
+        from .sweep import _closed_loop_setup, classify_path
+        model, cl, _ = _closed_loop_setup(machine, scenario, ["azimuth"], t_end, dt, condition,
+                                          damping, False, {"rtol": rtol, "atol": atol})
+        ctrl = cl.controller()[0]
+        self.machine, self.scenario, self.mode = cl.machine, scenario, "forward"
+        self.gain = f"{ctrl.name}.{GAINS[cl.machine]}"
+        self.condition = condition
+        if any(classify_path(ctrl, p) == ("controller", GAINS[cl.machine]) for p in condition):
+            raise ModelError(f"condition fixes the tuned gain {self.gain}; leave it out")
+        self.t_stop, self.t_end = named(scenario).t_stop, cl.t_end
+        self.n_cost = self.n_gradient = 0
+        self.time_cost = self.time_gradient = 0.0
+        t0 = _time.perf_counter()
+        self._run = lambda k, sens: cl.run(model, {} if k is None else {self.gain: k},
+                                           sensitivities=[self.gain] if sens else ())
+        ds = self._run(None, False)
+        self.reference = cl.metrics(ds)["rms_azimuth"] ** 2
+        self.k_built = float(json.loads(ds.attrs["controller_parameters"])[GAINS[cl.machine]])
+        self._run(self.k_built, True)          # builds the sensitivity libraries
+        self.time_build = _time.perf_counter() - t0
+
+    def _native_J(self, ds, with_gradient):
+        """J and dJ/dk from a run (its azimuth and, with sensitivities, d(azimuth)/dk)."""
+        from .discrete import sensitivity_name
+        t = ds.time.values
+        after, final = t >= self.t_stop, t >= t[-1] - 1.0
+        az = ds["azimuth"].values
+        r = az[after] - az[final].mean()
+        J = float(np.mean(r ** 2))
+        if not with_gradient:
+            return J
+        s = ds[sensitivity_name("azimuth", self.gain)].values
+        return J, float(2 * np.mean(r * (s[after] - s[final].mean())))
+
     @staticmethod
     def _loop(model, ctrl, cl):
         """The composed loop simulate_closed_loop cached on the plant for this controller and
@@ -315,7 +368,8 @@ class ClosedLoopCost:
     def cost(self, k) -> float:
         """J(k) [rad^2]."""
         t = _time.perf_counter()
-        J = float(self._J(float(k)))
+        J = self._native_J(self._run(float(k), False), False) if self.engine == "native" \
+            else float(self._J(float(k)))
         self.n_cost += 1
         self.time_cost += _time.perf_counter() - t
         return J
@@ -324,7 +378,10 @@ class ClosedLoopCost:
         """(J(k), dJ/dk) by sensitivities ([rad^2], [rad^2 per unit of k])."""
         t = _time.perf_counter()
         try:
-            J, dJ = (float(v) for v in self._dJ(float(k)))
+            if self.engine == "native":
+                J, dJ = self._native_J(self._run(float(k), True), True)
+            else:
+                J, dJ = (float(v) for v in self._dJ(float(k)))
         except RuntimeError as err:
             raise RuntimeError(f"ClosedLoopCost: the {self.mode} sensitivity solve failed at "
                                f"{self.gain} = {float(k):.6g}"
@@ -353,11 +410,12 @@ class GradientTuning:
     wall_time: float
     message: str
     mode: str
+    engine: str = "native"
     history: list = field(default_factory=list)
     fallbacks: list = field(default_factory=list)   # [(gain, error)]: gradient by differences
 
     def summary(self) -> str:
-        return (f"{self.machine}: {self.gain_path} = {self.gain:.4g} (gradient, {self.mode}), "
+        return (f"{self.machine}: {self.gain_path} = {self.gain:.4g} (gradient, {self.engine} {self.mode}), "
                 f"rms_azimuth {self.rms * 1e3:.4g} mrad after {self.nit} iterations, "
                 f"{self.n_gradient} gradient and {self.n_cost} cost evaluations, "
                 f"{self.wall_time:.1f} s ({self.message})"
@@ -366,12 +424,12 @@ class GradientTuning:
 
 
 def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bounds=None,
-                  mode="forward", damping=True, t_end=None, maxiter=15, rtol=1e-6, atol=1e-6,
-                  gtol=1e-3, costs=None) -> GradientTuning:
+                  mode="forward", engine="native", damping=True, t_end=None, maxiter=15,
+                  rtol=1e-6, atol=1e-6, gtol=1e-3, costs=None) -> GradientTuning:
     """Minimise the mean over ``conditions`` (a list of {path: value}, default one nominal
     condition) of J(k), the residual azimuth energy, over ``machine``'s feedback gain k with
-    scipy's L-BFGS-B and the exact gradient (:class:`ClosedLoopCost`, ``mode`` "forward" or
-    "adjoint"). ``x0``: start gain (default: the controller's); ``bounds``: (lo, hi) (default
+    scipy's L-BFGS-B and the exact gradient (:class:`ClosedLoopCost`, ``engine`` "native" or
+    "casadi", ``mode`` "forward" or "adjoint" for casadi). ``x0``: start gain (default: the controller's); ``bounds``: (lo, hi) (default
     0..10 x0). The gain is scaled by x0 and J by its value at x0; ``gtol`` applies to that
     scaled gradient. ``costs``: prebuilt ClosedLoopCost objects to reuse. Where the
     sensitivity solve fails (IDAS's consistent-initialisation line search can at large gains)
@@ -379,7 +437,7 @@ def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bo
     from scipy.optimize import minimize
     t = _time.perf_counter()
     costs = costs or [ClosedLoopCost(machine, scenario, c, damping=damping, t_end=t_end,
-                                     mode=mode, rtol=rtol, atol=atol)
+                                     mode=mode, engine=engine, rtol=rtol, atol=atol)
                       for c in (conditions or [{}])]
     k0 = float(costs[0].k_built if x0 is None else x0)
     if not k0 > 0:
@@ -416,4 +474,5 @@ def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bo
     return GradientTuning(costs[0].machine, costs[0].gain, k_opt, J, math.sqrt(J),
                           int(res.nit), sum(c.n_cost for c in costs),
                           sum(c.n_gradient for c in costs), _time.perf_counter() - t,
-                          str(res.message), mode, history, fallbacks)
+                          str(res.message), costs[0].mode, costs[0].engine, history,
+                          fallbacks)

@@ -14,7 +14,7 @@ from hydroflex.components import (Damper, Fixed, Force, Mass, Orifice, SignalFlo
                                   Tank, Volume)
 from hydroflex.components.control import PID, LowPass
 from hydroflex.components.signals import RealInput
-from hydroflex.discrete import Controller, simulate_closed_loop
+from hydroflex.discrete import Controller, sensitivity_name, simulate_closed_loop
 from hydroflex.native import available
 
 NATIVE, WHY_NOT = available()
@@ -100,6 +100,36 @@ def test_pid_position_loop_matches_an_independent_scipy_loop(engine):
     assert {"pos.ref", "pos.x", "pos.pid", "pos.pid.I", "pos.pid.D"} <= set(ds.data_vars)
     assert abs(float(ds["x"].sel(time=1.0)) - 0.1) < 5e-3     # tracks before the disturbance
     assert ds.attrs["solver_restarts_inside_samples"] == 1     # at the mid-sample table step
+
+
+@pytest.mark.skipif(not NATIVE, reason=WHY_NOT)
+def test_gain_sensitivities_match_differences_of_the_independent_scipy_loop(monkeypatch):
+    """d x(t) / d kp and d x(t) / d ki of the PID loop (IDAS forward sensitivities through the
+    plant, the controller step's derivative at each sample, the mid-sample restart) against
+    central differences of scipy_reference."""
+    ds = run(engine="native", sensitivities=["pid.kp", "pos.pid.ki"])
+    assert ds.attrs["engine"] == "native"
+    for q in ("kp", "ki"):
+        name = sensitivity_name("x", f"pos.pid.{q}")
+        assert ds[name].attrs["with_respect_to"] == f"pos.pid.{q}"
+        h = 1e-4 * GAINS[q]
+        monkeypatch.setitem(GAINS, q, GAINS[q] + h)
+        up = scipy_reference()[1]
+        monkeypatch.setitem(GAINS, q, GAINS[q] - 2 * h)
+        down = scipy_reference()[1]
+        monkeypatch.setitem(GAINS, q, GAINS[q] + h)
+        fd = (up - down) / (2 * h)
+        assert np.max(np.abs(fd)) > 1e-5                       # x does depend on the gain
+        assert np.max(np.abs(ds[name].values - fd)) < 1e-6 * np.max(np.abs(fd))
+    plain = run(engine="native")
+    assert np.max(np.abs(plain["x"].values - ds["x"].values)) < 1e-9
+
+
+def test_sensitivities_need_the_native_engine_and_a_named_parameter():
+    with pytest.raises(ModelError, match="native engine"):
+        run(engine="casadi", sensitivities=["pid.kp"])
+    with pytest.raises(ModelError, match="no parameter 'pid.kq'.*pid.kp"):
+        run(engine="native" if NATIVE else "auto", sensitivities=["pid.kq"])
 
 
 @pytest.mark.parametrize("engine", ENGINES)

@@ -8,6 +8,7 @@ import xarray as xr
 
 from hydroflex import ModelError
 from hydroflex import experiments as E
+from hydroflex.native import available
 from hydroflex.tuning import ANGLE_PATH, MASS_PATH, ClosedLoopCost, analyse, grid_search
 
 GAINS = np.linspace(0.0, 4e-7, 9)
@@ -53,8 +54,14 @@ def test_small_real_search_prefers_feedback_to_open_loop():
         grid_search("loader-prop", [1e-7], t_end=5.0)
 
 
-def test_sensitivity_gradient_matches_central_differences_and_the_plain_run():
-    cost = ClosedLoopCost("loader-prop", "lift-tilt", {"load.m": 150.0}, t_end=5.0)
+NATIVE, WHY_NOT = available()
+
+
+@pytest.mark.parametrize("engine", [
+    pytest.param("native", marks=pytest.mark.skipif(not NATIVE, reason=WHY_NOT)), "casadi"])
+def test_sensitivity_gradient_matches_central_differences_and_the_plain_run(engine):
+    cost = ClosedLoopCost("loader-prop", "lift-tilt", {"load.m": 150.0}, t_end=5.0,
+                          engine=engine)
     k = 1.8e-7
     J, dJ = cost.gradient(k)
     h = 1e-3 * k
@@ -65,6 +72,21 @@ def test_sensitivity_gradient_matches_central_differences_and_the_plain_run():
                          controller_params={"k_PL": k}).sel(time=slice(0, 5.0))
     rms = E.vibration_metrics(ref, E.SCENARIOS["lift-tilt"].t_stop)["rms_azimuth"]
     assert J == pytest.approx(rms ** 2, rel=1e-3)
-    assert cost.n_gradient == 1 and cost.n_cost >= 3
+    assert cost.n_gradient == 1 and cost.n_cost >= 2
     with pytest.raises(ModelError, match="mode must be"):
         ClosedLoopCost("loader-prop", mode="backward")
+    with pytest.raises(ModelError, match="adjoint.*casadi"):
+        ClosedLoopCost("loader-prop", mode="adjoint", engine="native")
+
+
+@pytest.mark.skipif(not NATIVE, reason=WHY_NOT)
+@pytest.mark.parametrize("k, mass", [(2e-10, 100.0), (4e-10, 150.0)])
+def test_digital_loader_k_vib_gradient_matches_central_differences(k, mass):
+    """The digital loader's k_vib (eq. 6.5), where the CasADi engine's consistent-
+    initialisation search fails: native forward sensitivities against differences of 1 %."""
+    cost = ClosedLoopCost("loader-digital", "lift-tilt", {"load.m": mass}, t_end=5.0)
+    J, dJ = cost.gradient(k)
+    h = 1e-2 * k
+    fd = (cost.cost(k + h) - cost.cost(k - h)) / (2 * h)
+    assert dJ < 0 and dJ == pytest.approx(fd, rel=6e-2)
+    assert J == pytest.approx(cost.cost(k), rel=1e-6)       # a plain run gives the same J

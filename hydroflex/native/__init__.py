@@ -37,7 +37,7 @@ __all__ = ["available", "NativeError", "NativeLoop", "cache_dir"]
 
 _HERE = Path(__file__).resolve().parent
 _DRIVER = _HERE / "closed_loop.c"
-_LIBS = ["-lsundials_ida", "-lsundials_sunlinsolklu", "-lsundials_sunmatrixsparse",
+_LIBS = ["-lsundials_idas", "-lsundials_sunlinsolklu", "-lsundials_sunmatrixsparse",
          "-lsundials_nvecserial", "-lm"]
 _LOCK = threading.Lock()
 _STATE: dict = {}
@@ -102,7 +102,7 @@ def _driver():
                 lib = ctypes.CDLL(str(path))
                 f = lib.hf_closed_loop
                 f.restype = ctypes.c_int
-                f.argtypes = [ctypes.POINTER(ctypes.c_void_p)] + [ctypes.c_void_p] * 11
+                f.argtypes = [ctypes.POINTER(ctypes.c_void_p)] + [ctypes.c_void_p] * 15
                 _STATE["driver"] = (lib, f)
             except (NativeError, OSError) as err:
                 _STATE["driver"] = NativeError(str(err))
@@ -147,11 +147,22 @@ def _plant_functions(model):
     return res, jac
 
 
-def _plant_library(model):
-    key = "native_plant"
+def _plant_library(model, sensitivities=False):
+    """The plant's residual and Jacobian, or (``sensitivities``) its directional derivative
+    hf_sres(t, y, yp, p, u, yS, ypS, uS) -> dr/dy yS + dr/dyp ypS + dr/du uS, compiled."""
+    key = "native_plant_sens" if sensitivities else "native_plant"
     if key not in model.cache:
         res, jac = _plant_functions(model)
-        path = _build(f"plant_{_safe(model.name)}", _codegen("hf_plant", [res, jac]), False, "-O1")
+        if sensitivities:
+            t, y, yp, p, u = res.sx_in()
+            yS, ypS, uS = (ca.SX.sym(n, v.numel()) for n, v in (("yS", y), ("ypS", yp),
+                                                                 ("uS", u)))
+            rS = ca.jtimes(res(t, y, yp, p, u), ca.vertcat(y, yp, u), ca.vertcat(yS, ypS, uS))
+            funs = [ca.Function("hf_sres", [t, y, yp, p, u, yS, ypS, uS], [ca.densify(rS)])]
+            name = f"plant_sens_{_safe(model.name)}"
+        else:
+            funs, name = [res, jac], f"plant_{_safe(model.name)}"
+        path = _build(name, _codegen("hf_plant", funs), False, "-O1")
         model.cache[key] = ctypes.CDLL(str(path))
     return model.cache[key]
 
@@ -202,6 +213,7 @@ class NativeLoop:
         else:
             uv = ca.SX(0, 1)
         uvec = ca.Function("hf_uvec", [yh, u0c, slc, tk, off], [uv])
+        self.ctrl_fun, self.uvec_fun = ctrl, uvec
         self.ns = s.numel()
         path = _build(f"loop_{_safe(md.name)}_{_safe(L.ctrl.name)}",
                       _codegen("hf_loop", [ctrl, uvec]), False, "-O1")
@@ -214,14 +226,56 @@ class NativeLoop:
             ptr(self.loop, "hf_ctrl"), ptr(self.loop, "hf_ctrl_work"),
             ptr(self.loop, "hf_uvec"), ptr(self.loop, "hf_uvec_work"))
         self.sizes_fixed = (nx, nz, nd, ny, nu, nt, nc, L.m)
+        self._sens = None
 
-    def run(self, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample, max_steps=200000):
+    def sensitivity_functions(self):
+        """The controller step's directional derivative, as a CasADi function
+        hf_csens(tk, y, xd, yh, ucol0, ctab, p, pc, yS, xdS, yhS, pcS) -> (xdS_next, y_cmdS)
+        (scaled y), and the 15 function pointers of the driver with sensitivities (the
+        libraries are built on the first call)."""
+        if self._sens is None:
+            f = self.ctrl_fun
+            a = f.sx_in()
+            tk, y, xd, yh, u0c, ctab, p_ext, pc = a
+            dirs = [ca.SX.sym(n, v.numel()) for n, v in
+                    (("yS", y), ("xdS", xd), ("yhS", yh), ("pcS", pc))]
+            xd_next, ycmd, _ = f(*a)
+            wrt, seed = ca.vertcat(y, xd, yh, pc), ca.vertcat(*dirs)
+            csens = ca.Function("hf_csens", [*a, *dirs],
+                                [ca.densify(ca.jtimes(xd_next, wrt, seed)),
+                                 ca.densify(ca.jtimes(ycmd, wrt, seed))])
+            b = self.uvec_fun.sx_in()
+            yhS = ca.SX.sym("yhS", b[0].numel())
+            usens = ca.Function("hf_usens", [*b, yhS],
+                                [ca.densify(ca.jtimes(self.uvec_fun(*b), b[0], yhS))])
+            md = self.L.model
+            plant_s = _plant_library(md, sensitivities=True)
+            path = _build(f"loop_sens_{_safe(md.name)}_{_safe(self.L.ctrl.name)}",
+                          _codegen("hf_loop_sens", [csens, usens]), False, "-O1")
+            lib = ctypes.CDLL(str(path))
+            ptr = lambda lib, n: ctypes.cast(getattr(lib, n), ctypes.c_void_p).value
+            funs = (ctypes.c_void_p * 15)(*list(self.funs),
+                                          ptr(plant_s, "hf_sres"), ptr(plant_s, "hf_sres_work"),
+                                          ptr(lib, "hf_csens"), ptr(lib, "hf_csens_work"),
+                                          ptr(lib, "hf_usens"), ptr(lib, "hf_usens_work"))
+            self._sens = (csens, funs, (plant_s, lib))
+        return self._sens[0], self._sens[1]
+
+    def run(self, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample, max_steps=200000,
+            directions=None):
         """Run N = D.shape[1] samples. Returns ACC, TRAJ, S and status: samples done, IDA flag,
-        time reached, steps, residuals, Jacobians, error-test and Newton failures."""
+        time reached, steps, residuals, Jacobians, error-test and Newton failures; with
+        ``directions`` (npc, Ns) in the controller's parameters also ACCS (nacc, N, Ns) and
+        TRAJS ((nx+nz)*m, N, Ns), the forward sensitivities of ACC and TRAJ along them."""
         nx, nz, nd, ny, nu, nt, nc, m = self.sizes_fixed
         N = D.shape[1]
+        npc = len(self.L.ctrl.params)
+        dirs = np.zeros((npc, 0)) if directions is None else \
+            np.asfortranarray(np.asarray(directions, float).reshape(npc, -1))
+        Ns = dirs.shape[1]
+        funs = self.sensitivity_functions()[1] if Ns else self.funs
         sizes = np.array([nx, nz, nd, ny, nu, nt, nc, m, N, int(bool(reinit_each_sample)),
-                          self.ns], dtype=np.int64)
+                          self.ns, Ns, npc], dtype=np.int64)
         f64 = lambda a: np.asfortranarray(np.asarray(a, dtype=float))
         acc0, D = f64(acc0), f64(D)
         flags = np.ascontiguousarray(np.asarray(flags, dtype=np.int32).ravel())
@@ -233,7 +287,14 @@ class NativeLoop:
         TRAJ = np.zeros(((nx + nz) * m, N), order="F")
         S = np.zeros((self.ns, N), order="F")
         status = np.zeros(8)
+        ACCS = np.zeros((acc0.size, N, max(Ns, 1)), order="F")
+        TRAJS = np.zeros(((nx + nz) * m, N, max(Ns, 1)), order="F")
+        if dirs.size == 0:
+            dirs = np.zeros((1, 1), order="F")
         ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
-        self.run_c(self.funs, ptr(sizes), ptr(acc0), ptr(D), ptr(flags), ptr(self.scale),
-                   ptr(p_ext), ptr(pc), ptr(tol), ptr(ACC), ptr(TRAJ), ptr(S), ptr(status))
+        self.run_c(funs, ptr(sizes), ptr(acc0), ptr(D), ptr(flags), ptr(self.scale),
+                   ptr(p_ext), ptr(pc), ptr(tol), ptr(ACC), ptr(TRAJ), ptr(S), ptr(status),
+                   ptr(dirs), ptr(ACCS), ptr(TRAJS))
+        if Ns:
+            return ACC, TRAJ, S, status, ACCS, TRAJS
         return ACC, TRAJ, S, status

@@ -9,6 +9,15 @@
  *   hf_ctrl(tk, y, xd, yh, ucol0, ctab, p, pc) -> (xd_next, y_cmd, signals)
  *   hf_uvec(y_cmd, u0col, slcol, tk, off) -> u   the DAE input vector of one output interval
  *
+ * With Ns > 0 directions in the controller's parameters, IDAS integrates the forward
+ * sensitivities of the whole loop along (staggered corrector, in the error test): the plant's
+ * dy/dsigma between the samples, and through the controller step at each t_k the sensitivities
+ * of its states and of the held commands (three more generated functions, directional
+ * derivatives of the three above):
+ *   hf_sres(t, y, yp, p, u, yS, ypS, uS) -> rS
+ *   hf_csens(tk, y, xd, yh, ucol0, ctab, p, pc, yS, xdS, yhS, pcS) -> (xdS_next, y_cmdS)
+ *   hf_usens(y_cmd, u0col, slcol, tk, off, y_cmdS) -> uS
+ *
  * Unlike one solver call per sample, IDA keeps its history across sample instants: it stops
  * exactly at each t_k (IDASetStopTime) and continues with the new held commands. This is
  * valid when the commands act through states only (a spool, a valve opening, a displacement
@@ -19,8 +28,8 @@
 #include <string.h>
 #include <math.h>
 
-#include <ida/ida.h>
-#include <ida/ida_ls.h>
+#include <idas/idas.h>
+#include <idas/idas_ls.h>
 #include <nvector/nvector_serial.h>
 #include <sunmatrix/sunmatrix_sparse.h>
 #include <sundials/sundials_context.h>
@@ -66,6 +75,10 @@ typedef struct {
   const double *p;             /* [p; t_shift = 0] */
   const double *u;             /* the DAE input vector of the current interval */
   double *yp0;                 /* scratch: a zero vector */
+  hf_fun sres;                 /* sensitivities (Ns > 0): the residual's directional derivative */
+  int Ns;
+  long nuv;
+  const double *uS;            /* [nuv, Ns] the input vector's sensitivities */
 } hf_user;
 
 static int residual(realtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *user_data) {
@@ -83,6 +96,52 @@ static int residual(realtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *use
   double *r = N_VGetArrayPointer(rr);
   for (sunindextype i = 0; i < n; i++)
     if (!isfinite(r[i])) return 1;
+  return 0;
+}
+
+static int residual_sens(int Ns, realtype t, N_Vector yy, N_Vector yp, N_Vector rr,
+                         N_Vector *yS, N_Vector *ypS, N_Vector *rS, void *user_data,
+                         N_Vector t1, N_Vector t2, N_Vector t3) {
+  (void)rr; (void)t1; (void)t2; (void)t3;
+  hf_user *U = (hf_user *)user_data;
+  double tt = t;
+  for (int is = 0; is < Ns; is++) {
+    U->sres.arg[0] = &tt;
+    U->sres.arg[1] = N_VGetArrayPointer(yy);
+    U->sres.arg[2] = N_VGetArrayPointer(yp);
+    U->sres.arg[3] = U->p;
+    U->sres.arg[4] = U->u;
+    U->sres.arg[5] = N_VGetArrayPointer(yS[is]);
+    U->sres.arg[6] = N_VGetArrayPointer(ypS[is]);
+    U->sres.arg[7] = U->uS + is * U->nuv;
+    U->sres.res[0] = N_VGetArrayPointer(rS[is]);
+    if (U->sres.f(U->sres.arg, U->sres.res, U->sres.iw, U->sres.w, 0)) return -1;
+    sunindextype n = N_VGetLength(rS[is]);
+    double *r = N_VGetArrayPointer(rS[is]);
+    for (sunindextype i = 0; i < n; i++)
+      if (!isfinite(r[i])) return 1;
+  }
+  return 0;
+}
+
+/* yp (or ypS) consistent with y (yS) for the differential part: r_x at yp = 0 is -ode */
+static int start_derivatives(hf_user *U, realtype t, N_Vector yy, N_Vector yp, N_Vector rr,
+                             N_Vector *yS, N_Vector *ypS, N_Vector *rS, long nx) {
+  long n = N_VGetLength(yy);
+  double *YP = N_VGetArrayPointer(yp), *R = N_VGetArrayPointer(rr);
+  for (long i = 0; i < n; i++) YP[i] = 0.0;
+  if (residual(t, yy, yp, rr, U) < 0) return -1;
+  for (long i = 0; i < nx; i++) YP[i] = -R[i];
+  if (U->Ns == 0) return 0;
+  for (int is = 0; is < U->Ns; is++) {
+    double *P = N_VGetArrayPointer(ypS[is]);
+    for (long i = 0; i < n; i++) P[i] = 0.0;
+  }
+  if (residual_sens(U->Ns, t, yy, yp, rr, yS, ypS, rS, U, NULL, NULL, NULL) < 0) return -1;
+  for (int is = 0; is < U->Ns; is++) {
+    double *P = N_VGetArrayPointer(ypS[is]), *RS = N_VGetArrayPointer(rS[is]);
+    for (long i = 0; i < nx; i++) P[i] = -RS[i];
+  }
   return 0;
 }
 
@@ -116,9 +175,10 @@ static void add_counts(void *mem, double *counts) {
 }
 
 /* funs: hf_res, hf_res_work, hf_jac, hf_jac_work, hf_jac_sparsity_out, hf_ctrl, hf_ctrl_work,
- *       hf_uvec, hf_uvec_work (the generated functions and their work-size queries)
+ *       hf_uvec, hf_uvec_work (the generated functions and their work-size queries), and with
+ *       Ns > 0 hf_sres, hf_sres_work, hf_csens, hf_csens_work, hf_usens, hf_usens_work
  * Layout of the arrays (column-major, as numpy order="F"):
- *   sizes  = [nx, nz, nd, ny, nu, nt, nc, m, N, reinit_each_sample, ns]
+ *   sizes  = [nx, nz, nd, ny, nu, nt, nc, m, N, reinit_each_sample, ns, Ns, npc]
  *   acc0   [nx+nz+nd+ny]          x0, z0 (unscaled), controller states, commands before t0
  *   D      [1+2*nt*m+nc, N]       per sample: t_k, table-input lines (u0, slope per interval),
  *                                 the controller's table inputs at t_k
@@ -126,10 +186,13 @@ static void add_counts(void *mem, double *counts) {
  *                                 the interval before, 1 a new line (a kink), 2 a jump
  *   scale  [nx+nz]                nominal values (y = scale * y_scaled)
  *   p      [np+1], pc [npc], tol = [rtol, atol, dt, max_steps]
+ *   PCS    [npc, Ns]              the sensitivity directions in the controller's parameters
  * Results:
  *   ACC    [nx+nz+nd+ny, N]       after each sample: x, z, xd_next, commands held over it
  *   TRAJ   [(nx+nz)*m, N]         x, z at the m output points of each sample
  *   S      [ns, N]                the controller's signals at each sample
+ *   ACCS   [nx+nz+nd+ny, N, Ns]   d(ACC)/d(sigma) along each direction (Ns > 0)
+ *   TRAJS  [(nx+nz)*m, N, Ns]     d(TRAJ)/d(sigma)
  *   status [8]                    samples done, IDA flag (0 ok), time reached, and IDA's
  *                                 steps, residual evaluations, Jacobians, error-test failures,
  *                                 Newton convergence failures (summed over reinitialisations)
@@ -138,11 +201,14 @@ static void add_counts(void *mem, double *counts) {
 int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, const double *D,
                    const int *flags,
                    const double *scale, const double *p, const double *pc, const double *tol,
-                   double *ACC, double *TRAJ, double *S, double *status) {
+                   double *ACC, double *TRAJ, double *S, double *status,
+                   const double *PCS, double *ACCS, double *TRAJS) {
   const long nx = sizes[0], nz = sizes[1], nd = sizes[2], ny = sizes[3], nu = sizes[4];
   const long nt = sizes[5], nc = sizes[6], m = sizes[7], N = sizes[8];
   const int reinit_each_sample = (int)sizes[9];
   const long ns = sizes[10];
+  const int Ns = (int)sizes[11];
+  const long npc = sizes[12];
   const long n = nx + nz, nacc = nx + nz + nd + ny, nD = 1 + 2 * nt * m + nc;
   const long nuv = nu > 0 ? 2 * nu + 1 : 0;
   const double rtol = tol[0], atol = tol[1], dt = tol[2];
@@ -156,10 +222,14 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
   SUNContext sunctx = NULL;
   if (SUNContext_Create(NULL, &sunctx)) { status[1] = -100; return -100; }
   hf_user U;
-  hf_fun ctrl, uvec;
+  hf_fun ctrl, uvec, csens, usens;
   memset(&U, 0, sizeof U);
+  memset(&csens, 0, sizeof csens);
+  memset(&usens, 0, sizeof usens);
   if (fun_init(&U.res, funs[0], funs[1]) || fun_init(&U.jac, funs[2], funs[3]) ||
-      fun_init(&ctrl, funs[5], funs[6]) || fun_init(&uvec, funs[7], funs[8])) {
+      fun_init(&ctrl, funs[5], funs[6]) || fun_init(&uvec, funs[7], funs[8]) ||
+      (Ns > 0 && (fun_init(&U.sres, funs[9], funs[10]) || fun_init(&csens, funs[11], funs[12]) ||
+                  fun_init(&usens, funs[13], funs[14])))) {
     status[1] = -101; return -101;
   }
   /* CasADi's pattern: [nrow, ncol, colind[ncol+1], row[nnz]], or [nrow, ncol, 1] if dense */
@@ -171,15 +241,33 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
   double *y_new = calloc(ny > 0 ? ny : 1, sizeof(double));
   double *u = calloc(nuv > 0 ? nuv : 1, sizeof(double));
   double *zero = calloc(n, sizeof(double));
+  const int ns1 = Ns > 0 ? Ns : 1;
+  double *xdS = calloc((nd > 0 ? nd : 1) * ns1, sizeof(double));
+  double *xdS_next = calloc((nd > 0 ? nd : 1) * ns1, sizeof(double));
+  double *yhS = calloc((ny > 0 ? ny : 1) * ns1, sizeof(double));
+  double *yhS_new = calloc((ny > 0 ? ny : 1) * ns1, sizeof(double));
+  double *uS = calloc((nuv > 0 ? nuv : 1) * ns1, sizeof(double));
+  N_Vector *yS = NULL, *ypS = NULL, *rS = NULL;
   N_Vector yy = N_VNew_Serial(n, sunctx), yp = N_VNew_Serial(n, sunctx), id = N_VNew_Serial(n, sunctx);
   N_Vector rr = N_VNew_Serial(n, sunctx);
   SUNMatrix A = SUNSparseMatrix(n, n, nnz, CSC_MAT, sunctx);
   SUNLinearSolver LS = NULL;
   int initialised = 0;
   void *mem = IDACreate(sunctx);
-  if (!y || !xd || !yh || !xd_next || !y_new || !u || !zero || !yy || !yp || !id || !rr || !A || !mem) {
+  if (!y || !xd || !yh || !xd_next || !y_new || !u || !zero || !yy || !yp || !id || !rr || !A || !mem
+      || !xdS || !xdS_next || !yhS || !yhS_new || !uS) {
     flag = -102; goto done;
   }
+  if (Ns > 0) {
+    yS = N_VCloneVectorArray(Ns, yy);
+    ypS = N_VCloneVectorArray(Ns, yy);
+    rS = N_VCloneVectorArray(Ns, yy);
+    if (!yS || !ypS || !rS) { flag = -102; goto done; }
+    for (int is = 0; is < Ns; is++) { N_VConst(0.0, yS[is]); N_VConst(0.0, ypS[is]); }
+  }
+  U.Ns = Ns;
+  U.nuv = nuv;
+  U.uS = uS;
   U.sp = sp;
   U.dense = dense;
   U.p = p;
@@ -204,7 +292,16 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
     ctrl.arg[4] = u0t; ctrl.arg[5] = ctab; ctrl.arg[6] = p; ctrl.arg[7] = pc;
     ctrl.res[0] = xd_next; ctrl.res[1] = y_new; ctrl.res[2] = S + k * ns;
     if (ctrl.f(ctrl.arg, ctrl.res, ctrl.iw, ctrl.w, 0)) { flag = -103; goto done; }
+    for (int is = 0; is < Ns; is++) {     /* through the step: d(xd_next), d(y_cmd) */
+      csens.arg[0] = &ttk; csens.arg[1] = Y; csens.arg[2] = xd; csens.arg[3] = yh;
+      csens.arg[4] = u0t; csens.arg[5] = ctab; csens.arg[6] = p; csens.arg[7] = pc;
+      csens.arg[8] = N_VGetArrayPointer(yS[is]); csens.arg[9] = xdS + is * nd;
+      csens.arg[10] = yhS + is * ny; csens.arg[11] = PCS + is * npc;
+      csens.res[0] = xdS_next + is * nd; csens.res[1] = yhS_new + is * ny;
+      if (csens.f(csens.arg, csens.res, csens.iw, csens.w, 0)) { flag = -103; goto done; }
+    }
     memcpy(yh, y_new, ny * sizeof(double));
+    if (Ns > 0) memcpy(yhS, yhS_new, ny * Ns * sizeof(double));
     double t_stop = tk;
     for (long j = 0; j < m; j++) {
       const long g = k * m + j;
@@ -216,13 +313,17 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
         uvec.arg[3] = &ttk; uvec.arg[4] = &off;
         uvec.res[0] = u;
         if (uvec.f(uvec.arg, uvec.res, uvec.iw, uvec.w, 0)) { flag = -104; goto done; }
+        for (int is = 0; is < Ns; is++) {
+          usens.arg[0] = yh; usens.arg[1] = u0t + j * nt; usens.arg[2] = slt + j * nt;
+          usens.arg[3] = &ttk; usens.arg[4] = &off; usens.arg[5] = yhS + is * ny;
+          usens.res[0] = uS + is * nuv;
+          if (usens.f(usens.arg, usens.res, usens.iw, usens.w, 0)) { flag = -104; goto done; }
+        }
       }
       const int restart = !initialised || flags[g] == 2 || (j == 0 && reinit_each_sample);
       if (restart) {
+        if (start_derivatives(&U, t, yy, yp, rr, yS, ypS, rS, nx)) { flag = -105; goto done; }
         if (!initialised) {
-          residual(t, yy, yp, rr, &U);               /* yp = 0 here: r_x = -ode */
-          double *R = N_VGetArrayPointer(rr);
-          for (long i = 0; i < nx; i++) YP[i] = -R[i];
           if (IDAInit(mem, residual, t, yy, yp)) { flag = -105; goto done; }
           IDASStolerances(mem, rtol, atol);
           IDASetUserData(mem, &U);
@@ -233,14 +334,15 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
           if (!LS || IDASetLinearSolver(mem, LS, A) || IDASetJacFn(mem, jacobian)) {
             flag = -106; goto done;
           }
+          if (Ns > 0 && (IDASensInit(mem, Ns, IDA_STAGGERED, residual_sens, yS, ypS) ||
+                         IDASensEEtolerances(mem) || IDASetSensErrCon(mem, SUNTRUE))) {
+            flag = -108; goto done;
+          }
           initialised = 1;
         } else {
-          for (long i = 0; i < n; i++) YP[i] = 0.0;
-          residual(t, yy, yp, rr, &U);
-          double *R = N_VGetArrayPointer(rr);
-          for (long i = 0; i < nx; i++) YP[i] = -R[i];
           add_counts(mem, counts);
           if (IDAReInit(mem, t, yy, yp)) { flag = -107; goto done; }
+          if (Ns > 0 && IDASensReInit(mem, IDA_STAGGERED, yS, ypS)) { flag = -108; goto done; }
         }
         if (nz > 0 && (flags[g] == 2 || reinit_each_sample)) {
           flag = IDACalcIC(mem, IDA_YA_YDP_INIT, tout);
@@ -262,12 +364,29 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
       flag = 0;
       double *traj = TRAJ + k * (n * m) + j * n;
       for (long i = 0; i < n; i++) traj[i] = Y[i] * scale[i];
+      if (Ns > 0) {
+        realtype ts;
+        if (IDAGetSens(mem, &ts, yS)) { flag = -109; goto done; }
+        for (int is = 0; is < Ns; is++) {
+          const double *ys = N_VGetArrayPointer(yS[is]);
+          double *trs = TRAJS + (is * N + k) * (n * m) + j * n;
+          for (long i = 0; i < n; i++) trs[i] = ys[i] * scale[i];
+        }
+      }
     }
     double *acc = ACC + k * nacc;
     for (long i = 0; i < n; i++) acc[i] = Y[i] * scale[i];
     memcpy(acc + n, xd_next, nd * sizeof(double));
     memcpy(acc + n + nd, yh, ny * sizeof(double));
     memcpy(xd, xd_next, nd * sizeof(double));
+    for (int is = 0; is < Ns; is++) {
+      const double *ys = N_VGetArrayPointer(yS[is]);
+      double *accs = ACCS + (is * N + k) * nacc;
+      for (long i = 0; i < n; i++) accs[i] = ys[i] * scale[i];
+      memcpy(accs + n, xdS_next + is * nd, nd * sizeof(double));
+      memcpy(accs + n + nd, yhS + is * ny, ny * sizeof(double));
+    }
+    if (Ns > 0) memcpy(xdS, xdS_next, nd * Ns * sizeof(double));
     k_done = k + 1;
   }
 
@@ -284,8 +403,13 @@ done:
   if (yp) N_VDestroy(yp);
   if (id) N_VDestroy(id);
   if (rr) N_VDestroy(rr);
+  if (yS) N_VDestroyVectorArray(yS, Ns);
+  if (ypS) N_VDestroyVectorArray(ypS, Ns);
+  if (rS) N_VDestroyVectorArray(rS, Ns);
   free(y); free(xd); free(yh); free(xd_next); free(y_new); free(u); free(zero);
+  free(xdS); free(xdS_next); free(yhS); free(yhS_new); free(uS);
   fun_free(&U.res); fun_free(&U.jac); fun_free(&ctrl); fun_free(&uvec);
+  if (Ns > 0) { fun_free(&U.sres); fun_free(&csens); fun_free(&usens); }
   SUNContext_Free(&sunctx);
   return flag;
 }
