@@ -318,8 +318,9 @@ class ClosedLoop:
             {"plant": plant, "controller": cparams, "init": init}[kind][key] = v
         return plant, cparams, init
 
-    def run(self, model, row):
-        """One closed-loop run: the simulate_closed_loop Dataset (raises SimulationError)."""
+    def run(self, model, row, sensitivities=()):
+        """One closed-loop run: the simulate_closed_loop Dataset (raises SimulationError);
+        ``sensitivities``: controller parameters to differentiate the outputs by."""
         from .discrete import simulate_closed_loop
         from .experiments import scenario
         from .initialize import model_initialization
@@ -332,7 +333,8 @@ class ClosedLoop:
         return simulate_closed_loop(model, ctrl, self.t_end, self.dt, connect=connect,
                                     measure=measure, params=plant, controller_params=cparams,
                                     inputs={**sc.joystick, **sc.plant_inputs},
-                                    variables=self.variables, **kw, **self.sim)
+                                    variables=self.variables, sensitivities=sensitivities,
+                                    **kw, **self.sim)
 
     def metrics(self, ds):
         from .experiments import scenario, vibration_metrics
@@ -777,6 +779,7 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
                workers, scheduler, out, chunk, progress):
     """The part every sweep shares: resume from ``out``, run what is missing chunk by chunk
     (saving each), assemble, add the user's metrics, write ``out/sweep.nc``."""
+    _executor_kind(executor, scheduler)        # before anything is written to out
     store = None
     if out is not None:
         store = _Store(out, fingerprint, {"model": model.name, "parameters": paths,
@@ -807,15 +810,29 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     return ds
 
 
-def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
-    """Run the todo rows in chunks on the executor; ``on_done(results)`` as each chunk ends."""
-    kind = executor if isinstance(executor, str) else (
-        "dask" if type(executor).__module__.startswith("distributed") else "pool")
+def _executor_kind(executor, scheduler) -> str:
+    """"serial", "threads", "processes", "dask" or "pool" (a given concurrent.futures
+    executor); raises ModelError naming what is wrong before anything runs or is written."""
+    if isinstance(executor, str):
+        kind = executor
+    elif type(executor).__module__.startswith("distributed"):
+        kind = "dask"
+    elif isinstance(executor, cf.Executor):
+        kind = "pool"
+    else:
+        kind = None
     if kind not in EXECUTORS + ("pool",):
         raise ModelError(f"executor must be one of {list(EXECUTORS)}, a concurrent.futures "
                          f"executor or a distributed.Client, not {executor!r}")
     if scheduler is not None and kind != "dask":
-        raise ModelError("scheduler= needs executor='dask'")
+        raise ModelError("a scheduler address (scheduler=, --scheduler) needs the dask "
+                         "executor")
+    return kind
+
+
+def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
+    """Run the todo rows in chunks on the executor; ``on_done(results)`` as each chunk ends."""
+    kind = _executor_kind(executor, scheduler)
     local = kind in ("serial", "threads")
     if chunk:
         size = int(chunk)
@@ -839,25 +856,15 @@ def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
     own = kind == "processes"
     pool = cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) \
         if own else executor
-    futures = {}
+    futures, lost = {}, []
     try:
         for piece in pieces:
             try:
                 futures[pool.submit(_remote_chunk, job, piece)] = piece
             except RuntimeError as err:     # a broken pool takes no more work
-                _lost(piece, err, s, on_done)
+                lost.append(_lost(piece, err, s, on_done))
                 bar.update(len(piece))
-        for fut in cf.as_completed(futures):
-            try:
-                results = fut.result()
-            except ModelError:
-                raise                       # a bad argument: the same for every run
-            except Exception as err:        # the worker died or the pool broke
-                _lost(futures[fut], err, s, on_done)
-                results = futures[fut]
-            else:
-                on_done(results)
-            bar.update(len(results))
+        _collect(cf.as_completed(futures), futures, s, on_done, bar, lost)
     finally:
         for fut in futures:
             fut.cancel()
@@ -865,14 +872,38 @@ def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
             pool.shutdown(cancel_futures=True)
 
 
-def _lost(piece, err, s, on_done):
+def _collect(done_futures, futures, s, on_done, bar, lost):
+    """Hand each finished chunk to ``on_done``; a chunk whose worker failed is recorded as
+    failed (:func:`_lost`) and the others go on, unless no chunk came back at all."""
+    ok = 0
+    for fut in done_futures:
+        try:
+            results = fut.result()
+        except ModelError:
+            raise                           # a bad argument: the same for every run
+        except Exception as err:            # the worker died, the pool broke, a lost task
+            lost.append(_lost(futures[fut], err, s, on_done))
+            bar.update(len(futures[fut]))
+            continue
+        ok += 1
+        on_done(results)
+        bar.update(len(results))
+    if lost and not ok:
+        raise RuntimeError(
+            f"sweep: every worker failed ({lost[0]}); nothing was computed. A script that "
+            "runs a sweep on processes or Dask must start it under "
+            "`if __name__ == \"__main__\":` (the workers import the script)")
+
+
+def _lost(piece, err, s, on_done) -> str:
     """Record the runs of a chunk whose worker failed as failed (not saved: a resumed sweep
-    computes them again) and warn; the other chunks go on."""
+    computes them again) and warn; returns the message."""
     msg = f"worker failed: {type(err).__name__}: {err}"
     warnings.warn(f"sweep: runs {[i for i, _ in piece]} not computed ({msg})", RuntimeWarning,
-                  stacklevel=4)
+                  stacklevel=5)
     on_done([(i, "failed", msg, "", np.full((len(s.outputs), s.grid.size), np.nan))
              for i, _ in piece], persist=False)
+    return msg
 
 
 def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
@@ -890,17 +921,7 @@ def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
         job_f = client.scatter(job, broadcast=True, hash=False)
         futures = {client.submit(_remote_chunk, job_f, piece, pure=False): piece
                    for piece in pieces}
-        for fut in as_completed(futures):
-            try:
-                results = fut.result()
-            except ModelError:
-                raise
-            except Exception as err:        # a lost worker or a cancelled task
-                _lost(futures[fut], err, s, on_done)
-                results = futures[fut]
-            else:
-                on_done(results)
-            bar.update(len(results))
+        _collect(as_completed(futures), futures, job.settings, on_done, bar, [])
     finally:
         if own:
             cluster = client.cluster

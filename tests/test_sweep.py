@@ -136,6 +136,47 @@ def test_a_lost_worker_fails_its_runs_only_and_a_resume_computes_them(rig, tmp_p
     np.testing.assert_array_equal(again["x"].values, fresh["x"].values)
 
 
+def _workers_lose_run_one():
+    """Run on each Dask worker: its chunk holding run 1 raises as a dying worker would."""
+    real = hs.run_chunk
+
+    def flaky(model, s, rows, threads=1):
+        if any(i == 1 for i, _ in rows):
+            raise OSError("simulated worker failure")
+        return real(model, s, rows, threads)
+    hs.run_chunk = flaky
+
+
+def test_a_failing_dask_worker_fails_its_runs_only(rig):
+    from distributed import Client, LocalCluster
+    kw = dict(grid={"orifice.A": AREAS}, t_end=0.3, dt=1e-3, chunk=1, progress=False)
+    ref = sweep(rig, **kw)
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        client.run(_workers_lose_run_one)
+        with pytest.warns(RuntimeWarning, match=r"runs \[1\] not computed"):
+            ds = sweep(rig, executor=client, **kw)
+    assert list(ds["status"].values) == ["ok", "failed", "ok"]
+    assert "worker failed: OSError: simulated worker failure" in ds["error"].values[1]
+    np.testing.assert_array_equal(ds["x"].isel(run=[0, 2]).values, ref["x"].isel(run=[0, 2]).values)
+
+
+class LosesEverything(cf.ThreadPoolExecutor):
+    def submit(self, fn, job, rows):
+        fut = cf.Future()
+        fut.set_exception(BrokenProcessPool("a process terminated abruptly"))
+        return fut
+
+
+def test_a_sweep_whose_workers_all_fail_says_so_and_how_a_script_avoids_it(rig, tmp_path):
+    with LosesEverything(1) as pool, pytest.warns(RuntimeWarning), \
+            pytest.raises(RuntimeError, match="every worker failed.*__main__"):
+        sweep(rig, grid={"orifice.A": AREAS}, t_end=0.3, executor=pool, progress=False)
+    with pytest.raises(ModelError, match="executor must be one of"):
+        sweep(rig, grid={"orifice.A": AREAS}, t_end=0.3, executor=4, out=tmp_path / "o")
+    assert not (tmp_path / "o").exists()                   # nothing written for a bad call
+
+
 def test_a_warm_dask_client_serves_one_sweep_after_another(rig):
     from distributed import Client, LocalCluster
     kw = dict(grid={"orifice.A": AREAS}, t_end=0.3, dt=1e-3, chunk=1, progress=False)
