@@ -160,8 +160,9 @@ def build_parser():
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    args = None
     try:
+        args = build_parser().parse_args(argv)
         args.func(args)
     except (ModelError, ValueError) as err:
         print(f"hydroflex: error: {err}", file=sys.stderr)
@@ -169,6 +170,11 @@ def main(argv=None):
     except RuntimeError as err:          # solver failures (SimulationError) and the like
         print(f"hydroflex: error: {err}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        out = getattr(args, "out", None) if getattr(args, "command", None) == "sweep" else None
+        print("hydroflex: interrupted" + (f"; finished chunks are kept in {out}, rerun the same "
+                                          "command to resume" if out else ""), file=sys.stderr)
+        return 130
     return 0
 
 

@@ -19,6 +19,7 @@ with every original variable available as an expression of ``(t, x, z, u, p)``.
 """
 from __future__ import annotations
 
+import difflib
 import re
 import sys
 import time as _time
@@ -205,6 +206,21 @@ class Flat:
                                              f"{p.path}.{name} == {group[0].path}.{name}"))
 
 
+def _close_paths(path: str, paths: list[str], n: int = 6) -> list[str]:
+    """Up to ``n`` of ``paths`` resembling ``path``: case-insensitive exact matches first, then
+    :func:`difflib.get_close_matches` on the lower-cased paths, then paths with the same last
+    name (a parameter of another component)."""
+    lower: dict[str, list[str]] = {}
+    for q in paths:
+        lower.setdefault(q.lower(), []).append(q)
+    close = list(lower.get(path.lower(), []))
+    for low in difflib.get_close_matches(path.lower(), list(lower), n=n, cutoff=0.6):
+        close.extend(q for q in lower[low] if q not in close)
+    leaf = path.lower().rsplit(".", 1)[-1]
+    close.extend(q for q in paths if q.lower().rsplit(".", 1)[-1] == leaf and q not in close)
+    return close[:n]
+
+
 # ----------------------------------------------------------------------------- compiled model
 @dataclass
 class CompiledModel:
@@ -241,7 +257,7 @@ class CompiledModel:
         for i, fv in enumerate(self.params):
             if fv.path == path:
                 return i
-        close = [fv.path for fv in self.params if path.split(".")[-1] in fv.path][:8]
+        close = _close_paths(path, [fv.path for fv in self.params])
         raise ModelError(f"model {self.name!r} has no parameter {path!r}"
                          + (f"; did you mean one of {close}?" if close else ""))
 

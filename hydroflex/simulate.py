@@ -317,7 +317,7 @@ def _warn_bounds(model, violations):
 def simulate(model, t_end: float | None = None, dt: float | None = None, *, solver="auto",
              rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init=None,
              fix=None, free=(), t0=0.0, options=None, variables="all") -> xr.Dataset:
-    """Simulate ``model`` (a System or a CompiledModel) from t0 to t_end with output step dt.
+    """Simulate ``model`` (a System, CompiledModel or shipped model name) from t0 to t_end, step dt.
 
     ``rtol``/``atol`` apply to states scaled by their nominal values; ``params`` maps dotted
     parameter paths to values; ``inputs`` maps input paths to constants, tables or callables
@@ -329,6 +329,9 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     """
     if variables not in ("all", "outputs"):
         raise ModelError(f"variables must be 'all' or 'outputs', not {variables!r}")
+    if isinstance(model, str):
+        from .models import load_model
+        model = load_model(model)
     if isinstance(model, Component):
         de = model.__dict__.get("default_experiment", {})
         model = compile_model(model)

@@ -1,7 +1,10 @@
 """The compiler: index reduction against hand-reduced equivalents, and errors in user words."""
+import ast
+
 import numpy as np
 import pytest
 
+import hydroflex
 from hydroflex import (Component, ModelError, Param, StructureError, System, Var, compile_model,
                        der, simulate)
 from hydroflex.components import (Cylinder, Damper, Fixed, FlowSource, Mass, Orifice,
@@ -235,3 +238,17 @@ def test_two_cylinders_on_one_node_conserve_oil():
     assert float(np.abs(node).max()) < 1e-12
     np.testing.assert_allclose(ds["c2.p_a"], ds["c1.p_a"])
     assert 0.0 < float(ds["c1.x"].min()) and float(ds["c1.x"].max()) < 0.21   # stays physical
+
+
+def test_unknown_parameter_suggests_case_insensitive_and_close_paths():
+    model = compile_model(hydroflex.load_model("rig"))
+    for wrong in ("orifice.a", "orifice.Area"):
+        with pytest.raises(ModelError, match=rf"no parameter '{wrong}'; did you mean one of "
+                                             r"\['orifice\.A'"):
+            model.param_index(wrong)
+    with pytest.raises(ModelError, match=r"'load\.mass'; did you mean .*'load\.m'"):
+        model.param_values({"load.mass": 1.0})
+    with pytest.raises(ModelError) as err:
+        model.param_index("cylinder.a")
+    close = ast.literal_eval(str(err.value).split("did you mean one of ")[1].rstrip("?"))
+    assert 0 < len(close) <= 6

@@ -169,3 +169,27 @@ def test_cli_simulate_and_bad_set(tmp_path):
         assert r.returncode != 0
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and word in lines[0], r.stderr
+
+
+def test_simulate_accepts_a_shipped_model_name():
+    by_name = simulate("rig", t_end=0.1, dt=1e-3)
+    direct = simulate(hydroflex.load_model("rig"), t_end=0.1, dt=1e-3)
+    np.testing.assert_array_equal(by_name["x"].values, direct["x"].values)
+
+
+def test_cli_ctrl_c_prints_one_line_and_exits_130(monkeypatch, capsys, tmp_path):
+    from hydroflex import cli, sweep
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "cmd_simulate", interrupted)
+    monkeypatch.setattr(sweep, "_cmd_sweep", interrupted)
+    with pytest.raises(SystemExit) as exit_:
+        sys.exit(cli.main(["simulate", "rig", "--out", str(tmp_path / "r.csv")]))
+    assert exit_.value.code == 130
+    assert capsys.readouterr().err == "hydroflex: interrupted\n"
+    out = tmp_path / "sw"
+    assert cli.main(["sweep", "rig", "--grid", "orifice.A=1e-5,2e-5", "--out", str(out)]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "interrupted" in err[0] and str(out) in err[0] \
+        and "resume" in err[0]
