@@ -247,14 +247,19 @@ CLOSED_LOOP_OPTIONS = ("solver", "rtol", "atol", "options", "engine")
 METRIC_SI = {"t_stop": ("s", "time the residual is measured from"),
              "peak_azimuth": ("rad", "peak residual azimuth"),
              "rms_azimuth": ("rad", "RMS residual azimuth"),
-             "zeta": ("1", "damping ratio (logarithmic decrement)"),
+             "zeta": ("1", "damping ratio (logarithmic decrement; NaN with too few swings)"),
              "settling_time": ("s", "settling time after t_stop"),
              "peak_tip_acc": ("m/s^2", "peak tip acceleration after t_stop"),
              "rms_tyre_front": ("m", "RMS front tyre deflection about its final value"),
              "rms_tyre_rear": ("m", "RMS rear tyre deflection about its final value"),
              "min_pressure": ("Pa", "lowest chamber pressure"),
+             "first_swing": ("rad", "peak residual azimuth in the first 0.3 s after t_stop"),
+             "rms_late": ("rad", "RMS residual azimuth after the first 0.3 s"),
+             "min_pB_after": ("Pa", "lowest B-chamber pressure (lift, tilt) after t_stop"),
              "wall_time": ("s", "wall time of the run (not executor-independent)")}
 _CONTROLLERS: dict = {}
+# each machine's vibration-feedback gain (eq. 6.3 on loader-prop, eq. 6.5 on loader-digital)
+FEEDBACK_GAINS = {"loader-prop": "k_PL", "loader-digital": "k_vib"}
 
 
 def machine_of(model) -> str:
@@ -425,6 +430,15 @@ def _closed_loop_fingerprint(model, cl: ClosedLoop, paths, values) -> str:
     return hashlib.sha256(json.dumps(desc, default=repr).encode()).hexdigest()
 
 
+def _check_damping_off(ctrl, machine, damping, paths):
+    """With damping off, a given feedback gain would silently turn the feedback back on."""
+    gain = FEEDBACK_GAINS.get(machine)
+    if damping is False and any(classify_path(ctrl, p) == ("controller", gain) for p in paths):
+        raise ModelError(f"damping off sets the feedback gain {ctrl.name}.{gain} to 0; giving "
+                         "it as well would turn the feedback back on. Use damping on and the "
+                         "gain 0 for the open loop")
+
+
 def _closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping, shaping,
                        options):
     """(plant, ClosedLoop, meta) of a named scenario sweep, every argument checked."""
@@ -450,6 +464,12 @@ def _closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping
     if t_end < sc.t_stop + 1.0:
         raise ModelError(f"scenario {scenario_name!r}: t_end = {t_end:g} s leaves no residual to "
                          f"measure; it must be at least t_stop + 1 s = {sc.t_stop + 1.0:g} s")
+    if t_end < sc.t_end:
+        warnings.warn(f"scenario {scenario_name!r}: t_end = {t_end:g} s is shorter than the "
+                      f"scenario's {sc.t_end:g} s; the metrics are RMS values over t_stop.."
+                      "t_end about the last second's mean, so they depend on t_end: compare "
+                      "runs of one t_end only", UserWarning, stacklevel=3)
+    _check_damping_off(ctrl, machine, damping, params or {})
     if outputs is None:
         outputs = [o[0] for o in model.outputs] + [f"{ctrl.name}.{o}" for o in ctrl.outputs]
     meta, mode = _closed_loop_meta(model, ctrl, list(outputs))
@@ -524,10 +544,15 @@ def _table(model, grid, samples, check=None):
     ``check(path)`` raises for a path that names nothing (default: a model parameter)."""
     if (grid is None) == (samples is None):
         raise ModelError("sweep needs exactly one of grid={path: values} or samples=table")
+    def numbers(where, p, v):
+        try:
+            return np.atleast_1d(np.asarray(v, float))
+        except (TypeError, ValueError):
+            raise ModelError(f"{where}: the values of {p!r} must be numbers, got {v!r}") from None
+
     if grid is not None:
         paths = list(grid)
-        values = list(itertools.product(*[np.atleast_1d(np.asarray(grid[p], float))
-                                          for p in paths]))
+        values = list(itertools.product(*[numbers("grid", p, grid[p]) for p in paths]))
     else:
         if hasattr(samples, "to_dict") and hasattr(samples, "columns"):     # a DataFrame
             samples = {c: samples[c].to_numpy() for c in samples.columns}
@@ -539,7 +564,7 @@ def _table(model, grid, samples, check=None):
                                      f"{sorted(paths)}; every row needs the same paths")
             samples = {p: [row[p] for row in samples] for p in paths}
         paths = list(samples)
-        cols = [np.atleast_1d(np.asarray(samples[p], float)) for p in paths]
+        cols = [numbers("samples", p, samples[p]) for p in paths]
         if len({c.size for c in cols}) > 1:
             raise ModelError("samples: every parameter needs the same number of values (got "
                              + ", ".join(f"{p}: {c.size}" for p, c in zip(paths, cols)) + ")")
@@ -593,8 +618,12 @@ class _Store:
         if path.exists():
             old = json.loads(path.read_text())
             if old.get("fingerprint") != fingerprint:
-                raise ModelError(f"{self.dir} holds a different sweep (model, table or settings "
-                                 "differ); give another out directory or remove it")
+                differ = [k for k in manifest if old.get(k) != manifest[k]]
+                raise ModelError(f"{self.dir} holds a different sweep ("
+                                 + (", ".join(f"{k}: {old.get(k)!r} there, {manifest[k]!r} here"
+                                              for k in differ) if differ else
+                                    "the values, settings or model differ")
+                                 + "); give another out directory or remove it")
         else:
             path.write_text(json.dumps({"fingerprint": fingerprint, **manifest}, indent=1))
 
@@ -723,6 +752,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
         ctrl = s.controller()[0]
         paths, values = _table(plant, grid, samples,
                                lambda p: _check_closed_loop_path(plant, ctrl, p))
+        _check_damping_off(ctrl, s.machine, damping, paths)
         clash = set(paths) & (set(s.outputs) | set(METRIC_SI) |
                               {"status", "error", "warning", "run", "time"})
         if clash:
@@ -780,6 +810,9 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     """The part every sweep shares: resume from ``out``, run what is missing chunk by chunk
     (saving each), assemble, add the user's metrics, write ``out/sweep.nc``."""
     _executor_kind(executor, scheduler)        # before anything is written to out
+    if workers is not None and not (isinstance(workers, (int, np.integer)) and workers >= 1):
+        raise ModelError(f"workers must be a whole number >= 1 (None: the CPU count), "
+                         f"not {workers!r}")
     store = None
     if out is not None:
         store = _Store(out, fingerprint, {"model": model.name, "parameters": paths,
@@ -992,23 +1025,27 @@ def register_cli(subparsers):
     """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
     s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; write "
                                             "DIR/sweep.nc (resumable)")
-    s.add_argument("model")
+    s.add_argument("model", help="a shipped model (hydroflex models), e.g. rig, loader-prop")
     s.add_argument("--grid", action="append", required=True, metavar="PATH=v1,v2,...",
                    help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
     s.add_argument("--output", action="append", help="result variable (default: the outputs)")
     s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
                    help="a thesis experiment on a loader under its controller (lift-tilt, "
-                        "lower-tilt, added-mass, impulse, lift, lower; grid paths: plant "
+                        "lower-tilt, added-mass, impulse, lift, lower, lower-fast; grid paths: plant "
                         "parameters, <controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
                         "init.boom_joint.phi_rel), or a scenario object or callable")
     s.add_argument("--damping", choices=["on", "off"],
                    help="pressure feedback (with a named --scenario; default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
-    s.add_argument("--t-end", type=float, default=None, help="end time [s]")
-    s.add_argument("--dt", type=float, default=None, help="output step [s]")
-    s.add_argument("--executor", default="serial", choices=EXECUTORS)
-    s.add_argument("--workers", type=int, default=None, help="threads or processes")
+    s.add_argument("--t-end", type=float, default=None,
+                   help="end time [s] (default: the scenario's or the model's)")
+    s.add_argument("--dt", type=float, default=None,
+                   help="output step [s] (default: the model's; 1 ms with --scenario)")
+    s.add_argument("--executor", default="serial", choices=EXECUTORS,
+                   help="where the runs go (default serial)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="threads, processes or Dask workers (default: the number of CPUs)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: local)")
     s.add_argument("--out", required=True, help="result directory (chunks/, sweep.nc)")
     s.set_defaults(func=_cmd_sweep)

@@ -46,8 +46,8 @@ import numpy as np
 import xarray as xr
 
 from .core import ModelError
+from .sweep import FEEDBACK_GAINS as GAINS      # machine -> its feedback gain's name
 
-GAINS = {"loader-prop": "k_PL", "loader-digital": "k_vib"}
 ANGLE_PATH = "init.boom_joint.phi_rel"
 MASS_PATH = "load.m"
 # objectives to maximise (the others are minimised)
@@ -72,7 +72,7 @@ class GainSearch:
     refined best gain (parabola through the best grid point and its neighbours) and, at the
     single gain best over all conditions, the objective and its excess over the condition's
     own best (``regret``); ``single_gain``; ``depends``: whether the best gain depends on
-    angle or mass (see :func:`analyse`)."""
+    angle or mass (see :func:`analyse`; None with a single condition)."""
 
     machine: str
     gain: str
@@ -81,7 +81,7 @@ class GainSearch:
     cost: xr.DataArray
     best: list
     single_gain: float
-    depends: bool
+    depends: bool | None
     reason: str
     wall_time: float = math.nan
     runs: int = 0
@@ -98,9 +98,9 @@ class GainSearch:
             lines.append(f"| {r['angle_deg']:g} | {r['mass']:g} | {r['best_gain']:.3g} | "
                          f"{r['refined_gain']:.3g} | {r['best_cost'] * f:.4g} | "
                          f"{r['cost_at_single'] * f:.4g} | {100 * r['regret']:.1f} % |")
+        verdict = {None: "undecided", True: "depends", False: "does not depend"}[self.depends]
         lines += ["", f"single gain for all conditions: {self.single_gain:.3g}; "
-                      f"{'depends' if self.depends else 'does not depend'} on angle and mass: "
-                      f"{self.reason}"]
+                      f"{verdict} on angle and mass: {self.reason}"]
         return "\n".join(lines)
 
 
@@ -125,6 +125,10 @@ def grid_search(machine, gains, angles_deg=(-20.0,), masses=(100.0,), *, scenari
         raise ModelError(f"grid_search: gains must be at least two increasing values, got "
                          f"{gains!r}")
     path = gain_path(machine)
+    from .experiments import METRIC_UNITS
+    if objective not in METRIC_UNITS:
+        raise ModelError(f"grid_search: objective {objective!r} is not a scenario metric; the "
+                         f"metrics are {list(METRIC_UNITS)}")
     t = _time.perf_counter()
     ds = sweep(machine, scenario, grid={path: gains, ANGLE_PATH: np.radians(angles_deg),
                                         MASS_PATH: np.asarray(masses, float)},
@@ -161,7 +165,7 @@ def analyse(ds, gain, objective="rms_azimuth", angle=ANGLE_PATH, mass=MASS_PATH,
                         name=objective)
     S = sign * C                                   # minimise S
     if np.isnan(S).all(axis=0).any():
-        raise ModelError(f"analyse: every run failed at some (angle, mass); see ds['error']")
+        raise ModelError("analyse: every run failed at some (angle, mass); see ds['error']")
     ib = np.nanargmin(S, axis=0)                   # (angle, mass)
     best_S = np.nanmin(S, axis=0)
     # regret of using gain j everywhere: relative excess over each condition's best
@@ -171,7 +175,11 @@ def analyse(ds, gain, objective="rms_azimuth", angle=ANGLE_PATH, mass=MASS_PATH,
     j = int(np.argmin(worst))
     near = np.abs(ib - j) <= 1
     depends = not (worst[j] <= tolerance or near.all())
-    if depends:
+    if a.size * m.size == 1:
+        depends = None
+        reason = ("one start angle and one load mass: whether the best gain depends on them "
+                  "needs more than one condition")
+    elif depends:
         reason = (f"no single gain stays within {100 * tolerance:.0f} % of every condition's "
                   f"best (the best, {g[j]:.3g}, is {100 * worst[j]:.1f} % worse somewhere) and "
                   f"the best gains span {g[ib.min()]:.3g}..{g[ib.max()]:.3g}")
@@ -190,7 +198,7 @@ def analyse(ds, gain, objective="rms_azimuth", angle=ANGLE_PATH, mass=MASS_PATH,
                          "cost_at_single": float(C[j, ia, im]),
                          "regret": float(regret[j, ia, im])})
     return GainSearch(ds.attrs.get("machine", ""), gain, objective, ds, cost, rows,
-                      float(g[j]), bool(depends), reason)
+                      float(g[j]), None if depends is None else bool(depends), reason)
 
 
 def _refine(g, s, k):

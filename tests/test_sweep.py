@@ -253,6 +253,18 @@ def test_cli_round_trip(tmp_path):
         args.func(args)
 
 
+def test_bad_values_and_workers_are_named_before_anything_runs(rig, tmp_path):
+    with pytest.raises(ModelError, match="values of 'orifice.A' must be numbers"):
+        sweep(rig, grid={"orifice.A": ["big"]}, t_end=0.1)
+    with pytest.raises(ModelError, match="workers must be a whole number"):
+        sweep(rig, grid={"orifice.A": AREAS}, t_end=0.1, executor="threads", workers=0,
+              out=tmp_path / "w")
+    assert not (tmp_path / "w").exists()
+    sweep(rig, grid={"orifice.A": AREAS}, t_end=0.1, out=tmp_path / "s", progress=False)
+    with pytest.raises(ModelError, match="runs: 3 there, 2 here"):
+        sweep(rig, grid={"orifice.A": AREAS[:2]}, t_end=0.1, out=tmp_path / "s")
+
+
 def test_an_argument_error_stops_the_sweep_instead_of_failing_every_run(rig):
     with pytest.raises(ModelError, match="solver must be"):
         sweep(rig, grid={"orifice.A": AREAS}, t_end=0.1, dt=1e-3, solver="euler",
@@ -315,7 +327,9 @@ def test_closed_loop_sweep_resumes_with_its_metrics(prop_plant, tmp_path, monkey
         np.testing.assert_array_equal(again[name].values, first[name].values)
     assert again["rms_azimuth"].attrs["units"] == "rad"
     with pytest.raises(ModelError, match="different sweep"):
-        sweep("loader-prop", "lift-tilt", **dict(kw, damping=False))
+        sweep("loader-prop", "lift-tilt", **dict(kw, shaping=True))
+    with pytest.raises(ModelError, match="damping off sets the feedback gain prop.k_PL"):
+        sweep("loader-prop", "lift-tilt", **dict(kw, damping=False))   # would undo "off"
 
 
 def test_closed_loop_bad_arguments_are_named(prop_plant):

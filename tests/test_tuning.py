@@ -47,6 +47,7 @@ def test_small_real_search_prefers_feedback_to_open_loop():
     gs = grid_search("loader-prop", [0.0, 2.4e-7], t_end=5.0, progress=False)
     assert gs.runs == 2 and gs.best[0]["best_gain"] == 2.4e-7
     assert gs.best[0]["angle_deg"] == pytest.approx(-20.0) and "prop.k_PL" in gs.summary()
+    assert gs.depends is None and "undecided" in gs.summary()     # one condition only
     with pytest.raises(ModelError, match="objective 'rms_tilt'"):
         grid_search("loader-prop", [0.0, 1e-7], t_end=5.0, objective="rms_tilt",
                     progress=False)
