@@ -433,13 +433,15 @@ class GradientTuning:
 
 def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bounds=None,
                   mode="forward", engine="native", damping=True, t_end=None, maxiter=15,
-                  rtol=1e-6, atol=1e-6, gtol=1e-3, costs=None) -> GradientTuning:
+                  rtol=1e-6, atol=1e-6, gtol=1e-3, ftol=1e-4, costs=None) -> GradientTuning:
     """Minimise the mean over ``conditions`` (a list of {path: value}, default one nominal
     condition) of J(k), the residual azimuth energy, over ``machine``'s feedback gain k with
     scipy's L-BFGS-B and the exact gradient (:class:`ClosedLoopCost`, ``engine`` "native" or
     "casadi", ``mode`` "forward" or "adjoint" for casadi). ``x0``: start gain (default: the controller's); ``bounds``: (lo, hi) (default
     0..10 x0). The gain is scaled by x0 and J by its value at x0; ``gtol`` applies to that
-    scaled gradient. ``costs``: prebuilt ClosedLoopCost objects to reuse. Where the
+    scaled gradient and ``ftol`` to the relative decrease of J per iteration (J carries the
+    solver's noise, ~1e-5 relative at rtol 1e-6: a smaller ftol only spends line-search
+    evaluations); at most 3 * maxiter evaluations. ``costs``: prebuilt ClosedLoopCost objects to reuse. Where the
     sensitivity solve fails (IDAS's consistent-initialisation line search can at large gains)
     that gradient is taken by central differences and listed in ``fallbacks``."""
     from scipy.optimize import minimize
@@ -476,7 +478,8 @@ def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bo
         return J / J0, np.array([dJ * k0 / J0])
 
     res = minimize(fun, [1.0], jac=True, method="L-BFGS-B", bounds=[(lo / k0, hi / k0)],
-                   options={"maxiter": maxiter, "gtol": gtol, "ftol": 1e-7})
+                   options={"maxiter": maxiter, "maxfun": 3 * maxiter, "gtol": gtol,
+                            "ftol": ftol})
     k_opt = float(res.x[0]) * k0
     J = float(res.fun) * J0
     return GradientTuning(costs[0].machine, costs[0].gain, k_opt, J, math.sqrt(J),

@@ -219,11 +219,35 @@ def case_sweep(quick=False):
     return out
 
 
+def case_tuning(quick=False):
+    """The cost of a gradient for gain tuning, as ratios in one run: on each loader (lift-tilt,
+    nominal condition, 10 s) the median wall time of a plain closed-loop cost evaluation and of
+    a gradient by the native engine's forward sensitivities (hydroflex.tuning.ClosedLoopCost),
+    their ratio, and on loader-prop the CasADi engine's gradient (MX loop, IDAS sensitivities
+    through every sample) against the native one. ``quick``: 5 s horizon, one repetition, no
+    CasADi-engine gradient."""
+    from hydroflex.tuning import ClosedLoopCost
+    out = {"case": "tuning"}
+    repeat = 1 if quick else 3
+    t_end = 5.0 if quick else None
+    for machine, k in (("loader-prop", 1.8e-7), ("loader-digital", 3e-10)):
+        c = ClosedLoopCost(machine, t_end=t_end)
+        out[f"{machine}.cost_s"] = _median_time(lambda: c.cost(k), repeat)
+        out[f"{machine}.gradient_s"] = _median_time(lambda: c.gradient(k), repeat)
+        out[f"{machine}.gradient_over_cost"] = out[f"{machine}.gradient_s"] / out[f"{machine}.cost_s"]
+    if not quick:
+        c = ClosedLoopCost("loader-prop", engine="casadi")
+        out["loader-prop.casadi_gradient_s"] = _median_time(lambda: c.gradient(1.8e-7), 1)
+        out["loader-prop.casadi_over_native_gradient"] = (out["loader-prop.casadi_gradient_s"]
+                                                          / out["loader-prop.gradient_s"])
+    return out
+
+
 CASES = {"rig": case_rig,
          "loader-prop": lambda quick=False: case_loader("loader-prop", quick),
          "loader-digital": lambda quick=False: case_loader("loader-digital", quick),
          "closed_loop": case_closed_loop, "gbe_scaling": case_gbe_scaling, "fmu": case_fmu,
-         "sweep": case_sweep}
+         "sweep": case_sweep, "tuning": case_tuning}
 
 
 def machine():

@@ -1,5 +1,5 @@
 """The compiled closed-loop engine: plant, measurements and controller as C, integrated by
-SUNDIALS IDA without a restart at every sample instant.
+SUNDIALS IDAS without a restart at every sample instant.
 
 :func:`hydroflex.simulate_closed_loop` with ``engine="native"`` (or ``"auto"``, the default,
 when this engine is available) hands the whole sampled-data loop to ``closed_loop.c``. CasADi
@@ -13,7 +13,12 @@ history survive the sample instants (it stops exactly at each t_k and continues 
 held commands), so a 20 ms sample costs one or two steps instead of a restart from order one
 with a fresh Jacobian. The loop releases the GIL, so threads run in parallel.
 
-Needs gcc and SUNDIALS (IDA, KLU) headers and libraries: on Debian ``apt install
+With ``directions`` in the controller's parameters (``simulate_closed_loop(...,
+sensitivities=[...])``) the same call integrates IDAS's forward sensitivities of the whole
+loop: CasADi generates the directional derivatives of the plant's residual (one more plant
+library) and of the controller step (one more loop library), built on first use.
+
+Needs gcc and SUNDIALS (IDAS, KLU) headers and libraries: on Debian ``apt install
 libsundials-dev``. Elsewhere set ``HYDROFLEX_CC``, ``HYDROFLEX_CFLAGS`` (e.g. ``-I<prefix>/include``)
 and ``HYDROFLEX_LDFLAGS`` (``-L<prefix>/lib``); ``HYDROFLEX_CACHE`` moves the cache
 (default ``$XDG_CACHE_HOME/hydroflex`` or ``~/.cache/hydroflex``). :func:`available` says

@@ -10,7 +10,8 @@
  *   hf_uvec(y_cmd, u0col, slcol, tk, off) -> u   the DAE input vector of one output interval
  *
  * With Ns > 0 directions in the controller's parameters, IDAS integrates the forward
- * sensitivities of the whole loop along (staggered corrector, in the error test): the plant's
+ * sensitivities of the whole loop along (staggered corrector; not in the error test, so the
+ * steps are those of the plain run and a run costs about twice one without): the plant's
  * dy/dsigma between the samples, and through the controller step at each t_k the sensitivities
  * of its states and of the held commands (three more generated functions, directional
  * derivatives of the three above):
@@ -335,7 +336,7 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
             flag = -106; goto done;
           }
           if (Ns > 0 && (IDASensInit(mem, Ns, IDA_STAGGERED, residual_sens, yS, ypS) ||
-                         IDASensEEtolerances(mem) || IDASetSensErrCon(mem, SUNTRUE))) {
+                         IDASensEEtolerances(mem) || IDASetSensErrCon(mem, SUNFALSE))) {
             flag = -108; goto done;
           }
           initialised = 1;
