@@ -496,9 +496,17 @@ _WORKER_MODELS: dict[str, CompiledModel] = {}
 
 
 def _pack(model: CompiledModel, s: Settings) -> _Job:
-    bare = replace(model, cache={})
-    with ca.global_pickle_context():
-        blob = pickle.dumps(bare)
+    # pickling a loader takes ~0.2 s of serial time per sweep: keep the blob with the model
+    # (keyed by the one field a user may change after compiling)
+    tag = json.dumps(model.default_experiment, sort_keys=True, default=repr)
+    cached = model.cache.get("sweep_pickle")
+    if cached is not None and cached[0] == tag:
+        blob = cached[1]
+    else:
+        bare = replace(model, cache={})
+        with ca.global_pickle_context():
+            blob = pickle.dumps(bare)
+        model.cache["sweep_pickle"] = (tag, blob)
     try:
         pickle.dumps(s)
     except Exception as err:

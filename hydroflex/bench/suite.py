@@ -199,18 +199,42 @@ def case_fmu(quick=False):
     return out
 
 
+def _spin(n):
+    """Pure-Python CPU work [s]: what one process does alone or beside another."""
+    t = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.perf_counter() - t
+
+
+def machine_parallel_cap(workers=2, n=6_000_000, repeat=3):
+    """The speed-up this machine gives ``workers`` independent CPU-bound processes: workers x
+    (time of the work alone) / (time of each copy when they run at once). Two vCPUs that share
+    a physical core, or a busy host, give less than ``workers``; a sweep cannot beat it."""
+    import concurrent.futures as cf
+    import multiprocessing
+    alone = min(_spin(n) for _ in range(repeat))
+    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(_spin, [n] * workers))
+        together = min(max(pool.map(_spin, [n] * workers)) for _ in range(repeat))
+    return workers * alone / together
+
+
 def case_sweep(quick=False):
     """Sweeps, in one run: 64 runs of the rig (hydroflex.sweep.benchmark_sweep) and 16 runs of
     the digital loader's lift-tilt scenario under its controller over k_vib
     (benchmark_closed_loop_sweep): runs per second serial, threads, processes and Dask
-    LocalCluster on 2 workers (cold: pool or cluster started by the sweep; warm: reused), the
-    speed-ups over serial, the per-run overhead over a single simulate call and the largest
-    difference from serial. ``quick``: 16 rig runs, 4 loader runs of 6 s, one repetition."""
+    LocalCluster on 2 workers (cold: pool or cluster started by the sweep; warm: reused), best
+    of three, the speed-ups over serial, the per-run overhead over a single simulate call and
+    the largest difference from serial, and the machine's own cap for two CPU-bound processes
+    (:func:`machine_parallel_cap`). ``quick``: 16 rig runs, 4 loader runs of 6 s, one
+    repetition."""
     from hydroflex.sweep import benchmark_closed_loop_sweep, benchmark_sweep
     rig = benchmark_sweep(n_runs=16 if quick else 64, repeat=1 if quick else 3)
     loader = benchmark_closed_loop_sweep(n_runs=4 if quick else 16, t_end=6.0 if quick else None,
-                                         repeat=1)
-    out = {"case": "sweep", **rig,
+                                         repeat=1 if quick else 3)
+    out = {"case": "sweep", "machine_parallel_cap": machine_parallel_cap(), **rig,
            **{f"loader_digital.{k}": v for k, v in loader.items()}}
     best = lambda r: max(r["speedup"][k] for k in ("processes_warm", "dask_warm"))
     out["goals"] = {"rig: parallel speed-up on 2 workers >= 1.8x (warm pool)": best(rig) >= 1.8,
