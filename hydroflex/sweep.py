@@ -270,7 +270,8 @@ def machine_of(model) -> str:
     machine = name.replace("_", "-")
     if machine not in MACHINES:
         raise ModelError(f"a named scenario runs a loader under its controller; {name!r} is none "
-                         f"of {list(MACHINES)} (for other models give scenario= as a mapping)")
+                         f"of {list(MACHINES)} (for other models give a scenario of your own: a "
+                         "mapping or object in Python, MODULE:NAME on the command line)")
     return machine
 
 
@@ -841,7 +842,8 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
             _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar)
     ds = results.dataset()
     ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(s.outputs)),
-                    parameters=json.dumps(dict(s.params)), runs=len(rows))
+                    parameters=json.dumps(dict(s.params)), runs=len(rows),
+                    runs_loaded=len(rows) - len(todo), runs_computed=len(todo))
     if metrics is not None:
         ds = _add_metrics(ds, metrics)
     if store:
@@ -1019,8 +1021,11 @@ def _cmd_sweep(args):
                outputs=args.output, t_end=args.t_end, dt=args.dt, executor=args.executor,
                workers=args.workers, scheduler=args.scheduler, out=args.out, **extra)
     ok = int((ds["status"] == "ok").sum())
-    print(f"{args.model}: {ds.sizes['run']} runs ({ok} ok, {ds.sizes['run'] - ok} failed) in "
-          f"{_time.perf_counter() - t:.2f} s; wrote {Path(args.out) / 'sweep.nc'}")
+    loaded = int(ds.attrs.get("runs_loaded", 0))
+    print(f"{args.model}: {ds.sizes['run']} runs ({ok} ok, {ds.sizes['run'] - ok} failed"
+          + (f"; {loaded} already in {args.out}, {ds.sizes['run'] - loaded} computed"
+             if loaded else "")
+          + f") in {_time.perf_counter() - t:.2f} s; wrote {Path(args.out) / 'sweep.nc'}")
     if named is not None and "rms_azimuth" in ds:
         best = int(np.nanargmin(np.where(ds["status"] == "ok", ds["rms_azimuth"], np.nan))) \
             if ok else None

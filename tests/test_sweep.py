@@ -246,6 +246,9 @@ def test_cli_round_trip(tmp_path):
     with xr.open_dataset(out / "sweep.nc") as ds:
         assert ds.sizes == {"run": 6, "time": 201}
         assert list(ds["load.m"].values) == [400.0, 500.0, 600.0] * 2
+        assert ds.attrs["runs_computed"] == 6 and ds.attrs["runs_loaded"] == 0
+    again = subprocess.run(r.args, capture_output=True, text=True, timeout=120)
+    assert "6 already in" in again.stdout and "0 computed" in again.stdout, again.stdout
     ap = argparse.ArgumentParser()
     register_cli(ap.add_subparsers())
     args = ap.parse_args(["sweep", "rig", "--grid", "orifice.A=abc", "--out", str(out)])
