@@ -318,7 +318,8 @@ def test_closed_loop_scenario_sweep_matches_single_runs_on_every_executor(prop_p
 def test_closed_loop_sweep_resumes_with_its_metrics(prop_plant, tmp_path, monkeypatch):
     kw = dict(grid={"prop.k_PL": [1.2e-7], "load.m": [100.0, 150.0]}, t_end=5.0,
               outputs=["azimuth"], out=tmp_path, progress=False)
-    first = sweep("loader-prop", "lift-tilt", **kw)
+    with pytest.warns(UserWarning, match="shorter than the scenario's 10 s.*depend on t_end"):
+        first = sweep("loader-prop", "lift-tilt", **kw)
     assert first["load.m"].values.tolist() == [100.0, 150.0]
     assert np.all(np.isfinite(first["rms_azimuth"].values))
 

@@ -14,6 +14,9 @@ from hydroflex.tuning import ANGLE_PATH, MASS_PATH, ClosedLoopCost, analyse, gri
 GAINS = np.linspace(0.0, 4e-7, 9)
 ANGLES = np.radians([-35.0, -20.0, 0.0])
 MASSES = np.array([50.0, 100.0, 200.0])
+# the cost's 5 s horizon is chosen here for speed; the warning that metrics depend on it is
+# tested in test_sweep.py
+SHORT = pytest.mark.filterwarnings("ignore:scenario 'lift-tilt'. t_end = 5 s")
 
 
 def landscape(best):
@@ -43,6 +46,7 @@ def test_analysis_sees_a_gain_that_depends_on_the_mass():
     assert max(r["regret"] for r in res.best) > 0.05
 
 
+@SHORT
 def test_small_real_search_prefers_feedback_to_open_loop():
     gs = grid_search("loader-prop", [0.0, 2.4e-7], t_end=5.0, progress=False)
     assert gs.runs == 2 and gs.best[0]["best_gain"] == 2.4e-7
@@ -58,6 +62,7 @@ def test_small_real_search_prefers_feedback_to_open_loop():
 NATIVE, WHY_NOT = available()
 
 
+@SHORT
 @pytest.mark.parametrize("engine", [
     pytest.param("native", marks=pytest.mark.skipif(not NATIVE, reason=WHY_NOT)), "casadi"])
 def test_sensitivity_gradient_matches_central_differences_and_the_plain_run(engine):
@@ -80,6 +85,7 @@ def test_sensitivity_gradient_matches_central_differences_and_the_plain_run(engi
         ClosedLoopCost("loader-prop", mode="adjoint", engine="native")
 
 
+@SHORT
 @pytest.mark.skipif(not NATIVE, reason=WHY_NOT)
 @pytest.mark.parametrize("k, mass", [(2e-10, 100.0), (4e-10, 150.0)])
 def test_digital_loader_k_vib_gradient_matches_central_differences(k, mass):
