@@ -179,8 +179,10 @@ def _run_batch(model, s: Settings, rows, threads):
         Fm = model.cache[key][1]
         args = {"x0": (X[:, :, a] / Nx).T, "z0": (Z[:, :, a] / Nz).T,
                 "p": np.vstack([P, np.full((1, c), grid[a])])}
-        if model.u.numel():
-            args["u"] = np.tile(np.vstack([u0[:, a:b], slope[:, a:b], grid[None, a:b]]), (1, c))
+        if model.u.numel():         # encoded as simulate encodes it: one reference time
+            ref = grid[a]
+            args["u"] = np.tile(np.vstack([u0[:, a:b] + slope[:, a:b] * (ref - grid[None, a:b]),
+                                           slope[:, a:b], np.full((1, b - a), ref)]), (1, c))
         res = dict(zip(Fm.name_out(), _call_nan(Fm, [
             args[k] if k in args and args[k].size else np.zeros((Fm.size1_in(q), Fm.size2_in(q)))
             for q, k in enumerate(Fm.name_in())])))
@@ -498,8 +500,11 @@ _WORKER_MODELS: dict[str, CompiledModel] = {}
 
 def _pack(model: CompiledModel, s: Settings) -> _Job:
     # pickling a loader takes ~0.2 s of serial time per sweep: keep the blob with the model
-    # (keyed by the one field a user may change after compiling)
-    tag = json.dumps(model.default_experiment, sort_keys=True, default=repr)
+    # (keyed by what a user may change after compiling: start values, bounds, the experiment)
+    tag = json.dumps([model.default_experiment,
+                      [(fv.path, fv.start, fv.min, fv.max)
+                       for fv in (*model.params, *model.states, *model.algebraics)]],
+                     sort_keys=True, default=repr)
     cached = model.cache.get("sweep_pickle")
     if cached is not None and cached[0] == tag:
         blob = cached[1]
@@ -832,10 +837,15 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
     workers = int(workers or os.cpu_count() or 1)
 
+    computed = 0
+
     def on_done(chunk_results, persist=True):
+        nonlocal computed
         results.add(chunk_results)
-        if store and persist:
-            store.save(results.dataset([r[0] for r in chunk_results]))
+        if persist:                 # lost runs (a dead worker) are neither computed nor saved
+            computed += len(chunk_results)
+            if store:
+                store.save(results.dataset([r[0] for r in chunk_results]))
 
     with _progress(len(rows), int(results.done.sum()), progress, model.name) as bar:
         if todo:
@@ -843,7 +853,7 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     ds = results.dataset()
     ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(s.outputs)),
                     parameters=json.dumps(dict(s.params)), runs=len(rows),
-                    runs_loaded=len(rows) - len(todo), runs_computed=len(todo))
+                    runs_loaded=len(rows) - len(todo), runs_computed=computed)
     if metrics is not None:
         ds = _add_metrics(ds, metrics)
     if store:
@@ -933,14 +943,16 @@ def _collect(done_futures, futures, s, on_done, bar, lost):
         bar.update(len(results))
     if lost and not ok:
         raise RuntimeError(
-            f"sweep: every worker failed ({lost[0]}); nothing was computed. A script that "
-            "runs a sweep on processes or Dask must start it under "
-            "`if __name__ == \"__main__\":` (the workers import the script)")
+            f"sweep: every worker failed ({lost[0]}); nothing was computed. If this is a "
+            "script, it must start a sweep on processes or Dask under "
+            "`if __name__ == \"__main__\":` (the workers import the script); otherwise a "
+            "worker process died, e.g. out of memory")
 
 
 def _lost(piece, err, s, on_done) -> str:
     """Record the runs of a chunk whose worker failed as failed (not saved: a resumed sweep
-    computes them again) and warn; returns the message."""
+    computes them again) and warn; returns the message. A process pool whose worker dies is
+    broken: every chunk not finished by then ends here."""
     msg = f"worker failed: {type(err).__name__}: {err}"
     warnings.warn(f"sweep: runs {[i for i, _ in piece]} not computed ({msg})", RuntimeWarning,
                   stacklevel=5)

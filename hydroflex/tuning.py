@@ -237,6 +237,9 @@ class ClosedLoopCost:
         if engine == "native" and mode == "adjoint":
             raise ModelError("mode='adjoint' needs engine='casadi' (the native engine "
                              "integrates forward sensitivities)")
+        if damping is False:
+            raise ModelError("ClosedLoopCost tunes the feedback gain: damping off would set it "
+                             "to 0 and the tuned value would turn it back on")
         self.engine = engine
         condition = dict(condition or {})
         if engine == "native":
@@ -439,9 +442,9 @@ def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bo
     scipy's L-BFGS-B and the exact gradient (:class:`ClosedLoopCost`, ``engine`` "native" or
     "casadi", ``mode`` "forward" or "adjoint" for casadi). ``x0``: start gain (default: the controller's); ``bounds``: (lo, hi) (default
     0..10 x0). The gain is scaled by x0 and J by its value at x0; ``gtol`` applies to that
-    scaled gradient and ``ftol`` to the relative decrease of J per iteration (J carries the
-    solver's noise, ~1e-5 relative at rtol 1e-6: a smaller ftol only spends line-search
-    evaluations); at most 3 * maxiter evaluations. ``costs``: prebuilt ClosedLoopCost objects to reuse. Where the
+    scaled gradient and ``ftol`` to the decrease of J per iteration in units of J at x0
+    (L-BFGS-B's test on J/J(x0); J carries the solver's noise, ~1e-5 relative at rtol 1e-6: a
+    smaller ftol only spends line-search evaluations); at most 3 * maxiter evaluations. ``costs``: prebuilt ClosedLoopCost objects to reuse. Where the
     sensitivity solve fails (IDAS's consistent-initialisation line search can at large gains)
     that gradient is taken by central differences and listed in ``fallbacks``."""
     from scipy.optimize import minimize

@@ -49,6 +49,28 @@ def test_runs_equal_individual_simulate_calls(rig):
             np.testing.assert_array_equal(ds[name].isel(run=k).values, ref[name].values)
 
 
+def test_a_model_with_a_ramp_input_sweeps_as_simulate_runs_it():
+    """Input lines are handed to the integrator as simulate hands them (one reference time per
+    segment), so serial and threads sweeps reproduce simulate exactly, not to the tolerance."""
+    from hydroflex.components import Orifice, SignalFlowSource, Tank, Volume
+    s = System("ramp")
+    s.add(src=SignalFlowSource(), vol=Volume(V=1e-3), ori=Orifice(A=2e-6), tank=Tank())
+    s.connect(s.src.port, s.vol.port, s.ori.a)
+    s.connect(s.ori.b, s.tank.port)
+    s.output("p", s.vol.p, "Pa", "volume pressure")
+    model = compile_model(s)
+    ramp = {"src.Q_set.u": {"t": [0.0, 1.0, 2.0], "v": [1e-5, 3e-5, 3e-5]}}
+    kw = dict(t_end=2.0, dt=1e-3, inputs=ramp)
+    areas = [1.5e-6, 2e-6, 3e-6]
+    for executor in ("serial", "threads"):
+        ds = sweep(model, grid={"ori.A": areas}, executor=executor, workers=2, progress=False,
+                   **kw)
+        for k, area in enumerate(areas):
+            ref = simulate(model, params={"ori.A": area}, **kw)
+            np.testing.assert_array_equal(ds["p"].isel(run=k).values, ref["p"].values,
+                                          err_msg=executor)
+
+
 def test_results_do_not_depend_on_executor_or_workers(rig):
     kw = dict(grid={"orifice.A": AREAS, "load.m": [400.0, 600.0]}, t_end=0.5, dt=1e-3,
               progress=False)
@@ -131,8 +153,10 @@ def test_a_lost_worker_fails_its_runs_only_and_a_resume_computes_them(rig, tmp_p
     assert np.isnan(ds["x"].isel(run=2)).all()
     ok = [0, 1, 4, 5]
     np.testing.assert_array_equal(ds["x"].isel(run=ok).values, fresh["x"].isel(run=ok).values)
+    assert (ds.attrs["runs_loaded"], ds.attrs["runs_computed"]) == (0, 4)
     again = sweep(rig, **kw)                               # the lost runs were not saved
     assert list(again["status"].values) == ["ok"] * 6
+    assert (again.attrs["runs_loaded"], again.attrs["runs_computed"]) == (4, 2)
     np.testing.assert_array_equal(again["x"].values, fresh["x"].values)
 
 

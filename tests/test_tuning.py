@@ -83,6 +83,8 @@ def test_sensitivity_gradient_matches_central_differences_and_the_plain_run(engi
         ClosedLoopCost("loader-prop", mode="backward")
     with pytest.raises(ModelError, match="adjoint.*casadi"):
         ClosedLoopCost("loader-prop", mode="adjoint", engine="native")
+    with pytest.raises(ModelError, match="damping off"):
+        ClosedLoopCost("loader-prop", damping=False)
 
 
 @SHORT

@@ -225,12 +225,17 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
   hf_user U;
   hf_fun ctrl, uvec, csens, usens;
   memset(&U, 0, sizeof U);
+  memset(&ctrl, 0, sizeof ctrl);
+  memset(&uvec, 0, sizeof uvec);
   memset(&csens, 0, sizeof csens);
   memset(&usens, 0, sizeof usens);
   if (fun_init(&U.res, funs[0], funs[1]) || fun_init(&U.jac, funs[2], funs[3]) ||
       fun_init(&ctrl, funs[5], funs[6]) || fun_init(&uvec, funs[7], funs[8]) ||
       (Ns > 0 && (fun_init(&U.sres, funs[9], funs[10]) || fun_init(&csens, funs[11], funs[12]) ||
                   fun_init(&usens, funs[13], funs[14])))) {
+    fun_free(&U.res); fun_free(&U.jac); fun_free(&ctrl); fun_free(&uvec);
+    fun_free(&U.sres); fun_free(&csens); fun_free(&usens);
+    SUNContext_Free(&sunctx);
     status[1] = -101; return -101;
   }
   /* CasADi's pattern: [nrow, ncol, colind[ncol+1], row[nnz]], or [nrow, ncol, 1] if dense */
