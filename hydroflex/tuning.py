@@ -24,8 +24,9 @@ two engines:
                       ``sensitivities=[gain]``: the compiled loop integrates dy/dk with IDAS's
                       forward sensitivities between the samples, from CasADi-generated
                       directional derivatives of the plant's residual, and carries them
-                      through each controller step (its CasADi derivative), one run with
-                      sensitivities costing about 1.6 plain runs.
+                      through each controller step (its CasADi derivative); a run with
+                      sensitivities costs about two plain runs (``hydroflex bench --case
+                      tuning``).
 ``casadi``            the loop that simulate_closed_loop composes with ``mapaccum`` (one MX
                       function per 20 ms sample: an IDAS call and the controller step), the
                       gain fed in symbolically, J differentiated by CasADi (``mode``
