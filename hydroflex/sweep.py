@@ -34,7 +34,9 @@ Executors (results do not depend on the executor or the number of workers):
                after another (only their native C loop releases the GIL; the initial point
                and the results are Python): run them in parallel with processes or Dask.
 ``processes``  a spawned process pool; each process receives the compiled model once (pickled)
-               and caches it with its integrators.
+               and caches it with its integrators. A worker that dies (a crash, out of
+               memory) costs only its own chunk: the pool is restarted for the others. A
+               script starts such a sweep under ``if __name__ == "__main__":``.
 ``dask``       ``dask.distributed``: a LocalCluster of ``workers`` processes, or the scheduler at
                ``scheduler``.
 An existing ``concurrent.futures`` executor or ``distributed.Client`` may be given as
@@ -906,10 +908,10 @@ def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
     if kind == "dask":
         _execute_dask(job, pieces, executor, workers, scheduler, on_done, bar)
         return
-    own = kind == "processes"
-    pool = cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) \
-        if own else executor
-    futures, lost = {}, []
+    if kind == "processes":
+        _execute_own_pool(job, pieces, workers, s, on_done, bar)
+        return
+    pool, futures, lost = executor, {}, []      # a pool of the caller's: used as it is
     try:
         for piece in pieces:
             try:
@@ -921,8 +923,63 @@ def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
     finally:
         for fut in futures:
             fut.cancel()
-        if own:
+
+
+def _execute_own_pool(job, pieces, workers, s, on_done, bar):
+    """The sweep's own process pool. A worker that dies (a crash in compiled code, out of
+    memory) breaks the pool and every unfinished chunk with it: those chunks run again on a
+    new pool, and if that breaks too, one at a time on a pool of one, so that only the chunk
+    that kills its worker is lost (recorded as failed, not saved)."""
+    from concurrent.futures.process import BrokenProcessPool
+    ctx = multiprocessing.get_context("spawn")
+    state = {"ok": 0}
+    lost = []
+
+    def run(group, n):
+        """Run ``group`` on a new pool of ``n``; the chunks a broken pool took with it."""
+        broken, futures = [], {}
+        pool = cf.ProcessPoolExecutor(n, mp_context=ctx)
+        try:
+            for piece in group:
+                try:
+                    futures[pool.submit(_remote_chunk, job, piece)] = piece
+                except BrokenProcessPool as err:
+                    broken.append((piece, err))
+            for fut in cf.as_completed(futures):
+                try:
+                    results = fut.result()
+                except ModelError:
+                    raise                   # a bad argument: the same for every run
+                except BrokenProcessPool as err:
+                    broken.append((futures[fut], err))
+                except Exception as err:    # anything else the worker raised for this chunk
+                    lost.append(_lost(futures[fut], err, s, on_done))
+                    bar.update(len(futures[fut]))
+                else:
+                    state["ok"] += 1
+                    on_done(results)
+                    bar.update(len(results))
+        finally:
+            for fut in futures:
+                fut.cancel()
             pool.shutdown(cancel_futures=True)
+        return broken
+
+    broken = run(pieces, workers)
+    if broken:
+        broken = run([piece for piece, _ in broken], workers)
+    if broken:                              # isolate the chunk that kills its worker
+        left, broken = [piece for piece, _ in broken], []
+        for k, piece in enumerate(left):
+            if len(broken) >= 2 and not state["ok"]:
+                broken += [(p, broken[-1][1]) for p in left[k:]]    # every worker dies:
+                break                                               # no use trying each
+            broken += run([piece], 1)
+    for piece, err in broken:
+        lost.append(_lost(piece, err, s, on_done))
+        bar.update(len(piece))
+    if lost and not state["ok"]:
+        _nothing_came_back(lost)
 
 
 def _collect(done_futures, futures, s, on_done, bar, lost):
@@ -942,17 +999,22 @@ def _collect(done_futures, futures, s, on_done, bar, lost):
         on_done(results)
         bar.update(len(results))
     if lost and not ok:
-        raise RuntimeError(
-            f"sweep: every worker failed ({lost[0]}); nothing was computed. If this is a "
-            "script, it must start a sweep on processes or Dask under "
-            "`if __name__ == \"__main__\":` (the workers import the script); otherwise a "
-            "worker process died, e.g. out of memory")
+        _nothing_came_back(lost)
+
+
+def _nothing_came_back(lost):
+    raise RuntimeError(
+        f"sweep: every worker failed ({lost[0]}); nothing was computed. If this is a "
+        "script, it must start a sweep on processes or Dask under "
+        "`if __name__ == \"__main__\":` (the workers import the script); otherwise a "
+        "worker process died, e.g. out of memory")
 
 
 def _lost(piece, err, s, on_done) -> str:
     """Record the runs of a chunk whose worker failed as failed (not saved: a resumed sweep
-    computes them again) and warn; returns the message. A process pool whose worker dies is
-    broken: every chunk not finished by then ends here."""
+    computes them again) and warn; returns the message. (A pool given by the caller whose
+    worker dies is broken: every chunk not finished by then ends here; the sweep's own pool is
+    restarted instead, :func:`_execute_own_pool`.)"""
     msg = f"worker failed: {type(err).__name__}: {err}"
     warnings.warn(f"sweep: runs {[i for i, _ in piece]} not computed ({msg})", RuntimeWarning,
                   stacklevel=5)

@@ -201,6 +201,27 @@ def test_a_sweep_whose_workers_all_fail_says_so_and_how_a_script_avoids_it(rig, 
     assert not (tmp_path / "o").exists()                   # nothing written for a bad call
 
 
+def _dies_on_run_two(job, rows):
+    """Worker side: the process dies (as in a crash of compiled code) on the chunk of run 2."""
+    import os
+    if any(i == 2 for i, _ in rows):
+        os._exit(3)
+    return hs._remote_chunk(job, rows)
+
+
+def test_a_worker_process_that_dies_loses_its_own_chunk_only(rig, tmp_path, monkeypatch):
+    kw = dict(grid={"orifice.A": np.linspace(5e-6, 2e-5, 6)}, t_end=0.3, dt=1e-3, chunk=2,
+              out=tmp_path, progress=False)
+    fresh = sweep(rig, **dict(kw, out=None))
+    monkeypatch.setattr(hs, "_remote_chunk", _dies_on_run_two)    # what the pool is given
+    with pytest.warns(RuntimeWarning, match=r"runs \[2, 3\] not computed.*BrokenProcessPool"):
+        ds = sweep(rig, executor="processes", workers=2, **kw)
+    assert list(ds["status"].values) == ["ok", "ok", "failed", "failed", "ok", "ok"]
+    ok = [0, 1, 4, 5]
+    np.testing.assert_array_equal(ds["x"].isel(run=ok).values, fresh["x"].isel(run=ok).values)
+    assert (ds.attrs["runs_loaded"], ds.attrs["runs_computed"]) == (0, 4)
+
+
 def test_a_warm_dask_client_serves_one_sweep_after_another(rig):
     from distributed import Client, LocalCluster
     kw = dict(grid={"orifice.A": AREAS}, t_end=0.3, dt=1e-3, chunk=1, progress=False)
