@@ -115,34 +115,40 @@ class Settings:
 
 
 def _outputs_of(ds, names, nt):
-    """(len(names), nt) array of a run's outputs; NaN past the end of a partial result."""
+    """(len(names), nt) array of a run's outputs; NaN past the end of a partial result, and
+    everywhere without one (``ds`` None)."""
     Y = np.full((len(names), nt), np.nan)
-    for k, name in enumerate(names):
+    for k, name in enumerate(names if ds is not None else ()):
         v = ds[name].values
         Y[k, :v.size] = v
     return Y
 
 
-def _run_one(model, s: Settings, i, row):
-    """One run through :func:`simulate`: (index, status, error, warning, outputs)."""
-    nt = s.grid.size
+def _guarded_run(i, names, nt, run):
+    """Run ``run()`` -> (Dataset, extra tuple) as one run of a sweep: (index, status, error,
+    warning, outputs, *extra). A solver failure keeps its partial result; a failed
+    initialisation or anything else the run raises stays with this run; any other ModelError
+    (a bad argument, the same for every run) stops the sweep."""
+    extra = ()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            ds = s.simulate(model, row)
-            result = (i, "ok", "", _outputs_of(ds, s.outputs, nt))
+            ds, extra = run()
+            result = (i, "ok", "", _outputs_of(ds, names, nt))
         except SimulationError as err:
-            Y = _outputs_of(err.partial, s.outputs, nt) if err.partial is not None \
-                else np.full((len(s.outputs), nt), np.nan)
-            result = (i, "failed", str(err), Y)
-        except ModelError as err:
-            if not isinstance(err, InitializationError):
-                raise                     # a bad argument: the same for every run
-            result = (i, "failed", str(err), np.full((len(s.outputs), nt), np.nan))
-        except Exception as err:          # anything else a run raises stays with that run
-            result = (i, "failed", f"{type(err).__name__}: {err}",
-                      np.full((len(s.outputs), nt), np.nan))
-    return result[:3] + ("; ".join(str(w.message) for w in caught),) + result[3:]
+            result = (i, "failed", str(err), _outputs_of(err.partial, names, nt))
+        except InitializationError as err:
+            result = (i, "failed", f"initialisation: {err}", _outputs_of(None, names, nt))
+        except ModelError:
+            raise
+        except Exception as err:
+            result = (i, "failed", f"{type(err).__name__}: {err}", _outputs_of(None, names, nt))
+    return result[:3] + ("; ".join(str(w.message) for w in caught),) + result[3:] + extra
+
+
+def _run_one(model, s: Settings, i, row):
+    """One run through :func:`simulate`: (index, status, error, warning, outputs)."""
+    return _guarded_run(i, s.outputs, s.grid.size, lambda: (s.simulate(model, row), ()))
 
 
 def _run_batch(model, s: Settings, rows, threads):
@@ -394,30 +400,15 @@ def _closed_loop_meta(model, ctrl, names):
 
 def _run_closed_loop(model, cl: ClosedLoop, i, row):
     """One closed-loop run: (index, status, error, warning, outputs, metrics)."""
-    from .initialize import InitializationError
-    nt = cl.grid.size
     t = _time.perf_counter()
-    metrics = {}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            ds = cl.run(model, row)
-            metrics = cl.metrics(ds)
-            result = (i, "ok", "", _outputs_of(ds, cl.outputs, nt))
-        except SimulationError as err:
-            Y = _outputs_of(err.partial, cl.outputs, nt) if err.partial is not None \
-                else np.full((len(cl.outputs), nt), np.nan)
-            result = (i, "failed", str(err), Y)
-        except InitializationError as err:
-            result = (i, "failed", f"initialisation: {err}", np.full((len(cl.outputs), nt), np.nan))
-        except ModelError:
-            raise                           # an argument error: stop the sweep
-        except Exception as err:            # anything else a run raises stays with that run
-            result = (i, "failed", f"{type(err).__name__}: {err}",
-                      np.full((len(cl.outputs), nt), np.nan))
-    metrics = {k: float(v) for k, v in metrics.items()}
+
+    def run():
+        ds = cl.run(model, row)
+        return ds, ({k: float(v) for k, v in cl.metrics(ds).items()},)
+    result = _guarded_run(i, cl.outputs, cl.grid.size, run)
+    metrics = result[5] if len(result) > 5 else {}
     metrics["wall_time"] = _time.perf_counter() - t
-    return result[:3] + ("; ".join(str(w.message) for w in caught),) + result[3:] + (metrics,)
+    return result[:5] + (metrics,)
 
 
 def _closed_loop_fingerprint(model, cl: ClosedLoop, paths, values) -> str:
@@ -919,7 +910,8 @@ def _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
             except RuntimeError as err:     # a broken pool takes no more work
                 lost.append(_lost(piece, err, s, on_done))
                 bar.update(len(piece))
-        _collect(cf.as_completed(futures), futures, s, on_done, bar, lost)
+        if not _collect(cf.as_completed(futures), futures, s, on_done, bar, lost) and lost:
+            _nothing_came_back(lost)
     finally:
         for fut in futures:
             fut.cancel()
@@ -945,20 +937,8 @@ def _execute_own_pool(job, pieces, workers, s, on_done, bar):
                     futures[pool.submit(_remote_chunk, job, piece)] = piece
                 except BrokenProcessPool as err:
                     broken.append((piece, err))
-            for fut in cf.as_completed(futures):
-                try:
-                    results = fut.result()
-                except ModelError:
-                    raise                   # a bad argument: the same for every run
-                except BrokenProcessPool as err:
-                    broken.append((futures[fut], err))
-                except Exception as err:    # anything else the worker raised for this chunk
-                    lost.append(_lost(futures[fut], err, s, on_done))
-                    bar.update(len(futures[fut]))
-                else:
-                    state["ok"] += 1
-                    on_done(results)
-                    bar.update(len(results))
+            state["ok"] += _collect(cf.as_completed(futures), futures, s, on_done, bar, lost,
+                                    broken)
         finally:
             for fut in futures:
                 fut.cancel()
@@ -982,24 +962,32 @@ def _execute_own_pool(job, pieces, workers, s, on_done, bar):
         _nothing_came_back(lost)
 
 
-def _collect(done_futures, futures, s, on_done, bar, lost):
+def _collect(done_futures, futures, s, on_done, bar, lost, broken=None):
     """Hand each finished chunk to ``on_done``; a chunk whose worker failed is recorded as
-    failed (:func:`_lost`) and the others go on, unless no chunk came back at all."""
+    failed (:func:`_lost`) and the others go on (with a ``broken`` list, chunks a broken
+    process pool took with it go there instead, to run again). Returns how many came back."""
+    from concurrent.futures.process import BrokenProcessPool
     ok = 0
     for fut in done_futures:
         try:
             results = fut.result()
         except ModelError:
             raise                           # a bad argument: the same for every run
-        except Exception as err:            # the worker died, the pool broke, a lost task
+        except BrokenProcessPool as err:
+            if broken is None:
+                lost.append(_lost(futures[fut], err, s, on_done))
+                bar.update(len(futures[fut]))
+            else:
+                broken.append((futures[fut], err))
+            continue
+        except Exception as err:            # the worker died or raised, a lost task
             lost.append(_lost(futures[fut], err, s, on_done))
             bar.update(len(futures[fut]))
             continue
         ok += 1
         on_done(results)
         bar.update(len(results))
-    if lost and not ok:
-        _nothing_came_back(lost)
+    return ok
 
 
 def _nothing_came_back(lost):
@@ -1018,7 +1006,7 @@ def _lost(piece, err, s, on_done) -> str:
     msg = f"worker failed: {type(err).__name__}: {err}"
     warnings.warn(f"sweep: runs {[i for i, _ in piece]} not computed ({msg})", RuntimeWarning,
                   stacklevel=5)
-    on_done([(i, "failed", msg, "", np.full((len(s.outputs), s.grid.size), np.nan))
+    on_done([(i, "failed", msg, "", _outputs_of(None, s.outputs, s.grid.size))
              for i, _ in piece], persist=False)
     return msg
 
@@ -1038,7 +1026,10 @@ def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
         job_f = client.scatter(job, broadcast=True, hash=False)
         futures = {client.submit(_remote_chunk, job_f, piece, pure=False): piece
                    for piece in pieces}
-        _collect(as_completed(futures), futures, job.settings, on_done, bar, [])
+        lost = []
+        if not _collect(as_completed(futures), futures, job.settings, on_done, bar, lost) \
+                and lost:
+            _nothing_came_back(lost)
     finally:
         if own:
             cluster = client.cluster
