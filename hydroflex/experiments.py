@@ -200,21 +200,25 @@ def damping_ratio(r, min_fraction=0.05):
     return delta / math.sqrt(4 * math.pi ** 2 + delta ** 2)
 
 
+def residual(t, y, t_stop):
+    """The residual of a signal ``y`` on times ``t``: its values from ``t_stop`` on about its
+    mean over the last second (the basis of every metric here and of the tuning cost)."""
+    return y[t >= t_stop] - y[t >= t[-1] - 1.0].mean()
+
+
 def vibration_metrics(ds, t_stop, band=5e-5, first=0.3):
     """The metrics of the module docstring from a dataset with the loader outputs."""
     t = ds.time.values
     after = t >= t_stop
-    final = t >= t[-1] - 1.0
-    az = ds["azimuth"].values
-    r = az[after] - az[final].mean()
+    r = residual(t, ds["azimuth"].values, t_stop)
     out = {"t_stop": float(t_stop), "peak_azimuth": float(np.abs(r).max()),
            "rms_azimuth": float(np.sqrt(np.mean(r ** 2))), "zeta": damping_ratio(r)}
     outside = np.flatnonzero(np.abs(r) > band)
     out["settling_time"] = float(t[after][outside[-1]] - t_stop) if outside.size else 0.0
     out["peak_tip_acc"] = float(np.abs(ds["tip_acc"].values[after]).max())
     for tyre in ("front", "rear"):
-        y = ds[f"tyre_{tyre}"].values
-        out[f"rms_tyre_{tyre}"] = float(np.sqrt(np.mean((y[after] - y[final].mean()) ** 2)))
+        out[f"rms_tyre_{tyre}"] = float(np.sqrt(np.mean(
+            residual(t, ds[f"tyre_{tyre}"].values, t_stop) ** 2)))
     out["min_pressure"] = float(min(ds[n].values.min() for n in
                                     ("lift_pA", "lift_pB", "tilt_pA", "tilt_pB")))
     early = t[after] < t_stop + first

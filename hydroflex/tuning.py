@@ -353,15 +353,14 @@ class ClosedLoopCost:
     def _native_J(self, ds, with_gradient):
         """J and dJ/dk from a run (its azimuth and, with sensitivities, d(azimuth)/dk)."""
         from .discrete import sensitivity_name
+        from .experiments import residual
         t = ds.time.values
-        after, final = t >= self.t_stop, t >= t[-1] - 1.0
-        az = ds["azimuth"].values
-        r = az[after] - az[final].mean()
+        r = residual(t, ds["azimuth"].values, self.t_stop)
         J = float(np.mean(r ** 2))
         if not with_gradient:
             return J
-        s = ds[sensitivity_name("azimuth", self.gain)].values
-        return J, float(2 * np.mean(r * (s[after] - s[final].mean())))
+        dr = residual(t, ds[sensitivity_name("azimuth", self.gain)].values, self.t_stop)
+        return J, float(2 * np.mean(r * dr))
 
     @staticmethod
     def _loop(model, ctrl, cl):
@@ -427,7 +426,8 @@ class GradientTuning:
     fallbacks: list = field(default_factory=list)   # [(gain, error)]: gradient by differences
 
     def summary(self) -> str:
-        return (f"{self.machine}: {self.gain_path} = {self.gain:.4g} (gradient, {self.engine} {self.mode}), "
+        return (f"{self.machine}: {self.gain_path} = {self.gain:.4g} "
+                f"(gradient, {self.engine} {self.mode}), "
                 f"rms_azimuth {self.rms * 1e3:.4g} mrad after {self.nit} iterations, "
                 f"{self.n_gradient} gradient and {self.n_cost} cost evaluations, "
                 f"{self.wall_time:.1f} s ({self.message})"
@@ -441,11 +441,13 @@ def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bo
     """Minimise the mean over ``conditions`` (a list of {path: value}, default one nominal
     condition) of J(k), the residual azimuth energy, over ``machine``'s feedback gain k with
     scipy's L-BFGS-B and the exact gradient (:class:`ClosedLoopCost`, ``engine`` "native" or
-    "casadi", ``mode`` "forward" or "adjoint" for casadi). ``x0``: start gain (default: the controller's); ``bounds``: (lo, hi) (default
+    "casadi", ``mode`` "forward" or "adjoint" for casadi). ``x0``: start gain (default: the
+    controller's); ``bounds``: (lo, hi) (default
     0..10 x0). The gain is scaled by x0 and J by its value at x0; ``gtol`` applies to that
     scaled gradient and ``ftol`` to the decrease of J per iteration in units of J at x0
     (L-BFGS-B's test on J/J(x0); J carries the solver's noise, ~1e-5 relative at rtol 1e-6: a
-    smaller ftol only spends line-search evaluations); at most 3 * maxiter evaluations. ``costs``: prebuilt ClosedLoopCost objects to reuse. Where the
+    smaller ftol only spends line-search evaluations); at most 3 * maxiter evaluations.
+    ``costs``: prebuilt ClosedLoopCost objects to reuse. Where the
     sensitivity solve fails (IDAS's consistent-initialisation line search can at large gains)
     that gradient is taken by central differences and listed in ``fallbacks``."""
     from scipy.optimize import minimize
