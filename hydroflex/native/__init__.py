@@ -172,6 +172,11 @@ def _plant_library(model, sensitivities=False):
     return model.cache[key]
 
 
+def _symbol(lib, name):
+    """The address of function ``name`` in the loaded library ``lib``."""
+    return ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
+
+
 def _safe(name):
     return "".join(c if c.isalnum() else "_" for c in name)[:40]
 
@@ -223,13 +228,11 @@ class NativeLoop:
         path = _build(f"loop_{_safe(md.name)}_{_safe(L.ctrl.name)}",
                       _codegen("hf_loop", [ctrl, uvec]), False, "-O1")
         self.loop = ctypes.CDLL(str(path))
-        ptr = lambda lib, n: ctypes.cast(getattr(lib, n), ctypes.c_void_p).value
         self.funs = (ctypes.c_void_p * 9)(
-            ptr(self.plant, "hf_res"), ptr(self.plant, "hf_res_work"),
-            ptr(self.plant, "hf_jac"), ptr(self.plant, "hf_jac_work"),
-            ptr(self.plant, "hf_jac_sparsity_out"),
-            ptr(self.loop, "hf_ctrl"), ptr(self.loop, "hf_ctrl_work"),
-            ptr(self.loop, "hf_uvec"), ptr(self.loop, "hf_uvec_work"))
+            *(_symbol(self.plant, n) for n in ("hf_res", "hf_res_work", "hf_jac", "hf_jac_work",
+                                               "hf_jac_sparsity_out")),
+            *(_symbol(self.loop, n) for n in ("hf_ctrl", "hf_ctrl_work", "hf_uvec",
+                                              "hf_uvec_work")))
         self.sizes_fixed = (nx, nz, nd, ny, nu, nt, nc, L.m)
         self._sens = None
 
@@ -258,11 +261,11 @@ class NativeLoop:
             path = _build(f"loop_sens_{_safe(md.name)}_{_safe(self.L.ctrl.name)}",
                           _codegen("hf_loop_sens", [csens, usens]), False, "-O1")
             lib = ctypes.CDLL(str(path))
-            ptr = lambda lib, n: ctypes.cast(getattr(lib, n), ctypes.c_void_p).value
             funs = (ctypes.c_void_p * 15)(*list(self.funs),
-                                          ptr(plant_s, "hf_sres"), ptr(plant_s, "hf_sres_work"),
-                                          ptr(lib, "hf_csens"), ptr(lib, "hf_csens_work"),
-                                          ptr(lib, "hf_usens"), ptr(lib, "hf_usens_work"))
+                                          _symbol(plant_s, "hf_sres"),
+                                          _symbol(plant_s, "hf_sres_work"),
+                                          _symbol(lib, "hf_csens"), _symbol(lib, "hf_csens_work"),
+                                          _symbol(lib, "hf_usens"), _symbol(lib, "hf_usens_work"))
             self._sens = (csens, funs, (plant_s, lib))
         return self._sens[0], self._sens[1]
 
@@ -292,10 +295,11 @@ class NativeLoop:
         TRAJ = np.zeros(((nx + nz) * m, N), order="F")
         S = np.zeros((self.ns, N), order="F")
         status = np.zeros(8)
-        ACCS = np.zeros((acc0.size, N, max(Ns, 1)), order="F")
-        TRAJS = np.zeros(((nx + nz) * m, N, max(Ns, 1)), order="F")
-        if dirs.size == 0:
-            dirs = np.zeros((1, 1), order="F")
+        if Ns:
+            ACCS = np.zeros((acc0.size, N, Ns), order="F")
+            TRAJS = np.zeros(((nx + nz) * m, N, Ns), order="F")
+        else:                               # not touched by the driver
+            ACCS = TRAJS = dirs = np.zeros((1, 1, 1), order="F")
         ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
         self.run_c(funs, ptr(sizes), ptr(acc0), ptr(D), ptr(flags), ptr(self.scale),
                    ptr(p_ext), ptr(pc), ptr(tol), ptr(ACC), ptr(TRAJ), ptr(S), ptr(status),
