@@ -446,7 +446,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                          inputs=None, init=None, start=None, fix=None, free=(), controller_init=None,
                          solver="auto", rtol=1e-6, atol=1e-6, options=None, loop="mapaccum",
                          engine="auto", t0=0.0, variables="all",
-                         sensitivities=()) -> xr.Dataset:
+                         sensitivities=(), sensitivity_error_control=True) -> xr.Dataset:
     """Simulate ``plant`` (System or CompiledModel) under the sampled-data ``controller``.
 
     ``connect`` maps controller outputs to plant input paths (zero-order hold), or to a list
@@ -466,6 +466,9 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     ``sensitivities``: controller parameters (``"k_vib"`` or ``"digital.k_vib"``) whose forward
     sensitivities IDAS integrates along (native engine): each declared output ``o`` gets
     ``ds[sensitivity_name(o, "<controller>.<param>")]``, d(o)/d(param) on the output grid.
+    ``sensitivity_error_control`` (default True) puts the sensitivities in IDAS's error test,
+    so ``rtol``/``atol`` bound their error as they bound the states' (more steps); False keeps
+    the plain run's steps, with the sensitivities' error uncontrolled.
     Raises :class:`SimulationError` with the partial result (controller signals included).
     """
     if loop not in ("mapaccum", "python"):
@@ -602,7 +605,9 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
             dirs[j, c] = sc                 # relative directions: sensitivities of order y
         ACC, TRAJ, S, fail, done_k, stats, sens = _run_native(
             native, acc0, D, flags, p, pc, rtol, atol, dt, reach_algebraics,
-            dirs if sens_index else None)
+            dirs if sens_index else None, bool(sensitivity_error_control))
+        if sens_index:
+            meta["sensitivity_error_control"] = int(bool(sensitivity_error_control))
     else:
         ACC, TRAJ, S, fail, done_k = _run_casadi(L, chunks, loop, acc0, D, p, pc, meta)
         # CVODES/IDAS counters are not reachable through the composed MX function; what is known:
@@ -713,11 +718,12 @@ def _output_sensitivities(model, ctrl, L, native, grid, Xall, U, p, pc, C, ACC, 
 
 
 def _run_native(native, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample,
-                directions=None):
+                directions=None, sens_errcon=True):
     """The whole loop in C: (ACC, TRAJ, S, fail, samples done, solver counters, (ACCS, TRAJS)
     or None)."""
     got = native.run(acc0, D, flags, p, pc, rtol, atol, dt,
-                     reinit_each_sample=reinit_each_sample, directions=directions)
+                     reinit_each_sample=reinit_each_sample, directions=directions,
+                     sens_errcon=sens_errcon)
     ACC, TRAJ, S, status = got[:4]
     sens = got[4:] or None
     done_k, flag = int(status[0]), int(status[1])

@@ -60,25 +60,51 @@ def test_small_real_search_prefers_feedback_to_open_loop():
 
 
 NATIVE, WHY_NOT = available()
+needs_native = pytest.mark.skipif(not NATIVE, reason=WHY_NOT)
+
+
+def central_differences(cost, k, steps=(1e-2, 5e-3)):
+    """dJ/dk by central differences at two relative steps: (the finer one, their difference).
+
+    Their difference is the noise floor of the reference (truncation at the larger step plus
+    the solver's noise amplified by 1/h at the smaller): a comparison is only meaningful
+    where it lies well below the tolerance asked of the gradient."""
+    fd = [(cost.cost(k * (1 + h)) - cost.cost(k * (1 - h))) / (2 * h * k) for h in steps]
+    return fd[-1], abs(fd[0] - fd[-1])
+
+
+TIGHT = dict(rtol=1e-8, atol=1e-8)    # references: the solver's noise far below 1 % in J'
+
+
+def check_gradient(cost, k, default_gradient):
+    """The error-controlled gradient at tight tolerances matches central differences within
+    1 %, the reference's own noise floor being below 0.5 %; the gradient at the tuning
+    default (rtol 1e-6) matches it within 1 % too; and its J is the plain run's J."""
+    J, dJ = cost.gradient(k)
+    fd, floor = central_differences(cost, k)
+    assert floor < 5e-3 * abs(fd), "central differences too noisy to check the gradient"
+    assert dJ == pytest.approx(fd, rel=1e-2) and dJ < 0          # more gain, less residual
+    assert default_gradient == pytest.approx(dJ, rel=1e-2)
+    # with the sensitivities in the error test, the run takes other steps than a plain one:
+    # at rtol 1e-8 both J agree far within 1e-4 (J is a mean square of a residual of order
+    # 1e-5 rad, its relative error about twice the residual's)
+    assert J == pytest.approx(cost.cost(k), rel=1e-4)
+    return J
 
 
 @SHORT
-@pytest.mark.parametrize("engine", [
-    pytest.param("native", marks=pytest.mark.skipif(not NATIVE, reason=WHY_NOT)), "casadi"])
-def test_sensitivity_gradient_matches_central_differences_and_the_plain_run(engine):
-    cost = ClosedLoopCost("loader-prop", "lift-tilt", {"load.m": 150.0}, t_end=5.0,
-                          engine=engine)
+@needs_native
+def test_sensitivity_gradient_matches_central_differences_and_the_plain_run():
     k = 1.8e-7
-    J, dJ = cost.gradient(k)
-    h = 1e-3 * k
-    fd = (cost.cost(k + h) - cost.cost(k - h)) / (2 * h)
-    assert dJ == pytest.approx(fd, rel=2e-2) and dJ < 0          # more gain, less residual
+    default = ClosedLoopCost("loader-prop", "lift-tilt", {"load.m": 150.0}, t_end=5.0)
+    cost = ClosedLoopCost("loader-prop", "lift-tilt", {"load.m": 150.0}, t_end=5.0, **TIGHT)
+    J = check_gradient(cost, k, default.gradient(k)[1])
     # J is the residual energy the metrics report, of an independent plain run
     ref = E.run_scenario("loader-prop", "lift-tilt", True, params={"load.m": 150.0},
                          controller_params={"k_PL": k}).sel(time=slice(0, 5.0))
     rms = E.vibration_metrics(ref, E.SCENARIOS["lift-tilt"].t_stop)["rms_azimuth"]
     assert J == pytest.approx(rms ** 2, rel=1e-3)
-    assert cost.n_gradient == 1 and cost.n_cost >= 2
+    assert cost.n_gradient == 1 and cost.n_cost >= 4
     with pytest.raises(ModelError, match="mode must be"):
         ClosedLoopCost("loader-prop", mode="backward")
     with pytest.raises(ModelError, match="adjoint.*casadi"):
@@ -88,14 +114,25 @@ def test_sensitivity_gradient_matches_central_differences_and_the_plain_run(engi
 
 
 @SHORT
-@pytest.mark.skipif(not NATIVE, reason=WHY_NOT)
+@pytest.mark.slow
+def test_casadi_engine_gradient_matches_central_differences():
+    """The CasADi engine's forward sensitivities (CasADi's IDAS, one call per sample)
+    against central differences of the same engine, within 2 % (their floor below 1 %)."""
+    k = 1.8e-7
+    cost = ClosedLoopCost("loader-prop", "lift-tilt", {"load.m": 150.0}, t_end=5.0,
+                          engine="casadi")
+    J, dJ = cost.gradient(k)
+    fd, floor = central_differences(cost, k)
+    assert floor < 1e-2 * abs(fd), "central differences too noisy to check the gradient"
+    assert dJ == pytest.approx(fd, rel=2e-2) and dJ < 0
+
+
+@SHORT
+@needs_native
 @pytest.mark.parametrize("k, mass", [(2e-10, 100.0), (4e-10, 150.0)])
 def test_digital_loader_k_vib_gradient_matches_central_differences(k, mass):
     """The digital loader's k_vib (eq. 6.5), where the CasADi engine's consistent-
-    initialisation search fails: native forward sensitivities against differences of 1 %."""
-    cost = ClosedLoopCost("loader-digital", "lift-tilt", {"load.m": mass}, t_end=5.0)
-    J, dJ = cost.gradient(k)
-    h = 1e-2 * k
-    fd = (cost.cost(k + h) - cost.cost(k - h)) / (2 * h)
-    assert dJ < 0 and dJ == pytest.approx(fd, rel=6e-2)
-    assert J == pytest.approx(cost.cost(k), rel=1e-6)       # a plain run gives the same J
+    initialisation search fails: native forward sensitivities against central differences."""
+    default = ClosedLoopCost("loader-digital", "lift-tilt", {"load.m": mass}, t_end=5.0)
+    cost = ClosedLoopCost("loader-digital", "lift-tilt", {"load.m": mass}, t_end=5.0, **TIGHT)
+    check_gradient(cost, k, default.gradient(k)[1])

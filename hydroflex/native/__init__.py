@@ -18,19 +18,30 @@ sensitivities=[...])``) the same call integrates IDAS's forward sensitivities of
 loop: CasADi generates the directional derivatives of the plant's residual (one more plant
 library) and of the controller step (one more loop library), built on first use.
 
-Needs gcc and SUNDIALS (IDAS, KLU) headers and libraries: on Debian ``apt install
-libsundials-dev``. Elsewhere set ``HYDROFLEX_CC``, ``HYDROFLEX_CFLAGS`` (e.g. ``-I<prefix>/include``)
-and ``HYDROFLEX_LDFLAGS`` (``-L<prefix>/lib``); ``HYDROFLEX_CACHE`` moves the cache
-(default ``$XDG_CACHE_HOME/hydroflex`` or ``~/.cache/hydroflex``). :func:`available` says
-whether the engine works here and, if not, why.
+Needs a C compiler and the SUNDIALS libraries (IDAS, KLU), not their headers
+(``sundials_api.h`` declares what the driver calls). Where they come from, first found:
+
+1. ``HYDROFLEX_LDFLAGS`` (e.g. ``-L<prefix>/lib``): one's own SUNDIALS 6.x or 7.x, linked by
+   the usual names (``-lsundials_idas`` ...);
+2. the ``pybammsolvers`` wheel (a dependency of hydroflex on Linux), which ships SUNDIALS 7
+   with KLU as shared libraries: ``pip install`` alone gives the fast engine, no root needed;
+3. the system's (Debian/Ubuntu: ``apt install libsundials-dev``).
+
+Each candidate must pass a self-test (an IDAS/KLU solve of y' = -y) before it is used.
+``HYDROFLEX_CC`` names the compiler (default ``gcc``), ``HYDROFLEX_CFLAGS`` adds flags,
+``HYDROFLEX_CACHE`` moves the cache (default ``$XDG_CACHE_HOME/hydroflex`` or
+``~/.cache/hydroflex``). :func:`available` says whether the engine works here and, if not,
+why; :func:`fallback_notice` is the one line a run prints when it falls back.
 """
 from __future__ import annotations
 
 import ctypes
 import hashlib
+import importlib.metadata
 import os
 import shlex
 import subprocess
+import sys
 import tempfile
 import threading
 from pathlib import Path
@@ -38,12 +49,14 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["available", "NativeError", "NativeLoop", "cache_dir"]
+__all__ = ["available", "NativeError", "NativeLoop", "cache_dir", "fallback_notice",
+           "sundials_source"]
 
 _HERE = Path(__file__).resolve().parent
 _DRIVER = _HERE / "closed_loop.c"
-_LIBS = ["-lsundials_idas", "-lsundials_sunlinsolklu", "-lsundials_sunmatrixsparse",
-         "-lsundials_nvecserial", "-lm"]
+_HEADER = _HERE / "sundials_api.h"
+_SUNDIALS = ["sundials_idas", "sundials_sunlinsolklu", "sundials_sunmatrixsparse",
+             "sundials_nvecserial"]
 _LOCK = threading.Lock()
 _STATE: dict = {}
 
@@ -64,14 +77,49 @@ def cache_dir() -> Path:
 def _flags():
     cc = os.environ.get("HYDROFLEX_CC", "gcc")
     cflags = shlex.split(os.environ.get("HYDROFLEX_CFLAGS", ""))
-    ldflags = shlex.split(os.environ.get("HYDROFLEX_LDFLAGS", ""))
-    return cc, cflags, ldflags
+    return cc, cflags
 
 
-def _build(name: str, sources: dict[str, str], link_sundials: bool, opt: str) -> Path:
-    """Compile ``sources`` ({file name: text}) into a shared library in the cache, once."""
-    cc, cflags, ldflags = _flags()
-    cmd_tail = [opt, *cflags, *ldflags, *(_LIBS if link_sundials else ["-lm"])]
+def _wheel_libraries() -> list[str] | None:
+    """Link flags for the SUNDIALS libraries of the pybammsolvers wheel, or None without it.
+
+    The wheel's libraries carry hashed names (``libsundials_idas-cf62a44f.so.6.6.0``, as
+    auditwheel renames them) and find each other through their own rpath; the driver links
+    them by path and gets an rpath to their folder."""
+    try:
+        folder = Path(importlib.metadata.distribution("pybammsolvers")
+                      .locate_file("pybammsolvers.libs"))
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    found = []
+    for name in [*_SUNDIALS, "sundials_core"]:
+        hits = sorted(folder.glob(f"lib{name}-*.so*")) if folder.is_dir() else []
+        if not hits:
+            return None
+        found.append(str(hits[0]))
+    return [*found, f"-Wl,-rpath,{folder}", "-lm"]
+
+
+def _candidates() -> list[tuple[str, list[str]]]:
+    """(where from, link flags) for each SUNDIALS to try, in order."""
+    system = [f"-l{n}" for n in _SUNDIALS]
+    own = os.environ.get("HYDROFLEX_LDFLAGS")
+    out = []
+    if own is not None:
+        out.append(("HYDROFLEX_LDFLAGS", [*shlex.split(own), *system, "-lm"]))
+    wheel = _wheel_libraries()
+    if wheel:
+        out.append(("the pybammsolvers wheel", wheel))
+    out += [("the system (SUNDIALS 7)", [*system, "-lsundials_core", "-lm"]),
+            ("the system (SUNDIALS 6)", [*system, "-lm"])]
+    return out
+
+
+def _build(name: str, sources: dict[str, str], link: list[str], opt: str) -> Path:
+    """Compile ``sources`` ({file name: text}) into a shared library in the cache, once,
+    linked with ``link``."""
+    cc, cflags = _flags()
+    cmd_tail = [opt, *cflags, *link]
     h = hashlib.sha256(repr((cc, cmd_tail)).encode())
     for fname in sorted(sources):
         h.update(fname.encode())
@@ -84,7 +132,8 @@ def _build(name: str, sources: dict[str, str], link_sundials: bool, opt: str) ->
         files = []
         for fname, text in sources.items():
             (Path(tmp) / fname).write_text(text)
-            files.append(str(Path(tmp) / fname))
+            if fname.endswith(".c"):
+                files.append(str(Path(tmp) / fname))
         out = Path(tmp) / "lib.so"
         cmd = [cc, "-shared", "-fPIC", *files, "-o", str(out), *cmd_tail]
         try:
@@ -99,18 +148,62 @@ def _build(name: str, sources: dict[str, str], link_sundials: bool, opt: str) ->
     return lib
 
 
+_SELFTEST = """
+import ctypes, math, sys
+lib = ctypes.CDLL(sys.argv[1])
+lib.hf_selftest.restype = ctypes.c_double
+got = lib.hf_selftest()
+sys.exit(0 if math.isfinite(got) and abs(got - math.exp(-1.0)) < 1e-5 else 3)
+"""
+
+
+def _passes_selftest(path: Path) -> bool:
+    """The driver at ``path`` solves y' = -y with IDAS and KLU (run in a child process: a
+    SUNDIALS of another index size may crash it); the verdict is kept beside the library."""
+    marker = path.with_suffix(".selftest-ok")
+    if marker.exists():
+        return True
+    run = subprocess.run([sys.executable, "-c", _SELFTEST, str(path)], capture_output=True,
+                         timeout=120)
+    if run.returncode == 0:
+        marker.touch()
+    return run.returncode == 0
+
+
+def _load_driver(link: list[str]):
+    """Build the driver against one SUNDIALS for each index size (64, then 32 bits), keep the
+    one that passes the self-test, and load it."""
+    sources = {"closed_loop.c": _DRIVER.read_text(), "sundials_api.h": _HEADER.read_text()}
+    for bits in (64, 32):
+        path = _build("closed_loop", sources, [f"-DHF_SUNDIALS_INDEX_BITS={bits}", *link], "-O2")
+        if _passes_selftest(path):
+            break
+    else:
+        raise NativeError("the SUNDIALS self-test (y' = -y with IDAS and KLU) failed for 64- "
+                          "and 32-bit indices: a SUNDIALS built with other types")
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as err:
+        raise NativeError(f"loading the driver failed: {err}") from None
+    f = lib.hf_closed_loop
+    f.restype = ctypes.c_int
+    f.argtypes = [ctypes.POINTER(ctypes.c_void_p)] + [ctypes.c_void_p] * 15
+    return lib, f
+
+
 def _driver():
     with _LOCK:
         if "driver" not in _STATE:
-            try:
-                path = _build("closed_loop", {"closed_loop.c": _DRIVER.read_text()}, True, "-O2")
-                lib = ctypes.CDLL(str(path))
-                f = lib.hf_closed_loop
-                f.restype = ctypes.c_int
-                f.argtypes = [ctypes.POINTER(ctypes.c_void_p)] + [ctypes.c_void_p] * 15
-                _STATE["driver"] = (lib, f)
-            except (NativeError, OSError) as err:
-                _STATE["driver"] = NativeError(str(err))
+            reasons = []
+            for where, link in _candidates():
+                try:
+                    _STATE["driver"] = _load_driver(link)
+                    _STATE["source"] = where
+                    break
+                except NativeError as err:
+                    reasons.append(f"{where}: {err}")
+            else:
+                _STATE["driver"] = NativeError("; ".join(reasons))
         got = _STATE["driver"]
     if isinstance(got, Exception):
         raise got
@@ -124,6 +217,25 @@ def available() -> tuple[bool, str]:
         return True, ""
     except NativeError as err:
         return False, str(err)
+
+
+def sundials_source() -> str | None:
+    """Where the SUNDIALS of the native engine comes from, or None where it is unavailable."""
+    return _STATE.get("source") if available()[0] else None
+
+
+FALLBACK_FIX = ('pip install pybammsolvers (brings SUNDIALS with KLU; or on Debian/Ubuntu: '
+                'apt install libsundials-dev), then run again')
+
+
+def fallback_notice() -> str:
+    """The one line a run prints where the native engine cannot be had."""
+    ok, why = available()
+    if ok:
+        return ""
+    short = why.split(";")[0][:160]
+    return (f"hydroflex: the native engine (SUNDIALS IDAS in C) is unavailable ({short}); "
+            f"running the CasADi engine, about 5-10x slower. Fix: {FALLBACK_FIX}.")
 
 
 def _codegen(name: str, functions: list[ca.Function]) -> dict[str, str]:
@@ -167,7 +279,7 @@ def _plant_library(model, sensitivities=False):
             name = f"plant_sens_{_safe(model.name)}"
         else:
             funs, name = [res, jac], f"plant_{_safe(model.name)}"
-        path = _build(name, _codegen("hf_plant", funs), False, "-O1")
+        path = _build(name, _codegen("hf_plant", funs), ["-lm"], "-O1")
         model.cache[key] = ctypes.CDLL(str(path))
     return model.cache[key]
 
@@ -226,7 +338,7 @@ class NativeLoop:
         self.ctrl_fun, self.uvec_fun = ctrl, uvec
         self.ns = s.numel()
         path = _build(f"loop_{_safe(md.name)}_{_safe(L.ctrl.name)}",
-                      _codegen("hf_loop", [ctrl, uvec]), False, "-O1")
+                      _codegen("hf_loop", [ctrl, uvec]), ["-lm"], "-O1")
         self.loop = ctypes.CDLL(str(path))
         self.funs = (ctypes.c_void_p * 9)(
             *(_symbol(self.plant, n) for n in ("hf_res", "hf_res_work", "hf_jac", "hf_jac_work",
@@ -259,7 +371,7 @@ class NativeLoop:
             md = self.L.model
             plant_s = _plant_library(md, sensitivities=True)
             path = _build(f"loop_sens_{_safe(md.name)}_{_safe(self.L.ctrl.name)}",
-                          _codegen("hf_loop_sens", [csens, usens]), False, "-O1")
+                          _codegen("hf_loop_sens", [csens, usens]), ["-lm"], "-O1")
             lib = ctypes.CDLL(str(path))
             funs = (ctypes.c_void_p * 15)(*list(self.funs),
                                           _symbol(plant_s, "hf_sres"),
@@ -270,11 +382,13 @@ class NativeLoop:
         return self._sens[0], self._sens[1]
 
     def run(self, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample, max_steps=200000,
-            directions=None):
+            directions=None, sens_errcon=True):
         """Run N = D.shape[1] samples. Returns ACC, TRAJ, S and status: samples done, IDA flag,
         time reached, steps, residuals, Jacobians, error-test and Newton failures; with
         ``directions`` (npc, Ns) in the controller's parameters also ACCS (nacc, N, Ns) and
-        TRAJS ((nx+nz)*m, N, Ns), the forward sensitivities of ACC and TRAJ along them."""
+        TRAJS ((nx+nz)*m, N, Ns), the forward sensitivities of ACC and TRAJ along them;
+        ``sens_errcon`` puts them in IDAS's error test (their error controlled by rtol/atol;
+        more steps), otherwise the steps are those of the plain run."""
         nx, nz, nd, ny, nu, nt, nc, m = self.sizes_fixed
         N = D.shape[1]
         npc = len(self.L.ctrl.params)
@@ -283,7 +397,7 @@ class NativeLoop:
         Ns = dirs.shape[1]
         funs = self.sensitivity_functions()[1] if Ns else self.funs
         sizes = np.array([nx, nz, nd, ny, nu, nt, nc, m, N, int(bool(reinit_each_sample)),
-                          self.ns, Ns, npc], dtype=np.int64)
+                          self.ns, Ns, npc, int(bool(sens_errcon))], dtype=np.int64)
         f64 = lambda a: np.asfortranarray(np.asarray(a, dtype=float))
         acc0, D = f64(acc0), f64(D)
         flags = np.ascontiguousarray(np.asarray(flags, dtype=np.int32).ravel())

@@ -10,8 +10,9 @@
  *   hf_uvec(y_cmd, u0col, slcol, tk, off) -> u   the DAE input vector of one output interval
  *
  * With Ns > 0 directions in the controller's parameters, IDAS integrates the forward
- * sensitivities of the whole loop along (staggered corrector; not in the error test, so the
- * steps are those of the plain run and a run costs about twice one without): the plant's
+ * sensitivities of the whole loop along (staggered corrector; in the error test when
+ * sens_errcon is set, so their error is controlled like the states'; without it the steps
+ * are those of the plain run and the sensitivities' error is not controlled): the plant's
  * dy/dsigma between the samples, and through the controller step at each t_k the sensitivities
  * of its states and of the held commands (three more generated functions, directional
  * derivatives of the three above):
@@ -29,11 +30,7 @@
 #include <string.h>
 #include <math.h>
 
-#include <idas/idas.h>
-#include <idas/idas_ls.h>
-#include <nvector/nvector_serial.h>
-#include <sunmatrix/sunmatrix_sparse.h>
-#include <sundials/sundials_context.h>
+#include "sundials_api.h"      /* the SUNDIALS functions used here; no SUNDIALS headers needed */
 
 /* CasADi's generated code uses these types unless told otherwise */
 typedef double casadi_real;
@@ -41,9 +38,6 @@ typedef long long int casadi_int;
 typedef int (*hf_eval)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 typedef int (*hf_work)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
 typedef const casadi_int *(*hf_sparsity)(casadi_int);
-
-/* declared here so that klu.h (sunlinsol_klu.h includes it) need not be on the include path */
-SUNLinearSolver SUNLinSol_KLU(N_Vector y, SUNMatrix A, SUNContext sunctx);
 
 typedef struct {               /* one generated CasADi function with its work arrays */
   hf_eval f;
@@ -82,7 +76,7 @@ typedef struct {
   const double *uS;            /* [nuv, Ns] the input vector's sensitivities */
 } hf_user;
 
-static int residual(realtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *user_data) {
+static int residual(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *user_data) {
   hf_user *U = (hf_user *)user_data;
   double tt = t;
   U->res.arg[0] = &tt;
@@ -100,7 +94,7 @@ static int residual(realtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *use
   return 0;
 }
 
-static int residual_sens(int Ns, realtype t, N_Vector yy, N_Vector yp, N_Vector rr,
+static int residual_sens(int Ns, sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr,
                          N_Vector *yS, N_Vector *ypS, N_Vector *rS, void *user_data,
                          N_Vector t1, N_Vector t2, N_Vector t3) {
   (void)rr; (void)t1; (void)t2; (void)t3;
@@ -126,7 +120,7 @@ static int residual_sens(int Ns, realtype t, N_Vector yy, N_Vector yp, N_Vector 
 }
 
 /* yp (or ypS) consistent with y (yS) for the differential part: r_x at yp = 0 is -ode */
-static int start_derivatives(hf_user *U, realtype t, N_Vector yy, N_Vector yp, N_Vector rr,
+static int start_derivatives(hf_user *U, sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr,
                              N_Vector *yS, N_Vector *ypS, N_Vector *rS, long nx) {
   long n = N_VGetLength(yy);
   double *YP = N_VGetArrayPointer(yp), *R = N_VGetArrayPointer(rr);
@@ -146,7 +140,7 @@ static int start_derivatives(hf_user *U, realtype t, N_Vector yy, N_Vector yp, N
   return 0;
 }
 
-static int jacobian(realtype t, realtype cj, N_Vector yy, N_Vector yp, N_Vector rr, SUNMatrix J,
+static int jacobian(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_Vector rr, SUNMatrix J,
                     void *user_data, N_Vector t1, N_Vector t2, N_Vector t3) {
   (void)yp; (void)rr; (void)t1; (void)t2; (void)t3;
   hf_user *U = (hf_user *)user_data;
@@ -156,12 +150,13 @@ static int jacobian(realtype t, realtype cj, N_Vector yy, N_Vector yp, N_Vector 
   U->jac.arg[2] = U->p;
   U->jac.arg[3] = U->u;
   U->jac.arg[4] = &c;
-  U->jac.res[0] = SM_DATA_S(J);
+  U->jac.res[0] = SUNSparseMatrix_Data(J);
   /* IDA zeroes the whole sparse matrix, pattern included, before it asks for a Jacobian */
   const casadi_int *sp = U->sp, nr = sp[0], nc = sp[1];
   const casadi_int nnz = U->dense ? nr * nc : sp[2 + nc];
-  for (casadi_int j = 0; j <= nc; j++) SM_INDEXPTRS_S(J)[j] = U->dense ? j * nr : sp[2 + j];
-  for (casadi_int i = 0; i < nnz; i++) SM_INDEXVALS_S(J)[i] = U->dense ? i % nr : sp[3 + nc + i];
+  sunindextype *colptr = SUNSparseMatrix_IndexPointers(J), *row = SUNSparseMatrix_IndexValues(J);
+  for (casadi_int j = 0; j <= nc; j++) colptr[j] = U->dense ? j * nr : sp[2 + j];
+  for (casadi_int i = 0; i < nnz; i++) row[i] = U->dense ? i % nr : sp[3 + nc + i];
   return U->jac.f(U->jac.arg, U->jac.res, U->jac.iw, U->jac.w, 0) ? -1 : 0;
 }
 
@@ -179,7 +174,9 @@ static void add_counts(void *mem, double *counts) {
  *       hf_uvec, hf_uvec_work (the generated functions and their work-size queries), and with
  *       Ns > 0 hf_sres, hf_sres_work, hf_csens, hf_csens_work, hf_usens, hf_usens_work
  * Layout of the arrays (column-major, as numpy order="F"):
- *   sizes  = [nx, nz, nd, ny, nu, nt, nc, m, N, reinit_each_sample, ns, Ns, npc]
+ *   sizes  = [nx, nz, nd, ny, nu, nt, nc, m, N, reinit_each_sample, ns, Ns, npc, sens_errcon]
+ *            (sens_errcon: the sensitivities take part in IDAS's error test, so their error is
+ *            controlled by rtol/atol as the states' is)
  *   acc0   [nx+nz+nd+ny]          x0, z0 (unscaled), controller states, commands before t0
  *   D      [1+2*nt*m+nc, N]       per sample: t_k, table-input lines (u0, slope per interval),
  *                                 the controller's table inputs at t_k
@@ -210,6 +207,7 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
   const long ns = sizes[10];
   const int Ns = (int)sizes[11];
   const long npc = sizes[12];
+  const int sens_errcon = (int)sizes[13];
   const long n = nx + nz, nacc = nx + nz + nd + ny, nD = 1 + 2 * nt * m + nc;
   const long nuv = nu > 0 ? 2 * nu + 1 : 0;
   const double rtol = tol[0], atol = tol[1], dt = tol[2];
@@ -341,7 +339,7 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
             flag = -106; goto done;
           }
           if (Ns > 0 && (IDASensInit(mem, Ns, IDA_STAGGERED, residual_sens, yS, ypS) ||
-                         IDASensEEtolerances(mem) || IDASetSensErrCon(mem, SUNFALSE))) {
+                         IDASensEEtolerances(mem) || IDASetSensErrCon(mem, sens_errcon ? SUNTRUE : SUNFALSE))) {
             flag = -108; goto done;
           }
           initialised = 1;
@@ -363,7 +361,7 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
         t_stop = D[0] + (k * m + jj) * dt;
         IDASetStopTime(mem, t_stop);
       }
-      realtype tret = t;
+      sunrealtype tret = t;
       flag = IDASolve(mem, tout, &tret, yy, yp, IDA_NORMAL);
       t = tret;
       if (flag < 0) goto done;
@@ -371,7 +369,7 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
       double *traj = TRAJ + k * (n * m) + j * n;
       for (long i = 0; i < n; i++) traj[i] = Y[i] * scale[i];
       if (Ns > 0) {
-        realtype ts;
+        sunrealtype ts;
         if (IDAGetSens(mem, &ts, yS)) { flag = -109; goto done; }
         for (int is = 0; is < Ns; is++) {
           const double *ys = N_VGetArrayPointer(yS[is]);
@@ -418,4 +416,51 @@ done:
   if (Ns > 0) { fun_free(&U.sres); fun_free(&csens); fun_free(&usens); }
   SUNContext_Free(&sunctx);
   return flag;
+}
+
+/* A self-test of the SUNDIALS build this library links: IDAS with the sparse KLU solver on
+ * y' = -y, y(0) = 1, from 0 to 1 at rtol 1e-8. Returns y(1) (exp(-1)), or NaN where a call
+ * fails. A library built with other real or index types gives a wrong value or NaN. */
+static int selftest_res(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *ud) {
+  (void)t; (void)ud;
+  N_VGetArrayPointer(rr)[0] = N_VGetArrayPointer(yp)[0] + N_VGetArrayPointer(yy)[0];
+  return 0;
+}
+
+static int selftest_jac(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_Vector rr,
+                        SUNMatrix J, void *ud, N_Vector t1, N_Vector t2, N_Vector t3) {
+  (void)t; (void)yy; (void)yp; (void)rr; (void)ud; (void)t1; (void)t2; (void)t3;
+  SUNSparseMatrix_IndexPointers(J)[0] = 0;
+  SUNSparseMatrix_IndexPointers(J)[1] = 1;
+  SUNSparseMatrix_IndexValues(J)[0] = 0;
+  SUNSparseMatrix_Data(J)[0] = 1.0 + cj;
+  return 0;
+}
+
+double hf_selftest(void) {
+  double result = NAN;
+  SUNContext ctx = NULL;
+  if (SUNContext_Create(NULL, &ctx)) return NAN;
+  N_Vector y = N_VNew_Serial(1, ctx), yp = N_VNew_Serial(1, ctx);
+  SUNMatrix A = SUNSparseMatrix(1, 1, 1, CSC_MAT, ctx);
+  SUNLinearSolver LS = NULL;
+  void *mem = IDACreate(ctx);
+  if (y && yp && A && mem && N_VGetLength(y) == 1) {
+    N_VGetArrayPointer(y)[0] = 1.0;
+    N_VGetArrayPointer(yp)[0] = -1.0;
+    LS = SUNLinSol_KLU(y, A, ctx);
+    sunrealtype tret = 0.0;
+    if (LS && !IDAInit(mem, selftest_res, 0.0, y, yp) && !IDASStolerances(mem, 1e-8, 1e-12)
+        && !IDASetLinearSolver(mem, LS, A) && !IDASetJacFn(mem, selftest_jac)
+        && !IDASetStopTime(mem, 1.0) && IDASolve(mem, 1.0, &tret, y, yp, IDA_NORMAL) >= 0
+        && tret == 1.0)
+      result = N_VGetArrayPointer(y)[0];
+  }
+  if (mem) IDAFree(&mem);
+  if (LS) SUNLinSolFree(LS);
+  if (A) SUNMatDestroy(A);
+  if (y) N_VDestroy(y);
+  if (yp) N_VDestroy(yp);
+  SUNContext_Free(&ctx);
+  return result;
 }
