@@ -114,7 +114,10 @@ def cmd_bench(args):
 
 
 def build_parser():
-    ap = argparse.ArgumentParser(prog="hydroflex", description=__doc__)
+    ap = argparse.ArgumentParser(prog="hydroflex", description=__doc__,
+                                 epilog="--quiet (anywhere on the line) silences progress and "
+                                        "notices; they show only on a terminal anyway")
+    ap.add_argument("--quiet", action="store_true", help="no progress bars or notices")
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("models", help="list the shipped models").set_defaults(func=cmd_models)
     d = sub.add_parser("describe", help="compile a model and print its structure")
@@ -160,7 +163,12 @@ def build_parser():
 
 
 def main(argv=None):
+    from .progress import set_quiet
     args = None
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--quiet" in argv:                    # accepted after the subcommand too
+        set_quiet(True)
+        argv = [a for a in argv if a != "--quiet"]
     try:
         args = build_parser().parse_args(argv)
         args.func(args)

@@ -30,6 +30,7 @@ import numpy as np
 
 from . import graph
 from .core import Component, ModelError, PortInstance, VarInstance, derivative_name, time
+from .progress import stage
 from .units import derivative_unit
 
 DEFAULT_NOMINALS = {"Pa": 1e6, "m^3/s": 1e-4, "m^3": 1e-4, "N": 1e3, "m": 0.1, "m/s": 0.1,
@@ -308,7 +309,8 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     if cached is not None and cached.stats.get("key") == key:
         return cached
     t0 = _time.perf_counter()
-    model = _Compiler(system, alias, max_linear_block).run()
+    with stage(f"compiling {system.name}"):
+        model = _Compiler(system, alias, max_linear_block).run()
     model.stats.update(seconds=_time.perf_counter() - t0, key=key)
     system.__dict__["_compiled"] = model
     return model

@@ -38,19 +38,34 @@ def plot_overlay(runs, path, title):
     return path
 
 
+def engine_line(ds) -> str:
+    """Which engine ran a closed-loop Dataset, and where its SUNDIALS came from."""
+    from .native import sundials_source
+    if ds.attrs.get("engine") == "native":
+        return f"engine: native (C, SUNDIALS IDAS with KLU from {sundials_source()})"
+    return (f"engine: casadi ({ds.attrs.get('engine_note', 'the CasADi engine was asked for')}"
+            "; about 10x slower than the native engine)")
+
+
 def run_demo(out: Path, scenario: str = "lift-tilt"):
     from . import experiments as E
+    from .progress import bar
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows, files, sizes = [], [], []
+    rows, files, sizes, engines = [], [], [], set()
+    progress = bar(2 * len(E.MACHINES), f"demo {scenario}")
     for machine in E.MACHINES:
         t0 = time.perf_counter()
         model = E.plant(machine)
         sizes.append(f"{machine}: {len(model.states)} states, {len(model.algebraics)} algebraic "
                      f"variables, compiled in {time.perf_counter() - t0:.1f} s")
-        found = {}
-        rows += E.metrics_table([machine], [scenario], runs=found)
-        runs = {damping: found[machine, scenario, damping] for damping in (False, True)}
+        runs = {}
+        for damping in (False, True):
+            progress.set_postfix_str(f"{machine}, damping {'on' if damping else 'off'}")
+            runs[damping] = E.run_scenario(machine, scenario, damping)
+            rows.append(E.metrics_row(runs[damping]))
+            engines.add(engine_line(runs[damping]))
+            progress.update()
         for damping, ds in runs.items():
             nc = out / f"{machine}_{scenario}_{'on' if damping else 'off'}.nc"
             ds.to_netcdf(nc)
@@ -60,9 +75,11 @@ def run_demo(out: Path, scenario: str = "lift-tilt"):
         files.append(png.name)
     lines = [f"# hydroflex demo: {scenario}, open loop vs pressure feedback", "",
              E.SCENARIOS[scenario].description + "; both machines start at static equilibrium.",
-             "", *[f"- {s}" for s in sizes], "", E.format_table(rows), "",
+             "", *[f"- {s}" for s in sizes], *[f"- {e}" for e in sorted(engines)], "",
+             E.format_table(rows), "",
              "Metrics after the command stops (hydroflex.experiments); RTF: simulated time / "
              "wall time of the closed-loop run.", "", "files: " + ", ".join(files)]
+    progress.close()
     text = "\n".join(lines)
     (out / "summary.md").write_text(text + "\n")
     print(text)

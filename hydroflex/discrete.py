@@ -48,6 +48,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError, _check_number
 from .initialize import initial_point
+from .progress import notice
 from .vectorized import VectorFunction
 from .simulate import (failure, input_jumps, inputs_reach_algebraics, _check_bounds, _choose_solver, _dataset, _diagnose,
                        _input_table, _scaled_dae, call_dense, input_profile, integrator_for)
@@ -812,6 +813,9 @@ def _native_loop(L, engine, options, meta):
         if engine == "native":
             raise ModelError(f"the native closed-loop engine is not available: {L.native}")
         meta["engine_note"] = f"native engine not available: {L.native}"[:500]
+        # once per process where SUNDIALS is missing, else once per controller that cannot
+        notice("engine-fallback" if not native.available()[0] else
+               f"engine-fallback {L.ctrl.name}", native.fallback_notice(str(L.native)))
         return None
     meta["engine"], meta["solver"] = "native", "idas"
     return L.native

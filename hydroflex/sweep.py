@@ -70,6 +70,7 @@ from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
 from .initialize import InitializationError, initial_point
 from .cli import parse_assignments
+from .progress import bar as progress_bar
 from .simulate import (SimulationError, input_jumps, _bounds_violations, _choose_solver,
                        _scaled_dae, _values, _warn_bounds, input_profile, integrator_for,
                        simulate)
@@ -705,12 +706,6 @@ def _chunks(todo, size):
     return [todo[k:k + size] for k in range(0, len(todo), size)]
 
 
-def _progress(total, initial, enabled, name):
-    from tqdm.auto import tqdm
-    return tqdm(total=total, initial=initial, unit="run", desc=f"sweep {name}",
-                disable=None if enabled is None else not enabled)
-
-
 def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=None, dt=None,
           inputs=None, params=None, metrics=None, damping=None, shaping=False,
           executor="serial", workers=None, scheduler=None, out=None, chunk=None, progress=None,
@@ -840,9 +835,10 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
             if store:
                 store.save(results.dataset([r[0] for r in chunk_results]))
 
-    with _progress(len(rows), int(results.done.sum()), progress, model.name) as bar:
+    with progress_bar(len(rows), f"sweep {model.name} ({executor})", progress,
+             initial=int(results.done.sum())) as bar_:
         if todo:
-            _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar)
+            _execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar_)
     ds = results.dataset()
     ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(s.outputs)),
                     parameters=json.dumps(dict(s.params)), runs=len(rows),

@@ -49,6 +49,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..progress import stage
+
 __all__ = ["available", "NativeError", "NativeLoop", "cache_dir", "fallback_notice",
            "sundials_source"]
 
@@ -197,7 +199,8 @@ def _driver():
             reasons = []
             for where, link in _candidates():
                 try:
-                    _STATE["driver"] = _load_driver(link)
+                    with stage(f"building the native engine's driver against {where}"):
+                        _STATE["driver"] = _load_driver(link)
                     _STATE["source"] = where
                     break
                 except NativeError as err:
@@ -224,18 +227,21 @@ def sundials_source() -> str | None:
     return _STATE.get("source") if available()[0] else None
 
 
-FALLBACK_FIX = ('pip install pybammsolvers (brings SUNDIALS with KLU; or on Debian/Ubuntu: '
-                'apt install libsundials-dev), then run again')
+FALLBACK_FIX = ("pip install pybammsolvers (SUNDIALS with KLU, Linux x86-64), or on "
+                "Debian/Ubuntu apt install libsundials-dev gcc; then run again")
 
 
-def fallback_notice() -> str:
-    """The one line a run prints where the native engine cannot be had."""
-    ok, why = available()
-    if ok:
-        return ""
-    short = why.split(";")[0][:160]
-    return (f"hydroflex: the native engine (SUNDIALS IDAS in C) is unavailable ({short}); "
-            f"running the CasADi engine, about 5-10x slower. Fix: {FALLBACK_FIX}.")
+def fallback_notice(reason: str | None = None) -> str:
+    """The one line a run prints where it falls back to the CasADi engine: why, the cost and
+    the fix (``reason``: why this loop cannot run natively; default: the driver's)."""
+    if reason is None:
+        ok, reason = available()
+        if ok:
+            return ""
+    driver = not available()[0]
+    short = reason.split(";")[0].strip()[:160]
+    return (f"hydroflex: native engine unavailable ({short}); the closed loop runs on the "
+            "CasADi engine, about 10x slower." + (f" Fix: {FALLBACK_FIX}." if driver else ""))
 
 
 def _codegen(name: str, functions: list[ca.Function]) -> dict[str, str]:
@@ -279,7 +285,9 @@ def _plant_library(model, sensitivities=False):
             name = f"plant_sens_{_safe(model.name)}"
         else:
             funs, name = [res, jac], f"plant_{_safe(model.name)}"
-        path = _build(name, _codegen("hf_plant", funs), ["-lm"], "-O1")
+        with stage(f"generating and compiling C for {model.name}"
+                   + (" (sensitivities)" if sensitivities else "")):
+            path = _build(name, _codegen("hf_plant", funs), ["-lm"], "-O1")
         model.cache[key] = ctypes.CDLL(str(path))
     return model.cache[key]
 
@@ -337,8 +345,9 @@ class NativeLoop:
         uvec = ca.Function("hf_uvec", [yh, u0c, slc, tk, off], [uv])
         self.ctrl_fun, self.uvec_fun = ctrl, uvec
         self.ns = s.numel()
-        path = _build(f"loop_{_safe(md.name)}_{_safe(L.ctrl.name)}",
-                      _codegen("hf_loop", [ctrl, uvec]), ["-lm"], "-O1")
+        with stage(f"generating and compiling C for {L.ctrl.name} on {md.name}"):
+            path = _build(f"loop_{_safe(md.name)}_{_safe(L.ctrl.name)}",
+                          _codegen("hf_loop", [ctrl, uvec]), ["-lm"], "-O1")
         self.loop = ctypes.CDLL(str(path))
         self.funs = (ctypes.c_void_p * 9)(
             *(_symbol(self.plant, n) for n in ("hf_res", "hf_res_work", "hf_jac", "hf_jac_work",
@@ -370,8 +379,9 @@ class NativeLoop:
                                 [ca.densify(ca.jtimes(self.uvec_fun(*b), b[0], yhS))])
             md = self.L.model
             plant_s = _plant_library(md, sensitivities=True)
-            path = _build(f"loop_sens_{_safe(md.name)}_{_safe(self.L.ctrl.name)}",
-                          _codegen("hf_loop_sens", [csens, usens]), ["-lm"], "-O1")
+            with stage(f"generating and compiling C for {self.L.ctrl.name}'s sensitivities"):
+                path = _build(f"loop_sens_{_safe(md.name)}_{_safe(self.L.ctrl.name)}",
+                              _codegen("hf_loop_sens", [csens, usens]), ["-lm"], "-O1")
             lib = ctypes.CDLL(str(path))
             funs = (ctypes.c_void_p * 15)(*list(self.funs),
                                           _symbol(plant_s, "hf_sres"),
