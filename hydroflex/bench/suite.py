@@ -295,7 +295,17 @@ def format_table(results):
 
 
 def run(quick=False, json_path=None, cases=None):
-    results = [CASES[name](quick=quick) for name in (cases or CASES)]
+    from hydroflex.progress import bar
+    names = list(cases or CASES)
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise ValueError(f"bench: no case {unknown[0]!r}; cases: {', '.join(CASES)}")
+    results = []
+    with bar(len(names), "bench", unit="case") as progress:
+        for name in names:
+            progress.set_postfix_str(name)
+            results.append(CASES[name](quick=quick))
+            progress.update()
     report = {"machine": machine(), "quick": quick, "results": results}
     print(format_table(results))
     print(f"machine: {json.dumps(report['machine'])}")
