@@ -23,6 +23,7 @@ import difflib
 import re
 import sys
 import time as _time
+import weakref
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -249,6 +250,26 @@ class CompiledModel:
     default_experiment: dict = field(default_factory=dict)
     cache: dict = field(default_factory=dict, repr=False)
 
+    def sync(self) -> "CompiledModel":
+        """Take the current parameter values of the System this model was compiled from.
+
+        Raises :class:`~hydroflex.core.ModelError` if that System's structure or start values
+        changed since (then this model no longer describes it: simulate the System, or
+        ``compile_model(system)`` again).  A model without a live System (unpickled, loaded
+        from the disk cache) is left as it is.
+        """
+        src = self.cache.get("source")
+        system = src["system"]() if src is not None else None
+        if system is None:
+            return self
+        if start_fingerprint(system) != src["starts"]:
+            raise ModelError(f"model {self.name!r} was compiled before its System changed "
+                             "(a component or connection added, or a start value set); "
+                             "simulate the System itself, or compile_model(system) again")
+        for fv, vi in zip(self.params, src["params"]):
+            fv.start = float(vi.start)
+        return self
+
     @property
     def is_ode(self) -> bool:
         return self.z.numel() == 0
@@ -283,7 +304,12 @@ class CompiledModel:
 
     def summary(self) -> str:
         """States, algebraic variables, parameters, equation counts and index-reduction steps."""
-        lines = [f"model {self.name}: {self.stats.get('equations', '?')} equations after "
+        stale = ""
+        try:
+            self.sync()
+        except ModelError as err:
+            stale = f"STALE: {err}\n"
+        lines = [f"{stale}model {self.name}: {self.stats.get('equations', '?')} equations after "
                  f"flattening, {len(self.states)} states, {len(self.algebraics)} algebraic "
                  f"variables (solver sees {'an ODE' if self.is_ode else 'a DAE'}), "
                  f"{len(self.params)} parameters, {len(self.inputs)} inputs, "
@@ -301,15 +327,35 @@ class CompiledModel:
         return self.summary()
 
 
+def start_fingerprint(system: Component) -> tuple:
+    """The start values of ``system``'s variables (and whether each was given) with its
+    structure count: what a compiled model depends on besides parameter values (start values
+    steer the choice of states and pivots and the scaling)."""
+    return (system.generation, tuple((vi.start, vi.start_given) for vi in system.declared()
+                                     if vi.kind != "parameter"))
+
+
 def compile_model(system: Component, *, alias: bool = True, max_linear_block: int = 8) -> CompiledModel:
-    """Compile ``system`` (cached on it until its structure changes)."""
+    """Compile ``system``; cached on it and always current.
+
+    The cache is keyed by the System's structure and start values (:func:`start_fingerprint`):
+    after ``add``/``connect``/``set_start(...)`` the next call compiles again.  A parameter
+    value changed on the System (``s.o.set(A=...)``, ``s.o.A = ...``) needs no recompilation
+    (parameters are CasADi symbols): the cached model takes the new value.
+    """
     key = (alias, max_linear_block)
     cached = system.__dict__.get("_compiled")
     if cached is not None and cached.stats.get("key") == key:
-        return cached
+        src = cached.cache.get("source")
+        if src is not None and src["starts"] == start_fingerprint(system):
+            cached.sync()
+            return cached
     t0 = _time.perf_counter()
     model = _Compiler(system, alias, max_linear_block).run()
     model.stats.update(seconds=_time.perf_counter() - t0, key=key)
+    params = {vi.sym.name(): vi for vi in system.declared() if vi.kind == "parameter"}
+    model.cache["source"] = {"system": weakref.ref(system), "starts": start_fingerprint(system),
+                             "params": [params[fv.sym.name()] for fv in model.params]}
     system.__dict__["_compiled"] = model
     return model
 

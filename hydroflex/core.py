@@ -341,10 +341,28 @@ class Component:
         return iter(())
 
     def _invalidate(self):
+        """A structural change: drop the compiled model of this component and its parents and
+        count the change (a compiled model remembers the count it was compiled at)."""
         node = self
         while node is not None:
             node.__dict__.pop("_compiled", None)
+            node.__dict__["_generation"] = node.__dict__.get("_generation", 0) + 1
             node = node._parent
+
+    @property
+    def generation(self) -> int:
+        """How many structural changes (add, connect, expose, output) this component and its
+        parts have seen; with :meth:`declared` values, what a compiled model is keyed by."""
+        return self.__dict__.get("_generation", 0)
+
+    def declared(self):
+        """Every declared scalar below this component (parameters, variables, port variables),
+        depth first: :class:`VarInstance` objects whose ``start`` the user may change."""
+        for comp in self.walk():
+            yield from comp._decls.values()
+            for port in comp._ports.values():
+                if port.owner is comp:
+                    yield from port.vars.values()
 
     def __getattr__(self, item):
         children = self.__dict__.get("_children", {})

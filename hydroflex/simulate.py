@@ -336,6 +336,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         de = model.__dict__.get("default_experiment", {})
         model = compile_model(model)
     else:
+        model.sync()            # the current parameter values of the System it came from
         de = model.default_experiment
     t_end = float(t_end if t_end is not None else de.get("t_end", 10.0))
     dt = float(dt if dt is not None else de.get("dt", 1e-3))
