@@ -50,23 +50,20 @@ def cmd_models(args):
 
 
 def cmd_describe(args):
-    from .compile import compile_model
-    from .models import load_model
-    print(compile_model(load_model(args.model)).summary())
+    from .model_cache import compiled_model
+    print(compiled_model(args.model).summary())
 
 
 def cmd_simulate(args):
-    from .models import load_model
     from .results import write
     from .simulate import simulate
     if args.scenario:
         return _simulate_scenario(args)
     if args.damping or args.shaping:
         raise ModelError("--damping and --shaping go with --scenario")
-    model = load_model(args.model)
     params = parse_assignments(args.set)
     inputs = _read_inputs(args.input) if args.input else None
-    ds = simulate(model, args.t_end, args.dt, solver=args.solver, params=params, inputs=inputs,
+    ds = simulate(args.model, args.t_end, args.dt, solver=args.solver, params=params, inputs=inputs,
                   init=args.init, rtol=args.rtol, atol=args.atol)
     out = write(ds, args.out)
     print(f"{args.model}: simulated {float(ds.time[-1]):g} s in {ds.attrs['wall_time']:.3f} s "

@@ -113,12 +113,11 @@ _PLANTS: dict = {}
 
 def plant(machine):
     """The compiled plant of a loader variant (compiled once per process)."""
-    from .compile import compile_model
-    from .models import load_model
+    from .model_cache import compiled_model
     if machine not in MACHINES:
         raise ModelError(f"no loader {machine!r}; the machines are {list(MACHINES)}")
     if machine not in _PLANTS:
-        _PLANTS[machine] = compile_model(load_model(machine))
+        _PLANTS[machine] = compiled_model(machine)     # compiled once, kept on disk
     return _PLANTS[machine]
 
 

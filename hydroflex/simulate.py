@@ -23,6 +23,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
 from .initialize import initial_point
+from .model_cache import compiled_model
 from .vectorized import VectorFunction
 
 
@@ -330,8 +331,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     if variables not in ("all", "outputs"):
         raise ModelError(f"variables must be 'all' or 'outputs', not {variables!r}")
     if isinstance(model, str):
-        from .models import load_model
-        model = load_model(model)
+        model = compiled_model(model)       # compiled once, kept on disk (model_cache)
     if isinstance(model, Component):
         de = model.__dict__.get("default_experiment", {})
         model = compile_model(model)

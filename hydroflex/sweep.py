@@ -69,6 +69,7 @@ import xarray as xr
 from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
 from .initialize import InitializationError, initial_point
+from .model_cache import compiled_model
 from .cli import parse_assignments
 from .simulate import (SimulationError, input_jumps, _bounds_violations, _choose_solver,
                        _scaled_dae, _values, _warn_bounds, input_profile, integrator_for,
@@ -525,14 +526,13 @@ def _remote_chunk(job: _Job, rows):
 # ----------------------------------------------------------------------------- the sweep
 def _resolve_model(model) -> CompiledModel:
     if isinstance(model, str):
-        from .models import load_model
-        model = load_model(model)
+        model = compiled_model(model)
     if isinstance(model, Component):
         model = compile_model(model)
     if not isinstance(model, CompiledModel):
         raise ModelError(f"sweep needs a System, a CompiledModel or a shipped model name, not "
                          f"{type(model).__name__}")
-    return model
+    return model.sync()         # the current parameter values of its System
 
 
 def _scenario(scenario, model) -> dict:

@@ -82,3 +82,49 @@ def test_a_held_compiled_model_follows_parameters_and_refuses_when_stale():
     with pytest.raises(hf.ModelError, match="compiled before its System changed"):
         simulate(m, t_end=0.5, dt=0.01)
     assert "STALE" in m.summary()
+
+
+# ----------------------------------------------------------------------------- compile cache
+@pytest.fixture
+def model_cache(tmp_path, monkeypatch):
+    from hydroflex import model_cache
+    monkeypatch.setenv("HYDROFLEX_CACHE", str(tmp_path))
+    monkeypatch.delenv("HYDROFLEX_MODEL_CACHE", raising=False)
+    model_cache.clear_memory()
+    yield model_cache
+    model_cache.clear_memory()
+
+
+def test_shipped_model_compiles_once_per_process_and_once_on_disk(model_cache):
+    m1 = model_cache.compiled_model("rig")
+    assert m1.stats["origin"] == "compiled"
+    assert model_cache.compiled_model("rig") is m1           # the same process: no work
+    path = model_cache.cache_path("rig")
+    assert path.is_file() and not list(path.parent.glob("*.tmp"))
+    model_cache.clear_memory()                                 # as a new process would
+    m2 = model_cache.compiled_model("rig")
+    assert m2.stats["origin"] == "disk cache"
+    fresh = simulate(hf.load_model("rig"), t_end=0.2, dt=0.01)
+    again = simulate("rig", t_end=0.2, dt=0.01, params={"orifice.A": 1e-5})
+    for name in ("x", "p", "cylinder.v"):
+        np.testing.assert_array_equal(again[name], fresh[name])
+    assert [fv.path for fv in m2.states] == [fv.path for fv in m1.states]
+
+
+def test_corrupt_cache_entry_is_ignored_and_rebuilt(model_cache):
+    path = model_cache.cache_path("rig")
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"\x80\x05 not a pickle")
+    m = model_cache.compiled_model("rig")
+    assert m.stats["origin"] == "compiled"
+    model_cache.clear_memory()
+    assert model_cache.compiled_model("rig").stats["origin"] == "disk cache"
+
+
+def test_cache_key_follows_the_sources(model_cache, monkeypatch):
+    before = model_cache.cache_path("rig")
+    monkeypatch.setattr(model_cache, "_SOURCE_HASH", ["0" * 64])
+    assert model_cache.cache_path("rig") != before
+    assert model_cache.cache_path("rig") != model_cache.cache_path("loader-prop")
+    with pytest.raises(hf.ModelError, match="no model 'rigg'"):
+        model_cache.compiled_model("rigg")

@@ -38,6 +38,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..cachedir import cache_dir
+
 __all__ = ["available", "NativeError", "NativeLoop", "cache_dir"]
 
 _HERE = Path(__file__).resolve().parent
@@ -50,15 +52,6 @@ _STATE: dict = {}
 
 class NativeError(RuntimeError):
     """The native engine cannot be built or loaded here (the message says why)."""
-
-
-def cache_dir() -> Path:
-    """Where compiled libraries are kept."""
-    root = os.environ.get("HYDROFLEX_CACHE")
-    if root:
-        return Path(root)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "hydroflex"
 
 
 def _flags():

@@ -1,0 +1,128 @@
+"""Shipped models compiled once: per process, and on disk across processes.
+
+``compiled_model("loader-prop")`` compiles the shipped model the first time and keeps it: in
+this process (a dict), and as a pickle in ``cache_dir()/models`` keyed by a hash of the
+hydroflex and component-library sources, the hydroflex, CasADi and Python versions and the
+model's name, so another process (``hydroflex simulate loader-prop``) loads it instead of
+compiling.  Entries are written to a temporary file and renamed (a crash never leaves half a
+file); an entry that cannot be read (truncated, another CasADi) is ignored and rebuilt.
+``HYDROFLEX_MODEL_CACHE=0`` turns the disk cache off.
+
+A model's parameters stay CasADi parameters, so one compiled model serves every parameter
+set (``simulate("loader-prop", params={...})``).  To change its structure or start values,
+build the System (``load_model(name)``) and compile that.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import pickle
+import sys
+import tempfile
+import time as _time
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import casadi as ca
+
+from .cachedir import cache_dir
+from .compile import CompiledModel, compile_model
+from .models import MODELS, load_model
+
+__all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory"]
+
+_MEMORY: dict[str, CompiledModel] = {}
+_SOURCE_HASH: list[str] = []
+
+
+def _package_dirs() -> list[Path]:
+    """hydroflex's own directory and the component library's (installed as
+    hydroflex.components from its own directory)."""
+    library = importlib.util.find_spec("hydroflex.components")
+    return [Path(__file__).resolve().parent, Path(library.origin).resolve().parent]
+
+
+def source_hash() -> str:
+    """sha256 over every Python source of hydroflex (``__init__.py`` carries its version) and
+    its component library, and the CasADi and Python versions; computed once per process."""
+    if not _SOURCE_HASH:
+        h = hashlib.sha256()
+        h.update(f"casadi {ca.CasadiMeta.version()}; "
+                 f"python {sys.version_info[:2]}".encode())
+        for root in _package_dirs():
+            for path in sorted(root.rglob("*.py")):
+                h.update(str(path.relative_to(root)).encode())
+                h.update(path.read_bytes())
+        _SOURCE_HASH.append(h.hexdigest())
+    return _SOURCE_HASH[0]
+
+
+def cache_path(name: str) -> Path:
+    """The disk cache entry of the shipped model ``name``."""
+    return cache_dir() / "models" / f"{name}-{source_hash()[:24]}.pkl"
+
+
+def _disk_enabled() -> bool:
+    return os.environ.get("HYDROFLEX_MODEL_CACHE", "1") not in ("0", "off", "no", "")
+
+
+def _read(path: Path, name: str) -> CompiledModel | None:
+    try:
+        with open(path, "rb") as f, ca.global_unpickle_context():
+            entry = pickle.load(f)
+        if entry.get("key") != source_hash() or entry.get("name") != name:
+            return None
+        model = entry["model"]
+        return model if isinstance(model, CompiledModel) else None
+    except FileNotFoundError:
+        return None
+    except Exception:                       # corrupt or foreign: rebuilt below
+        return None
+
+
+def _write(path: Path, name: str, model: CompiledModel):
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with ca.global_pickle_context():
+            blob = pickle.dumps({"key": source_hash(), "name": name,
+                                 "model": replace(model, cache={})},
+                                protocol=pickle.HIGHEST_PROTOCOL)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{name}-", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(blob)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as err:                  # a read-only cache costs speed, not the run
+        warnings.warn(f"hydroflex: could not write the compiled {name!r} to the cache "
+                      f"({err}); it is compiled again next time", RuntimeWarning, stacklevel=3)
+
+
+def compiled_model(name: str) -> CompiledModel:
+    """The compiled shipped model ``name``: from this process, from the disk cache, or
+    compiled now (and stored in both).  ``model.stats["origin"]`` says which."""
+    if name in _MEMORY:
+        return _MEMORY[name]
+    if name not in MODELS:
+        load_model(name)                    # the error naming the shipped models
+    t0 = _time.perf_counter()
+    model = _read(cache_path(name), name) if _disk_enabled() else None
+    if model is not None:
+        model.stats.update(origin="disk cache", load_seconds=_time.perf_counter() - t0)
+    else:
+        model = compile_model(load_model(name))
+        model.cache.pop("source", None)     # nobody else holds its System
+        if _disk_enabled():
+            _write(cache_path(name), name, model)
+        model.stats["origin"] = "compiled"
+    _MEMORY[name] = model
+    return model
+
+
+def clear_memory():
+    """Forget the models compiled in this process (the disk cache stays)."""
+    _MEMORY.clear()
