@@ -6,7 +6,8 @@ from .hydraulic import (P_ATM, CheckValve, Cylinder, FlowSensor, FlowSource, Hos
                         HydraulicPort, HydraulicTwoPort, LoadSensingPump, Orifice, PistonVolume,
                         PressureSensor,
                         PressureSource, Pump, ReliefValve, SignalFlowSource, SignalPressureSource,
-                        Tank, VariableOrifice, Volume, bulk_modulus)
+                        Tank, VariableOrifice, Volume, bulk_modulus,
+                        pressure_floor)
 from .rotational import (AngleSensor, AngularSpeedSensor, Inertia, RotCompliant, RotDamper,
                          RotFixed, RotFlange, RotSpring, RotSpringDamper, Torque, TorqueSensor)
 from . import planar

@@ -8,6 +8,16 @@ Low pressure: every oil volume uses the effective bulk modulus of :func:`bulk_mo
 series combination of oil, hose wall (eq. 4.4) and a small fraction of entrained air. The air
 term makes the modulus vanish as the absolute pressure approaches zero (and changes sign below
 zero), so a drained chamber approaches 0 Pa asymptotically and never goes negative or NaN.
+
+Refilling: below the floor ``p_floor = alpha_air*P_ATM`` (about 100 Pa) the entrained air,
+isothermal, would be larger than the chamber: there is no oil left to drain.  A chamber at or
+below the floor that is being filled takes the modulus it has at the floor (about p_floor
+itself: an air-filled chamber), so it refills: from 0 Pa it takes about twice its gas volume
+at the floor (``2*V`` of oil) to come back to pressure.  "Being filled" is, for a Volume, a net
+inflow; for a piston chamber, a piston that does not enlarge it (the port flow is left out of
+the switch, so a chamber whose pressure a tank holds keeps an explicit flow).  Above the
+floor, or while draining, the modulus is the plain one, so normal operation is unchanged and a
+draining chamber still never goes negative.
 """
 from __future__ import annotations
 
@@ -31,15 +41,26 @@ class HydraulicPort(Connector):
     q = Through(0.0, unit="m^3/s", doc="volumetric flow into the component", nominal=1e-4)
 
 
-def bulk_modulus(V, V_h, B_o, B_h, p, alpha_air):
+def bulk_modulus(V, V_h, B_o, B_h, p, alpha_air, refill=None):
     """Effective bulk modulus [Pa] of a chamber of total volume V [m^3] at pressure p [Pa].
 
     Oil and hose in series, eq. (4.4): B = V*B_o*B_h / (V*B_h + V_h*B_o), with V_h the hose
     share of V; then entrained air of volume fraction ``alpha_air`` at P_ATM (isothermal), which
     adds the compliance alpha_air*P_ATM/p^2:  B_eff = B * p|p| / (p^2 + alpha_air*P_ATM*B).
+
+    ``refill``, a condition (CasADi expression): where it holds, p is taken at least
+    :func:`pressure_floor` (module docstring: a drained chamber refills).
     """
     B = V * B_o * B_h / (V * B_h + V_h * B_o)
+    if refill is not None:
+        p = ca.if_else(refill, ca.fmax(p, pressure_floor(alpha_air)), p)
     return B * p * ca.fabs(p) / (p * p + alpha_air * P_ATM * B)
+
+
+def pressure_floor(alpha_air):
+    """alpha_air*P_ATM [Pa]: the pressure at which the entrained air (isothermal) fills the
+    whole chamber; below it a chamber being filled refills at the floor's modulus."""
+    return alpha_air * P_ATM
 
 
 class OilParams:
@@ -131,7 +152,8 @@ class Volume(OilParams, Component):
     p = Var(P_ATM, unit="Pa", min=0, nominal=1e6, doc="pressure")
 
     def equations(self):
-        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air)
+        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air,
+                         refill=self.port.q > 0)
         yield der(self.p) == B / self.V * self.port.q
         yield self.port.p == self.p
 
@@ -156,7 +178,8 @@ class PistonVolume(OilParams, Component):
 
     def equations(self):
         yield self.V == self.V0 + self.A * self.flange.s
-        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air)
+        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air,
+                         refill=der(self.flange.s) <= 0)
         yield der(self.p) == B / self.V * (self.port.q - self.A * der(self.flange.s))
         yield self.port.p == self.p
         yield self.flange.f == -(self.p - P_ATM) * self.A
@@ -292,8 +315,10 @@ class Cylinder(OilParams, Component):
         V_a = smooth_max(self.A_a * x + self.V_h_a + self.V0_a, self.V_min, 0.1 * self.V_min)
         V_b = smooth_max(self.A_b * (self.stroke - x) + self.V_h_b + self.V0_b, self.V_min,
                          0.1 * self.V_min)
-        B_a = bulk_modulus(V_a, self.V_h_a, self.B_o, self.B_h, self.p_a, self.alpha_air)
-        B_b = bulk_modulus(V_b, self.V_h_b, self.B_o, self.B_h, self.p_b, self.alpha_air)
+        B_a = bulk_modulus(V_a, self.V_h_a, self.B_o, self.B_h, self.p_a, self.alpha_air,
+                           refill=v <= 0)       # chamber A not growing
+        B_b = bulk_modulus(V_b, self.V_h_b, self.B_o, self.B_h, self.p_b, self.alpha_air,
+                           refill=v >= 0)
         low, high = contact(-x, self.w_stop), contact(x - self.stroke, self.w_stop)
         in_contact = low / (low + self.w_stop) + high / (high + self.w_stop)
         F_stop = self.k_stop * (low - high) - self.d_stop * v * in_contact

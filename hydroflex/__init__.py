@@ -6,12 +6,12 @@ Pipeline: declare (:mod:`hydroflex.core`, ``hydroflex.components``) -> compose
 """
 from .core import Component, Connector, ModelError, Param, System, Var, der, time
 from .compile import CompiledModel, StructureError, compile_model
-from .initialize import InitializationError
-from .simulate import BoundsWarning, SimulationError, simulate
+from .initialize import InitializationError, InitializationWarning
+from .simulate import BoundsWarning, InputWarning, SimulationError, simulate
 from .models import list_models, load_model
 from .results import to_csv
 
 __version__ = "0.1.0"
 __all__ = ["Component", "Connector", "ModelError", "Param", "System", "Var", "der", "time",
            "CompiledModel", "StructureError", "compile_model", "InitializationError",
-           "BoundsWarning", "SimulationError", "simulate", "list_models", "load_model", "to_csv"]
+           "BoundsWarning", "InputWarning", "InitializationWarning", "SimulationError", "simulate", "list_models", "load_model", "to_csv"]

@@ -59,6 +59,7 @@ class FlatVar:
     state_priority: int = 0
     level: int = 0                  # 0: the model's variable, k: its k-th derivative
     base: int = -1                  # index of the level-0 variable of this family
+    guess_given: bool = False       # the user gave a guess (a start value not held)
 
     @property
     def scale(self) -> float:
@@ -117,7 +118,8 @@ class Flat:
 
     def _register(self, vi: VarInstance, kind=None):
         fv = FlatVar(vi.path, vi.sym, vi.unit, vi.doc, float(vi.start), vi.start_given,
-                     vi.min, vi.max, vi.decl.nominal, kind or vi.kind, vi.decl.state_priority)
+                     vi.min, vi.max, vi.decl.nominal, kind or vi.kind, vi.decl.state_priority,
+                     guess_given=getattr(vi, "guess_given", False))
         {"parameter": self.params, "input": self.inputs}.get(fv.kind, self.vars).append(fv)
         self.by_sym[vi.sym.name()] = fv
         if vi.der_sym is not None:
@@ -331,8 +333,8 @@ def start_fingerprint(system: Component) -> tuple:
     """The start values of ``system``'s variables (and whether each was given) with its
     structure count: what a compiled model depends on besides parameter values (start values
     steer the choice of states and pivots and the scaling)."""
-    return (system.generation, tuple((vi.start, vi.start_given) for vi in system.declared()
-                                     if vi.kind != "parameter"))
+    return (system.generation, tuple((vi.start, vi.start_given, vi.guess_given)
+                                     for vi in system.declared() if vi.kind != "parameter"))
 
 
 def compile_model(system: Component, *, alias: bool = True, max_linear_block: int = 8) -> CompiledModel:

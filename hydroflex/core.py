@@ -107,6 +107,7 @@ class VarInstance:
         self.kind = decl.kind
         self.start = decl.start
         self.start_given = False        # True when the user set the start value explicitly
+        self.guess_given = False        # True when the user gave a guess (start, not held)
         self.sym = ca.SX.sym(f"{local}#{next(_counter)}")
         self.der_sym = None
         _REGISTRY[self.sym.name()] = self
@@ -125,6 +126,7 @@ class VarInstance:
         label = self.path if self.owner.path else f"{type(self.owner).__name__}.{self.local}"
         self.start = _check_number(label, value, self.min, self.max)
         self.start_given = self.start_given or fixed
+        self.guess_given = self.guess_given or not fixed
 
     @property
     def value(self) -> float:

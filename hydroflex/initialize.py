@@ -15,6 +15,7 @@ so a residual below ``tol`` means "consistent to ``tol`` of each variable's scal
 from __future__ import annotations
 
 import fnmatch
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -28,6 +29,38 @@ from .core import ModelError
 
 class InitializationError(ModelError):
     """No consistent initial point was found (names the equations that stay violated)."""
+
+
+class InitializationWarning(UserWarning):
+    """The initial point was found but looks unphysical: a variable at its lower bound (a
+    chamber at 0 Pa, which holds no load and, drained, refills only slowly) or far from the
+    guess the user gave."""
+
+
+HINT = ("To steer it: give guesses near the values you expect (guess={...} on a component, "
+        "or start={path: value} in simulate, which init='steady' takes as guesses); hold a "
+        "value with fix={path: value} (init='steady') or start= (init='start'); or let a "
+        "state drift with free=[path or pattern] (its derivative is then not forced to zero, "
+        "e.g. a closed chamber whose pressure the load decides).")
+
+
+def _names(model):
+    """{CasADi symbol name: dotted path} for every symbol of the compiled model."""
+    return {fv.sym.name(): fv.path for fv in (*model.variables, *model.params, *model.inputs,
+                                              *model.states, *model.algebraics)}
+
+
+def describe_equation(model, eq, res, names=None) -> str:
+    """An implicit equation in user words: where it comes from, its text with variable paths
+    when short, else the variables it involves (from its residual ``res``)."""
+    names = names if names is not None else _names(model)
+    text = eq.describe(names)
+    if "@" not in text and len(text) <= 160:
+        return text
+    involved = sorted({names.get(s.name(), s.name()) for s in ca.symvar(res)}
+                      & set(names.values()))
+    return f"{eq.origin}: an equation in {', '.join(involved[:8])}" + \
+        (f" and {len(involved) - 8} more" if len(involved) > 8 else "")
 
 
 def _var_index(model):
@@ -56,7 +89,9 @@ def _problem(model, mode, held_paths, free=()):
     rows, labels = [], []
     if nz:
         rows.append(subst(model.alg))
-        labels += [eq.describe() for eq in model.residual_eqs]
+        names = _names(model)
+        labels += [describe_equation(model, eq, model.alg[k], names)
+                   for k, eq in enumerate(model.residual_eqs)]
     for k, path in enumerate(held_paths):
         rows.append((values[index[path]] - held[k]) / model.variables[index[path]].scale)
         labels.append(f"start value {path}")
@@ -166,7 +201,7 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     if not np.all(np.isfinite(r0)):
         bad = [labels[k] for k, v in enumerate(r0) if not np.isfinite(v)]
         raise InitializationError(f"model {model.name!r}: initial equations are not finite at "
-                                  "the start values: " + "; ".join(bad[:6]))
+                                  "the start values: " + "; ".join(bad[:6]) + ". " + HINT)
     # one BLAS thread: the same point whatever the process's BLAS threading (a sweep on Dask
     # workers, which run single-threaded BLAS, equals the serial sweep bit for bit)
     with _BLAS.limit(limits=1, user_api="blas"):
@@ -196,12 +231,53 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
         worst = np.argsort(-np.abs(res))[:6]
         lines = [f"    {labels[k]}  (scaled residual {res[k]:.3g})" for k in worst
                  if not abs(res[k]) <= tol]
+        unknowns = [fv.path for fv in (*model.states, *model.algebraics)]
         raise InitializationError(f"model {model.name!r}: no consistent initial point "
                                   f"({mode!r} mode); these equations stay violated:\n"
-                                  + "\n".join(lines))
+                                  + "\n".join(lines)
+                                  + f"\nThe unknowns solved for: {', '.join(unknowns[:12])}"
+                                  + (f" and {len(unknowns) - 12} more" if len(unknowns) > 12
+                                     else "")
+                                  + (f"; held: {', '.join(held_paths[:12])}" if held_paths
+                                     else "") + ".\n" + HINT)
     out = (sol_x[:nx] * sx, sol_x[nx:] * sz,
            {"residual": float(np.max(np.abs(res))) if res.size else 0.0, "nfev": nfev, "mode": mode})
+    if mode == "steady":
+        _warn_unphysical(model, out[0], out[1], start, set(held))
     if len(memo) >= 64:
         memo.pop(next(iter(memo)))
     memo[key] = out
     return out[0].copy(), out[1].copy(), dict(out[2])
+
+
+def suspicious_start(model, x0, z0, guesses=None, held=()):
+    """Where an initial point looks unphysical: [(path, value, why)] for each state or
+    algebraic variable at (within 1e-3 of its scale above) its declared minimum (a chamber at
+    0 Pa: the hydraulic floor of :func:`hydroflex.components.pressure_floor` is far below that
+    margin), and for each the user guessed (``guesses``, or a start value / guess given on the
+    component) that landed farther than half the guess plus a tenth of its scale away."""
+    guesses = dict(guesses or {})
+    out = []
+    for fv, v in zip((*model.states, *model.algebraics), np.r_[x0, z0]):
+        if fv.path in held:
+            continue
+        if fv.min is not None and v <= fv.min + 1e-3 * fv.scale:
+            out.append((fv.path, float(v), f"at its minimum {fv.min:g} {fv.unit}"))
+            continue
+        g = guesses.get(fv.path, fv.start if (fv.guess_given or fv.start_given) else None)
+        if g is not None and abs(v - g) > 0.5 * abs(g) + 0.1 * fv.scale:
+            out.append((fv.path, float(v), f"far from the guess {g:g} {fv.unit}"))
+    return out
+
+
+def _warn_unphysical(model, x0, z0, guesses, held):
+    found = suspicious_start(model, x0, z0, guesses, held)
+    if found:
+        warnings.warn(f"model {model.name!r}: the steady start put "
+                      + "; ".join(f"{p} = {v:.4g} ({why})" for p, v, why in found[:6])
+                      + (f" and {len(found) - 6} more" if len(found) > 6 else "")
+                      + (". A chamber at its minimum pressure holds no load (the equilibrium is "
+                         "probably not the one meant). " if any("minimum" in why for *_, why
+                                                                 in found) else ". ")
+                      + HINT, InitializationWarning, stacklevel=3)
+

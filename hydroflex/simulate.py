@@ -39,6 +39,25 @@ class BoundsWarning(UserWarning):
     """A variable left its declared [min, max] range during a run."""
 
 
+class InputWarning(UserWarning):
+    """A model input (a signal input left unconnected) was not given and keeps its start value."""
+
+
+def warn_missing_inputs(model, inputs, stacklevel=3):
+    """Warn once per model and input about the inputs that ``inputs`` does not give: an
+    unconnected signal input (a Pump's V_cmd) otherwise silently stays at its start value."""
+    warned = model.cache.setdefault("warned_inputs", set())
+    missing = [fv for fv in model.inputs if fv.path not in (inputs or {}) and fv.path not in warned]
+    if missing:
+        warned.update(fv.path for fv in missing)
+        warnings.warn(f"model {model.name!r}: no value given for the input(s) "
+                      + ", ".join(f"{fv.path} (held at {fv.start:g}"
+                                  + (f" {fv.unit})" if fv.unit != "1" else ")") for fv in missing)
+                      + "; these are signal inputs left unconnected: connect them to a source "
+                      "(e.g. Constant) or pass inputs={path: value or table}", InputWarning,
+                      stacklevel=stacklevel)
+
+
 # ----------------------------------------------------------------------------- inputs
 def _input_table(path, spec, grid):
     """Values of one input at the grid points: (left limits, right limits)."""
@@ -322,11 +341,25 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
 
     ``rtol``/``atol`` apply to states scaled by their nominal values; ``params`` maps dotted
     parameter paths to values; ``inputs`` maps input paths to constants, tables or callables
-    (module docstring); ``init`` is "start" or "steady" (see :mod:`hydroflex.initialize`; None:
-    the model's own, e.g. static equilibrium for the loaders) with
-    ``start``/``fix`` value maps and ``free`` states; ``variables="outputs"`` returns only the declared outputs and
-    inputs (faster for sweeps).  Raises :class:`SimulationError` with the partial result when
-    the solver fails.
+    (module docstring; an input not given keeps its start value, with an
+    :class:`InputWarning` once per model); ``variables="outputs"`` returns only the declared
+    outputs and inputs (faster for sweeps).  Raises :class:`SimulationError` with the partial
+    result when the solver fails.
+
+    Initialisation (:mod:`hydroflex.initialize`):
+
+    - ``init="start"`` holds the start values given on the components and in ``start``
+      ({path: value}) and solves the rest; ``init="steady"`` finds the static equilibrium
+      (every state derivative zero), taking ``start`` values as guesses; None: the model's
+      own (static equilibrium for the loaders).
+    - ``fix={path: value}``: values held in the steady start (a stroke, an angle).
+    - ``free=[path or glob pattern]``: states whose derivative is *not* forced to zero in the
+      steady start, e.g. a joint angle (``free=["joint1.phi_rel"]``) or the pressure of a
+      chamber closed by a leaking valve that the load decides.  Use it when fixing a value
+      leaves a mechanism over-determined ("no consistent initial point").
+    - A steady start on a chamber at its floor (0 Pa) or far from a given guess warns
+      (:class:`~hydroflex.initialize.InitializationWarning`); give a guess of the pressure
+      that holds the load, e.g. ``start={"cyl.p_a": 40e5}``.
     """
     if variables not in ("all", "outputs"):
         raise ModelError(f"variables must be 'all' or 'outputs', not {variables!r}")
@@ -349,6 +382,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     p = model.param_values(params)
     grid = t0 + dt * np.arange(n + 1)
     U, u0, slope = input_profile(model, inputs, grid)
+    warn_missing_inputs(model, inputs)
     x0, z0, init_info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix,
                                       free=free)
     meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": init_info["mode"],

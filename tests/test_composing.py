@@ -128,3 +128,112 @@ def test_cache_key_follows_the_sources(model_cache, monkeypatch):
     assert model_cache.cache_path("rig") != model_cache.cache_path("loader-prop")
     with pytest.raises(hf.ModelError, match="no model 'rigg'"):
         model_cache.compiled_model("rigg")
+
+
+# ----------------------------------------------------------------------------- low pressure
+def test_drained_chamber_refills_in_the_hand_calculated_time():
+    """A chamber at 0 Pa fed from 100 bar through an orifice refills (it stayed at 0 Pa before
+    the floor).  Hand calculation: the entrained air (isothermal, fraction alpha at P_ATM)
+    fills the chamber at p_f = alpha*P_ATM; the chamber first rises to p_f at the floor's
+    modulus B(p_f) ~ p_f (time V*p_f/(B(p_f)*q) ~ V/q), then compresses the air,
+    d(1/p)/dt = -q/(alpha*P_ATM*V) (time V/q again), then the oil (V*p/(B_o*q)).  With the
+    orifice flow between q(p = 4 bar) and q(0) while the air dominates (p < 4 bar) the time to
+    50 bar lies between 2V/q(0) and 2V/q(4 bar) + V*50 bar/(B_o*q(50 bar))."""
+    from scipy.integrate import solve_ivp
+    from hydroflex.components import pressure_floor
+    V, A, Cd, rho, dp_t, alpha, B_o = 1e-5, 1e-6, 0.7, 850.0, 1e5, 1e-3, 1.5e9
+    s = System("refill")
+    s.add(src=PressureSource(p=100e5), o=Orifice(A=A, Cd=Cd, rho=rho, dp_t=dp_t),
+          vol=Volume(V=V, B_o=B_o, alpha_air=alpha, start={"p": 0.0}))
+    s.connect(s.src.port, s.o.a)
+    s.connect(s.o.b, s.vol.port)
+    ds = simulate(s, t_end=0.3, dt=1e-4, rtol=1e-10, atol=1e-12)
+    p, t = ds["vol.p"].values, ds.time.values
+    assert p.min() >= 0
+    k = int(np.argmax(p > 50e5))
+    assert k > 0, "the drained chamber did not refill"
+    t50 = float(np.interp(50e5, p[k - 1:k + 1], t[k - 1:k + 1]))
+
+    def q(p):
+        dp = 100e5 - p
+        return Cd * A * math.sqrt(2 / rho) * dp / (dp * dp + dp_t * dp_t) ** 0.25
+    lo = 2 * V / q(0.0)
+    hi = 2 * V / q(4e5) + V * 50e5 / (B_o * q(50e5))
+    assert lo < t50 < hi
+    # the same law integrated independently (scipy LSODA), to the solvers' tolerance
+    pf = pressure_floor(alpha)
+    assert pf == pytest.approx(alpha * P_ATM)
+
+    def rhs(_, y):
+        pe = max(y[0], pf)              # inflow throughout: the floor's modulus below p_f
+        return [B_o * pe * pe / (pe * pe + alpha * P_ATM * B_o) / V * q(y[0])]
+    hit = lambda _, y: y[0] - 50e5
+    hit.terminal = True
+    ref = solve_ivp(rhs, [0, 1], [0.0], method="LSODA", rtol=1e-10, atol=1e-6, events=hit)
+    assert t50 == pytest.approx(float(ref.t_events[0][0]), rel=1e-4)
+
+
+def test_drained_cylinder_chamber_refills():
+    """The issue's case: a cylinder chamber at 0 Pa (piston held) fed from 100 bar through an
+    orifice.  Same hand bound as above with V = A_a*x + V0_a."""
+    from hydroflex.components import Cylinder, Fixed
+    A, Cd, rho, dp_t, B_o = 1e-6, 0.7, 850.0, 1e5, 1.5e9
+    s = System("held")
+    s.add(src=PressureSource(p=100e5), o=Orifice(A=A, Cd=Cd, rho=rho, dp_t=dp_t),
+          cyl=Cylinder(A_a=1e-3, A_b=5e-4, V0_a=5e-6, B_o=B_o, B_h=1e15,
+                       start={"p_a": 0.0, "p_b": P_ATM}),
+          ground=Fixed(), rod=Fixed(s0=0.005), tank=Tank())
+    s.connect(s.src.port, s.o.a)
+    s.connect(s.o.b, s.cyl.a)
+    s.connect(s.cyl.b, s.tank.port)
+    s.connect(s.ground.flange, s.cyl.flange_a)
+    s.connect(s.rod.flange, s.cyl.flange_b)
+    ds = simulate(s, t_end=0.5, dt=1e-4, rtol=1e-10, atol=1e-12)
+    p, t = ds["cyl.p_a"].values, ds.time.values
+    k = int(np.argmax(p > 50e5))
+    assert p.min() >= 0 and k > 0, "the drained chamber did not refill"
+    t50 = float(np.interp(50e5, p[k - 1:k + 1], t[k - 1:k + 1]))
+    V = 1e-3 * 0.005 + 5e-6
+    q = lambda p: Cd * A * math.sqrt(2 / rho) * (100e5 - p) / ((100e5 - p) ** 2 + dp_t ** 2) ** 0.25
+    assert 2 * V / q(0.0) < t50 < 2 * V / q(4e5) + V * 50e5 / (B_o * q(50e5))
+
+
+def test_steady_start_on_a_drained_chamber_warns():
+    s = System("closed")
+    s.add(vol=Volume(V=1e-5))                      # closed: any pressure is an equilibrium
+    with pytest.warns(hf.InitializationWarning, match=r"vol\.p = 0 \(at its minimum 0 Pa\)"):
+        simulate(s, t_end=0.01, dt=1e-3, init="steady", start={"vol.p": 0.0})
+
+
+def test_steady_start_far_from_the_guess_warns():
+    s = divider()                                  # equilibrium 20.8 bar; guess 80 bar
+    with pytest.warns(hf.InitializationWarning, match=r"vol\.p = 2\.08\d*e\+06 \(far from the "
+                                                      r"guess 8e\+06 Pa\)"):
+        ds = simulate(s, t_end=0.01, dt=1e-3, init="steady", start={"vol.p": 80e5})
+    assert float(ds["vol.p"][0]) == pytest.approx(divider_pressure(1e-7, 2e-7), rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- init messages
+def test_initialisation_error_names_the_equation_and_what_to_try():
+    s = divider()
+    with pytest.raises(hf.InitializationError) as err:
+        simulate(s, t_end=0.01, dt=1e-3, init="steady", fix={"vol.p": 50e5})
+    msg = str(err.value)
+    assert "der(vol.p) = 0" in msg and "start value vol.p" in msg
+    assert "guess=" in msg and "fix=" in msg and "free=" in msg
+    assert "#" not in msg                   # no CasADi symbol names
+
+
+def test_unconnected_signal_input_warns_once_with_its_path():
+    from hydroflex.components import Pump
+    s = System("pump")
+    s.add(tank=Tank(), pump=Pump(V_max=10e-6), load=PressureSource(p=50e5))
+    s.connect(s.tank.port, s.pump.a)
+    s.connect(s.pump.b, s.load.port)
+    with pytest.warns(hf.InputWarning, match=r"pump\.V_cmd\.u \(held at 0"):
+        simulate(s, t_end=0.01, dt=1e-3)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", hf.InputWarning)
+        simulate(s, t_end=0.01, dt=1e-3)                            # once per model
+        simulate(s, t_end=0.01, dt=1e-3, inputs={"pump.V_cmd.u": 5e-6})
