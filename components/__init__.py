@@ -13,3 +13,7 @@ from .rotational import (AngleSensor, AngularSpeedSensor, Inertia, RotCompliant,
 from . import planar
 from .actuators import PlanarCylinder
 from .vehicle import Tyre
+from .displacement import FixedPump, HydraulicMotor, VariablePump
+from .accumulator import Accumulator
+from .valves import (DigitalFlowControlUnit, DigitalValveSystem4, MaxSelect, OnOffValve,
+                     ProportionalValve43, PumpMotor, ShuttleValve)

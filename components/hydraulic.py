@@ -270,7 +270,8 @@ class Cylinder(OilParams, Component):
     F = (p_A - P_ATM)*A_a - (p_B - P_ATM)*A_b - F_f(v) + F_stop     (force on the rod)
     F_f = (Fc + (Fs - Fc)*exp(-(|v|/vs)^i)) * tanh(k_tanh*v) + kv*v   (4.5)
 
-    Parameters: see declarations (Table 4.4 friction values of the lift cylinder by default).
+    Parameters: see declarations.  Friction is 0 unless given (Fs, Fc, kv); the loader's
+    Table 4.4 values live in its parameter set (hydroflex.machines.loader.CYLINDERS).
     States: p_a, p_b [Pa]; the stroke x [m] and its rate v [m/s] (or the load's, after index
     reduction).  Connectors: a, b (hydraulic chambers), flange_a (housing), flange_b (rod).
     """
@@ -288,10 +289,10 @@ class Cylinder(OilParams, Component):
     V_h_a = Param(0.0, unit="m^3", min=0, doc="hose volume at port A (eq. 4.3)")
     V_h_b = Param(0.0, unit="m^3", min=0, doc="hose volume at port B (eq. 4.3)")
     V_min = Param(1e-6, unit="m^3", min=1e-12, doc="minimum chamber volume")
-    Fs = Param(1500.0, unit="N", min=0, doc="static (breakaway) friction force")
-    Fc = Param(1000.0, unit="N", min=0, doc="Coulomb friction force")
+    Fs = Param(0.0, unit="N", min=0, doc="static (breakaway) friction force")
+    Fc = Param(0.0, unit="N", min=0, doc="Coulomb friction force")
     vs = Param(0.015, unit="m/s", min=1e-6, doc="Stribeck velocity")
-    kv = Param(1500.0, unit="N.s/m", min=0, doc="viscous friction coefficient")
+    kv = Param(0.0, unit="N.s/m", min=0, doc="viscous friction coefficient")
     k_tanh = Param(4000.0, unit="s/m", min=1, doc="tanh sharpness of the friction sign")
     i_str = Param(2.0, unit="1", min=0.5, doc="Stribeck exponent i")
     k_stop = Param(1e8, unit="N/m", min=0, doc="end-stop stiffness")
@@ -342,20 +343,22 @@ class Pump(Component):
     Negative displacement reverses the flow (the unit motors).  Leakage C_leak*(b.p - a.p)
     flows back from outlet to inlet.
 
-    Parameters: n [rev/s] shaft speed; V_max [m^3/rev]; eta_vol [-]; T [s]; C_leak [m^3/(s.Pa)].
-    States: V_k [m^3/rev].  Connectors: a (suction), b (delivery), V_cmd (input, m^3/rev).
+    Parameters: n [rev/s] shaft speed; V_max [m^3/rev]; eta_vol [-] (1: leakage only through
+    C_leak); T [s]; C_leak [m^3/(s.Pa)].  States: V_k [m^3/rev].  Connectors: a (suction),
+    b (delivery), V_cmd (input, m^3/rev: connect it, or give it in ``inputs=``).  A pump
+    driven by a shaft: :class:`hydroflex.components.FixedPump`, ``VariablePump``.
     """
 
     a = HydraulicPort(doc="suction (inlet)")
     b = HydraulicPort(doc="delivery (outlet)")
     V_cmd = RealInput(doc="displacement command [m^3/rev]")
     Q_out = RealOutput(doc="delivered flow [m^3/s]")
-    n = Param(2000 / 60, unit="1/s", min=0, doc="shaft speed")
-    V_max = Param(45e-6, unit="m^3", min=0, doc="maximum displacement per revolution")
-    eta_vol = Param(0.95, unit="1", min=0, max=1, doc="volumetric efficiency")
+    n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed in revolutions per second")
+    V_max = Param(45e-6, unit="m^3/rev", min=0, doc="maximum displacement per revolution")
+    eta_vol = Param(1.0, unit="1", min=0, max=1, doc="volumetric efficiency")
     T = Param(0.05, unit="s", min=1e-4, doc="displacement response time constant")
     C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="leakage coefficient outlet -> inlet")
-    V_k = Var(0.0, unit="m^3", doc="displacement per revolution", nominal=1e-5)
+    V_k = Var(0.0, unit="m^3/rev", doc="displacement per revolution", nominal=1e-5)
     Q = Var(0.0, unit="m^3/s", doc="delivered flow (after leakage)", nominal=1e-4)
 
     def equations(self):
@@ -374,16 +377,17 @@ class LoadSensingPump(Component):
     b.p)/dp_band (limited to 0..1, and cut back above p_max), followed by a first-order lag T.
     So the supply pressure settles within +-dp_band/2 of p_LS + margin.
 
-    Parameters: n [1/s]; V_max [m^3]; eta_vol; margin, dp_band, p_max [Pa]; T [s].
+    Parameters: n [rev/s]; V_max [m^3/rev]; eta_vol (1 unless given); margin, dp_band,
+    p_max [Pa]; T [s].
     States: eps [-].  Connectors: a (suction), b (delivery), p_LS (input, Pa).
     """
 
     a = HydraulicPort(doc="suction")
     b = HydraulicPort(doc="delivery")
     p_LS = RealInput(doc="load-sensing pressure [Pa]")
-    n = Param(2000 / 60, unit="1/s", min=0, doc="shaft speed")
-    V_max = Param(45e-6, unit="m^3", min=0, doc="maximum displacement per revolution")
-    eta_vol = Param(0.95, unit="1", min=0, max=1, doc="volumetric efficiency")
+    n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed in revolutions per second")
+    V_max = Param(45e-6, unit="m^3/rev", min=0, doc="maximum displacement per revolution")
+    eta_vol = Param(1.0, unit="1", min=0, max=1, doc="volumetric efficiency")
     margin = Param(20e5, unit="Pa", min=0, doc="load-sensing margin")
     dp_band = Param(5e5, unit="Pa", min=1, doc="compensator proportional band")
     p_max = Param(200e5, unit="Pa", min=0, doc="pressure cut-off")

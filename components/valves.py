@@ -382,7 +382,7 @@ class PumpMotor(Component):
         tau_i = (b.p - a.p) * V_max * eps / (2*pi),  tau = tau_i/eta_hm if tau_i > 0 (pumping)
               else tau_i*eta_hm (motoring: the shaft receives less than the ideal torque)
 
-    Parameters: n [1/s]; V_max [m^3/rev]; eta_vol, eta_hm [-]; T [s]; C_leak [m^3/(s.Pa)].
+    Parameters: n [rev/s]; V_max [m^3/rev]; eta_vol, eta_hm [-]; T [s]; C_leak [m^3/(s.Pa)].
     States: eps [-] displacement fraction.  Connectors: a (tank side), b (supply side),
     eps_cmd (input, -1..1), Q_out (output, m^3/s delivered into b), tau (output, N.m shaft
     torque drawn from the engine, negative when motoring), P_hyd (output, W = (b.p - a.p)*Q).
@@ -394,9 +394,9 @@ class PumpMotor(Component):
     Q_out = RealOutput(doc="flow delivered into b [m^3/s]")
     tau = RealOutput(doc="shaft torque drawn from the engine [N.m]")
     P_hyd = RealOutput(doc="hydraulic power (b.p - a.p)*Q [W]")
-    n = Param(2000 / 60, unit="1/s", min=0, doc="shaft speed (diesel at 2000 rpm)")
+    n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed (diesel at 2000 rpm)")
     # 30 cm^3 at 2000 rpm = 60 l/min: the work pump of a 4-tonne loader
-    V_max = Param(30e-6, unit="m^3", min=0, doc="maximum displacement per revolution")
+    V_max = Param(30e-6, unit="m^3/rev", min=0, doc="maximum displacement per revolution")
     # 1: C_leak alone is the volumetric loss (it does not vanish at zero displacement)
     eta_vol = Param(1.0, unit="1", min=0, max=1, doc="volumetric efficiency factor")
     eta_hm = Param(0.9, unit="1", min=0.1, max=1, doc="hydro-mechanical efficiency")

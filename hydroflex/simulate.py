@@ -52,7 +52,9 @@ def warn_missing_inputs(model, inputs, stacklevel=3):
         warned.update(fv.path for fv in missing)
         warnings.warn(f"model {model.name!r}: no value given for the input(s) "
                       + ", ".join(f"{fv.path} (held at {fv.start:g}"
-                                  + (f" {fv.unit})" if fv.unit != "1" else ")") for fv in missing)
+                                  + (f" {fv.unit})" if fv.unit != "1" else ")")
+                                  for fv in missing[:8])
+                      + (f" and {len(missing) - 8} more" if len(missing) > 8 else "")
                       + "; these are signal inputs left unconnected: connect them to a source "
                       "(e.g. Constant) or pass inputs={path: value or table}", InputWarning,
                       stacklevel=stacklevel)

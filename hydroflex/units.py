@@ -31,6 +31,7 @@ SYMBOLS: dict[str, tuple[tuple[int, ...], float]] = {
     "l": ((0, 3, 0, 0, 0, 0, 0, 0), 1e-3),
     "min": ((0, 0, 1, 0, 0, 0, 0, 0), 60.0),
     "deg": ((0, 0, 0, 0, 0, 0, 0, 1), math.pi / 180),
+    "rev": ((0, 0, 0, 0, 0, 0, 0, 1), 2 * math.pi),       # a revolution: 2 pi rad
 }
 
 # display units offered for a unit (name, factor: display = factor * value)
@@ -41,6 +42,7 @@ DISPLAY = {
     "m^3/s": [("l/min", 6e4)],
     "rad": [("deg", 180 / math.pi)],
     "rad/s": [("rpm", 30 / math.pi)],
+    "rev/s": [("rpm", 60.0)],
 }
 
 _FACTOR = re.compile(r"^([A-Za-z]+)(?:\^(-?\d+))?$")

@@ -14,6 +14,8 @@ from hydroflex.components.valves import (DigitalFlowControlUnit, DigitalValveSys
 
 CD, RHO, DP_T, P_CAV, W_CAV = 0.7, 850.0, 1e5, 0.2e5, 0.05e5
 A_EDGE = {"PA": 2e-5, "BT": 2e-5, "PB": 2e-5, "AT": 3e-5}
+# the lift-cylinder friction of thesis Table 4.4 (no longer the Cylinder's default)
+FRICTION = dict(Fs=1500.0, Fc=1000.0, kv=1500.0)
 A_LEAK, X_LAP = 5e-9, 0.1
 
 
@@ -180,7 +182,7 @@ def lowering_rig(m=2000.0, x0=0.6, p_supply=P_ATM):
     A_a, A_b = 2e-3, 1e-3
     p_a = P_ATM + m * 9.81 / A_a
     s.add(valve=ProportionalValve43(), supply=PressureSource(p=p_supply), tank=Tank(),
-          cyl=Cylinder(A_a=A_a, A_b=A_b, stroke=1.0, start={"x": x0, "p_a": p_a, "p_b": P_ATM}),
+          cyl=Cylinder(A_a=A_a, A_b=A_b, **FRICTION, stroke=1.0, start={"x": x0, "p_a": p_a, "p_b": P_ATM}),
           load=Mass(m=m, g_s=-9.81, start={"v": 0.0}), ground=Fixed())
     s.connect(s.supply.port, s.valve.P)
     s.connect(s.tank.port, s.valve.T)
@@ -255,7 +257,7 @@ def ls_lift_rig(m=1000.0, x0=0.1):
           relief=ReliefValve(p_crack=210e5, p_band=10e5),
           supply=Volume(V=5e-4, start={"p": 50e5}), valve=ProportionalValve43(),
           ls=MaxSelect(n=2), other=Constant(k=30e5),
-          cyl=Cylinder(A_a=A_a, A_b=A_b, stroke=0.6, start={"x": x0, "p_a": p_a, "p_b": P_ATM}),
+          cyl=Cylinder(A_a=A_a, A_b=A_b, **FRICTION, stroke=0.6, start={"x": x0, "p_a": p_a, "p_b": P_ATM}),
           load=Mass(m=m, g_s=-9.81, start={"v": 0.0}), ground=Fixed())
     s.connect(s.tank.port, s.pump.a, s.valve.T, s.relief.b)
     s.connect(s.pump.b, s.supply.port, s.valve.P, s.relief.a)
@@ -390,7 +392,7 @@ def test_digital_valve_system_lifts_with_pump_motor():
     s = System("digi")
     s.add(tank=Tank(), pump=PumpMotor(), supply=Volume(V=5e-4, start={"p": 60e5}),
           dvs=DigitalValveSystem4(A_leak=0.0),   # ideal seats: exact flows
-          cyl=Cylinder(A_a=A_a, A_b=A_b, stroke=0.6, start={"x": 0.1, "p_a": p_a,
+          cyl=Cylinder(A_a=A_a, A_b=A_b, **FRICTION, stroke=0.6, start={"x": 0.1, "p_a": p_a,
                                                              "p_b": P_ATM}),
           load=Mass(m=m, g_s=-9.81, start={"v": 0.0}), ground=Fixed())
     s.connect(s.tank.port, s.pump.a, s.dvs.T)

@@ -288,6 +288,7 @@ HYDRAULICS = {
     # LS pump: 45 cm^3 at 2000 rpm = 90 l/min max (no more than the valves can pass), margin
     # 20 bar (a common LS setting)
     "ls_V_max": 45e-6, "ls_margin": 20e5,
+    "ls_eta_vol": 0.95,           # volumetric efficiency of the LS pump (the library's is 1)
     # prop valves: defaults of components.valves.ProportionalValve43 (~50 l/min at 15 bar)
     # except the overlap: 2 % (a valve meant for closed-loop use; with the default 10 % the
     # pressure feedback of eq. 6.3, a few % of spool, stays inside the deadband)
@@ -366,7 +367,8 @@ def loader_prop():
     s.add(tank=Tank(p=H["tank_p"]),
           # guesses near the stand-by point (tank + margin + half the compensator band): the
           # entrained-air modulus vanishes at 0 Pa, which makes p = 0 a false steady state
-          pump=LoadSensingPump(V_max=H["ls_V_max"], margin=H["ls_margin"], guess={"eps": 0.02}),
+          pump=LoadSensingPump(V_max=H["ls_V_max"], margin=H["ls_margin"],
+                               eta_vol=H["ls_eta_vol"], guess={"eps": 0.02}),
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"] + H["ls_margin"] + 2.5e5}),
           relief=ReliefValve(p_crack=H["relief_p"]),
           lift_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
