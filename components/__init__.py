@@ -6,9 +6,14 @@ from .hydraulic import (P_ATM, CheckValve, Cylinder, FlowSensor, FlowSource, Hos
                         HydraulicPort, HydraulicTwoPort, LoadSensingPump, Orifice, PistonVolume,
                         PressureSensor,
                         PressureSource, Pump, ReliefValve, SignalFlowSource, SignalPressureSource,
-                        Tank, VariableOrifice, Volume, bulk_modulus)
+                        Tank, VariableOrifice, Volume, bulk_modulus,
+                        pressure_floor)
 from .rotational import (AngleSensor, AngularSpeedSensor, Inertia, RotCompliant, RotDamper,
                          RotFixed, RotFlange, RotSpring, RotSpringDamper, Torque, TorqueSensor)
 from . import planar
 from .actuators import PlanarCylinder
 from .vehicle import Tyre
+from .displacement import FixedPump, HydraulicMotor, VariablePump
+from .accumulator import Accumulator
+from .valves import (DigitalFlowControlUnit, DigitalValveSystem4, MaxSelect, OnOffValve,
+                     ProportionalValve43, PumpMotor, ShuttleValve)

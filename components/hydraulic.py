@@ -8,6 +8,16 @@ Low pressure: every oil volume uses the effective bulk modulus of :func:`bulk_mo
 series combination of oil, hose wall (eq. 4.4) and a small fraction of entrained air. The air
 term makes the modulus vanish as the absolute pressure approaches zero (and changes sign below
 zero), so a drained chamber approaches 0 Pa asymptotically and never goes negative or NaN.
+
+Refilling: below the floor ``p_floor = alpha_air*P_ATM`` (about 100 Pa) the entrained air,
+isothermal, would be larger than the chamber: there is no oil left to drain.  A chamber at or
+below the floor that is being filled takes the modulus it has at the floor (about p_floor
+itself: an air-filled chamber), so it refills: from 0 Pa it takes about twice its gas volume
+at the floor (``2*V`` of oil) to come back to pressure.  "Being filled" is, for a Volume, a net
+inflow; for a piston chamber, a piston that does not enlarge it (the port flow is left out of
+the switch, so a chamber whose pressure a tank holds keeps an explicit flow).  Above the
+floor, or while draining, the modulus is the plain one, so normal operation is unchanged and a
+draining chamber still never goes negative.
 """
 from __future__ import annotations
 
@@ -31,15 +41,26 @@ class HydraulicPort(Connector):
     q = Through(0.0, unit="m^3/s", doc="volumetric flow into the component", nominal=1e-4)
 
 
-def bulk_modulus(V, V_h, B_o, B_h, p, alpha_air):
+def bulk_modulus(V, V_h, B_o, B_h, p, alpha_air, refill=None):
     """Effective bulk modulus [Pa] of a chamber of total volume V [m^3] at pressure p [Pa].
 
     Oil and hose in series, eq. (4.4): B = V*B_o*B_h / (V*B_h + V_h*B_o), with V_h the hose
     share of V; then entrained air of volume fraction ``alpha_air`` at P_ATM (isothermal), which
     adds the compliance alpha_air*P_ATM/p^2:  B_eff = B * p|p| / (p^2 + alpha_air*P_ATM*B).
+
+    ``refill``, a condition (CasADi expression): where it holds, p is taken at least
+    :func:`pressure_floor` (module docstring: a drained chamber refills).
     """
     B = V * B_o * B_h / (V * B_h + V_h * B_o)
+    if refill is not None:
+        p = ca.if_else(refill, ca.fmax(p, pressure_floor(alpha_air)), p)
     return B * p * ca.fabs(p) / (p * p + alpha_air * P_ATM * B)
+
+
+def pressure_floor(alpha_air):
+    """alpha_air*P_ATM [Pa]: the pressure at which the entrained air (isothermal) fills the
+    whole chamber; below it a chamber being filled refills at the floor's modulus."""
+    return alpha_air * P_ATM
 
 
 class OilParams:
@@ -131,7 +152,8 @@ class Volume(OilParams, Component):
     p = Var(P_ATM, unit="Pa", min=0, nominal=1e6, doc="pressure")
 
     def equations(self):
-        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air)
+        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air,
+                         refill=self.port.q > 0)
         yield der(self.p) == B / self.V * self.port.q
         yield self.port.p == self.p
 
@@ -156,7 +178,8 @@ class PistonVolume(OilParams, Component):
 
     def equations(self):
         yield self.V == self.V0 + self.A * self.flange.s
-        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air)
+        B = bulk_modulus(self.V, self.V_h, self.B_o, self.B_h, self.p, self.alpha_air,
+                         refill=der(self.flange.s) <= 0)
         yield der(self.p) == B / self.V * (self.port.q - self.A * der(self.flange.s))
         yield self.port.p == self.p
         yield self.flange.f == -(self.p - P_ATM) * self.A
@@ -247,7 +270,8 @@ class Cylinder(OilParams, Component):
     F = (p_A - P_ATM)*A_a - (p_B - P_ATM)*A_b - F_f(v) + F_stop     (force on the rod)
     F_f = (Fc + (Fs - Fc)*exp(-(|v|/vs)^i)) * tanh(k_tanh*v) + kv*v   (4.5)
 
-    Parameters: see declarations (Table 4.4 friction values of the lift cylinder by default).
+    Parameters: see declarations.  Friction is 0 unless given (Fs, Fc, kv); the loader's
+    Table 4.4 values live in its parameter set (hydroflex.machines.loader.CYLINDERS).
     States: p_a, p_b [Pa]; the stroke x [m] and its rate v [m/s] (or the load's, after index
     reduction).  Connectors: a, b (hydraulic chambers), flange_a (housing), flange_b (rod).
     """
@@ -265,10 +289,10 @@ class Cylinder(OilParams, Component):
     V_h_a = Param(0.0, unit="m^3", min=0, doc="hose volume at port A (eq. 4.3)")
     V_h_b = Param(0.0, unit="m^3", min=0, doc="hose volume at port B (eq. 4.3)")
     V_min = Param(1e-6, unit="m^3", min=1e-12, doc="minimum chamber volume")
-    Fs = Param(1500.0, unit="N", min=0, doc="static (breakaway) friction force")
-    Fc = Param(1000.0, unit="N", min=0, doc="Coulomb friction force")
+    Fs = Param(0.0, unit="N", min=0, doc="static (breakaway) friction force")
+    Fc = Param(0.0, unit="N", min=0, doc="Coulomb friction force")
     vs = Param(0.015, unit="m/s", min=1e-6, doc="Stribeck velocity")
-    kv = Param(1500.0, unit="N.s/m", min=0, doc="viscous friction coefficient")
+    kv = Param(0.0, unit="N.s/m", min=0, doc="viscous friction coefficient")
     k_tanh = Param(4000.0, unit="s/m", min=1, doc="tanh sharpness of the friction sign")
     i_str = Param(2.0, unit="1", min=0.5, doc="Stribeck exponent i")
     k_stop = Param(1e8, unit="N/m", min=0, doc="end-stop stiffness")
@@ -292,8 +316,10 @@ class Cylinder(OilParams, Component):
         V_a = smooth_max(self.A_a * x + self.V_h_a + self.V0_a, self.V_min, 0.1 * self.V_min)
         V_b = smooth_max(self.A_b * (self.stroke - x) + self.V_h_b + self.V0_b, self.V_min,
                          0.1 * self.V_min)
-        B_a = bulk_modulus(V_a, self.V_h_a, self.B_o, self.B_h, self.p_a, self.alpha_air)
-        B_b = bulk_modulus(V_b, self.V_h_b, self.B_o, self.B_h, self.p_b, self.alpha_air)
+        B_a = bulk_modulus(V_a, self.V_h_a, self.B_o, self.B_h, self.p_a, self.alpha_air,
+                           refill=v <= 0)       # chamber A not growing
+        B_b = bulk_modulus(V_b, self.V_h_b, self.B_o, self.B_h, self.p_b, self.alpha_air,
+                           refill=v >= 0)
         low, high = contact(-x, self.w_stop), contact(x - self.stroke, self.w_stop)
         in_contact = low / (low + self.w_stop) + high / (high + self.w_stop)
         F_stop = self.k_stop * (low - high) - self.d_stop * v * in_contact
@@ -317,20 +343,22 @@ class Pump(Component):
     Negative displacement reverses the flow (the unit motors).  Leakage C_leak*(b.p - a.p)
     flows back from outlet to inlet.
 
-    Parameters: n [rev/s] shaft speed; V_max [m^3/rev]; eta_vol [-]; T [s]; C_leak [m^3/(s.Pa)].
-    States: V_k [m^3/rev].  Connectors: a (suction), b (delivery), V_cmd (input, m^3/rev).
+    Parameters: n [rev/s] shaft speed; V_max [m^3/rev]; eta_vol [-] (1: leakage only through
+    C_leak); T [s]; C_leak [m^3/(s.Pa)].  States: V_k [m^3/rev].  Connectors: a (suction),
+    b (delivery), V_cmd (input, m^3/rev: connect it, or give it in ``inputs=``).  A pump
+    driven by a shaft: :class:`hydroflex.components.FixedPump`, ``VariablePump``.
     """
 
     a = HydraulicPort(doc="suction (inlet)")
     b = HydraulicPort(doc="delivery (outlet)")
     V_cmd = RealInput(doc="displacement command [m^3/rev]")
     Q_out = RealOutput(doc="delivered flow [m^3/s]")
-    n = Param(2000 / 60, unit="1/s", min=0, doc="shaft speed")
-    V_max = Param(45e-6, unit="m^3", min=0, doc="maximum displacement per revolution")
-    eta_vol = Param(0.95, unit="1", min=0, max=1, doc="volumetric efficiency")
+    n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed in revolutions per second")
+    V_max = Param(45e-6, unit="m^3/rev", min=0, doc="maximum displacement per revolution")
+    eta_vol = Param(1.0, unit="1", min=0, max=1, doc="volumetric efficiency")
     T = Param(0.05, unit="s", min=1e-4, doc="displacement response time constant")
     C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="leakage coefficient outlet -> inlet")
-    V_k = Var(0.0, unit="m^3", doc="displacement per revolution", nominal=1e-5)
+    V_k = Var(0.0, unit="m^3/rev", doc="displacement per revolution", nominal=1e-5)
     Q = Var(0.0, unit="m^3/s", doc="delivered flow (after leakage)", nominal=1e-4)
 
     def equations(self):
@@ -349,16 +377,17 @@ class LoadSensingPump(Component):
     b.p)/dp_band (limited to 0..1, and cut back above p_max), followed by a first-order lag T.
     So the supply pressure settles within +-dp_band/2 of p_LS + margin.
 
-    Parameters: n [1/s]; V_max [m^3]; eta_vol; margin, dp_band, p_max [Pa]; T [s].
+    Parameters: n [rev/s]; V_max [m^3/rev]; eta_vol (1 unless given); margin, dp_band,
+    p_max [Pa]; T [s].
     States: eps [-].  Connectors: a (suction), b (delivery), p_LS (input, Pa).
     """
 
     a = HydraulicPort(doc="suction")
     b = HydraulicPort(doc="delivery")
     p_LS = RealInput(doc="load-sensing pressure [Pa]")
-    n = Param(2000 / 60, unit="1/s", min=0, doc="shaft speed")
-    V_max = Param(45e-6, unit="m^3", min=0, doc="maximum displacement per revolution")
-    eta_vol = Param(0.95, unit="1", min=0, max=1, doc="volumetric efficiency")
+    n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed in revolutions per second")
+    V_max = Param(45e-6, unit="m^3/rev", min=0, doc="maximum displacement per revolution")
+    eta_vol = Param(1.0, unit="1", min=0, max=1, doc="volumetric efficiency")
     margin = Param(20e5, unit="Pa", min=0, doc="load-sensing margin")
     dp_band = Param(5e5, unit="Pa", min=1, doc="compensator proportional band")
     p_max = Param(200e5, unit="Pa", min=0, doc="pressure cut-off")

@@ -1,0 +1,239 @@
+"""Composing one's own machine as a notebook does: edit a value, run again, get the model as it
+is now (issue 19); the shipped models' compile cache; initialisation messages."""
+import math
+
+import numpy as np
+import pytest
+
+import hydroflex as hf
+from hydroflex import System, compile_model, simulate
+from hydroflex.components import P_ATM, Orifice, PressureSource, Tank, Volume
+
+STIFF = dict(B_o=1.5e9, B_h=1e12, alpha_air=1e-6)
+
+
+def divider(A_in=1e-7, A_out=2e-7, p_start=10e5):
+    """100 bar -> orifice o -> chamber -> orifice leak -> tank: a hydraulic pressure divider."""
+    s = System("divider")
+    s.add(supply=PressureSource(p=100e5), o=Orifice(A=A_in), vol=Volume(V=1e-5, **STIFF,
+                                                                        start={"p": p_start}),
+          leak=Orifice(A=A_out), tank=Tank())
+    s.connect(s.supply.port, s.o.a)
+    s.connect(s.o.b, s.vol.port, s.leak.a)
+    s.connect(s.leak.b, s.tank.port)
+    return s
+
+
+def divider_pressure(A_in, A_out, p_s=100e5, p_t=P_ATM):
+    """Turbulent orifices in series carry one flow: A_in^2 (p_s - p) = A_out^2 (p - p_t)
+    (exact for the regularised root to (dp_t/dp)^2/4 ~ 1e-4 at these drops)."""
+    return (A_in ** 2 * p_s + A_out ** 2 * p_t) / (A_in ** 2 + A_out ** 2)
+
+
+def run(s):
+    return simulate(s, t_end=0.5, dt=0.01, rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.parametrize("edit", ["set", "attribute"])
+def test_parameter_edit_after_simulate_takes_effect(edit):
+    s = divider()
+    p1 = float(run(s)["vol.p"][-1])
+    assert p1 == pytest.approx(divider_pressure(1e-7, 2e-7), rel=1e-3)
+    if edit == "set":
+        s.o.set(A=4e-7)
+    else:
+        s.o.A = 4e-7
+    p2 = float(run(s)["vol.p"][-1])
+    fresh = float(run(divider(A_in=4e-7))["vol.p"][-1])
+    assert p2 == pytest.approx(fresh, rel=1e-9)
+    assert p2 == pytest.approx(divider_pressure(4e-7, 2e-7), rel=1e-3)
+    assert "o.A = 4e-07" in compile_model(s).summary()
+
+
+def test_start_edit_after_simulate_recompiles():
+    s = divider()
+    ds = run(s)
+    assert float(ds["vol.p"][0]) == pytest.approx(10e5)
+    s.vol.set_start(p=60e5)
+    ds2 = run(s)
+    assert float(ds2["vol.p"][0]) == pytest.approx(60e5)
+    fresh = run(divider(p_start=60e5))
+    np.testing.assert_allclose(ds2["vol.p"], fresh["vol.p"], rtol=1e-9)
+
+
+def test_structure_edit_after_simulate_recompiles():
+    s = divider(A_in=4e-7)
+    run(s)
+    s.add(extra=Orifice(A=2e-7))
+    s.connect(s.vol.port, s.extra.a)
+    s.connect(s.extra.b, s.tank.port)
+    ds = run(s)
+    # two equal leaks in parallel: an outlet area of 2*A_out
+    assert float(ds["vol.p"][-1]) == pytest.approx(divider_pressure(4e-7, 4e-7), rel=1e-3)
+
+
+def test_a_held_compiled_model_follows_parameters_and_refuses_when_stale():
+    s = divider()
+    m = compile_model(s)
+    s.o.A = 4e-7
+    p = float(simulate(m, t_end=0.5, dt=0.01, rtol=1e-8, atol=1e-8)["vol.p"][-1])
+    assert p == pytest.approx(divider_pressure(4e-7, 2e-7), rel=1e-3)
+    s.vol.set_start(p=50e5)
+    with pytest.raises(hf.ModelError, match="compiled before its System changed"):
+        simulate(m, t_end=0.5, dt=0.01)
+    assert "STALE" in m.summary()
+
+
+# ----------------------------------------------------------------------------- compile cache
+@pytest.fixture
+def model_cache(tmp_path, monkeypatch):
+    from hydroflex import model_cache
+    monkeypatch.setenv("HYDROFLEX_CACHE", str(tmp_path))
+    monkeypatch.delenv("HYDROFLEX_MODEL_CACHE", raising=False)
+    model_cache.clear_memory()
+    yield model_cache
+    model_cache.clear_memory()
+
+
+def test_shipped_model_compiles_once_per_process_and_once_on_disk(model_cache):
+    m1 = model_cache.compiled_model("rig")
+    assert m1.stats["origin"] == "compiled"
+    assert model_cache.compiled_model("rig") is m1           # the same process: no work
+    path = model_cache.cache_path("rig")
+    assert path.is_file() and not list(path.parent.glob("*.tmp"))
+    model_cache.clear_memory()                                 # as a new process would
+    m2 = model_cache.compiled_model("rig")
+    assert m2.stats["origin"] == "disk cache"
+    fresh = simulate(hf.load_model("rig"), t_end=0.2, dt=0.01)
+    again = simulate("rig", t_end=0.2, dt=0.01, params={"orifice.A": 1e-5})
+    for name in ("x", "p", "cylinder.v"):
+        np.testing.assert_array_equal(again[name], fresh[name])
+    assert [fv.path for fv in m2.states] == [fv.path for fv in m1.states]
+
+
+def test_corrupt_cache_entry_is_ignored_and_rebuilt(model_cache):
+    path = model_cache.cache_path("rig")
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"\x80\x05 not a pickle")
+    m = model_cache.compiled_model("rig")
+    assert m.stats["origin"] == "compiled"
+    model_cache.clear_memory()
+    assert model_cache.compiled_model("rig").stats["origin"] == "disk cache"
+
+
+def test_cache_key_follows_the_sources(model_cache, monkeypatch):
+    before = model_cache.cache_path("rig")
+    monkeypatch.setattr(model_cache, "_SOURCE_HASH", ["0" * 64])
+    assert model_cache.cache_path("rig") != before
+    assert model_cache.cache_path("rig") != model_cache.cache_path("loader-prop")
+    with pytest.raises(hf.ModelError, match="no model 'rigg'"):
+        model_cache.compiled_model("rigg")
+
+
+# ----------------------------------------------------------------------------- low pressure
+def test_drained_chamber_refills_in_the_hand_calculated_time():
+    """A chamber at 0 Pa fed from 100 bar through an orifice refills (it stayed at 0 Pa before
+    the floor).  Hand calculation: the entrained air (isothermal, fraction alpha at P_ATM)
+    fills the chamber at p_f = alpha*P_ATM; the chamber first rises to p_f at the floor's
+    modulus B(p_f) ~ p_f (time V*p_f/(B(p_f)*q) ~ V/q), then compresses the air,
+    d(1/p)/dt = -q/(alpha*P_ATM*V) (time V/q again), then the oil (V*p/(B_o*q)).  With the
+    orifice flow between q(p = 4 bar) and q(0) while the air dominates (p < 4 bar) the time to
+    50 bar lies between 2V/q(0) and 2V/q(4 bar) + V*50 bar/(B_o*q(50 bar))."""
+    from scipy.integrate import solve_ivp
+    from hydroflex.components import pressure_floor
+    V, A, Cd, rho, dp_t, alpha, B_o = 1e-5, 1e-6, 0.7, 850.0, 1e5, 1e-3, 1.5e9
+    s = System("refill")
+    s.add(src=PressureSource(p=100e5), o=Orifice(A=A, Cd=Cd, rho=rho, dp_t=dp_t),
+          vol=Volume(V=V, B_o=B_o, alpha_air=alpha, start={"p": 0.0}))
+    s.connect(s.src.port, s.o.a)
+    s.connect(s.o.b, s.vol.port)
+    ds = simulate(s, t_end=0.3, dt=1e-4, rtol=1e-10, atol=1e-12)
+    p, t = ds["vol.p"].values, ds.time.values
+    assert p.min() >= 0
+    k = int(np.argmax(p > 50e5))
+    assert k > 0, "the drained chamber did not refill"
+    t50 = float(np.interp(50e5, p[k - 1:k + 1], t[k - 1:k + 1]))
+
+    def q(p):
+        dp = 100e5 - p
+        return Cd * A * math.sqrt(2 / rho) * dp / (dp * dp + dp_t * dp_t) ** 0.25
+    lo = 2 * V / q(0.0)
+    hi = 2 * V / q(4e5) + V * 50e5 / (B_o * q(50e5))
+    assert lo < t50 < hi
+    # the same law integrated independently (scipy LSODA), to the solvers' tolerance
+    pf = pressure_floor(alpha)
+    assert pf == pytest.approx(alpha * P_ATM)
+
+    def rhs(_, y):
+        pe = max(y[0], pf)              # inflow throughout: the floor's modulus below p_f
+        return [B_o * pe * pe / (pe * pe + alpha * P_ATM * B_o) / V * q(y[0])]
+    hit = lambda _, y: y[0] - 50e5
+    hit.terminal = True
+    ref = solve_ivp(rhs, [0, 1], [0.0], method="LSODA", rtol=1e-10, atol=1e-6, events=hit)
+    assert t50 == pytest.approx(float(ref.t_events[0][0]), rel=1e-4)
+
+
+def test_drained_cylinder_chamber_refills():
+    """The issue's case: a cylinder chamber at 0 Pa (piston held) fed from 100 bar through an
+    orifice.  Same hand bound as above with V = A_a*x + V0_a."""
+    from hydroflex.components import Cylinder, Fixed
+    A, Cd, rho, dp_t, B_o = 1e-6, 0.7, 850.0, 1e5, 1.5e9
+    s = System("held")
+    s.add(src=PressureSource(p=100e5), o=Orifice(A=A, Cd=Cd, rho=rho, dp_t=dp_t),
+          cyl=Cylinder(A_a=1e-3, A_b=5e-4, V0_a=5e-6, B_o=B_o, B_h=1e15,
+                       start={"p_a": 0.0, "p_b": P_ATM}),
+          ground=Fixed(), rod=Fixed(s0=0.005), tank=Tank())
+    s.connect(s.src.port, s.o.a)
+    s.connect(s.o.b, s.cyl.a)
+    s.connect(s.cyl.b, s.tank.port)
+    s.connect(s.ground.flange, s.cyl.flange_a)
+    s.connect(s.rod.flange, s.cyl.flange_b)
+    ds = simulate(s, t_end=0.5, dt=1e-4, rtol=1e-10, atol=1e-12)
+    p, t = ds["cyl.p_a"].values, ds.time.values
+    k = int(np.argmax(p > 50e5))
+    assert p.min() >= 0 and k > 0, "the drained chamber did not refill"
+    t50 = float(np.interp(50e5, p[k - 1:k + 1], t[k - 1:k + 1]))
+    V = 1e-3 * 0.005 + 5e-6
+    q = lambda p: Cd * A * math.sqrt(2 / rho) * (100e5 - p) / ((100e5 - p) ** 2 + dp_t ** 2) ** 0.25
+    assert 2 * V / q(0.0) < t50 < 2 * V / q(4e5) + V * 50e5 / (B_o * q(50e5))
+
+
+def test_steady_start_on_a_drained_chamber_warns():
+    s = System("closed")
+    s.add(vol=Volume(V=1e-5))                      # closed: any pressure is an equilibrium
+    with pytest.warns(hf.InitializationWarning, match=r"vol\.p = 0 \(at its minimum 0 Pa\)"):
+        simulate(s, t_end=0.01, dt=1e-3, init="steady", start={"vol.p": 0.0})
+
+
+def test_steady_start_far_from_the_guess_warns():
+    s = divider()                                  # equilibrium 20.8 bar; guess 80 bar
+    with pytest.warns(hf.InitializationWarning, match=r"vol\.p = 2\.08\d*e\+06 \(far from the "
+                                                      r"guess 8e\+06 Pa\)"):
+        ds = simulate(s, t_end=0.01, dt=1e-3, init="steady", start={"vol.p": 80e5})
+    assert float(ds["vol.p"][0]) == pytest.approx(divider_pressure(1e-7, 2e-7), rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- init messages
+def test_initialisation_error_names_the_equation_and_what_to_try():
+    s = divider()
+    with pytest.raises(hf.InitializationError) as err:
+        simulate(s, t_end=0.01, dt=1e-3, init="steady", fix={"vol.p": 50e5})
+    msg = str(err.value)
+    assert "der(vol.p) = 0" in msg and "start value vol.p" in msg
+    assert "guess=" in msg and "fix=" in msg and "free=" in msg
+    assert "#" not in msg                   # no CasADi symbol names
+
+
+def test_unconnected_signal_input_warns_once_with_its_path():
+    from hydroflex.components import Pump
+    s = System("pump")
+    s.add(tank=Tank(), pump=Pump(V_max=10e-6), load=PressureSource(p=50e5))
+    s.connect(s.tank.port, s.pump.a)
+    s.connect(s.pump.b, s.load.port)
+    with pytest.warns(hf.InputWarning, match=r"pump\.V_cmd\.u \(held at 0"):
+        simulate(s, t_end=0.01, dt=1e-3)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", hf.InputWarning)
+        simulate(s, t_end=0.01, dt=1e-3)                            # once per model
+        simulate(s, t_end=0.01, dt=1e-3, inputs={"pump.V_cmd.u": 5e-6})
