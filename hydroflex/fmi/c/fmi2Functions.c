@@ -59,8 +59,9 @@ static void logger(HFInstance* in, int status, const char* category, const char*
     if (cb->logger) emit(cb, in->name, status, category, message);
 }
 
+/* a NULL, freed or foreign instance is refused without a message: it has no logger to call */
 static int allowed(HFInstance* in, int mask, const char* function) {
-    if (!in) return 0;
+    if (!hf_live(in)) return 0;
     if (MODE(in) & mask) return 1;
     hf_log(in, HF_ERROR, "logStatusError", "%s: not allowed in state %s", function, state_name(MODE(in)));
     return 0;
@@ -137,13 +138,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     *cb = *functions;
+    in->modes = ANY_STATE;
     SET_MODE(in, Instantiated);
     return in;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     HFInstance* in = (HFInstance*)c;
-    if (!in) return;
+    if (!hf_live(in)) return;  /* NULL, or freed already: nothing to free (and no logger to tell) */
     free(in->env);
     hf_free(in);
 }
@@ -162,7 +164,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     }
     if (toleranceDefined) in->dyn[HF_D_TOL] = tolerance;
     in->dyn[HF_D_STOPDEF] = stopTimeDefined != 0;
-    in->dyn[HF_D_STOP] = stopTime;
+    in->dyn[HF_D_STOP] = stopTimeDefined ? stopTime : INFINITY;
     hf_set_start_time(in, startTime);  /* also the first sample instant */
     return fmi2OK;
 }
@@ -259,7 +261,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* FMUstate) {
     BEGIN(ANY_STATE);
     NOT_NULL(FMUstate);
-    free(*FMUstate);
+    if (hf_state_free(in, *FMUstate) != HF_OK) return fmi2Error;
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -268,6 +270,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
     BEGIN(ANY_STATE);
     NOT_NULL(FMUstate);
     NOT_NULL(size);
+    if (hf_state_check(in, FMUstate, __func__) != HF_OK) return fmi2Error;
     *size = hf_state_size(in);
     return fmi2OK;
 }

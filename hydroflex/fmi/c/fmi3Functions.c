@@ -54,8 +54,9 @@ static void logger(HFInstance* in, int status, const char* category, const char*
     if (env->log) env->log(env->environment, (fmi3Status)status, category, message);
 }
 
+/* a NULL, freed or foreign instance is refused without a message: it has no logger to call */
 static int allowed(HFInstance* in, int mask, const char* function) {
-    if (!in) return 0;
+    if (!hf_live(in)) return 0;
     if (MODE(in) & mask) return 1;
     hf_log(in, HF_ERROR, "logStatusError", "%s: not allowed in state %s", function, state_name(MODE(in)));
     return 0;
@@ -108,6 +109,7 @@ static fmi3Instance instantiate(fmi3String instanceName, fmi3String token, int k
     env->environment = environment;
     env->log = logMessage;
     env->event_mode_used = event_mode_used;
+    in->modes = ANY_STATE;
     SET_MODE(in, Instantiated);
     return in;
 }
@@ -149,7 +151,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
 
 void fmi3FreeInstance(fmi3Instance instance) {
     HFInstance* in = (HFInstance*)instance;
-    if (!in) return;
+    if (!hf_live(in)) return;  /* NULL, or freed already: nothing to free (and no logger to tell) */
     free(in->env);
     hf_free(in);
 }
@@ -163,7 +165,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
         ERROR("fmi3EnterInitializationMode: invalid startTime %g / stopTime %g", startTime, stopTime);
     if (toleranceDefined) in->dyn[HF_D_TOL] = tolerance;
     in->dyn[HF_D_STOPDEF] = stopTimeDefined != 0;
-    in->dyn[HF_D_STOP] = stopTime;
+    in->dyn[HF_D_STOP] = stopTimeDefined ? stopTime : INFINITY;
     hf_set_start_time(in, startTime);  /* also the first sample instant */
     SET_MODE(in, InitializationMode);
     return fmi3OK;
@@ -406,7 +408,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState* FMUState) {
     BEGIN(ANY_STATE);
     NOT_NULL(FMUState);
-    free(*FMUState);
+    if (hf_state_free(in, *FMUState) != HF_OK) return fmi3Error;
     *FMUState = NULL;
     return fmi3OK;
 }
@@ -415,6 +417,7 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
     BEGIN(ANY_STATE);
     NOT_NULL(FMUState);
     NOT_NULL(size);
+    if (hf_state_check(in, FMUState, __func__) != HF_OK) return fmi3Error;
     *size = hf_state_size(in);
     return fmi3OK;
 }

@@ -1,4 +1,4 @@
-/* hydroflex FMU core: instance memory, Newton solve of the algebraic variables, directional
+/* hydroflex FMU core: instance memory and the registry of live instances, Newton solve of the algebraic variables, directional
  * derivatives, FMU state snapshots, the samples of a sampled part (time events) and the embedded
  * stiff solver for Co-Simulation.
  * SPDX-License-Identifier: MIT
@@ -28,6 +28,108 @@
 enum { NEWTON_Z_MAX = 50, NEWTON_STAGE_MAX = 8, MAX_STEPS = 1000000 };
 static const double NEWTON_Z_TOL = 1e-10;  /* relative step to (|z| + nominal) */
 static const double KAPPA = 0.03;          /* stage Newton error, in units of the tolerance */
+
+/* ---------------------------------------------------------------- registry of live objects
+ * The standard leaves a call on a freed instance (or a second fmi2FreeInstance) undefined; a trusted
+ * FMU refuses it. Every instance and every FMU state is entered here when it is created and removed
+ * when it is freed, and each FMI function looks its instance up on entry without dereferencing it:
+ * a stale, foreign or garbage pointer is refused with fmiError (nothing is logged: the logger lives
+ * in the instance) instead of crashing the importer. An open-addressing hash set of pointers under
+ * a spin lock (instances of one FMU may live in several threads). */
+
+enum { OBJ_INSTANCE = 1, OBJ_STATE = 2 };
+typedef struct { const void* key; int kind; } Slot;  /* key NULL: empty, TOMB: removed */
+static const char tomb_mark;
+#define TOMB ((const void*)&tomb_mark)
+static Slot* reg;
+static size_t reg_cap, reg_live, reg_used;  /* slots; live keys; live + removed */
+
+#if defined(__GNUC__) || defined(__clang__)
+static volatile char reg_flag;
+static void reg_lock(void) { while (__atomic_test_and_set(&reg_flag, __ATOMIC_ACQUIRE)) {} }
+static void reg_unlock(void) { __atomic_clear(&reg_flag, __ATOMIC_RELEASE); }
+#elif defined(__STDC_VERSION__) && __STDC_VERSION__ >= 201112L && !defined(__STDC_NO_ATOMICS__)
+#include <stdatomic.h>
+static atomic_flag reg_flag = ATOMIC_FLAG_INIT;
+static void reg_lock(void) { while (atomic_flag_test_and_set_explicit(&reg_flag, memory_order_acquire)) {} }
+static void reg_unlock(void) { atomic_flag_clear_explicit(&reg_flag, memory_order_release); }
+#else  /* no atomics: instances of this build must not be created or freed from several threads at once */
+static void reg_lock(void) {}
+static void reg_unlock(void) {}
+#endif
+
+static size_t reg_hash(const void* p, size_t cap) {
+    uint64_t h = (uint64_t)(uintptr_t)p * 0x9E3779B97F4A7C15ULL;
+    return (size_t)(h >> 17) & (cap - 1);
+}
+
+/* the slot of p, or of the first empty slot of its probe sequence (cap > 0, at least one empty) */
+static Slot* reg_find(const void* p) {
+    for (size_t i = reg_hash(p, reg_cap);; i = (i + 1) & (reg_cap - 1))
+        if (reg[i].key == p || reg[i].key == NULL) return &reg[i];
+}
+
+static int reg_add(const void* p, int kind) {
+    int ok = 1;
+    reg_lock();
+    if (2 * (reg_used + 1) > reg_cap) {  /* rehash, dropping the removed slots */
+        size_t cap = reg_cap ? reg_cap : 16;
+        while (2 * (reg_live + 1) > cap / 2) cap *= 2;
+        Slot* old = reg;
+        size_t old_cap = reg_cap;
+        reg = calloc(cap, sizeof(Slot));
+        if (!reg) {
+            reg = old;
+            ok = 0;
+        } else {
+            reg_cap = cap;
+            reg_used = reg_live;
+            for (size_t i = 0; i < old_cap; i++)
+                if (old[i].key && old[i].key != TOMB) *reg_find(old[i].key) = old[i];
+            free(old);
+        }
+    }
+    if (ok) {
+        Slot* s = reg_find(p);
+        if (!s->key) {
+            s->key = p;
+            s->kind = kind;
+            reg_live++;
+            reg_used++;
+        }
+    }
+    reg_unlock();
+    return ok;
+}
+
+static int reg_has(const void* p, int kind) {
+    if (!p) return 0;
+    reg_lock();
+    int found = reg_cap && reg_find(p)->key == p && reg_find(p)->kind == kind;
+    reg_unlock();
+    return found;
+}
+
+/* remove p; 1 if it was there */
+static int reg_remove(const void* p, int kind) {
+    if (!p) return 0;
+    reg_lock();
+    Slot* s = reg_cap ? reg_find(p) : NULL;
+    int found = s && s->key == p && s->kind == kind;
+    if (found) {
+        s->key = TOMB;
+        reg_live--;
+    }
+    if (found && reg_live == 0) {  /* nothing alive: give the table back (no leak at dlclose) */
+        free(reg);
+        reg = NULL;
+        reg_cap = reg_used = 0;
+    }
+    reg_unlock();
+    return found;
+}
+
+int hf_live(const void* inst) { return reg_has(inst, OBJ_INSTANCE); }
 
 /* ---------------------------------------------------------------- allocation, logging */
 
@@ -98,11 +200,17 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->yd = in->xd + m->nd;
     in->sd = in->yd + m->nq;
     set_start(in);
+    in->modes = ~0;
+    if (!reg_add(in, OBJ_INSTANCE)) {
+        hf_free(in);
+        return NULL;
+    }
     return in;
 }
 
 void hf_free(HFInstance* in) {
     if (!in) return;
+    reg_remove(in, OBJ_INSTANCE);
     void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->jnz, in->lu,
                       in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom, in->rs,
                       in->xdn};
@@ -681,9 +789,25 @@ static uint64_t token_hash(const char* s) {
     return h;
 }
 
+int hf_state_check(HFInstance* in, const void* state, const char* function) {
+    const HFState* s = state;
+    if (!reg_has(s, OBJ_STATE)) {
+        log_error(in, "%s: %p is not a live FMU state (freed already, or never returned by this FMU)", function,
+                  state);
+        return HF_ERROR;
+    }
+    if (s->model != in->m || s->n != in->ndyn) {
+        log_error(in, "%s: the state was not created by this FMU", function);
+        return HF_ERROR;
+    }
+    return HF_OK;
+}
+
 void* hf_state_get(HFInstance* in, void* previous) {
+    if (previous && hf_state_check(in, previous, "getFMUState") != HF_OK) return NULL;
     HFState* s = previous ? previous : malloc(sizeof(HFState) + in->ndyn * sizeof(double));
-    if (!s) {
+    if (!s || (!previous && !reg_add(s, OBJ_STATE))) {
+        if (!previous) free(s);
         log_error(in, "getFMUState: out of memory");
         return NULL;
     }
@@ -694,21 +818,27 @@ void* hf_state_get(HFInstance* in, void* previous) {
 }
 
 int hf_state_set(HFInstance* in, const void* state) {
+    if (hf_state_check(in, state, "setFMUState") != HF_OK) return HF_ERROR;
     const HFState* s = state;
-    if (!s || s->model != in->m || s->n != in->ndyn) {
-        log_error(in, "setFMUState: the state was not created by this FMU");
-        return HF_ERROR;
-    }
     memcpy(in->dyn, s->dyn, in->ndyn * sizeof(double));
+    return HF_OK;
+}
+
+int hf_state_free(HFInstance* in, void* state) {
+    if (!state) return HF_OK;  /* freeing NULL does nothing, as free() */
+    if (hf_state_check(in, state, "freeFMUState") != HF_OK) return HF_ERROR;
+    reg_remove(state, OBJ_STATE);
+    free(state);
     return HF_OK;
 }
 
 size_t hf_state_size(const HFInstance* in) { return 16 + in->ndyn * sizeof(double); }
 
 int hf_state_serialize(HFInstance* in, const void* state, unsigned char* bytes, size_t size) {
+    if (hf_state_check(in, state, "serializeFMUState") != HF_OK) return HF_ERROR;
     const HFState* s = state;
-    if (!s || s->model != in->m || size < hf_state_size(in)) {
-        log_error(in, "serializeFMUState: invalid state or buffer of %zu bytes (need %zu)", size, hf_state_size(in));
+    if (size < hf_state_size(in)) {
+        log_error(in, "serializeFMUState: buffer of %zu bytes (need %zu)", size, hf_state_size(in));
         return HF_ERROR;
     }
     uint64_t h = token_hash(in->m->token);
@@ -718,20 +848,68 @@ int hf_state_serialize(HFInstance* in, const void* state, unsigned char* bytes, 
     return HF_OK;
 }
 
+/* why the dynamic part d of a serialized state cannot be this FMU's state, or NULL if it can:
+ * a mode of the FMI state machine, finite times, a tolerance in (0, 1), flags 0 or 1, a whole
+ * number of samples, finite values and inputs and parameters within their bounds (what hf_set
+ * guarantees of a state that getFMUState copied) */
+static const char* state_problem(const HFInstance* in, const double* d, char* buf, size_t len) {
+    const HFModel* m = in->m;
+    double mode = d[HF_D_MODE];
+    int imode = mode >= 1 && mode <= 1 << 30 && mode == floor(mode) ? (int)mode : 0;
+    if (!imode || (imode & (imode - 1)) || (imode & ~in->modes))
+        snprintf(buf, len, "mode %g is not a state of the FMI state machine", mode);
+    else if (!isfinite(d[HF_D_T]) || !isfinite(d[HF_D_T0]) || !isfinite(d[HF_D_H]) || d[HF_D_H] < 0)
+        snprintf(buf, len, "time %g, start time %g or step size %g is not finite", d[HF_D_T], d[HF_D_T0], d[HF_D_H]);
+    else if (!(d[HF_D_TOL] > 0 && d[HF_D_TOL] < 1))
+        snprintf(buf, len, "tolerance %g is not in (0, 1)", d[HF_D_TOL]);
+    else if ((d[HF_D_STOPDEF] != 0 && d[HF_D_STOPDEF] != 1) || isnan(d[HF_D_STOP]) ||
+             (d[HF_D_STOPDEF] == 1 && !isfinite(d[HF_D_STOP])))
+        snprintf(buf, len, "stop time %g (defined: %g) is invalid", d[HF_D_STOP], d[HF_D_STOPDEF]);
+    else if ((d[HF_D_VALID] != 0 && d[HF_D_VALID] != 1) || !(d[HF_D_TICKS] >= 0 && d[HF_D_TICKS] <= 1e15 &&
+             d[HF_D_TICKS] == floor(d[HF_D_TICKS])) || !isfinite(d[HF_D_HEADER - 1]))
+        snprintf(buf, len, "flags (valid %g, samples taken %g) are invalid", d[HF_D_VALID], d[HF_D_TICKS]);
+    else {
+        for (size_t k = HF_D_HEADER; k < in->ndyn; k++)
+            if (!isfinite(d[k])) {
+                snprintf(buf, len, "value %zu of the state is %g", k - HF_D_HEADER, d[k]);
+                return buf;
+            }
+        const double* u = d + HF_D_HEADER + m->nx + m->nz;  /* u, p contiguous, as in dyn */
+        unsigned first = 1 + 2 * m->nx + m->nz;
+        for (int k = 0; k < m->nu + m->np; k++)
+            if (u[k] < m->min[first + k] || u[k] > m->max[first + k]) {
+                snprintf(buf, len, "%s = %g is outside its bounds [%g, %g]", m->names[first + k], u[k],
+                         m->min[first + k], m->max[first + k]);
+                return buf;
+            }
+        return NULL;
+    }
+    return buf;
+}
+
 void* hf_state_deserialize(HFInstance* in, const unsigned char* bytes, size_t size) {
     uint64_t h = token_hash(in->m->token);
     if (!bytes || size != hf_state_size(in) || memcmp(bytes, MAGIC, 8) || memcmp(bytes + 8, &h, 8)) {
-        log_error(in, "deserializeFMUState: %zu bytes are not a serialized state of this FMU (%zu expected)", size,
-                  hf_state_size(in));
+        log_error(in, "deserializeFMUState: %zu bytes are not a serialized state of this FMU (%zu expected)%s", size,
+                  hf_state_size(in), !bytes || size < 16 ? "" : memcmp(bytes, MAGIC, 8) ? ": wrong magic word"
+                  : memcmp(bytes + 8, &h, 8) ? ": made by another FMU" : "");
         return NULL;
     }
     HFState* s = malloc(sizeof(HFState) + in->ndyn * sizeof(double));
-    if (!s) {
+    if (!s || !reg_add(s, OBJ_STATE)) {
+        free(s);
         log_error(in, "deserializeFMUState: out of memory");
         return NULL;
     }
     s->model = in->m;
     s->n = in->ndyn;
-    memcpy(s->dyn, bytes + 16, in->ndyn * sizeof(double));
+    memcpy(s->dyn, bytes + 16, in->ndyn * sizeof(double));  /* memcpy: bytes need not be aligned */
+    char why[256];
+    if (state_problem(in, s->dyn, why, sizeof(why))) {
+        log_error(in, "deserializeFMUState: the serialized state is corrupt: %s", why);
+        reg_remove(s, OBJ_STATE);
+        free(s);
+        return NULL;
+    }
     return s;
 }

@@ -12,7 +12,9 @@
  * Value references (identical in FMI 2.0 and 3.0), blocks in this order:
  *   0 time | x (nx) | der(x) (nx) | z (nz) | u (nu) | p (np) | y (ny) | xd (nd) | yd (nq) | sd (ns)
  *
- * No global mutable state: everything lives in the HFInstance.
+ * Everything of a model instance lives in its HFInstance; the one process-wide structure is the
+ * registry of live instances and FMU states (hf_live), so that a call on a freed or foreign
+ * pointer is refused instead of crashing the importer.
  * SPDX-License-Identifier: MIT
  */
 #ifndef HF_CORE_H
@@ -89,6 +91,7 @@ struct HFInstance {
     int* piv;
     double *K, *X0, *base, *err, *nom;  /* embedded solver; nom: nominals of [x; z] */
     double* rs;       /* row scales of the factored matrix in lu (equilibration) */
+    int modes;        /* the FMI layer's legal values of dyn[HF_D_MODE] (bit mask), for state checks */
     char msg[1024];
 };
 
@@ -97,6 +100,9 @@ extern const HFModel hf_model;
 
 HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging, hf_log_fn log, void* env);
 void hf_free(HFInstance* inst);
+/* is inst an instance returned by hf_new and not yet freed? Looks the pointer up in the registry
+ * without dereferencing it: a freed, foreign or garbage pointer gives 0 */
+int hf_live(const void* inst);
 void hf_reset(HFInstance* inst);  /* back to start values, time 0 */
 void hf_log(HFInstance* inst, int status, const char* category, const char* fmt, ...);
 
@@ -123,9 +129,13 @@ int hf_tick_due(const HFInstance* inst);
 double hf_next_tick(const HFInstance* inst);
 int hf_tick(HFInstance* inst);
 
-/* FMU state snapshots: an opaque copy of dyn, serialized with a header */
+/* FMU state snapshots: an opaque copy of dyn, serialized with a header. Every state is registered
+ * while it lives: a freed or foreign state pointer is refused with an error (function: the FMI
+ * function's name, for the message) */
 void* hf_state_get(HFInstance* inst, void* previous);
 int hf_state_set(HFInstance* inst, const void* state);
+int hf_state_check(HFInstance* inst, const void* state, const char* function);
+int hf_state_free(HFInstance* inst, void* state);
 size_t hf_state_size(const HFInstance* inst);
 int hf_state_serialize(HFInstance* inst, const void* state, unsigned char* bytes, size_t size);
 void* hf_state_deserialize(HFInstance* inst, const unsigned char* bytes, size_t size);
