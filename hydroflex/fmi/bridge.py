@@ -7,6 +7,7 @@ import casadi as ca
 
 from ..compile import CompiledModel, compile_model
 from ..core import Component, ModelError, derivative_name
+from .initialization import initialization_of
 from .spec import ExportSpec, VariableInfo
 
 
@@ -32,7 +33,8 @@ def _algebraic_name(path, model):
 def _initial_values(model: CompiledModel):
     """The FMU's start values of the states and algebraics: the model's own consistent
     initial point (static equilibrium for the loaders) at the default parameters and inputs,
-    so that an FMU starts where ``hydroflex.simulate`` starts."""
+    so that an FMU starts where ``hydroflex.simulate`` starts; for other parameters the FMU
+    solves its initialization from there (:mod:`hydroflex.fmi.initialization`)."""
     import numpy as np
 
     from ..initialize import initial_point
@@ -47,7 +49,10 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
 
     ``outputs``: names of declared outputs and/or variable paths to expose (default: the
     declared outputs, or every state if none are declared); ``parameters``: parameter paths
-    to expose as tunable (default: all). Inputs are the model's inputs.
+    to expose as tunable (default: all). Inputs are the model's inputs. The FMU solves the
+    model's own initialization (``default_experiment["init"]``: the steady state, or the start
+    values) in initialization mode for the parameters and inputs set then
+    (:mod:`hydroflex.fmi.initialization`).
     """
     if isinstance(model, Component):
         de = dict(model.__dict__.get("default_experiment", {}))
@@ -98,7 +103,7 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
         algebraics=[_info(fv, name=_algebraic_name(fv.path, model), start=v)
                     for fv, v in zip(model.algebraics, z0)],
         inputs=[_info(fv) for fv in model.inputs], parameters=[_info(fv) for fv in shown],
-        outputs=out_info, description=model.description,
+        outputs=out_info, description=model.description, init=initialization_of(model, fixp),
         stop_time=float(t_end or de.get("t_end", 10.0)), step_size=float(dt or de.get("dt", 1e-3)),
         tolerance=float(tolerance or de.get("tolerance", 1e-6)))
 

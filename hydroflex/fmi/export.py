@@ -137,6 +137,14 @@ def _jacobian(spec: ExportSpec):
     return ca.jacobian(ca.vertcat(spec.ode, spec.alg), ca.vertcat(spec.x, spec.z))
 
 
+def _init_jacobian(spec: ExportSpec):
+    """d(init residual)/d[x; z], sparse (scattered into a dense matrix by hf_core.c)."""
+    w = ca.vertcat(spec.x, spec.z)
+    if spec.init is None:
+        return ca.SX(0, w.numel())
+    return ca.jacobian(spec.init.residual, w)
+
+
 def _casadi_code(spec: ExportSpec) -> str:
     """C code of hf_dae, hf_jac and hf_fwd (dense outputs, see c/hf_core.h)."""
     t, x, z, u, p = spec.t, spec.x, spec.z, spec.u, spec.p
@@ -154,6 +162,11 @@ def _casadi_code(spec: ExportSpec) -> str:
     xd = d.xd if d is not None else ca.SX(0, 1)
     tick = [d.next, d.out, d.signals] if d is not None else [ca.SX(0, 1)] * 3
     functions.append(ca.Function("hf_sample", [t, xd, u, p], [ca.densify(e) for e in tick], opts))
+    # the initialization solved in initialization mode (empty: the start values are the initial point)
+    xe = spec.init.x_entry if spec.init is not None else ca.SX.sym("x_entry", x.numel())
+    res = ca.densify(spec.init.residual) if spec.init is not None else ca.SX(0, 1)
+    functions.append(ca.Function("hf_init", args + [xe], [res], opts))
+    functions.append(ca.Function("hf_init_jac", args + [xe], [_init_jacobian(spec)], opts))
     free = [f.name() + ": " + ", ".join(map(str, f.free_sx())) for f in functions if f.has_free()]
     if free:
         raise ValueError(f"ExportSpec {spec.name!r}: equations use symbols that are not t, x, z, u, p (or the "
@@ -162,6 +175,19 @@ def _casadi_code(spec: ExportSpec) -> str:
     for f in functions:
         cg.add(f)
     return cg.dump()
+
+
+def _c_string(text: str) -> str:
+    """A C string literal of text (ASCII; anything else escaped)."""
+    out = []
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif 32 <= ord(ch) < 127 and ch != "?":
+            out.append(ch)
+        else:
+            out.append("".join(f"\\{b:03o}" for b in ch.encode()))
+    return '"' + "".join(out) + '"'
 
 
 def _c_double(v: float) -> str:
@@ -191,6 +217,9 @@ def _model_c(spec, rows, run, initial, identifier, token, kinds) -> str:
 
     dep_ptr, dep_idx = _csr(rows, run)
     sp = _jacobian(spec).sparsity()
+    isp = _init_jacobian(spec).sparsity()
+    labels = spec.init.labels if spec.init is not None else []
+    label_c = ",\n    ".join(_c_string(lab) for lab in labels) or "0"
     ini_ptr, ini_idx = _csr(rows, initial)
     sizes = ", ".join(str(e.numel()) for e in (spec.x, spec.z, spec.u, spec.p, spec.out))
     d = spec.discrete
@@ -212,7 +241,12 @@ static const char* const names[] = {{
 {_c_array("int", "dep_ptr", dep_ptr)}{_c_array("int", "dep_idx", dep_idx)}\
 {_c_array("int", "ini_ptr", ini_ptr)}{_c_array("int", "ini_idx", ini_idx)}\
 {_c_array("int", "jac_colind", [str(k) for k in sp.colind()])}\
-{_c_array("int", "jac_row", [str(k) for k in sp.row()])}
+{_c_array("int", "jac_row", [str(k) for k in sp.row()])}\
+{_c_array("int", "init_colind", [str(k) for k in isp.colind()])}\
+{_c_array("int", "init_row", [str(k) for k in isp.row()])}
+static const char* const init_labels[] = {{
+    {label_c}}};
+
 const HFModel hf_model = {{
     "{identifier}", "{token}",
     {sizes},
@@ -220,8 +254,10 @@ const HFModel hf_model = {{
     names, start, vmin, vmax, nominal,
     {_c_double(spec.tolerance)},
     {int("me" in kinds)}, {int("cs" in kinds)},
-    {{hf_dae, hf_jac, hf_fwd, hf_sample}},
-    {{hf_dae_work, hf_jac_work, hf_fwd_work, hf_sample_work}},
+    {{hf_dae, hf_jac, hf_fwd, hf_sample, hf_init, hf_init_jac}},
+    {{hf_dae_work, hf_jac_work, hf_fwd_work, hf_sample_work, hf_init_work, hf_init_jac_work}},
     dep_ptr, dep_idx, ini_ptr, ini_idx,
-    {sp.nnz()}, jac_colind, jac_row}};
+    {sp.nnz()}, jac_colind, jac_row,
+    {isp.size1()}, {_c_string(spec.init.mode if spec.init is not None else "")}, init_labels,
+    {isp.nnz()}, init_colind, init_row}};
 """

@@ -47,6 +47,7 @@ class Var:
     description: str
     info: VariableInfo | None = None
     state: int | None = None  # value reference of the state, for derivatives
+    approx: bool = False      # a state the FMU's initialization computes (initial="approx")
 
 
 def variables(spec: ExportSpec) -> list[Var]:
@@ -63,7 +64,8 @@ def variables(spec: ExportSpec) -> list[Var]:
                 rows.append(Var(len(rows), cls, derivative_name(info.name), derivative_unit(info.unit),
                                 f"time derivative of {info.description or info.name}", state=1 + k))
             else:
-                rows.append(Var(len(rows), cls, info.name, info.unit, info.description, info=info))
+                approx = cls == "x" and spec.init is not None and spec.init.computed[k]
+                rows.append(Var(len(rows), cls, info.name, info.unit, info.description, info=info, approx=approx))
     seen = {}
     for v in rows:
         if v.info is None:
@@ -135,7 +137,46 @@ def dependencies(spec: ExportSpec) -> tuple[dict[int, list[int]], dict[int, list
             initial[yd_vr[r]].append(cols[c])
             if c < nu:
                 run[yd_vr[r]].append(cols[c])
+    if spec.init is not None:
+        initial = _initial_through_init(spec, initial, x_vr, u_vr, p_vr)
     return ({vr: sorted(v) for vr, v in run.items()}, {vr: sorted(v) for vr, v in initial.items()})
+
+
+def _initial_through_init(spec, initial, x_vr, u_vr, p_vr):
+    """The initial dependencies when the FMU solves an initialization: a computed state depends on
+    the knowns (exact states' start values, inputs, parameters) in the rows of its connected block
+    of the residual (structurally: a conservative superset where a block is not square); der(x)
+    and the outputs on those of the computed states they depend on, in their place."""
+    init = spec.init
+    nx = spec.x.numel()
+    w = ca.vertcat(spec.x, spec.z)
+    known = ca.vertcat(init.x_entry, spec.u, spec.p)
+    known_vr = x_vr + u_vr + p_vr
+    computed = {x_vr[k] for k in range(nx) if init.computed[k]}
+    nr = init.residual.numel()
+    parent = list(range(nr + w.numel()))        # union-find over rows and unknowns
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for r, c in zip(*ca.jacobian(init.residual, w).sparsity().get_triplet()):
+        parent[find(r)] = find(nr + c)
+    block_known: dict[int, set[int]] = {}
+    for r, c in zip(*ca.jacobian(init.residual, known).sparsity().get_triplet()):
+        vr = known_vr[c]
+        if vr not in computed:                  # a computed state's entry value is only a guess
+            block_known.setdefault(find(r), set()).add(vr)
+    of_state = {x_vr[k]: block_known.get(find(nr + k), set()) for k in range(nx) if init.computed[k]}
+    out = {vr: set(of_state[vr]) for vr in of_state}
+    for vr, deps in initial.items():
+        new = {d for d in deps if d not in computed}
+        for d in deps:
+            new |= of_state.get(d, set())
+        out[vr] = new
+    return {vr: sorted(v) for vr, v in out.items()}
 
 
 def _fmt(v: float) -> str:
@@ -149,7 +190,8 @@ def _attributes(v: Var, fmi3: bool) -> tuple[dict, dict]:
         var["description"] = v.description
     typ = {"unit": v.unit}
     causality, variability, initial = {
-        "time": ("independent", "continuous", None), "x": ("local", "continuous", "exact"),
+        "time": ("independent", "continuous", None),
+        "x": ("local", "continuous", "approx" if v.approx else "exact"),
         "dx": ("local", "continuous", "calculated"), "z": ("local", "continuous", "approx"),
         "u": ("input", "continuous", None), "p": ("parameter", "tunable", "exact"),
         "y": ("output", "continuous", "calculated"), "xd": ("local", "discrete", "exact"),
@@ -246,7 +288,7 @@ def fmi2(spec, rows, run, initial, token, identifier, kinds, sources, tool, date
             el = ET.SubElement(ms, tag)
             for v in group:
                 ET.SubElement(el, "Unknown", index=str(v.vr + 1), **_deps(run[v.vr], 1))
-    unknowns = [v for v in rows if v.cls in ("dx", "y", "yd")]
+    unknowns = [v for v in rows if v.cls in ("dx", "y", "yd") or v.approx]
     if unknowns:
         el = ET.SubElement(ms, "InitialUnknowns")
         for v in unknowns:
@@ -277,7 +319,7 @@ def fmi3(spec, rows, run, initial, token, identifier, kinds, tool, date) -> str:
             if v.cls in cls:
                 ET.SubElement(ms, tag, valueReference=str(v.vr), **_deps(run[v.vr], 0))
     for v in rows:
-        if v.cls in ("dx", "y", "yd"):
+        if v.cls in ("dx", "y", "yd") or v.approx:
             ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr), **_deps(initial[v.vr], 0))
     return _tostring(root)
 

@@ -65,6 +65,26 @@ class DiscretePart:
 
 
 @dataclass
+class Initialization:
+    """The initial point the FMU solves in initialization mode (fmi2ExitInitializationMode /
+    fmi3ExitInitializationMode) for the parameters and inputs set then: ``residual`` = 0 in the
+    unknowns ``[x; z]``, an SX expression of the ExportSpec's t, x, z, u, p and of ``x_entry``
+    (the states' values when the solve starts: the start values, or what the importer set).
+    ``labels``: one line per residual row, for the error message; ``computed``: per state, True
+    if the solve determines it (exported ``initial="approx"``: its start value is a guess)."""
+
+    mode: str                   # "steady" or "start" (for the messages)
+    residual: ca.SX
+    x_entry: ca.SX
+    labels: list[str]
+    computed: list[bool]
+
+    def __post_init__(self):
+        if len(self.labels) != self.residual.numel():
+            raise ValueError(f"Initialization: {self.residual.numel()} residual rows but {len(self.labels)} labels")
+
+
+@dataclass
 class ExportSpec:
     """A compiled model ready for export (see module docstring for the equations)."""
 
@@ -89,6 +109,7 @@ class ExportSpec:
     tolerance: float = 1e-6
     extra: dict = field(default_factory=dict)
     discrete: DiscretePart | None = None
+    init: Initialization | None = None    # None: the start values are the initial point
 
     def __post_init__(self):
         pairs = [("x", self.x, self.states), ("z", self.z, self.algebraics),
@@ -104,3 +125,11 @@ class ExportSpec:
             raise ValueError(f"ExportSpec {self.name!r}: a sampled part together with continuous states or "
                              f"algebraic variables is not supported (export the plant and the controller as "
                              f"two FMUs and connect them in a co-simulation master)")
+        if self.init is not None:
+            if self.init.x_entry.numel() != self.x.numel() or len(self.init.computed) != self.x.numel():
+                raise ValueError(f"ExportSpec {self.name!r}: init.x_entry and init.computed need one entry per state")
+            free = ca.Function("init", [self.t, self.x, self.z, self.u, self.p, self.init.x_entry],
+                               [self.init.residual])
+            if free.has_free():
+                raise ValueError(f"ExportSpec {self.name!r}: the initialization residual uses symbols that are not "
+                                 f"t, x, z, u, p or x_entry: {free.free_sx()}")

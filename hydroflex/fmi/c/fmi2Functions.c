@@ -177,7 +177,8 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     BEGIN(InitializationMode);
-    if (hf_update(in) != HF_OK) return check(in, HF_ERROR);
+    /* the initial point for the parameters and inputs set now (the model's steady state or start) */
+    if (hf_initialize(in) != HF_OK || hf_update(in) != HF_OK) return check(in, HF_ERROR);
     SET_MODE(in, in->kind == HF_CS ? StepComplete : EventMode);
     return fmi2OK;
 }

@@ -173,7 +173,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     BEGIN(InitializationMode);
-    if (hf_update(in) != HF_OK) return check(in, HF_ERROR);
+    /* the initial point for the parameters and inputs set now (the model's steady state or start) */
+    if (hf_initialize(in) != HF_OK || hf_update(in) != HF_OK) return check(in, HF_ERROR);
     const Env* env = in->env;
     SET_MODE(in, in->kind == HF_CS && !env->event_mode_used ? StepMode : EventMode);
     return fmi3OK;

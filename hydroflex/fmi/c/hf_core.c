@@ -182,7 +182,11 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->nom = zalloc(n, sizeof(double));
     in->rs = zalloc(n > 0 ? n : 1, sizeof(double));
     in->xdn = zalloc(m->nd, sizeof(double));
-    if (!in->xdn || !in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz ||
+    if (m->n_init > 0) {  /* hf_initialize: r, r trial, row scales | w, w trial, g, h, x_entry | J | A | nonzeros */
+        size_t nr = (size_t)m->n_init, nw = (size_t)n;
+        in->ini = zalloc(3 * nr + 5 * nw + nr * nw + nw * nw + (size_t)m->init_nnz + 1, sizeof(double));
+    }
+    if ((m->n_init > 0 && !in->ini) || !in->xdn || !in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz ||
         !in->lu || !in->piv || !in->seed || !in->sens || !in->sol || !in->K || !in->X0 || !in->base || !in->err) {
         hf_free(in);
         return NULL;
@@ -213,7 +217,7 @@ void hf_free(HFInstance* in) {
     reg_remove(in, OBJ_INSTANCE);
     void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->jnz, in->lu,
                       in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom, in->rs,
-                      in->xdn};
+                      in->xdn, in->ini};
     for (size_t k = 0; k < sizeof(blocks) / sizeof(blocks[0]); k++) free(blocks[k]);
     free(in);
 }
@@ -400,6 +404,181 @@ int hf_update(HFInstance* in) {
     return status;
 }
 
+/* ---------------------------------------------------------------- initialization
+ * The model's initialization (steady state or given start values, see hydroflex/fmi/initialization.py)
+ * solved for the parameters and inputs set before and in initialization mode: minimise
+ * 0.5 |D r(v)|^2 over v = [x; z] by Levenberg-Marquardt (Madsen, Nielsen & Tingleff, "Methods for
+ * non-linear least squares problems", 2004, algorithm 3.16) in the variables scaled by their
+ * nominals, the rows scaled (D) by their largest entry at the start, as hydroflex.initialize does.
+ * The steps lie in the row space of the Jacobian: a direction the equations leave free keeps its
+ * value on entry. */
+
+enum { INIT_MAX_IT = 200 };
+static const double INIT_TOL = 1e-10;  /* max |D r|: consistent to 1e-10 of each row's scale */
+
+static int eval_init(HFInstance* in, const double* v, double* r, double* J, double* jnz) {
+    const HFModel* m = in->m;
+    const int nr = m->n_init, n = NX + NZ;
+    double t = T, *xe = in->ini + 3 * nr + 4 * n;
+    in->arg[0] = &t; in->arg[1] = v; in->arg[2] = v + NX; in->arg[3] = in->u; in->arg[4] = in->p; in->arg[5] = xe;
+    in->res[0] = r;
+    if (m->fn[HF_INIT](in->arg, in->res, in->iw, in->w, 0) || !all_finite(r, nr)) return 0;
+    if (!J) return 1;
+    in->res[0] = jnz;
+    if (m->fn[HF_INIT_JAC](in->arg, in->res, in->iw, in->w, 0) || !all_finite(jnz, m->init_nnz)) return 0;
+    memset(J, 0, (size_t)nr * n * sizeof(double));
+    for (int j = 0; j < n; j++)
+        for (int k = m->init_colind[j]; k < m->init_colind[j + 1]; k++) J[m->init_row[k] + j * nr] = jnz[k];
+    return 1;
+}
+
+/* Cholesky of the symmetric positive definite n x n A (column-major, lower part) in place; 0 if not */
+static int cholesky(int n, double* A) {
+    for (int j = 0; j < n; j++) {
+        double d = A[j + j * n];
+        for (int k = 0; k < j; k++) d -= A[j + k * n] * A[j + k * n];
+        if (!(d > 0) || !isfinite(d)) return 0;
+        d = sqrt(d);
+        A[j + j * n] = d;
+        for (int i = j + 1; i < n; i++) {
+            double a = A[i + j * n];
+            for (int k = 0; k < j; k++) a -= A[i + k * n] * A[j + k * n];
+            A[i + j * n] = a / d;
+        }
+    }
+    return 1;
+}
+
+static void cholesky_solve(int n, const double* L, double* b) {
+    for (int i = 0; i < n; i++) {
+        for (int k = 0; k < i; k++) b[i] -= L[i + k * n] * b[k];
+        b[i] /= L[i + i * n];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        for (int k = i + 1; k < n; k++) b[i] -= L[k + i * n] * b[k];
+        b[i] /= L[i + i * n];
+    }
+}
+
+static double scaled_max(const double* r, const double* rs, int nr, int* worst) {
+    double mx = 0;
+    *worst = 0;
+    for (int i = 0; i < nr; i++)
+        if (fabs(rs[i] * r[i]) > mx) {
+            mx = fabs(rs[i] * r[i]);
+            *worst = i;
+        }
+    return mx;
+}
+
+int hf_initialize(HFInstance* in) {
+    const HFModel* m = in->m;
+    const int nr = m->n_init, n = NX + NZ;
+    if (nr == 0 || n == 0) return HF_OK;
+    double *r = in->ini, *rt = r + nr, *rs = rt + nr, *v = rs + nr, *vt = v + n, *g = vt + n, *h = g + n;
+    double *xe = h + n, *J = xe + n, *A = J + (size_t)nr * n, *jnz = A + (size_t)n * n;
+    const double* nom = in->nom;
+    memcpy(v, in->x, NX * sizeof(double));
+    memcpy(v + NX, in->z, NZ * sizeof(double));
+    memcpy(xe, in->x, NX * sizeof(double));
+    if (!eval_init(in, v, r, J, jnz)) {
+        log_error(in, "initialization (%s): the equations are not finite at the start values (t = %g); set start "
+                  "values nearer to the solution", m->init_mode, T);
+        return HF_ERROR;
+    }
+    for (int i = 0; i < nr; i++) {
+        double mx = 0;
+        for (int j = 0; j < n; j++) mx = fmax(mx, fabs(J[i + j * nr] * nom[j]));
+        rs[i] = mx > 1e-12 && isfinite(mx) ? 1 / mx : 1e12;
+    }
+    int worst, it = 0;
+    double res = scaled_max(r, rs, nr, &worst), F = 0, mu = -1, nu = 2;
+    for (int i = 0; i < nr; i++) F += 0.5 * (rs[i] * r[i]) * (rs[i] * r[i]);
+    for (; it < INIT_MAX_IT && res > INIT_TOL; it++) {
+        /* A = Js' Js, g = Js' D r with Js = D J diag(nom) */
+        for (int j = 0; j < n; j++) {
+            double acc = 0;
+            for (int i = 0; i < nr; i++) acc += rs[i] * J[i + j * nr] * nom[j] * rs[i] * r[i];
+            g[j] = acc;
+            for (int k = j; k < n; k++) {
+                double a = 0;
+                for (int i = 0; i < nr; i++) a += (rs[i] * J[i + j * nr]) * (rs[i] * J[i + k * nr]);
+                A[k + j * n] = a * nom[j] * nom[k];
+            }
+        }
+        if (mu < 0) {
+            double dmax = 0;
+            for (int j = 0; j < n; j++) dmax = fmax(dmax, A[j + j * n]);
+            mu = 1e-3 * (dmax > 0 ? dmax : 1);
+        }
+        int accepted = 0;
+        while (!accepted) {
+            if (!(mu < 1e30)) goto fail;
+            /* (A + mu I) h = -g: Cholesky of the lower part, in lu (n x n work, free outside the solvers) */
+            double* L = in->lu;
+            for (int j = 0; j < n; j++)
+                for (int k = j; k < n; k++) L[k + j * n] = A[k + j * n] + (k == j ? mu : 0);
+            if (!cholesky(n, L)) {
+                mu *= nu;
+                nu *= 2;
+                continue;
+            }
+            for (int j = 0; j < n; j++) h[j] = -g[j];
+            cholesky_solve(n, L, h);
+            double pred = 0, hn = 0, vn = 0;
+            for (int j = 0; j < n; j++) {
+                pred += 0.5 * h[j] * (mu * h[j] - g[j]);
+                vt[j] = v[j] + nom[j] * h[j];
+                hn += h[j] * h[j];
+                vn += (v[j] / nom[j]) * (v[j] / nom[j]);
+            }
+            if (sqrt(hn) <= 1e-15 * (sqrt(vn) + 1e-15)) goto fail;  /* no progress possible */
+            double Ft = INFINITY;
+            if (eval_init(in, vt, rt, NULL, NULL)) {
+                Ft = 0;
+                for (int i = 0; i < nr; i++) Ft += 0.5 * (rs[i] * rt[i]) * (rs[i] * rt[i]);
+            }
+            double rho = pred > 0 && isfinite(Ft) ? (F - Ft) / pred : -1;
+            if (rho > 0) {
+                accepted = 1;
+                memcpy(v, vt, n * sizeof(double));
+                F = Ft;
+                double c = 2 * rho - 1;
+                mu *= fmax(1.0 / 3, 1 - c * c * c);
+                nu = 2;
+            } else {
+                mu *= nu;
+                nu *= 2;
+            }
+        }
+        if (!eval_init(in, v, r, J, jnz)) goto fail;
+        res = scaled_max(r, rs, nr, &worst);
+    }
+    if (res > INIT_TOL) goto fail;
+    for (int j = 0; j < n; j++) {  /* a solution outside the declared bounds is not a physical start */
+        unsigned vr = j < NX ? 1 + (unsigned)j : 1 + 2 * (unsigned)NX + (unsigned)(j - NX);
+        if (v[j] < m->min[vr] || v[j] > m->max[vr]) {
+            log_error(in, "initialization (%s) found no consistent initial point for the parameters and inputs set "
+                      "(t = %g): the solution has %s = %g outside its bounds [%g, %g]; check the parameters", m->init_mode,
+                      T, m->names[vr], v[j], m->min[vr], m->max[vr]);
+            return HF_ERROR;
+        }
+    }
+    memcpy(in->x, v, NX * sizeof(double));
+    memcpy(in->z, v + NX, NZ * sizeof(double));
+    VALID = 0;
+    hf_log(in, HF_OK, "logEvents", "initialization (%s) solved at t = %g in %d iterations (max scaled residual %g)",
+           m->init_mode, T, it, res);
+    return HF_OK;
+fail:
+    eval_init(in, v, r, NULL, NULL);
+    res = scaled_max(r, rs, nr, &worst);
+    log_error(in, "initialization (%s) found no consistent initial point for the parameters and inputs set (t = %g): "
+              "after %d iterations the equation %s stays violated (scaled residual %g); set start values of the "
+              "states nearer to the solution, or check the parameters", m->init_mode, T, it, m->init_labels[worst], res);
+    return HF_ERROR;
+}
+
 /* ---------------------------------------------------------------- get / set */
 
 static const char* class_name(int cls) {
@@ -559,7 +738,7 @@ fail:
 
 int hf_dependencies(HFInstance* in, unsigned vr, int initial, const int** idx, size_t* n) {
     int i, cls = hf_class(in->m, vr, &i);
-    if (!(cls & (HF_DX | HF_Y))) {
+    if (!(cls & (HF_DX | HF_Y | (initial ? HF_X : 0)))) {
         log_error(in, "dependencies: value reference %u (%s) is not an output or a state derivative", vr,
                   cls ? in->m->names[vr] : "invalid");
         return HF_ERROR;

@@ -30,8 +30,10 @@ typedef int (*hf_work_fn)(hf_int* sz_arg, hf_int* sz_res, hf_int* sz_iw, hf_int*
  *                    jac: (t,x,z,u,p) -> the nonzeros of d[ode;alg]/d[x;z], column-major
  *                         in the pattern jac_colind / jac_row (compressed columns)
  *                    fwd: (t,x,z,u,p,dx,dz,du,dp) -> (dode, dalg, dout)
-                   sample: (t,xd,u,p) -> (xd at the next sample, yd, sd) */
-enum { HF_DAE, HF_JAC, HF_FWD, HF_TICK, HF_NFUN };
+                   sample: (t,xd,u,p) -> (xd at the next sample, yd, sd)
+ *                   init: (t,x,z,u,p,x_entry) -> the residual of the initialization (n_init rows)
+ *               init_jac: (t,x,z,u,p,x_entry) -> its nonzeros d/d[x;z] in init_colind / init_row */
+enum { HF_DAE, HF_JAC, HF_FWD, HF_TICK, HF_INIT, HF_INIT_JAC, HF_NFUN };
 
 /* status codes: the values of fmi2Status and fmi3Status */
 enum { HF_OK = 0, HF_WARNING = 1, HF_DISCARD = 2, HF_ERROR = 3, HF_FATAL = 4 };
@@ -60,6 +62,14 @@ typedef struct {
      * jac_colind[j+1]-1, in the rows jac_row[...] */
     int jac_nnz;
     const int *jac_colind, *jac_row;
+    /* the initialization solved when initialization mode ends (hf_initialize): n_init residual rows
+     * in the unknowns [x; z] (0: the start values are the initial point), their labels for the
+     * messages and the sparsity of their Jacobian (CCS, as jac) */
+    int n_init;
+    const char* init_mode;
+    const char* const* init_labels;
+    int init_nnz;
+    const int *init_colind, *init_row;
 } HFModel;
 
 typedef struct HFInstance HFInstance;
@@ -91,6 +101,7 @@ struct HFInstance {
     int* piv;
     double *K, *X0, *base, *err, *nom;  /* embedded solver; nom: nominals of [x; z] */
     double* rs;       /* row scales of the factored matrix in lu (equilibration) */
+    double* ini;      /* work of hf_initialize (allocated only if the model has an initialization) */
     int modes;        /* the FMI layer's legal values of dyn[HF_D_MODE] (bit mask), for state checks */
     char msg[1024];
 };
@@ -108,6 +119,10 @@ void hf_log(HFInstance* inst, int status, const char* category, const char* fmt,
 
 int hf_class(const HFModel* m, unsigned vr, int* index);  /* class of a value reference, 0 if invalid */
 int hf_update(HFInstance* inst);  /* solve z, evaluate der(x) and y if not valid */
+/* solve the model's initialization (HFModel.n_init rows) for the current parameters and inputs at
+ * the current time, from the current x, z (a damped Gauss-Newton / Levenberg-Marquardt iteration
+ * in scaled variables); called when initialization mode ends */
+int hf_initialize(HFInstance* inst);
 int hf_get(HFInstance* inst, const unsigned* vr, size_t n, double* values);
 int hf_set(HFInstance* inst, const unsigned* vr, size_t n, const double* values, int settable, const char* where);
 int hf_set_time(HFInstance* inst, double t);
