@@ -10,6 +10,10 @@ Two small models, checked against hand calculations, in FMI 2.0 and 3.0, ME and 
 * ``placed`` (start values): the start of the stroke x and of the rod force F = 2000 N are given;
   F is not a state, so the chamber pressure that makes it, p_A = p_atm + F / A_a, follows the
   piston area A_a set in the FMU (as ``hydroflex.initialize`` computes it for a native run).
+
+And the DefaultExperiment tolerance (issue 19 item 6): ``crosscheck`` says which tolerance and
+solver a failed comparison used and the tolerance at which it passes; exported with that
+tolerance, the FMU passes fmpy's run at its own DefaultExperiment.
 """
 import numpy as np
 import pytest
@@ -21,7 +25,7 @@ from fmu_instance import Logged
 from hydroflex.compile import compile_model
 from hydroflex.components import Cylinder, Fixed, Mass, Tank, Volume
 from hydroflex.core import System
-from hydroflex.fmi import export_model
+from hydroflex.fmi import crosscheck, export_model
 from hydroflex.fmi.initialization import initialization_of
 from hydroflex.models import load_model
 
@@ -148,3 +152,28 @@ def test_an_initialization_that_cannot_be_solved_is_an_error_naming_the_equation
     inst.start()
     assert inst.get("p")[0] == pytest.approx(P_ATM + 500 * G / A_A, rel=1e-9)
     inst.free()
+
+
+@pytest.mark.slow          # two exports of the rig and nine fmpy runs: about 20 s here
+def test_crosscheck_names_the_tolerance_of_a_failed_run_and_the_one_that_passes():
+    rig = load_model("rig")
+    rig.default_experiment.update(tolerance=1e-2)          # too loose for the 1e-4 target of ME
+    loose = crosscheck(compile_model(rig), fmi_versions=("3.0",), kinds=("me", "cs"), t_end=0.5, dt=1e-3)
+    me = loose["results"]["3.0"]["me"]
+    assert not loose["ok"] and not me["ok"] and me["tolerance"] == 1e-2 and "CVode" in me["solver"]
+    assert me["max_deviation"] > me["target"]
+    passes = me["passes_at_tolerance"]
+    assert passes is not None and passes < 1e-2
+    # the retries tighten by 10 until one passes: every looser one failed
+    assert all(d > me["target"] for r, d in me["retries"].items() if float(r) > passes)
+    assert me["retries"][f"{passes:.0e}"] <= me["target"]
+    hint = next(h for h in loose["hints"] if "ModelExchange" in h)
+    assert "rtol = 0.01" in hint and f"tolerance={passes:g}" in hint
+    cs = loose["results"]["3.0"]["cs"]
+    assert cs["tolerance"] == 1e-2 and "SDIRK4" in cs["solver"] and "communication step 0.001 s" in cs["solver"]
+    # exported with the tolerance the hint gives, fmpy's run at the FMU's DefaultExperiment passes
+    rig = load_model("rig")
+    rig.default_experiment.update(tolerance=passes)
+    fixed = crosscheck(compile_model(rig), fmi_versions=("3.0",), kinds=("me",), t_end=0.5, dt=1e-3)
+    assert fixed["ok"] and "hints" not in fixed, fixed.get("hints")
+    assert fixed["results"]["3.0"]["me"]["tolerance"] == passes

@@ -5,6 +5,7 @@ discrete controller (``hydroflex.fmi.SHIPPED_CONTROLLERS``: prop-controller, dig
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from ..core import ModelError
@@ -74,6 +75,8 @@ def cmd_crosscheck(args):
     print(text)
     if args.json:
         Path(args.json).write_text(text + "\n")
+    for hint in summary.get("hints", []):
+        print(f"hint: {hint}", file=sys.stderr)
     if not summary["ok"]:
         raise SystemExit(1)
 

@@ -17,6 +17,14 @@ interpolated inputs are not offered on purpose: fmpy's CVode would step over the
 holds inputs over a communication step, so neither side would see the same signal as the other.
 At a step, the CS rows of fmpy show the outputs before the new input is applied; those instants
 are left out of the CS comparison (``excluded_points``).
+
+Every run records the tolerance and solver it used (``tolerance``, ``solver``). A run that misses
+its target is run again at tighter tolerances (``retries``: tolerance -> deviation, down to
+``TIGHTEST``, at most ``MAX_RETRIES`` runs), and ``hint`` says what to try: the loosest tolerance that passed (export the model
+with that ``tolerance=``, or put it in ``default_experiment["tolerance"]``, which becomes the FMU's
+DefaultExperiment tolerance that fmpy and other importers use), or, if no tolerance helps, that
+the cause lies elsewhere (the communication step of Co-Simulation, the model). The hints of all
+failed runs are collected in ``summary["hints"]``.
 """
 from __future__ import annotations
 
@@ -31,6 +39,11 @@ from ..core import Component, ModelError
 
 TARGETS = {"me": 1e-4, "cs": 1e-3}
 FMI_TYPES = {"me": "ModelExchange", "cs": "CoSimulation"}
+SOLVERS = {"me": "fmpy's CVode (BDF, Newton; atol = rtol x each state's nominal)",
+           "cs": "the FMU's embedded SDIRK4 (atol = rtol x each state's nominal)"}
+TIGHTEST = 1e-10            # the tightest tolerance a failed run is tried again at
+RETRY_FACTOR = 10.0         # tolerance steps of the retries: rtol/10, rtol/100, ...
+MAX_RETRIES = 4             # at most rtol/1e4 (a retry of a loader costs about a run)
 
 
 def _version(v) -> str:
@@ -169,28 +182,66 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
                                  f"parameter of it, so it cannot be set as in the native run")
             entry["validation"] = [str(p) for p in validate_fmu(str(path))]
             unzipped = extract(str(path), unzipdir=str(Path(tmp) / f"x{version[0]}"))
+            tol = float(read_model_description(str(path)).defaultExperiment.tolerance)
             for kind in kinds:
                 run = dict(fmi_type=FMI_TYPES[kind], stop_time=t_end, output_interval=dt if kind == "me"
                            else cs_step, start_values=params, input=fmu_table, output=names)
-                t0 = _time.perf_counter()
-                res = simulate_fmu(unzipped, **run)
-                wall = _time.perf_counter() - t0
-                got = _on_grid(res, grid, names)
                 mask = ~jumps if kind == "cs" else np.ones(grid.size, bool)
-                dev = {n: float(np.max(np.abs(got[n] - native[n])[mask]) / (np.ptp(native[n]) or 1.0))
-                       for n in names}
+
+                def deviation(**extra):
+                    res = simulate_fmu(unzipped, **run, **extra)
+                    got = _on_grid(res, grid, names)
+                    return {n: float(np.max(np.abs(got[n] - native[n])[mask]) / (np.ptp(native[n]) or 1.0))
+                            for n in names}
+                t0 = _time.perf_counter()
+                dev = deviation()
+                wall = _time.perf_counter() - t0
                 worst = max(dev, key=dev.get)
                 ok = dev[worst] <= TARGETS[kind] and not entry["validation"]
                 entry[kind] = {"max_deviation": dev[worst], "worst_output": worst, "deviation": dev,
                                "target": TARGETS[kind], "ok": ok, "wall_time": wall, "rtf": wall / t_end,
                                "fmpy_over_native": wall / max(ds.attrs["wall_time"], 1e-12),
-                               "excluded_points": int((~mask).sum())}
+                               "excluded_points": int((~mask).sum()),
+                               "tolerance": tol, "solver": SOLVERS[kind] + (f", communication step {cs_step:g} s"
+                                                                            if kind == "cs" else "")}
+                if dev[worst] > TARGETS[kind]:
+                    entry[kind].update(_diagnose(kind, version, tol, dev[worst], worst, cs_step,
+                                                 lambda r: max(deviation(relative_tolerance=r).values())))
+                    summary.setdefault("hints", []).append(entry[kind]["hint"])
                 summary["ok"] &= ok
             summary["ok"] &= not entry["validation"]
             summary["results"][version] = entry
     if verbose:
         print(json.dumps(summary, indent=2))
     return summary
+
+
+def _diagnose(kind, version, tol, dev, worst, cs_step, deviation_at) -> dict:
+    """Run a failed comparison again at tighter tolerances; say which tolerance and solver it used
+    and what to try (``deviation_at(rtol)``: the largest deviation of a run at that tolerance)."""
+    target, retries, passes = TARGETS[kind], {}, None
+    r = tol / RETRY_FACTOR
+    while r >= TIGHTEST * (1 - 1e-9) and len(retries) < MAX_RETRIES:
+        retries[f"{r:.0e}"] = d = deviation_at(r)
+        if d <= target:
+            passes = r
+            break
+        r /= RETRY_FACTOR
+    what = (f"FMI {version} {FMI_TYPES[kind]} deviates {dev:.2e} ({worst}) > target {target:g} at the "
+            f"DefaultExperiment tolerance rtol = {tol:g} with {SOLVERS[kind]}")
+    if passes is not None:
+        hint = (f"{what}; it passes at rtol = {passes:g} (deviation {retries[f'{passes:.0e}']:.2e}): export the "
+                f"model with tolerance={passes:g} (or set default_experiment['tolerance'] = {passes:g}) so that the "
+                f"FMU's DefaultExperiment carries it, or run the FMU at that relative tolerance")
+    elif kind == "cs":
+        hint = (f"{what}; tighter tolerances down to {min(map(float, retries), default=tol):g} do not help "
+                f"(deviations {', '.join(f'{v:.2e}' for v in retries.values())}): try a smaller communication step than "
+                f"cs_step = {cs_step:g} s (inputs are held over a step), or look at the model")
+    else:
+        hint = (f"{what}; tighter tolerances down to {min(map(float, retries), default=tol):g} do not help "
+                f"(deviations {', '.join(f'{v:.2e}' for v in retries.values())}): the tolerance is not the cause; compare the "
+                f"outputs by hand (an event or an input step off the output grid, a start that differs)")
+    return {"retries": retries, "passes_at_tolerance": passes, "hint": hint}
 
 
 def table(summaries) -> str:
