@@ -1,4 +1,4 @@
-/* hydroflex FMU core: instance memory, Newton solve of the algebraic variables, directional
+/* hydroflex FMU core: instance memory and the registry of live instances, Newton solve of the algebraic variables, directional
  * derivatives, FMU state snapshots, the samples of a sampled part (time events) and the embedded
  * stiff solver for Co-Simulation.
  * SPDX-License-Identifier: MIT
@@ -28,6 +28,108 @@
 enum { NEWTON_Z_MAX = 50, NEWTON_STAGE_MAX = 8, MAX_STEPS = 1000000 };
 static const double NEWTON_Z_TOL = 1e-10;  /* relative step to (|z| + nominal) */
 static const double KAPPA = 0.03;          /* stage Newton error, in units of the tolerance */
+
+/* ---------------------------------------------------------------- registry of live objects
+ * The standard leaves a call on a freed instance (or a second fmi2FreeInstance) undefined; a trusted
+ * FMU refuses it. Every instance and every FMU state is entered here when it is created and removed
+ * when it is freed, and each FMI function looks its instance up on entry without dereferencing it:
+ * a stale, foreign or garbage pointer is refused with fmiError (nothing is logged: the logger lives
+ * in the instance) instead of crashing the importer. An open-addressing hash set of pointers under
+ * a spin lock (instances of one FMU may live in several threads). */
+
+enum { OBJ_INSTANCE = 1, OBJ_STATE = 2 };
+typedef struct { const void* key; int kind; } Slot;  /* key NULL: empty, TOMB: removed */
+static const char tomb_mark;
+#define TOMB ((const void*)&tomb_mark)
+static Slot* reg;
+static size_t reg_cap, reg_live, reg_used;  /* slots; live keys; live + removed */
+
+#if defined(__GNUC__) || defined(__clang__)
+static volatile char reg_flag;
+static void reg_lock(void) { while (__atomic_test_and_set(&reg_flag, __ATOMIC_ACQUIRE)) {} }
+static void reg_unlock(void) { __atomic_clear(&reg_flag, __ATOMIC_RELEASE); }
+#elif defined(__STDC_VERSION__) && __STDC_VERSION__ >= 201112L && !defined(__STDC_NO_ATOMICS__)
+#include <stdatomic.h>
+static atomic_flag reg_flag = ATOMIC_FLAG_INIT;
+static void reg_lock(void) { while (atomic_flag_test_and_set_explicit(&reg_flag, memory_order_acquire)) {} }
+static void reg_unlock(void) { atomic_flag_clear_explicit(&reg_flag, memory_order_release); }
+#else  /* no atomics: instances of this build must not be created or freed from several threads at once */
+static void reg_lock(void) {}
+static void reg_unlock(void) {}
+#endif
+
+static size_t reg_hash(const void* p, size_t cap) {
+    uint64_t h = (uint64_t)(uintptr_t)p * 0x9E3779B97F4A7C15ULL;
+    return (size_t)(h >> 17) & (cap - 1);
+}
+
+/* the slot of p, or of the first empty slot of its probe sequence (cap > 0, at least one empty) */
+static Slot* reg_find(const void* p) {
+    for (size_t i = reg_hash(p, reg_cap);; i = (i + 1) & (reg_cap - 1))
+        if (reg[i].key == p || reg[i].key == NULL) return &reg[i];
+}
+
+static int reg_add(const void* p, int kind) {
+    int ok = 1;
+    reg_lock();
+    if (2 * (reg_used + 1) > reg_cap) {  /* rehash, dropping the removed slots */
+        size_t cap = reg_cap ? reg_cap : 16;
+        while (2 * (reg_live + 1) > cap / 2) cap *= 2;
+        Slot* old = reg;
+        size_t old_cap = reg_cap;
+        reg = calloc(cap, sizeof(Slot));
+        if (!reg) {
+            reg = old;
+            ok = 0;
+        } else {
+            reg_cap = cap;
+            reg_used = reg_live;
+            for (size_t i = 0; i < old_cap; i++)
+                if (old[i].key && old[i].key != TOMB) *reg_find(old[i].key) = old[i];
+            free(old);
+        }
+    }
+    if (ok) {
+        Slot* s = reg_find(p);
+        if (!s->key) {
+            s->key = p;
+            s->kind = kind;
+            reg_live++;
+            reg_used++;
+        }
+    }
+    reg_unlock();
+    return ok;
+}
+
+static int reg_has(const void* p, int kind) {
+    if (!p) return 0;
+    reg_lock();
+    int found = reg_cap && reg_find(p)->key == p && reg_find(p)->kind == kind;
+    reg_unlock();
+    return found;
+}
+
+/* remove p; 1 if it was there */
+static int reg_remove(const void* p, int kind) {
+    if (!p) return 0;
+    reg_lock();
+    Slot* s = reg_cap ? reg_find(p) : NULL;
+    int found = s && s->key == p && s->kind == kind;
+    if (found) {
+        s->key = TOMB;
+        reg_live--;
+    }
+    if (found && reg_live == 0) {  /* nothing alive: give the table back (no leak at dlclose) */
+        free(reg);
+        reg = NULL;
+        reg_cap = reg_used = 0;
+    }
+    reg_unlock();
+    return found;
+}
+
+int hf_live(const void* inst) { return reg_has(inst, OBJ_INSTANCE); }
 
 /* ---------------------------------------------------------------- allocation, logging */
 
@@ -80,7 +182,11 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->nom = zalloc(n, sizeof(double));
     in->rs = zalloc(n > 0 ? n : 1, sizeof(double));
     in->xdn = zalloc(m->nd, sizeof(double));
-    if (!in->xdn || !in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz ||
+    if (m->n_init > 0) {  /* hf_initialize: r, r trial, row scales | w, w trial, g, h, x_entry | J | A | nonzeros */
+        size_t nr = (size_t)m->n_init, nw = (size_t)n;
+        in->ini = zalloc(3 * nr + 5 * nw + nr * nw + nw * nw + (size_t)m->init_nnz + 1, sizeof(double));
+    }
+    if ((m->n_init > 0 && !in->ini) || !in->xdn || !in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz ||
         !in->lu || !in->piv || !in->seed || !in->sens || !in->sol || !in->K || !in->X0 || !in->base || !in->err) {
         hf_free(in);
         return NULL;
@@ -98,14 +204,20 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->yd = in->xd + m->nd;
     in->sd = in->yd + m->nq;
     set_start(in);
+    in->modes = ~0;
+    if (!reg_add(in, OBJ_INSTANCE)) {
+        hf_free(in);
+        return NULL;
+    }
     return in;
 }
 
 void hf_free(HFInstance* in) {
     if (!in) return;
+    reg_remove(in, OBJ_INSTANCE);
     void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->jnz, in->lu,
                       in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom, in->rs,
-                      in->xdn};
+                      in->xdn, in->ini};
     for (size_t k = 0; k < sizeof(blocks) / sizeof(blocks[0]); k++) free(blocks[k]);
     free(in);
 }
@@ -292,6 +404,181 @@ int hf_update(HFInstance* in) {
     return status;
 }
 
+/* ---------------------------------------------------------------- initialization
+ * The model's initialization (steady state or given start values, see hydroflex/fmi/initialization.py)
+ * solved for the parameters and inputs set before and in initialization mode: minimise
+ * 0.5 |D r(v)|^2 over v = [x; z] by Levenberg-Marquardt (Madsen, Nielsen & Tingleff, "Methods for
+ * non-linear least squares problems", 2004, algorithm 3.16) in the variables scaled by their
+ * nominals, the rows scaled (D) by their largest entry at the start, as hydroflex.initialize does.
+ * The steps lie in the row space of the Jacobian: a direction the equations leave free keeps its
+ * value on entry. */
+
+enum { INIT_MAX_IT = 200 };
+static const double INIT_TOL = 1e-10;  /* max |D r|: consistent to 1e-10 of each row's scale */
+
+static int eval_init(HFInstance* in, const double* v, double* r, double* J, double* jnz) {
+    const HFModel* m = in->m;
+    const int nr = m->n_init, n = NX + NZ;
+    double t = T, *xe = in->ini + 3 * nr + 4 * n;
+    in->arg[0] = &t; in->arg[1] = v; in->arg[2] = v + NX; in->arg[3] = in->u; in->arg[4] = in->p; in->arg[5] = xe;
+    in->res[0] = r;
+    if (m->fn[HF_INIT](in->arg, in->res, in->iw, in->w, 0) || !all_finite(r, nr)) return 0;
+    if (!J) return 1;
+    in->res[0] = jnz;
+    if (m->fn[HF_INIT_JAC](in->arg, in->res, in->iw, in->w, 0) || !all_finite(jnz, m->init_nnz)) return 0;
+    memset(J, 0, (size_t)nr * n * sizeof(double));
+    for (int j = 0; j < n; j++)
+        for (int k = m->init_colind[j]; k < m->init_colind[j + 1]; k++) J[m->init_row[k] + j * nr] = jnz[k];
+    return 1;
+}
+
+/* Cholesky of the symmetric positive definite n x n A (column-major, lower part) in place; 0 if not */
+static int cholesky(int n, double* A) {
+    for (int j = 0; j < n; j++) {
+        double d = A[j + j * n];
+        for (int k = 0; k < j; k++) d -= A[j + k * n] * A[j + k * n];
+        if (!(d > 0) || !isfinite(d)) return 0;
+        d = sqrt(d);
+        A[j + j * n] = d;
+        for (int i = j + 1; i < n; i++) {
+            double a = A[i + j * n];
+            for (int k = 0; k < j; k++) a -= A[i + k * n] * A[j + k * n];
+            A[i + j * n] = a / d;
+        }
+    }
+    return 1;
+}
+
+static void cholesky_solve(int n, const double* L, double* b) {
+    for (int i = 0; i < n; i++) {
+        for (int k = 0; k < i; k++) b[i] -= L[i + k * n] * b[k];
+        b[i] /= L[i + i * n];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        for (int k = i + 1; k < n; k++) b[i] -= L[k + i * n] * b[k];
+        b[i] /= L[i + i * n];
+    }
+}
+
+static double scaled_max(const double* r, const double* rs, int nr, int* worst) {
+    double mx = 0;
+    *worst = 0;
+    for (int i = 0; i < nr; i++)
+        if (fabs(rs[i] * r[i]) > mx) {
+            mx = fabs(rs[i] * r[i]);
+            *worst = i;
+        }
+    return mx;
+}
+
+int hf_initialize(HFInstance* in) {
+    const HFModel* m = in->m;
+    const int nr = m->n_init, n = NX + NZ;
+    if (nr == 0 || n == 0) return HF_OK;
+    double *r = in->ini, *rt = r + nr, *rs = rt + nr, *v = rs + nr, *vt = v + n, *g = vt + n, *h = g + n;
+    double *xe = h + n, *J = xe + n, *A = J + (size_t)nr * n, *jnz = A + (size_t)n * n;
+    const double* nom = in->nom;
+    memcpy(v, in->x, NX * sizeof(double));
+    memcpy(v + NX, in->z, NZ * sizeof(double));
+    memcpy(xe, in->x, NX * sizeof(double));
+    if (!eval_init(in, v, r, J, jnz)) {
+        log_error(in, "initialization (%s): the equations are not finite at the start values (t = %g); set start "
+                  "values nearer to the solution", m->init_mode, T);
+        return HF_ERROR;
+    }
+    for (int i = 0; i < nr; i++) {
+        double mx = 0;
+        for (int j = 0; j < n; j++) mx = fmax(mx, fabs(J[i + j * nr] * nom[j]));
+        rs[i] = mx > 1e-12 && isfinite(mx) ? 1 / mx : 1e12;
+    }
+    int worst, it = 0;
+    double res = scaled_max(r, rs, nr, &worst), F = 0, mu = -1, nu = 2;
+    for (int i = 0; i < nr; i++) F += 0.5 * (rs[i] * r[i]) * (rs[i] * r[i]);
+    for (; it < INIT_MAX_IT && res > INIT_TOL; it++) {
+        /* A = Js' Js, g = Js' D r with Js = D J diag(nom) */
+        for (int j = 0; j < n; j++) {
+            double acc = 0;
+            for (int i = 0; i < nr; i++) acc += rs[i] * J[i + j * nr] * nom[j] * rs[i] * r[i];
+            g[j] = acc;
+            for (int k = j; k < n; k++) {
+                double a = 0;
+                for (int i = 0; i < nr; i++) a += (rs[i] * J[i + j * nr]) * (rs[i] * J[i + k * nr]);
+                A[k + j * n] = a * nom[j] * nom[k];
+            }
+        }
+        if (mu < 0) {
+            double dmax = 0;
+            for (int j = 0; j < n; j++) dmax = fmax(dmax, A[j + j * n]);
+            mu = 1e-3 * (dmax > 0 ? dmax : 1);
+        }
+        int accepted = 0;
+        while (!accepted) {
+            if (!(mu < 1e30)) goto fail;
+            /* (A + mu I) h = -g: Cholesky of the lower part, in lu (n x n work, free outside the solvers) */
+            double* L = in->lu;
+            for (int j = 0; j < n; j++)
+                for (int k = j; k < n; k++) L[k + j * n] = A[k + j * n] + (k == j ? mu : 0);
+            if (!cholesky(n, L)) {
+                mu *= nu;
+                nu *= 2;
+                continue;
+            }
+            for (int j = 0; j < n; j++) h[j] = -g[j];
+            cholesky_solve(n, L, h);
+            double pred = 0, hn = 0, vn = 0;
+            for (int j = 0; j < n; j++) {
+                pred += 0.5 * h[j] * (mu * h[j] - g[j]);
+                vt[j] = v[j] + nom[j] * h[j];
+                hn += h[j] * h[j];
+                vn += (v[j] / nom[j]) * (v[j] / nom[j]);
+            }
+            if (sqrt(hn) <= 1e-15 * (sqrt(vn) + 1e-15)) goto fail;  /* no progress possible */
+            double Ft = INFINITY;
+            if (eval_init(in, vt, rt, NULL, NULL)) {
+                Ft = 0;
+                for (int i = 0; i < nr; i++) Ft += 0.5 * (rs[i] * rt[i]) * (rs[i] * rt[i]);
+            }
+            double rho = pred > 0 && isfinite(Ft) ? (F - Ft) / pred : -1;
+            if (rho > 0) {
+                accepted = 1;
+                memcpy(v, vt, n * sizeof(double));
+                F = Ft;
+                double c = 2 * rho - 1;
+                mu *= fmax(1.0 / 3, 1 - c * c * c);
+                nu = 2;
+            } else {
+                mu *= nu;
+                nu *= 2;
+            }
+        }
+        if (!eval_init(in, v, r, J, jnz)) goto fail;
+        res = scaled_max(r, rs, nr, &worst);
+    }
+    if (res > INIT_TOL) goto fail;
+    for (int j = 0; j < n; j++) {  /* a solution outside the declared bounds is not a physical start */
+        unsigned vr = j < NX ? 1 + (unsigned)j : 1 + 2 * (unsigned)NX + (unsigned)(j - NX);
+        if (v[j] < m->min[vr] || v[j] > m->max[vr]) {
+            log_error(in, "initialization (%s) found no consistent initial point for the parameters and inputs set "
+                      "(t = %g): the solution has %s = %g outside its bounds [%g, %g]; check the parameters", m->init_mode,
+                      T, m->names[vr], v[j], m->min[vr], m->max[vr]);
+            return HF_ERROR;
+        }
+    }
+    memcpy(in->x, v, NX * sizeof(double));
+    memcpy(in->z, v + NX, NZ * sizeof(double));
+    VALID = 0;
+    hf_log(in, HF_OK, "logEvents", "initialization (%s) solved at t = %g in %d iterations (max scaled residual %g)",
+           m->init_mode, T, it, res);
+    return HF_OK;
+fail:
+    eval_init(in, v, r, NULL, NULL);
+    res = scaled_max(r, rs, nr, &worst);
+    log_error(in, "initialization (%s) found no consistent initial point for the parameters and inputs set (t = %g): "
+              "after %d iterations the equation %s stays violated (scaled residual %g); set start values of the "
+              "states nearer to the solution, or check the parameters", m->init_mode, T, it, m->init_labels[worst], res);
+    return HF_ERROR;
+}
+
 /* ---------------------------------------------------------------- get / set */
 
 static const char* class_name(int cls) {
@@ -451,7 +738,7 @@ fail:
 
 int hf_dependencies(HFInstance* in, unsigned vr, int initial, const int** idx, size_t* n) {
     int i, cls = hf_class(in->m, vr, &i);
-    if (!(cls & (HF_DX | HF_Y))) {
+    if (!(cls & (HF_DX | HF_Y | (initial ? HF_X : 0)))) {
         log_error(in, "dependencies: value reference %u (%s) is not an output or a state derivative", vr,
                   cls ? in->m->names[vr] : "invalid");
         return HF_ERROR;
@@ -681,9 +968,25 @@ static uint64_t token_hash(const char* s) {
     return h;
 }
 
+int hf_state_check(HFInstance* in, const void* state, const char* function) {
+    const HFState* s = state;
+    if (!reg_has(s, OBJ_STATE)) {
+        log_error(in, "%s: %p is not a live FMU state (freed already, or never returned by this FMU)", function,
+                  state);
+        return HF_ERROR;
+    }
+    if (s->model != in->m || s->n != in->ndyn) {
+        log_error(in, "%s: the state was not created by this FMU", function);
+        return HF_ERROR;
+    }
+    return HF_OK;
+}
+
 void* hf_state_get(HFInstance* in, void* previous) {
+    if (previous && hf_state_check(in, previous, "getFMUState") != HF_OK) return NULL;
     HFState* s = previous ? previous : malloc(sizeof(HFState) + in->ndyn * sizeof(double));
-    if (!s) {
+    if (!s || (!previous && !reg_add(s, OBJ_STATE))) {
+        if (!previous) free(s);
         log_error(in, "getFMUState: out of memory");
         return NULL;
     }
@@ -694,21 +997,27 @@ void* hf_state_get(HFInstance* in, void* previous) {
 }
 
 int hf_state_set(HFInstance* in, const void* state) {
+    if (hf_state_check(in, state, "setFMUState") != HF_OK) return HF_ERROR;
     const HFState* s = state;
-    if (!s || s->model != in->m || s->n != in->ndyn) {
-        log_error(in, "setFMUState: the state was not created by this FMU");
-        return HF_ERROR;
-    }
     memcpy(in->dyn, s->dyn, in->ndyn * sizeof(double));
+    return HF_OK;
+}
+
+int hf_state_free(HFInstance* in, void* state) {
+    if (!state) return HF_OK;  /* freeing NULL does nothing, as free() */
+    if (hf_state_check(in, state, "freeFMUState") != HF_OK) return HF_ERROR;
+    reg_remove(state, OBJ_STATE);
+    free(state);
     return HF_OK;
 }
 
 size_t hf_state_size(const HFInstance* in) { return 16 + in->ndyn * sizeof(double); }
 
 int hf_state_serialize(HFInstance* in, const void* state, unsigned char* bytes, size_t size) {
+    if (hf_state_check(in, state, "serializeFMUState") != HF_OK) return HF_ERROR;
     const HFState* s = state;
-    if (!s || s->model != in->m || size < hf_state_size(in)) {
-        log_error(in, "serializeFMUState: invalid state or buffer of %zu bytes (need %zu)", size, hf_state_size(in));
+    if (size < hf_state_size(in)) {
+        log_error(in, "serializeFMUState: buffer of %zu bytes (need %zu)", size, hf_state_size(in));
         return HF_ERROR;
     }
     uint64_t h = token_hash(in->m->token);
@@ -718,20 +1027,68 @@ int hf_state_serialize(HFInstance* in, const void* state, unsigned char* bytes, 
     return HF_OK;
 }
 
+/* why the dynamic part d of a serialized state cannot be this FMU's state, or NULL if it can:
+ * a mode of the FMI state machine, finite times, a tolerance in (0, 1), flags 0 or 1, a whole
+ * number of samples, finite values and inputs and parameters within their bounds (what hf_set
+ * guarantees of a state that getFMUState copied) */
+static const char* state_problem(const HFInstance* in, const double* d, char* buf, size_t len) {
+    const HFModel* m = in->m;
+    double mode = d[HF_D_MODE];
+    int imode = mode >= 1 && mode <= 1 << 30 && mode == floor(mode) ? (int)mode : 0;
+    if (!imode || (imode & (imode - 1)) || (imode & ~in->modes))
+        snprintf(buf, len, "mode %g is not a state of the FMI state machine", mode);
+    else if (!isfinite(d[HF_D_T]) || !isfinite(d[HF_D_T0]) || !isfinite(d[HF_D_H]) || d[HF_D_H] < 0)
+        snprintf(buf, len, "time %g, start time %g or step size %g is not finite", d[HF_D_T], d[HF_D_T0], d[HF_D_H]);
+    else if (!(d[HF_D_TOL] > 0 && d[HF_D_TOL] < 1))
+        snprintf(buf, len, "tolerance %g is not in (0, 1)", d[HF_D_TOL]);
+    else if ((d[HF_D_STOPDEF] != 0 && d[HF_D_STOPDEF] != 1) || isnan(d[HF_D_STOP]) ||
+             (d[HF_D_STOPDEF] == 1 && !isfinite(d[HF_D_STOP])))
+        snprintf(buf, len, "stop time %g (defined: %g) is invalid", d[HF_D_STOP], d[HF_D_STOPDEF]);
+    else if ((d[HF_D_VALID] != 0 && d[HF_D_VALID] != 1) || !(d[HF_D_TICKS] >= 0 && d[HF_D_TICKS] <= 1e15 &&
+             d[HF_D_TICKS] == floor(d[HF_D_TICKS])) || !isfinite(d[HF_D_HEADER - 1]))
+        snprintf(buf, len, "flags (valid %g, samples taken %g) are invalid", d[HF_D_VALID], d[HF_D_TICKS]);
+    else {
+        for (size_t k = HF_D_HEADER; k < in->ndyn; k++)
+            if (!isfinite(d[k])) {
+                snprintf(buf, len, "value %zu of the state is %g", k - HF_D_HEADER, d[k]);
+                return buf;
+            }
+        const double* u = d + HF_D_HEADER + m->nx + m->nz;  /* u, p contiguous, as in dyn */
+        unsigned first = 1 + 2 * m->nx + m->nz;
+        for (int k = 0; k < m->nu + m->np; k++)
+            if (u[k] < m->min[first + k] || u[k] > m->max[first + k]) {
+                snprintf(buf, len, "%s = %g is outside its bounds [%g, %g]", m->names[first + k], u[k],
+                         m->min[first + k], m->max[first + k]);
+                return buf;
+            }
+        return NULL;
+    }
+    return buf;
+}
+
 void* hf_state_deserialize(HFInstance* in, const unsigned char* bytes, size_t size) {
     uint64_t h = token_hash(in->m->token);
     if (!bytes || size != hf_state_size(in) || memcmp(bytes, MAGIC, 8) || memcmp(bytes + 8, &h, 8)) {
-        log_error(in, "deserializeFMUState: %zu bytes are not a serialized state of this FMU (%zu expected)", size,
-                  hf_state_size(in));
+        log_error(in, "deserializeFMUState: %zu bytes are not a serialized state of this FMU (%zu expected)%s", size,
+                  hf_state_size(in), !bytes || size < 16 ? "" : memcmp(bytes, MAGIC, 8) ? ": wrong magic word"
+                  : memcmp(bytes + 8, &h, 8) ? ": made by another FMU" : "");
         return NULL;
     }
     HFState* s = malloc(sizeof(HFState) + in->ndyn * sizeof(double));
-    if (!s) {
+    if (!s || !reg_add(s, OBJ_STATE)) {
+        free(s);
         log_error(in, "deserializeFMUState: out of memory");
         return NULL;
     }
     s->model = in->m;
     s->n = in->ndyn;
-    memcpy(s->dyn, bytes + 16, in->ndyn * sizeof(double));
+    memcpy(s->dyn, bytes + 16, in->ndyn * sizeof(double));  /* memcpy: bytes need not be aligned */
+    char why[256];
+    if (state_problem(in, s->dyn, why, sizeof(why))) {
+        log_error(in, "deserializeFMUState: the serialized state is corrupt: %s", why);
+        reg_remove(s, OBJ_STATE);
+        free(s);
+        return NULL;
+    }
     return s;
 }

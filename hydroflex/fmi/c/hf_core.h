@@ -12,7 +12,9 @@
  * Value references (identical in FMI 2.0 and 3.0), blocks in this order:
  *   0 time | x (nx) | der(x) (nx) | z (nz) | u (nu) | p (np) | y (ny) | xd (nd) | yd (nq) | sd (ns)
  *
- * No global mutable state: everything lives in the HFInstance.
+ * Everything of a model instance lives in its HFInstance; the one process-wide structure is the
+ * registry of live instances and FMU states (hf_live), so that a call on a freed or foreign
+ * pointer is refused instead of crashing the importer.
  * SPDX-License-Identifier: MIT
  */
 #ifndef HF_CORE_H
@@ -28,8 +30,10 @@ typedef int (*hf_work_fn)(hf_int* sz_arg, hf_int* sz_res, hf_int* sz_iw, hf_int*
  *                    jac: (t,x,z,u,p) -> the nonzeros of d[ode;alg]/d[x;z], column-major
  *                         in the pattern jac_colind / jac_row (compressed columns)
  *                    fwd: (t,x,z,u,p,dx,dz,du,dp) -> (dode, dalg, dout)
-                   sample: (t,xd,u,p) -> (xd at the next sample, yd, sd) */
-enum { HF_DAE, HF_JAC, HF_FWD, HF_TICK, HF_NFUN };
+                   sample: (t,xd,u,p) -> (xd at the next sample, yd, sd)
+ *                   init: (t,x,z,u,p,x_entry) -> the residual of the initialization (n_init rows)
+ *               init_jac: (t,x,z,u,p,x_entry) -> its nonzeros d/d[x;z] in init_colind / init_row */
+enum { HF_DAE, HF_JAC, HF_FWD, HF_TICK, HF_INIT, HF_INIT_JAC, HF_NFUN };
 
 /* status codes: the values of fmi2Status and fmi3Status */
 enum { HF_OK = 0, HF_WARNING = 1, HF_DISCARD = 2, HF_ERROR = 3, HF_FATAL = 4 };
@@ -58,6 +62,14 @@ typedef struct {
      * jac_colind[j+1]-1, in the rows jac_row[...] */
     int jac_nnz;
     const int *jac_colind, *jac_row;
+    /* the initialization solved when initialization mode ends (hf_initialize): n_init residual rows
+     * in the unknowns [x; z] (0: the start values are the initial point), their labels for the
+     * messages and the sparsity of their Jacobian (CCS, as jac) */
+    int n_init;
+    const char* init_mode;
+    const char* const* init_labels;
+    int init_nnz;
+    const int *init_colind, *init_row;
 } HFModel;
 
 typedef struct HFInstance HFInstance;
@@ -89,6 +101,8 @@ struct HFInstance {
     int* piv;
     double *K, *X0, *base, *err, *nom;  /* embedded solver; nom: nominals of [x; z] */
     double* rs;       /* row scales of the factored matrix in lu (equilibration) */
+    double* ini;      /* work of hf_initialize (allocated only if the model has an initialization) */
+    int modes;        /* the FMI layer's legal values of dyn[HF_D_MODE] (bit mask), for state checks */
     char msg[1024];
 };
 
@@ -97,11 +111,18 @@ extern const HFModel hf_model;
 
 HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging, hf_log_fn log, void* env);
 void hf_free(HFInstance* inst);
+/* is inst an instance returned by hf_new and not yet freed? Looks the pointer up in the registry
+ * without dereferencing it: a freed, foreign or garbage pointer gives 0 */
+int hf_live(const void* inst);
 void hf_reset(HFInstance* inst);  /* back to start values, time 0 */
 void hf_log(HFInstance* inst, int status, const char* category, const char* fmt, ...);
 
 int hf_class(const HFModel* m, unsigned vr, int* index);  /* class of a value reference, 0 if invalid */
 int hf_update(HFInstance* inst);  /* solve z, evaluate der(x) and y if not valid */
+/* solve the model's initialization (HFModel.n_init rows) for the current parameters and inputs at
+ * the current time, from the current x, z (a damped Gauss-Newton / Levenberg-Marquardt iteration
+ * in scaled variables); called when initialization mode ends */
+int hf_initialize(HFInstance* inst);
 int hf_get(HFInstance* inst, const unsigned* vr, size_t n, double* values);
 int hf_set(HFInstance* inst, const unsigned* vr, size_t n, const double* values, int settable, const char* where);
 int hf_set_time(HFInstance* inst, double t);
@@ -123,9 +144,13 @@ int hf_tick_due(const HFInstance* inst);
 double hf_next_tick(const HFInstance* inst);
 int hf_tick(HFInstance* inst);
 
-/* FMU state snapshots: an opaque copy of dyn, serialized with a header */
+/* FMU state snapshots: an opaque copy of dyn, serialized with a header. Every state is registered
+ * while it lives: a freed or foreign state pointer is refused with an error (function: the FMI
+ * function's name, for the message) */
 void* hf_state_get(HFInstance* inst, void* previous);
 int hf_state_set(HFInstance* inst, const void* state);
+int hf_state_check(HFInstance* inst, const void* state, const char* function);
+int hf_state_free(HFInstance* inst, void* state);
 size_t hf_state_size(const HFInstance* inst);
 int hf_state_serialize(HFInstance* inst, const void* state, unsigned char* bytes, size_t size);
 void* hf_state_deserialize(HFInstance* inst, const unsigned char* bytes, size_t size);
