@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import Component, ModelError
+from ..progress import bar
 
 TARGETS = {"me": 1e-4, "cs": 1e-3}
 FMI_TYPES = {"me": "ModelExchange", "cs": "CoSimulation"}
@@ -163,10 +164,12 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
                "inputs": {p: {"t": t.tolist(), "v": v.tolist()} for p, (t, v) in tables.items()},
                "targets": TARGETS, "results": {}, "ok": True}
     fmu_table = _fmpy_table(tables, t_end) if tables else None
-    with tempfile.TemporaryDirectory(prefix="hydroflex_xcheck_") as tmp:
+    progress = bar(len(versions) * (1 + len(kinds)), f"crosscheck {cm.name}", unit="step")
+    with progress, tempfile.TemporaryDirectory(prefix="hydroflex_xcheck_") as tmp:
         root = Path(out_dir) if out_dir else Path(tmp)
         for version in versions:
             entry = {}
+            progress.set_postfix_str(f"FMI {version}: export")
             if fmus and version in fmus:
                 path, entry["export_time"] = Path(fmus[version]), None
             else:
@@ -174,6 +177,7 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
                 path = export_model(cm, root / f"{cm.name}_fmi{version[0]}.fmu", version, "both",
                                     outputs=names, t_end=t_end, dt=dt)
                 entry["export_time"] = _time.perf_counter() - t0
+            progress.update()
             entry["fmu"] = path.name
             tunable = {v.name for v in read_model_description(str(path)).modelVariables
                        if v.causality == "parameter" and v.variability == "tunable"}
@@ -193,9 +197,11 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
                     got = _on_grid(res, grid, names)
                     return {n: float(np.max(np.abs(got[n] - native[n])[mask]) / (np.ptp(native[n]) or 1.0))
                             for n in names}
+                progress.set_postfix_str(f"FMI {version}: {kind.upper()} under fmpy")
                 t0 = _time.perf_counter()
                 dev = deviation()
                 wall = _time.perf_counter() - t0
+                progress.update()
                 worst = max(dev, key=dev.get)
                 ok = dev[worst] <= TARGETS[kind] and not entry["validation"]
                 entry[kind] = {"max_deviation": dev[worst], "worst_output": worst, "deviation": dev,

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..progress import stage
 from . import modeldescription as md
 from .spec import ExportSpec
 
@@ -97,7 +98,8 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path
         for name, text in sources.items():
             (src / name).write_text(text)
         binary = Path(tmp) / f"{identifier}.so"
-        _compile(src, compiled, binary)
+        with stage(f"compiling the FMI {fmi_version} FMU of {spec.name} (C)"):
+            _compile(src, compiled, binary)
         path.parent.mkdir(parents=True, exist_ok=True)
         with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
