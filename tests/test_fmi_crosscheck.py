@@ -17,12 +17,24 @@ from hydroflex.models import MODELS
 ROOT = Path(__file__).resolve().parents[1]
 
 
+LOADERS = [m for m in MODELS if m.startswith("loader")]   # their FMUs take minutes to build
+
+
 @pytest.fixture(scope="module")
 def shipped(tmp_path_factory):
+    """Every shipped FMU with fmus/README.md (the loaders' take minutes: the slow part)."""
     out = tmp_path_factory.mktemp("fmus")
     return out, build_shipped(out)
 
 
+@pytest.fixture(scope="module")
+def shipped_small(tmp_path_factory):
+    """The shipped FMUs but the loaders', built the same way."""
+    out = tmp_path_factory.mktemp("fmus_small")
+    return out, build_shipped(out, models=[m for m in MODELS if m not in LOADERS], readme=False)
+
+
+@pytest.mark.slow
 def test_shipped_fmus_rebuild_and_readme_is_current(shipped):
     out, paths = shipped
     assert sorted(p.name for p in paths) == sorted(f"{m}_fmi{v}.fmu" for m in [*MODELS, *SHIPPED_CONTROLLERS]
@@ -31,10 +43,11 @@ def test_shipped_fmus_rebuild_and_readme_is_current(shipped):
         "fmus/README.md is stale: run python fmus/build.py"
 
 
-@pytest.mark.parametrize("model", sorted(MODELS))
-def test_shipped_fmus_cross_check(shipped, model):
+@pytest.mark.parametrize("model", [pytest.param(m, marks=pytest.mark.slow) if m in LOADERS else m
+                                   for m in sorted(MODELS)])
+def test_shipped_fmus_cross_check(request, model):
     """ME (fmpy CVode) within 1e-4 and CS at 1 ms within 1e-3 of the output range; validation clean."""
-    out, _ = shipped
+    out, _ = request.getfixturevalue("shipped" if model in LOADERS else "shipped_small")
     s = crosscheck(model, fmus={v: out / f"{model}_fmi{v[0]}.fmu" for v in ("2.0", "3.0")})
     assert s["ok"], json.dumps(s, indent=1)
     for version in ("2.0", "3.0"):
@@ -46,10 +59,10 @@ def test_shipped_fmus_cross_check(shipped, model):
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_CONTROLLERS))
-def test_shipped_controller_fmus_cross_check(shipped, name):
+def test_shipped_controller_fmus_cross_check(shipped_small, name):
     """Under fmpy (ME time events, CS at Ts/2) equal to Controller.simulate within 1e-12 of each
     signal's scale, every output and recorded signal; validation clean."""
-    out, _ = shipped
+    out, _ = shipped_small
     s = crosscheck_controller(name, fmus={v: out / f"{name}_fmi{v[0]}.fmu" for v in ("2.0", "3.0")})
     assert s["ok"], json.dumps(s, indent=1)
     for version in ("2.0", "3.0"):

@@ -9,7 +9,11 @@ matplotlib.use("Agg")
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+SLOW = {"06_gain_tuning.ipynb"}          # grid and gradient searches on both loaders: minutes
+
+
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW else p
+                                  for p in NOTEBOOKS], ids=lambda p: p.name)
 def test_notebook_runs(path):
     cells = json.loads(path.read_text())["cells"]
     namespace = {"__name__": "__notebook__"}

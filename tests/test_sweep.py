@@ -328,6 +328,7 @@ def prop_plant():
     return E.plant("loader-prop")
 
 
+@pytest.mark.slow
 def test_closed_loop_scenario_sweep_matches_single_runs_on_every_executor(prop_plant):
     """A thesis scenario under the controller: each run equals a run_scenario call over the
     same horizon, the metrics are vibration_metrics of it, a run whose initialisation fails
