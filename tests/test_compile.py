@@ -22,7 +22,10 @@ def test_two_volumes_connected_directly_equal_one_volume():
         return s
     two, one = build([1e-4, 3e-4]), build([4e-4])
     c = compile_model(two)
-    assert len(c.states) == 1 and c.is_ode
+    # one pressure state; the flow that splits between the two volumes is one algebraic
+    # unknown: each volume's refill switch (a drained chamber being filled, components/
+    # hydraulic.py) depends on its own inflow, so the split is not solved symbolically
+    assert len(c.states) == 1 and len(c.algebraics) <= 1
     assert "(Pantelides): 1 equation(s) differentiated" in "\n".join(c.log)
     a = simulate(two, t_end=1.0, dt=1e-3, rtol=1e-10, atol=1e-10)
     b = simulate(one, t_end=1.0, dt=1e-3, rtol=1e-10, atol=1e-10)
