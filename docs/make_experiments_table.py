@@ -161,7 +161,7 @@ def section_e(runs):
                               ("loader-digital", "lower-tilt", "tilt"),
                               ("loader-digital", "lift", "lift"), ("loader-digital", "lower", "lift")):
         off, on = runs[machine, name, False], runs[machine, name, True]
-        ts = E.SCENARIOS[name].t_stop
+        ts = E.scenario(name).t_stop
         row = [machine, name, f"{ch}_pB"]
         for ds in (off, on):
             row += [f"{min_after(ds, f'{ch}_pB', ts) * 1e-5:.2f}",

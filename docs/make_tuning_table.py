@@ -120,7 +120,7 @@ def main():
             late = {}
             for k in sorted({2e-10, 4e-10, gs.single_gain, gall.gain}):
                 ds = E.run_scenario(machine, "lower", True, controller_params={"k_vib": k})
-                mt = E.vibration_metrics(ds, E.SCENARIOS["lower"].t_stop)
+                mt = E.vibration_metrics(ds, E.scenario("lower").t_stop)
                 late[k] = mt["rms_late"]
                 lines.append(f"| {k / 1e-10:.3g} | {mt['rms_azimuth'] * 1e3:.4g} | "
                              f"{mt['rms_late'] * 1e3:.4g} |")

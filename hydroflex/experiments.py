@@ -71,36 +71,61 @@ class Scenario:
 
 
 SCENARIOS = {s.name: s for s in [
-    Scenario("lift-tilt", "0.2 on the tilt joystick from 2 s for 2 s (tilting up, ch. 8.1)",
-             10.0, 4.0, {"j_tilt": _step(2.0, 4.0, 0.2)}),
-    Scenario("lower-tilt", "-0.2 on the tilt joystick from 2 s for 2 s, with a 0.3 s initial ramp",
+    # the tilt-cylinder motions of ch. 8.1 (both machines; on loader-digital these are the
+    # lifting and lowering of ch. 8.1.2, figs. 8.6-8.14: "lifting" and "lowering" the load
+    # at the tip by the tilt cylinder, the lowering with the initial ramp of fig. 8.10)
+    Scenario("lift-tilt", "0.2 on the tilt joystick from 2 s for 2 s (tilting up: lifting the "
+             "load by the tilt cylinder, ch. 8.1.1 and 8.1.2)", 10.0, 4.0,
+             {"j_tilt": _step(2.0, 4.0, 0.2)}),
+    Scenario("lower-tilt", "-0.2 on the tilt joystick from 2 s for 2 s, with a 0.3 s initial ramp "
+             "(lowering the load by the tilt cylinder, ch. 8.1.1 and 8.1.2, fig. 8.10)",
              10.0, 4.0, {"j_tilt": _step(2.0, 4.0, -0.2, ramp=0.3)}),
     Scenario("added-mass", "100 kg added at the boom tip at 2 s (doubling the load), 7 s run",
              7.0, 2.0, plant_inputs={"tip_load.m_add.u": ([0.0, 2.0, 2.01, 100.0],
                                                           [0.0, 0.0, 100.0, 100.0])}),
     Scenario("impulse", "a 100 N s downward impulse at the boom tip at 2 s (2 kN for 50 ms)",
              7.0, 2.05, plant_inputs={"tip_load.f_y.u": _pulse(2.0, 0.05, -2000.0)}),
-    Scenario("lift", "0.5 on the lift joystick from 2 s for 2 s (ch. 8.2)",
-             10.0, 4.0, {"j_lift": _step(2.0, 4.0, 0.5)}),
+    # the lift cylinder (the boom): not a thesis experiment (ch. 8.2: "lift cylinder services
+    # are not used"), kept as the model's own boom-motion cases
+    Scenario("lift-boom", "0.5 on the lift joystick from 2 s for 2 s (the lift cylinder; not a "
+             "thesis experiment)", 10.0, 4.0, {"j_lift": _step(2.0, 4.0, 0.5)}),
     # -0.25: at -0.5 the proportional machine's boom reaches its lowest position within 2 s
-    Scenario("lower", "-0.25 on the lift joystick from 2 s for 2 s, with a 0.5 s initial ramp "
-             "(ch. 8.2)", 10.0, 4.0, {"j_lift": _step(2.0, 4.0, -0.25, ramp=0.5)}),
+    Scenario("lower-boom", "-0.25 on the lift joystick from 2 s for 2 s, with a 0.5 s initial "
+             "ramp (the lift cylinder; not a thesis experiment)", 10.0, 4.0,
+             {"j_lift": _step(2.0, 4.0, -0.25, ramp=0.5)}),
 ]}
 
 
 # Scenarios outside the open-loop-vs-damped table (metrics_table runs SCENARIOS only).
 EXTRA_SCENARIOS = {s.name: s for s in [
-    # pump-motor lowering twice as fast as "lower" (ch. 8.2: the flow saturates); for
-    # loader-digital only: on loader-prop the boom reaches its lowest position within 2 s
-    Scenario("lower-fast", "-0.5 on the lift joystick from 2 s for 2 s, with a 0.5 s initial "
-             "ramp (loader-digital)", 10.0, 4.0, {"j_lift": _step(2.0, 4.0, -0.5, ramp=0.5)}),
+    # ch. 8.1.2: "without the ramp, A chamber pressure drops to zero, which causes pump
+    # controller change to pressing mode" (loader-digital)
+    Scenario("lower-tilt-noramp", "-0.2 on the tilt joystick from 2 s for 2 s as a step, "
+             "without the ramp of lower-tilt (ch. 8.1.2; loader-digital)", 10.0, 4.0,
+             {"j_tilt": _step(2.0, 4.0, -0.2)}),
+    # ch. 8.2.2, fig. 8.21-8.25: the tilt lowered at -0.5 (the real machine's 2.7 s at -0.5
+    # is shortened to the 2 s of ch. 8.1.2 and ramped: at -0.5 for 2.7 s the tilt cylinder
+    # would reach its end stop); the case where the thesis saw the pump-motor flow saturate
+    Scenario("lower-tilt-fast", "-0.5 on the tilt joystick from 2 s for 2 s, with a 0.3 s "
+             "initial ramp (pump-motor lowering, ch. 8.2.2 fig. 8.22; loader-digital)",
+             10.0, 4.0, {"j_tilt": _step(2.0, 4.0, -0.5, ramp=0.3)}),
+    # pump-motor lowering of the boom twice as fast as "lower-boom"; for loader-digital only:
+    # on loader-prop the boom reaches its lowest position within 2 s
+    Scenario("lower-boom-fast", "-0.5 on the lift joystick from 2 s for 2 s, with a 0.5 s "
+             "initial ramp (the lift cylinder; loader-digital)", 10.0, 4.0,
+             {"j_lift": _step(2.0, 4.0, -0.5, ramp=0.5)}),
 ]}
+
+# Former names of the lift-cylinder scenarios (before they were named for their actuator).
+ALIASES = {"lift": "lift-boom", "lower": "lower-boom", "lower-fast": "lower-boom-fast"}
 
 
 def scenario(name) -> Scenario:
-    """The scenario called ``name`` (SCENARIOS, then EXTRA_SCENARIOS); a Scenario passes."""
+    """The scenario called ``name`` (SCENARIOS, then EXTRA_SCENARIOS, then the former names
+    of ALIASES); a Scenario passes."""
     if isinstance(name, Scenario):
         return name
+    name = ALIASES.get(name, name)
     try:
         return SCENARIOS[name] if name in SCENARIOS else EXTRA_SCENARIOS[name]
     except KeyError:

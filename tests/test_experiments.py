@@ -119,13 +119,48 @@ def test_a_scenario_object_is_accepted_and_its_row_uses_its_own_horizon():
     real-time factor comes from the dataset's own t_end, not the named table."""
     sc = E.Scenario("probe", "a custom programme", 3.0, 1.0, {"j_tilt": ([0, 100], [0, 0])})
     assert E.scenario(sc) is sc
-    assert E.scenario("lower-fast") is E.EXTRA_SCENARIOS["lower-fast"]
-    assert "lower-fast" not in E.SCENARIOS                  # not in the open/damped table
+    assert E.scenario("lower-boom-fast") is E.EXTRA_SCENARIOS["lower-boom-fast"]
+    assert "lower-boom-fast" not in E.SCENARIOS             # not in the open/damped table
     metrics = {"rms_azimuth": 1e-5}
     ds = xr.Dataset(attrs=dict(machine="loader-prop", scenario="probe", damping=1, shaping=0,
                                metrics=json.dumps(metrics), wall_time_total=0.5, t_end=3.0))
     row = E.metrics_row(ds)
     assert row["scenario"] == "probe" and row["real_time_factor"] == pytest.approx(6.0)
+
+
+def test_scenarios_are_named_for_the_cylinder_they_drive():
+    """The thesis moves the load with the tilt cylinder only (ch. 8.1.2, 8.2): the *-tilt
+    scenarios drive the tilt joystick, the *-boom ones the lift joystick; the former names
+    of the lift-cylinder scenarios still resolve; lower-tilt-noramp is lower-tilt without
+    its ramp (ch. 8.1.2)."""
+    every = {**E.SCENARIOS, **E.EXTRA_SCENARIOS}
+    for name, sc in every.items():
+        if name.endswith(("-tilt", "-tilt-noramp", "-tilt-fast")):
+            assert set(sc.joystick) == {"j_tilt"}, name
+        elif "-boom" in name:
+            assert set(sc.joystick) == {"j_lift"}, name
+    for old, new in E.ALIASES.items():
+        assert E.scenario(old) is every[new] and old not in every
+    (t, v), (t0, v0) = E.scenario("lower-tilt").joystick["j_tilt"], \
+        E.scenario("lower-tilt-noramp").joystick["j_tilt"]
+    assert min(v) == min(v0) == -0.2 and t[2] - t[1] == pytest.approx(0.3) and t0[2] == t0[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["lower-tilt-noramp", "lower-tilt-fast"])
+def test_digital_tilt_lowering_scenarios_move_only_the_tilt_cylinder(name):
+    """Raw outputs: the new tilt-lowering scenarios retract the tilt cylinder by about the
+    commanded oil (the pump-motor's flow over the motion / A_a, within 20 %: valve opening
+    delays, the levelling cylinder on the same lines) and leave the lift cylinder where it
+    was (the levelling keeps it; < 1 mm)."""
+    ds = E.run_scenario("loader-digital", name, False)
+    t = ds.time.values
+    dx_tilt = float(ds["tilt_x"][-1] - ds["tilt_x"][0])
+    assert dx_tilt < -0.02
+    assert abs(float(ds["lift_x"][-1] - ds["lift_x"][0])) < 1e-3
+    assert 0 < ds["tilt_x"].values.min()                     # inside the stroke
+    oil = trapezoid(ds["Q_meas"].values[t >= 1.5], t[t >= 1.5])        # < 0: motoring
+    assert dx_tilt == pytest.approx(oil / CYLINDERS["tilt"]["A_a"], rel=0.2)
 
 
 def test_unknown_scenario_and_machine_are_named():
@@ -188,9 +223,10 @@ def test_cli_runs_a_scenario_and_prints_its_metrics(tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["lift", "lower"])
+@pytest.mark.parametrize("name", ["lift-boom", "lower-boom"])
 def test_digital_damping_lowers_the_oscillation_after_the_first_swing(name):
-    """Thesis ch. 8.2 on the lift motion: with the vibration term the residual after the first
+    """The thesis's finding of ch. 8.1.2 carried over to the lift cylinder (the boom, not a
+    thesis experiment): with the vibration term the residual after the first
     swing and the tyre motion are smaller than open loop (same pump loop, same command)."""
     off, on = (json.loads(E.run_scenario("loader-digital", name, d).attrs["metrics"])
                for d in (False, True))
@@ -203,7 +239,7 @@ def test_pump_motor_lowering_at_half_speed_stays_inside_the_displacement_limit()
     """Finding (d) as the model has it: lowering at -0.5 the pump-motor motors at about half
     displacement, the vibration term never drives eps_cmd to its limit, the supply never
     cavitates (it is held up by the boom's weight) and the damping still works."""
-    runs = {d: E.run_scenario("loader-digital", "lower-fast", d) for d in (False, True)}
+    runs = {d: E.run_scenario("loader-digital", "lower-boom-fast", d) for d in (False, True)}
     from hydroflex.machines.loader import HYDRAULICS
     q_full = HYDRAULICS["pm_V_max"] * 2000 / 60
     t = runs[True].time.values
