@@ -250,3 +250,26 @@ def test_pump_motor_lowering_at_half_speed_stays_inside_the_displacement_limit()
     assert f["eps_saturated"] == 0.0 and f["p_supply_low"] == 0.0
     off, on = (json.loads(runs[d].attrs["metrics"]) for d in (False, True))
     assert on["rms_late"] < off["rms_late"]
+
+
+@pytest.mark.slow
+def test_digital_stand_by_holds_30_bar_against_the_pump_motor_leakage():
+    """Ch. 6.2 / fig. 8.17: stand-by 30 bar (above tank) with the valves closed.  On the raw
+    supply pressure of a run whose valves never open (added-mass, no damping): within 1 bar
+    of 30 bar from 1 s on.  Without the pressure loop's integrator the proportional loop
+    settles where kp_p*(30 bar - p)*Q_full makes up the leakage C_leak*p, i.e. at
+    p = 30 bar/(1 + C_leak/(kp_p*Q_full)) = 24 bar: checked too, so the test can fail."""
+    from hydroflex.machines.loader import HYDRAULICS as H
+    ds = E.run_scenario("loader-digital", "added-mass", False)
+    t = ds.time.values
+    gauge = (ds["p_supply"].values - H["tank_p"]) / 1e5
+    assert float(np.max(np.maximum(ds["digital.lift_logic.open"].values,
+                                   ds["digital.tilt_logic.open"].values))) == 0.0
+    assert np.all(np.abs(gauge[t >= 1.0] - 30.0) < 1.0)
+    assert np.all(np.abs(gauge[t >= t[-1] - 1.0] - 30.0) < 0.05)     # settled: the I-term
+    p_only = E.run_scenario("loader-digital", "added-mass", False,
+                            controller_params={"pump.ki_p": 0.0})
+    kp_q = 1e-8 * H["pm_V_max"] * 2000 / 60                  # kp_p*Q_full [m^3/(s.Pa)]
+    droop = 30.0 / (1 + H["pm_C_leak"] / kp_q)
+    late = (p_only["p_supply"].values[t >= t[-1] - 1.0] - H["tank_p"]) / 1e5
+    assert late.mean() == pytest.approx(droop, abs=0.3)

@@ -112,8 +112,23 @@ class PumpControl(Block):
     Output: eps_cmd (-1..1).
 
     Displacement control: eps = Q_ref/Q_full + (kp*e + I)/Q_full, e = Q_cmd - Q_meas with
-    Q_cmd = Q_ref - vib; pressure control: eps = kp_p*(p_target - p_s).  The integrator
-    runs only in displacement control (reset otherwise).
+    Q_cmd = Q_ref - vib; pressure control: eps = kp_p*(p_target - p_s) + I_p with
+    I_p += Ts*ki_p*(p_target - p_s), clamped to +-I_p_max.  The flow integrator I runs only
+    in displacement control (reset otherwise); the pressure integrator I_p only in pressure
+    control (held, not reset, while a path is open: it carries the leakage make-up).
+
+    Why the pressure integrator: with the pressure loop proportional only, the stand-by
+    settles where kp_p*(p_target - p_s)*Q_full makes up the pump-motor's leakage, C_leak*p:
+    at 30 bar 0.45 l/min, i.e. eps = 0.0075, a droop of 7.5e-3/kp_p = 7.5 bar (the model
+    stood at 24 bar instead of 30).  The thesis's machine held 30 bar with the control signal
+    "a bit higher than zero position ... due to pump volumetric leakage" (fig. 8.17), and
+    after the valves close the control current "is slowly ramping up for a second" before the
+    pressure recovers (fig. 8.22): integral action in the pressure loop.  ki_p = 2e-8
+    1/(Pa.s) puts the PI zero at ki_p/kp_p = 2 rad/s, a fifth of the loop's crossover (about
+    B/V_supply*Q_full*kp_p = 10 rad/s with the 1 l supply volume), so it removes the droop
+    with a 0.5 s time constant without eating the phase margin.  I_p_max = 0.1 (the leakage
+    at the 200 bar relief needs 0.05) bounds its wind-up while the supply is pulled to a
+    chamber pressure.
 
     The vibration term is not fed forward: it reaches the pump only through the loop
     (kp*e + I), so the loop's closed-flow response sets how much of the demanded damping flow
@@ -128,24 +143,32 @@ class PumpControl(Block):
     ki = 5 1/s (the integrator only trims leakage; Q_ref is fed forward).  kp = 2 damped no
     better and made the open-loop stop harsher (gain search, docs/experiments.md)."""
 
-    def __init__(self, Q_full, kp=1.0, ki=5.0, kp_p=1e-8):
+    def __init__(self, Q_full, kp=1.0, ki=5.0, kp_p=1e-8, ki_p=2e-8, I_p_max=0.1):
         self.Q_full, self.kp, self.ki, self.kp_p = Q_full, kp, ki, kp_p
+        self.ki_p, self.I_p_max = ki_p, I_p_max
 
     def build(self, b, disp, q_ref, vib, q_meas, p_target, p_s):
         Q_full = b.param("Q_full", self.Q_full, unit="m^3/s", doc="pump flow at full displacement")
         kp = b.param("kp", self.kp, doc="flow loop proportional gain")
         ki = b.param("ki", self.ki, unit="1/s", doc="flow loop integral gain")
         kp_p = b.param("kp_p", self.kp_p, unit="1/Pa", doc="pressure loop gain")
+        ki_p = b.param("ki_p", self.ki_p, unit="1/Pa.s", doc="pressure loop integral gain")
+        I_p_max = b.param("I_p_max", self.I_p_max, doc="pressure loop integral limit")
         I = b.state("I", 0.0, doc="flow loop integral [m^3/s]")
+        I_p = b.state("I_p", 0.0, doc="pressure loop integral (displacement fraction)")
         e = q_ref - vib - q_meas                                              # eq. (6.5)
         eps_disp = (q_ref + kp * e + I) / Q_full
-        eps_pres = kp_p * (p_target - p_s)
+        e_p = p_target - p_s
+        eps_pres = kp_p * e_p + I_p
         eps = ca.fmin(ca.fmax(ca.if_else(disp, eps_disp, eps_pres), -1), 1)
         b.update(I, ca.if_else(disp, I + ki * b.Ts * e, 0))
+        b.update(I_p, ca.if_else(disp, I_p,
+                                 ca.fmin(ca.fmax(I_p + ki_p * b.Ts * e_p, -I_p_max), I_p_max)))
         b.signal("Q_cmd", q_ref - vib, "m^3/s", "flow command Q_ref - k_vib*HP(P_L), eq. (6.5)")
         b.signal("vib", vib, "m^3/s", "vibration term k_vib*HP(P_L)")
         b.signal("e", e, "m^3/s", "flow error")
         b.signal("I", I, "m^3/s")
+        b.signal("I_p", I_p, "1", "pressure loop integral (displacement fraction)")
         return eps
 
 
