@@ -98,6 +98,17 @@ GEOMETRY = {
     "stab_eye": (0.37, -0.16),           # boom frame
 }
 
+def pair_friction(Fs, Fc, kv, vs):
+    """Friction of a parallel pair modelled as one cylinder, from the values of ONE cylinder
+    (Table 4.4: F_s, F_c [N], k_v [N s/m], v_s [m/s]; k_tanh = 4000 s/m, i = 2 for all).
+
+    Table 4.4 gives each cylinder's own friction; the planar model joins the two cylinders of
+    a pair into one of twice the area (as it joins two tyres into one of twice the
+    stiffness), both rods move at the same velocity, so the pair's friction force is the sum
+    of two: F_s, F_c and k_v doubled, the Stribeck velocity v_s (a velocity) unchanged."""
+    return dict(Fs=2 * Fs, Fc=2 * Fc, kv=2 * kv, vs=vs)
+
+
 CYLINDERS = {
     # Bores and strokes chosen for a 4 t compact loader (not given by the thesis); each
     # keeps the cylinder inside its stroke over the scenarios (checked in the tests).
@@ -107,12 +118,12 @@ CYLINDERS = {
     # with the 100 kg tip load at 46 bar piston side (39 bar without it; 200 bar relief:
     # ~2.5 t at the tool pin). The 40 mm rod keeps a buckling margin of 2 at 1.64 m extended.
     "lift": dict(A_a=2 * math.pi / 4 * 0.056 ** 2, A_b=2 * math.pi / 4 * (0.056 ** 2 - 0.040 ** 2),
-                 stroke=0.72, L0=0.92, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.015)),
+                 stroke=0.72, L0=0.92, friction=pair_friction(Fs=1500, Fc=1000, kv=1500, vs=0.015)),
     # tilt: 2 x (70/40 mm), stroke 0.27 m = tool -30..+56 deg relative to the boom (the
     # 185 mm bar arm turns through 0.37 m at most); 0.19 m/rad at carry, holds the tool
     # at 26 bar piston side (the real machine's tilt: close to 30 bar, ch. 8)
     "tilt": dict(A_a=2 * math.pi / 4 * 0.070 ** 2, A_b=2 * math.pi / 4 * (0.070 ** 2 - 0.040 ** 2),
-                 stroke=0.27, L0=0.55, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
+                 stroke=0.27, L0=0.55, friction=pair_friction(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
     # stabilizer: 2 x (50/28 mm), stroke 0.52 m (covers the lift's range with 8 mm to spare at
     # each end). Its piston chamber is joined to the tilt piston chamber: lifting the boom
     # extends it by 0.381 m/rad while the tool stays level only if the tilt cylinder retracts
@@ -121,9 +132,8 @@ CYLINDERS = {
     # gives 3.93e-3 m^2, 1.4 % more (the tool drops 0.014 rad per rad of boom lift at carry).
     # Rod 28 mm: rod/piston side area ratio 0.69, close to the tilt's 0.67.
     "stab": dict(A_a=2 * math.pi / 4 * 0.050 ** 2, A_b=2 * math.pi / 4 * (0.050 ** 2 - 0.028 ** 2),
-                 stroke=0.52, L0=0.755, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
+                 stroke=0.52, L0=0.755, friction=pair_friction(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
 }
-# friction: Table 4.4 (F_s, F_c, k_v, v_s; k_tanh = 4000, i = 2 for all)
 
 
 def _rot(a, u, v):
