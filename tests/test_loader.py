@@ -146,10 +146,9 @@ def test_cli_simulates_the_digital_loader_from_an_input_table(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.filterwarnings("ignore:model .loader_prop.: no value given")
 def test_each_parallel_pair_has_twice_one_cylinders_friction():
-    """Raw outputs of a tilt and a lift step (loader-prop, 0.2 for 1 s): the friction force F_f of each
-    pair-as-one-cylinder (lift, tilt, stabilizer) equals twice eq. (4.5) of ONE cylinder of
+    """Raw outputs of a tilt and a lift step (loader-prop, 0.2 for 1 s): the friction force
+    F_f of each pair-as-one-cylinder (lift, tilt, stabilizer) equals twice eq. (4.5) of ONE cylinder of
     Table 4.4 at the same rod velocity (the pair's two rods move together): the values below
     are the thesis's table, typed in here, not read from the loader's parameter set."""
     from hydroflex.experiments import plant
@@ -161,7 +160,9 @@ def test_each_parallel_pair_has_twice_one_cylinders_friction():
 
     ds = hf.simulate(plant("loader-prop"), 3.0, 1e-3,
                      inputs={"tilt_valve.cmd.u": ([0, 1, 1, 2, 2, 3], [0, 0, 0.2, 0.2, 0, 0]),
-                             "lift_valve.cmd.u": ([0, 1, 1, 2, 2, 3], [0, 0, 0.2, 0.2, 0, 0])})
+                             "lift_valve.cmd.u": ([0, 1, 1, 2, 2, 3], [0, 0, 0.2, 0.2, 0, 0]),
+                             **dict.fromkeys(("tip_load.m_add.u", "tip_load.f_x.u",
+                                              "tip_load.f_y.u"), 0.0)})
     for cyl, law in table_4_4.items():
         v, F = ds[f"{cyl}.cyl.v"].values, ds[f"{cyl}.cyl.F_f"].values
         assert np.abs(v).max() > 1e-2, cyl                     # past the Stribeck velocity
