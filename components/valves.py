@@ -377,12 +377,24 @@ class PumpMotor(Component):
     found that its pump model's missing leakage hid the drift of the real boom with valves open
     and the swashplate at zero; this class has leakage on by default and torque/power outputs.
 
-        T * eps' = clip(eps_cmd, -1, 1) - eps                   (swashplate + compensator lag)
-        Q = eta_vol * n * V_max * eps - C_leak * (b.p - a.p)      (eq. 4.1 with leakage)
+        T * eps' = clip(eps_cmd, eps_min, eps_max) - eps        (swashplate + compensator lag)
+        Q = eta_vol * n * V_max * eps * fill(p_in) - C_leak * (b.p - a.p)   (eq. 4.1, leakage)
+        fill(p_in) = s^2 (3 - 2 s), s = clip((p_in - p_cav)/(p_fill - p_cav), 0, 1)
+
+    The inlet is a (tank) when pumping, b (supply) when motoring.  fill is the share of the
+    displacement that the inlet fills: 1 above ``p_fill`` (the unit's minimum inlet pressure,
+    0.8 bar absolute on axial-piston datasheets), falling smoothly to 0 at ``p_cav`` (0.2 bar
+    absolute: the oil's dissolved air comes out and the cylinders fill with vapour and air).
+    In motoring that is the cavitation limit: the pump-motor cannot take more oil out of the
+    supply than the load pushes in, so when gravity cannot supply the commanded flow the
+    supply pressure settles near p_fill, the flow saturates and a flow loop drives eps to its
+    limit for nothing (thesis ch. 8.2.2).  ``eps_min``, ``eps_max``: the displacement limits
+    (an over-centre unit may swing less far into motoring than into pumping).
         tau_i = (b.p - a.p) * V_max * eps / (2*pi),  tau = tau_i/eta_hm if tau_i > 0 (pumping)
               else tau_i*eta_hm (motoring: the shaft receives less than the ideal torque)
 
-    Parameters: n [rev/s]; V_max [m^3/rev]; eta_vol, eta_hm [-]; T [s]; C_leak [m^3/(s.Pa)].
+    Parameters: n [rev/s]; V_max [m^3/rev]; eta_vol, eta_hm [-]; T [s]; C_leak [m^3/(s.Pa)];
+    eps_min, eps_max [-]; p_fill, p_cav [Pa absolute].
     States: eps [-] displacement fraction.  Connectors: a (tank side), b (supply side),
     eps_cmd (input, -1..1), Q_out (output, m^3/s delivered into b), tau (output, N.m shaft
     torque drawn from the engine, negative when motoring), P_hyd (output, W = (b.p - a.p)*Q).
@@ -405,13 +417,20 @@ class PumpMotor(Component):
     # the 30 bar standby, which the real pump had to make up (thesis fig. 8.17).  Unit
     # "m^3/s.Pa" is m^3/(s.Pa) in the unit grammar of hydroflex.units (no parentheses)
     C_leak = Param(2.5e-12, unit="m^3/s.Pa", min=0, doc="internal leakage coefficient b -> a")
+    eps_min = Param(-1.0, unit="1", min=-1, max=0, doc="displacement limit in motoring")
+    eps_max = Param(1.0, unit="1", min=0, max=1, doc="displacement limit in pumping")
+    p_fill = Param(0.8e5, unit="Pa", min=0, doc="inlet pressure for full filling (absolute)")
+    p_cav = Param(0.2e5, unit="Pa", min=0, doc="inlet pressure at which filling stops (absolute)")
     eps = Var(0.0, unit="1", doc="displacement fraction -1..1", nominal=1.0)
     Q = Var(0.0, unit="m^3/s", doc="delivered flow (after leakage)", nominal=1e-4)
 
     def equations(self):
         dp = self.b.p - self.a.p
-        yield self.T * der(self.eps) == clip(self.eps_cmd.u, -1, 1) - self.eps
-        yield self.Q == self.eta_vol * self.n * self.V_max * self.eps - self.C_leak * dp
+        yield self.T * der(self.eps) == clip(self.eps_cmd.u, self.eps_min, self.eps_max) - self.eps
+        p_in = ca.if_else(self.eps < 0, self.b.p, self.a.p)             # motoring: from b
+        x = clip((p_in - self.p_cav) / (self.p_fill - self.p_cav), 0, 1)
+        fill = x * x * (3 - 2 * x)
+        yield self.Q == self.eta_vol * self.n * self.V_max * self.eps * fill - self.C_leak * dp
         yield self.a.q == self.Q
         yield self.b.q == -self.Q
         tau_i = dp * self.V_max * self.eps / (2 * math.pi)

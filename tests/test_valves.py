@@ -451,3 +451,30 @@ def test_pump_motor_flow_leakage_torque():
                                np.where(tau_i > 0, tau_i / eta, tau_i * eta), atol=1e-3)
     assert float(ds["pm.tau.u"][-1]) < 0 and float(ds["pm.Q"][-1]) < 0       # motoring
     np.testing.assert_allclose(ds["pm.P_hyd.u"], dp * ds["pm.Q"], rtol=1e-12)
+
+
+def test_pump_motor_motoring_cannot_draw_more_than_its_inlet_passes():
+    """Motoring at full command from a supply fed through an orifice from a 15 bar load: the
+    orifice passes at most Cd*A*sqrt(2*dp/rho) ~ 12 l/min, the unit asks for 36 (60*0.6).  The
+    supply pressure falls into the filling range (p_cav, p_fill), never below p_cav, and the
+    pump-motor's flow equals what the orifice passes at that pressure (the independent orifice
+    law, steady state: conservation in the supply volume) instead of its displacement flow.
+    With eps_min = -0.6 the displacement stops at -0.6."""
+    from hydroflex.components import Orifice
+    n, Vmax, A, p_load = 2000 / 60, 30e-6, 5e-6, 15e5
+    s = System("pm_inlet")
+    s.add(tank=Tank(), pm=PumpMotor(n=n, V_max=Vmax, eps_min=-0.6),
+          supply=Volume(V=1e-3, start={"p": p_load}), feed=Orifice(A=A),
+          load=PressureSource(p=p_load))
+    s.connect(s.load.port, s.feed.a)
+    s.connect(s.feed.b, s.supply.port, s.pm.b)
+    s.connect(s.pm.a, s.tank.port)
+    ds = simulate(s, t_end=1.5, dt=1e-3, inputs={"pm.eps_cmd.u": -1.0})
+    late = ds.time.values > 1.0
+    p_s, Q = ds["supply.p"].values, ds["pm.Q"].values
+    assert np.all(p_s > 0.2e5) and np.all((p_s[late] > 0.2e5) & (p_s[late] < 0.8e5))
+    assert ds["pm.eps"].values[-1] == pytest.approx(-0.6, abs=1e-3)
+    dp = p_load - p_s[late]
+    q_orifice = 0.7 * A * np.sqrt(2 / 850.0) * dp / (dp ** 2 + 1e10) ** 0.25
+    np.testing.assert_allclose(-Q[late], q_orifice, rtol=1e-3)
+    assert -Q[late].max() < 0.6 * 0.6 * n * Vmax                 # well below 0.6 of 60 l/min
