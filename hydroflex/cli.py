@@ -87,6 +87,31 @@ def _simulate_scenario(args):
     for k, v in json.loads(ds.attrs["metrics"]).items():
         unit, f = METRIC_UNITS.get(k, ("s", 1.0))
         print(f"  {k:16s} {v * f:.4g} {unit}")
+    if args.model == "loader-digital":
+        _print_pump_flow(ds, args.scenario)
+
+
+def _print_pump_flow(ds, name):
+    """The pump-motor's saturation over the motion of a joystick scenario (ch. 8.2.2)."""
+    import json
+
+    from .experiments import pump_flow_metrics, scenario
+    from .machines.loader import HYDRAULICS
+    sc = scenario(name)
+    starts = [t for tab in sc.joystick.values() for t, v in zip(*tab) if v != 0]
+    if not starts:
+        return
+    t0 = min(starts)
+    f = pump_flow_metrics(ds, t0, sc.t_stop)
+    t = ds.time.values
+    motion = (t >= t0) & (t <= sc.t_stop)
+    p_fill = float(json.loads(ds.attrs.get("parameters", "{}")).get("pump.p_fill",
+                                                                 HYDRAULICS["pm_p_fill"]))
+    starved = float(np.mean(ds["p_supply"].values[motion] < p_fill))
+    print(f"  pump-motor, {t0:g}-{sc.t_stop:g} s: eps_cmd at its limit "
+          f"{100 * f['eps_saturated']:.0f} % of the displacement control, supply below the "
+          f"filling pressure (flow limited) {100 * starved:.0f} %, peak |eps_cmd| "
+          f"{f['eps_peak']:.2f}")
 
 
 def cmd_draw(args):

@@ -59,8 +59,10 @@ def _pulse(t_on, width, level, edge=0.005, t_end=100.0):
 
 @dataclass(frozen=True)
 class Scenario:
-    """A named experiment: joystick tables, plant inputs (the tip load), horizon [s] and the
-    time ``t_stop`` [s] after which the residual vibration is measured."""
+    """A named experiment: joystick tables, plant inputs (the tip load), horizon [s], the
+    time ``t_stop`` [s] after which the residual vibration is measured, and plant parameter
+    values by dotted path that the scenario changes (``params``; a run's own ``params``
+    override them)."""
 
     name: str
     description: str
@@ -68,6 +70,15 @@ class Scenario:
     t_stop: float
     joystick: dict = field(default_factory=dict)
     plant_inputs: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+
+
+def scaled_dfcu(motion, factor):
+    """Plant parameters that scale every seat valve of one motion's four DFCUs of
+    loader-digital by ``factor`` (a smaller or larger valve size, same binary coding)."""
+    from .machines.loader import HYDRAULICS as H
+    return {f"{motion}_valves.{unit}.v{i}.A": factor * H["dfcu_A1"] * 2 ** i
+            for unit in ("PA", "AT", "PB", "BT") for i in range(H["dfcu_n"])}
 
 
 SCENARIOS = {s.name: s for s in [
@@ -109,6 +120,14 @@ EXTRA_SCENARIOS = {s.name: s for s in [
     Scenario("lower-tilt-fast", "-0.5 on the tilt joystick from 2 s for 2 s, with a 0.3 s "
              "initial ramp (pump-motor lowering, ch. 8.2.2 fig. 8.22; loader-digital)",
              10.0, 4.0, {"j_tilt": _step(2.0, 4.0, -0.5, ramp=0.3)}),
+    # the same with the tilt DFCUs at 0.45 of their default size (9 mm^2 a path, 19 l/min at
+    # 10 bar): the valve size is not given by the thesis, and the saturation sweep of
+    # docs/experiments.md finds the thesis's fig. 8.22 (flow limited, eps at its limit,
+    # damping without effect) from about this size down, not at 0.6 or above
+    Scenario("lower-tilt-fast-small-valves", "lower-tilt-fast with the tilt DFCUs at 0.45 of "
+             "their size (ch. 8.2.2 fig. 8.22: the pump-motor saturates; loader-digital)",
+             10.0, 4.0, {"j_tilt": _step(2.0, 4.0, -0.5, ramp=0.3)},
+             params=scaled_dfcu("tilt", 0.45)),
     # pump-motor lowering of the boom twice as fast as "lower-boom"; for loader-digital only:
     # on loader-prop the boom reaches its lowest position within 2 s
     Scenario("lower-boom-fast", "-0.5 on the lift joystick from 2 s for 2 s, with a 0.5 s "
@@ -189,6 +208,7 @@ def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
     model = plant(machine)
     ctrl, connect, measure = controller(machine, damping, shaping, **(gains or {}))
     inputs = {**sc.joystick, **sc.plant_inputs}
+    params = {**sc.params, **(params or {})} or None
     t0 = _time.perf_counter()
     ds = simulate_closed_loop(model, ctrl, sc.t_end, dt, connect=connect, measure=measure,
                               params=params, controller_params=controller_params, inputs=inputs,

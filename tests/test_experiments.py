@@ -273,3 +273,35 @@ def test_digital_stand_by_holds_30_bar_against_the_pump_motor_leakage():
     droop = 30.0 / (1 + H["pm_C_leak"] / kp_q)
     late = (p_only["p_supply"].values[t >= t[-1] - 1.0] - H["tank_p"]) / 1e5
     assert late.mean() == pytest.approx(droop, abs=0.3)
+
+
+@pytest.mark.slow
+def test_pump_motor_lowering_saturates_with_small_tilt_valves_and_damping_fails():
+    """Fig. 8.22 on raw outputs.  Tilt lowering at -0.5 (30 l/min asked of the pump-motor):
+    with the default DFCUs (20 mm^2 a path) gravity pushes the oil out, the supply stays
+    above the pump-motor's filling pressure, eps_cmd stays near 0.5 and the damping cuts the
+    late residual.  With the tilt DFCUs at 0.45 of that size the P-A path cannot pass 30 l/min
+    on the load's pressure: the supply sits below p_fill (the inlet limits the flow) for most
+    of the motion, the flow falls short of the command, the flow loop drives eps_cmd to -1
+    "for nothing", and the damping changes the late residual by less than 10 %."""
+    from hydroflex.machines.loader import HYDRAULICS as H
+    q_ref = 0.5 * H["pm_V_max"] * 2000 / 60
+    runs = {(name, d): E.run_scenario("loader-digital", name, d)
+            for name in ("lower-tilt-fast", "lower-tilt-fast-small-valves") for d in (False, True)}
+    late = {k: json.loads(ds.attrs["metrics"])["rms_late"] for k, ds in runs.items()}
+    t = runs["lower-tilt-fast", True].time.values
+    motion = (t >= 2.5) & (t <= 4.0)                          # after the 0.3 s ramp
+    for (name, d), ds in runs.items():
+        eps = ds["digital.eps_cmd"].values[motion]
+        q = ds["Q_meas"].values[motion]
+        starved = np.mean(ds["p_supply"].values[motion] < H["pm_p_fill"])
+        assert np.all(ds["p_supply"].values > H["pm_p_cav"])   # never below cavitation
+        if name == "lower-tilt-fast":
+            assert np.abs(eps).max() < 0.7 and starved == 0.0
+            assert -q.mean() == pytest.approx(q_ref, rel=0.05)
+        else:
+            assert np.mean(eps <= -0.999) > 0.5 and starved > 0.9
+            assert -q.mean() < 0.85 * q_ref
+    assert late["lower-tilt-fast", True] < 0.8 * late["lower-tilt-fast", False]
+    small = "lower-tilt-fast-small-valves"
+    assert late[small, True] == pytest.approx(late[small, False], rel=0.1)

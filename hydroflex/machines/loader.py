@@ -307,6 +307,12 @@ HYDRAULICS = {
     # thesis found its pump model lacked it); DFCUs of 5 binary-coded seat valves,
     # A1 = 0.65 mm^2, so 31*A1 = 20 mm^2: 41 l/min at 10 bar, as one proportional edge
     "pm_V_max": 30e-6, "pm_C_leak": 2.5e-12,
+    # pump-motor limits (components.valves.PumpMotor): the thesis gives neither. Displacement
+    # -1..1: a symmetric over-centre unit (its motoring limit is the uncertain parameter of
+    # the saturation sweep in docs/experiments.md); inlet filling: full above 0.8 bar
+    # absolute (the minimum inlet pressure of axial-piston datasheets), none at 0.2 bar
+    # (cavitation), so motoring cannot take more oil out of the supply than the load pushes in
+    "pm_eps_min": -1.0, "pm_eps_max": 1.0, "pm_p_fill": 0.8e5, "pm_p_cav": 0.2e5,
     "dfcu_n": 5, "dfcu_A1": 6.5e-7, "dfcu_T_sw": 0.01,
 }
 
@@ -409,7 +415,8 @@ def loader_digital():
     A, tip = build_mechanics(s)
     dfcu = dict(n=H["dfcu_n"], A1=H["dfcu_A1"], T_sw=H["dfcu_T_sw"])
     s.add(tank=Tank(p=H["tank_p"]),
-          pump=PumpMotor(V_max=H["pm_V_max"], C_leak=H["pm_C_leak"]),
+          pump=PumpMotor(V_max=H["pm_V_max"], C_leak=H["pm_C_leak"], eps_min=H["pm_eps_min"],
+                         eps_max=H["pm_eps_max"], p_fill=H["pm_p_fill"], p_cav=H["pm_p_cav"]),
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"]}),
           relief=ReliefValve(p_crack=H["relief_p"]),
           lift_valves=DigitalValveSystem4(**dfcu), tilt_valves=DigitalValveSystem4(**dfcu))
