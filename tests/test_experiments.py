@@ -305,3 +305,28 @@ def test_pump_motor_lowering_saturates_with_small_tilt_valves_and_damping_fails(
     assert late["lower-tilt-fast", True] < 0.8 * late["lower-tilt-fast", False]
     small = "lower-tilt-fast-small-valves"
     assert late[small, True] == pytest.approx(late[small, False], rel=0.1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["added-mass", "impulse"])
+def test_digital_vibration_detection_opens_the_valves_from_rest(name):
+    """Ch. 6.2: the vibration detection "can ... open the valves".  Raw outputs of the
+    external-load scenarios (joysticks at zero throughout): with damping off the valves stay
+    closed; with damping on the tilt paths open within 0.1 s of the load arriving, close
+    again once the vibration has died out (before the end of the run), and the boom's motion
+    differs from the open-loop run (the tyre motion is smaller)."""
+    runs = {d: E.run_scenario("loader-digital", name, d) for d in (False, True)}
+    t = runs[True].time.values
+    t_load = 2.0
+    opened = lambda ds: np.maximum(ds["digital.lift_logic.open"].values,
+                                   ds["digital.tilt_logic.open"].values) > 0.5
+    assert not opened(runs[False]).any()
+    on = opened(runs[True])
+    assert on.any() and not on[t < t_load].any()
+    assert t[on][0] < t_load + 0.1 and t[on][-1] < t[-1] - 1.0
+    assert np.all(runs[True]["digital.eps_cmd"].values[on] > -1)    # Q_ref = 0: vib term only
+    az_diff = np.abs(runs[True]["azimuth"].values - runs[False]["azimuth"].values)
+    assert az_diff.max() > 0.1 * np.abs(runs[False]["azimuth"].values - runs[False]["azimuth"]
+                                        .values[0]).max()
+    off_m, on_m = (json.loads(runs[d].attrs["metrics"]) for d in (False, True))
+    assert on_m["rms_tyre_front"] < off_m["rms_tyre_front"]

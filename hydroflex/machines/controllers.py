@@ -19,7 +19,10 @@ command-shaping reference generator of fig. 6.1 (w_c = 10 rad/s) in front.
   vibration term of eq. (6.5), Q_cmd = Q_ref - k_vib*HP(P_L) - Q_meas, through a PI to the pump
   displacement (feed-forward Q_ref/(n*V_max));
 - vibration detection: while |HP(P_L)| exceeds ``P_vib`` and for 0.3 s after, the motion stays
-  engaged (displacement control, valves open) after the joystick returns to zero.
+  engaged (displacement control, valves open) after the joystick returns to zero, and a
+  motion at rest engages on it (the supply is brought to the chamber pressure, the paths
+  open, the pump-motor delivers the vibration term alone: Q_ref = 0); with damping off
+  (k_vib = 0) there is no detection.
 
 The gains are tuned on the plant here (the gain search in ``docs/experiments.md``); the thesis
 gives no values for the digital machine.
@@ -84,8 +87,11 @@ class MotionLogic(Block):
         moving = ca.fabs(j) > dead
         held = b.add("close_delay", OffDelay(T=self.T_close), moving)         # 0.1 s close delay
         engaged_prev = b.state("engaged", 0.0)
-        # engage only when allowed; once engaged, stay while held or vibrating
-        engaged = ca.logic_or(ca.logic_and(allowed, moving),
+        # engage when allowed on the joystick or on a detected vibration (ch. 6.2: the
+        # vibration detection "can force the system switch between pressure and displacement
+        # control modes, and open the valves", also from rest: a load or a bump); once
+        # engaged, stay while held or vibrating
+        engaged = ca.logic_or(ca.logic_and(allowed, ca.logic_or(moving, vib)),
                               ca.logic_and(engaged_prev, ca.logic_or(held, vib))) * 1
         d_prev = b.state("dir", 1.0, doc="last commanded direction")
         d = ca.if_else(moving, ca.sign(j), d_prev)
