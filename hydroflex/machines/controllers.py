@@ -19,8 +19,8 @@ command-shaping reference generator of fig. 6.1 (w_c = 10 rad/s) in front.
   vibration term of eq. (6.5), Q_cmd = Q_ref - k_vib*HP(P_L) - Q_meas, through a PI to the pump
   displacement (feed-forward Q_ref/(n*V_max));
 - vibration detection: while |HP(P_L)| exceeds ``P_vib`` and for 0.3 s after, the motion stays
-  engaged (displacement control, valves open) after the joystick returns to zero, and a
-  motion at rest engages on it (the supply is brought to the chamber pressure, the paths
+  engaged (displacement control, valves open) after the joystick returns to zero, and the
+  tilt at rest engages on it (the supply is brought to the chamber pressure, the paths
   open, the pump-motor delivers the vibration term alone: Q_ref = 0); with damping off
   (k_vib = 0) there is no detection.
 
@@ -76,8 +76,9 @@ class MotionLogic(Block):
     and B-T; 0: pressing mode P-B and A-T), ``dir`` (+1 extend, -1 retract), ``p_port`` [Pa]
     (the chamber the supply connects to) and the path states ``PA``, ``AT``, ``PB``, ``BT``."""
 
-    def __init__(self, dp_open=10e5, p_lower=20e5, T_close=0.1, deadband=0.02):
+    def __init__(self, dp_open=10e5, p_lower=20e5, T_close=0.1, deadband=0.02, vib_engages=True):
         self.dp_open, self.p_lower, self.T_close, self.deadband = dp_open, p_lower, T_close, deadband
+        self.vib_engages = vib_engages      # a detected vibration engages the motion from rest
 
     def build(self, b, j, allowed, vib, p_s, pA, pB):
         dp_open = b.param("dp_open", self.dp_open, unit="Pa", doc="largest dp over an opening path")
@@ -91,7 +92,8 @@ class MotionLogic(Block):
         # vibration detection "can force the system switch between pressure and displacement
         # control modes, and open the valves", also from rest: a load or a bump); once
         # engaged, stay while held or vibrating
-        engaged = ca.logic_or(ca.logic_and(allowed, ca.logic_or(moving, vib)),
+        start = ca.logic_or(moving, vib) if self.vib_engages else moving
+        engaged = ca.logic_or(ca.logic_and(allowed, start),
                               ca.logic_and(engaged_prev, ca.logic_or(held, vib))) * 1
         d_prev = b.state("dir", 1.0, doc="last commanded direction")
         d = ca.if_else(moving, ca.sign(j), d_prev)
@@ -225,8 +227,11 @@ def digital_controller(damping=True, k_vib=2e-10, P_vib=3e5, Ts=TS, kp=1.0, ki=5
                                                 ca.fabs(j["tilt"]) > 0.02)) * 1
         else:
             allowed = 1 - lift_engaged
-        logic[m] = c.add(f"{m}_logic", MotionLogic(), j[m], allowed, vib, p_s, p[m, "A"],
-                         p[m, "B"])
+        # from rest only the tilt engages on a vibration (the motion the thesis damps with,
+        # ch. 8.2; its engagement waits for the lift's): the lift, engaged first in the
+        # sample, cannot see whether the tilt is engaged, so it engages on its joystick only
+        logic[m] = c.add(f"{m}_logic", MotionLogic(vib_engages=(m == "tilt")), j[m], allowed,
+                         vib, p_s, p[m, "A"], p[m, "B"])
         if m == "lift":
             lift_engaged = logic[m]["engaged"]
     L, T = logic["lift"], logic["tilt"]
