@@ -282,9 +282,8 @@ def main():
         "(among them the stop swing of `lower` on both machines). On loader-prop "
         "`added-mass` the late residual grows: the load step passes the high-pass (tau = "
         "0.17 s) and the feedback moves the tilt spool, so the tool creeps to a new angle "
-        "(notebook 03). With the valves closed at rest (added-mass, impulse) the digital "
-        "machine has no actuation path: identical rows (ch. 6.2: vibration detection only "
-        "keeps an engaged motion's valves open).", "",
+        "(notebook 03). On the digital machine the vibration detection opens the tilt's "
+        "valves from rest on the load (ch. 6.2; issue 17, section at the end).", "",
         "Open loop, the first swing after a lift stop depends on where in the ~8 Hz "
         "oscillation of the lifting motion the command stops. Stopping the `lift` command at "
         "five instants over one period (loader-digital, new defaults):", "",
@@ -319,10 +318,12 @@ def main():
         f"weight holds p_A above {pA_min * 1e-5:.0f} bar during every lowering here, so a "
         "motoring demand a few l/min above the mean only "
         "accelerates the boom slightly and never empties the A side; the only limit is the "
-        "pump-motor's displacement, which is symmetric (-1..1, 60 l/min both ways) with no "
-        "cavitation limit on its inlet. The thesis's saturation would need a motoring "
+        "pump-motor's displacement, which is symmetric (-1..1, 60 l/min both ways); the inlet "
+        "filling limit (issue 17) does not bind here. The thesis's saturation would need a "
+        "motoring "
         "displacement smaller than the lowering flow plus the damping flow, or a lighter load "
-        "whose p_A collapses (the pressing-mode case); neither is in the loader model. The "
+        "whose p_A collapses (the pressing-mode case), or valves too small for gravity to push "
+        "the flow through (the tilt sweep at the end). The "
         "pump-motor lowering is nevertheless where the damping loop reaches its stability "
         "limit first: at k_vib = 4.5e-10 (gain search below) `lower` keeps oscillating after "
         "the stop with the valves held open, `lift` degrades less and `lift-tilt` still "
@@ -376,6 +377,12 @@ def main():
         "keeps a gain margin above 2 on the pump-motor lowering. kp = 2 damps no better.", "",
     ])
     path = pathlib.Path(__file__).with_name("experiments.md")
+    # keep the section of make_thesis_claims.py (its own generator) at the end
+    from make_thesis_claims import BEGIN, END
+    old = path.read_text() if path.exists() else ""
+    if BEGIN in old and END in old:
+        text = text.rstrip("\n") + "\n\n" + BEGIN + old.split(BEGIN, 1)[1].split(END, 1)[0] \
+            + END + "\n"
     path.write_text(text)
     print(text)
 
