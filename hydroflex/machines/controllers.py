@@ -80,7 +80,7 @@ class MotionLogic(Block):
         self.dp_open, self.p_lower, self.T_close, self.deadband = dp_open, p_lower, T_close, deadband
         self.vib_engages = vib_engages      # a detected vibration engages the motion from rest
 
-    def build(self, b, j, allowed, vib, p_s, pA, pB):
+    def build(self, b, j, allowed, vib, p_s, pA, pB, vib_start=None):
         dp_open = b.param("dp_open", self.dp_open, unit="Pa", doc="largest dp over an opening path")
         p_lower = b.param("p_lower", self.p_lower, unit="Pa",
                           doc="p_A above which lowering is driven by gravity (pump motoring)")
@@ -92,7 +92,9 @@ class MotionLogic(Block):
         # vibration detection "can force the system switch between pressure and displacement
         # control modes, and open the valves", also from rest: a load or a bump); once
         # engaged, stay while held or vibrating
-        start = ca.logic_or(moving, vib) if self.vib_engages else moving
+        # vib_start (0/1, default vib): the vibration flag that may engage it from rest
+        vib_start = vib if vib_start is None else vib_start
+        start = ca.logic_or(moving, vib_start) if self.vib_engages else moving
         engaged = ca.logic_or(ca.logic_and(allowed, start),
                               ca.logic_and(engaged_prev, ca.logic_or(held, vib))) * 1
         d_prev = b.state("dir", 1.0, doc="last commanded direction")
@@ -230,8 +232,16 @@ def digital_controller(damping=True, k_vib=2e-10, P_vib=3e5, Ts=TS, kp=1.0, ki=5
         # from rest only the tilt engages on a vibration (the motion the thesis damps with,
         # ch. 8.2; its engagement waits for the lift's): the lift, engaged first in the
         # sample, cannot see whether the tilt is engaged, so it engages on its joystick only
+        # ... and only with the machine at rest: no lift engagement in the last second.
+        # After a lift motion the lift's own hold damps its stop; the tilt opening on the
+        # boom's residual vibration (against up to dp_open = 10 bar over its path) doubled
+        # the late residual of lift-boom (rms_late 0.011 -> 0.024 mrad)
+        extra = ()
+        if m == "tilt":
+            lift_recent = c.add("lift_recent", OffDelay(T=1.0), lift_engaged)
+            extra = (vib * (1 - lift_recent),)
         logic[m] = c.add(f"{m}_logic", MotionLogic(vib_engages=(m == "tilt")), j[m], allowed,
-                         vib, p_s, p[m, "A"], p[m, "B"])
+                         vib, p_s, p[m, "A"], p[m, "B"], *extra)
         if m == "lift":
             lift_engaged = logic[m]["engaged"]
     L, T = logic["lift"], logic["tilt"]
