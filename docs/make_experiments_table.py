@@ -26,7 +26,7 @@ Regenerate with `python docs/make_experiments_table.py` (every number below come
 """
 
 T_ON = 2.0          # every joystick scenario starts its command at 2 s
-JOYSTICK = ("lift-tilt", "lower-tilt", "lift", "lower")
+JOYSTICK = ("lift-tilt", "lower-tilt", "lift-boom", "lower-boom")
 
 
 def m(ds):
@@ -129,8 +129,9 @@ LOWER_09 = E.Scenario("lower j=-0.9", "-0.9 on the lift joystick from 2 s for 1.
 
 
 def section_d(runs):
-    cases = {"lower": (runs["loader-digital", "lower", False], runs["loader-digital", "lower", True])}
-    for sc in (E.scenario("lower-fast"), LOWER_09):
+    cases = {"lower-boom": (runs["loader-digital", "lower-boom", False],
+                           runs["loader-digital", "lower-boom", True])}
+    for sc in (E.scenario("lower-boom-fast"), LOWER_09):
         cases[sc.name] = tuple(E.run_scenario("loader-digital", sc, d) for d in (False, True))
     lines = []
     for name, pair in cases.items():
@@ -159,7 +160,8 @@ def section_e(runs):
     for machine, name, ch in (("loader-prop", "lift-tilt", "tilt"), ("loader-prop", "lower-tilt", "tilt"),
                               ("loader-digital", "lift-tilt", "tilt"),
                               ("loader-digital", "lower-tilt", "tilt"),
-                              ("loader-digital", "lift", "lift"), ("loader-digital", "lower", "lift")):
+                              ("loader-digital", "lift-boom", "lift"),
+                              ("loader-digital", "lower-boom", "lift")):
         off, on = runs[machine, name, False], runs[machine, name, True]
         ts = E.scenario(name).t_stop
         row = [machine, name, f"{ch}_pB"]
@@ -190,7 +192,7 @@ SEARCH = [
     ("open loop, kp=2", False, {"pump.kp": 2.0}),
     ("k_vib=2e-10, kp=2", True, {"pump.kp": 2.0, "k_vib": 2e-10}),
 ]
-SEARCH_SCENARIOS = ("lift-tilt", "lift", "lower")
+SEARCH_SCENARIOS = ("lift-tilt", "lift-boom", "lower-boom")
 
 
 def gain_search(runs):
@@ -279,13 +281,13 @@ def main():
         f"the {len(swings)} start and stop swings of the runs the feedback changes, "
         f"{sum(x < -0.05 for x in swings)} come out {-max(x for x in swings if x < -0.05):.0%}"
         f"-{-min(swings):.0%} smaller, {sum(abs(x) <= 0.05 for x in swings)} within 5 % "
-        "(among them the stop swing of `lower` on both machines). On loader-prop "
+        "(among them the stop swing of `lower-boom` on both machines). On loader-prop "
         "`added-mass` the late residual grows: the load step passes the high-pass (tau = "
         "0.17 s) and the feedback moves the tilt spool, so the tool creeps to a new angle "
         "(notebook 03). On the digital machine the vibration detection opens the tilt's "
         "valves from rest on the load (ch. 6.2; issue 17, section at the end).", "",
         "Open loop, the first swing after a lift stop depends on where in the ~8 Hz "
-        "oscillation of the lifting motion the command stops. Stopping the `lift` command at "
+        "oscillation of the lifting motion the command stops. Stopping the `lift-boom` command at "
         "five instants over one period (loader-digital, new defaults):", "",
         phase, "",
         f"The first swing spans {spread[False][0]:.3f}-{spread[False][1]:.3f} mrad open loop "
@@ -303,13 +305,13 @@ def main():
         f"The front-tyre RMS is lower with damping in {c_better} of these {c_n} runs.", "",
         "### (d) Pump-motor lowering: does the flow saturate?", "",
         "Digital machine, lowering by the pump-motor (P-A and B-T open, the pump motoring), "
-        "at -0.25 (`lower`), -0.5 (`lower-fast`) and -0.9 (near the full displacement) on the "
+        "at -0.25 (`lower-boom`), -0.5 (`lower-boom-fast`) and -0.9 (near the full displacement) on the "
         "lift joystick; 'motion' is from 2.5 s (after the ramp) to the stop, 'after' the rest; "
         "`pump_flow_metrics` on the displacement-control samples.", "", d, "",
         f"Not reproduced at the thesis's lowering speeds: at -0.25 and -0.5 the displacement "
         f"command stays far from its limit, the supply and p_A stay tens of bar above "
-        f"cavitation, and the damping works (rms_late {pct(dm['lower'][1]['rms_late'], dm['lower'][0]['rms_late'])} "
-        f"at -0.25, {pct(dm['lower-fast'][1]['rms_late'], dm['lower-fast'][0]['rms_late'])} at -0.5). "
+        f"cavitation, and the damping works (rms_late {pct(dm['lower-boom'][1]['rms_late'], dm['lower-boom'][0]['rms_late'])} "
+        f"at -0.25, {pct(dm['lower-boom-fast'][1]['rms_late'], dm['lower-boom-fast'][0]['rms_late'])} at -0.5). "
         f"Only near the full displacement (-0.9) does eps_cmd sit at -1 for part of the motion "
         f"when the vibration term asks for more motoring flow (the clipped half-waves), and "
         f"even then the damping still changes rms_late by "
@@ -325,8 +327,8 @@ def main():
         "whose p_A collapses (the pressing-mode case), or valves too small for gravity to push "
         "the flow through (the tilt sweep at the end). The "
         "pump-motor lowering is nevertheless where the damping loop reaches its stability "
-        "limit first: at k_vib = 4.5e-10 (gain search below) `lower` keeps oscillating after "
-        "the stop with the valves held open, `lift` degrades less and `lift-tilt` still "
+        "limit first: at k_vib = 4.5e-10 (gain search below) `lower-boom` keeps oscillating after "
+        "the stop with the valves held open, `lift-boom` degrades less and `lift-tilt` still "
         "improves.", "",
         "### (e) Open loop the B chamber falls to zero after the valves close; damping avoids it",
         "", "Lowest rod-side (B) and piston-side (A) pressure of the moving cylinder after t_stop "
@@ -356,11 +358,11 @@ def main():
         search, "",
         "Findings. With the old pump loop (kp = 0.3) a larger k_vib lowered `rms_late` but "
         "raised the oscillation *during* lifting and with it the first swing after the stop "
-        "(`lift` got worse): the vibration term reaches the pump only through the PI "
+        "(`lift-boom` got worse): the vibration term reaches the pump only through the PI "
         "(eq. 6.5), and with kp = 0.3 the delivered damping flow at the lifting mode's 8 Hz is "
         "a tenth of the demand, lagging 114 deg (beyond 90 deg it pumps energy in; ki = 20 "
         "lags 173 deg and limit-cycles). With kp = 1 the delivered flow at 8 Hz is 0.38 of the "
-        "demand at 83 deg, and the damping calms the motion too. `lift` was not a sign or "
+        "demand at 83 deg, and the damping calms the motion too. `lift-boom` was not a sign or "
         "valve-logic bug. At the new default, P_vib = 1 or 10 bar (thesis: a threshold, no "
         "value) and a 1 s hold instead of the thesis's 0.3 s change no metric by more than a "
         "few per cent, so the thesis's values stay. The new default kp = 1, "
@@ -373,7 +375,7 @@ def main():
         + ". The price: kp = 1 brakes harder when the command stops, so the open loop with "
         "kp = 1 has a larger first swing than with kp = 0.3 (rms_azimuth "
         + ", ".join(f"{n} {ch(off1, off03, n, 'rms_azimuth')}" for n in SEARCH_SCENARIOS)
-        + "). k_vib = 3e-10 damps a little more but `lower` limit-cycles at 4.5e-10; 2e-10 "
+        + "). k_vib = 3e-10 damps a little more but `lower-boom` limit-cycles at 4.5e-10; 2e-10 "
         "keeps a gain margin above 2 on the pump-motor lowering. kp = 2 damps no better.", "",
     ])
     path = pathlib.Path(__file__).with_name("experiments.md")
