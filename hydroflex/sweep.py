@@ -348,6 +348,7 @@ class ClosedLoop:
         own = model_initialization(model)
         kw = (dict(init=own["mode"], fix={**own["fix"], **init}, free=own["free"])
               if own["mode"] == "steady" else dict(init="start", start=init))
+        plant = {**sc.params, **(plant or {})} or None           # the scenario's own values
         return simulate_closed_loop(model, ctrl, self.t_end, self.dt, connect=connect,
                                     measure=measure, params=plant, controller_params=cparams,
                                     inputs={**sc.joystick, **sc.plant_inputs},
