@@ -119,13 +119,48 @@ def test_a_scenario_object_is_accepted_and_its_row_uses_its_own_horizon():
     real-time factor comes from the dataset's own t_end, not the named table."""
     sc = E.Scenario("probe", "a custom programme", 3.0, 1.0, {"j_tilt": ([0, 100], [0, 0])})
     assert E.scenario(sc) is sc
-    assert E.scenario("lower-fast") is E.EXTRA_SCENARIOS["lower-fast"]
-    assert "lower-fast" not in E.SCENARIOS                  # not in the open/damped table
+    assert E.scenario("lower-boom-fast") is E.EXTRA_SCENARIOS["lower-boom-fast"]
+    assert "lower-boom-fast" not in E.SCENARIOS             # not in the open/damped table
     metrics = {"rms_azimuth": 1e-5}
     ds = xr.Dataset(attrs=dict(machine="loader-prop", scenario="probe", damping=1, shaping=0,
                                metrics=json.dumps(metrics), wall_time_total=0.5, t_end=3.0))
     row = E.metrics_row(ds)
     assert row["scenario"] == "probe" and row["real_time_factor"] == pytest.approx(6.0)
+
+
+def test_scenarios_are_named_for_the_cylinder_they_drive():
+    """The thesis moves the load with the tilt cylinder only (ch. 8.1.2, 8.2): the *-tilt
+    scenarios drive the tilt joystick, the *-boom ones the lift joystick; the former names
+    of the lift-cylinder scenarios still resolve; lower-tilt-noramp is lower-tilt without
+    its ramp (ch. 8.1.2)."""
+    every = {**E.SCENARIOS, **E.EXTRA_SCENARIOS}
+    for name, sc in every.items():
+        if name.endswith(("-tilt", "-tilt-noramp", "-tilt-fast")):
+            assert set(sc.joystick) == {"j_tilt"}, name
+        elif "-boom" in name:
+            assert set(sc.joystick) == {"j_lift"}, name
+    for old, new in E.ALIASES.items():
+        assert E.scenario(old) is every[new] and old not in every
+    (t, v), (t0, v0) = E.scenario("lower-tilt").joystick["j_tilt"], \
+        E.scenario("lower-tilt-noramp").joystick["j_tilt"]
+    assert min(v) == min(v0) == -0.2 and t[2] - t[1] == pytest.approx(0.3) and t0[2] == t0[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["lower-tilt-noramp", "lower-tilt-fast"])
+def test_digital_tilt_lowering_scenarios_move_only_the_tilt_cylinder(name):
+    """Raw outputs: the new tilt-lowering scenarios retract the tilt cylinder by about the
+    commanded oil (the pump-motor's flow over the motion / A_a, within 20 %: valve opening
+    delays, the levelling cylinder on the same lines) and leave the lift cylinder where it
+    was (the levelling keeps it; < 1 mm)."""
+    ds = E.run_scenario("loader-digital", name, False)
+    t = ds.time.values
+    dx_tilt = float(ds["tilt_x"][-1] - ds["tilt_x"][0])
+    assert dx_tilt < -0.02
+    assert abs(float(ds["lift_x"][-1] - ds["lift_x"][0])) < 1e-3
+    assert 0 < ds["tilt_x"].values.min()                     # inside the stroke
+    oil = trapezoid(ds["Q_meas"].values[t >= 1.5], t[t >= 1.5])        # < 0: motoring
+    assert dx_tilt == pytest.approx(oil / CYLINDERS["tilt"]["A_a"], rel=0.2)
 
 
 def test_unknown_scenario_and_machine_are_named():
@@ -188,9 +223,10 @@ def test_cli_runs_a_scenario_and_prints_its_metrics(tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["lift", "lower"])
+@pytest.mark.parametrize("name", ["lift-boom", "lower-boom"])
 def test_digital_damping_lowers_the_oscillation_after_the_first_swing(name):
-    """Thesis ch. 8.2 on the lift motion: with the vibration term the residual after the first
+    """The thesis's finding of ch. 8.1.2 carried over to the lift cylinder (the boom, not a
+    thesis experiment): with the vibration term the residual after the first
     swing and the tyre motion are smaller than open loop (same pump loop, same command)."""
     off, on = (json.loads(E.run_scenario("loader-digital", name, d).attrs["metrics"])
                for d in (False, True))
@@ -203,7 +239,7 @@ def test_pump_motor_lowering_at_half_speed_stays_inside_the_displacement_limit()
     """Finding (d) as the model has it: lowering at -0.5 the pump-motor motors at about half
     displacement, the vibration term never drives eps_cmd to its limit, the supply never
     cavitates (it is held up by the boom's weight) and the damping still works."""
-    runs = {d: E.run_scenario("loader-digital", "lower-fast", d) for d in (False, True)}
+    runs = {d: E.run_scenario("loader-digital", "lower-boom-fast", d) for d in (False, True)}
     from hydroflex.machines.loader import HYDRAULICS
     q_full = HYDRAULICS["pm_V_max"] * 2000 / 60
     t = runs[True].time.values
@@ -214,3 +250,83 @@ def test_pump_motor_lowering_at_half_speed_stays_inside_the_displacement_limit()
     assert f["eps_saturated"] == 0.0 and f["p_supply_low"] == 0.0
     off, on = (json.loads(runs[d].attrs["metrics"]) for d in (False, True))
     assert on["rms_late"] < off["rms_late"]
+
+
+@pytest.mark.slow
+def test_digital_stand_by_holds_30_bar_against_the_pump_motor_leakage():
+    """Ch. 6.2 / fig. 8.17: stand-by 30 bar (above tank) with the valves closed.  On the raw
+    supply pressure of a run whose valves never open (added-mass, no damping): within 1 bar
+    of 30 bar from 1 s on.  Without the pressure loop's integrator the proportional loop
+    settles where kp_p*(30 bar - p)*Q_full makes up the leakage C_leak*p, i.e. at
+    p = 30 bar/(1 + C_leak/(kp_p*Q_full)) = 24 bar: checked too, so the test can fail."""
+    from hydroflex.machines.loader import HYDRAULICS as H
+    ds = E.run_scenario("loader-digital", "added-mass", False)
+    t = ds.time.values
+    gauge = (ds["p_supply"].values - H["tank_p"]) / 1e5
+    assert float(np.max(np.maximum(ds["digital.lift_logic.open"].values,
+                                   ds["digital.tilt_logic.open"].values))) == 0.0
+    assert np.all(np.abs(gauge[t >= 1.0] - 30.0) < 1.0)
+    assert np.all(np.abs(gauge[t >= t[-1] - 1.0] - 30.0) < 0.05)     # settled: the I-term
+    p_only = E.run_scenario("loader-digital", "added-mass", False,
+                            controller_params={"pump.ki_p": 0.0})
+    kp_q = 1e-8 * H["pm_V_max"] * 2000 / 60                  # kp_p*Q_full [m^3/(s.Pa)]
+    droop = 30.0 / (1 + H["pm_C_leak"] / kp_q)
+    late = (p_only["p_supply"].values[t >= t[-1] - 1.0] - H["tank_p"]) / 1e5
+    assert late.mean() == pytest.approx(droop, abs=0.3)
+
+
+@pytest.mark.slow
+def test_pump_motor_lowering_saturates_with_small_tilt_valves_and_damping_fails():
+    """Fig. 8.22 on raw outputs.  Tilt lowering at -0.5 (30 l/min asked of the pump-motor):
+    with the default DFCUs (20 mm^2 a path) gravity pushes the oil out, the supply stays
+    above the pump-motor's filling pressure, eps_cmd stays near 0.5 and the damping cuts the
+    late residual.  With the tilt DFCUs at 0.45 of that size the P-A path cannot pass 30 l/min
+    on the load's pressure: the supply sits below p_fill (the inlet limits the flow) for most
+    of the motion, the flow falls short of the command, the flow loop drives eps_cmd to -1
+    "for nothing", and the damping changes the late residual by less than 10 %."""
+    from hydroflex.machines.loader import HYDRAULICS as H
+    q_ref = 0.5 * H["pm_V_max"] * 2000 / 60
+    runs = {(name, d): E.run_scenario("loader-digital", name, d)
+            for name in ("lower-tilt-fast", "lower-tilt-fast-small-valves") for d in (False, True)}
+    late = {k: json.loads(ds.attrs["metrics"])["rms_late"] for k, ds in runs.items()}
+    t = runs["lower-tilt-fast", True].time.values
+    motion = (t >= 2.5) & (t <= 4.0)                          # after the 0.3 s ramp
+    for (name, d), ds in runs.items():
+        eps = ds["digital.eps_cmd"].values[motion]
+        q = ds["Q_meas"].values[motion]
+        starved = np.mean(ds["p_supply"].values[motion] < H["pm_p_fill"])
+        assert np.all(ds["p_supply"].values > H["pm_p_cav"])   # never below cavitation
+        if name == "lower-tilt-fast":
+            assert np.abs(eps).max() < 0.7 and starved == 0.0
+            assert -q.mean() == pytest.approx(q_ref, rel=0.05)
+        else:
+            assert np.mean(eps <= -0.999) > 0.5 and starved > 0.9
+            assert -q.mean() < 0.85 * q_ref
+    assert late["lower-tilt-fast", True] < 0.8 * late["lower-tilt-fast", False]
+    small = "lower-tilt-fast-small-valves"
+    assert late[small, True] == pytest.approx(late[small, False], rel=0.1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["added-mass", "impulse"])
+def test_digital_vibration_detection_opens_the_valves_from_rest(name):
+    """Ch. 6.2: the vibration detection "can ... open the valves".  Raw outputs of the
+    external-load scenarios (joysticks at zero throughout): with damping off the valves stay
+    closed; with damping on the tilt paths open within 0.1 s of the load arriving, close
+    again once the vibration has died out (before the end of the run), and the boom's motion
+    differs from the open-loop run (the tyre motion is smaller)."""
+    runs = {d: E.run_scenario("loader-digital", name, d) for d in (False, True)}
+    t = runs[True].time.values
+    t_load = 2.0
+    opened = lambda ds: np.maximum(ds["digital.lift_logic.open"].values,
+                                   ds["digital.tilt_logic.open"].values) > 0.5
+    assert not opened(runs[False]).any()
+    on = opened(runs[True])
+    assert on.any() and not on[t < t_load].any()
+    assert t[on][0] < t_load + 0.1 and t[on][-1] < t[-1] - 1.0
+    assert np.all(runs[True]["digital.eps_cmd"].values[on] > -1)    # Q_ref = 0: vib term only
+    az_diff = np.abs(runs[True]["azimuth"].values - runs[False]["azimuth"].values)
+    assert az_diff.max() > 0.1 * np.abs(runs[False]["azimuth"].values - runs[False]["azimuth"]
+                                        .values[0]).max()
+    off_m, on_m = (json.loads(runs[d].attrs["metrics"]) for d in (False, True))
+    assert on_m["rms_tyre_front"] < off_m["rms_tyre_front"]

@@ -98,6 +98,17 @@ GEOMETRY = {
     "stab_eye": (0.37, -0.16),           # boom frame
 }
 
+def pair_friction(Fs, Fc, kv, vs):
+    """Friction of a parallel pair modelled as one cylinder, from the values of ONE cylinder
+    (Table 4.4: F_s, F_c [N], k_v [N s/m], v_s [m/s]; k_tanh = 4000 s/m, i = 2 for all).
+
+    Table 4.4 gives each cylinder's own friction; the planar model joins the two cylinders of
+    a pair into one of twice the area (as it joins two tyres into one of twice the
+    stiffness), both rods move at the same velocity, so the pair's friction force is the sum
+    of two: F_s, F_c and k_v doubled, the Stribeck velocity v_s (a velocity) unchanged."""
+    return dict(Fs=2 * Fs, Fc=2 * Fc, kv=2 * kv, vs=vs)
+
+
 CYLINDERS = {
     # Bores and strokes chosen for a 4 t compact loader (not given by the thesis); each
     # keeps the cylinder inside its stroke over the scenarios (checked in the tests).
@@ -107,12 +118,12 @@ CYLINDERS = {
     # with the 100 kg tip load at 46 bar piston side (39 bar without it; 200 bar relief:
     # ~2.5 t at the tool pin). The 40 mm rod keeps a buckling margin of 2 at 1.64 m extended.
     "lift": dict(A_a=2 * math.pi / 4 * 0.056 ** 2, A_b=2 * math.pi / 4 * (0.056 ** 2 - 0.040 ** 2),
-                 stroke=0.72, L0=0.92, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.015)),
+                 stroke=0.72, L0=0.92, friction=pair_friction(Fs=1500, Fc=1000, kv=1500, vs=0.015)),
     # tilt: 2 x (70/40 mm), stroke 0.27 m = tool -30..+56 deg relative to the boom (the
     # 185 mm bar arm turns through 0.37 m at most); 0.19 m/rad at carry, holds the tool
     # at 26 bar piston side (the real machine's tilt: close to 30 bar, ch. 8)
     "tilt": dict(A_a=2 * math.pi / 4 * 0.070 ** 2, A_b=2 * math.pi / 4 * (0.070 ** 2 - 0.040 ** 2),
-                 stroke=0.27, L0=0.55, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
+                 stroke=0.27, L0=0.55, friction=pair_friction(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
     # stabilizer: 2 x (50/28 mm), stroke 0.52 m (covers the lift's range with 8 mm to spare at
     # each end). Its piston chamber is joined to the tilt piston chamber: lifting the boom
     # extends it by 0.381 m/rad while the tool stays level only if the tilt cylinder retracts
@@ -121,9 +132,8 @@ CYLINDERS = {
     # gives 3.93e-3 m^2, 1.4 % more (the tool drops 0.014 rad per rad of boom lift at carry).
     # Rod 28 mm: rod/piston side area ratio 0.69, close to the tilt's 0.67.
     "stab": dict(A_a=2 * math.pi / 4 * 0.050 ** 2, A_b=2 * math.pi / 4 * (0.050 ** 2 - 0.028 ** 2),
-                 stroke=0.52, L0=0.755, friction=dict(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
+                 stroke=0.52, L0=0.755, friction=pair_friction(Fs=1500, Fc=1000, kv=1500, vs=0.030)),
 }
-# friction: Table 4.4 (F_s, F_c, k_v, v_s; k_tanh = 4000, i = 2 for all)
 
 
 def _rot(a, u, v):
@@ -297,6 +307,12 @@ HYDRAULICS = {
     # thesis found its pump model lacked it); DFCUs of 5 binary-coded seat valves,
     # A1 = 0.65 mm^2, so 31*A1 = 20 mm^2: 41 l/min at 10 bar, as one proportional edge
     "pm_V_max": 30e-6, "pm_C_leak": 2.5e-12,
+    # pump-motor limits (components.valves.PumpMotor): the thesis gives neither. Displacement
+    # -1..1: a symmetric over-centre unit (its motoring limit is the uncertain parameter of
+    # the saturation sweep in docs/experiments.md); inlet filling: full above 0.8 bar
+    # absolute (the minimum inlet pressure of axial-piston datasheets), none at 0.2 bar
+    # (cavitation), so motoring cannot take more oil out of the supply than the load pushes in
+    "pm_eps_min": -1.0, "pm_eps_max": 1.0, "pm_p_fill": 0.8e5, "pm_p_cav": 0.2e5,
     "dfcu_n": 5, "dfcu_A1": 6.5e-7, "dfcu_T_sw": 0.01,
 }
 
@@ -399,7 +415,8 @@ def loader_digital():
     A, tip = build_mechanics(s)
     dfcu = dict(n=H["dfcu_n"], A1=H["dfcu_A1"], T_sw=H["dfcu_T_sw"])
     s.add(tank=Tank(p=H["tank_p"]),
-          pump=PumpMotor(V_max=H["pm_V_max"], C_leak=H["pm_C_leak"]),
+          pump=PumpMotor(V_max=H["pm_V_max"], C_leak=H["pm_C_leak"], eps_min=H["pm_eps_min"],
+                         eps_max=H["pm_eps_max"], p_fill=H["pm_p_fill"], p_cav=H["pm_p_cav"]),
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"]}),
           relief=ReliefValve(p_crack=H["relief_p"]),
           lift_valves=DigitalValveSystem4(**dfcu), tilt_valves=DigitalValveSystem4(**dfcu))
