@@ -275,7 +275,8 @@ class Cylinder(OilParams, Component):
     d_stop = Param(1e5, unit="N.s/m", min=0, doc="end-stop damping")
     w_stop = Param(1e-3, unit="m", min=1e-9, doc="end-stop contact transition depth")
 
-    x = Var(0.0, unit="m", doc="stroke position (0 = fully retracted)", nominal=0.1)
+    x = Var(0.0, unit="m", min=0, max="stroke", doc="stroke position (0 = fully retracted)",
+            nominal=0.1)
     v = Var(0.0, unit="m/s", doc="stroke velocity", nominal=0.1)
     p_a = Var(P_ATM, unit="Pa", min=0, nominal=1e6, doc="chamber A pressure")
     p_b = Var(P_ATM, unit="Pa", min=0, nominal=1e6, doc="chamber B pressure")

@@ -19,6 +19,9 @@ def parse_assignments(items, option="--set", many=False):
         if not sep or not path.strip():
             raise ModelError(f"{option} expects PATH={'v1,v2,...' if many else 'VALUE'}, got "
                              f"{item!r}")
+        if path.strip() in out:
+            raise ModelError(f"{option} {path.strip()} is given twice; give it once"
+                             + (" with all its values (PATH=v1,v2,...)" if many else ""))
         try:
             if many and text.count(":") == 2:           # lo:hi:n, n values evenly spaced
                 lo, hi, num = text.split(":")
@@ -34,13 +37,27 @@ def parse_assignments(items, option="--set", many=False):
 
 
 def _read_inputs(path):
-    """An input table: CSV with a ``time`` column and one column per input path."""
+    """An input table: CSV with a ``time`` column and one column per input path; every cell a
+    finite number (ModelError naming the column and the line of the file otherwise)."""
     import pandas as pd
-    table = pd.read_csv(path)
+    try:
+        table = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except (OSError, ValueError) as err:
+        raise ModelError(f"--input {path}: {' '.join(str(err).split())}") from None
     if "time" not in table.columns:
         raise ModelError(f"input table {path}: needs a 'time' column")
-    t = table["time"].to_numpy(float)
-    return {c: (t, table[c].to_numpy(float)) for c in table.columns if c != "time"}
+    columns = {}
+    for c in table.columns:
+        text = table[c].str.strip()
+        values = pd.to_numeric(text, errors="coerce").to_numpy(float)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            k = int(bad[0])
+            raise ModelError(f"--input {path}: column {c!r}, row {k} (line {k + 2} of the file): "
+                             f"{text.iloc[k]!r} is not a finite number")
+        columns[c] = values
+    t = columns.pop("time")
+    return {c: (t, v) for c, v in columns.items()}
 
 
 def cmd_models(args):
@@ -56,13 +73,15 @@ def cmd_describe(args):
 
 
 def cmd_simulate(args):
+    from .atomic import check_output
     from .models import load_model
-    from .results import write
+    from .results import RESULT_SUFFIXES, write
     from .simulate import simulate
     if args.scenario:
         return _simulate_scenario(args)
     if args.damping or args.shaping:
         raise ModelError("--damping and --shaping go with --scenario")
+    check_output(args.out, "--out", suffixes=RESULT_SUFFIXES)
     model = load_model(args.model)
     params = parse_assignments(args.set)
     inputs = _read_inputs(args.input) if args.input else None
@@ -77,10 +96,12 @@ def _simulate_scenario(args):
     """``hydroflex simulate MODEL --scenario NAME [--damping on|off] [--shaping]``."""
     import json
 
+    from .atomic import check_output
     from .experiments import METRIC_UNITS, run_scenario
-    from .results import write
-    if args.input or args.t_end or args.dt:
+    from .results import RESULT_SUFFIXES, write
+    if args.input or args.t_end is not None or args.dt is not None:
         raise ModelError("--scenario sets the inputs and the horizon; drop --input/--t-end/--dt")
+    check_output(args.out, "--out", suffixes=RESULT_SUFFIXES)
     ds = run_scenario(args.model, args.scenario, (args.damping or "on") == "on", args.shaping,
                       params=parse_assignments(args.set) or None)
     out = write(ds, args.out)
@@ -93,8 +114,10 @@ def _simulate_scenario(args):
 
 
 def cmd_draw(args):
+    from .atomic import check_output
     from .draw import NoFramesError, draw
     from .models import load_model
+    check_output(args.out, "--out", suffixes=DRAW_SUFFIXES)
     model = load_model(args.model)
     try:
         draw(model, time=args.time, out=args.out, title=f"{args.model} at t = {args.time:g} s")
@@ -104,13 +127,43 @@ def cmd_draw(args):
 
 
 def cmd_demo(args):
+    from .atomic import check_output
     from .demo import run_demo
-    run_demo(Path(args.out))
+    run_demo(check_output(args.out, "--out", directory=True))
 
 
 def cmd_bench(args):
+    from .atomic import check_output
     from .bench.suite import run
+    if args.json:
+        check_output(args.json, "--json")
     run(quick=args.quick, json_path=args.json, cases=args.case or None)
+
+
+DRAW_SUFFIXES = (".png", ".svg", ".pdf")
+# options that take a number: "--dt -1e-3" reaches argparse as "--dt=-1e-3" (argparse would
+# take "-1e-3" for an option and say the number is missing)
+NUMBER_OPTIONS = ("--t-end", "--dt", "--rtol", "--atol", "--time", "--cs-step", "--workers")
+
+
+def join_negative_numbers(argv):
+    """``[..., "--dt", "-1e-3", ...]`` -> ``[..., "--dt=-1e-3", ...]`` for NUMBER_OPTIONS."""
+    out = []
+    for arg in argv:
+        if out and out[-1] in NUMBER_OPTIONS and arg.startswith("-"):
+            try:
+                float(arg)
+            except ValueError:
+                pass
+            else:
+                out[-1] = f"{out[-1]}={arg}"
+                continue
+        out.append(arg)
+    return out
+
+
+def _one_line_warning(message, category, filename, lineno, line=None):
+    return f"hydroflex: {category.__name__}: {' '.join(str(message).split())}\n"
 
 
 def build_parser():
@@ -160,21 +213,27 @@ def build_parser():
 
 
 def main(argv=None):
+    import warnings
     args = None
+    argv = join_negative_numbers(sys.argv[1:] if argv is None else list(argv))
+    format_warning = warnings.formatwarning
+    warnings.formatwarning = _one_line_warning      # a warning is one line, as an error is
     try:
         args = build_parser().parse_args(argv)
         args.func(args)
     except (ModelError, ValueError) as err:
         print(f"hydroflex: error: {err}", file=sys.stderr)
         return 2
-    except RuntimeError as err:          # solver failures (SimulationError) and the like
-        print(f"hydroflex: error: {err}", file=sys.stderr)
+    except (RuntimeError, OSError) as err:   # solver failures (SimulationError), a full disk
+        print(f"hydroflex: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         out = getattr(args, "out", None) if getattr(args, "command", None) == "sweep" else None
         print("hydroflex: interrupted" + (f"; finished chunks are kept in {out}, rerun the same "
                                           "command to resume" if out else ""), file=sys.stderr)
         return 130
+    finally:
+        warnings.formatwarning = format_warning
     return 0
 
 

@@ -58,6 +58,8 @@ class FlatVar:
     state_priority: int = 0
     level: int = 0                  # 0: the model's variable, k: its k-th derivative
     base: int = -1                  # index of the level-0 variable of this family
+    min_param: str | None = None    # a bound that is a parameter: its path (min, max: its
+    max_param: str | None = None    # value at compile time, for the FMU and the checks)
 
     @property
     def scale(self) -> float:
@@ -116,7 +118,8 @@ class Flat:
 
     def _register(self, vi: VarInstance, kind=None):
         fv = FlatVar(vi.path, vi.sym, vi.unit, vi.doc, float(vi.start), vi.start_given,
-                     vi.min, vi.max, vi.decl.nominal, kind or vi.kind, vi.decl.state_priority)
+                     vi.min, vi.max, vi.decl.nominal, kind or vi.kind, vi.decl.state_priority,
+                     min_param=vi.min_param, max_param=vi.max_param)
         {"parameter": self.params, "input": self.inputs}.get(fv.kind, self.vars).append(fv)
         self.by_sym[vi.sym.name()] = fv
         if vi.der_sym is not None:
@@ -222,6 +225,13 @@ def _close_paths(path: str, paths: list[str], n: int = 6) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- compiled model
+def check_param_map(params):
+    """TypeError unless ``params`` is None or a mapping {path: value}."""
+    if params is not None and not hasattr(params, "items"):
+        raise TypeError(f"params must be a mapping {{path: value}}, not {type(params).__name__} "
+                        f"({str(params)[:80]}); e.g. params={{'orifice.A': 2e-5}}")
+
+
 @dataclass
 class CompiledModel:
     """``der(x) = ode``, ``0 = alg``; every variable as an expression of (t, x, z, u, p)."""
@@ -265,6 +275,7 @@ class CompiledModel:
         """Parameter vector with ``{path: value}`` overrides, each checked against its bounds."""
         from .core import _check_number
         values = np.array([fv.start for fv in self.params], dtype=float)
+        check_param_map(overrides)
         for path, v in (overrides or {}).items():
             i = self.param_index(path)
             values[i] = _check_number(f"parameter {path}", v, self.params[i].min,

@@ -78,7 +78,10 @@ class Declaration:
 
 
 class Var(Declaration):
-    """A continuous-time unknown: start value [unit], bounds, nominal, description."""
+    """A continuous-time unknown: start value [unit], bounds, nominal, description.
+
+    A bound may name a parameter of the same component (``max="stroke"``): the bound is
+    then that parameter's value in each run, as Modelica's ``x(max = stroke)``."""
 
 
 class Param(Declaration):
@@ -113,8 +116,25 @@ class VarInstance:
 
     unit = property(lambda self: self.decl.unit)
     doc = property(lambda self: self.decl.doc)
-    min = property(lambda self: self.decl.min)
-    max = property(lambda self: self.decl.max)
+    min = property(lambda self: self._bound(self.decl.min))
+    max = property(lambda self: self._bound(self.decl.max))
+    min_param = property(lambda self: self._bound_param(self.decl.min))
+    max_param = property(lambda self: self._bound_param(self.decl.max))
+
+    def _bound(self, bound):
+        """A bound as a number: a parameter's bound is its current value."""
+        return self._bound_param_instance(bound).value if isinstance(bound, str) else bound
+
+    def _bound_param_instance(self, name):
+        param = self.owner._decls.get(name)
+        if param is None or param.kind != "parameter":
+            raise ModelError(f"{type(self.owner).__name__}.{self.local}: its bound {name!r} is "
+                             "not a parameter of the component")
+        return param
+
+    def _bound_param(self, bound):
+        """The path of the parameter a bound names (None for a number or no bound)."""
+        return self._bound_param_instance(bound).path if isinstance(bound, str) else None
 
     @property
     def path(self) -> str:

@@ -10,6 +10,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from .atomic import atomic_write, check_output
+from .results import to_netcdf
+
 SIGNALS = [("azimuth", 1e3, "mrad", "boom bending (azimuth)"),
            ("tilt_v", 1e3, "mm/s", "tilt cylinder velocity"),
            ("tilt_pB", 1e-5, "bar", "tilt rod-side pressure"),
@@ -34,14 +37,14 @@ def plot_overlay(runs, path, title):
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     return path
 
 
 def run_demo(out: Path, scenario: str = "lift-tilt"):
     from . import experiments as E
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output(out, "out", directory=True)
     rows, files, sizes = [], [], []
     for machine in E.MACHINES:
         t0 = time.perf_counter()
@@ -53,7 +56,7 @@ def run_demo(out: Path, scenario: str = "lift-tilt"):
         runs = {damping: found[machine, scenario, damping] for damping in (False, True)}
         for damping, ds in runs.items():
             nc = out / f"{machine}_{scenario}_{'on' if damping else 'off'}.nc"
-            ds.to_netcdf(nc)
+            to_netcdf(ds, nc)
             files.append(nc.name)
         png = plot_overlay(runs, out / f"{machine}_{scenario}.png",
                            f"{machine}, {scenario}: {E.SCENARIOS[scenario].description}")
@@ -64,6 +67,7 @@ def run_demo(out: Path, scenario: str = "lift-tilt"):
              "Metrics after the command stops (hydroflex.experiments); RTF: simulated time / "
              "wall time of the closed-loop run.", "", "files: " + ", ".join(files)]
     text = "\n".join(lines)
-    (out / "summary.md").write_text(text + "\n")
+    with atomic_write(out / "summary.md") as tmp:
+        tmp.write_text(text + "\n")
     print(text)
     return rows

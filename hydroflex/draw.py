@@ -29,10 +29,10 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_write, check_output
 from .core import Component, ModelError
 
 KINDS = ("cylinder", "tyre", "beam", "bar", "body", "pointmass", "link", "revolute",
@@ -172,6 +172,8 @@ def result_for_drawing(model, time=0.0):
     from .simulate import simulate
     de = model.__dict__.get("default_experiment", {}) if isinstance(model, Component) \
         else dict(model.default_experiment)
+    if not math.isfinite(time):
+        raise ModelError(f"time = {time}: must be a finite number of seconds")
     if time > 0:
         n = max(1, math.ceil(time / float(de.get("dt", 1e-3)) - 1e-9))
         t_end, dt = float(time), float(time) / n
@@ -304,6 +306,8 @@ def draw(model_or_dataset, ax=None, time=0.0, out=None, title=None, *, labels=Tr
     Raises NoFramesError (a ModelError) for a model without planar frames.
     """
     source = model_or_dataset
+    if out is not None:                     # before the simulation it may need
+        check_output(out, "out")
     if hasattr(source, "data_vars"):
         ds, name = source, source.attrs.get("model", "result")
         kinds = planar_parts(ds)
@@ -360,7 +364,7 @@ def draw(model_or_dataset, ax=None, time=0.0, out=None, title=None, *, labels=Tr
     if legend:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     if out is not None:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        ax.figure.savefig(out, dpi=150, bbox_inches="tight")
+        with atomic_write(out) as tmp:
+            ax.figure.savefig(tmp, dpi=150, bbox_inches="tight")
     return ax
 

@@ -1,10 +1,18 @@
-"""Result writers for the xarray Datasets that :func:`hydroflex.simulate` returns."""
+"""Result writers for the xarray Datasets that :func:`hydroflex.simulate` returns.
+
+Every file is written to a temporary name beside it and renamed into place
+(:func:`hydroflex.atomic.atomic_write`), so a failed write keeps an earlier result.
+"""
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
 import xarray as xr
+
+from .atomic import atomic_write
+
+RESULT_SUFFIXES = (".csv", ".nc")
 
 
 def output_names(ds: xr.Dataset) -> list[str]:
@@ -16,19 +24,32 @@ def output_names(ds: xr.Dataset) -> list[str]:
 def to_csv(ds: xr.Dataset, path, variables=None) -> Path:
     """CSV with a ``time`` column and one column per output (or per listed variable)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     cols = list(variables) if variables else output_names(ds)
-    ds[cols].to_dataframe().to_csv(path, float_format="%.10g")
+    frame = ds[cols].to_dataframe()
+    with atomic_write(path) as tmp:
+        frame.to_csv(tmp, float_format="%.10g")
+    return path
+
+
+def to_netcdf(ds: xr.Dataset, path) -> Path:
+    """netCDF of the whole Dataset."""
+    path = Path(path)
+    with atomic_write(path) as tmp:
+        ds.to_netcdf(tmp)
+    return path
+
+
+def check_format(path) -> Path:
+    """The result format by the file's suffix (ValueError for any but .csv and .nc)."""
+    path = Path(path)
+    if path.suffix not in RESULT_SUFFIXES:
+        raise ValueError(f"unknown result format {path.suffix!r}: use .csv or .nc")
     return path
 
 
 def write(ds: xr.Dataset, path, variables=None) -> Path:
     """Write ``.csv`` (outputs) or ``.nc`` (everything) by the file's suffix."""
-    path = Path(path)
+    path = check_format(path)
     if path.suffix == ".nc":
-        path.parent.mkdir(parents=True, exist_ok=True)
-        ds.to_netcdf(path)
-        return path
-    if path.suffix == ".csv":
-        return to_csv(ds, path, variables)
-    raise ValueError(f"unknown result format {path.suffix!r}: use .csv or .nc")
+        return to_netcdf(ds, path)
+    return to_csv(ds, path, variables)

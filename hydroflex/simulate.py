@@ -13,6 +13,7 @@ output grid to have them exactly.
 from __future__ import annotations
 
 import json
+import os
 import time as _time
 import warnings
 
@@ -20,7 +21,7 @@ import casadi as ca
 import numpy as np
 import xarray as xr
 
-from .compile import CompiledModel, compile_model
+from .compile import CompiledModel, check_param_map, compile_model
 from .core import Component, ModelError
 from .initialize import initial_point
 from .vectorized import VectorFunction
@@ -43,9 +44,15 @@ def _input_table(path, spec, grid):
     """Values of one input at the grid points: (left limits, right limits)."""
     if callable(spec):
         v = np.array([float(spec(t)) for t in grid])
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            raise ModelError(f"input {path}: its function gave {v[bad[0]]} at t = "
+                             f"{grid[bad[0]]:g} s; inputs must be finite")
         return v, v
     if np.isscalar(spec):
         v = np.full(grid.size, float(spec))
+        if not np.isfinite(float(spec)):
+            raise ModelError(f"input {path}: {float(spec)} is not a finite number")
         return v, v
     hold = False
     if isinstance(spec, dict):
@@ -55,7 +62,14 @@ def _input_table(path, spec, grid):
         t, v = spec
     t = np.asarray(t, float)
     v = np.asarray(v, float)
-    if t.ndim != 1 or t.shape != v.shape or t.size == 0 or np.any(np.diff(t) < 0):
+    if t.ndim != 1 or t.shape != v.shape or t.size == 0:
+        raise ModelError(f"input {path}: expected equally long increasing time and value arrays")
+    for name, a in (("time", t), ("value", v)):
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise ModelError(f"input {path}: row {bad[0]} of its table has the {name} "
+                             f"{a[bad[0]]}; times and values must be finite")
+    if np.any(np.diff(t) < 0):
         raise ModelError(f"input {path}: expected equally long increasing time and value arrays")
     if hold:
         idx = np.searchsorted(t, grid, side="right") - 1
@@ -261,11 +275,35 @@ def _dataset(model, grid, X, Z, U, p, meta, everything=True):
     for k, (name, unit, doc) in enumerate(model.outputs):
         data[name] = ("time", Y[k], {"units": unit, "long_name": doc or name, "output": 1})
     ds = xr.Dataset(data, coords={"time": ("time", grid, {"units": "s"})})
-    ds.attrs["_bounds_violations"] = json.dumps(_bounds_violations(model, grid, V) if nv else [])
+    ds.attrs["_bounds_violations"] = json.dumps(_bounds_violations(model, grid, V, p)
+                                                if nv else [])
     ds.attrs.update(model=model.name, outputs=json.dumps([o[0] for o in model.outputs]),
                     parameters=json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
                     **meta)
     return ds
+
+
+def variable_bounds(model, p=None):
+    """(lo, hi) arrays over ``model.variables`` (-inf/inf where unbounded); a bound that is a
+    parameter (``Var(max="stroke")``) takes its value in the parameter vector ``p``."""
+    key = ("bound_plan",)
+    if key not in model.cache:
+        def where(path):
+            try:
+                return model.param_index(path) if path else None
+            except ModelError:
+                return None
+        model.cache[key] = [(where(fv.min_param), where(fv.max_param))
+                            for fv in model.variables]
+    lo = np.array([-np.inf if fv.min is None else fv.min for fv in model.variables], float)
+    hi = np.array([np.inf if fv.max is None else fv.max for fv in model.variables], float)
+    if p is not None:
+        for k, (i_lo, i_hi) in enumerate(model.cache[key]):
+            if i_lo is not None:
+                lo[k] = p[i_lo]
+            if i_hi is not None:
+                hi[k] = p[i_hi]
+    return lo, hi
 
 
 def _diagnose(model, t, x, z, u, p):
@@ -273,9 +311,10 @@ def _diagnose(model, t, x, z, u, p):
     args = (t, x, z, u, p)
     vals = np.asarray(model.function("vars")(*args)).ravel()
     bad = [fv.path for fv, v in zip(model.variables, vals) if not np.isfinite(v)]
-    out = [f"{fv.path} = {v:.4g} outside [{fv.min}, {fv.max}]"
-           for fv, v in zip(model.variables, vals) if np.isfinite(v) and
-           ((fv.min is not None and v < fv.min) or (fv.max is not None and v > fv.max))]
+    lo, hi = variable_bounds(model, np.asarray(p, float).ravel())
+    out = [f"{fv.path} = {v:.4g} outside [{lo[k]:g}, {hi[k]:g}]"
+           for k, (fv, v) in enumerate(zip(model.variables, vals))
+           if np.isfinite(v) and (v < lo[k] or v > hi[k])]
     xdot = np.asarray(model.function("ode")(*args)).ravel()
     bad += [f"der({fv.path})" for fv, v in zip(model.states, xdot) if not np.isfinite(v)]
     # the states changing fastest relative to their size: where a blow-up or stiffness sits
@@ -285,19 +324,20 @@ def _diagnose(model, t, x, z, u, p):
     return bad, out, fast
 
 
-def _bounds_violations(model, grid, V):
-    """[(path, time, value)] for the first excursion of each variable outside [min, max]."""
+def _bounds_violations(model, grid, V, p=None):
+    """[(path, time, value, lo, hi)] for the first excursion of each variable outside its
+    [min, max] (parameter bounds at their values in ``p``)."""
     out = []
+    lo_all, hi_all = variable_bounds(model, p)
     for k, fv in enumerate(model.variables):
-        if fv.min is None and fv.max is None:
+        lo, hi = lo_all[k], hi_all[k]
+        if lo == -np.inf and hi == np.inf:
             continue
         v = V[k]
-        lo = fv.min if fv.min is not None else -np.inf
-        hi = fv.max if fv.max is not None else np.inf
         viol = (v < lo - 1e-9 * max(1, abs(lo))) | (v > hi + 1e-9 * max(1, abs(hi)))
         if viol.any():
             i = int(np.argmax(viol))
-            out.append((fv.path, float(grid[i]), float(v[i])))
+            out.append((fv.path, float(grid[i]), float(v[i]), float(lo), float(hi)))
     return out
 
 
@@ -306,11 +346,106 @@ def _check_bounds(model, ds):
 
 
 def _warn_bounds(model, violations):
-    """A BoundsWarning per (path, time, value) of :func:`_bounds_violations`."""
-    for path, t, v in violations:
-        fv = model.variables[[f.path for f in model.variables].index(path)]
-        warnings.warn(f"{model.name}: {path} left [{fv.min}, {fv.max}] at t = {t:.6g} s "
-                      f"(value {v:.6g} {fv.unit})", BoundsWarning, stacklevel=3)
+    """A BoundsWarning per (path, time, value, lo, hi) of :func:`_bounds_violations`, as a
+    Modelica tool asserts on a variable leaving its declared range."""
+    index = {f.path: f for f in model.variables}
+    for path, t, v, lo, hi in violations:
+        fv = index[path]
+        names = [f"{side} = {q}" for side, q in (("min", fv.min_param), ("max", fv.max_param))
+                 if q]
+        warnings.warn(f"{model.name}: {path} left [{lo:g}, {hi:g}] {fv.unit} at t = {t:.6g} s "
+                      f"(value {v:.6g} {fv.unit}{'; ' + ', '.join(names) if names else ''})",
+                      BoundsWarning, stacklevel=3)
+
+
+# ----------------------------------------------------------------------------- checks up front
+def output_steps(t_end, dt, t0=0.0) -> int:
+    """The number of output steps from t0 to t_end; ModelError unless t0, t_end and dt are
+    finite, dt > 0, t_end > t0 and t_end - t0 a whole number of dt."""
+    for name, v in (("t_end", t_end), ("dt", dt), ("t0", t0)):
+        if not np.isfinite(v):
+            raise ModelError(f"{name} = {v}: must be a finite number of seconds")
+    if not (t_end > t0 and dt > 0):
+        raise ModelError(f"need t_end > t0 and dt > 0 (got t0={t0}, t_end={t_end}, dt={dt})")
+    n = int(round((t_end - t0) / dt))
+    if n < 1 or abs(n * dt - (t_end - t0)) > 1e-9 * max(1.0, t_end):
+        raise ModelError(f"t_end - t0 = {t_end - t0:g} s is not a whole number of dt = {dt:g} s")
+    return n
+
+
+def check_tolerances(rtol, atol):
+    """ModelError unless 0 < rtol < 1 and atol > 0, both finite numbers."""
+    for name, v, hi in (("rtol", rtol, 1.0), ("atol", atol, np.inf)):
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise ModelError(f"{name} must be a number, not {v!r}") from None
+        if not (np.isfinite(v) and 0 < v < hi):
+            raise ModelError(f"{name} = {v:g}: the {'relative' if name == 'rtol' else 'absolute'}"
+                             f" tolerance must be a finite number > 0"
+                             + (" and < 1" if name == "rtol" else ""))
+
+
+def available_memory() -> int:
+    """Bytes this process may still allocate: the smallest of the memory the system has
+    available (MemAvailable), the cgroup's limit less its use, and the address-space limit
+    (RLIMIT_AS) less the process's size."""
+    found = []
+    try:
+        with open("/proc/meminfo") as f:
+            found += [int(line.split()[1]) * 1024 for line in f
+                      if line.startswith("MemAvailable:")]
+    except OSError:
+        pass
+    if not found:
+        try:
+            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError, AttributeError):
+            pass
+    try:
+        limit = open("/sys/fs/cgroup/memory.max").read().strip()
+        if limit != "max":
+            found.append(int(limit) - int(open("/sys/fs/cgroup/memory.current").read()))
+    except (OSError, ValueError):
+        pass
+    try:
+        import resource
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft != resource.RLIM_INFINITY:
+            size = 0
+            with open("/proc/self/status") as f:
+                size = next((int(line.split()[1]) * 1024 for line in f
+                             if line.startswith("VmSize:")), 0)
+            found.append(soft - size)
+    except (ImportError, OSError, ValueError):
+        pass
+    return max(0, min(found)) if found else 2 ** 62
+
+
+def _size(nbytes) -> str:
+    for unit, f in (("TiB", 2 ** 40), ("GiB", 2 ** 30), ("MiB", 2 ** 20)):
+        if nbytes >= f:
+            return f"{nbytes / f:.3g} {unit}"
+    return f"{nbytes / 2 ** 10:.3g} KiB"
+
+
+def result_bytes(model, n_points, everything=True) -> int:
+    """An estimate of the memory a run of ``n_points`` output points holds at once [bytes]:
+    the states and algebraics (and the solver's copy of them), every variable (with
+    ``everything``) and output, the input profile, the grid, 8 bytes a value."""
+    nx, nz, nu = model.x.numel(), model.z.numel(), model.u.numel()
+    rows = 2 * (nx + nz) + (len(model.variables) if everything else 0) + len(model.outputs) \
+        + 3 * nu + 5
+    return 8 * int(n_points) * rows
+
+
+def check_result_size(what, nbytes):
+    """ModelError if ``nbytes`` will not fit in :func:`available_memory`."""
+    free = available_memory()
+    if nbytes > free:
+        raise ModelError(f"{what} would need about {_size(nbytes)} of memory, more than the "
+                         f"{_size(free)} available: use a larger dt, a shorter t_end or fewer "
+                         "outputs")
 
 
 # ----------------------------------------------------------------------------- simulate
@@ -332,18 +467,21 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     if isinstance(model, str):
         from .models import load_model
         model = load_model(model)
-    if isinstance(model, Component):
-        de = model.__dict__.get("default_experiment", {})
-        model = compile_model(model)
-    else:
-        de = model.default_experiment
+    de = model.__dict__.get("default_experiment", {}) if isinstance(model, Component) \
+        else model.default_experiment
     t_end = float(t_end if t_end is not None else de.get("t_end", 10.0))
     dt = float(dt if dt is not None else de.get("dt", 1e-3))
-    if not (t_end > t0 and dt > 0):
-        raise ModelError(f"need t_end > t0 and dt > 0 (got t0={t0}, t_end={t_end}, dt={dt})")
-    n = int(round((t_end - t0) / dt))
-    if n < 1 or abs(n * dt - (t_end - t0)) > 1e-9 * max(1.0, t_end):
-        raise ModelError(f"t_end - t0 = {t_end - t0:g} s is not a whole number of dt = {dt:g} s")
+    n = output_steps(t_end, dt, t0)
+    check_tolerances(rtol, atol)
+    check_param_map(params)
+    name = getattr(model, "name", "model")
+    # before compiling: the time grid alone must fit; after: every trajectory of the result
+    check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
+                      f"dt = {dt:g} s)", 8 * (n + 1))
+    if isinstance(model, Component):
+        model = compile_model(model)
+    check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
+                      f"dt = {dt:g} s)", result_bytes(model, n + 1, variables == "all"))
     solver = _choose_solver(model, solver)
     p = model.param_values(params)
     grid = t0 + dt * np.arange(n + 1)

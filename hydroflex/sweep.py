@@ -70,9 +70,10 @@ from .compile import CompiledModel, compile_model
 from .core import Component, ModelError
 from .initialize import InitializationError, initial_point
 from .cli import parse_assignments
+from .atomic import atomic_write, check_output
 from .simulate import (SimulationError, input_jumps, _bounds_violations, _choose_solver,
-                       _scaled_dae, _values, _warn_bounds, input_profile, integrator_for,
-                       simulate)
+                       _scaled_dae, _values, _warn_bounds, check_result_size, check_tolerances,
+                       input_profile, integrator_for, output_steps, result_bytes, simulate)
 
 EXECUTORS = ("serial", "threads", "processes", "dask")
 SIMULATE_OPTIONS = ("solver", "rtol", "atol", "init", "start", "fix", "free", "t0", "options")
@@ -102,12 +103,7 @@ class Settings:
     def grid(self):
         """The output times [s], checked as simulate checks them."""
         t0 = self.get("t0")
-        n = int(round((self.t_end - t0) / self.dt)) if self.dt > 0 else 0
-        if not self.t_end > t0 or n < 1 or abs(n * self.dt - (self.t_end - t0)) > \
-                1e-9 * max(1.0, self.t_end):
-            raise ModelError(f"need t_end > t0 and t_end - t0 a whole number of dt > 0 (got "
-                             f"t0={t0}, t_end={self.t_end}, dt={self.dt})")
-        return t0 + self.dt * np.arange(n + 1)
+        return t0 + self.dt * np.arange(output_steps(self.t_end, self.dt, t0) + 1)
 
     def simulate(self, model, row):
         return simulate(model, self.t_end, self.dt, params={**self.params, **row},
@@ -211,7 +207,7 @@ def _run_batch(model, s: Settings, rows, threads):
             warnings.simplefilter("always")
             V, Y = _values(model, grid, X[j], Z[j], U, p, everything=everything)
             if everything:
-                _warn_bounds(model, _bounds_violations(model, grid, V))
+                _warn_bounds(model, _bounds_violations(model, grid, V, p))
         rows_of = {"V": V, "U": U, "Y": Y}
         done[i] = (i, "ok", "", "; ".join(str(w.message) for w in caught),
                    np.array([rows_of[where[name][0]][where[name][1]] for name in s.outputs]))
@@ -452,6 +448,10 @@ def _closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping
     ctrl = closed_loop_controller(machine, True if damping is None else damping, shaping)[0]
     t_end = float(sc.t_end if t_end is None else t_end)
     dt = float(1e-3 if dt is None else dt)
+    output_steps(t_end, dt)                 # finite, positive, a whole number of dt
+    for name in ("rtol", "atol"):
+        if name in options:
+            check_tolerances(**{"rtol": 1e-6, "atol": 1e-6, name: options[name]})
     m, n = ctrl.Ts / dt, t_end / ctrl.Ts
     if not (dt > 0 and abs(m - round(m)) < 1e-9 * m and round(m) >= 1
             and abs(n - round(n)) < 1e-9 * max(n, 1.0) and round(n) >= 1):
@@ -615,15 +615,29 @@ def _fingerprint(model, s: Settings, paths, values) -> str:
 
 
 class _Store:
-    """``out/``: sweep.json (what the sweep is), chunks/*.nc (finished runs), sweep.nc."""
+    """``out/``: sweep.json (what the sweep is), chunks/*.nc (finished runs), sweep.nc.
+
+    Each chunk carries the sweep's fingerprint and its runs' parameter values; on resume a
+    chunk is used only if they match this sweep (a ``chunks/`` left by another sweep is an
+    error, with or without its sweep.json), and an unreadable chunk (truncated, garbage) is
+    set aside as ``*.corrupt`` and its runs computed again."""
 
     def __init__(self, out, fingerprint, manifest):
         self.dir = Path(out)
         self.chunks = self.dir / "chunks"
-        self.chunks.mkdir(parents=True, exist_ok=True)
+        self.fingerprint, self.manifest = fingerprint, manifest
+        try:
+            self.chunks.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise ModelError(f"out {self.dir}: cannot create {self.chunks} ({err.strerror})") \
+                from None
         path = self.dir / "sweep.json"
         if path.exists():
-            old = json.loads(path.read_text())
+            try:
+                old = json.loads(path.read_text())
+            except (ValueError, UnicodeDecodeError) as err:
+                self._set_aside(path, err)
+                return
             if old.get("fingerprint") != fingerprint:
                 differ = [k for k in manifest if old.get(k) != manifest[k]]
                 raise ModelError(f"{self.dir} holds a different sweep ("
@@ -631,22 +645,71 @@ class _Store:
                                               for k in differ) if differ else
                                     "the values, settings or model differ")
                                  + "); give another out directory or remove it")
-        else:
-            path.write_text(json.dumps({"fingerprint": fingerprint, **manifest}, indent=1))
 
-    def load(self) -> list[xr.Dataset]:
+    def _set_aside(self, path, err):
+        aside = path.with_name(path.name + ".corrupt")
+        k = 1
+        while aside.exists():
+            aside, k = path.with_name(f"{path.name}.corrupt{k}"), k + 1
+        os.replace(path, aside)
+        reason = " ".join(str(err).split())[:200] or type(err).__name__
+        warnings.warn(f"sweep: {path} is unreadable ({type(err).__name__}: {reason}); set aside "
+                      f"as {aside.name}, its runs are computed again", RuntimeWarning,
+                      stacklevel=4)
+
+    def _mismatch(self, part, paths, values, s) -> str | None:
+        """Why the chunk ``part`` is not runs of this sweep (None if it is)."""
+        fp = part.attrs.get("sweep_fingerprint")
+        if fp is not None and fp != self.fingerprint:
+            return "its runs have another model, settings or parameter table"
+        idx = part["run"].values.astype(int)
+        if idx.size and (idx.min() < 0 or idx.max() >= len(values)):
+            return f"it holds run {int(idx.max())}, this sweep has {len(values)} runs"
+        swept = {c for c in part.coords if part[c].dims == ("run",)} - {"run"}
+        if swept != set(paths):
+            return (f"it sweeps {sorted(swept)}, this sweep {sorted(paths)}")
+        for k, p in enumerate(paths):
+            there = part[p].values.astype(float)
+            if not np.array_equal(there, values[idx, k]):
+                j = int(np.flatnonzero(there != values[idx, k])[0])
+                return f"its run {int(idx[j])} has {p} = {there[j]:g}, this sweep's " \
+                       f"{values[idx[j], k]:g}"
+        if part["time"].size != s.grid.size or not np.allclose(part["time"].values, s.grid,
+                                                                rtol=1e-12, atol=0):
+            return "its time grid differs"
+        missing = [n for n in (*s.outputs, "status", "error", "warning") if n not in part]
+        if missing:
+            return f"it lacks {missing[0]!r}"
+        return None
+
+    def load(self, paths, values, s) -> list[xr.Dataset]:
+        """The chunks of this sweep already computed (ModelError for another sweep's)."""
         parts = []
         for f in sorted(self.chunks.glob("runs-*.nc")):
-            with xr.open_dataset(f) as ds:
-                parts.append(ds.load())
+            try:
+                with xr.open_dataset(f) as ds:
+                    part = ds.load()
+            except Exception as err:            # truncated, garbage: not a chunk
+                self._set_aside(f, err)
+                continue
+            why = self._mismatch(part, paths, values, s)
+            if why:
+                raise ModelError(f"{f} is not a chunk of this sweep ({why}); give another out "
+                                 f"directory or remove {self.chunks}")
+            parts.append(part)
+        path = self.dir / "sweep.json"
+        if not path.exists():
+            with atomic_write(path) as tmp:
+                tmp.write_text(json.dumps({"fingerprint": self.fingerprint, **self.manifest},
+                                          indent=1))
         return parts
 
     def save(self, ds: xr.Dataset):
         runs = ds.run.values
         path = self.chunks / f"runs-{runs.min():07d}-{runs.max():07d}.nc"
-        tmp = path.with_suffix(".tmp")
-        ds.to_netcdf(tmp)
-        os.replace(tmp, path)        # a chunk file is complete or absent
+        ds.attrs["sweep_fingerprint"] = self.fingerprint
+        with atomic_write(path) as tmp:     # a chunk file is complete or absent
+            ds.to_netcdf(tmp)
 
 
 class _Results:
@@ -760,6 +823,8 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
         paths, values = _table(plant, grid, samples,
                                lambda p: _check_closed_loop_path(plant, ctrl, p))
         _check_damping_off(ctrl, s.machine, damping, paths)
+        _check_fixed_and_swept(paths, s.params)
+        _check_sweep_size(plant, s, len(values))
         clash = set(paths) & (set(s.outputs) | set(METRIC_SI) |
                               {"status", "error", "warning", "run", "time"})
         if clash:
@@ -797,7 +862,10 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
                  float(pick(dt, "dt", de.get("dt", 1e-3))), outputs, mode,
                  dict(pick(params, "params", {})), pick(inputs, "inputs"), simulate_options)
     metrics = pick(metrics, "metrics")
+    check_tolerances(s.get("rtol"), s.get("atol"))
     paths, values = _table(model, grid, samples)
+    _check_fixed_and_swept(paths, s.params)
+    _check_sweep_size(model, s, len(values))
     clash = set(paths) & (set(outputs) | {"status", "error", "warning", "run", "time"})
     if clash:
         raise ModelError(f"swept parameter {sorted(clash)[0]!r} clashes with a result name")
@@ -812,23 +880,56 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
                       attrs, metrics, executor, workers, scheduler, out, chunk, progress)
 
 
+def _check_fixed_and_swept(paths, params):
+    """A path both swept and fixed: the fixed value would be silently dropped."""
+    both = [p for p in paths if p in (params or {})]
+    if both:
+        raise ModelError(f"{both[0]} is both swept (grid=/samples=, --grid) and fixed "
+                         "(params=, --set); give it in one of them")
+
+
+def _check_sweep_size(model, s, n_runs):
+    """Refuse a sweep whose result (every run's outputs) and one chunk of runs in flight
+    would not fit in memory, before anything runs."""
+    nt = output_steps(s.t_end, s.dt, s.get("t0") if isinstance(s, Settings) else 0.0) + 1
+    nbytes = 8 * nt * n_runs * len(s.outputs) + result_bytes(model, nt * min(n_runs, 16),
+                                                             s.variables == "all")
+    check_result_size(f"{model.name}: a sweep of {n_runs} runs of {nt:.4g} output points "
+                      f"(t_end = {s.t_end:g} s, dt = {s.dt:g} s)", nbytes)
+
+
+def _worker_count(kind, workers, n_todo):
+    """The workers to start: the CPU count by default; processes and Dask workers at most one
+    per run to compute; a warning when more would run than there are CPUs."""
+    cpus = os.cpu_count() or 1
+    n = int(workers or cpus)
+    if kind in ("processes", "dask") and n_todo:
+        n = min(n, n_todo)
+    if workers is not None and kind in ("threads", "processes", "dask") and n > cpus:
+        warnings.warn(f"sweep: {n} {kind} workers on {cpus} CPUs; they share the CPUs, so more "
+                      "than the CPU count rarely runs faster and costs memory per worker",
+                      RuntimeWarning, stacklevel=4)
+    return n
+
+
 def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics, executor,
                workers, scheduler, out, chunk, progress):
     """The part every sweep shares: resume from ``out``, run what is missing chunk by chunk
     (saving each), assemble, add the user's metrics, write ``out/sweep.nc``."""
-    _executor_kind(executor, scheduler)        # before anything is written to out
+    kind = _executor_kind(executor, scheduler)        # before anything is written to out
     if workers is not None and not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ModelError(f"workers must be a whole number >= 1 (None: the CPU count), "
                          f"not {workers!r}")
     store = None
     if out is not None:
+        check_output(out, "out", directory=True)
         store = _Store(out, fingerprint, {"model": model.name, "parameters": paths,
                                           "runs": len(rows)})
     results = _Results(s, meta, paths, values)
-    for part in store.load() if store else []:
+    for part in store.load(paths, values, s) if store else []:
         results.add_dataset(part)
     todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
-    workers = int(workers or os.cpu_count() or 1)
+    workers = _worker_count(kind, workers, len(todo))
 
     computed = 0
 
@@ -850,9 +951,8 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     if metrics is not None:
         ds = _add_metrics(ds, metrics)
     if store:
-        tmp = store.dir / "sweep.nc.tmp"
-        ds.to_netcdf(tmp)
-        os.replace(tmp, store.dir / "sweep.nc")
+        with atomic_write(store.dir / "sweep.nc") as tmp:
+            ds.to_netcdf(tmp)
     return ds
 
 
@@ -1017,9 +1117,12 @@ def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
     from distributed import Client, LocalCluster, as_completed
     own = isinstance(client, str)
     if own:
+        # CRITICAL: a worker's lost connection while the cluster shuts down is logged as an
+        # error with a CommClosedError traceback; a task's own failure comes back through
+        # its future (and is recorded with the run) either way
         client = Client(scheduler) if scheduler else Client(LocalCluster(
             n_workers=workers, threads_per_worker=1, dashboard_address=None,
-            silence_logs=logging.ERROR))
+            silence_logs=logging.CRITICAL))
     try:
         # hash=False: a key of its own, so a warm cluster releasing an earlier sweep's copy of
         # the same job cannot take this one with it
@@ -1033,9 +1136,17 @@ def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
     finally:
         if own:
             cluster = client.cluster
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+            levels = [q.level for q in quiet]
+            for q in quiet:                 # the shutdown's own connection errors
+                q.setLevel(logging.CRITICAL)
+            try:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+            finally:
+                for q, level in zip(quiet, levels):
+                    q.setLevel(level)
 
 
 def _add_metrics(ds, metrics):
@@ -1078,6 +1189,7 @@ def _cmd_sweep(args):
     elif args.damping or args.shaping:
         raise ModelError("--damping and --shaping go with a named --scenario (lift-tilt, ...)")
     scenario = named or (_load_scenario(args.scenario) if args.scenario else None)
+    check_output(args.out, "--out", directory=True)
     t = _time.perf_counter()
     extra = {} if named is None else dict(damping=(args.damping or "on") == "on",
                                           shaping=args.shaping)
@@ -1091,6 +1203,11 @@ def _cmd_sweep(args):
           + (f"; {loaded} already in {args.out}, {ds.sizes['run'] - loaded} computed"
              if loaded else "")
           + f") in {_time.perf_counter() - t:.2f} s; wrote {Path(args.out) / 'sweep.nc'}")
+    if ok == 0:
+        first = " ".join(str(ds["error"].values[0]).split())
+        raise RuntimeError(f"sweep: every one of the {ds.sizes['run']} runs failed (run 0: "
+                           f"{first[:300]}); see the error variable of "
+                           f"{Path(args.out) / 'sweep.nc'}")
     if named is not None and "rms_azimuth" in ds:
         best = int(np.nanargmin(np.where(ds["status"] == "ok", ds["rms_azimuth"], np.nan))) \
             if ok else None

@@ -300,6 +300,7 @@ def run(quick=False, json_path=None, cases=None):
     print(format_table(results))
     print(f"machine: {json.dumps(report['machine'])}")
     if json_path:
-        with open(json_path, "w") as f:
+        from ..atomic import atomic_write
+        with atomic_write(json_path) as tmp, open(tmp, "w") as f:
             json.dump(report, f, indent=2)
     return report

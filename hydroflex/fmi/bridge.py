@@ -5,6 +5,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..atomic import atomic_write, check_output
 from ..compile import CompiledModel, compile_model
 from ..core import Component, ModelError, derivative_name
 from .spec import ExportSpec, VariableInfo
@@ -110,6 +111,7 @@ def export_model(model, path, fmi_version="2.0", kind="both", *, outputs=None, p
     :func:`hydroflex.fmi.spec_from_controller` (keywords: params, init, name, t_end)."""
     from ..discrete import Controller
     from .export import export_fmu
+    check_output(path, "FMU path", suffixes=(".fmu",))       # before compiling
     if isinstance(model, Controller):
         if outputs is not None or parameters is not None:
             raise ModelError(f"controller {model.name}: outputs= and parameters= are for plant models; a "
@@ -206,5 +208,6 @@ def build_shipped(out_dir, models=None, readme=True, controllers=None) -> list[P
             if model.name != name.replace("-", "_") else
             f"## {model.name}: `{files[0].name}`, `{files[1].name}`\n", 1))
     if readme:
-        (out_dir / "README.md").write_text("\n".join(sections).rstrip() + "\n")
+        with atomic_write(out_dir / "README.md") as tmp:
+            tmp.write_text("\n".join(sections).rstrip() + "\n")
     return paths

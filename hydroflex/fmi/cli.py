@@ -5,8 +5,8 @@ discrete controller (``hydroflex.fmi.SHIPPED_CONTROLLERS``: prop-controller, dig
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
+from ..atomic import atomic_write, check_output
 from ..core import ModelError
 
 
@@ -34,8 +34,7 @@ def _load(name: str):
 def cmd_export(args):
     from .bridge import export_model
 
-    if Path(args.out).suffix != ".fmu":
-        raise ModelError(f"--out {args.out}: the file name must end in .fmu")
+    check_output(args.out, "--out", suffixes=(".fmu",))
     if _is_controller(args.model):
         from .controller import load_controller, spec_from_controller
         from .export import export_fmu
@@ -56,6 +55,8 @@ def cmd_export(args):
 def cmd_crosscheck(args):
     from .crosscheck import crosscheck, crosscheck_controller
 
+    if args.json:
+        check_output(args.json, "--json")
     try:
         if _is_controller(args.model):
             if args.dt is not None:
@@ -73,7 +74,8 @@ def cmd_crosscheck(args):
     text = json.dumps(summary, indent=2)
     print(text)
     if args.json:
-        Path(args.json).write_text(text + "\n")
+        with atomic_write(args.json) as tmp:
+            tmp.write_text(text + "\n")
     if not summary["ok"]:
         raise SystemExit(1)
 

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..atomic import atomic_write, check_output
 from . import modeldescription as md
 from .spec import ExportSpec
 
@@ -52,6 +53,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path
     Raises ValueError for a spec that cannot be exported (the message names the variable) and
     RuntimeError if the C compiler fails.
     """
+    check_output(path, "FMU path", suffixes=(".fmu",))       # before the work
     if not isinstance(spec, ExportSpec):
         from ..discrete import Controller
         if not isinstance(spec, Controller):
@@ -98,8 +100,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path
             (src / name).write_text(text)
         binary = Path(tmp) / f"{identifier}.so"
         _compile(src, compiled, binary)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        with atomic_write(path) as fmu, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
             for name, text in sources.items():
                 zf.writestr(f"sources/{name}", text)
