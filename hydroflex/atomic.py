@@ -21,7 +21,11 @@ from .core import ModelError
 
 
 class WriteError(OSError):
-    """Writing a result failed (e.g. the disk is full); an earlier file at the path is kept."""
+    """Writing a result failed (e.g. the disk is full); an earlier file at the path is kept.
+    ``errno`` is the cause's; the message names the path."""
+
+    def __str__(self):
+        return str(self.strerror)
 
 
 def _reason(err) -> str:
@@ -55,9 +59,8 @@ def atomic_write(path):
             tmp.unlink()
         if isinstance(err, (OSError, RuntimeError)) and not isinstance(err, WriteError):
             kept = "; the earlier file is unchanged" if path.exists() else ""
-            failed = WriteError(f"cannot write {path}: {_reason(err)}{kept}")
-            failed.errno, failed.filename = getattr(err, "errno", None), str(path)
-            raise failed from err
+            raise WriteError(getattr(err, "errno", None) or 0,
+                             f"cannot write {path}: {_reason(err)}{kept}", str(path)) from err
         raise
     with contextlib.suppress(OSError):      # make the rename itself durable
         _fsync(path.parent, directory=True)

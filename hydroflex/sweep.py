@@ -66,7 +66,7 @@ import casadi as ca
 import numpy as np
 import xarray as xr
 
-from .compile import CompiledModel, compile_model
+from .compile import CompiledModel, check_param_map, compile_model
 from .core import Component, ModelError
 from .initialize import InitializationError, initial_point
 from .cli import parse_assignments
@@ -465,6 +465,7 @@ def _closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping
                       f"scenario's {sc.t_end:g} s; the metrics are RMS values over t_stop.."
                       "t_end about the last second's mean, so they depend on t_end: compare "
                       "runs of one t_end only", UserWarning, stacklevel=3)
+    check_param_map(params)
     _check_damping_off(ctrl, machine, damping, params or {})
     if outputs is None:
         outputs = [o[0] for o in model.outputs] + [f"{ctrl.name}.{o}" for o in ctrl.outputs]
@@ -689,7 +690,9 @@ class _Store:
             try:
                 with xr.open_dataset(f) as ds:
                     part = ds.load()
-            except Exception as err:            # truncated, garbage: not a chunk
+                if "run" not in part.dims or "status" not in part:
+                    raise ValueError("no runs in it")
+            except Exception as err:            # truncated, garbage: not a chunk at all
                 self._set_aside(f, err)
                 continue
             why = self._mismatch(part, paths, values, s)
@@ -858,6 +861,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     if not outputs:
         raise ModelError(f"model {model.name!r} declares no outputs; pass outputs=[...]")
     meta, mode = _output_meta(model, outputs)
+    check_param_map(pick(params, "params"))
     s = Settings(float(pick(t_end, "t_end", de.get("t_end", 10.0))),
                  float(pick(dt, "dt", de.get("dt", 1e-3))), outputs, mode,
                  dict(pick(params, "params", {})), pick(inputs, "inputs"), simulate_options)
@@ -905,8 +909,8 @@ def _worker_count(kind, workers, n_todo):
     n = int(workers or cpus)
     if kind in ("processes", "dask") and n_todo:
         n = min(n, n_todo)
-    if workers is not None and kind in ("threads", "processes", "dask") and n > cpus:
-        warnings.warn(f"sweep: {n} {kind} workers on {cpus} CPUs; they share the CPUs, so more "
+    if workers is not None and kind in ("processes", "dask") and n > cpus:
+        warnings.warn(f"sweep: {n} workers ({kind}) on {cpus} CPUs; they share the CPUs, so more "
                       "than the CPU count rarely runs faster and costs memory per worker",
                       RuntimeWarning, stacklevel=4)
     return n
