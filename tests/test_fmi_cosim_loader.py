@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from hydroflex.discrete import simulate_closed_loop
-from hydroflex.experiments import plant, run_scenario, scenario
+from hydroflex.experiments import plant, scenario
 from hydroflex.fmi import cosimulate, export_fmu, export_model
 from hydroflex.machines.controllers import PROP_CONNECT, PROP_MEASURE, prop_controller
 
@@ -74,11 +74,17 @@ def test_plant_and_controller_fmus_reproduce_the_sampled_loop(fmus, ctl, h):
 
 def test_lift_tilt_scenario_as_two_fmus(fmus):
     """The whole lift-tilt scenario (10 s) of experiments.run_scenario, damping on, h = Ts."""
-    native = run_scenario("loader-prop", "lift-tilt", damping=True)
-    jt = scenario("lift-tilt").joystick["j_tilt"]
+    sc = scenario("lift-tilt")
+    assert not sc.plant_inputs and not sc.params and sc.t_end == 10.0
+    jt = sc.joystick["j_tilt"]
+    # the reference at rtol 1e-8 (run_scenario's default 1e-6 alone costs up to 1e-3 of an
+    # output's range over 10 s): what is left is the FMUs' own error, within the plant
+    # cross-check's CS target
+    native = simulate_closed_loop(plant("loader-prop"), prop_controller(damping=True), 10.0, 1e-3,
+                                  connect=PROP_CONNECT, measure=PROP_MEASURE,
+                                  inputs={"j_tilt": jt}, variables="outputs", rtol=1e-8, atol=1e-8)
     ds = cosimulate({"Ctl": fmus["ctl2"], "Plant": fmus["plant2"]}, LINKS, t_end=10.0, step=0.02,
                     inputs={"Ctl.j_tilt": jt}, order=["Ctl", "Plant"])
-    # run_scenario integrates at the default rtol 1e-6: the plant cross-check's tolerance still holds
     dev = deviation(ds, native, ds.time.values)
     assert max(dev.values()) < 1e-3, dev
     assert command_deviation(ds, native) < 1e-3
