@@ -397,9 +397,10 @@ def loader_prop():
     _mechanical_outputs(s, tip)
     _hydraulic_outputs(s)
     s.output("p_supply", s.supply.p, "Pa", "supply pressure")
-    # tolerance: the FMUs' DefaultExperiment tolerance; at 1e-6 fmpy's CVode missed the 1e-4
-    # cross-check target on the nearly still lift velocity
-    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init(), tolerance=1e-7,
+    # tolerance: the FMUs' DefaultExperiment tolerance; fmpy's CVode missed the 1e-4 cross-
+    # check target on the nearly still lift velocity at 1e-6, and at 1e-7 once the pairs
+    # carried twice one cylinder's friction (1.12e-4; 1.8e-5 at 1e-8, crosscheck's hint)
+    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init(), tolerance=1e-8,
                               check_inputs=_zoh(tilt_step_inputs(s.name)))
     return s
 
