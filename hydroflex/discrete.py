@@ -813,9 +813,9 @@ def _native_loop(L, engine, options, meta):
         if engine == "native":
             raise ModelError(f"the native closed-loop engine is not available: {L.native}")
         meta["engine_note"] = f"native engine not available: {L.native}"[:500]
-        # once per process where SUNDIALS is missing, else once per controller that cannot
-        notice("engine-fallback" if not native.available()[0] else
-               f"engine-fallback {L.ctrl.name}", native.fallback_notice(str(L.native)))
+        # once per process where the driver is missing, else once per controller that cannot
+        key = f"engine-fallback {L.ctrl.name}" if native.available()[0] else "engine-fallback"
+        notice(key, native.fallback_notice(str(L.native)))
         return None
     meta["engine"], meta["solver"] = "native", "idas"
     return L.native

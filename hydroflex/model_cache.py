@@ -19,7 +19,6 @@ import importlib.util
 import os
 import pickle
 import sys
-import tempfile
 import time as _time
 import warnings
 from dataclasses import replace
@@ -27,6 +26,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from .atomic import atomic_write
 from .cachedir import cache_dir
 from .compile import CompiledModel, compile_model
 from .models import MODELS, load_model
@@ -84,19 +84,12 @@ def _read(path: Path, name: str) -> CompiledModel | None:
 
 def _write(path: Path, name: str, model: CompiledModel):
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
         with ca.global_pickle_context():
             blob = pickle.dumps({"key": source_hash(), "name": name,
                                  "model": replace(model, cache={})},
                                 protocol=pickle.HIGHEST_PROTOCOL)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{name}-", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(blob)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_write(path) as tmp:
+            tmp.write_bytes(blob)
     except OSError as err:                  # a read-only cache costs speed, not the run
         warnings.warn(f"hydroflex: could not write the compiled {name!r} to the cache "
                       f"({err}); it is compiled again next time", RuntimeWarning, stacklevel=3)

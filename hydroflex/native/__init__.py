@@ -226,14 +226,14 @@ FALLBACK_FIX = ("pip install pybammsolvers (SUNDIALS with KLU, Linux x86-64), or
 def fallback_notice(reason: str | None = None) -> str:
     """The one line a run prints where it falls back to the CasADi engine: why, the cost and
     the fix (``reason``: why this loop cannot run natively; default: the driver's)."""
+    driver_ok, driver_why = available()
     if reason is None:
-        ok, reason = available()
-        if ok:
+        if driver_ok:
             return ""
-    driver = not available()[0]
+        reason = driver_why
     short = reason.split(";")[0].strip()[:160]
     return (f"hydroflex: native engine unavailable ({short}); the closed loop runs on the "
-            "CasADi engine, about 10x slower." + (f" Fix: {FALLBACK_FIX}." if driver else ""))
+            "CasADi engine, about 10x slower." + ("" if driver_ok else f" Fix: {FALLBACK_FIX}."))
 
 
 def _codegen(name: str, functions: list[ca.Function]) -> dict[str, str]:
