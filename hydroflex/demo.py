@@ -62,13 +62,10 @@ def run_demo(out: Path, scenario: str = "lift-tilt"):
         model = E.plant(machine)
         sizes.append(f"{machine}: {len(model.states)} states, {len(model.algebraics)} algebraic "
                      f"variables, compiled in {time.perf_counter() - t0:.1f} s")
-        runs = {}
-        for damping in (False, True):
-            progress.set_postfix_str(f"{machine}, damping {'on' if damping else 'off'}")
-            runs[damping] = E.run_scenario(machine, scenario, damping)
-            rows.append(E.metrics_row(runs[damping]))
-            engines.add(engine_line(runs[damping]))
-            progress.update()
+        found = {}
+        rows += E.metrics_table([machine], [scenario], runs=found, progress=progress)
+        runs = {damping: found[machine, scenario, damping] for damping in (False, True)}
+        engines.update(engine_line(ds) for ds in runs.values())
         for damping, ds in runs.items():
             nc = out / f"{machine}_{scenario}_{'on' if damping else 'off'}.nc"
             to_netcdf(ds, nc)

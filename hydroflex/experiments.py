@@ -336,17 +336,24 @@ def metrics_row(ds) -> dict:
             / run}
 
 
-def metrics_table(machines=MACHINES, scenarios=None, *, shaping=False, runs=None):
+def metrics_table(machines=MACHINES, scenarios=None, *, shaping=False, runs=None,
+                  progress=None):
     """Open loop vs damped for every scenario and machine: a list of :func:`metrics_row`
-    rows; ``runs`` (a dict) collects the datasets by (machine, scenario, damping)."""
+    rows; ``runs`` (a dict) collects the datasets by (machine, scenario, damping);
+    ``progress`` (a :func:`hydroflex.progress.bar`) advances by one per run."""
     rows = []
     for machine in machines:
         for name in scenarios or SCENARIOS:
             for damping in (False, True):
+                if progress is not None:
+                    progress.set_postfix_str(f"{machine} {name}, damping "
+                                             f"{'on' if damping else 'off'}")
                 ds = run_scenario(machine, name, damping, shaping and machine == "loader-prop")
                 if runs is not None:
                     runs[machine, name, damping] = ds
                 rows.append(metrics_row(ds))
+                if progress is not None:
+                    progress.update()
     return rows
 
 
