@@ -1,4 +1,5 @@
-"""The ``hydroflex`` command line: list, describe, simulate and demonstrate the shipped models."""
+"""The ``hydroflex`` command line: list, describe, simulate, sweep and demonstrate the shipped
+models."""
 from __future__ import annotations
 
 import argparse
@@ -162,6 +163,87 @@ def cmd_bench(args):
     run(quick=args.quick, json_path=args.json, cases=args.case or None)
 
 
+def _load_scenario(spec):
+    import importlib
+    mod, sep, name = spec.partition(":")
+    try:
+        return getattr(importlib.import_module(mod), name) if sep else None
+    except (ImportError, AttributeError) as err:
+        raise ModelError(f"--scenario {spec}: {err}") from None
+
+
+def cmd_sweep(args):
+    import json
+    import time
+
+    from .atomic import check_output
+    from .experiments import scenario as named_scenario
+    from .sweep import sweep
+    named = None
+    if args.scenario and ":" not in args.scenario:      # a thesis experiment by name
+        named = named_scenario(args.scenario).name
+    elif args.damping or args.shaping:
+        raise ModelError("--damping and --shaping go with a named --scenario (lift-tilt, ...)")
+    scenario = named or (_load_scenario(args.scenario) if args.scenario else None)
+    check_output(args.out, "--out", directory=True)
+    t = time.perf_counter()
+    extra = {} if named is None else dict(damping=(args.damping or "on") == "on",
+                                          shaping=args.shaping)
+    ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True),
+               params=parse_assignments(args.set, "--set", False) or None,
+               outputs=args.output, t_end=args.t_end, dt=args.dt, executor=args.executor,
+               workers=args.workers, scheduler=args.scheduler, out=args.out, **extra)
+    ok = int((ds["status"] == "ok").sum())
+    loaded = int(ds.attrs.get("runs_loaded", 0))
+    print(f"{args.model}: {ds.sizes['run']} runs ({ok} ok, {ds.sizes['run'] - ok} failed"
+          + (f"; {loaded} already in {args.out}, {ds.sizes['run'] - loaded} computed"
+             if loaded else "")
+          + f") in {time.perf_counter() - t:.2f} s; wrote {Path(args.out) / 'sweep.nc'}")
+    if ok == 0:
+        first = " ".join(str(ds["error"].values[0]).split())
+        raise RuntimeError(f"sweep: every one of the {ds.sizes['run']} runs failed (run 0: "
+                           f"{first[:300]}); see the error variable of "
+                           f"{Path(args.out) / 'sweep.nc'}")
+    if named is not None and "rms_azimuth" in ds:
+        best = int(np.nanargmin(np.where(ds["status"] == "ok", ds["rms_azimuth"], np.nan))) \
+            if ok else None
+        if best is not None:
+            at = ", ".join(f"{p}={float(ds[p][best]):.4g}" for p in json.loads(ds.attrs["swept"]))
+            print(f"  lowest rms_azimuth {float(ds['rms_azimuth'][best]) * 1e3:.4g} mrad at {at}")
+
+
+def register_sweep(subparsers):
+    from .sweep.settings import EXECUTORS
+    """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
+    s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; write "
+                                            "DIR/sweep.nc (resumable)")
+    s.add_argument("model", help="a shipped model (hydroflex models), e.g. rig, loader-prop")
+    s.add_argument("--grid", action="append", required=True, metavar="PATH=v1,v2,...",
+                   help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
+    s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
+    s.add_argument("--output", action="append", help="result variable (default: the outputs)")
+    s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
+                   help="a thesis experiment on a loader under its controller (lift-tilt, "
+                        "lower-tilt, added-mass, impulse, lift, lower, lower-fast; grid paths: plant "
+                        "parameters, <controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
+                        "init.boom_joint.phi_rel), or a scenario object or callable")
+    s.add_argument("--damping", choices=["on", "off"],
+                   help="pressure feedback (with a named --scenario; default on)")
+    s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
+    s.add_argument("--t-end", type=float, default=None,
+                   help="end time [s] (default: the scenario's or the model's)")
+    s.add_argument("--dt", type=float, default=None,
+                   help="output step [s] (default: the model's; 1 ms with --scenario)")
+    s.add_argument("--executor", default="serial", choices=EXECUTORS,
+                   help="where the runs go (default serial)")
+    s.add_argument("--workers", type=int, default=None,
+                   help="threads, processes or Dask workers (default: the number of CPUs)")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: local)")
+    s.add_argument("--out", required=True, help="result directory (chunks/, sweep.nc)")
+    s.set_defaults(func=cmd_sweep)
+    return s
+
+
 DRAW_SUFFIXES = (".png", ".svg", ".pdf")
 # options that take a number: "--dt -1e-3" reaches argparse as "--dt=-1e-3" (argparse would
 # take "-1e-3" for an option and say the number is missing)
@@ -231,7 +313,6 @@ def build_parser():
     b.add_argument("--case", action="append", help="run only this case (repeatable)")
     b.set_defaults(func=cmd_bench)
     from .fmi.cli import register_cli as register_fmi
-    from .sweep import register_cli as register_sweep
     register_fmi(sub)
     register_sweep(sub)
     return ap

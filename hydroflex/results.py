@@ -11,6 +11,7 @@ from pathlib import Path
 import xarray as xr
 
 from .atomic import atomic_write
+from .core import ModelError
 
 RESULT_SUFFIXES = (".csv", ".nc")
 
@@ -53,3 +54,19 @@ def write(ds: xr.Dataset, path, variables=None) -> Path:
     if path.suffix == ".nc":
         return to_netcdf(ds, path)
     return to_csv(ds, path, variables)
+
+
+def output_meta(model, names):
+    """{name: (units, long_name)} and the simulate(variables=...) mode the outputs need."""
+    decl = {n: (u, d or n) for n, u, d in model.outputs}
+    inputs = {fv.path: (fv.unit, fv.doc or "input") for fv in model.inputs}
+    variables = {fv.path: (fv.unit, fv.doc) for fv in model.variables}
+    meta = {}
+    for name in names:
+        found = decl.get(name) or inputs.get(name) or variables.get(name)
+        if found is None:
+            raise ModelError(f"model {model.name!r} has no output, input or variable {name!r}; "
+                             f"its outputs are {list(decl)}")
+        meta[name] = found
+    mode = "outputs" if all(n in decl or n in inputs for n in names) else "all"
+    return meta, mode

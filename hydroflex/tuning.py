@@ -47,19 +47,14 @@ import numpy as np
 import xarray as xr
 
 from .core import ModelError
-from .sweep import FEEDBACK_GAINS as GAINS      # machine -> its feedback gain's name
+from .experiments.closed_loop import FEEDBACK_GAINS as GAINS  # machine -> its feedback gain
+from .experiments.closed_loop import classify_path, closed_loop_setup, gain_path, machine_of
+from .sweep import sweep
 
 ANGLE_PATH = "init.boom_joint.phi_rel"
 MASS_PATH = "load.m"
 # objectives to maximise (the others are minimised)
 MAXIMISE = {"zeta"}
-
-
-def gain_path(machine) -> str:
-    """The swept path of ``machine``'s feedback gain: ``"prop.k_PL"``, ``"digital.k_vib"``."""
-    from .sweep import closed_loop_controller, machine_of
-    machine = machine_of(machine)
-    return f"{closed_loop_controller(machine)[0].name}.{GAINS[machine]}"
 
 
 # ----------------------------------------------------------------------------- grid search
@@ -119,7 +114,6 @@ def grid_search(machine, gains, angles_deg=(-20.0,), masses=(100.0,), *, scenari
     sweep (``executor``, ``workers``, ``out`` as in :func:`hydroflex.sweep.sweep`).
     ``objective``: a scenario metric (minimised; ``zeta`` is maximised). Returns a
     :class:`GainSearch`; ``tolerance``: see :func:`analyse`."""
-    from .sweep import machine_of, sweep
     machine = machine_of(machine)
     gains = np.asarray(gains, float)
     if gains.ndim != 1 or gains.size < 2 or np.any(np.diff(gains) <= 0):
@@ -230,7 +224,6 @@ class ClosedLoopCost:
         from .experiments import scenario as named
         from .initialize import initial_point, model_initialization
         from .simulate import _input_table, input_jumps, input_profile
-        from .sweep import _closed_loop_setup, classify_path
         if mode not in ("forward", "adjoint"):
             raise ModelError(f"mode must be 'forward' or 'adjoint', not {mode!r}")
         if engine not in ("native", "casadi"):
@@ -246,7 +239,7 @@ class ClosedLoopCost:
         if engine == "native":
             self._init_native(machine, scenario, condition, damping, t_end, dt, rtol, atol)
             return
-        model, cl, _ = _closed_loop_setup(machine, scenario, ["azimuth"], t_end, dt, condition,
+        model, cl, _ = closed_loop_setup(machine, scenario, ["azimuth"], t_end, dt, condition,
                                           damping, False,
                                           {"options": {"calc_ic": True}, "rtol": rtol,
                                            "atol": atol})
@@ -329,8 +322,7 @@ class ClosedLoopCost:
 
     def _init_native(self, machine, scenario, condition, damping, t_end, dt, rtol, atol):
         from .experiments import scenario as named
-        from .sweep import _closed_loop_setup, classify_path
-        model, cl, _ = _closed_loop_setup(machine, scenario, ["azimuth"], t_end, dt, condition,
+        model, cl, _ = closed_loop_setup(machine, scenario, ["azimuth"], t_end, dt, condition,
                                           damping, False, {"rtol": rtol, "atol": atol})
         ctrl = cl.controller()[0]
         self.machine, self.scenario, self.mode = cl.machine, scenario, "forward"

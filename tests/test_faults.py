@@ -20,7 +20,7 @@ import pytest
 import xarray as xr
 
 import hydroflex
-import hydroflex.sweep as hs
+import hydroflex.sweep.executors as hs
 from hydroflex import BoundsWarning, ModelError, System, compile_model, simulate
 from hydroflex.cli import main
 from hydroflex.components import SignalFlowSource, Volume

@@ -178,12 +178,12 @@ def test_simulate_accepts_a_shipped_model_name():
 
 
 def test_cli_ctrl_c_prints_one_line_and_exits_130(monkeypatch, capsys, tmp_path):
-    from hydroflex import cli, sweep
+    from hydroflex import cli
 
     def interrupted(args):
         raise KeyboardInterrupt
     monkeypatch.setattr(cli, "cmd_simulate", interrupted)
-    monkeypatch.setattr(sweep, "_cmd_sweep", interrupted)
+    monkeypatch.setattr(cli, "cmd_sweep", interrupted)
     with pytest.raises(SystemExit) as exit_:
         sys.exit(cli.main(["simulate", "rig", "--out", str(tmp_path / "r.csv")]))
     assert exit_.value.code == 130

@@ -10,9 +10,11 @@ import pytest
 import xarray as xr
 
 import hydroflex
-import hydroflex.sweep as hs
+import hydroflex.sweep.executors as hx
+import hydroflex.sweep.runs as hr
 from hydroflex import Component, ModelError, Param, System, Var, compile_model, der, simulate
-from hydroflex.sweep import register_cli, sweep
+from hydroflex.cli import register_sweep as register_cli
+from hydroflex.sweep import sweep
 
 AREAS = [5e-6, 1e-5, 2e-5]
 
@@ -105,7 +107,7 @@ def test_resume_after_interruption_computes_only_the_missing_runs(rig, tmp_path,
     kw = dict(grid={"orifice.A": np.linspace(5e-6, 2e-5, 8)}, t_end=0.3, dt=1e-3, chunk=2,
               out=tmp_path, progress=False)
     fresh = sweep(rig, **dict(kw, out=None))
-    real, computed = hs.run_chunk, []
+    real, computed = hx.run_chunk, []
 
     def counting(model, s, rows, threads=1, stop_after=None):
         if stop_after is not None and len(computed) >= stop_after:
@@ -113,11 +115,11 @@ def test_resume_after_interruption_computes_only_the_missing_runs(rig, tmp_path,
         computed.extend(i for i, _ in rows)
         return real(model, s, rows, threads)
 
-    monkeypatch.setattr(hs, "run_chunk", lambda *a: counting(*a, stop_after=4))
+    monkeypatch.setattr(hx, "run_chunk", lambda *a: counting(*a, stop_after=4))
     with pytest.raises(KeyboardInterrupt):
         sweep(rig, **kw)
     assert computed == [0, 1, 2, 3] and len(list((tmp_path / "chunks").glob("*.nc"))) == 2
-    monkeypatch.setattr(hs, "run_chunk", counting)
+    monkeypatch.setattr(hx, "run_chunk", counting)
     ds = sweep(rig, **kw)
     assert computed == list(range(8))                      # 4..7 only on resuming
     for name in ("x", "v", "p", "orifice.A"):
@@ -162,13 +164,13 @@ def test_a_lost_worker_fails_its_runs_only_and_a_resume_computes_them(rig, tmp_p
 
 def _workers_lose_run_one():
     """Run on each Dask worker: its chunk holding run 1 raises as a dying worker would."""
-    real = hs.run_chunk
+    real = hx.run_chunk
 
     def flaky(model, s, rows, threads=1):
         if any(i == 1 for i, _ in rows):
             raise OSError("simulated worker failure")
         return real(model, s, rows, threads)
-    hs.run_chunk = flaky
+    hx.run_chunk = flaky
 
 
 def test_a_failing_dask_worker_fails_its_runs_only(rig):
@@ -206,14 +208,14 @@ def _dies_on_run_two(job, rows):
     import os
     if any(i == 2 for i, _ in rows):
         os._exit(3)
-    return hs._remote_chunk(job, rows)
+    return hx.remote_chunk(job, rows)
 
 
 def test_a_worker_process_that_dies_loses_its_own_chunk_only(rig, tmp_path, monkeypatch):
     kw = dict(grid={"orifice.A": np.linspace(5e-6, 2e-5, 6)}, t_end=0.3, dt=1e-3, chunk=2,
               out=tmp_path, progress=False)
     fresh = sweep(rig, **dict(kw, out=None))
-    monkeypatch.setattr(hs, "_remote_chunk", _dies_on_run_two)    # what the pool is given
+    monkeypatch.setattr(hx, "remote_chunk", _dies_on_run_two)    # what the pool is given
     with pytest.warns(RuntimeWarning, match=r"runs \[2, 3\] not computed.*BrokenProcessPool"):
         ds = sweep(rig, executor="processes", workers=2, **kw)
     assert list(ds["status"].values) == ["ok", "ok", "failed", "failed", "ok", "ok"]
@@ -278,7 +280,7 @@ def test_variable_outputs_and_samples_table(rig):
 
 
 def test_cli_round_trip(tmp_path):
-    code = ("import argparse, sys; from hydroflex.sweep import register_cli; "
+    code = ("import argparse, sys; from hydroflex.cli import register_sweep as register_cli; "
             "ap = argparse.ArgumentParser(); register_cli(ap.add_subparsers()); "
             "a = ap.parse_args(sys.argv[1:]); a.func(a)")
     out = tmp_path / "s"
@@ -371,7 +373,7 @@ def test_closed_loop_sweep_resumes_with_its_metrics(prop_plant, tmp_path, monkey
 
     def no_runs(*args):
         raise AssertionError("a finished run was computed again")
-    monkeypatch.setattr(hs, "_run_closed_loop", no_runs)
+    monkeypatch.setattr(hr, "run_closed_loop", no_runs)
     again = sweep("loader-prop", "lift-tilt", **kw)
     for name in ("azimuth", "rms_azimuth", "zeta", "settling_time"):
         np.testing.assert_array_equal(again[name].values, first[name].values)

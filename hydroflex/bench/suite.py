@@ -222,7 +222,7 @@ def machine_parallel_cap(workers=2, n=6_000_000, repeat=3):
 
 
 def case_sweep(quick=False):
-    """Sweeps, in one run: 64 runs of the rig (hydroflex.sweep.benchmark_sweep) and 16 runs of
+    """Sweeps, in one run: 64 runs of the rig (hydroflex.bench.sweeps.benchmark_sweep) and 16 runs of
     the digital loader's lift-tilt scenario under its controller over k_vib
     (benchmark_closed_loop_sweep): runs per second serial, threads, processes and Dask
     LocalCluster on 2 workers (cold: pool or cluster started by the sweep; warm: reused), best
@@ -230,7 +230,7 @@ def case_sweep(quick=False):
     the largest difference from serial, and the machine's own cap for two CPU-bound processes
     (:func:`machine_parallel_cap`). ``quick``: 16 rig runs, 4 loader runs of 6 s, one
     repetition."""
-    from hydroflex.sweep import benchmark_closed_loop_sweep, benchmark_sweep
+    from .sweeps import benchmark_closed_loop_sweep, benchmark_sweep
     rig = benchmark_sweep(n_runs=16 if quick else 64, repeat=1 if quick else 3)
     loader = benchmark_closed_loop_sweep(n_runs=4 if quick else 16, t_end=6.0 if quick else None,
                                          repeat=1 if quick else 3)

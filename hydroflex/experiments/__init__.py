@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .core import ModelError
+from ..core import ModelError
 
 MACHINES = ("loader-prop", "loader-digital")
 
@@ -76,7 +76,7 @@ class Scenario:
 def scaled_dfcu(motion, factor):
     """Plant parameters that scale every seat valve of one motion's four DFCUs of
     loader-digital by ``factor`` (a smaller or larger valve size, same binary coding)."""
-    from .machines.loader import HYDRAULICS as H
+    from ..machines.loader import HYDRAULICS as H
     return {f"{motion}_valves.{unit}.v{i}.A": factor * H["dfcu_A1"] * 2 ** i
             for unit in ("PA", "AT", "PB", "BT") for i in range(H["dfcu_n"])}
 
@@ -157,7 +157,7 @@ _PLANTS: dict = {}
 
 def plant(machine):
     """The compiled plant of a loader variant (compiled once per process)."""
-    from .model_cache import compiled_model
+    from ..model_cache import compiled_model
     if machine not in MACHINES:
         raise ModelError(f"no loader {machine!r}; the machines are {list(MACHINES)}")
     if machine not in _PLANTS:
@@ -173,7 +173,7 @@ def controller(machine, damping=True, shaping=False, **gains):
     measure). Built once per (machine, damping, shaping, gains) and process, so repeated runs
     reuse its compiled closed loop (do not modify the returned controller; build your own with
     ``hydroflex.machines.controllers``)."""
-    from .machines import controllers as C
+    from ..machines import controllers as C
     key = (machine, bool(damping), bool(shaping), tuple(sorted(gains.items())))
     if key in _CONTROLLERS:
         return _CONTROLLERS[key]
@@ -203,7 +203,7 @@ def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
     (JSON) and ``wall_time_total`` [s] (the whole call, the plant compiled beforehand; a
     first run of a controller also generates and compiles its C loop, ``native_build_time``).
     """
-    from .discrete import simulate_closed_loop
+    from ..discrete import simulate_closed_loop
     sc = scenario(name)
     model = plant(machine)
     ctrl, connect, measure = controller(machine, damping, shaping, **(gains or {}))

@@ -1,0 +1,103 @@
+"""Sweep throughput per executor (:func:`benchmark_sweep`, :func:`benchmark_closed_loop_sweep`),
+run by :func:`hydroflex.bench.suite.case_sweep`; the measured numbers are in docs/bench.md."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import multiprocessing
+import time
+
+import numpy as np
+
+from ..experiments import plant
+from ..experiments.closed_loop import closed_loop_setup, gain_path, machine_of
+from ..simulate import simulate
+from ..sweep import resolve_model, sweep
+
+
+def _best(fn, repeat):
+    """(shortest wall time of ``repeat`` calls of ``fn``, the last result)."""
+    times, ds = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        ds = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), ds
+
+
+def _time_executors(run, warm_up, workers, repeat):
+    """Wall time and result of ``run(executor)`` per executor: serial, threads, processes and
+    dask (cold: the sweep starts its own pool or cluster) and warm (a pool / LocalCluster that
+    has run ``warm_up(executor)`` first)."""
+    from distributed import Client, LocalCluster
+    timing, results = {}, {}
+    for name in ("serial", "threads", "processes", "dask"):
+        timing[name], results[name] = _best(lambda: run(name), repeat)
+    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        warm_up(pool)
+        timing["processes_warm"], results["processes_warm"] = _best(lambda: run(pool), repeat)
+    with LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=None) as cl, \
+            Client(cl) as client:
+        warm_up(client)
+        timing["dask_warm"], results["dask_warm"] = _best(lambda: run(client), repeat)
+    return timing, results
+
+
+def benchmark_sweep(n_runs=64, t_end=10.0, dt=1e-3, workers=2, model="rig",
+                    path="orifice.A", values=(5e-6, 2e-5), repeat=3) -> dict:
+    """Throughput [runs/s] of an ``n_runs`` sweep of ``path`` over ``values`` (lo, hi), per
+    executor; "cold" includes starting the pool or cluster, "warm" reuses one. Best of
+    ``repeat``. Also the time of one ``simulate`` call [s] and the sweep's serial overhead per
+    run [s] over it, the speed-ups over serial and the largest difference from serial."""
+    m = resolve_model(model)
+    grid = {path: np.linspace(values[0], values[1], n_runs)}
+    kw = dict(grid=grid, t_end=t_end, dt=dt, progress=False)
+    simulate(m, t_end, dt, variables="outputs")
+    t_sim = _best(lambda: [simulate(m, t_end, dt, variables="outputs", params={path: v})
+                           for v in grid[path][:8]], repeat)[0] / 8
+    timing, results = _time_executors(
+        lambda ex: sweep(m, executor=ex, workers=workers, **kw),
+        lambda ex: sweep(m, executor=ex, **dict(kw, grid={path: grid[path][:2 * workers]})),
+        workers, repeat)
+    ref = results["serial"]
+    outs = json.loads(ref.attrs["outputs"])
+    return {"n_runs": n_runs, "workers": workers, "simulate_s": t_sim,
+            "overhead_per_run_s": timing["serial"] / n_runs - t_sim,
+            "runs_per_s": {k: n_runs / v for k, v in timing.items()},
+            "speedup": {k: timing["serial"] / v for k, v in timing.items()},
+            "max_diff": {k: max(float(np.nanmax(np.abs(ds[o].values - ref[o].values)))
+                                for o in outs) for k, ds in results.items()}}
+
+
+def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="lift-tilt",
+                                path=None, values=None, workers=2, t_end=None,
+                                repeat=1) -> dict:
+    """Throughput [runs/s] of an ``n_runs`` closed-loop scenario sweep (default: the digital
+    loader's lift-tilt over its feedback gain k_vib) per executor, as
+    :func:`benchmark_sweep` reports it: "cold" includes starting the pool or cluster (and
+    building the closed loop in each worker), "warm" reuses one that has run it. Also one
+    closed-loop ``simulate_closed_loop`` call [s] (the loop built before) and the serial
+    overhead per run over it."""
+    model = plant(machine_of(machine))
+    path = path or gain_path(machine)
+    if values is None:
+        values = (0.5e-10, 2e-10) if "k_vib" in path else (0.5e-7, 3e-7)
+    grid = {path: np.linspace(values[0], values[1], n_runs)}
+    kw = dict(grid=grid, t_end=t_end, outputs=["azimuth", "tilt_pA"], progress=False)
+    _, cl, _ = closed_loop_setup(model, scenario, ["azimuth"], t_end, None, {}, True, False, {})
+    cl.run(model, {path: grid[path][0]})                 # builds the loop in this process
+    t_sim = _best(lambda: [cl.run(model, {path: v}) for v in grid[path][:2]], repeat)[0] / 2
+    warm = dict(kw, grid={path: grid[path][:workers]})
+    timing, results = _time_executors(
+        lambda ex: sweep(model, scenario, executor=ex, workers=workers, **kw),
+        lambda ex: sweep(model, scenario, executor=ex, chunk=1, **warm), workers, repeat)
+    ref = results["serial"]
+    return {"n_runs": n_runs, "machine": machine_of(machine), "scenario": scenario,
+            "swept": path, "t_end": cl.t_end, "workers": workers, "simulate_s": t_sim,
+            "overhead_per_run_s": timing["serial"] / n_runs - t_sim,
+            "runs_per_s": {k: n_runs / v for k, v in timing.items()},
+            "speedup": {k: timing["serial"] / v for k, v in timing.items()},
+            "failed_runs": {k: int((ds["status"] != "ok").sum()) for k, ds in results.items()},
+            "max_diff": {k: max(float(np.nanmax(np.abs(ds[o].values - ref[o].values)))
+                                for o in ("azimuth", "tilt_pA", "rms_azimuth"))
+                         for k, ds in results.items()}}

@@ -1,0 +1,228 @@
+"""The thesis experiments as closed-loop sweep runs: a loader under its controller in a named
+scenario (:func:`hydroflex.sweep.sweep` with ``scenario="lift-tilt"``, ...,
+:mod:`hydroflex.tuning`).
+
+A swept or fixed path is a plant parameter (``"load.m"``), a controller parameter prefixed by
+the controller's name or ``"controller."`` (``"digital.k_vib"``), or a value the static
+initialisation holds, prefixed by ``"init."`` (``"init.boom_joint.phi_rel"``)."""
+from __future__ import annotations
+
+import inspect
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..compile import check_param_map
+from ..core import Component, ModelError
+from ..discrete import simulate_closed_loop
+from ..initialize import model_initialization
+from ..results import output_meta
+from ..simulate import check_tolerances, output_steps
+from . import MACHINES, controller, plant, scenario, vibration_metrics
+
+INIT_PREFIX = "init."
+CONTROLLER_ALIAS = "controller."
+CLOSED_LOOP_OPTIONS = ("solver", "rtol", "atol", "options", "engine")
+# SI units of the per-run metrics (hydroflex.experiments.vibration_metrics and the run's wall time)
+METRIC_SI = {"t_stop": ("s", "time the residual is measured from"),
+             "peak_azimuth": ("rad", "peak residual azimuth"),
+             "rms_azimuth": ("rad", "RMS residual azimuth"),
+             "zeta": ("1", "damping ratio (logarithmic decrement; NaN with too few swings)"),
+             "settling_time": ("s", "settling time after t_stop"),
+             "peak_tip_acc": ("m/s^2", "peak tip acceleration after t_stop"),
+             "rms_tyre_front": ("m", "RMS front tyre deflection about its final value"),
+             "rms_tyre_rear": ("m", "RMS rear tyre deflection about its final value"),
+             "min_pressure": ("Pa", "lowest chamber pressure"),
+             "first_swing": ("rad", "peak residual azimuth in the first 0.3 s after t_stop"),
+             "rms_late": ("rad", "RMS residual azimuth after the first 0.3 s"),
+             "min_pB_after": ("Pa", "lowest B-chamber pressure (lift, tilt) after t_stop"),
+             "wall_time": ("s", "wall time of the run (not executor-independent)")}
+_CONTROLLERS: dict = {}
+# each machine's vibration-feedback gain (eq. 6.3 on loader-prop, eq. 6.5 on loader-digital)
+FEEDBACK_GAINS = {"loader-prop": "k_PL", "loader-digital": "k_vib"}
+
+
+
+def machine_of(model) -> str:
+    """The loader variant ("loader-prop", "loader-digital") of a machine name or its compiled
+    plant; ModelError for anything else."""
+    name = model if isinstance(model, str) else getattr(model, "name", repr(model))
+    machine = name.replace("_", "-")
+    if machine not in MACHINES:
+        raise ModelError(f"a named scenario runs a loader under its controller; {name!r} is none "
+                         f"of {list(MACHINES)} (for other models give a scenario of your own: a "
+                         "mapping or object in Python, MODULE:NAME on the command line)")
+    return machine
+
+
+def closed_loop_controller(machine, damping=True, shaping=False):
+    """(controller, connect, measure) of ``machine``, built once per process: the compiled
+    closed loop is cached on the plant per controller object (``model.cache``), so reusing
+    the object is what makes every later run of a sweep skip the loop's construction."""
+    key = (machine, bool(damping), bool(shaping))
+    if key not in _CONTROLLERS:
+        _CONTROLLERS[key] = controller(machine, bool(damping), bool(shaping))
+    return _CONTROLLERS[key]
+
+
+
+def gain_path(machine) -> str:
+    """The swept path of ``machine``'s feedback gain: ``"prop.k_PL"``, ``"digital.k_vib"``."""
+    machine = machine_of(machine)
+    return f"{closed_loop_controller(machine)[0].name}.{FEEDBACK_GAINS[machine]}"
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """What every run of a closed-loop scenario sweep shares (picklable, sent to workers).
+
+    A swept or fixed path is one of: a plant parameter (``"load.m"``); a controller parameter,
+    prefixed by the controller's name or by ``"controller."`` (``"prop.k_PL"``,
+    ``"digital.k_vib"``, ``"controller.k_vib"``); a value the static initialisation holds,
+    prefixed by ``"init."`` (``"init.boom_joint.phi_rel"``: the start boom angle [rad],
+    ``"init.attachment.phi"``: the tool angle)."""
+
+    machine: str
+    scenario: str
+    damping: bool
+    shaping: bool
+    t_end: float
+    dt: float
+    outputs: tuple
+    variables: str = "outputs"
+    params: dict = field(default_factory=dict)       # fixed values, any of the path kinds
+    sim: dict = field(default_factory=dict)          # solver, rtol, atol, options
+
+    @property
+    def grid(self):
+        n = int(round(self.t_end / self.dt))
+        return self.dt * np.arange(n + 1)
+
+    def controller(self):
+        return closed_loop_controller(self.machine, self.damping, self.shaping)
+
+    def split(self, row):
+        """{path: value} -> (plant parameters, controller parameters, init values)."""
+        ctrl = self.controller()[0]
+        plant, cparams, init = {}, {}, {}
+        for path, v in {**self.params, **row}.items():
+            kind, key = classify_path(ctrl, path)
+            {"plant": plant, "controller": cparams, "init": init}[kind][key] = v
+        return plant, cparams, init
+
+    def run(self, model, row, sensitivities=()):
+        """One closed-loop run: the simulate_closed_loop Dataset (raises SimulationError);
+        ``sensitivities``: controller parameters to differentiate the outputs by."""
+        ctrl, connect, measure = self.controller()
+        sc = scenario(self.scenario)
+        plant, cparams, init = self.split(row)
+        own = model_initialization(model)
+        kw = (dict(init=own["mode"], fix={**own["fix"], **init}, free=own["free"])
+              if own["mode"] == "steady" else dict(init="start", start=init))
+        plant = {**sc.params, **(plant or {})} or None           # the scenario's own values
+        return simulate_closed_loop(model, ctrl, self.t_end, self.dt, connect=connect,
+                                    measure=measure, params=plant, controller_params=cparams,
+                                    inputs={**sc.joystick, **sc.plant_inputs},
+                                    variables=self.variables, sensitivities=sensitivities,
+                                    **kw, **self.sim)
+
+    def metrics(self, ds):
+        return vibration_metrics(ds, scenario(self.scenario).t_stop)
+
+
+def classify_path(ctrl, path):
+    """("plant" | "controller" | "init", key) of a closed-loop sweep path (no checks)."""
+    for prefix in (ctrl.name + ".", CONTROLLER_ALIAS):
+        if path.startswith(prefix):
+            return "controller", path[len(prefix):]
+    if path.startswith(INIT_PREFIX):
+        return "init", path[len(INIT_PREFIX):]
+    return "plant", path
+
+
+def check_closed_loop_path(model, ctrl, path):
+    kind, key = classify_path(ctrl, path)
+    if kind == "plant":
+        model.param_index(path)             # names the parameter if there is none
+    elif kind == "controller":
+        if key not in {q["path"] for q in ctrl.params}:
+            ctrl.param_values({key: 0.0})   # raises, naming the parameter and the others
+    elif key not in {fv.path for fv in model.variables}:
+        raise ModelError(f"{path}: model {model.name!r} has no variable {key!r} to hold at "
+                         "the initialisation (init.<variable path>, e.g. "
+                         "init.boom_joint.phi_rel)")
+
+
+def check_closed_loop_row(model, cl: ClosedLoop, row):
+    plant, cparams, init = cl.split(row)
+    model.param_values(plant)
+    cl.controller()[0].param_values(cparams)
+    for key, v in init.items():
+        if not np.isfinite(v):
+            raise ModelError(f"init.{key}: {v!r} is not a finite number")
+
+
+def _closed_loop_meta(model, ctrl, names):
+    """{name: (units, long_name)} and the variables mode for plant names and controller
+    signals ``"<controller>.<signal>"``."""
+    sig = {f"{ctrl.name}.{s['name']}": (s["unit"], s["doc"] or s["name"]) for s in ctrl.signals}
+    plant_names = [n for n in names if n not in sig]
+    meta, mode = output_meta(model, plant_names) if plant_names else ({}, "outputs")
+    return {n: sig[n] if n in sig else meta[n] for n in names}, mode
+
+
+def check_damping_off(ctrl, machine, damping, paths):
+    """With damping off, a given feedback gain would silently turn the feedback back on."""
+    gain = FEEDBACK_GAINS.get(machine)
+    if damping is False and any(classify_path(ctrl, p) == ("controller", gain) for p in paths):
+        raise ModelError(f"damping off sets the feedback gain {ctrl.name}.{gain} to 0; giving "
+                         "it as well would turn the feedback back on. Use damping on and the "
+                         "gain 0 for the open loop")
+
+
+def closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping, shaping,
+                       options):
+    """(plant, ClosedLoop, meta) of a named scenario sweep, every argument checked."""
+    known = set(CLOSED_LOOP_OPTIONS) & set(inspect.signature(simulate_closed_loop).parameters)
+    unknown = set(options) - known
+    if unknown:
+        raise ModelError(f"a closed-loop scenario sweep got unexpected option "
+                         f"{sorted(unknown)[0]!r}; its options are {sorted(known)} "
+                         "(the start is the static equilibrium; hold values with init.<path>)")
+    machine = machine_of(model)
+    model = plant(machine) if isinstance(model, (str, Component)) else model
+    sc = scenario(scenario_name)
+    ctrl = closed_loop_controller(machine, True if damping is None else damping, shaping)[0]
+    t_end = float(sc.t_end if t_end is None else t_end)
+    dt = float(1e-3 if dt is None else dt)
+    output_steps(t_end, dt)                 # finite, positive, a whole number of dt
+    for name in ("rtol", "atol"):
+        if name in options:
+            check_tolerances(**{"rtol": 1e-6, "atol": 1e-6, name: options[name]})
+    m, n = ctrl.Ts / dt, t_end / ctrl.Ts
+    if not (dt > 0 and abs(m - round(m)) < 1e-9 * m and round(m) >= 1
+            and abs(n - round(n)) < 1e-9 * max(n, 1.0) and round(n) >= 1):
+        raise ModelError(f"need dt dividing the controller's Ts = {ctrl.Ts:g} s and t_end a whole "
+                         f"number of Ts (got t_end={t_end:g}, dt={dt:g})")
+    if t_end < sc.t_stop + 1.0:
+        raise ModelError(f"scenario {scenario_name!r}: t_end = {t_end:g} s leaves no residual to "
+                         f"measure; it must be at least t_stop + 1 s = {sc.t_stop + 1.0:g} s")
+    if t_end < sc.t_end:
+        warnings.warn(f"scenario {scenario_name!r}: t_end = {t_end:g} s is shorter than the "
+                      f"scenario's {sc.t_end:g} s; the metrics are RMS values over t_stop.."
+                      "t_end about the last second's mean, so they depend on t_end: compare "
+                      "runs of one t_end only", UserWarning, stacklevel=3)
+    check_param_map(params)
+    check_damping_off(ctrl, machine, damping, params or {})
+    if outputs is None:
+        outputs = [o[0] for o in model.outputs] + [f"{ctrl.name}.{o}" for o in ctrl.outputs]
+    meta, mode = _closed_loop_meta(model, ctrl, list(outputs))
+    params = dict(params or {})
+    for path in params:
+        check_closed_loop_path(model, ctrl, path)
+    cl = ClosedLoop(machine, scenario_name, True if damping is None else bool(damping),
+                    bool(shaping), t_end, dt, tuple(outputs), mode, params, dict(options))
+    check_closed_loop_row(model, cl, {})
+    return model, cl, meta
+

@@ -1,0 +1,63 @@
+"""Parameter sweeps: one compiled model, many runs, one Dataset over ``(run, time)``.
+
+    ds = sweep("rig", grid={"orifice.A": [5e-6, 1e-5, 2e-5]}, t_end=2.0, dt=1e-3)
+    ds["x"].sel(run=ds["orifice.A"] == 1e-5)          # or ds.set_index(run="orifice.A")
+
+Build once, solve many: the model is compiled once (once per worker process), a swept parameter
+is a value of the CasADi parameter vector ``p`` of the cached integrator, and every run is
+initialised by :func:`hydroflex.initialize.initial_point`, as in :func:`hydroflex.simulate`.
+
+A thesis experiment on a loader under its controller sweeps the same way (closed loop,
+:func:`hydroflex.discrete.simulate_closed_loop`), with the scenario metrics per run::
+
+    ds = sweep("loader-digital", "lift-tilt", grid={"digital.k_vib": [0.5e-10, 1e-10, 2e-10],
+                                                    "load.m": [100.0, 200.0],
+                                                    "init.boom_joint.phi_rel": [-0.35, 0.0]})
+    ds["rms_azimuth"]                                  # along run, next to status and error
+
+Paths: plant parameters, controller parameters prefixed by the controller's name (or
+``controller.``), values held by the static initialisation prefixed by ``init.``. The
+controller object is kept per process, so the closed loop it compiles on the plant
+(``model.cache``) is built once per process or worker and reused by every later run.
+
+Executors (results do not depend on the executor or the number of workers):
+
+``serial``     in this process, one run after another: the runs of a chunk go through the
+               integrator :func:`simulate` uses as one CasADi map, their outputs evaluated
+               without building a Dataset per run; a run that does not come out finite is
+               re-run alone through :func:`simulate`, which reports its failure.
+``threads``    in this process; the runs of a chunk integrate side by side in CasADi's thread map
+               (``Function.map(n, "thread", workers)``). A Python thread pool does not help:
+               CasADi's buffer calls hold the GIL, and its DM calls release it but are not safe
+               when two threads use one integrator. Initialisation and result evaluation stay
+               serial Python, which bounds the speed-up. Closed-loop scenario runs go one
+               after another (only their native C loop releases the GIL; the initial point
+               and the results are Python): run them in parallel with processes or Dask.
+``processes``  a spawned process pool; each process receives the compiled model once (pickled)
+               and caches it with its integrators. A worker that dies (a crash, out of
+               memory) costs only its own chunk: the pool is restarted for the others. A
+               script starts such a sweep under ``if __name__ == "__main__":``.
+``dask``       ``dask.distributed``: a LocalCluster of ``workers`` processes, or the scheduler at
+               ``scheduler``.
+An existing ``concurrent.futures`` executor or ``distributed.Client`` may be given as
+``executor`` to reuse warm workers.
+
+A run that fails (solver, initialisation) is recorded with ``status`` "failed", its error
+message and its partial data (NaN after the failure); the others go on. With ``out=DIR`` each
+finished chunk is written to ``DIR/chunks/`` at once and the result to ``DIR/sweep.nc``; called
+again with the same arguments, the sweep computes only the runs that are not there yet.
+
+The package: :mod:`~hydroflex.sweep.settings` (the bottom module: option names, ``Settings``,
+``RunResult``), :mod:`~hydroflex.sweep.runs` (one chunk of runs), :mod:`~hydroflex.sweep.store`
+(the fingerprint, ``out/``, the assembled results), :mod:`~hydroflex.sweep.executors`,
+:mod:`~hydroflex.sweep.api` (:func:`sweep`). The closed-loop scenario runs live in
+:mod:`hydroflex.experiments.closed_loop`, the command line in :mod:`hydroflex.cli`, the
+benchmarks in :mod:`hydroflex.bench.sweeps`.
+"""
+from .api import resolve_model, sweep
+from .runs import run_chunk
+from .settings import EXECUTORS, SCENARIO_KEYS, SIMULATE_OPTIONS, RunResult, Settings
+from .store import Results, Store, fingerprint
+
+__all__ = ["sweep", "resolve_model", "run_chunk", "RunResult", "Settings", "Results", "Store",
+           "fingerprint", "EXECUTORS", "SIMULATE_OPTIONS", "SCENARIO_KEYS"]

@@ -1,0 +1,275 @@
+"""The sweep itself (:func:`sweep`): check every argument, build the parameter table, resume from
+``out/``, run what is missing on the executor, assemble one Dataset over (run, time)."""
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import xarray as xr
+
+from ..atomic import atomic_write, check_output
+from ..compile import CompiledModel, check_param_map, compile_model
+from ..core import Component, ModelError
+from ..experiments import scenario as _named
+from ..experiments.closed_loop import (METRIC_SI, check_closed_loop_path, check_closed_loop_row,
+                                       check_damping_off, closed_loop_setup)
+from ..model_cache import compiled_model
+from ..progress import bar as progress_bar
+from ..results import output_meta
+from ..simulate import check_result_size, check_tolerances, output_steps, result_bytes
+from .executors import execute, executor_kind, worker_count
+from .settings import SCENARIO_KEYS, SIMULATE_OPTIONS, Settings
+from .store import Results, Store, fingerprint
+
+
+def resolve_model(model) -> CompiledModel:
+    if isinstance(model, str):
+        model = compiled_model(model)
+    if isinstance(model, Component):
+        model = compile_model(model)
+    if not isinstance(model, CompiledModel):
+        raise ModelError(f"sweep needs a System, a CompiledModel or a shipped model name, not "
+                         f"{type(model).__name__}")
+    return model.sync()         # the current parameter values of its System
+
+
+def _scenario(scenario, model) -> dict:
+    """A scenario's values: a mapping or object with any of SCENARIO_KEYS, or a callable
+    ``scenario(model)`` returning one."""
+    if scenario is None:
+        return {}
+    if callable(scenario) and not isinstance(scenario, dict):
+        scenario = scenario(model)
+    get = scenario.get if isinstance(scenario, dict) else lambda k: getattr(scenario, k, None)
+    return {k: get(k) for k in SCENARIO_KEYS if get(k) is not None}
+
+
+def _table(model, grid, samples, check=None):
+    """(paths, values (n_runs, n_paths)) from a grid {path: values} or a samples table;
+    ``check(path)`` raises for a path that names nothing (default: a model parameter)."""
+    if (grid is None) == (samples is None):
+        raise ModelError("sweep needs exactly one of grid={path: values} or samples=table")
+    def numbers(where, p, v):
+        try:
+            return np.atleast_1d(np.asarray(v, float))
+        except (TypeError, ValueError):
+            raise ModelError(f"{where}: the values of {p!r} must be numbers, got {v!r}") from None
+
+    if grid is not None:
+        paths = list(grid)
+        values = list(itertools.product(*[numbers("grid", p, grid[p]) for p in paths]))
+    else:
+        if hasattr(samples, "to_dict") and hasattr(samples, "columns"):     # a DataFrame
+            samples = {c: samples[c].to_numpy() for c in samples.columns}
+        if isinstance(samples, (list, tuple)):                             # list of dicts
+            paths = list(samples[0]) if samples else []
+            for k, row in enumerate(samples):
+                if set(row) != set(paths):
+                    raise ModelError(f"samples: row {k} sets {sorted(row)}, row 0 sets "
+                                     f"{sorted(paths)}; every row needs the same paths")
+            samples = {p: [row[p] for row in samples] for p in paths}
+        paths = list(samples)
+        cols = [numbers("samples", p, samples[p]) for p in paths]
+        if len({c.size for c in cols}) > 1:
+            raise ModelError("samples: every parameter needs the same number of values (got "
+                             + ", ".join(f"{p}: {c.size}" for p, c in zip(paths, cols)) + ")")
+        values = list(zip(*cols))
+    for p in paths:
+        (check or model.param_index)(p)          # names the parameter if there is none
+    values = np.array(values, float).reshape(-1, len(paths))
+    if not paths or not len(values):
+        raise ModelError("sweep: the grid or samples table has no runs")
+    return paths, values
+
+
+def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=None, dt=None,
+          inputs=None, params=None, metrics=None, damping=None, shaping=False,
+          executor="serial", workers=None, scheduler=None, out=None, chunk=None, progress=None,
+          **simulate_options) -> xr.Dataset:
+    """Simulate ``model`` once per row of a parameter table; one Dataset over (run, time).
+
+    ``model``: System, CompiledModel or shipped model name. ``grid``: {path: values}, every
+    combination (the last path varies fastest); ``samples``: {path: values} of equal length, a
+    list of {path: value} or a DataFrame, one run per row. ``outputs``: names of declared
+    outputs, inputs or variables (default: the declared outputs). ``t_end``, ``dt`` [s],
+    ``inputs``, ``params`` (fixed for every run) and further ``simulate`` options
+    (solver, rtol, atol, init, start, fix, t0, options) are shared by all runs.
+    ``scenario``: a mapping or object with any of t_end, dt, inputs, params, outputs, metrics
+    (or a callable ``scenario(model)`` returning one); explicit arguments take precedence.
+    ``metrics(ds_run) -> {name: float}`` is called on each successful run's Dataset (its
+    outputs over time) and adds one variable per name along ``run``.
+    ``executor``: "serial", "threads", "processes", "dask" or an existing
+    concurrent.futures executor or distributed.Client; ``workers``: threads or processes
+    (default: the CPU count); ``scheduler``: a Dask scheduler address. ``out``: directory for
+    incremental results and resuming; ``chunk``: runs per task; ``progress``: show a bar
+    (default: when on a terminal).
+
+    **Named closed-loop scenarios.** With ``scenario`` the name of a thesis experiment
+    (``hydroflex.experiments.SCENARIOS``: "lift-tilt", "added-mass", ...) and ``model`` a
+    loader ("loader-prop", "loader-digital" or its compiled plant), every run is that
+    scenario under the machine's controller (``damping``: feedback on, default; ``shaping``:
+    the command shaper, loader-prop), started at static equilibrium. Paths in ``grid``,
+    ``samples`` and ``params``: plant parameters (``"load.m"``), controller parameters
+    prefixed by the controller's name or ``"controller."`` (``"prop.k_PL"``,
+    ``"digital.k_vib"``), and values the static initialisation holds, prefixed by
+    ``"init."`` (``"init.boom_joint.phi_rel"``: the start boom angle [rad]). ``outputs``
+    (default: the plant's outputs and the controller's commands) may name controller signals
+    (``"prop.tilt_spool"``); ``t_end`` defaults to the scenario's, ``dt`` to 1 ms; options:
+    solver, rtol, atol, options (and engine, where simulate_closed_loop has it). Each run adds the scenario metrics of
+    :func:`hydroflex.experiments.vibration_metrics` (SI units) and its ``wall_time`` along
+    ``run``. The closed loop is compiled once per process (per worker) and reused.
+
+    The result has the outputs over (run, time), the swept parameters as coordinates along
+    ``run``, ``status`` ("ok", "failed", "metrics_failed"), ``error`` and ``warning`` per run.
+    """
+    if isinstance(scenario, str):
+        if inputs is not None:
+            raise ModelError("a named scenario sets the inputs; drop inputs=")
+        plant, s, meta = closed_loop_setup(model, scenario, outputs, t_end, dt, params,
+                                            damping, shaping, simulate_options)
+        ctrl = s.controller()[0]
+        paths, values = _table(plant, grid, samples,
+                               lambda p: check_closed_loop_path(plant, ctrl, p))
+        check_damping_off(ctrl, s.machine, damping, paths)
+        _check_fixed_and_swept(paths, s.params)
+        _check_sweep_size(plant, s, len(values))
+        clash = set(paths) & (set(s.outputs) | set(METRIC_SI) |
+                              {"status", "error", "warning", "run", "time"})
+        if clash:
+            raise ModelError(f"swept parameter {sorted(clash)[0]!r} clashes with a result name")
+        rows = [dict(zip(paths, map(float, v))) for v in values]
+        for i, row in enumerate(rows):      # bad values fail here, naming run and parameter
+            try:
+                check_closed_loop_row(plant, s, row)
+            except ModelError as err:
+                raise ModelError(f"run {i}: {err}") from None
+        fp = fingerprint(plant, s, paths, values)
+        attrs = dict(model=plant.name, machine=s.machine, scenario=scenario,
+                     damping=int(s.damping), shaping=int(s.shaping),
+                     t_stop=_named(scenario).t_stop, t_end=s.t_end, dt=s.dt,
+                     controller=ctrl.name, controller_sample_time=ctrl.Ts)
+        return _run_sweep(plant, s, meta, paths, values, rows, fp, attrs, metrics,
+                          executor, workers, scheduler, out, chunk, progress)
+    if damping is not None or shaping:
+        raise ModelError("damping= and shaping= go with a named closed-loop scenario "
+                         "(scenario='lift-tilt', ...)")
+    unknown = set(simulate_options) - set(SIMULATE_OPTIONS)
+    if unknown:
+        raise ModelError(f"sweep got unexpected option {sorted(unknown)[0]!r}; simulate options "
+                         f"are {list(SIMULATE_OPTIONS)}")
+    model = resolve_model(model)
+    sc = _scenario(scenario, model)
+    pick = lambda value, key, default=None: value if value is not None else sc.get(key, default)
+    de = model.default_experiment
+    outputs = tuple(pick(outputs, "outputs", [o[0] for o in model.outputs]))
+    if not outputs:
+        raise ModelError(f"model {model.name!r} declares no outputs; pass outputs=[...]")
+    meta, mode = output_meta(model, outputs)
+    check_param_map(pick(params, "params"))
+    s = Settings(float(pick(t_end, "t_end", de.get("t_end", 10.0))),
+                 float(pick(dt, "dt", de.get("dt", 1e-3))), outputs, mode,
+                 dict(pick(params, "params", {})), pick(inputs, "inputs"), simulate_options)
+    metrics = pick(metrics, "metrics")
+    check_tolerances(s.get("rtol"), s.get("atol"))
+    paths, values = _table(model, grid, samples)
+    _check_fixed_and_swept(paths, s.params)
+    _check_sweep_size(model, s, len(values))
+    clash = set(paths) & (set(outputs) | {"status", "error", "warning", "run", "time"})
+    if clash:
+        raise ModelError(f"swept parameter {sorted(clash)[0]!r} clashes with a result name")
+    rows = [dict(zip(paths, map(float, v))) for v in values]
+    for i, row in enumerate(rows):          # bad values fail here, naming run and parameter
+        try:
+            model.param_values({**s.params, **row})
+        except ModelError as err:
+            raise ModelError(f"run {i}: {err}") from None
+    attrs = dict(model=model.name, t_end=s.t_end, dt=s.dt)
+    return _run_sweep(model, s, meta, paths, values, rows, fingerprint(model, s, paths, values),
+                      attrs, metrics, executor, workers, scheduler, out, chunk, progress)
+
+
+
+def _check_fixed_and_swept(paths, params):
+    """A path both swept and fixed: the fixed value would be silently dropped."""
+    both = [p for p in paths if p in (params or {})]
+    if both:
+        raise ModelError(f"{both[0]} is both swept (grid=/samples=, --grid) and fixed "
+                         "(params=, --set); give it in one of them")
+
+
+def _check_sweep_size(model, s, n_runs):
+    """Refuse a sweep whose result (every run's outputs) and one chunk of runs in flight
+    would not fit in memory, before anything runs."""
+    nt = output_steps(s.t_end, s.dt, s.get("t0") if isinstance(s, Settings) else 0.0) + 1
+    nbytes = 8 * nt * n_runs * len(s.outputs) + result_bytes(model, nt * min(n_runs, 16),
+                                                             s.variables == "all")
+    check_result_size(f"{model.name}: a sweep of {n_runs} runs of {nt:.4g} output points "
+                      f"(t_end = {s.t_end:g} s, dt = {s.dt:g} s)", nbytes)
+
+
+def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics, executor,
+               workers, scheduler, out, chunk, progress):
+    """The part every sweep shares: resume from ``out``, run what is missing chunk by chunk
+    (saving each), assemble, add the user's metrics, write ``out/sweep.nc``."""
+    kind = executor_kind(executor, scheduler)        # before anything is written to out
+    if workers is not None and not (isinstance(workers, (int, np.integer)) and workers >= 1):
+        raise ModelError(f"workers must be a whole number >= 1 (None: the CPU count), "
+                         f"not {workers!r}")
+    store = None
+    if out is not None:
+        check_output(out, "out", directory=True)
+        store = Store(out, fingerprint, {"model": model.name, "parameters": paths,
+                                          "runs": len(rows)})
+    results = Results(s, meta, paths, values)
+    for part in store.load(paths, values, s) if store else []:
+        results.add_dataset(part)
+    todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
+    workers = worker_count(kind, workers, len(todo))
+
+    computed = 0
+
+    def on_done(chunk_results, persist=True):
+        nonlocal computed
+        results.add(chunk_results)
+        if persist:                 # lost runs (a dead worker) are neither computed nor saved
+            computed += len(chunk_results)
+            if store:
+                store.save(results.dataset([r.index for r in chunk_results]))
+
+    with progress_bar(len(rows), f"sweep {model.name} ({executor})", progress,
+             initial=int(results.done.sum())) as bar_:
+        if todo:
+            execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar_)
+    ds = results.dataset()
+    ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(s.outputs)),
+                    parameters=json.dumps(dict(s.params)), runs=len(rows),
+                    runs_loaded=len(rows) - len(todo), runs_computed=computed)
+    if metrics is not None:
+        ds = _add_metrics(ds, metrics)
+    if store:
+        with atomic_write(store.dir / "sweep.nc") as tmp:
+            ds.to_netcdf(tmp)
+    return ds
+
+
+def _add_metrics(ds, metrics):
+    """Per-run metrics(ds_run) -> {name: float} as variables along run; NaN where not ok."""
+    n = ds.sizes["run"]
+    values: dict[str, np.ndarray] = {}
+    status, error = ds["status"].values.copy(), ds["error"].values.copy()
+    for k in range(n):
+        if status[k] != "ok":
+            continue
+        try:
+            got = {name: float(v) for name, v in metrics(ds.isel(run=k)).items()}
+        except Exception as err:
+            status[k], error[k] = "metrics_failed", f"metrics: {type(err).__name__}: {err}"
+            continue
+        for name, v in got.items():
+            if name in ds.variables:
+                raise ModelError(f"metric {name!r} clashes with a result variable of the sweep")
+            values.setdefault(name, np.full(n, np.nan))[k] = v
+    ds = ds.assign({name: ("run", v) for name, v in values.items()})
+    ds["status"], ds["error"] = ("run", status), ("run", error)
+    return ds

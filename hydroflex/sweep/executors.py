@@ -1,0 +1,274 @@
+"""Where the chunks of a sweep run: in this process (serial, CasADi's thread map), on a spawned
+process pool (restarted when a worker dies), on Dask, or on a pool or client of the caller's.
+A worker process receives the compiled model once (:class:`Job`, pickled) and keeps it."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import multiprocessing
+import os
+import pickle
+import warnings
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, replace
+
+import casadi as ca
+
+from ..compile import CompiledModel
+from ..core import ModelError
+from ..experiments.closed_loop import ClosedLoop
+from .runs import outputs_of, run_chunk
+from .settings import EXECUTORS, RunResult, Settings
+
+
+@dataclass(frozen=True)
+class Job:
+    """A sweep as a worker process receives it: the pickled compiled model and the settings."""
+
+    key: str
+    model: bytes
+    settings: Settings
+
+
+_WORKER_MODELS: dict[str, CompiledModel] = {}
+
+
+def pack(model: CompiledModel, s: Settings) -> Job:
+    # pickling a loader takes ~0.2 s of serial time per sweep: keep the blob with the model
+    # (keyed by what a user may change after compiling: start values, bounds, the experiment)
+    tag = json.dumps([model.default_experiment,
+                      [(fv.path, fv.start, fv.min, fv.max)
+                       for fv in (*model.params, *model.states, *model.algebraics)]],
+                     sort_keys=True, default=repr)
+    cached = model.cache.get("sweep_pickle")
+    if cached is not None and cached[0] == tag:
+        blob = cached[1]
+    else:
+        bare = replace(model, cache={})
+        with ca.global_pickle_context():
+            blob = pickle.dumps(bare)
+        model.cache["sweep_pickle"] = (tag, blob)
+    try:
+        pickle.dumps(s)
+    except Exception as err:
+        raise ModelError(f"the sweep's inputs or options cannot be sent to worker processes "
+                         f"({err}); use constants, tables or module-level functions") from None
+    return Job(hashlib.sha256(blob).hexdigest(), blob, s)
+
+
+def remote_chunk(job: Job, rows):
+    """Worker side: unpickle the model once per process, then solve the rows."""
+    if job.key not in _WORKER_MODELS:
+        with ca.global_unpickle_context():
+            _WORKER_MODELS[job.key] = pickle.loads(job.model)
+    return run_chunk(_WORKER_MODELS[job.key], job.settings, rows)
+
+
+def _chunks(todo, size):
+    return [todo[k:k + size] for k in range(0, len(todo), size)]
+
+
+def worker_count(kind, workers, n_todo):
+    """The workers to start: the CPU count by default; processes and Dask workers at most one
+    per run to compute; a warning when more would run than there are CPUs."""
+    cpus = os.cpu_count() or 1
+    n = int(workers or cpus)
+    if kind in ("processes", "dask") and n_todo:
+        n = min(n, n_todo)
+    if workers is not None and kind in ("processes", "dask") and n > cpus:
+        warnings.warn(f"sweep: {n} workers ({kind}) on {cpus} CPUs; they share the CPUs, so more "
+                      "than the CPU count rarely runs faster and costs memory per worker",
+                      RuntimeWarning, stacklevel=4)
+    return n
+
+
+def executor_kind(executor, scheduler) -> str:
+    """"serial", "threads", "processes", "dask" or "pool" (a given concurrent.futures
+    executor); raises ModelError naming what is wrong before anything runs or is written."""
+    if isinstance(executor, str):
+        kind = executor
+    elif type(executor).__module__.startswith("distributed"):
+        kind = "dask"
+    elif isinstance(executor, cf.Executor):
+        kind = "pool"
+    else:
+        kind = None
+    if kind not in EXECUTORS + ("pool",):
+        raise ModelError(f"executor must be one of {list(EXECUTORS)}, a concurrent.futures "
+                         f"executor or a distributed.Client, not {executor!r}")
+    if scheduler is not None and kind != "dask":
+        raise ModelError("a scheduler address (scheduler=, --scheduler) needs the dask "
+                         "executor")
+    return kind
+
+
+def execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
+    """Run the todo rows in chunks on the executor; ``on_done(results)`` as each chunk ends."""
+    kind = executor_kind(executor, scheduler)
+    local = kind in ("serial", "threads")
+    if chunk:
+        size = int(chunk)
+    elif isinstance(s, ClosedLoop):     # a run takes seconds: small chunks, saved as they end
+        size = 1 if local else max(1, min(4, -(-len(todo) // (4 * workers))))
+    elif local:
+        size = max(16, 4 * workers)
+    else:                       # about four tasks per worker, at most 32 runs each
+        size = max(1, min(32, -(-len(todo) // (4 * workers))))
+    pieces = _chunks(todo, size)
+    if local:
+        threads = workers if kind == "threads" else 1
+        for piece in pieces:
+            on_done(run_chunk(model, s, piece, threads))
+            bar.update(len(piece))
+        return
+    job = pack(model, s)
+    if kind == "dask":
+        _execute_dask(job, pieces, executor, workers, scheduler, on_done, bar)
+        return
+    if kind == "processes":
+        _execute_own_pool(job, pieces, workers, s, on_done, bar)
+        return
+    pool, futures, lost = executor, {}, []      # a pool of the caller's: used as it is
+    try:
+        for piece in pieces:
+            try:
+                futures[pool.submit(remote_chunk, job, piece)] = piece
+            except RuntimeError as err:     # a broken pool takes no more work
+                lost.append(_lost(piece, err, s, on_done))
+                bar.update(len(piece))
+        if not _collect(cf.as_completed(futures), futures, s, on_done, bar, lost) and lost:
+            _nothing_came_back(lost)
+    finally:
+        for fut in futures:
+            fut.cancel()
+
+
+def _execute_own_pool(job, pieces, workers, s, on_done, bar):
+    """The sweep's own process pool. A worker that dies (a crash in compiled code, out of
+    memory) breaks the pool and every unfinished chunk with it: those chunks run again on a
+    new pool, and if that breaks too, one at a time on a pool of one, so that only the chunk
+    that kills its worker is lost (recorded as failed, not saved)."""
+    ctx = multiprocessing.get_context("spawn")
+    state = {"ok": 0}
+    lost = []
+
+    def run(group, n):
+        """Run ``group`` on a new pool of ``n``; the chunks a broken pool took with it."""
+        broken, futures = [], {}
+        pool = cf.ProcessPoolExecutor(n, mp_context=ctx)
+        try:
+            for piece in group:
+                try:
+                    futures[pool.submit(remote_chunk, job, piece)] = piece
+                except BrokenProcessPool as err:
+                    broken.append((piece, err))
+            state["ok"] += _collect(cf.as_completed(futures), futures, s, on_done, bar, lost,
+                                    broken)
+        finally:
+            for fut in futures:
+                fut.cancel()
+            pool.shutdown(cancel_futures=True)
+        return broken
+
+    broken = run(pieces, workers)
+    if broken:
+        broken = run([piece for piece, _ in broken], workers)
+    if broken:                              # isolate the chunk that kills its worker
+        left, broken = [piece for piece, _ in broken], []
+        for k, piece in enumerate(left):
+            if len(broken) >= 2 and not state["ok"]:
+                broken += [(p, broken[-1][1]) for p in left[k:]]    # every worker dies:
+                break                                               # no use trying each
+            broken += run([piece], 1)
+    for piece, err in broken:
+        lost.append(_lost(piece, err, s, on_done))
+        bar.update(len(piece))
+    if lost and not state["ok"]:
+        _nothing_came_back(lost)
+
+
+def _collect(done_futures, futures, s, on_done, bar, lost, broken=None):
+    """Hand each finished chunk to ``on_done``; a chunk whose worker failed is recorded as
+    failed (:func:`_lost`) and the others go on (with a ``broken`` list, chunks a broken
+    process pool took with it go there instead, to run again). Returns how many came back."""
+    ok = 0
+    for fut in done_futures:
+        try:
+            results = fut.result()
+        except ModelError:
+            raise                           # a bad argument: the same for every run
+        except BrokenProcessPool as err:
+            if broken is None:
+                lost.append(_lost(futures[fut], err, s, on_done))
+                bar.update(len(futures[fut]))
+            else:
+                broken.append((futures[fut], err))
+            continue
+        except Exception as err:            # the worker died or raised, a lost task
+            lost.append(_lost(futures[fut], err, s, on_done))
+            bar.update(len(futures[fut]))
+            continue
+        ok += 1
+        on_done(results)
+        bar.update(len(results))
+    return ok
+
+
+def _nothing_came_back(lost):
+    raise RuntimeError(
+        f"sweep: every worker failed ({lost[0]}); nothing was computed. If this is a "
+        "script, it must start a sweep on processes or Dask under "
+        "`if __name__ == \"__main__\":` (the workers import the script); otherwise a "
+        "worker process died, e.g. out of memory")
+
+
+def _lost(piece, err, s, on_done) -> str:
+    """Record the runs of a chunk whose worker failed as failed (not saved: a resumed sweep
+    computes them again) and warn; returns the message. (A pool given by the caller whose
+    worker dies is broken: every chunk not finished by then ends here; the sweep's own pool is
+    restarted instead, :func:`_execute_own_pool`.)"""
+    msg = f"worker failed: {type(err).__name__}: {err}"
+    warnings.warn(f"sweep: runs {[i for i, _ in piece]} not computed ({msg})", RuntimeWarning,
+                  stacklevel=5)
+    on_done([RunResult(i, "failed", msg, "", outputs_of(None, s.outputs, s.grid.size))
+             for i, _ in piece], persist=False)
+    return msg
+
+
+def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
+    import logging
+
+    from distributed import Client, LocalCluster, as_completed
+    own = isinstance(client, str)
+    if own:
+        # CRITICAL: a worker's lost connection while the cluster shuts down is logged as an
+        # error with a CommClosedError traceback; a task's own failure comes back through
+        # its future (and is recorded with the run) either way
+        client = Client(scheduler) if scheduler else Client(LocalCluster(
+            n_workers=workers, threads_per_worker=1, dashboard_address=None,
+            silence_logs=logging.CRITICAL))
+    try:
+        # hash=False: a key of its own, so a warm cluster releasing an earlier sweep's copy of
+        # the same job cannot take this one with it
+        job_f = client.scatter(job, broadcast=True, hash=False)
+        futures = {client.submit(remote_chunk, job_f, piece, pure=False): piece
+                   for piece in pieces}
+        lost = []
+        if not _collect(as_completed(futures), futures, job.settings, on_done, bar, lost) \
+                and lost:
+            _nothing_came_back(lost)
+    finally:
+        if own:
+            cluster = client.cluster
+            quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+            levels = [q.level for q in quiet]
+            for q in quiet:                 # the shutdown's own connection errors
+                q.setLevel(logging.CRITICAL)
+            try:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+            finally:
+                for q, level in zip(quiet, levels):
+                    q.setLevel(level)
