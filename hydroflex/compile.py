@@ -297,12 +297,12 @@ class CompiledModel:
 
     def param_values(self, overrides: dict | None = None) -> np.ndarray:
         """Parameter vector with ``{path: value}`` overrides, each checked against its bounds."""
-        from .core import _check_number
+        from .core import check_number
         values = np.array([fv.start for fv in self.params], dtype=float)
         check_param_map(overrides)
         for path, v in (overrides or {}).items():
             i = self.param_index(path)
-            values[i] = _check_number(f"parameter {path}", v, self.params[i].min,
+            values[i] = check_number(f"parameter {path}", v, self.params[i].min,
                                       self.params[i].max)
         return values
 

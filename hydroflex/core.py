@@ -38,7 +38,7 @@ class ModelError(ValueError):
     """An error in the model as the user wrote it (names the component, port or parameter)."""
 
 
-def _check_number(owner: str, value, lo, hi) -> float:
+def check_number(owner: str, value, lo, hi) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -144,7 +144,7 @@ class VarInstance:
     def set(self, value, fixed=True):
         """Set the value (parameter) or start value (variable); ``fixed=False``: a guess only."""
         label = self.path if self.owner.path else f"{type(self.owner).__name__}.{self.local}"
-        self.start = _check_number(label, value, self.min, self.max)
+        self.start = check_number(label, value, self.min, self.max)
         self.start_given = self.start_given or fixed
         self.guess_given = self.guess_given or not fixed
 

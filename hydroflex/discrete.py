@@ -46,12 +46,14 @@ import numpy as np
 import xarray as xr
 
 from .compile import CompiledModel, compile_model
-from .core import Component, ModelError, _check_number
+from .core import Component, ModelError, check_number
 from .initialize import initial_point
 from .progress import notice
 from .vectorized import VectorFunction
-from .simulate import (failure, input_jumps, inputs_reach_algebraics, _check_bounds, _choose_solver, _dataset, _diagnose,
-                       _input_table, _scaled_dae, call_dense, input_profile, integrator_for)
+from .inputs import input_jumps, input_profile, input_table
+from .integrate import (call_dense, choose_solver, failure, inputs_reach_algebraics,
+                        integrator_for, scaled_dae)
+from .results import check_bounds, diagnose, result_dataset
 
 __all__ = ["Block", "Controller", "simulate_closed_loop"]
 
@@ -140,7 +142,7 @@ class Controller:
         if not name.isidentifier():
             raise ModelError(f"controller name {name!r} must be an identifier")
         self.name = name
-        self.Ts = _check_number(f"controller {name}: Ts", Ts, 1e-9, None)
+        self.Ts = check_number(f"controller {name}: Ts", Ts, 1e-9, None)
         self.inputs: list[dict] = []      # {name, sym, unit, doc, default}
         self.params: list[dict] = []      # {path, sym, value, unit, doc, min, max}
         self.states: list[dict] = []      # {path, sym, x0, unit, doc, next}
@@ -166,7 +168,7 @@ class Controller:
 
     def _new_param(self, path, value, unit, doc, lo, hi):
         self._claim("parameter", path)
-        value = _check_number(f"controller {self.name}: parameter {path}", value, lo, hi)
+        value = check_number(f"controller {self.name}: parameter {path}", value, lo, hi)
         sym = ca.SX.sym(path)
         self.params.append(dict(path=path, sym=sym, value=value, unit=unit, doc=doc,
                                 min=lo, max=hi))
@@ -175,7 +177,7 @@ class Controller:
     def _new_state(self, path, x0, steady, unit, doc):
         self._claim("state", path)
         sym = ca.SX.sym(path)
-        x0 = _check_number(f"controller {self.name}: initial value of {path}", x0, None, None)
+        x0 = check_number(f"controller {self.name}: initial value of {path}", x0, None, None)
         value = sym if steady is None else ca.if_else(self._first, _as_sx(steady, path), sym)
         self.states.append(dict(path=path, sym=sym, value=value, x0=x0, unit=unit, doc=doc,
                                 next=None))
@@ -267,7 +269,7 @@ class Controller:
                 raise ModelError(f"controller {self.name} has no parameter {path!r}; its "
                                  f"parameters are {close or list(index)[:12]}")
             q = self.params[index[path]]
-            vals[index[path]] = _check_number(f"controller {self.name}: {path}", v, q["min"], q["max"])
+            vals[index[path]] = check_number(f"controller {self.name}: {path}", v, q["min"], q["max"])
         return vals
 
     def state_values(self, overrides=None) -> np.ndarray:
@@ -381,7 +383,7 @@ class _Loop:
         md, m, dt = self.model, self.m, self.dt
         nx, nz, nd, ny = self.sizes()
         nu, nt, nc = md.u.numel(), len(self.tab_rows), len(self.table_ctrl)
-        _, Nx, Nz = _scaled_dae(md)
+        _, Nx, Nz = scaled_dae(md)
         acc = ca.MX.sym("acc", nx + nz + nd + ny)
         d = ca.MX.sym("d", 1 + 2 * nt * m + nc)
         p, pc = ca.MX.sym("p", md.p.numel()), ca.MX.sym("pc", len(self.ctrl.params))
@@ -485,7 +487,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
         raise ModelError(f"the sample time Ts = {Ts:g} s is not a whole number of dt = {dt:g} s")
     if N < 1 or abs(N * Ts - (t_end - t0)) > 1e-9 * max(1.0, abs(t_end)):
         raise ModelError(f"t_end - t0 = {t_end - t0:g} s is not a whole number of Ts = {Ts:g} s")
-    solver = _choose_solver(model, solver)
+    solver = choose_solver(model, solver)
     if options and engine == "native":
         raise ModelError("solver options= apply to the CasADi engine; use engine='casadi'")
     sens_index = _sensitivity_params(controller, sensitivities)
@@ -559,7 +561,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     C = np.zeros((len(table_ctrl), N + 1))
     defaults = {i["name"]: i["default"] for i in controller.inputs}
     for k, name in enumerate(table_ctrl):
-        C[k] = _input_table(name, ctrl_in.get(name, defaults[name]), tk)[1]
+        C[k] = input_table(name, ctrl_in.get(name, defaults[name]), tk)[1]
     tr = L.tab_rows
     D = np.vstack([tk[None, :-1],
                    u0[tr].reshape(len(tr), N, m).transpose(0, 2, 1).reshape(len(tr) * m, N, order="F")
@@ -643,7 +645,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
         raise _failure(model, controller, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc,
                        acc0, C, variables)
     ds = _results(model, controller, grid, Xall, U, Sg, p, meta, variables)
-    _check_bounds(model, ds)
+    check_bounds(model, ds)
     if sens_index:
         ds = ds.assign(_output_sensitivities(model, controller, L, native, grid, Xall, U, p, pc,
                                              C, ACC, sens, dirs, sens_index, scale))
@@ -688,7 +690,7 @@ def _output_sensitivities(model, ctrl, L, native, grid, Xall, U, p, pc, C, ACC, 
             [ca.densify(d)]))
     f = model.cache[key]
     csens, _ = native.sensitivity_functions()
-    _, Nx, Nz = _scaled_dae(model)
+    _, Nx, Nz = scaled_dae(model)
     sc = np.r_[Nx, Nz]
     idx = np.minimum(np.arange(grid.size) // m, N)
     p_ext = np.r_[p, 0.0]
@@ -833,7 +835,7 @@ def _controller_inputs(ctrl, L, meas, ctab):
 
 def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables):
     nx = model.x.numel()
-    ds = _dataset(model, grid, Xall[:nx], Xall[nx:], U, p, meta, everything=variables == "all")
+    ds = result_dataset(model, grid, Xall[:nx], Xall[nx:], U, p, meta, everything=variables == "all")
     signals = {f"{ctrl.name}.{s['name']}": xr.Variable("time", Sg[k], {
         "units": s["unit"], "long_name": s["doc"] or s["name"], "controller": ctrl.name,
         "kind": s["kind"], "sample_time": ctrl.Ts}) for k, s in enumerate(ctrl.signals)}
@@ -855,7 +857,7 @@ def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, ac
         a = acc0 if k == 0 else ACC[:, k - 1]
         j = k * m
         x, z = a[:nx], a[nx:nx + nz]
-        _, Nx, Nz = _scaled_dae(model)
+        _, Nx, Nz = scaled_dae(model)
         F1 = L.F_one()
         # the commands of sample k: evaluate the controller step alone
         u_meas = U[:, j].copy()
@@ -894,7 +896,7 @@ def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, ac
                        dict(meta, failed=1), variables)
     partial.attrs.pop("_bounds_violations", None)
     last = keep.stop - 1
-    bad, out, fast = _diagnose(model, grid[last], Xall[:nx, last], Xall[nx:, last], U[:, last], p)
+    bad, out, fast = diagnose(model, grid[last], Xall[:nx, last], Xall[nx:, last], U[:, last], p)
     bad_c = [f"{ctrl.name}.{s['name']}" for s, v in zip(ctrl.signals, Sg[:, min(last + 1, Sg.shape[1] - 1)])
              if not np.isfinite(v)]
     head = (f"{model.name} under controller {ctrl.name}: the {L.solver.upper()} solver failed "

@@ -1,4 +1,6 @@
-"""Result writers for the xarray Datasets that :func:`hydroflex.simulate` returns.
+"""Results: the xarray Dataset of a run from its state trajectories (:func:`result_dataset`,
+:func:`result_values`), the variables' bounds checks, and the writers of the Datasets that
+:func:`hydroflex.simulate` returns.
 
 Every file is written to a temporary name beside it and renamed into place
 (:func:`hydroflex.atomic.atomic_write`), so a failed write keeps an earlier result.
@@ -6,12 +8,16 @@ Every file is written to a temporary name beside it and renamed into place
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
+import casadi as ca
+import numpy as np
 import xarray as xr
 
 from .atomic import atomic_write
 from .core import ModelError
+from .vectorized import VectorFunction
 
 RESULT_SUFFIXES = (".csv", ".nc")
 
@@ -70,3 +76,144 @@ def output_meta(model, names):
         meta[name] = found
     mode = "outputs" if all(n in decl or n in inputs for n in names) else "all"
     return meta, mode
+
+
+class BoundsWarning(UserWarning):
+    """A variable left its declared [min, max] range during a run."""
+
+
+def _value_plan(model, everything=True):
+    """How to get each variable's and output's trajectory: copy a state/algebraic/input/
+    parameter row, a constant, or evaluate one of the remaining expressions (vectorised).
+    With ``everything=False`` only the outputs."""
+    key = ("value_plan", everything)
+    if key in model.cache:
+        return model.cache[key]
+    where = {}
+    for src, vec in (("x", model.x), ("z", model.z), ("u", model.u), ("p", model.p)):
+        for i in range(vec.numel()):
+            where[vec[i].name()] = (src, i)
+    plan, computed = [], []
+    exprs = ca.vertcat(model.var_exprs, model.out_exprs) if everything else model.out_exprs
+    for k in range(exprs.numel()):
+        e = exprs[k]
+        if e.is_symbolic() and e.name() in where:
+            plan.append(where[e.name()])
+        elif e.is_constant():
+            plan.append(("c", float(e)))
+        else:
+            plan.append(("f", len(computed)))
+            computed.append(e)
+    args = [model.t, model.x, model.z, model.u, model.p]
+    f = ca.Function("computed", args, [ca.densify(ca.vertcat(*computed)) if computed
+                                       else ca.DM(0, 1)])
+    model.cache[key] = (plan, VectorFunction(f))
+    return model.cache[key]
+
+
+def result_values(model, grid, X, Z, U, p, everything=True):
+    """(V, Y): every variable's trajectory (none unless ``everything``) and the outputs'."""
+    nt = grid.size
+    plan, f = _value_plan(model, everything)
+    P = p[:, None] if f.supported else np.repeat(p[:, None], nt, axis=1)
+    C, = f(grid[None, :], X, Z if Z.size else np.zeros((0, nt)), U, P)
+    rows = {"x": X, "z": Z, "u": U, "f": C}
+    values = np.empty((len(plan), nt))
+    for k, (src, ref) in enumerate(plan):
+        values[k] = ref if src == "c" else p[ref] if src == "p" else rows[src][ref]
+    nv = len(model.variables) if everything else 0
+    return values[:nv], values[nv:]
+
+
+def result_dataset(model, grid, X, Z, U, p, meta, everything=True):
+    V, Y = result_values(model, grid, X, Z, U, p, everything)
+    nv = V.shape[0]
+    data = {}
+    for k, fv in enumerate(model.variables[:nv]):
+        data[fv.path] = ("time", V[k], {"units": fv.unit, "long_name": fv.doc})
+    for k, fv in enumerate(model.inputs):
+        data[fv.path] = ("time", U[k], {"units": fv.unit, "long_name": fv.doc or "input"})
+    for k, (name, unit, doc) in enumerate(model.outputs):
+        data[name] = ("time", Y[k], {"units": unit, "long_name": doc or name, "output": 1})
+    ds = xr.Dataset(data, coords={"time": ("time", grid, {"units": "s"})})
+    ds.attrs["_bounds_violations"] = json.dumps(bounds_violations(model, grid, V, p)
+                                                if nv else [])
+    ds.attrs.update(model=model.name, outputs=json.dumps([o[0] for o in model.outputs]),
+                    parameters=json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
+                    **meta)
+    return ds
+
+
+def variable_bounds(model, p=None):
+    """(lo, hi) arrays over ``model.variables`` (-inf/inf where unbounded); a bound that is a
+    parameter (``Var(max="stroke")``) takes its value in the parameter vector ``p``."""
+    key = ("bound_plan",)
+    if key not in model.cache:
+        def where(path):
+            try:
+                return model.param_index(path) if path else None
+            except ModelError:
+                return None
+        model.cache[key] = [(where(fv.min_param), where(fv.max_param))
+                            for fv in model.variables]
+    lo = np.array([-np.inf if fv.min is None else fv.min for fv in model.variables], float)
+    hi = np.array([np.inf if fv.max is None else fv.max for fv in model.variables], float)
+    if p is not None:
+        for k, (i_lo, i_hi) in enumerate(model.cache[key]):
+            if i_lo is not None:
+                lo[k] = p[i_lo]
+            if i_hi is not None:
+                hi[k] = p[i_hi]
+    return lo, hi
+
+
+def diagnose(model, t, x, z, u, p):
+    """Names of variables that are non-finite, out of bounds or have non-finite derivatives."""
+    args = (t, x, z, u, p)
+    vals = np.asarray(model.function("vars")(*args)).ravel()
+    bad = [fv.path for fv, v in zip(model.variables, vals) if not np.isfinite(v)]
+    lo, hi = variable_bounds(model, np.asarray(p, float).ravel())
+    out = [f"{fv.path} = {v:.4g} outside [{lo[k]:g}, {hi[k]:g}]"
+           for k, (fv, v) in enumerate(zip(model.variables, vals))
+           if np.isfinite(v) and (v < lo[k] or v > hi[k])]
+    xdot = np.asarray(model.function("ode")(*args)).ravel()
+    bad += [f"der({fv.path})" for fv, v in zip(model.states, xdot) if not np.isfinite(v)]
+    # the states changing fastest relative to their size: where a blow-up or stiffness sits
+    rate = np.abs(xdot) / np.maximum(np.abs(np.asarray(x, float)), [fv.scale for fv in model.states])
+    fast = [f"{model.states[k].path} = {x[k]:.4g} (d/dt {xdot[k]:.3g})"
+            for k in np.argsort(-rate)[:3] if np.isfinite(rate[k])]
+    return bad, out, fast
+
+
+def bounds_violations(model, grid, V, p=None):
+    """[(path, time, value, lo, hi)] for the first excursion of each variable outside its
+    [min, max] (parameter bounds at their values in ``p``)."""
+    out = []
+    lo_all, hi_all = variable_bounds(model, p)
+    for k, fv in enumerate(model.variables):
+        lo, hi = lo_all[k], hi_all[k]
+        if lo == -np.inf and hi == np.inf:
+            continue
+        v = V[k]
+        viol = (v < lo - 1e-9 * max(1, abs(lo))) | (v > hi + 1e-9 * max(1, abs(hi)))
+        if viol.any():
+            i = int(np.argmax(viol))
+            out.append((fv.path, float(grid[i]), float(v[i]), float(lo), float(hi)))
+    return out
+
+
+def check_bounds(model, ds):
+    warn_bounds(model, json.loads(ds.attrs.pop("_bounds_violations", "[]")))
+
+
+def warn_bounds(model, violations):
+    """A BoundsWarning per (path, time, value, lo, hi) of :func:`bounds_violations`, as a
+    Modelica tool asserts on a variable leaving its declared range."""
+    index = {f.path: f for f in model.variables}
+    for path, t, v, lo, hi in violations:
+        fv = index[path]
+        names = [f"{side} = {q}" for side, q in (("min", fv.min_param), ("max", fv.max_param))
+                 if q]
+        warnings.warn(f"{model.name}: {path} left [{lo:g}, {hi:g}] {fv.unit} at t = {t:.6g} s "
+                      f"(value {v:.6g} {fv.unit}{'; ' + ', '.join(names) if names else ''})",
+                      BoundsWarning, stacklevel=3)

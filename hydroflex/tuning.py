@@ -223,7 +223,7 @@ class ClosedLoopCost:
         from .discrete import simulate_closed_loop  # noqa: F401  (the loop it composes)
         from .experiments import scenario as named
         from .initialize import initial_point, model_initialization
-        from .simulate import _input_table, input_jumps, input_profile
+        from .inputs import input_jumps, input_profile, input_table
         if mode not in ("forward", "adjoint"):
             raise ModelError(f"mode must be 'forward' or 'adjoint', not {mode!r}")
         if engine not in ("native", "casadi"):
@@ -280,7 +280,7 @@ class ClosedLoopCost:
         defaults = {i["name"]: i["default"] for i in ctrl.inputs}
         Cin = np.zeros((len(L.table_ctrl), N + 1))
         for k, name in enumerate(L.table_ctrl):
-            Cin[k] = _input_table(name, inputs.get(name, defaults[name]), tk)[1]
+            Cin[k] = input_table(name, inputs.get(name, defaults[name]), tk)[1]
         tr = L.tab_rows
         blk = (lambda a: a[tr].reshape(len(tr), N, m).transpose(0, 2, 1)
                .reshape(len(tr) * m, N, order="F")) if tr else (lambda a: np.zeros((0, N)))

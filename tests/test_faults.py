@@ -411,7 +411,8 @@ def test_the_size_check_uses_the_memory_there_is(tmp_path, capsys, monkeypatch):
     """--t-end 1e5 --dt 1e-3: 1e8 points; with 2 GiB available it cannot fit, with plenty it
     would be run (stopped here before integrating)."""
     sim = sys.modules["hydroflex.simulate"]
-    monkeypatch.setattr(sim, "available_memory", lambda: 2 * 2 ** 30)
+    integrate = sys.modules["hydroflex.integrate"]
+    monkeypatch.setattr(integrate, "available_memory", lambda: 2 * 2 ** 30)
     rc, _, err = cli(capsys, "simulate", "rig", "--t-end", "1e5", "--dt", "1e-3",
                      "--out", tmp_path / "o.nc")
     assert rc == 2
@@ -420,7 +421,7 @@ def test_the_size_check_uses_the_memory_there_is(tmp_path, capsys, monkeypatch):
     model = compile_model(hydroflex.load_model("rig"))
     need = float(line.split("about ")[1].split(" GiB")[0]) * 2 ** 30
     assert need >= 8 * (1e8 + 1) * len(model.variables)
-    monkeypatch.setattr(sim, "available_memory", lambda: 2 ** 50)
+    monkeypatch.setattr(integrate, "available_memory", lambda: 2 ** 50)
     monkeypatch.setattr(sim, "initial_point", not_allowed)
     with pytest.raises(AssertionError, match="the work started"):
         main(["simulate", "rig", "--t-end", "1e5", "--dt", "1e-3", "--out", str(tmp_path / "o.nc")])

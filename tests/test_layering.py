@@ -27,3 +27,8 @@ def test_no_import_cycle_in_the_package():
     g = import_graph(modules(PACKAGES))
     assert "hydroflex.sweep.api" in g.everything          # the package is where we look
     assert cycles(g.everything) == []
+
+
+def test_no_private_name_is_imported_across_modules():
+    g = import_graph(modules(PACKAGES))
+    assert g.private == []

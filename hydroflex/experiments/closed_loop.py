@@ -18,7 +18,7 @@ from ..core import Component, ModelError
 from ..discrete import simulate_closed_loop
 from ..initialize import model_initialization
 from ..results import output_meta
-from ..simulate import check_tolerances, output_steps
+from ..integrate import check_tolerances, output_steps
 from . import MACHINES, controller, plant, scenario, vibration_metrics
 
 INIT_PREFIX = "init."

@@ -50,6 +50,7 @@ import casadi as ca
 import numpy as np
 
 from ..cachedir import cache_dir
+from ..integrate import scaled_dae
 from ..progress import stage
 
 __all__ = ["available", "NativeError", "NativeLoop", "cache_dir", "fallback_notice",
@@ -248,8 +249,7 @@ def _codegen(name: str, functions: list[ca.Function]) -> dict[str, str]:
 
 def _plant_functions(model):
     """hf_res(t, y, yp, p, u) -> r and hf_jac(t, y, p, u, cj) -> dr/dy + cj*dr/dyp."""
-    from ..simulate import _scaled_dae
-    dae, _, _ = _scaled_dae(model)
+    dae, _, _ = scaled_dae(model)
     nx = model.x.numel()
     y = ca.vertcat(dae["x"], dae["z"]) if "z" in dae else dae["x"]
     u = dae.get("u", ca.SX.sym("u", 0))
@@ -298,13 +298,12 @@ class NativeLoop:
     ``discrete._Loop``)."""
 
     def __init__(self, L):
-        from ..simulate import _scaled_dae
         _, self.run_c = _driver()
         md = L.model
         self.L = L
         nx, nz, nd, ny = L.sizes()
         nu, nt, nc = md.u.numel(), len(L.tab_rows), len(L.table_ctrl)
-        _, Nx, Nz = _scaled_dae(md)
+        _, Nx, Nz = scaled_dae(md)
         self.scale = np.r_[Nx, Nz].astype(float)
         self.plant = _plant_library(md)
         # the loop's functions: controller with its measurements, and the DAE input vector

@@ -17,7 +17,7 @@ from ..experiments.closed_loop import (METRIC_SI, check_closed_loop_path, check_
 from ..model_cache import compiled_model
 from ..progress import bar as progress_bar
 from ..results import output_meta
-from ..simulate import check_result_size, check_tolerances, output_steps, result_bytes
+from ..integrate import check_result_size, check_tolerances, output_steps, result_bytes
 from .executors import execute, executor_kind, worker_count
 from .settings import SCENARIO_KEYS, SIMULATE_OPTIONS, Settings
 from .store import Results, Store, fingerprint

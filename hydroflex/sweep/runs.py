@@ -11,8 +11,9 @@ import numpy as np
 from ..experiments.closed_loop import ClosedLoop
 from ..core import ModelError
 from ..initialize import InitializationError, initial_point
-from ..simulate import (SimulationError, input_jumps, _bounds_violations, _choose_solver,
-                        _scaled_dae, _values, _warn_bounds, input_profile, integrator_for)
+from ..inputs import input_jumps, input_profile
+from ..integrate import SimulationError, choose_solver, integrator_for, scaled_dae
+from ..results import bounds_violations, result_values, warn_bounds
 from .settings import RunResult, Settings
 
 
@@ -58,11 +59,11 @@ def _run_batch(model, s: Settings, rows, threads):
     """The runs of a chunk through one CasADi map of the integrator (``threads`` > 1: its thread
     map), segment by segment as simulate integrates (restarts at input jumps); a run that does
     not come out finite is re-run alone through simulate, which reports its failure."""
-    solver = _choose_solver(model, s.get("solver"))
+    solver = choose_solver(model, s.get("solver"))
     grid, t0 = s.grid, s.get("t0")
     n = grid.size - 1
     U, u0, slope = input_profile(model, s.inputs, grid)
-    _, Nx, Nz = _scaled_dae(model)
+    _, Nx, Nz = scaled_dae(model)
     runs, done = [], {}
     for i, row in rows:
         p = model.param_values({**s.params, **row})
@@ -112,9 +113,9 @@ def _run_batch(model, s: Settings, rows, threads):
             continue
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            V, Y = _values(model, grid, X[j], Z[j], U, p, everything=everything)
+            V, Y = result_values(model, grid, X[j], Z[j], U, p, everything=everything)
             if everything:
-                _warn_bounds(model, _bounds_violations(model, grid, V, p))
+                warn_bounds(model, bounds_violations(model, grid, V, p))
         rows_of = {"V": V, "U": U, "Y": Y}
         done[i] = RunResult(i, "ok", "", "; ".join(str(w.message) for w in caught),
                             np.array([rows_of[where[name][0]][where[name][1]]

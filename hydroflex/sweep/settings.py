@@ -8,7 +8,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..simulate import output_steps, simulate
+from ..integrate import output_steps
+from ..simulate import simulate
 
 EXECUTORS = ("serial", "threads", "processes", "dask")
 SIMULATE_OPTIONS = ("solver", "rtol", "atol", "init", "start", "fix", "free", "t0", "options")

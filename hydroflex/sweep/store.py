@@ -16,7 +16,7 @@ from ..atomic import atomic_write
 from ..core import ModelError
 from ..experiments import scenario
 from ..experiments.closed_loop import METRIC_SI, ClosedLoop
-from ..simulate import input_profile
+from ..inputs import input_profile
 from .settings import RunResult, Settings
 
 
