@@ -14,4 +14,5 @@ from .results import to_csv
 __version__ = "0.1.0"
 __all__ = ["Component", "Connector", "ModelError", "Param", "System", "Var", "der", "time",
            "CompiledModel", "StructureError", "compile_model", "InitializationError",
-           "BoundsWarning", "InputWarning", "InitializationWarning", "SimulationError", "simulate", "list_models", "load_model", "to_csv"]
+           "BoundsWarning", "InputWarning", "InitializationWarning", "SimulationError", "simulate",
+           "list_models", "load_model", "to_csv"]

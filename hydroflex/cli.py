@@ -224,7 +224,8 @@ def register_sweep(subparsers):
     s.add_argument("--output", action="append", help="result variable (default: the outputs)")
     s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
                    help="a thesis experiment on a loader under its controller (lift-tilt, "
-                        "lower-tilt, added-mass, impulse, lift, lower, lower-fast; grid paths: plant "
+                        "lower-tilt, added-mass, impulse, lift, lower, lower-fast; grid paths: "
+                        "plant "
                         "parameters, <controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
                         "init.boom_joint.phi_rel), or a scenario object or callable")
     s.add_argument("--damping", choices=["on", "off"],

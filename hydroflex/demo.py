@@ -48,7 +48,7 @@ def engine_line(ds) -> str:
     if ds.attrs.get("engine") == "native":
         return f"engine: native (C, SUNDIALS IDAS with KLU from {sundials_source()})"
     return (f"engine: casadi ({ds.attrs.get('engine_note', 'the CasADi engine was asked for')}"
-            "; about 10x slower than the native engine)")
+            "; several times slower than the native engine, docs/bench.md)")
 
 
 def run_demo(out: Path, scenario: str = "lift-tilt"):

@@ -179,7 +179,8 @@ def diagnose(model, t, x, z, u, p):
     xdot = np.asarray(model.function("ode")(*args)).ravel()
     bad += [f"der({fv.path})" for fv, v in zip(model.states, xdot) if not np.isfinite(v)]
     # the states changing fastest relative to their size: where a blow-up or stiffness sits
-    rate = np.abs(xdot) / np.maximum(np.abs(np.asarray(x, float)), [fv.scale for fv in model.states])
+    rate = np.abs(xdot) / np.maximum(np.abs(np.asarray(x, float)),
+                                     [fv.scale for fv in model.states])
     fast = [f"{model.states[k].path} = {x[k]:.4g} (d/dt {xdot[k]:.3g})"
             for k in np.argsort(-rate)[:3] if np.isfinite(rate[k])]
     return bad, out, fast

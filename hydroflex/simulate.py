@@ -98,7 +98,8 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
             raise ModelError(f"model {model.name!r} has no states but implicit algebraic "
                              "equations; add a state or make the equations explicit")
         empty = np.zeros((0, n + 1))
-        ds = result_dataset(model, grid, empty, empty, U, p, dict(meta, solver="none", wall_time=0.0))
+        ds = result_dataset(model, grid, empty, empty, U, p,
+                            dict(meta, solver="none", wall_time=0.0))
         check_bounds(model, ds)
         return ds
     _, Nx, Nz = scaled_dae(model)
@@ -159,7 +160,8 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         k = int(np.argmin(finite))
         bad = [name for name in ds.data_vars if not np.isfinite(ds[name].values[k])]
         raise SimulationError(f"{model.name}: non-finite values at t = {grid[k]:.6g} s: "
-                              f"{', '.join(bad[:10])}", ds.isel(time=slice(0, k)), grid[k - 1] if k else t0, bad)
+                              f"{', '.join(bad[:10])}", ds.isel(time=slice(0, k)),
+                              grid[k - 1] if k else t0, bad)
     check_bounds(model, ds)
     return ds
 

@@ -89,7 +89,8 @@ class GainSearch:
                  f"load masses ({self.runs} runs, {self.wall_time:.1f} s); objective "
                  f"{self.objective}", "",
                  f"| boom angle [deg] | tip mass [kg] | best {self.gain} | refined | "
-                 f"{self.objective} [{unit}] | at single gain | regret |", "|---|---|---|---|---|---|---|"]
+                 f"{self.objective} [{unit}] | at single gain | regret |",
+                 "|---|---|---|---|---|---|---|"]
         for r in self.best:
             lines.append(f"| {r['angle_deg']:g} | {r['mass']:g} | {r['best_gain']:.3g} | "
                          f"{r['refined_gain']:.3g} | {r['best_cost'] * f:.4g} | "

@@ -18,7 +18,6 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from fmpy.fmi1 import FMICallException
 
 from fmu_instance import Logged
 

@@ -323,7 +323,7 @@ def test_an_argument_error_stops_the_sweep_instead_of_failing_every_run(rig):
         sweep(rig, grid={"orifice.A": AREAS}, t_end=0.1, dt=0.03, progress=False)
 
 
-# ----------------------------------------------------------------------------- closed-loop scenarios
+# ---------------------------------------------------------------------------- closed-loop scenarios
 @pytest.fixture(scope="module")
 def prop_plant():
     from hydroflex import experiments as E

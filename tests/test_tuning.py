@@ -1,7 +1,5 @@
 """Gain tuning: the grid-search analysis on known landscapes, a small real search, and the
 sensitivity gradient through the closed loop against finite differences."""
-import json
-
 import numpy as np
 import pytest
 import xarray as xr

@@ -68,7 +68,8 @@ def case_rig(quick=False):
     out["speedup_vs_scipy_BDF"] = out["scipy_BDF_s"] / out["hydroflex_simulate_s"]
     out["speedup_vs_scipy_LSODA"] = out["scipy_LSODA_s"] / out["hydroflex_simulate_s"]
     out["goals"] = {
-        "simulate() within 1.5x of hand-written CasADi": out["ratio_simulate_vs_casadi_hand"] <= 1.5,
+        "simulate() within 1.5x of hand-written CasADi":
+            out["ratio_simulate_vs_casadi_hand"] <= 1.5,
         "outputs-only within 1.5x of hand-written CasADi":
             out["ratio_outputs_only_vs_casadi_hand"] <= 1.5,
         "simulate() >= 10x faster than scipy BDF": out["speedup_vs_scipy_BDF"] >= 10}
@@ -126,7 +127,8 @@ def case_closed_loop(quick=False):
                 model.cache.pop("native_plant", None)
                 try:
                     ctrl, connect, measure = E.controller(machine, True)
-                    for k in [k for k in model.cache if isinstance(k, tuple) and k[0] == "closed_loop"]:
+                    for k in [k for k in model.cache
+                              if isinstance(k, tuple) and k[0] == "closed_loop"]:
                         del model.cache[k]
                     t0 = time.perf_counter()
                     E.run_scenario(machine, "lift-tilt", True)
@@ -222,8 +224,8 @@ def machine_parallel_cap(workers=2, n=6_000_000, repeat=3):
 
 
 def case_sweep(quick=False):
-    """Sweeps, in one run: 64 runs of the rig (hydroflex.bench.sweeps.benchmark_sweep) and 16 runs of
-    the digital loader's lift-tilt scenario under its controller over k_vib
+    """Sweeps, in one run: 64 runs of the rig (hydroflex.bench.sweeps.benchmark_sweep) and 16
+    runs of the digital loader's lift-tilt scenario under its controller over k_vib
     (benchmark_closed_loop_sweep): runs per second serial, threads, processes and Dask
     LocalCluster on 2 workers (cold: pool or cluster started by the sweep; warm: reused), best
     of three, the speed-ups over serial, the per-run overhead over a single simulate call and
@@ -258,7 +260,8 @@ def case_tuning(quick=False):
         c = ClosedLoopCost(machine, t_end=t_end)
         out[f"{machine}.cost_s"] = _median_time(lambda: c.cost(k), repeat)
         out[f"{machine}.gradient_s"] = _median_time(lambda: c.gradient(k), repeat)
-        out[f"{machine}.gradient_over_cost"] = out[f"{machine}.gradient_s"] / out[f"{machine}.cost_s"]
+        out[f"{machine}.gradient_over_cost"] = \
+            out[f"{machine}.gradient_s"] / out[f"{machine}.cost_s"]
     if not quick:
         c = ClosedLoopCost("loader-prop", engine="casadi")
         out["loader-prop.casadi_gradient_s"] = _median_time(lambda: c.gradient(1.8e-7), 1)

@@ -234,7 +234,8 @@ def fallback_notice(reason: str | None = None) -> str:
         reason = driver_why
     short = reason.split(";")[0].strip()[:160]
     return (f"hydroflex: native engine unavailable ({short}); the closed loop runs on the "
-            "CasADi engine, about 10x slower." + ("" if driver_ok else f" Fix: {FALLBACK_FIX}."))
+            "CasADi engine, several times slower (docs/bench.md)."
+            + ("" if driver_ok else f" Fix: {FALLBACK_FIX}."))
 
 
 def _codegen(name: str, functions: list[ca.Function]) -> dict[str, str]:

@@ -116,9 +116,10 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     ``"init."`` (``"init.boom_joint.phi_rel"``: the start boom angle [rad]). ``outputs``
     (default: the plant's outputs and the controller's commands) may name controller signals
     (``"prop.tilt_spool"``); ``t_end`` defaults to the scenario's, ``dt`` to 1 ms; options:
-    solver, rtol, atol, options (and engine, where simulate_closed_loop has it). Each run adds the scenario metrics of
-    :func:`hydroflex.experiments.vibration_metrics` (SI units) and its ``wall_time`` along
-    ``run``. The closed loop is compiled once per process (per worker) and reused.
+    solver, rtol, atol, options (and engine, where simulate_closed_loop has it). Each run adds
+    the scenario metrics of :func:`hydroflex.experiments.vibration_metrics` (SI units) and
+    its ``wall_time`` along ``run``. The closed loop is compiled once per process (per
+    worker) and reused.
 
     The result has the outputs over (run, time), the swept parameters as coordinates along
     ``run``, ``status`` ("ok", "failed", "metrics_failed"), ``error`` and ``warning`` per run.

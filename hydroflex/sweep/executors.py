@@ -35,7 +35,7 @@ _WORKER_MODELS: dict[str, CompiledModel] = {}
 
 
 def pack(model: CompiledModel, s: Settings) -> Job:
-    # pickling a loader takes ~0.2 s of serial time per sweep: keep the blob with the model
+    # pickling a loader is serial time of every sweep (docs/bench.md): keep the blob with the model
     # (keyed by what a user may change after compiling: start values, bounds, the experiment)
     tag = json.dumps([model.default_experiment,
                       [(fv.path, fv.start, fv.min, fv.max)
