@@ -50,7 +50,7 @@ from .core import Component, ModelError, check_number
 from .initialize import initial_point
 from .progress import notice
 from .vectorized import VectorFunction
-from .inputs import input_jumps, input_profile, input_table
+from .inputs import InputProfile
 from .integrate import (call_dense, choose_solver, failure, inputs_reach_algebraics,
                         integrator_for, scaled_dae)
 from .results import check_bounds, diagnose, result_dataset
@@ -534,7 +534,8 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     grid = t0 + dt * np.arange(N * m + 1)
     in_index = {fv.path: k for k, fv in enumerate(model.inputs)}
     stepped = {in_index[t] for targets in connect.values() for t in targets if t in in_index}
-    stepped |= set(np.flatnonzero(np.any(input_jumps(model, plant_in, grid), axis=1)))
+    prof = InputProfile(model, plant_in, grid)
+    stepped |= set(prof.jumping_inputs())
     reach_algebraics = inputs_reach_algebraics(model, stepped)
     if solver == "idas" and not reach_algebraics:
         # the commands (and any table input that jumps) act through states only (a spool, a
@@ -555,13 +556,13 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     p = model.param_values(params)
     pc = controller.param_values(controller_params)
     tk = t0 + Ts * np.arange(N + 1)
-    U, u0, slope = input_profile(model, plant_in, grid)
+    U, u0, slope = prof.U, prof.u0, prof.slope
     for r, o in L.driven.items():          # commands: the plant inputs' start values before t0
         U[r, :] = model.inputs[r].start
     C = np.zeros((len(table_ctrl), N + 1))
     defaults = {i["name"]: i["default"] for i in controller.inputs}
     for k, name in enumerate(table_ctrl):
-        C[k] = input_table(name, ctrl_in.get(name, defaults[name]), tk)[1]
+        C[k] = InputProfile.sampled(name, ctrl_in.get(name, defaults[name]), tk)
     tr = L.tab_rows
     D = np.vstack([tk[None, :-1],
                    u0[tr].reshape(len(tr), N, m).transpose(0, 2, 1).reshape(len(tr) * m, N, order="F")
@@ -580,8 +581,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                                                  zip(controller.params, pc)})}
 
     # table inputs that jump inside a sample: that sample restarts the solver there
-    jumps = np.flatnonzero(np.any(input_jumps(model, plant_in, grid)[L.tab_rows], axis=0)) \
-        if L.tab_rows else []
+    jumps = prof.jumps(L.tab_rows) if L.tab_rows else []
     cuts = {}
     for g in jumps:
         if g % m and g < N * m:

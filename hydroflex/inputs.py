@@ -87,33 +87,97 @@ def interp_limit(t, v, g, side):
     return np.where(t1 > t0, v0 + w * (v1 - v0), v1 if side == "left" else v0)
 
 
+class InputProfile:
+    """A model's inputs over an output grid, as the integrators see them (after FMPy's
+    ``Input``: one object for a run's inputs instead of loose arrays).
+
+    ``inputs``: {input path: constant, table, hold table or callable} (module docstring); an
+    input not given keeps its start value. Attributes, rows over ``model.inputs``:
+    ``U`` (n_inputs, n_points) the values at the grid points (after a step: right limits),
+    ``u0`` and ``slope`` (n_inputs, n_points - 1) the straight line of each interval,
+    ``jumping`` (n_inputs, n_points) where an input steps (left and right limits differ).
+
+    The integrator sees input k over the segment [grid[a], grid[b]] as
+    ``u0 + slope * (t - ref)`` with one reference time ``ref = grid[a]`` for the whole
+    segment (:meth:`encoded`), so its input changes (and CasADi stops the solver) only where
+    an input's line really changes; it restarts at the points where an input jumps
+    (:meth:`segments`)."""
+
+    def __init__(self, model: CompiledModel, inputs: dict | None, grid: np.ndarray):
+        inputs = dict(inputs or {})
+        names = [fv.path for fv in model.inputs]
+        unknown = set(inputs) - set(names)
+        if unknown:
+            raise ModelError(f"model {model.name!r} has no input {sorted(unknown)[0]!r}; its "
+                             f"inputs are {names}")
+        n = grid.size
+        left = np.zeros((len(names), n))
+        right = np.zeros((len(names), n))
+        for k, fv in enumerate(model.inputs):
+            spec = inputs.get(fv.path, fv.start)
+            left[k], right[k] = input_table(fv.path, spec, grid)
+        dt = np.diff(grid)
+        self.grid = grid
+        self.U = right
+        self.u0 = right[:, :-1]
+        self.slope = (left[:, 1:] - right[:, :-1]) / dt if n > 1 else np.zeros((len(names), 0))
+        self.jumping = left != right
+
+    def jumps(self, rows=None) -> np.ndarray:
+        """The grid indices where one of the inputs (of ``rows``, default all) jumps."""
+        jumping = self.jumping if rows is None else self.jumping[rows]
+        return np.flatnonzero(np.any(jumping, axis=0))
+
+    def jumping_inputs(self) -> np.ndarray:
+        """The rows (inputs) that jump somewhere on the grid."""
+        return np.flatnonzero(np.any(self.jumping, axis=1))
+
+    def segments(self) -> list[tuple[int, int]]:
+        """(a, b) grid index ranges between the jumps: one solver run each."""
+        n = self.grid.size - 1
+        bounds = [0, *[int(k) for k in self.jumps() if 0 < k < n], n]
+        return list(zip(bounds[:-1], bounds[1:]))
+
+    def encoded(self, a, b) -> np.ndarray:
+        """The integrator's input ``u`` over the output steps a..b: rows u0 (shifted to the
+        one reference time grid[a]), slope, and the reference time."""
+        grid, u0, slope = self.grid, self.u0, self.slope
+        ref = grid[a]
+        return np.vstack([u0[:, a:b] + slope[:, a:b] * (ref - grid[None, a:b]),
+                          slope[:, a:b], np.full((1, b - a), ref)])
+
+    @staticmethod
+    def sampled(path, spec, times) -> np.ndarray:
+        """One input's values at ``times`` (right limits: a step at t_k counts at t_k), as a
+        sampled controller reads its table inputs."""
+        return input_table(path, spec, times)[1]
+
+    @staticmethod
+    def signal(spec, where):
+        """A function t -> value of a constant, a (times, values) table or a callable, for a
+        caller stepping through time itself (co-simulation); ``where`` names the input."""
+        if callable(spec):
+            return lambda t: float(spec(t))
+        if np.isscalar(spec):
+            return lambda t: float(spec)
+        try:
+            t, v = (np.asarray(a, float) for a in spec)
+        except (TypeError, ValueError):
+            raise ModelError(f"input {where}: expected a constant, a (times, values) table "
+                             "or a callable") from None
+        if t.ndim != 1 or t.shape != v.shape or t.size == 0 or np.any(np.diff(t) < 0):
+            raise ModelError(f"input {where}: expected equally long increasing time and value "
+                             "arrays")
+        return lambda x: float(interp_limit(t, v, np.array([x]), "right")[0])
+
+
 def input_jumps(model, inputs, grid):
-    """Boolean (n_inputs, n_points): where an input jumps (left and right limits differ)."""
-    if not model.inputs:
-        return np.zeros((0, grid.size), bool)
-    inputs = inputs or {}
-    out = []
-    for fv in model.inputs:
-        left, right = input_table(fv.path, inputs.get(fv.path, fv.start), grid)
-        out.append(left != right)
-    return np.array(out)
+    """Boolean (n_inputs, n_points): where an input jumps (:attr:`InputProfile.jumping`)."""
+    return InputProfile(model, inputs, grid).jumping
 
 
 def input_profile(model: CompiledModel, inputs: dict | None, grid: np.ndarray):
-    """Per-interval input line coefficients: (u at points, u0 per interval, slope per interval)."""
-    inputs = dict(inputs or {})
-    names = [fv.path for fv in model.inputs]
-    unknown = set(inputs) - set(names)
-    if unknown:
-        raise ModelError(f"model {model.name!r} has no input {sorted(unknown)[0]!r}; its inputs "
-                         f"are {names}")
-    n = grid.size
-    left = np.zeros((len(names), n))
-    right = np.zeros((len(names), n))
-    for k, fv in enumerate(model.inputs):
-        spec = inputs.get(fv.path, fv.start)
-        left[k], right[k] = input_table(fv.path, spec, grid)
-    dt = np.diff(grid)
-    u0 = right[:, :-1]
-    slope = (left[:, 1:] - right[:, :-1]) / dt if n > 1 else np.zeros((len(names), 0))
-    return right, u0, slope
+    """Per-interval input line coefficients: (u at points, u0 per interval, slope per
+    interval) of :class:`InputProfile`."""
+    prof = InputProfile(model, inputs, grid)
+    return prof.U, prof.u0, prof.slope

@@ -22,14 +22,14 @@ import xarray as xr
 from .compile import check_param_map, compile_model
 from .core import Component, ModelError
 from .initialize import initial_point
-from .inputs import input_jumps, input_profile, warn_missing_inputs
+from .inputs import InputProfile, warn_missing_inputs
 from .integrate import (SimulationError, check_result_size, check_tolerances, choose_solver,
                         failure, inputs_reach_algebraics, integrator_for, output_steps,
                         result_bytes, run_segment, scaled_dae)
 from .model_cache import compiled_model
 from .results import check_bounds, diagnose, result_dataset
 # the names simulate's users have imported from here (their homes: inputs, integrate, results)
-from .inputs import InputWarning  # noqa: F401,E402
+from .inputs import InputWarning, input_jumps, input_profile  # noqa: F401,E402
 from .integrate import available_memory, call_dense  # noqa: F401,E402
 from .results import BoundsWarning, variable_bounds  # noqa: F401,E402
 
@@ -87,7 +87,8 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     solver = choose_solver(model, solver)
     p = model.param_values(params)
     grid = t0 + dt * np.arange(n + 1)
-    U, u0, slope = input_profile(model, inputs, grid)
+    prof = InputProfile(model, inputs, grid)
+    U, u0, slope = prof.U, prof.u0, prof.slope
     warn_missing_inputs(model, inputs)
     x0, z0, init_info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix,
                                       free=free)
@@ -104,27 +105,21 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         return ds
     _, Nx, Nz = scaled_dae(model)
     # restart the solver wherever an input jumps (the CVODES/IDAS manuals' advice)
-    jumping = input_jumps(model, inputs, grid)
-    jumps = np.flatnonzero(np.any(jumping, axis=0))
-    bounds = [0, *[int(k) for k in jumps if 0 < k < n], n]
+    segments = prof.segments()
     # IDAS searches consistent algebraics at the start of each run (IDACalcIC). Where that
     # search fails (a stiff start, e.g. a flexible beam released under gravity) the run is
     # tried again without it if the start is consistent anyway: the initial point is, and
     # after a jump so are the algebraics unless the jumping inputs enter their equations.
     search_after_jumps = solver == "idas" and inputs_reach_algebraics(
-        model, np.flatnonzero(np.any(jumping, axis=1)))
+        model, prof.jumping_inputs())
     X, Z = np.zeros((Nx.size, n + 1)), np.zeros((Nz.size, n + 1))
     X[:, 0], Z[:, 0] = x0, z0
     t_wall = _time.perf_counter()
     stats = {}
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    for a, b in segments:
         args = {"x0": X[:, a] / Nx, "z0": Z[:, a] / Nz, "p": np.r_[p, grid[a]]}
         if model.u.numel():
-            # one reference time per segment, so that u changes (and CasADi stops the solver)
-            # only where an input's line really changes
-            ref = grid[a]
-            args["u"] = np.vstack([u0[:, a:b] + slope[:, a:b] * (ref - grid[None, a:b]),
-                                   slope[:, a:b], np.full((1, b - a), ref)])
+            args["u"] = prof.encoded(a, b)      # one reference time per segment
         consistent = solver == "idas" and not (a > 0 and search_after_jumps) \
             and "calc_ic" not in (options or {})
         try:
@@ -151,7 +146,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
         if Nz.size:
             Z[:, a + 1:b + 1] = res["zf"].reshape(-1, b - a) * Nz[:, None]
     meta["wall_time"] = _time.perf_counter() - t_wall
-    meta["solver_restarts"] = len(bounds) - 2
+    meta["solver_restarts"] = len(segments) - 1
     meta["solver_stats"] = json.dumps({k: v for k, v in stats.items()
                                        if isinstance(v, (int, float, bool, str))})
     ds = result_dataset(model, grid, X, Z, U, p, meta, everything=variables == "all")

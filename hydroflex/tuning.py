@@ -224,7 +224,7 @@ class ClosedLoopCost:
         from .discrete import simulate_closed_loop  # noqa: F401  (the loop it composes)
         from .experiments import scenario as named
         from .initialize import initial_point, model_initialization
-        from .inputs import input_jumps, input_profile, input_table
+        from .inputs import InputProfile
         if mode not in ("forward", "adjoint"):
             raise ModelError(f"mode must be 'forward' or 'adjoint', not {mode!r}")
         if engine not in ("native", "casadi"):
@@ -270,18 +270,19 @@ class ClosedLoopCost:
         inputs = {**sc.joystick, **sc.plant_inputs}
         in_paths = {fv.path for fv in model.inputs}
         plant_in = {k: v for k, v in inputs.items() if k in in_paths}
-        jumps = np.any(input_jumps(model, plant_in, grid)[L.tab_rows], axis=0) \
+        prof = InputProfile(model, plant_in, grid)
+        jumps = np.any(prof.jumping[L.tab_rows], axis=0) \
             if L.tab_rows else np.zeros(grid.size, bool)
         if np.any(jumps[np.arange(grid.size) % m != 0][:-1]):
             raise ModelError(f"scenario {scenario!r}: a plant input jumps inside a sample; "
                              "gradient tuning supports scenarios without such jumps")
-        U, u0, slope = input_profile(model, plant_in, grid)
+        U, u0, slope = prof.U, prof.u0, prof.slope
         for r in L.driven:
             U[r, :] = model.inputs[r].start
         defaults = {i["name"]: i["default"] for i in ctrl.inputs}
         Cin = np.zeros((len(L.table_ctrl), N + 1))
         for k, name in enumerate(L.table_ctrl):
-            Cin[k] = input_table(name, inputs.get(name, defaults[name]), tk)[1]
+            Cin[k] = InputProfile.sampled(name, inputs.get(name, defaults[name]), tk)
         tr = L.tab_rows
         blk = (lambda a: a[tr].reshape(len(tr), N, m).transpose(0, 2, 1)
                .reshape(len(tr) * m, N, order="F")) if tr else (lambda a: np.zeros((0, N)))

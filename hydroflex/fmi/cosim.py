@@ -125,19 +125,8 @@ def _split(ref: str, slaves: dict, where: str):
 
 def _signal(spec, ref):
     """A function t -> value of a table input (constant, (times, values) table, or callable)."""
-    from ..inputs import interp_limit
-
-    if callable(spec):
-        return lambda t: float(spec(t))
-    if np.isscalar(spec):
-        return lambda t: float(spec)
-    try:
-        t, v = (np.asarray(a, float) for a in spec)
-    except (TypeError, ValueError):
-        raise ModelError(f"input {ref}: expected a constant, a (times, values) table or a callable") from None
-    if t.ndim != 1 or t.shape != v.shape or t.size == 0 or np.any(np.diff(t) < 0):
-        raise ModelError(f"input {ref}: expected equally long increasing time and value arrays")
-    return lambda x: float(interp_limit(t, v, np.array([x]), "right")[0])
+    from ..inputs import InputProfile
+    return InputProfile.signal(spec, ref)
 
 
 def read_table(path) -> dict:

@@ -11,7 +11,7 @@ import numpy as np
 from ..experiments.closed_loop import ClosedLoop
 from ..core import ModelError
 from ..initialize import InitializationError, initial_point
-from ..inputs import input_jumps, input_profile
+from ..inputs import InputProfile
 from ..integrate import SimulationError, choose_solver, integrator_for, scaled_dae
 from ..results import bounds_violations, result_values, warn_bounds
 from .settings import RunResult, Settings
@@ -62,7 +62,8 @@ def _run_batch(model, s: Settings, rows, threads):
     solver = choose_solver(model, s.get("solver"))
     grid, t0 = s.grid, s.get("t0")
     n = grid.size - 1
-    U, u0, slope = input_profile(model, s.inputs, grid)
+    prof = InputProfile(model, s.inputs, grid)
+    U = prof.U
     _, Nx, Nz = scaled_dae(model)
     runs, done = [], {}
     for i, row in rows:
@@ -80,9 +81,7 @@ def _run_batch(model, s: Settings, rows, threads):
     for j, (_, _, _, x0, z0) in enumerate(runs):
         X[j, :, 0], Z[j, :, 0] = x0, z0
     P = np.array([r[2] for r in runs]).T.reshape(len(model.params), c)
-    jumps = np.flatnonzero(np.any(input_jumps(model, s.inputs, grid), axis=0))
-    bounds = [0, *[int(k) for k in jumps if 0 < k < n], n]
-    for a, b in zip(bounds[:-1], bounds[1:]) if c else []:
+    for a, b in prof.segments() if c else []:
         F = integrator_for(model, solver, b - a, s.dt, s.get("rtol"), s.get("atol"),
                            s.get("options"))
         key = ("sweep_map", id(F), c, threads)
@@ -92,9 +91,7 @@ def _run_batch(model, s: Settings, rows, threads):
         args = {"x0": (X[:, :, a] / Nx).T, "z0": (Z[:, :, a] / Nz).T,
                 "p": np.vstack([P, np.full((1, c), grid[a])])}
         if model.u.numel():         # encoded as simulate encodes it: one reference time
-            ref = grid[a]
-            args["u"] = np.tile(np.vstack([u0[:, a:b] + slope[:, a:b] * (ref - grid[None, a:b]),
-                                           slope[:, a:b], np.full((1, b - a), ref)]), (1, c))
+            args["u"] = np.tile(prof.encoded(a, b), (1, c))
         res = dict(zip(Fm.name_out(), _call_nan(Fm, [
             args[k] if k in args and args[k].size else np.zeros((Fm.size1_in(q), Fm.size2_in(q)))
             for q, k in enumerate(Fm.name_in())])))
