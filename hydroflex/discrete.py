@@ -52,7 +52,7 @@ from .progress import notice
 from .vectorized import VectorFunction
 from .inputs import InputProfile
 from .integrate import (call_dense, choose_solver, failure, inputs_reach_algebraics,
-                        integrator_for, scaled_dae)
+                        integrator_for, scaled_dae, whole_steps)
 from .results import check_bounds, diagnose, result_dataset
 
 __all__ = ["Block", "Controller", "simulate_closed_loop"]
@@ -481,12 +481,10 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     model = compile_model(plant) if isinstance(plant, Component) else plant
     Ts = controller.Ts
     dt = float(dt) if dt is not None else (Ts / round(Ts / 1e-3) if Ts > 1e-3 else Ts)
-    m = int(round(Ts / dt))
-    N = int(round((t_end - t0) / Ts))
-    if m < 1 or abs(m * dt - Ts) > 1e-9 * Ts:
-        raise ModelError(f"the sample time Ts = {Ts:g} s is not a whole number of dt = {dt:g} s")
-    if N < 1 or abs(N * Ts - (t_end - t0)) > 1e-9 * max(1.0, abs(t_end)):
-        raise ModelError(f"t_end - t0 = {t_end - t0:g} s is not a whole number of Ts = {Ts:g} s")
+    m = whole_steps(Ts, dt, f"the sample time Ts = {Ts:g} s is not a whole number of "
+                    f"dt = {dt:g} s", 1e-9 * Ts)
+    N = whole_steps(t_end - t0, Ts, f"t_end - t0 = {t_end - t0:g} s is not a whole number of "
+                    f"Ts = {Ts:g} s", 1e-9 * max(1.0, abs(t_end)))
     solver = choose_solver(model, solver)
     if options and engine == "native":
         raise ModelError("solver options= apply to the CasADi engine; use engine='casadi'")

@@ -115,6 +115,16 @@ def call_dense(f: ca.Function, *args, stats: dict | None = None):
     return outs
 
 
+def whole_steps(span, step, what, tol) -> int:
+    """The number of ``step`` in ``span``; ModelError(``what``) unless it is a whole number >= 1
+    (to ``tol`` [s]): the one check of "a whole number of dt" (the output grid, a controller's
+    sample time, a co-simulation step)."""
+    n = int(round(span / step)) if step > 0 else 0
+    if n < 1 or abs(n * step - span) > tol:
+        raise ModelError(what)
+    return n
+
+
 def output_steps(t_end, dt, t0=0.0) -> int:
     """The number of output steps from t0 to t_end; ModelError unless t0, t_end and dt are
     finite, dt > 0, t_end > t0 and t_end - t0 a whole number of dt."""
@@ -123,10 +133,8 @@ def output_steps(t_end, dt, t0=0.0) -> int:
             raise ModelError(f"{name} = {v}: must be a finite number of seconds")
     if not (t_end > t0 and dt > 0):
         raise ModelError(f"need t_end > t0 and dt > 0 (got t0={t0}, t_end={t_end}, dt={dt})")
-    n = int(round((t_end - t0) / dt))
-    if n < 1 or abs(n * dt - (t_end - t0)) > 1e-9 * max(1.0, t_end):
-        raise ModelError(f"t_end - t0 = {t_end - t0:g} s is not a whole number of dt = {dt:g} s")
-    return n
+    return whole_steps(t_end - t0, dt, f"t_end - t0 = {t_end - t0:g} s is not a whole number "
+                       f"of dt = {dt:g} s", 1e-9 * max(1.0, t_end))
 
 
 def check_tolerances(rtol, atol):

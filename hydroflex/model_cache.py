@@ -29,6 +29,7 @@ import casadi as ca
 from .atomic import atomic_write
 from .cachedir import cache_dir
 from .compile import CompiledModel, compile_model
+from .core import Component, ModelError
 from .models import MODELS, load_model
 
 __all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory"]
@@ -113,6 +114,20 @@ def compiled_model(name: str) -> CompiledModel:
             _write(cache_path(name), name, model)
         model.stats["origin"] = "compiled"
     _MEMORY[name] = model
+    return model
+
+
+def as_compiled_model(model, who: str) -> CompiledModel:
+    """The compiled model of a shipped model name (:func:`compiled_model`: compiled once), a
+    System (compiled now) or a CompiledModel (as it is); ModelError naming ``who`` (the
+    function that needs it) for anything else."""
+    if isinstance(model, str):
+        model = compiled_model(model)
+    if isinstance(model, Component):
+        model = compile_model(model)
+    if not isinstance(model, CompiledModel):
+        raise ModelError(f"{who} needs a System, a CompiledModel or a shipped model name, not "
+                         f"{type(model).__name__}")
     return model
 
 

@@ -19,14 +19,14 @@ import warnings
 import numpy as np
 import xarray as xr
 
-from .compile import check_param_map, compile_model
+from .compile import check_param_map
 from .core import Component, ModelError
 from .initialize import initial_point
 from .inputs import InputProfile, warn_missing_inputs
 from .integrate import (SimulationError, check_result_size, check_tolerances, choose_solver,
                         failure, inputs_reach_algebraics, integrator_for, output_steps,
                         result_bytes, run_segment, scaled_dae)
-from .model_cache import compiled_model
+from .model_cache import as_compiled_model
 from .results import check_bounds, diagnose, result_dataset
 # the names simulate's users have imported from here (their homes: inputs, integrate, results)
 from .inputs import InputWarning, input_jumps, input_profile  # noqa: F401,E402
@@ -64,8 +64,8 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     """
     if variables not in ("all", "outputs"):
         raise ModelError(f"variables must be 'all' or 'outputs', not {variables!r}")
-    if isinstance(model, str):
-        model = compiled_model(model)       # compiled once, kept on disk (model_cache)
+    if not isinstance(model, Component):    # a System is compiled below, after the checks
+        model = as_compiled_model(model, "simulate")    # a name: compiled once, kept on disk
     if isinstance(model, Component):
         de = model.__dict__.get("default_experiment", {})
     else:
@@ -80,8 +80,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     # before compiling: the time grid alone must fit; after: every trajectory of the result
     check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
                       f"dt = {dt:g} s)", 8 * (n + 1))
-    if isinstance(model, Component):
-        model = compile_model(model)
+    model = as_compiled_model(model, "simulate")
     check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
                       f"dt = {dt:g} s)", result_bytes(model, n + 1, variables == "all"))
     solver = choose_solver(model, solver)

@@ -316,11 +316,26 @@ def pump_flow_metrics(ds, t0, t1=None, prefix="digital", p_low=2e5):
     return out
 
 
-METRIC_UNITS = {"peak_azimuth": ("mrad", 1e3), "rms_azimuth": ("mrad", 1e3), "zeta": ("", 1.0),
-                "settling_time": ("s", 1.0), "peak_tip_acc": ("m/s^2", 1.0),
-                "rms_tyre_front": ("mm", 1e3), "rms_tyre_rear": ("mm", 1e3),
-                "min_pressure": ("bar", 1e-5), "first_swing": ("mrad", 1e3),
-                "rms_late": ("mrad", 1e3), "min_pB_after": ("bar", 1e-5)}
+# the per-run metrics (vibration_metrics and a sweep run's wall time), in one table: SI unit,
+# description, and the unit and factor the tables show it in (None: not a table column)
+METRICS = {
+    "t_stop": ("s", "time the residual is measured from", None),
+    "peak_azimuth": ("rad", "peak residual azimuth", ("mrad", 1e3)),
+    "rms_azimuth": ("rad", "RMS residual azimuth", ("mrad", 1e3)),
+    "zeta": ("1", "damping ratio (logarithmic decrement; NaN with too few swings)", ("", 1.0)),
+    "settling_time": ("s", "settling time after t_stop", ("s", 1.0)),
+    "peak_tip_acc": ("m/s^2", "peak tip acceleration after t_stop", ("m/s^2", 1.0)),
+    "rms_tyre_front": ("m", "RMS front tyre deflection about its final value", ("mm", 1e3)),
+    "rms_tyre_rear": ("m", "RMS rear tyre deflection about its final value", ("mm", 1e3)),
+    "min_pressure": ("Pa", "lowest chamber pressure", ("bar", 1e-5)),
+    "first_swing": ("rad", "peak residual azimuth in the first 0.3 s after t_stop",
+                    ("mrad", 1e3)),
+    "rms_late": ("rad", "RMS residual azimuth after the first 0.3 s", ("mrad", 1e3)),
+    "min_pB_after": ("Pa", "lowest B-chamber pressure (lift, tilt) after t_stop", ("bar", 1e-5)),
+    "wall_time": ("s", "wall time of the run (not executor-independent)", None)}
+# {name: (SI unit, description)} and {name: (shown unit, factor from SI)} views of it
+METRIC_SI = {k: (unit, doc) for k, (unit, doc, _) in METRICS.items()}
+METRIC_UNITS = {k: shown for k, (_, _, shown) in METRICS.items() if shown is not None}
 
 
 def metrics_row(ds) -> dict:

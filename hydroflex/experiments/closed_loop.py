@@ -18,30 +18,15 @@ from ..core import Component, ModelError
 from ..discrete import simulate_closed_loop
 from ..initialize import model_initialization
 from ..results import output_meta
-from ..integrate import check_tolerances, output_steps
+from ..integrate import check_tolerances, output_steps, whole_steps
 from . import MACHINES, controller, plant, scenario, vibration_metrics
 
 INIT_PREFIX = "init."
 CONTROLLER_ALIAS = "controller."
 CLOSED_LOOP_OPTIONS = ("solver", "rtol", "atol", "options", "engine")
-# SI units of the per-run metrics (hydroflex.experiments.vibration_metrics and the run's wall time)
-METRIC_SI = {"t_stop": ("s", "time the residual is measured from"),
-             "peak_azimuth": ("rad", "peak residual azimuth"),
-             "rms_azimuth": ("rad", "RMS residual azimuth"),
-             "zeta": ("1", "damping ratio (logarithmic decrement; NaN with too few swings)"),
-             "settling_time": ("s", "settling time after t_stop"),
-             "peak_tip_acc": ("m/s^2", "peak tip acceleration after t_stop"),
-             "rms_tyre_front": ("m", "RMS front tyre deflection about its final value"),
-             "rms_tyre_rear": ("m", "RMS rear tyre deflection about its final value"),
-             "min_pressure": ("Pa", "lowest chamber pressure"),
-             "first_swing": ("rad", "peak residual azimuth in the first 0.3 s after t_stop"),
-             "rms_late": ("rad", "RMS residual azimuth after the first 0.3 s"),
-             "min_pB_after": ("Pa", "lowest B-chamber pressure (lift, tilt) after t_stop"),
-             "wall_time": ("s", "wall time of the run (not executor-independent)")}
 _CONTROLLERS: dict = {}
 # each machine's vibration-feedback gain (eq. 6.3 on loader-prop, eq. 6.5 on loader-digital)
 FEEDBACK_GAINS = {"loader-prop": "k_PL", "loader-digital": "k_vib"}
-
 
 
 def machine_of(model) -> str:
@@ -96,8 +81,7 @@ class ClosedLoop:
 
     @property
     def grid(self):
-        n = int(round(self.t_end / self.dt))
-        return self.dt * np.arange(n + 1)
+        return self.dt * np.arange(output_steps(self.t_end, self.dt) + 1)
 
     def controller(self):
         return closed_loop_controller(self.machine, self.damping, self.shaping)
@@ -200,11 +184,10 @@ def closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping,
     for name in ("rtol", "atol"):
         if name in options:
             check_tolerances(**{"rtol": 1e-6, "atol": 1e-6, name: options[name]})
-    m, n = ctrl.Ts / dt, t_end / ctrl.Ts
-    if not (dt > 0 and abs(m - round(m)) < 1e-9 * m and round(m) >= 1
-            and abs(n - round(n)) < 1e-9 * max(n, 1.0) and round(n) >= 1):
-        raise ModelError(f"need dt dividing the controller's Ts = {ctrl.Ts:g} s and t_end a whole "
-                         f"number of Ts (got t_end={t_end:g}, dt={dt:g})")
+    what = (f"need dt dividing the controller's Ts = {ctrl.Ts:g} s and t_end a whole number "
+            f"of Ts (got t_end={t_end:g}, dt={dt:g})")
+    whole_steps(ctrl.Ts, dt, what, 1e-9 * ctrl.Ts)
+    whole_steps(t_end, ctrl.Ts, what, 1e-9 * max(t_end, ctrl.Ts))
     if t_end < sc.t_stop + 1.0:
         raise ModelError(f"scenario {scenario_name!r}: t_end = {t_end:g} s leaves no residual to "
                          f"measure; it must be at least t_stop + 1 s = {sc.t_stop + 1.0:g} s")

@@ -156,10 +156,10 @@ def cosimulate(fmus: dict, connections=(), t_end: float | None = None, step: flo
     if not fmus:
         raise ModelError("cosimulate needs at least one FMU")
     t_end = float(t_end if t_end is not None else t_start + 1.0)
-    n = int(round((t_end - t_start) / step)) if step > 0 else 0
-    if n < 1 or abs(n * step - (t_end - t_start)) > 1e-9 * max(1.0, abs(t_end)):
-        raise ModelError(f"t_end - t_start = {t_end - t_start:g} s must be a positive whole number of "
-                         f"communication steps (step = {step:g} s)")
+    from ..integrate import whole_steps
+    n = whole_steps(t_end - t_start, step, f"t_end - t_start = {t_end - t_start:g} s must be a "
+                    f"positive whole number of communication steps (step = {step:g} s)",
+                    1e-9 * max(1.0, abs(t_end)))
     order = list(order or fmus)
     if sorted(order) != sorted(fmus):
         raise ModelError(f"order {order} must name every FMU once: {list(fmus)}")

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import Component, ModelError
+from ..core import ModelError
 from ..progress import bar
 
 TARGETS = {"me": 1e-4, "cs": 1e-3}
@@ -55,16 +55,8 @@ def _version(v) -> str:
 
 
 def _compiled(model):
-    from ..compile import CompiledModel, compile_model
-    from ..models import load_model
-
-    if isinstance(model, str):
-        model = load_model(model)
-    if isinstance(model, Component):
-        return compile_model(model)
-    if not isinstance(model, CompiledModel):
-        raise ModelError(f"crosscheck needs a model name, a System or a CompiledModel, not {type(model).__name__}")
-    return model
+    from ..model_cache import as_compiled_model
+    return as_compiled_model(model, "crosscheck")
 
 
 def _steps(model, inputs, grid_steps):
@@ -127,6 +119,7 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
     from fmpy import extract, read_model_description, simulate_fmu
     from fmpy.validation import validate_fmu
 
+    from ..integrate import whole_steps
     from ..simulate import simulate
     from .bridge import export_model
 
@@ -138,8 +131,9 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
     de = cm.default_experiment
     t_end = float(t_end if t_end is not None else de.get("t_end", 10.0))
     dt = float(dt if dt is not None else de.get("dt", 1e-3))
-    if "cs" in kinds and abs(dt / cs_step - round(dt / cs_step)) > 1e-6:
-        raise ModelError(f"dt = {dt:g} s must be a multiple of cs_step = {cs_step:g} s")
+    if "cs" in kinds:
+        whole_steps(dt, cs_step, f"dt = {dt:g} s must be a multiple of cs_step = {cs_step:g} s",
+                    1e-6 * cs_step)
     if inputs is None:                  # the model's own excitation (the loaders: a tilt step)
         inputs = de.get("check_inputs")
     tables = _steps(cm, inputs, [dt] + ([cs_step] if "cs" in kinds else []))

@@ -9,12 +9,13 @@ import numpy as np
 import xarray as xr
 
 from ..atomic import atomic_write, check_output
-from ..compile import CompiledModel, check_param_map, compile_model
-from ..core import Component, ModelError
+from ..compile import CompiledModel, check_param_map
+from ..core import ModelError
+from ..experiments import METRIC_SI
 from ..experiments import scenario as _named
-from ..experiments.closed_loop import (METRIC_SI, check_closed_loop_path, check_closed_loop_row,
+from ..experiments.closed_loop import (check_closed_loop_path, check_closed_loop_row,
                                        check_damping_off, closed_loop_setup)
-from ..model_cache import compiled_model
+from ..model_cache import as_compiled_model
 from ..progress import bar as progress_bar
 from ..results import output_meta
 from ..integrate import check_result_size, check_tolerances, output_steps, result_bytes
@@ -24,14 +25,9 @@ from .store import Results, Store, fingerprint
 
 
 def resolve_model(model) -> CompiledModel:
-    if isinstance(model, str):
-        model = compiled_model(model)
-    if isinstance(model, Component):
-        model = compile_model(model)
-    if not isinstance(model, CompiledModel):
-        raise ModelError(f"sweep needs a System, a CompiledModel or a shipped model name, not "
-                         f"{type(model).__name__}")
-    return model.sync()         # the current parameter values of its System
+    """The compiled model a sweep runs (:func:`hydroflex.model_cache.as_compiled_model`), with
+    the current parameter values of its System."""
+    return as_compiled_model(model, "sweep").sync()
 
 
 def _scenario(scenario, model) -> dict:

@@ -14,8 +14,8 @@ import xarray as xr
 
 from ..atomic import atomic_write
 from ..core import ModelError
-from ..experiments import scenario
-from ..experiments.closed_loop import METRIC_SI, ClosedLoop
+from ..experiments import METRIC_SI, scenario
+from ..experiments.closed_loop import ClosedLoop
 from ..inputs import input_profile
 from .settings import RunResult, Settings
 
