@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import json
 import time as _time
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -328,6 +329,90 @@ def _plant_value_exprs(model: CompiledModel, path: str):
                      + (f"; did you mean one of {close[:8]}?" if close else ""))
 
 
+@dataclass(frozen=True)
+class LoopLayout:
+    """The closed loop's two vectors by name; their index arithmetic lives here only.
+
+    ``acc``, carried from sample to sample (unscaled) = [x; z; xd; y]: the plant's ``nx``
+    states and ``nz`` algebraics, the controller's ``nd`` discrete states and the ``ny``
+    commands it holds from the previous sample. ``d``, the data of one sample (a column of
+    ``D``) = [t_k; u0; slope; c]: the sample time, the lines of the ``nt`` table-driven plant
+    inputs over the ``m`` sub-intervals (u0 at each sub-interval's start and the slope; input
+    q of sub-interval i at row q + i*nt of each block) and the ``nc`` controller inputs fed
+    from tables, at t_k."""
+
+    nx: int
+    nz: int
+    nd: int
+    ny: int
+    nt: int
+    nc: int
+    m: int
+
+    @property
+    def x(self):
+        return slice(0, self.nx)
+
+    @property
+    def z(self):
+        return slice(self.nx, self.nx + self.nz)
+
+    @property
+    def plant(self):
+        """x and z together (the plant's unknowns)."""
+        return slice(0, self.nx + self.nz)
+
+    @property
+    def xd(self):
+        return slice(self.nx + self.nz, self.nx + self.nz + self.nd)
+
+    @property
+    def y(self):
+        return slice(self.nx + self.nz + self.nd, self.acc_size)
+
+    @property
+    def acc_size(self):
+        return self.nx + self.nz + self.nd + self.ny
+
+    @property
+    def acc_offsets(self):
+        """Where x, z, xd and y begin and acc ends (for ``ca.vertsplit``)."""
+        return np.cumsum([0, self.nx, self.nz, self.nd, self.ny]).tolist()
+
+    @property
+    def u0(self):
+        return slice(1, 1 + self.nt * self.m)
+
+    @property
+    def slope(self):
+        return slice(1 + self.nt * self.m, 1 + 2 * self.nt * self.m)
+
+    @property
+    def c(self):
+        return slice(1 + 2 * self.nt * self.m, self.d_size)
+
+    @property
+    def d_size(self):
+        return 1 + 2 * self.nt * self.m + self.nc
+
+    def acc(self, x, z, xd, y) -> np.ndarray:
+        return np.r_[x, z, xd, y]
+
+    def data(self, tk, u0, slope, C) -> np.ndarray:
+        """D (d_size, N), column k the data of sample k: from the sample times ``tk`` (N + 1),
+        the table inputs' lines ``u0``, ``slope`` (nt, N * m) on the output grid and the
+        controller's table inputs ``C`` (nc, N + 1) at the sample times."""
+        nt, m, N = self.nt, self.m, tk.size - 1
+        blk = (lambda a: a.reshape(nt, N, m).transpose(0, 2, 1)
+               .reshape(nt * m, N, order="F")) if nt else (lambda a: np.zeros((0, N)))
+        return np.vstack([tk[None, :-1], blk(u0), blk(slope), C[:, :-1]])
+
+    def line(self, D, k, i, q):
+        """(u0, slope) of table input q over sub-interval i of sample k."""
+        nt, m = self.nt, self.m
+        return D[1 + q + i * nt, k], D[1 + nt * m + q + i * nt, k]
+
+
 class _Loop:
     """The plumbing between one plant and one controller (cached per layout)."""
 
@@ -356,6 +441,8 @@ class _Loop:
                                  f"(inputs: {cin})")
         self.meas_names = list(measure)
         self.table_ctrl = list(table_ctrl)     # controller inputs fed from tables/defaults
+        self.layout = LoopLayout(model.x.numel(), model.z.numel(), len(ctrl.states),
+                                 len(ctrl.outputs), len(self.tab_rows), len(self.table_ctrl), m)
         t, x, z, u, p = model.t, model.x, model.z, model.u, model.p
         g = ca.vertcat(*[_plant_value_exprs(model, measure[n]) for n in self.meas_names]) \
             if measure else ca.SX(0, 1)
@@ -381,17 +468,18 @@ class _Loop:
         if cuts in self.samples:
             return self.samples[cuts]
         md, m, dt = self.model, self.m, self.dt
+        lay = self.layout
         nx, nz, nd, ny = self.sizes()
-        nu, nt, nc = md.u.numel(), len(self.tab_rows), len(self.table_ctrl)
+        nu, nt = md.u.numel(), lay.nt
         _, Nx, Nz = scaled_dae(md)
-        acc = ca.MX.sym("acc", nx + nz + nd + ny)
-        d = ca.MX.sym("d", 1 + 2 * nt * m + nc)
+        acc = ca.MX.sym("acc", lay.acc_size)
+        d = ca.MX.sym("d", lay.d_size)
         p, pc = ca.MX.sym("p", md.p.numel()), ca.MX.sym("pc", len(self.ctrl.params))
-        x, z, xd, yh = ca.vertsplit(acc, np.cumsum([0, nx, nz, nd, ny]).tolist())
+        x, z, xd, yh = ca.vertsplit(acc, lay.acc_offsets)
         tk = d[0]
-        u0t = ca.reshape(d[1:1 + nt * m], nt, m)
-        slt = ca.reshape(d[1 + nt * m:1 + 2 * nt * m], nt, m)
-        cin_tab = d[1 + 2 * nt * m:]
+        u0t = ca.reshape(d[lay.u0], nt, m)
+        slt = ca.reshape(d[lay.slope], nt, m)
+        cin_tab = d[lay.c]
         rows0 = [None] * nu
         for k, r in enumerate(self.tab_rows):
             rows0[r] = u0t[k, :]
@@ -444,6 +532,111 @@ class _Loop:
         return self.maps[n]
 
 
+@dataclass
+class LoopRun:
+    """What an engine returns: ``ACC`` (acc after each sample), ``TRAJ`` (the plant's points
+    of each sample, (nx + nz) * m rows), ``S`` (the controller's signals of each sample),
+    ``fail`` ((sample, error) or None), ``done`` (samples completed), ``stats`` (solver
+    counters) and ``sens`` ((ACCS, TRAJS), the forward sensitivities, or None)."""
+
+    ACC: np.ndarray
+    TRAJ: np.ndarray
+    S: np.ndarray
+    fail: tuple | None
+    done: int
+    stats: dict
+    sens: tuple | None = None
+
+
+class LoopEngine:
+    """One way to run the N samples of a closed loop: ``run(acc0, D, p, pc) -> LoopRun`` from
+    the start ``acc0`` and the samples' data ``D`` (:class:`LoopLayout`), plant parameters
+    ``p`` and controller parameters ``pc``."""
+
+    name = ""
+
+    def run(self, acc0, D, p, pc) -> LoopRun:
+        raise NotImplementedError
+
+
+class NativeEngine(LoopEngine):
+    """The whole loop in C (:class:`hydroflex.native.NativeLoop`): one SUNDIALS IDA run that
+    stops at each t_k; ``flags`` per output interval (0 the same line, 1 a new line, 2 a
+    jump); ``directions`` (n_pc, Ns) in the controller's parameters for sensitivities."""
+
+    name = "native"
+
+    def __init__(self, native, flags, rtol, atol, dt, reinit_each_sample, directions=None,
+                 sens_errcon=True):
+        self.native, self.flags, self.rtol, self.atol, self.dt = native, flags, rtol, atol, dt
+        self.reinit_each_sample = reinit_each_sample
+        self.directions, self.sens_errcon = directions, sens_errcon
+
+    def run(self, acc0, D, p, pc) -> LoopRun:
+        flags, reinit_each_sample = self.flags, self.reinit_each_sample
+        got = self.native.run(acc0, D, flags, p, pc, self.rtol, self.atol, self.dt,
+                              reinit_each_sample=reinit_each_sample,
+                              directions=self.directions, sens_errcon=self.sens_errcon)
+        ACC, TRAJ, S, status = got[:4]
+        sens = got[4:] or None
+        done_k, flag = int(status[0]), int(status[1])
+        fail = None
+        if flag:
+            fail = (done_k, RuntimeError(f"IDA returned flag {flag} at t = {status[2]:.6g} s "
+                                         "(-3: error test failures, -4: no Newton convergence)"))
+        N = D.shape[1]
+        stats = {"nsteps": int(status[3]), "nfevals": int(status[4]), "njevals": int(status[5]),
+                 "netfails": int(status[6]), "nncfails": int(status[7]),
+                 "restarts": int((flags == 2).sum()) + (N if reinit_each_sample else 0)}
+        return LoopRun(ACC, TRAJ, S, fail, done_k, stats, sens)
+
+
+class CasadiEngine(LoopEngine):
+    """The loop as CasADi functions, chunk by chunk ((first sample, samples, cuts)): one
+    mapaccum call per chunk, or one call per sample (loop="python", a chunk with solver
+    restarts inside its sample, or to locate a failure). ``solver_calls``: the count it
+    reports (CVODES/IDAS counters are not reachable through the composed MX function)."""
+
+    name = "casadi"
+
+    def __init__(self, L, chunks, loop, meta, solver_calls):
+        self.L, self.chunks, self.loop, self.meta = L, chunks, loop, meta
+        self.solver_calls = solver_calls
+
+    def run(self, acc0, D, p, pc) -> LoopRun:
+        L, chunks, loop, meta = self.L, self.chunks, self.loop, self.meta
+        nx, nz, _, _ = L.sizes()
+        N, m = D.shape[1], L.m
+        ACC, TRAJ = np.zeros((acc0.size, N)), np.zeros(((nx + nz) * m, N))
+        S = np.zeros((len(L.ctrl.signals), N))
+        fail, a, done_k = None, acc0, 0
+        P, PC = np.repeat(p[:, None], N, axis=1), np.repeat(pc[:, None], N, axis=1)
+        for k0, n, cut in chunks:
+            if loop == "mapaccum" and not cut and n > 1:
+                try:
+                    out = call_dense(L.mapped(n), a, D[:, k0:k0 + n], P[:, :n], PC[:, :n])
+                    ACC[:, k0:k0 + n], TRAJ[:, k0:k0 + n], S[:, k0:k0 + n] = out
+                    a, done_k = ACC[:, k0 + n - 1], k0 + n
+                    continue
+                except RuntimeError:           # rerun sample by sample to locate the failure
+                    meta["loop_fallback"] = ("mapaccum failed; rerun per sample to locate the "
+                                             "failure")
+            F = L.sample_function(cut)
+            for k in range(k0, k0 + n):
+                try:
+                    outs = call_dense(F, a, D[:, k], p, pc)
+                except RuntimeError as err:
+                    fail = (k, err)
+                    break
+                ACC[:, k], TRAJ[:, k], S[:, k] = (o.ravel() for o in outs)
+                a, done_k = ACC[:, k], k + 1
+                if not np.isfinite(a).all():
+                    break
+            if fail is not None or not np.isfinite(a).all():
+                break
+        return LoopRun(ACC, TRAJ, S, fail, done_k, {"solver_calls": self.solver_calls})
+
+
 def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float | None = None, *,
                          connect: dict, measure: dict, params=None, controller_params=None,
                          inputs=None, init=None, start=None, fix=None, free=(), controller_init=None,
@@ -480,11 +673,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
         raise ModelError(f"engine must be 'auto', 'native' or 'casadi', not {engine!r}")
     model = compile_model(plant) if isinstance(plant, Component) else plant
     Ts = controller.Ts
-    dt = float(dt) if dt is not None else (Ts / round(Ts / 1e-3) if Ts > 1e-3 else Ts)
-    m = whole_steps(Ts, dt, f"the sample time Ts = {Ts:g} s is not a whole number of "
-                    f"dt = {dt:g} s", 1e-9 * Ts)
-    N = whole_steps(t_end - t0, Ts, f"t_end - t0 = {t_end - t0:g} s is not a whole number of "
-                    f"Ts = {Ts:g} s", 1e-9 * max(1.0, abs(t_end)))
+    dt, m, N = _sampling(Ts, t_end, dt, t0)
     solver = choose_solver(model, solver)
     if options and engine == "native":
         raise ModelError("solver options= apply to the CasADi engine; use engine='casadi'")
@@ -498,9 +687,90 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     connect = {o: tuple(v) if isinstance(v, (list, tuple)) else (v,)
                for o, v in dict(connect or {}).items()}
     measure = dict(measure or {})
-    driven_paths = [path for targets in connect.values() for path in targets]
+    plant_in, ctrl_in, table_ctrl = _split_inputs(model, controller, inputs, connect, measure)
 
-    # split the inputs: plant inputs, controller inputs
+    grid = t0 + dt * np.arange(N * m + 1)
+    prof = InputProfile(model, plant_in, grid)
+    L, options, reach_algebraics = _loop_of(model, controller, connect, measure, table_ctrl, prof,
+                                            m, dt, solver, rtol, atol, options)
+    lay = L.layout
+
+    # data on the grid
+    p = model.param_values(params)
+    pc = controller.param_values(controller_params)
+    tk = t0 + Ts * np.arange(N + 1)
+    U, u0, slope = prof.U, prof.u0, prof.slope
+    for r, o in L.driven.items():          # commands: the plant inputs' start values before t0
+        U[r, :] = model.inputs[r].start
+    C = np.zeros((len(table_ctrl), N + 1))
+    defaults = {i["name"]: i["default"] for i in controller.inputs}
+    for k, name in enumerate(table_ctrl):
+        C[k] = InputProfile.sampled(name, ctrl_in.get(name, defaults[name]), tk)
+    tr = L.tab_rows
+    D = lay.data(tk, u0[tr], slope[tr], C)
+    x0, z0, info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix,
+                                 free=free)
+    y_before = [model.inputs[r].start if r >= 0 else 0.0 for r in L.cmd_rows]
+    acc0 = lay.acc(x0, z0, controller.state_values(controller_init), y_before)
+    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": info["mode"],
+            "init_residual": info.get("residual", 0.0), "controller": controller.name,
+            "Ts": Ts, "loop": loop, "connect": json.dumps(connect), "measure": json.dumps(measure),
+            "controller_parameters": json.dumps({q["path"]: float(v) for q, v in
+                                                 zip(controller.params, pc)})}
+
+    # table inputs that jump inside a sample: that sample restarts the solver there
+    jumps = prof.jumps(L.tab_rows) if L.tab_rows else []
+    cuts, chunks = _sample_chunks(jumps, m, N)
+    meta["solver_restarts_inside_samples"] = sum(len(c) for c in cuts.values())
+    native = _native_loop(L, engine, user_options, meta)
+
+    wall = _time.perf_counter()
+    if native is not None:
+        flags = _line_flags(u0[L.tab_rows], slope[L.tab_rows], dt)
+        flags[[g for g in jumps if g < N * m]] = 2
+        scale = [abs(pc[j]) if pc[j] != 0 else 1.0 for j in sens_index]
+        dirs = np.zeros((len(pc), len(sens_index)))
+        for c, (j, sc) in enumerate(zip(sens_index, scale)):
+            dirs[j, c] = sc                 # relative directions: sensitivities of order y
+        eng = NativeEngine(native, flags, rtol, atol, dt, reach_algebraics,
+                           dirs if sens_index else None, bool(sensitivity_error_control))
+        if sens_index:
+            meta["sensitivity_error_control"] = int(bool(sensitivity_error_control))
+    else:
+        eng = CasadiEngine(L, chunks, loop, meta, N + sum(map(len, cuts.values())))
+    run = eng.run(acc0, D, p, pc)
+    meta["wall_time"] = _time.perf_counter() - wall
+    meta["solver_stats"] = json.dumps({"samples": N, **run.stats, "dt": dt,
+                                       "points_per_sample": m})
+
+    Xall, U, Sg, done = _assemble(model, controller, L, grid, tk, run, acc0, x0, z0, U, C, p, pc)
+    if not done:
+        raise _failure(model, controller, L, grid, Xall, U, Sg, p, meta, run.fail, run.ACC,
+                       run.S, D, pc, acc0, C, variables)
+    ds = _results(model, controller, grid, Xall, U, Sg, p, meta, variables)
+    check_bounds(model, ds)
+    if sens_index:
+        ds = ds.assign(_output_sensitivities(model, controller, L, native, grid, Xall, U, p, pc,
+                                             C, run.ACC, run.sens, dirs, sens_index, scale))
+    return ds
+
+
+def _sampling(Ts, t_end, dt, t0):
+    """(dt, m, N): the output step (default 1 ms or Ts), output points per sample and samples;
+    ModelError unless Ts is a whole number of dt and t_end - t0 of Ts."""
+    dt = float(dt) if dt is not None else (Ts / round(Ts / 1e-3) if Ts > 1e-3 else Ts)
+    m = whole_steps(Ts, dt, f"the sample time Ts = {Ts:g} s is not a whole number of "
+                    f"dt = {dt:g} s", 1e-9 * Ts)
+    N = whole_steps(t_end - t0, Ts, f"t_end - t0 = {t_end - t0:g} s is not a whole number of "
+                    f"Ts = {Ts:g} s", 1e-9 * max(1.0, abs(t_end)))
+    return dt, m, N
+
+
+def _split_inputs(model, controller, inputs, connect, measure):
+    """(plant inputs, controller inputs, the controller inputs fed from tables or defaults) of
+    ``inputs``; ModelError for a name that is neither, a driven or measured one, or a
+    controller input with no source."""
+    driven_paths = [path for targets in connect.values() for path in targets]
     in_paths = {fv.path for fv in model.inputs}
     cnames = {i["name"] for i in controller.inputs}
     plant_in, ctrl_in = {}, {}
@@ -517,22 +787,29 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
         elif key in cnames or short in cnames:
             name = key if key in cnames else short
             if name in measure:
-                raise ModelError(f"controller input {name!r} is measured; do not give it in inputs=")
+                raise ModelError(f"controller input {name!r} is measured; do not give it in "
+                                 "inputs=")
             ctrl_in[name] = spec
         else:
             raise ModelError(f"inputs: {key!r} is neither a plant input ({sorted(in_paths)}) nor "
                              f"a controller input ({sorted(cnames)})")
     table_ctrl = [i["name"] for i in controller.inputs if i["name"] not in measure]
+    names = [i["name"] for i in controller.inputs]
     orphans = [n for n in table_ctrl if n not in ctrl_in and
-               controller.inputs[[i["name"] for i in controller.inputs].index(n)]["default"] is None]
+               controller.inputs[names.index(n)]["default"] is None]
     if orphans:
         raise ModelError(f"controller {controller.name}: inputs {orphans} are neither measured "
                          "nor given in inputs= and have no default")
+    return plant_in, ctrl_in, table_ctrl
 
-    grid = t0 + dt * np.arange(N * m + 1)
+
+def _loop_of(model, controller, connect, measure, table_ctrl, prof, m, dt, solver, rtol, atol,
+             options):
+    """(the loop's plumbing, cached on the model per layout; the solver options; whether a
+    command or a jumping table input reaches the algebraic equations)."""
+    Ts = controller.Ts
     in_index = {fv.path: k for k, fv in enumerate(model.inputs)}
     stepped = {in_index[t] for targets in connect.values() for t in targets if t in in_index}
-    prof = InputProfile(model, plant_in, grid)
     stepped |= set(prof.jumping_inputs())
     reach_algebraics = inputs_reach_algebraics(model, stepped)
     if solver == "idas" and not reach_algebraics:
@@ -547,39 +824,12 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     if key not in model.cache:          # the entry holds the controller: its id stays unique
         model.cache[key] = _Loop(model, controller, connect, measure, table_ctrl, m, dt, solver,
                                  rtol, atol, options)
-    L = model.cache[key]
-    nx, nz, nd, ny = L.sizes()
+    return model.cache[key], options, reach_algebraics
 
-    # data on the grid
-    p = model.param_values(params)
-    pc = controller.param_values(controller_params)
-    tk = t0 + Ts * np.arange(N + 1)
-    U, u0, slope = prof.U, prof.u0, prof.slope
-    for r, o in L.driven.items():          # commands: the plant inputs' start values before t0
-        U[r, :] = model.inputs[r].start
-    C = np.zeros((len(table_ctrl), N + 1))
-    defaults = {i["name"]: i["default"] for i in controller.inputs}
-    for k, name in enumerate(table_ctrl):
-        C[k] = InputProfile.sampled(name, ctrl_in.get(name, defaults[name]), tk)
-    tr = L.tab_rows
-    D = np.vstack([tk[None, :-1],
-                   u0[tr].reshape(len(tr), N, m).transpose(0, 2, 1).reshape(len(tr) * m, N, order="F")
-                   if tr else np.zeros((0, N)),
-                   slope[tr].reshape(len(tr), N, m).transpose(0, 2, 1).reshape(len(tr) * m, N, order="F")
-                   if tr else np.zeros((0, N)),
-                   C[:, :-1]])
-    x0, z0, info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix,
-                                 free=free)
-    y_before = [model.inputs[r].start if r >= 0 else 0.0 for r in L.cmd_rows]
-    acc0 = np.r_[x0, z0, controller.state_values(controller_init), y_before]
-    meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": info["mode"],
-            "init_residual": info.get("residual", 0.0), "controller": controller.name,
-            "Ts": Ts, "loop": loop, "connect": json.dumps(connect), "measure": json.dumps(measure),
-            "controller_parameters": json.dumps({q["path"]: float(v) for q, v in
-                                                 zip(controller.params, pc)})}
 
-    # table inputs that jump inside a sample: that sample restarts the solver there
-    jumps = prof.jumps(L.tab_rows) if L.tab_rows else []
+def _sample_chunks(jumps, m, N):
+    """({sample: sub-interval indices where a table input jumps}, [(first sample, samples,
+    cuts)]): runs of samples without a jump inside, and each sample with one alone."""
     cuts = {}
     for g in jumps:
         if g % m and g < N * m:
@@ -593,61 +843,39 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
             n = min([c for c in cuts if c > k] + [N]) - k
             chunks.append((k, n, ()))
             k += n
-    meta["solver_restarts_inside_samples"] = sum(len(c) for c in cuts.values())
-    native = _native_loop(L, engine, user_options, meta)
+    return cuts, chunks
 
-    wall = _time.perf_counter()
-    if native is not None:
-        flags = _line_flags(u0[L.tab_rows], slope[L.tab_rows], dt)
-        flags[[g for g in jumps if g < N * m]] = 2
-        scale = [abs(pc[j]) if pc[j] != 0 else 1.0 for j in sens_index]
-        dirs = np.zeros((len(pc), len(sens_index)))
-        for c, (j, sc) in enumerate(zip(sens_index, scale)):
-            dirs[j, c] = sc                 # relative directions: sensitivities of order y
-        ACC, TRAJ, S, fail, done_k, stats, sens = _run_native(
-            native, acc0, D, flags, p, pc, rtol, atol, dt, reach_algebraics,
-            dirs if sens_index else None, bool(sensitivity_error_control))
-        if sens_index:
-            meta["sensitivity_error_control"] = int(bool(sensitivity_error_control))
-    else:
-        ACC, TRAJ, S, fail, done_k = _run_casadi(L, chunks, loop, acc0, D, p, pc, meta)
-        # CVODES/IDAS counters are not reachable through the composed MX function; what is known:
-        stats = {"solver_calls": N + sum(map(len, cuts.values()))}
-    meta["wall_time"] = _time.perf_counter() - wall
-    meta["solver_stats"] = json.dumps({"samples": N, **stats, "dt": dt, "points_per_sample": m})
 
-    # assemble: plant on the dt grid, controller signals held
+def _assemble(model, controller, L, grid, tk, run, acc0, x0, z0, U, C, p, pc):
+    """(Xall plant on the dt grid, U with the held commands, Sg controller signals held, done):
+    the engine's per-sample arrays laid out over the output grid; the controller's step at
+    t_N gives the final point's commands."""
+    lay, m = L.layout, L.m
+    N = run.ACC.shape[1]
+    nx, nz = lay.nx, lay.nz
     Xall = np.empty((nx + nz, N * m + 1), order="F")   # TRAJ's own layout: a plain copy
     Xall[:, 0] = np.r_[x0, z0]
-    Xall[:, 1:] = TRAJ.reshape(nx + nz, m * N, order="F")
-    Y = np.hstack([acc0[nx + nz + nd:, None], ACC[nx + nz + nd:]])     # commands held from t_k
+    Xall[:, 1:] = run.TRAJ.reshape(nx + nz, m * N, order="F")
+    Y = np.hstack([acc0[lay.y, None], run.ACC[lay.y]])     # commands held from t_k
     # controller at t_N (the final point holds its commands)
     Sfin = np.full((len(controller.signals), 1), np.nan)
-    done = fail is None and done_k == N and np.isfinite(ACC).all()
+    done = run.fail is None and run.done == N and np.isfinite(run.ACC).all()
     if done:
-        a = ACC[:, -1]
+        a = run.ACC[:, -1]
         u_meas = U[:, -1].copy()
         for r, j in L.driven.items():
-            u_meas[r] = a[nx + nz + nd + j]
-        meas = np.asarray(L.g(tk[-1], a[:nx], a[nx:nx + nz], u_meas, p)).ravel()
+            u_meas[r] = a[lay.y][j]
+        meas = np.asarray(L.g(tk[-1], a[lay.x], a[lay.z], u_meas, p)).ravel()
         cin = _controller_inputs(controller, L, meas, C[:, -1])
-        _, yN, Sfin = (np.asarray(v) for v in L.step(a[nx + nz:nx + nz + nd], cin, pc, tk[-1]))
+        _, yN, Sfin = (np.asarray(v) for v in L.step(a[lay.xd], cin, pc, tk[-1]))
         Y = np.hstack([Y, yN])
     else:
         Y = np.hstack([Y, Y[:, -1:]])
     idx = np.minimum(np.arange(N * m + 1) // m, N)
     for r, j in L.driven.items():
         U[r] = Y[j, 1:][idx]
-    Sg = np.hstack([S, Sfin])[:, idx]
-    if not done:
-        raise _failure(model, controller, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc,
-                       acc0, C, variables)
-    ds = _results(model, controller, grid, Xall, U, Sg, p, meta, variables)
-    check_bounds(model, ds)
-    if sens_index:
-        ds = ds.assign(_output_sensitivities(model, controller, L, native, grid, Xall, U, p, pc,
-                                             C, ACC, sens, dirs, sens_index, scale))
-    return ds
+    Sg = np.hstack([run.S, Sfin])[:, idx]
+    return Xall, U, Sg, done
 
 
 def sensitivity_name(output, param) -> str:
@@ -675,7 +903,8 @@ def _output_sensitivities(model, ctrl, L, native, grid, Xall, U, p, pc, C, ACC, 
     """{sensitivity_name: Variable}: d(output)/d(param) from the state sensitivities and the
     held commands' (the final point's commands by the controller step's derivative)."""
     ACCS, TRAJS = sens
-    nx, nz, nd, ny = L.sizes()
+    lay = L.layout
+    nx, nz = lay.nx, lay.nz
     n, m, N = nx + nz, L.m, ACC.shape[1]
     key = "output_sensitivity"
     if key not in model.cache:
@@ -697,11 +926,12 @@ def _output_sensitivities(model, ctrl, L, native, grid, Xall, U, p, pc, C, ACC, 
     for c, j in enumerate(sens_index):
         XS = np.zeros((n, grid.size))
         XS[:, 1:] = TRAJS[:, :, c].reshape(n, m * N, order="F")
-        yhS = ACCS[n + nd:, :, c]
+        yhS = ACCS[lay.y, :, c]
         # the commands computed at t_N (held at the final point) and their sensitivity
-        _, yhS_N = csens(grid[-1], a[:n] / sc, ACC[n:n + nd, -1], a[n + nd:],
+        _, yhS_N = csens(grid[-1], a[lay.plant] / sc, ACC[lay.xd, -1], a[lay.y],
                          U[L.tab_rows, -1] if L.tab_rows else ca.DM(0, 1), C[:, -1], p_ext, pc,
-                         ACCS[:n, -1, c] / sc, ACCS[n:n + nd, -1, c], yhS[:, -1], dirs[:, c])
+                         ACCS[lay.plant, -1, c] / sc, ACCS[lay.xd, -1, c], yhS[:, -1],
+                         dirs[:, c])
         Yh = np.hstack([yhS, np.asarray(yhS_N).reshape(-1, 1)])
         US = np.zeros_like(U)
         for r, jj in L.driven.items():
@@ -716,62 +946,6 @@ def _output_sensitivities(model, ctrl, L, native, grid, Xall, U, p, pc, C, ACC, 
                 "long_name": f"d({name})/d({path})", "sensitivity_of": name,
                 "with_respect_to": path})
     return out
-
-
-def _run_native(native, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample,
-                directions=None, sens_errcon=True):
-    """The whole loop in C: (ACC, TRAJ, S, fail, samples done, solver counters, (ACCS, TRAJS)
-    or None)."""
-    got = native.run(acc0, D, flags, p, pc, rtol, atol, dt,
-                     reinit_each_sample=reinit_each_sample, directions=directions,
-                     sens_errcon=sens_errcon)
-    ACC, TRAJ, S, status = got[:4]
-    sens = got[4:] or None
-    done_k, flag = int(status[0]), int(status[1])
-    fail = None
-    if flag:
-        fail = (done_k, RuntimeError(f"IDA returned flag {flag} at t = {status[2]:.6g} s "
-                                     "(-3: error test failures, -4: no Newton convergence)"))
-    N = D.shape[1]
-    stats = {"nsteps": int(status[3]), "nfevals": int(status[4]), "njevals": int(status[5]),
-             "netfails": int(status[6]), "nncfails": int(status[7]),
-             "restarts": int((flags == 2).sum()) + (N if reinit_each_sample else 0)}
-    return ACC, TRAJ, S, fail, done_k, stats, sens
-
-
-def _run_casadi(L, chunks, loop, acc0, D, p, pc, meta):
-    """The loop as CasADi functions, chunk by chunk ((first sample, samples, cuts)): one
-    mapaccum call per chunk, or one call per sample (loop="python", a chunk with solver
-    restarts inside its sample, or to locate a failure). (ACC, TRAJ, S, fail, samples done)."""
-    nx, nz, _, _ = L.sizes()
-    N, m = D.shape[1], L.m
-    ACC, TRAJ = np.zeros((acc0.size, N)), np.zeros(((nx + nz) * m, N))
-    S = np.zeros((len(L.ctrl.signals), N))
-    fail, a, done_k = None, acc0, 0
-    P, PC = np.repeat(p[:, None], N, axis=1), np.repeat(pc[:, None], N, axis=1)
-    for k0, n, cut in chunks:
-        if loop == "mapaccum" and not cut and n > 1:
-            try:
-                out = call_dense(L.mapped(n), a, D[:, k0:k0 + n], P[:, :n], PC[:, :n])
-                ACC[:, k0:k0 + n], TRAJ[:, k0:k0 + n], S[:, k0:k0 + n] = out
-                a, done_k = ACC[:, k0 + n - 1], k0 + n
-                continue
-            except RuntimeError:           # rerun sample by sample to locate the failure
-                meta["loop_fallback"] = "mapaccum failed; rerun per sample to locate the failure"
-        F = L.sample_function(cut)
-        for k in range(k0, k0 + n):
-            try:
-                outs = call_dense(F, a, D[:, k], p, pc)
-            except RuntimeError as err:
-                fail = (k, err)
-                break
-            ACC[:, k], TRAJ[:, k], S[:, k] = (o.ravel() for o in outs)
-            a, done_k = ACC[:, k], k + 1
-            if not np.isfinite(a).all():
-                break
-        if fail is not None or not np.isfinite(a).all():
-            break
-    return ACC, TRAJ, S, fail, done_k
 
 
 def _line_flags(u0, slope, dt):
@@ -843,7 +1017,8 @@ def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables):
 def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, acc0, C, variables):
     """Build the SimulationError: the result up to the last finite point, located to dt inside
     the failing sample by re-running it one output step at a time."""
-    nx, nz, nd, ny = L.sizes()
+    lay = L.layout
+    nx, nz = lay.nx, lay.nz
     m = L.m
     if fail is None:                        # non-finite values without a solver error
         good = np.isfinite(Xall).all(axis=0) & np.isfinite(Sg).all(axis=0)
@@ -854,16 +1029,16 @@ def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, ac
         detail = str(err).strip().splitlines()[-1][:300]
         a = acc0 if k == 0 else ACC[:, k - 1]
         j = k * m
-        x, z = a[:nx], a[nx:nx + nz]
+        x, z = a[lay.x], a[lay.z]
         _, Nx, Nz = scaled_dae(model)
         F1 = L.F_one()
         # the commands of sample k: evaluate the controller step alone
         u_meas = U[:, j].copy()
         for r, i in L.driven.items():
-            u_meas[r] = a[nx + nz + nd + i]
+            u_meas[r] = a[lay.y][i]
         meas = np.asarray(L.g(grid[j], x, z, u_meas, p)).ravel()
         cin = _controller_inputs(ctrl, L, meas, C[:, k])
-        _, yk, sk = (np.asarray(v).ravel() for v in L.step(a[nx + nz:nx + nz + nd], cin, pc, grid[j]))
+        _, yk, sk = (np.asarray(v).ravel() for v in L.step(a[lay.xd], cin, pc, grid[j]))
         Sg[:, j:j + m + 1] = sk[:, None]
         tr = L.tab_rows
         for i in range(m):
@@ -872,8 +1047,7 @@ def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, ac
             for r, c in L.driven.items():
                 u0[r] = U[r, j] = yk[c]
             for q, r in enumerate(tr):
-                u0[r] = D[1 + q + i * len(tr), k]
-                sl[r] = D[1 + len(tr) * m + q + i * len(tr), k]
+                u0[r], sl[r] = lay.line(D, k, i, q)
             args = {"x0": x / Nx, "p": np.r_[p, grid[j]]}
             if nz:
                 args["z0"] = z / Nz

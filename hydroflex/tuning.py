@@ -284,14 +284,12 @@ class ClosedLoopCost:
         for k, name in enumerate(L.table_ctrl):
             Cin[k] = InputProfile.sampled(name, inputs.get(name, defaults[name]), tk)
         tr = L.tab_rows
-        blk = (lambda a: a[tr].reshape(len(tr), N, m).transpose(0, 2, 1)
-               .reshape(len(tr) * m, N, order="F")) if tr else (lambda a: np.zeros((0, N)))
-        D = np.vstack([tk[None, :-1], blk(u0), blk(slope), Cin[:, :-1]])
+        D = L.layout.data(tk, u0[tr], slope[tr], Cin)
         own = model_initialization(model)
         x0, z0, _ = initial_point(model, p, U[:, 0], 0.0, mode=own["mode"],
                                   fix={**own["fix"], **init}, free=own["free"])
         y_before = [model.inputs[r].start if r >= 0 else 0.0 for r in L.cmd_rows]
-        acc0 = np.r_[x0, z0, ctrl.state_values(None), y_before]
+        acc0 = L.layout.acc(x0, z0, ctrl.state_values(None), y_before)
         # J(k) through the composed loop
         k = ca.MX.sym("k")
         pcs = ca.vertcat(ca.DM(pc[:self.index]), k, ca.DM(pc[self.index + 1:]))
@@ -320,7 +318,7 @@ class ClosedLoopCost:
         if not abs(J0 - self.reference) <= 1e-3 * abs(self.reference) + 1e-18:
             raise RuntimeError(f"ClosedLoopCost: J = {J0:.6g} at the built gain, but the run "
                                f"gives rms_azimuth^2 = {self.reference:.6g}; the layout of the "
-                               "closed loop (hydroflex.discrete._Loop) has changed")
+                               "closed loop (hydroflex.discrete.LoopLayout) has changed")
 
     def _init_native(self, machine, scenario, condition, damping, t_end, dt, rtol, atol):
         from .experiments import scenario as named
