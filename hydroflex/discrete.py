@@ -128,7 +128,8 @@ def _as_sx(v, where):
         return ca.SX(float(v))
     if isinstance(v, ca.SX) and v.is_scalar():
         return v
-    raise ModelError(f"{where}: expected a scalar SX expression or a number, got {type(v).__name__}")
+    raise ModelError(f"{where}: expected a scalar SX expression or a number, got "
+                     f"{type(v).__name__}")
 
 
 class Controller:
@@ -217,7 +218,8 @@ class Controller:
         recorded as ``name`` (or ``name.<key>`` for a dict)."""
         if not isinstance(block, Block):
             raise ModelError(f"controller {self.name}: {name!r} is not a Block")
-        u = [_as_sx(v, f"controller {self.name}: input {k} of block {name}") for k, v in enumerate(u)]
+        u = [_as_sx(v, f"controller {self.name}: input {k} of block {name}")
+             for k, v in enumerate(u)]
         y = block.build(Scope(self, name), *u)
         if isinstance(y, dict):
             for key, v in y.items():
@@ -270,7 +272,8 @@ class Controller:
                 raise ModelError(f"controller {self.name} has no parameter {path!r}; its "
                                  f"parameters are {close or list(index)[:12]}")
             q = self.params[index[path]]
-            vals[index[path]] = check_number(f"controller {self.name}: {path}", v, q["min"], q["max"])
+            vals[index[path]] = check_number(f"controller {self.name}: {path}", v, q["min"],
+                                             q["max"])
         return vals
 
     def state_values(self, overrides=None) -> np.ndarray:
@@ -285,7 +288,8 @@ class Controller:
 
     def summary(self) -> str:
         f = lambda items: ", ".join(items) or "-"
-        return (f"controller {self.name} (Ts = {self.Ts:g} s): inputs {f(i['name'] for i in self.inputs)}; "
+        return (f"controller {self.name} (Ts = {self.Ts:g} s): inputs "
+                f"{f(i['name'] for i in self.inputs)}; "
                 f"outputs {f(self.outputs)}; {len(self.states) - 1} states; parameters "
                 f"{f(q['path'] + '=' + format(q['value'], 'g') for q in self.params)}")
 
@@ -416,7 +420,8 @@ class LoopLayout:
 class _Loop:
     """The plumbing between one plant and one controller (cached per layout)."""
 
-    def __init__(self, model, ctrl, connect, measure, table_ctrl, m, dt, solver, rtol, atol, options):
+    def __init__(self, model, ctrl, connect, measure, table_ctrl, m, dt, solver, rtol, atol,
+                 options):
         self.model, self.ctrl, self.m, self.dt = model, ctrl, m, dt
         in_paths = [fv.path for fv in model.inputs]
         outs = ctrl.outputs
@@ -483,7 +488,8 @@ class _Loop:
         rows0 = [None] * nu
         for k, r in enumerate(self.tab_rows):
             rows0[r] = u0t[k, :]
-        u_meas = ca.vertcat(*[yh[self.driven[r]] if r in self.driven else u0t[self.tab_rows.index(r), 0]
+        u_meas = ca.vertcat(*[yh[self.driven[r]] if r in self.driven
+                              else u0t[self.tab_rows.index(r), 0]
                               for r in range(nu)]) if nu else ca.MX(0, 1)
         meas = self.g(tk, x, z, u_meas, p)
         cin = [None] * len(self.ctrl.inputs)
@@ -496,8 +502,8 @@ class _Loop:
         if nu:
             U0 = ca.vertcat(*[ca.repmat(y[self.driven[r]], 1, m) if r in self.driven else rows0[r]
                               for r in range(nu)])
-            S = ca.vertcat(*[ca.MX.zeros(1, m) if r in self.driven else slt[self.tab_rows.index(r), :]
-                             for r in range(nu)])
+            S = ca.vertcat(*[ca.MX.zeros(1, m) if r in self.driven
+                             else slt[self.tab_rows.index(r), :] for r in range(nu)])
             # one reference time t_k for all sub-intervals (u0 shifted to it): columns then
             # differ only where a table input's line changes, so CVODES does not stop at
             # every output point (CasADi stops the solver where its input u changes)
@@ -1007,7 +1013,8 @@ def _controller_inputs(ctrl, L, meas, ctab):
 
 def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables):
     nx = model.x.numel()
-    ds = result_dataset(model, grid, Xall[:nx], Xall[nx:], U, p, meta, everything=variables == "all")
+    ds = result_dataset(model, grid, Xall[:nx], Xall[nx:], U, p, meta,
+                        everything=variables == "all")
     signals = {f"{ctrl.name}.{s['name']}": xr.Variable("time", Sg[k], {
         "units": s["unit"], "long_name": s["doc"] or s["name"], "controller": ctrl.name,
         "kind": s["kind"], "sample_time": ctrl.Ts}) for k, s in enumerate(ctrl.signals)}
@@ -1069,7 +1076,8 @@ def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, ac
     partial.attrs.pop("_bounds_violations", None)
     last = keep.stop - 1
     bad, out, fast = diagnose(model, grid[last], Xall[:nx, last], Xall[nx:, last], U[:, last], p)
-    bad_c = [f"{ctrl.name}.{s['name']}" for s, v in zip(ctrl.signals, Sg[:, min(last + 1, Sg.shape[1] - 1)])
+    bad_c = [f"{ctrl.name}.{s['name']}"
+             for s, v in zip(ctrl.signals, Sg[:, min(last + 1, Sg.shape[1] - 1)])
              if not np.isfinite(v)]
     head = (f"{model.name} under controller {ctrl.name}: the {L.solver.upper()} solver failed "
             f"after t = {grid[last]:.6g} s")
