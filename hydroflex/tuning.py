@@ -318,7 +318,7 @@ class ClosedLoopCost:
         if not abs(J0 - self.reference) <= 1e-3 * abs(self.reference) + 1e-18:
             raise RuntimeError(f"ClosedLoopCost: J = {J0:.6g} at the built gain, but the run "
                                f"gives rms_azimuth^2 = {self.reference:.6g}; the layout of the "
-                               "closed loop (hydroflex.discrete.LoopLayout) has changed")
+                               "closed loop (hydroflex.loop.LoopLayout) has changed")
 
     def _init_native(self, machine, scenario, condition, damping, t_end, dt, rtol, atol):
         from .experiments import scenario as named

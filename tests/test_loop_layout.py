@@ -1,9 +1,9 @@
-"""The closed loop's named layout (hydroflex.discrete.LoopLayout): its slices cover the carried
+"""The closed loop's named layout (hydroflex.loop.LoopLayout): its slices cover the carried
 vector and the per-sample data exactly once, and the data matrix puts every table input's line
 where the layout says (built here from values that name their own place)."""
 import numpy as np
 
-from hydroflex.discrete import LoopLayout
+from hydroflex.loop import LoopLayout
 
 
 def test_slices_partition_acc_and_d():

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from hydroflex import ModelError, experiments
-from hydroflex.discrete import _line_flags, simulate_closed_loop
+from hydroflex.discrete import simulate_closed_loop
+from hydroflex.loop import line_flags
 from hydroflex.native import available
 
 NATIVE, WHY_NOT = available()
@@ -50,13 +51,13 @@ def test_line_flags_mark_breakpoints_not_rounding():
     t = dt * np.arange(101)
     ramp = np.interp(t, [0.0, 0.02, 0.05], [0.0, 100.0, 100.0])      # rounding in every slope
     u0, slope = ramp[None, :-1], (np.diff(ramp) / dt)[None, :]
-    flags = _line_flags(u0, slope, dt)
+    flags = line_flags(u0, slope, dt)
     assert list(np.flatnonzero(flags)) == [20]                      # the ramp ends at 20 ms
     still = np.zeros((1, 100))
-    assert not _line_flags(still, still, dt).any()
+    assert not line_flags(still, still, dt).any()
     small = np.where(np.arange(100) < 50, 1e4, 1e-3)[None, :]       # a much gentler line
     u = np.concatenate([[0.0], np.cumsum(small[0, :-1] * dt)])[None, :]
-    assert list(np.flatnonzero(_line_flags(u, small, dt))) == [50]
+    assert list(np.flatnonzero(line_flags(u, small, dt))) == [50]
 
 
 def test_native_engine_refuses_casadi_options():

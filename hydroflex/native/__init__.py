@@ -296,7 +296,7 @@ def _safe(name):
 
 class NativeLoop:
     """One plant + controller layout compiled for :func:`closed_loop.c` (built from a
-    ``discrete._Loop``)."""
+    ``hydroflex.loop.Loop``)."""
 
     def __init__(self, L):
         _, self.run_c = _driver()
