@@ -307,6 +307,11 @@ class Cylinder(OilParams, Component):
     F = Var(0.0, unit="N", nominal=1e3, doc="force on the rod (extending positive)")
     F_f = Var(0.0, unit="N", nominal=1e3, doc="friction force (eq. 4.5)")
 
+    def steady_hints(self):
+        """Under a static load: the stroke where the user put it decides the chamber
+        pressures, the ones whose force F/A holds the load there."""
+        return {"x": ("p_a", "p_b")}
+
     def friction(self, v):
         """Eq. (4.5) [N] at stroke velocity v [m/s]."""
         stribeck = ca.exp(-(v * v / (self.vs * self.vs)) ** (self.i_str / 2))

@@ -261,6 +261,7 @@ class CompiledModel:
     stats: dict = field(default_factory=dict)
     description: str = ""
     default_experiment: dict = field(default_factory=dict)
+    steady_hints: list = field(default_factory=list)   # [(held path, (decided paths))]
     cache: dict = field(default_factory=dict, repr=False)
 
     def sync(self) -> "CompiledModel":
@@ -339,6 +340,17 @@ class CompiledModel:
 
     def __str__(self):
         return self.summary()
+
+
+def steady_hints(system: Component) -> list:
+    """The components' :meth:`~hydroflex.core.Component.steady_hints` as dotted paths:
+    [(held path, (paths it decides))], for :func:`hydroflex.initialize.initial_point`."""
+    out = []
+    for comp in system.walk():
+        prefix = f"{comp.path}." if comp.path else ""
+        for held, decided in comp.steady_hints().items():
+            out.append((prefix + held, tuple(prefix + d for d in decided)))
+    return out
 
 
 def start_fingerprint(system: Component) -> tuple:
@@ -865,4 +877,5 @@ class _Compiler:
             outputs=[(n, u, d) for n, _, u, d in flat.outputs], out_exprs=vec(out_exprs),
             residual_eqs=alg_eqs, log=self.log,
             description=getattr(self.system, "description", ""),
-            default_experiment=dict(getattr(self.system, "default_experiment", {})))
+            default_experiment=dict(getattr(self.system, "default_experiment", {})),
+            steady_hints=steady_hints(self.system))

@@ -362,6 +362,16 @@ class Component:
         """Yield this component's own equations as ``lhs == rhs``; none by default."""
         return iter(())
 
+    def steady_hints(self) -> dict:
+        """What this component tells a steady start (``init="steady"``) about its operating
+        point: ``{variable: (variables it decides)}``, local names.  When the plain steady
+        solve fails or lands on a suspicious point (a chamber at its floor, a value the guess
+        chose far from it) and the user guessed none of the decided variables, the start is
+        solved again with each such variable held at its start value or guess, which gives
+        the decided ones (a cylinder: its stroke held where the user put it, the chamber
+        pressures that hold the load there, F/A), and then released.  None by default."""
+        return {}
+
     def _invalidate(self):
         """A structural change: drop the compiled model of this component and its parents and
         count the change (a compiled model remembers the count it was compiled at)."""

@@ -34,7 +34,7 @@ class InitializationError(ModelError):
 class InitializationWarning(UserWarning):
     """The initial point was found but looks unphysical: a variable at its lower bound (a
     chamber at 0 Pa, which holds no load and, drained, refills only slowly) or far from the
-    guess the user gave."""
+    guess the user gave where the guesses chose the point (:func:`suspicious_start`)."""
 
 
 HINT = ("To steer it: give guesses near the values you expect (guess={...} on a component, "
@@ -141,7 +141,7 @@ _BLAS = ThreadpoolController()
 
 
 def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free=(),
-                  tol=1e-8):
+                  tol=1e-8, hints=True):
     """Return (x0, z0, info) consistent with ``model``'s equations at time t0.
 
     ``mode=None`` (and no ``fix``/``free``) takes the model's own initialisation
@@ -151,6 +151,11 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     ``fix``: {path: value} values held in mode "steady"; ``free``: state paths or glob
     patterns whose derivative is not forced to zero in "steady" (e.g. the pressures of
     chambers closed by leaking valves, which the load then determines).
+
+    ``hints``: in "steady", when the plain solve fails or looks unphysical
+    (:func:`suspicious_start`), try again through the components' hints
+    (:meth:`hydroflex.core.Component.steady_hints`: a cylinder's stroke held where the user
+    put it, which gives the pressures that hold the load) and keep the better point.
     """
     if mode is None:
         own = model_initialization(model)
@@ -181,16 +186,78 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     memo = model.cache.setdefault("initial_points", {})
     key = (mode, held_paths, tuple(float(held[k]) for k in held_paths), free_paths,
            tuple(sorted((k, float(v)) for k, v in start.items())),
-           np.asarray(p, float).tobytes(), np.asarray(u0, float).tobytes(), float(t0), tol)
+           np.asarray(p, float).tobytes(), np.asarray(u0, float).tobytes(), float(t0), tol, hints)
     if key in memo:
         x0, z0, info = memo[key]
         return x0.copy(), z0.copy(), dict(info)
+    guesses = {fv.path: fv.start for fv in (*model.states, *model.algebraics)}
+    guesses.update(start)
+    solve = lambda held_now, guess: _solve(model, mode, held_now, free_paths, guess, p, u0, t0,
+                                           tol)
+    try:
+        out, error = solve(held, guesses), None
+    except InitializationError as err:
+        out, error = None, err
+    if mode == "steady":
+        found = None if out is None else suspicious_start(model, out[0], out[1], start,
+                                                          set(held), jacobian=out[3])
+        if (out is None or found) and hints:
+            hinted = _hinted(model, solve, held, guesses, start, free_paths)
+            if hinted is not None:
+                again = suspicious_start(model, hinted[0], hinted[1], start, set(held),
+                                         jacobian=hinted[3])
+                if out is None or len(again) < len(found):
+                    out, found, error = hinted, again, None
+        if error is not None:
+            raise error
+        if found:
+            _warn_unphysical(model, found)
+    elif error is not None:
+        raise error
+    out = out[:3]
+    if len(memo) >= 64:
+        memo.pop(next(iter(memo)))
+    memo[key] = out
+    return out[0].copy(), out[1].copy(), dict(out[2])
+
+
+def _hinted(model, solve, held, guesses, start, free_paths):
+    """The steady start through the components' hints (:meth:`Component.steady_hints`): each
+    hinted variable whose start the user gave (and none of whose decided variables was
+    guessed) held at it first, then released; None if there is no such hint or it fails."""
+    index = _var_index(model)
+    given = {fv.path for fv in model.variables if fv.start_given or fv.guess_given} | set(start)
+    hold = {}
+    for path, decided in getattr(model, "steady_hints", ()):
+        if (path in index and path in given and path not in held and path not in free_paths
+                and not any(d in given or d in held for d in decided)):
+            hold[path] = model.variables[index[path]].start if path not in start \
+                else float(start[path])
+    if not hold:
+        return None
+    try:
+        first = solve({**held, **hold}, guesses)
+        point = dict(zip((fv.path for fv in (*model.states, *model.algebraics)),
+                         np.r_[first[0], first[1]]))
+        out = solve(held, {**guesses, **point})
+    except InitializationError:
+        return None
+    out[2]["hinted"] = sorted(hold)
+    return out
+
+
+def _solve(model, mode, held, free_paths, guesses, p, u0, t0, tol):
+    """One damped Gauss-Newton solve of the initial equations from ``guesses`` ({path:
+    value} for the states and algebraic variables) with ``held`` values held: (x0, z0, info,
+    the scaled Jacobian of the initial equations at the solution)."""
+    held_paths = tuple(sorted(held))
     fun, jac, labels, sx, sz = _problem(model, mode, held_paths, free_paths)
     nx, nz = sx.size, sz.size
     if nx + nz == 0:
-        return np.zeros(0), np.zeros(0), {"residual": 0.0, "nfev": 0, "mode": mode}
-    guess_x = np.array([start.get(fv.path, fv.start) for fv in model.states], float)
-    guess_z = np.array([start.get(fv.path, fv.start) for fv in model.algebraics], float)
+        return np.zeros(0), np.zeros(0), {"residual": 0.0, "nfev": 0, "mode": mode}, \
+            np.zeros((0, 0))
+    guess_x = np.array([guesses[fv.path] for fv in model.states], float)
+    guess_z = np.array([guesses[fv.path] for fv in model.algebraics], float)
     w0 = np.r_[guess_x / sx, guess_z / sz] if nz else guess_x / sx
     extra = (np.asarray(p, float), np.asarray(u0, float), float(t0),
              np.array([held[k] for k in held_paths], float), guess_x)
@@ -240,24 +307,49 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
                                      else "")
                                   + (f"; held: {', '.join(held_paths[:12])}" if held_paths
                                      else "") + ".\n" + HINT)
-    out = (sol_x[:nx] * sx, sol_x[nx:] * sz,
-           {"residual": float(np.max(np.abs(res))) if res.size else 0.0, "nfev": nfev, "mode": mode})
-    if mode == "steady":
-        _warn_unphysical(model, out[0], out[1], start, set(held))
-    if len(memo) >= 64:
-        memo.pop(next(iter(memo)))
-    memo[key] = out
-    return out[0].copy(), out[1].copy(), dict(out[2])
+    return (sol_x[:nx] * sx, sol_x[nx:] * sz,
+            {"residual": float(np.max(np.abs(res))) if res.size else 0.0, "nfev": nfev,
+             "mode": mode}, row_scale[:, None] * np.asarray(jac(sol_x, *extra)))
 
 
-def suspicious_start(model, x0, z0, guesses=None, held=()):
-    """Where an initial point looks unphysical: [(path, value, why)] for each state or
-    algebraic variable at (within 1e-3 of its scale above) its declared minimum (a chamber at
-    0 Pa: the hydraulic floor of :func:`hydroflex.components.pressure_floor` is far below that
-    margin), and for each the user guessed (``guesses``, or a start value / guess given on the
-    component) that landed farther than half the guess plus a tenth of its scale away."""
+def free_directions(model, J, rtol=1e-9) -> set:
+    """The paths of the unknowns (states, then algebraic variables) that the initial
+    equations with Jacobian ``J`` (in the scaled unknowns) leave free: those with a component
+    above 1e-3 in a null vector (singular value below ``rtol`` of the largest, or fewer
+    equations than unknowns).  There the guess chose the point, not the equations."""
+    n = J.shape[1]
+    if n == 0:
+        return set()
+    if J.shape[0] == 0:
+        null = np.eye(n)
+    else:
+        _, sv, vt = np.linalg.svd(J)
+        rank = int(np.sum(sv > rtol * max(sv.max(initial=0.0), 1e-300)))
+        null = vt[rank:].T
+    paths = [fv.path for fv in (*model.states, *model.algebraics)]
+    weight = np.linalg.norm(null, axis=1) if null.size else np.zeros(n)
+    return {paths[k] for k in range(n) if weight[k] > 1e-3}
+
+
+def suspicious_start(model, x0, z0, guesses=None, held=(), jacobian=None):
+    """Where an initial point looks unphysical: [(path, value, why)].
+
+    - *At its minimum*: a state or algebraic variable within 1e-3 of its scale above its
+      declared minimum (a chamber at 0 Pa; the hydraulic floor of
+      :func:`hydroflex.components.pressure_floor` is far below that margin).
+    - *Far from the guess*: a variable the user guessed (``guesses``, or a start value /
+      guess given on the component) that landed more than half the guess plus a tenth of the
+      variable's scale (its nominal) away, ``|v - g| > 0.5*|g| + 0.1*scale``, where the
+      equations leave a direction free at the point (``jacobian``, the initial equations'
+      Jacobian in the scaled unknowns, is rank-deficient: :func:`free_directions`).  Then the
+      guesses chose the point among many (a closed chamber's pressure and the stroke it
+      holds), and being far from them means the point is probably not the one meant.  An
+      isolated equilibrium (the equations decide every unknown near it) is the answer
+      wherever the guess was, so it is not reported.  Without ``jacobian`` every far value
+      is reported.
+    """
     guesses = dict(guesses or {})
-    out = []
+    out, far = [], []
     for fv, v in zip((*model.states, *model.algebraics), np.r_[x0, z0]):
         if fv.path in held:
             continue
@@ -266,12 +358,20 @@ def suspicious_start(model, x0, z0, guesses=None, held=()):
             continue
         g = guesses.get(fv.path, fv.start if (fv.guess_given or fv.start_given) else None)
         if g is not None and abs(v - g) > 0.5 * abs(g) + 0.1 * fv.scale:
-            out.append((fv.path, float(v), f"far from the guess {g:g} {fv.unit}"))
-    return out
+            far.append((fv.path, float(v), f"far from the guess {g:g} {fv.unit}"))
+    if far and jacobian is not None:
+        free = sorted(free_directions(model, jacobian))
+        if not free:
+            return out
+        why = (f"; the equations leave {', '.join(free[:3])}"
+               + (f" and {len(free) - 3} more" if len(free) > 3 else "")
+               + " free, so the guesses chose the point")
+        far = [(path, v, f"{text}{why if k == len(far) - 1 else ''}")
+               for k, (path, v, text) in enumerate(far)]
+    return out + far
 
 
-def _warn_unphysical(model, x0, z0, guesses, held):
-    found = suspicious_start(model, x0, z0, guesses, held)
+def _warn_unphysical(model, found):
     if found:
         warnings.warn(f"model {model.name!r}: the steady start put "
                       + "; ".join(f"{p} = {v:.4g} ({why})" for p, v, why in found[:6])

@@ -1,6 +1,7 @@
 """Composing one's own machine as a notebook does: edit a value, run again, get the model as it
 is now (issue 19); the shipped models' compile cache; initialisation messages."""
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -205,12 +206,28 @@ def test_steady_start_on_a_drained_chamber_warns():
         simulate(s, t_end=0.01, dt=1e-3, init="steady", start={"vol.p": 0.0})
 
 
-def test_steady_start_far_from_the_guess_warns():
-    s = divider()                                  # equilibrium 20.8 bar; guess 80 bar
-    with pytest.warns(hf.InitializationWarning, match=r"vol\.p = 2\.08\d*e\+06 \(far from the "
-                                                      r"guess 8e\+06 Pa\)"):
+def test_steady_start_far_from_the_guess_of_a_decided_equilibrium_is_silent():
+    s = divider()                  # equilibrium 20.8 bar, the only one; guess 80 bar
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", hf.InitializationWarning)
         ds = simulate(s, t_end=0.01, dt=1e-3, init="steady", start={"vol.p": 80e5})
     assert float(ds["vol.p"][0]) == pytest.approx(divider_pressure(1e-7, 2e-7), rel=1e-3)
+
+
+def test_steady_start_far_from_the_guess_where_the_guess_chose_warns():
+    # the two-link arm without a pressure guess and without the components' hints: the sealed
+    # chamber's pressure is free in the steady equations, and the plain solve takes the
+    # family's point nearest the default guess (atmospheric): the arm on its end stop
+    from hydroflex.initialize import initial_point
+    from hydroflex.machines import examples as ex
+    m = compile_model(ex.two_link_arm())
+    with pytest.warns(hf.InitializationWarning,
+                      match=r"joint1\.phi_rel = .*far from the guess 0\.5 rad; the equations "
+                            r"leave cyl\.cyl\.p_a free"):
+        x0, _, _ = initial_point(m, m.param_values(), np.zeros(m.u.numel()), mode="steady",
+                                 hints=False)
+    phi = x0[[fv.path for fv in m.states].index("joint1.phi_rel")]
+    assert phi < 0.0                                     # below the guess, on the stop
 
 
 # ----------------------------------------------------------------------------- init messages

@@ -2,11 +2,15 @@
 calculations."""
 import math
 
+import warnings
+
 import numpy as np
 import pytest
 
+import hydroflex as hf
+
 from hydroflex import simulate
-from hydroflex.components import P_ATM
+from hydroflex.components import P_ATM, pressure_floor
 from hydroflex.machines import examples as ex
 
 
@@ -57,3 +61,21 @@ def test_two_link_arm_static_pressure():
     # it is an equilibrium: the arm stays where it started
     assert np.ptp(ds["phi1"].values) < 1e-6
     assert float(ds["p_a"][0]) > P_ATM
+
+
+def test_two_link_arm_steady_start_without_a_pressure_guess_holds_the_load():
+    # init="steady" with no fix and no pressure guess (issue 19 item 3): the plain solve lands
+    # on the end stop with the chamber at atmosphere (the guesses chose it: the warning test in
+    # test_composing.py); the cylinder's hint holds its stroke at the guess (the geometry of
+    # phi1 = 0.5 rad) first, which gives the pressure that holds the arm, F/A of the moment
+    # balance, and the released solve stays there
+    s = ex.two_link_arm()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", hf.InitializationWarning)
+        ds = simulate(s, init="steady", fix={})
+    hand = ex.two_link_arm_hand()
+    # the stroke guess is the geometry of phi1 to rounding: phi1 back to 1e-12
+    assert float(ds["phi1"][0]) == pytest.approx(ex.ARM["phi1"], abs=1e-9)
+    assert float(ds["p_a"][0]) == pytest.approx(hand["p_a"], rel=1e-7)
+    assert float(ds["p_a"][0]) > 10 * pressure_floor(1e-3)
+    assert np.ptp(ds["phi1"].values) < 1e-6             # an equilibrium: it stays

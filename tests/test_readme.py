@@ -1,5 +1,6 @@
 """The README's example runs as written, and its Quick start matches .ci/run."""
 import re
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -13,7 +14,10 @@ def test_readme_example_runs():
     text = (ROOT / "README.md").read_text()
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     namespace = {}
-    exec(compile(code, "README.md", "exec"), namespace)
+    with warnings.catch_warnings(record=True) as caught:   # the example runs clean
+        warnings.simplefilter("always")
+        exec(compile(code, "README.md", "exec"), namespace)
+    assert [str(w.message) for w in caught] == []
     res, fast, eq = namespace["res"], namespace["fast"], namespace["eq"]
     assert float(fast["x"][200]) > float(res["x"][200])   # bigger orifice, faster lift
     # 'steady' init: full supply pressure in chamber A, lifting 500 kg against the spring:
