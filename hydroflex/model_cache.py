@@ -8,6 +8,12 @@ compiling.  Entries are written to a temporary file and renamed (a crash never l
 file); an entry that cannot be read (truncated, another CasADi) is ignored and rebuilt.
 ``HYDROFLEX_MODEL_CACHE=0`` turns the disk cache off.
 
+Pruning: every source change (an edit, an upgrade of hydroflex or CasADi) gives each model a
+new entry (about 1.2 MB for a loader).  After writing one, :func:`prune` deletes the entries
+of other versions: per model it keeps the current entry and the newest ``KEEP - 1`` others
+(``HYDROFLEX_MODEL_CACHE_KEEP``, default 3 in all: switching between two branches does not
+compile each time) that are younger than ``MAX_AGE_DAYS`` (30).
+
 A model's parameters stay CasADi parameters, so one compiled model serves every parameter
 set (``simulate("loader-prop", params={...})``).  To change its structure or start values,
 build the System (``load_model(name)``) and compile that.
@@ -31,7 +37,13 @@ from .cachedir import cache_dir
 from .compile import CompiledModel, compile_model
 from .models import MODELS, load_model
 
-__all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory"]
+__all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory", "prune", "KEEP",
+           "MAX_AGE_DAYS"]
+
+KEEP = 3
+"""Entries kept per model across source versions, the current one included."""
+MAX_AGE_DAYS = 30.0
+"""Entries of other versions older than this are deleted."""
 
 _MEMORY: dict[str, CompiledModel] = {}
 _SOURCE_HASH: list[str] = []
@@ -95,6 +107,56 @@ def _write(path: Path, name: str, model: CompiledModel):
                       f"({err}); it is compiled again next time", RuntimeWarning, stacklevel=3)
 
 
+def _keep() -> int:
+    text = os.environ.get("HYDROFLEX_MODEL_CACHE_KEEP", str(KEEP))
+    try:
+        return max(1, int(text))
+    except ValueError:
+        raise ValueError(f"HYDROFLEX_MODEL_CACHE_KEEP={text!r}: expected a whole number of "
+                         "entries to keep per model (at least 1)") from None
+
+
+def prune(keep: int | None = None, max_age_days: float = MAX_AGE_DAYS,
+          now: float | None = None) -> list[Path]:
+    """Delete the disk-cache entries of other source versions; return the deleted paths.
+
+    Per model name: the current version's entry (:func:`cache_path`) stays; of the others the
+    newest ``keep - 1`` (by modification time; ``keep`` defaults to
+    ``HYDROFLEX_MODEL_CACHE_KEEP`` or :data:`KEEP`) stay if younger than ``max_age_days``.
+    Files that are not entries (no ``NAME-HASH.pkl``) are left alone; a file that cannot be
+    deleted (another process, permissions) is skipped."""
+    keep = _keep() if keep is None else max(1, int(keep))
+    folder = cache_dir() / "models"
+    now = _time.time() if now is None else now
+    current = source_hash()[:24]
+    groups: dict[str, list[tuple[float, Path]]] = {}
+    try:
+        entries = list(folder.glob("*-*.pkl"))
+    except OSError:
+        return []
+    for path in entries:
+        name, _, digest = path.stem.rpartition("-")
+        if len(digest) != 24 or digest == current:
+            continue
+        try:
+            groups.setdefault(name, []).append((path.stat().st_mtime, path))
+        except OSError:
+            continue
+    removed = []
+    for name, items in groups.items():
+        items.sort(reverse=True)
+        # the current entry takes one of the ``keep`` places whether or not it exists yet
+        for k, (mtime, path) in enumerate(items):
+            if k < keep - 1 and now - mtime <= max_age_days * 86400:
+                continue
+            try:
+                path.unlink()
+                removed.append(path)
+            except OSError:
+                pass
+    return removed
+
+
 def compiled_model(name: str) -> CompiledModel:
     """The compiled shipped model ``name``: from this process, from the disk cache, or
     compiled now (and stored in both).  ``model.stats["origin"]`` says which."""
@@ -111,6 +173,7 @@ def compiled_model(name: str) -> CompiledModel:
         model.cache.pop("source", None)     # nobody else holds its System
         if _disk_enabled():
             _write(cache_path(name), name, model)
+            prune()
         model.stats["origin"] = "compiled"
     _MEMORY[name] = model
     return model

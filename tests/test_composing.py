@@ -131,6 +131,47 @@ def test_cache_key_follows_the_sources(model_cache, monkeypatch):
         model_cache.compiled_model("rigg")
 
 
+def test_prune_keeps_the_current_and_the_newest_other_versions(model_cache, tmp_path):
+    import os
+    folder = tmp_path / "models"
+    folder.mkdir()
+    now = 1.0e9
+    current = model_cache.cache_path("rig")
+    current.write_bytes(b"current")
+    os.utime(current, (now - 90 * 86400, now - 90 * 86400))   # old, but the current version
+    others = {}
+    for k, age_days in enumerate([1, 2, 3, 5, 40]):            # five other versions of rig
+        path = folder / f"rig-{k:024x}.pkl"
+        path.write_bytes(b"old version")
+        os.utime(path, (now - age_days * 86400, now - age_days * 86400))
+        others[age_days] = path
+    young_other_model = folder / f"loader-prop-{7:024x}.pkl"
+    young_other_model.write_bytes(b"x")
+    os.utime(young_other_model, (now - 86400, now - 86400))
+    stranger = folder / "notes.txt"
+    stranger.write_text("not an entry")
+    removed = model_cache.prune(keep=3, max_age_days=30, now=now)
+    assert sorted(removed) == sorted([others[3], others[5], others[40]])
+    assert current.exists() and others[1].exists() and others[2].exists()
+    assert young_other_model.exists() and stranger.exists()    # per model; non-entries stay
+    # by age: with a limit of 1.5 days the 2-day-old version goes, the 1-day-old ones stay
+    assert model_cache.prune(keep=3, max_age_days=1.5, now=now) == [others[2]]
+    # keep=1: the current entry alone (the old current one too: it is never pruned)
+    assert sorted(model_cache.prune(keep=1, now=now)) == sorted([others[1], young_other_model])
+    assert sorted(p.name for p in folder.iterdir()) == sorted([current.name, "notes.txt"])
+
+
+def test_a_new_compile_prunes_the_other_versions(model_cache, tmp_path, monkeypatch):
+    folder = tmp_path / "models"
+    folder.mkdir()
+    stale = [folder / f"rig-{k:024x}.pkl" for k in range(4)]
+    for path in stale:
+        path.write_bytes(b"old version")
+    monkeypatch.setenv("HYDROFLEX_MODEL_CACHE_KEEP", "1")
+    model_cache.compiled_model("rig")
+    assert sorted(p.name for p in folder.iterdir()) == [model_cache.cache_path("rig").name]
+
+
 # ----------------------------------------------------------------------------- low pressure
 def test_drained_chamber_refills_in_the_hand_calculated_time():
     """A chamber at 0 Pa fed from 100 bar through an orifice refills (it stayed at 0 Pa before
