@@ -32,7 +32,7 @@ import numpy as np
 from . import graph
 from .core import Component, ModelError, PortInstance, VarInstance, derivative_name, time
 from .progress import stage
-from .units import derivative_unit
+from .units import derivative_unit, format_value, is_angle
 
 DEFAULT_NOMINALS = {"Pa": 1e6, "m^3/s": 1e-4, "m^3": 1e-4, "N": 1e3, "m": 0.1, "m/s": 0.1,
                     "rad": 1.0, "rad/s": 1.0, "N.m": 1e3}
@@ -330,10 +330,13 @@ class CompiledModel:
                  f"{len(self.params)} parameters, {len(self.inputs)} inputs, "
                  f"{len(self.outputs)} outputs; compiled in {self.stats.get('seconds', 0):.3f} s"]
         section = lambda title, items: lines.extend([title] + [f"  {s}" for s in items])
-        section("states:", [f"{v.path} [{v.unit}] start {v.start:g}" for v in self.states])
+        section("states:", [f"{v.path} [{v.unit}] start {v.start:g}" if not is_angle(v.unit)
+                            else f"{v.path} start {format_value(v.start, v.unit)}"
+                            for v in self.states])
         section("algebraic variables:", [f"{v.path} [{v.unit}]" for v in self.algebraics])
         section("inputs:", [f"{v.path} [{v.unit}]" for v in self.inputs])
-        section("parameters:", [f"{v.path} = {v.start:g} [{v.unit}]  {v.doc}" for v in self.params])
+        section("parameters:", [f"{v.path} = {format_value(v.start, v.unit)}  {v.doc}"
+                                for v in self.params])
         section("outputs:", [f"{n} [{u}]  {d}" for n, u, d in self.outputs])
         section("compilation log:", self.log)
         return "\n".join(lines)

@@ -8,9 +8,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import xarray as xr
 
 from .atomic import atomic_write
+from .units import HALF_TURN, is_angle, wrap_angle
 
 RESULT_SUFFIXES = (".csv", ".nc")
 
@@ -19,6 +21,30 @@ def output_names(ds: xr.Dataset) -> list[str]:
     """The model's declared outputs in a result (all data variables if none are declared)."""
     names = json.loads(ds.attrs.get("outputs", "[]"))
     return names or list(ds.data_vars)
+
+
+def display(ds: xr.Dataset, breaks: bool = True) -> xr.Dataset:
+    """A copy of ``ds`` for showing: every angle (units ``rad`` or ``deg``) wrapped into
+    (-180, 180] and in degrees (``display(ds)["phi"].plot()``); where a wrapped angle jumps
+    by more than half a turn between two samples, ``breaks`` puts a NaN so a plot does not
+    draw the jump.  ``ds`` itself keeps the continuous angles (integrate, differentiate,
+    count turns on it); the copy's angle variables say ``wrapped`` in their attrs."""
+    out = ds.copy()
+    for name, da in ds.data_vars.items():
+        unit = da.attrs.get("units", "")
+        if not is_angle(unit) or not np.issubdtype(da.dtype, np.floating):
+            continue
+        deg = da.values * (180.0 / HALF_TURN[unit])
+        shown = wrap_angle(deg, "deg")
+        if breaks and shown.ndim and "time" in da.dims:
+            axis = da.dims.index("time")
+            jump = np.abs(np.diff(shown, axis=axis)) > 180.0
+            pad = [(0, 0)] * shown.ndim
+            pad[axis] = (1, 0)
+            shown = np.where(np.pad(jump, pad), np.nan, shown)
+        out[name] = da.copy(data=shown)
+        out[name].attrs.update(units="deg", wrapped="(-180, 180] deg, for display")
+    return out
 
 
 def to_csv(ds: xr.Dataset, path, variables=None) -> Path:

@@ -80,3 +80,35 @@ def derivative_unit(unit: str) -> str:
             tokens[i] = f"s^{int(match.group(2) or 1) + 1}"
             return f"{num}/{'.'.join(tokens)}"
     return f"{num}/{den}.s"
+
+
+# ----------------------------------------------------------------------------- angles
+HALF_TURN = {"rad": math.pi, "deg": 180.0}
+"""Half a turn in each angle unit: angles are shown in (-half, half]."""
+
+
+def is_angle(unit: str) -> bool:
+    """An angle (``rad``, ``deg``), not a rate of one."""
+    return unit in HALF_TURN
+
+
+def wrap_angle(value, unit: str = "rad"):
+    """``value`` (a number or array of angles in ``unit``) wrapped into (-pi, pi] rad or
+    (-180, 180] deg, for display: 1470 deg -> 30 deg, -180 deg -> 180 deg.  Results keep the
+    continuous angle; only what is shown is wrapped."""
+    half = HALF_TURN[unit]
+    return half - (half - value) % (2 * half)
+
+
+def format_value(value: float, unit: str) -> str:
+    """``value`` [unit] as text; an angle wrapped and in degrees too, with its turns:
+    ``25.66 rad`` -> ``0.5236 rad (30 deg; 25.66 unwrapped, +4 turns)``."""
+    if not is_angle(unit):
+        return f"{value:g} [{unit}]"
+    w = float(wrap_angle(value, unit))
+    deg = w if unit == "deg" else math.degrees(w)
+    text = f"{w:.6g} [{unit}]" + ("" if unit == "deg" else f" ({deg:.6g} deg)")
+    turns = round((value - w) / (2 * HALF_TURN[unit]))
+    if turns:
+        text += f" wrapped from {value:g} ({turns:+d} turns)"
+    return text

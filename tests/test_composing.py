@@ -295,3 +295,37 @@ def test_unconnected_signal_input_warns_once_with_its_path():
         warnings.simplefilter("error", hf.InputWarning)
         simulate(s, t_end=0.01, dt=1e-3)                            # once per model
         simulate(s, t_end=0.01, dt=1e-3, inputs={"pump.V_cmd.u": 5e-6})
+
+
+# ----------------------------------------------------------------------------- angles shown
+def test_wrap_angle_into_the_half_open_turn():
+    from hydroflex.units import wrap_angle
+    deg = np.array([1470.0, 180.0, -180.0, 540.0, -181.0, 0.0, -0.0, 359.0])
+    np.testing.assert_allclose(wrap_angle(deg, "deg"), [30, 180, 180, 180, 179, 0, 0, -1],
+                               atol=1e-12)
+    assert wrap_angle(-math.pi, "rad") == pytest.approx(math.pi)
+
+
+def test_angles_are_wrapped_for_display_and_continuous_in_the_results():
+    from hydroflex.components import Inertia
+    from hydroflex.results import display
+    phi0, w = math.radians(1470.0), 2 * math.pi * 1.3        # 4 turns and 30 deg; 1.3 rev/s
+    s = System("spin")
+    s.add(shaft=Inertia(J=1.0, start={"phi": phi0, "w": w}))
+    ds = simulate(s, t_end=2.0, dt=1e-2, rtol=1e-10, atol=1e-10)
+    t, phi = ds.time.values, ds["shaft.phi"].values
+    np.testing.assert_allclose(phi, phi0 + w * t, rtol=1e-9)  # raw: continuous, unwrapped
+    shown = display(ds)["shaft.phi"]
+    assert shown.attrs["units"] == "deg" and "wrapped" in shown.attrs
+    ok = np.isfinite(shown.values)
+    assert np.all((shown.values[ok] > -180) & (shown.values[ok] <= 180))
+    assert float(shown[0]) == pytest.approx(30.0, abs=1e-9)
+    # the shown angle is the continuous one less whole turns; NaN only at the wraps (2.6 turns
+    # from 30 deg pass +-180 deg three times)
+    turns = (np.degrees(phi[ok]) - shown.values[ok]) / 360.0
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+    assert np.sum(~ok) == 3
+    assert ds["shaft.w"].attrs["units"] == "rad/s" and \
+        np.array_equal(display(ds)["shaft.w"].values, ds["shaft.w"].values)   # a rate: as is
+    text = compile_model(s).summary()
+    assert "shaft.phi start 0.523599 [rad] (30 deg) wrapped from 25.6563 (+4 turns)" in text
