@@ -84,7 +84,9 @@ def cmd_simulate(args):
     inputs = _read_inputs(args.input) if args.input else None
     ds = simulate(args.model, args.t_end, args.dt, solver=args.solver, params=params, inputs=inputs,
                   init=args.init, rtol=args.rtol, atol=args.atol)
-    out = write(ds, args.out)
+    # the declared outputs unless every variable is asked for (a loader has about a thousand;
+    # a model without declared outputs writes everything)
+    out = write(ds, args.out, everything=args.variables == "all")
     print(f"{args.model}: simulated {float(ds.time[-1]):g} s in {ds.attrs['wall_time']:.3f} s "
           f"({args.solver if args.solver != 'auto' else ds.attrs['solver']}); wrote {out}")
 
@@ -188,7 +190,18 @@ def _one_line_warning(message, category, filename, lineno, line=None):
     return f"hydroflex: {category.__name__}: {' '.join(str(message).split())}\n"
 
 
-def build_parser():
+CORE_COMMANDS = ("models", "describe", "simulate", "draw", "demo", "bench")
+"""Subcommands defined here; the others (export, crosscheck, sweep, ...) are registered by
+their modules, imported only when one of them (or the full help) is asked for."""
+
+
+def first_command(argv):
+    """The subcommand of a command line (its first word that is not an option), or None."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(command=None):
+    """The argument parser; ``command``: the subcommand asked for (None: all of them)."""
     ap = argparse.ArgumentParser(prog="hydroflex", description=__doc__,
                                  epilog="--quiet (anywhere on the line) silences progress and "
                                         "notices; they show only on a terminal anyway")
@@ -209,7 +222,10 @@ def build_parser():
                    help="initialisation (default: the model's own; the loaders start at rest)")
     s.add_argument("--rtol", type=float, default=1e-6)
     s.add_argument("--atol", type=float, default=1e-6)
-    s.add_argument("--out", required=True, help="result file (.csv outputs, .nc everything)")
+    s.add_argument("--out", required=True, help="result file (.csv or .nc)")
+    s.add_argument("--variables", choices=["outputs", "all"], default="outputs",
+                   help="what the file holds: the declared outputs (default), or every "
+                        "variable of the model (a loader: about a thousand)")
     s.add_argument("--scenario", help="a thesis experiment on a loader under its controller "
                                       "(lift-tilt, lower-tilt, added-mass, impulse, lift, lower)")
     s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
@@ -230,10 +246,11 @@ def build_parser():
     b.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     b.add_argument("--case", action="append", help="run only this case (repeatable)")
     b.set_defaults(func=cmd_bench)
-    from .fmi.cli import register_cli as register_fmi
-    from .sweep import register_cli as register_sweep
-    register_fmi(sub)
-    register_sweep(sub)
+    if command not in CORE_COMMANDS:     # their modules take a while to import
+        from .fmi.cli import register_cli as register_fmi
+        from .sweep import register_cli as register_sweep
+        register_fmi(sub)
+        register_sweep(sub)
     return ap
 
 
@@ -249,7 +266,7 @@ def main(argv=None):
     format_warning = warnings.formatwarning
     warnings.formatwarning = _one_line_warning      # a warning is one line, as an error is
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(first_command(argv)).parse_args(argv)
         args.func(args)
     except (ModelError, ValueError) as err:
         print(f"hydroflex: error: {err}", file=sys.stderr)

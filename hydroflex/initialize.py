@@ -19,9 +19,6 @@ import warnings
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import lstsq
-from scipy.optimize import least_squares
-from threadpoolctl import ThreadpoolController
 
 from . import graph
 from .core import ModelError
@@ -137,7 +134,15 @@ def model_initialization(model):
             "free": tuple(spec.get("free") or ())}
 
 
-_BLAS = ThreadpoolController()
+_BLAS = []
+
+
+def one_blas_thread():
+    """A context in which BLAS runs one thread (threadpoolctl's controller, made once)."""
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
+        _BLAS.append(ThreadpoolController())
+    return _BLAS[0].limit(limits=1, user_api="blas")
 
 
 def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free=(),
@@ -269,9 +274,13 @@ def _solve(model, mode, held, free_paths, guesses, p, u0, t0, tol):
         bad = [labels[k] for k, v in enumerate(r0) if not np.isfinite(v)]
         raise InitializationError(f"model {model.name!r}: initial equations are not finite at "
                                   "the start values: " + "; ".join(bad[:6]) + ". " + HINT)
+    # scipy takes about a second to import: a start found in the memo (a shipped model's own
+    # start comes with it from the disk cache, hydroflex.model_cache) never needs it
+    from scipy.linalg import lstsq
+    from scipy.optimize import least_squares
     # one BLAS thread: the same point whatever the process's BLAS threading (a sweep on Dask
     # workers, which run single-threaded BLAS, equals the serial sweep bit for bit)
-    with _BLAS.limit(limits=1, user_api="blas"):
+    with one_blas_thread():
         sol_x, nfev = w0, 0
         if r0.size and np.max(np.abs(row_scale * r0)) > tol * 1e-3:
             lam = 1e-7                      # pull toward the guess along free directions

@@ -14,6 +14,11 @@ of other versions: per model it keeps the current entry and the newest ``KEEP - 
 (``HYDROFLEX_MODEL_CACHE_KEEP``, default 3 in all: switching between two branches does not
 compile each time) that are younger than ``MAX_AGE_DAYS`` (30).
 
+The entry also carries the model's own initial point at its default parameters and inputs
+(the loaders' static equilibrium, solved once at compile time): a run from the cache with
+those values starts without solving it (and without importing scipy).  A start that warns or
+fails is not stored, so such a run solves and warns as ever.
+
 A model's parameters stay CasADi parameters, so one compiled model serves every parameter
 set (``simulate("loader-prop", params={...})``).  To change its structure or start values,
 build the System (``load_model(name)``) and compile that.
@@ -31,10 +36,12 @@ from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from .atomic import atomic_write
 from .cachedir import cache_dir
 from .compile import CompiledModel, compile_model
+from .initialize import initial_point
 from .models import MODELS, load_model
 
 __all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory", "prune", "KEEP",
@@ -94,11 +101,27 @@ def _read(path: Path, name: str) -> CompiledModel | None:
         return None
 
 
+def own_start(model: CompiledModel) -> dict:
+    """``{"initial_points": memo}`` with the model's own initial point at its default
+    parameters and input start values (what a run with none given asks for), or {} if that
+    start warns or fails (the run then solves it and says so itself)."""
+    u0 = np.array([fv.start for fv in model.inputs], float)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            initial_point(model, model.param_values(), u0, 0.0)
+        except Exception:                   # noqa: BLE001 - the run reports it
+            return {}
+    if caught:
+        return {}
+    return {"initial_points": dict(model.cache.get("initial_points", {}))}
+
+
 def _write(path: Path, name: str, model: CompiledModel):
     try:
         with ca.global_pickle_context():
             blob = pickle.dumps({"key": source_hash(), "name": name,
-                                 "model": replace(model, cache={})},
+                                 "model": replace(model, cache=own_start(model))},
                                 protocol=pickle.HIGHEST_PROTOCOL)
         with atomic_write(path) as tmp:
             tmp.write_bytes(blob)

@@ -58,10 +58,19 @@ def to_csv(ds: xr.Dataset, path, variables=None) -> Path:
 
 
 def to_netcdf(ds: xr.Dataset, path) -> Path:
-    """netCDF of the whole Dataset."""
+    """netCDF of the whole Dataset.
+
+    Written in the netCDF-3 (64-bit offset) format by xarray's scipy engine, which every
+    netCDF reader opens (``xarray.open_dataset``, netCDF4, ncdump): a loader's thousand
+    variables take about half a second where the HDF5-based netCDF-4 writer took about ten
+    (HDF5 creates each variable slowly).  A Dataset netCDF-3 cannot hold (64-bit integers,
+    strings in data) is written as netCDF-4."""
     path = Path(path)
     with atomic_write(path) as tmp:
-        ds.to_netcdf(tmp)
+        try:
+            ds.to_netcdf(tmp, engine="scipy")
+        except (TypeError, ValueError):
+            ds.to_netcdf(tmp, engine="netcdf4")
     return path
 
 
@@ -73,9 +82,14 @@ def check_format(path) -> Path:
     return path
 
 
-def write(ds: xr.Dataset, path, variables=None) -> Path:
-    """Write ``.csv`` (outputs) or ``.nc`` (everything) by the file's suffix."""
+def write(ds: xr.Dataset, path, variables=None, everything=None) -> Path:
+    """Write ``.csv`` or ``.nc`` by the file's suffix: the listed ``variables``, else the
+    outputs (:func:`output_names`); ``everything`` (the default for ``.nc``): every variable
+    of the Dataset (CSV: as many columns)."""
     path = check_format(path)
+    if everything is None:
+        everything = path.suffix == ".nc" and not variables
+    cols = list(ds.data_vars) if everything else list(variables or output_names(ds))
     if path.suffix == ".nc":
-        return to_netcdf(ds, path)
-    return to_csv(ds, path, variables)
+        return to_netcdf(ds if everything else ds[cols], path)
+    return to_csv(ds, path, cols)

@@ -329,3 +329,36 @@ def test_angles_are_wrapped_for_display_and_continuous_in_the_results():
         np.array_equal(display(ds)["shaft.w"].values, ds["shaft.w"].values)   # a rate: as is
     text = compile_model(s).summary()
     assert "shaft.phi start 0.523599 [rad] (30 deg) wrapped from 25.6563 (+4 turns)" in text
+
+
+def test_a_cache_entry_carries_the_model_s_own_start(model_cache):
+    m = model_cache.compiled_model("rig")
+    solved = simulate("rig", t_end=0.2, dt=0.01)               # its start solved in-process
+    model_cache.clear_memory()
+    loaded = model_cache.compiled_model("rig")
+    assert loaded.stats["origin"] == "disk cache" and loaded is not m
+    assert len(loaded.cache["initial_points"]) == 1             # found, not solved again
+    again = simulate("rig", t_end=0.2, dt=0.01)
+    for name in solved.data_vars:
+        np.testing.assert_array_equal(again[name].values, solved[name].values)
+
+
+# ----------------------------------------------------------------------------- result files
+def test_cli_writes_the_outputs_or_every_variable(tmp_path):
+    import xarray as xr
+
+    from hydroflex.cli import main
+    from hydroflex.results import output_names
+    ref = simulate("rig", t_end=0.05, dt=0.01)
+    outputs = output_names(ref)
+    assert 0 < len(outputs) < len(ref.data_vars)
+    for extra, expect in (([], outputs), (["--variables", "all"], list(ref.data_vars))):
+        out = tmp_path / f"r{len(extra)}.nc"
+        assert main(["simulate", "rig", "--t-end", "0.05", "--dt", "0.01", "--out", str(out),
+                     *extra]) == 0
+        with xr.open_dataset(out) as back:
+            assert sorted(back.data_vars) == sorted(expect)
+            for name in expect:                                # netCDF-3 holds float64 exactly
+                np.testing.assert_array_equal(back[name].values, ref[name].values)
+                assert back[name].attrs["units"] == ref[name].attrs["units"]
+            assert back.attrs["outputs"] == ref.attrs["outputs"]
