@@ -18,6 +18,7 @@ Components know nothing of solvers: compilation lives in :mod:`hydroflex.compile
 """
 from __future__ import annotations
 
+import inspect
 import itertools
 import math
 import weakref
@@ -25,7 +26,7 @@ import weakref
 import casadi as ca
 
 __all__ = ["Var", "Param", "Across", "Through", "Signal", "Connector", "Component", "System",
-           "der", "time", "ModelError"]
+           "der", "time", "ModelError", "parameters_section"]
 
 time = ca.SX.sym("time")
 """Model time [s], shared by every component."""
@@ -67,6 +68,15 @@ class Declaration:
 
     def __set_name__(self, owner, name):
         self.name = name
+
+    def replace(self, **changes) -> "Declaration":
+        """A copy with some fields changed (``T = Base.T.replace(start=0.03)``: a subclass
+        keeps the declaration and changes its default)."""
+        fields = dict(start=self.start, unit=self.unit, doc=self.doc, min=self.min,
+                      max=self.max, nominal=self.nominal, state_priority=self.state_priority)
+        fields.update(changes)
+        start = fields.pop("start")
+        return type(self)(start, **fields)
 
     def __get__(self, obj, objtype=None):
         if obj is None:
@@ -245,6 +255,29 @@ class PortInstance:
 
 
 # ----------------------------------------------------------------------------- components
+def _fmt(v) -> str:
+    return v if isinstance(v, str) else f"{v:g}"
+
+
+def parameters_section(cls) -> str:
+    """The "Parameters" section of a component class's docstring, generated from its
+    :class:`Param` declarations (inherited ones included, in declaration order): one line per
+    parameter, ``name [unit] = default  description (bounds)``; "" if it declares none."""
+    params = {}
+    for klass in reversed(cls.__mro__):
+        for k, v in vars(klass).items():
+            if isinstance(v, Param):
+                params[k] = v
+    if not params:
+        return ""
+    lines = ["Parameters", "----------"]
+    for k, d in params.items():
+        bounds = ", ".join(b for b in (f"min {_fmt(d.min)}" if d.min is not None else "",
+                                       f"max {_fmt(d.max)}" if d.max is not None else "") if b)
+        lines.append(f"{k} [{d.unit}] = {d.start:g}  {d.doc}" + (f" ({bounds})" if bounds else ""))
+    return "\n".join(lines)
+
+
 class Component:
     """Base of every component and system.
 
@@ -253,6 +286,15 @@ class Component:
     values of variables, which the initialisation then holds fixed; ``guess`` sets start values
     that only guide the initialisation (e.g. which assembly of a linkage).
     """
+
+    def __init_subclass__(cls, **kw):
+        """Every component class's docstring ends with its Parameters section, generated from
+        its declarations (:func:`parameters_section`), so the two never disagree."""
+        super().__init_subclass__(**kw)
+        section = parameters_section(cls)
+        if section:
+            doc = inspect.cleandoc(cls.__dict__.get("__doc__") or "")
+            cls.__doc__ = f"{doc}\n\n{section}\n" if doc else f"{section}\n"
 
     def __init__(self, name: str | None = None, *, start: dict | None = None,
                  guess: dict | None = None, **params):

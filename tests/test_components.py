@@ -8,8 +8,8 @@ from hydroflex import System, simulate
 from hydroflex.components import (P_ATM, AngleSensor, CheckValve, FlowSensor, FlowSource, Force,
                                   ForceSensor, Hose, Inertia, LoadSensingPump, Mass, Orifice,
                                   PositionSensor, PressureSensor, PressureSource, Pump,
-                                  ReliefValve, RotDamper, RotFixed, RotSpring, SignalPressureSource,
-                                  SpeedSensor, Tank, Torque, VariableOrifice, Volume)
+                                  ReliefValve, SignalPressureSource,
+                                  SpeedSensor, Tank, Torque, VariableOrifice, Volume, rotational)
 
 STIFF_OIL = dict(B_o=1e9, B_h=1e12, alpha_air=1e-12)
 
@@ -140,7 +140,8 @@ def test_rotational_inertia_on_torsion_spring():
     """J on a torsion spring with light damping: frequency sqrt(c/J); a constant torque
     settles at tau/c."""
     s = System("rot")
-    s.add(fix=RotFixed(), spring=RotSpring(c=400.0), damper=RotDamper(d=0.4),
+    s.add(fix=rotational.Fixed(), spring=rotational.Spring(c=400.0),
+          damper=rotational.Damper(d=0.4),
           j=Inertia(J=0.25, start={"phi": 0.0}), tau=Torque(), angle=AngleSensor())
     s.connect(s.fix.flange, s.spring.flange_a, s.damper.flange_a)
     s.connect(s.spring.flange_b, s.damper.flange_b, s.j.flange, s.tau.flange, s.angle.flange)

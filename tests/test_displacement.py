@@ -6,8 +6,8 @@ import pytest
 
 from hydroflex import System, simulate
 from hydroflex.components import (P_ATM, Accumulator, FixedPump, FlowSource, HydraulicMotor,
-                                  Inertia, PressureSource, RotDamper, RotFixed, Tank,
-                                  VariablePump, Volume)
+                                  Inertia, PressureSource, Tank, VariablePump, Volume,
+                                  rotational)
 
 TOL = dict(rtol=1e-9, atol=1e-9)
 
@@ -19,8 +19,8 @@ def test_motor_speed_is_flow_over_displacement_and_torque_dp_D_over_2pi():
     Q, D, d = 1e-4, 20e-6, 0.5
     s = System("motor_flow")
     s.add(src=FlowSource(Q=Q), hose=Volume(V=1e-4, guess={"p": 40e5}),
-          motor=HydraulicMotor(D=D), tank=Tank(), load=Inertia(J=0.1), damper=RotDamper(d=d),
-          ground=RotFixed())
+          motor=HydraulicMotor(D=D), tank=Tank(), load=Inertia(J=0.1), damper=rotational.Damper(d=d),
+          ground=rotational.Fixed())
     s.connect(s.src.port, s.hose.port, s.motor.a)
     s.connect(s.motor.b, s.tank.port)
     s.connect(s.motor.shaft, s.load.flange, s.damper.flange_b)
@@ -37,8 +37,8 @@ def test_motor_from_a_pressure_source_spins_up_with_time_constant_J_over_d():
     dp, D, J, d = 50e5, 10e-6, 0.02, 0.1
     s = System("motor_dp")
     s.add(src=PressureSource(p=P_ATM + dp), motor=HydraulicMotor(D=D), tank=Tank(),
-          load=Inertia(J=J, start={"w": 0.0, "phi": 0.0}), damper=RotDamper(d=d),
-          ground=RotFixed())
+          load=Inertia(J=J, start={"w": 0.0, "phi": 0.0}), damper=rotational.Damper(d=d),
+          ground=rotational.Fixed())
     s.connect(s.src.port, s.motor.a)
     s.connect(s.motor.b, s.tank.port)
     s.connect(s.motor.shaft, s.load.flange, s.damper.flange_b)
@@ -77,7 +77,7 @@ def test_shaft_driven_pump_hydrostatic_transformer():
     s = System("transformer")
     s.add(hi=PressureSource(p=P_ATM + dp_m), motor=HydraulicMotor(D=D_m), tank=Tank(),
           pump=FixedPump(D=D_p), out=PressureSource(p=P_ATM + dp_p),
-          shaft=Inertia(J=1e-3, start={"w": 0.0}), damper=RotDamper(d=d), ground=RotFixed())
+          shaft=Inertia(J=1e-3, start={"w": 0.0}), damper=rotational.Damper(d=d), ground=rotational.Fixed())
     s.connect(s.hi.port, s.motor.a)
     s.connect(s.motor.b, s.tank.port, s.pump.a)
     s.connect(s.pump.b, s.out.port)

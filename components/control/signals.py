@@ -1,27 +1,13 @@
-"""Real signal connectors and sources (the control library builds on these)."""
+"""Continuous signal sources and a gain (the connectors: :mod:`.interfaces`)."""
 from __future__ import annotations
 
-from hydroflex.core import Component, Connector, Param, Signal, time
+from hydroflex.core import Component, Param, time
 
-
-class RealInput(Connector):
-    """Real signal input ``u``; left unconnected at the top level it becomes a model input."""
-
-    domain = "signal"
-    causality = "input"
-    u = Signal(0.0, doc="signal value")
-
-
-class RealOutput(Connector):
-    """Real signal output ``u`` (drives every input it is connected to)."""
-
-    domain = "signal"
-    causality = "output"
-    u = Signal(0.0, doc="signal value")
+from .interfaces import RealInput, RealOutput
 
 
 class Constant(Component):
-    """Constant signal.  Parameters: k.  Connectors: y (output)."""
+    """Constant signal.  Connectors: y (output)."""
 
     y = RealOutput()
     k = Param(1.0, doc="output value")

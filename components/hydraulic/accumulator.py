@@ -17,7 +17,7 @@ import casadi as ca
 
 from hydroflex.core import Component, Param, Var, der
 
-from .hydraulic import HydraulicPort
+from .interfaces import OIL, HydraulicPort
 
 
 class Accumulator(Component):
@@ -29,8 +29,7 @@ class Accumulator(Component):
     the pre-charge, positive however far it is drawn); continuous at V_oil = 0 (fmin/fmax,
     no event).
 
-    Parameters: V0 [m^3]; p0 [Pa]; kappa [-] (1 isothermal, 1.4 adiabatic N2); V_dead [m^3];
-    B_o [Pa].  Variables: V_oil [m^3], V_gas [m^3], p [Pa].  Connectors: port.
+    Variables: V_oil [m^3], V_gas [m^3], p [Pa].  Connectors: port.
     """
 
     port = HydraulicPort()
@@ -39,7 +38,7 @@ class Accumulator(Component):
     kappa = Param(1.0, unit="1", min=1.0, max=1.67,
                   doc="polytropic exponent (1 isothermal, 1.4 adiabatic nitrogen)")
     V_dead = Param(1e-6, unit="m^3", min=1e-12, doc="oil cushion below the pre-charge")
-    B_o = Param(1.5e9, unit="Pa", min=1e6, doc="oil bulk modulus of that cushion")
+    B_o = OIL.param("B_o", doc="oil bulk modulus of that cushion")
     V_oil = Var(0.0, unit="m^3", nominal=1e-4, doc="oil stored")
     V_gas = Var(1e-3, unit="m^3", nominal=1e-4, doc="gas volume")
     p = Var(50e5, unit="Pa", min=0, nominal=1e6, doc="pressure (gas and oil)")

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from hydroflex.core import Component
 
-from .hydraulic import Cylinder
-from .planar import LineForce
-from .translational import Rod
+from ..mechanical.planar import LineForce
+from ..mechanical.translational import Rod
+from .basic import Cylinder
 
 
 class PlanarCylinder(Component):

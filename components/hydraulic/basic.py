@@ -1,99 +1,25 @@
-"""Hydraulic components (isothermal, lumped): thesis ch. 4.2.
+"""Hydraulic components (isothermal, lumped): thesis ch. 4.2: sources, volumes, orifices and
+pressure valves, the cylinder, pumps and sensors.
 
-Sign convention: a hydraulic port carries the absolute pressure ``p`` [Pa] and the volumetric
-flow ``q`` [m^3/s], positive *into* the component. Pressures are absolute; the atmosphere is
-``P_ATM`` and acts on exposed piston-rod areas.
-
-Low pressure: every oil volume uses the effective bulk modulus of :func:`bulk_modulus`, the
-series combination of oil, hose wall (eq. 4.4) and a small fraction of entrained air. The air
-term makes the modulus vanish as the absolute pressure approaches zero (and changes sign below
-zero), so a drained chamber approaches 0 Pa asymptotically and never goes negative or NaN.
-
-Refilling: below the floor ``p_floor = alpha_air*P_ATM`` (about 100 Pa) the entrained air,
-isothermal, would be larger than the chamber: there is no oil left to drain.  A chamber at or
-below the floor that is being filled takes the modulus it has at the floor (about p_floor
-itself: an air-filled chamber), so it refills: from 0 Pa it takes about twice its gas volume
-at the floor (``2*V`` of oil) to come back to pressure.  "Being filled" is, for a Volume, a net
-inflow; for a piston chamber, a piston that does not enlarge it (the port flow is left out of
-the switch, so a chamber whose pressure a tank holds keeps an explicit flow).  Above the
-floor, or while draining, the modulus is the plain one, so normal operation is unchanged and a
-draining chamber still never goes negative.
+The port, the two-port partial, the oil and its low-pressure bulk modulus (sign convention,
+refilling): :mod:`.interfaces`.
 """
 from __future__ import annotations
 
 import casadi as ca
 
-from hydroflex.core import Component, Connector, Param, Through, Across, Var, der
+from hydroflex.core import Component, Param, Var, der
 from hydroflex.smooth import contact, reg_root, smooth_max, smooth_step
 
-from .signals import RealInput, RealOutput
-from .translational import Flange
-
-P_ATM = 1.01325e5
-"""Atmospheric pressure [Pa]."""
-
-
-class HydraulicPort(Connector):
-    """Hydraulic port: absolute pressure p [Pa], volumetric flow q [m^3/s] into the component."""
-
-    domain = "hydraulic"
-    p = Across(P_ATM, unit="Pa", doc="absolute pressure", min=0, nominal=1e6)
-    q = Through(0.0, unit="m^3/s", doc="volumetric flow into the component", nominal=1e-4)
-
-
-def bulk_modulus(V, V_h, B_o, B_h, p, alpha_air, refill=None):
-    """Effective bulk modulus [Pa] of a chamber of total volume V [m^3] at pressure p [Pa].
-
-    Oil and hose in series, eq. (4.4): B = V*B_o*B_h / (V*B_h + V_h*B_o), with V_h the hose
-    share of V; then entrained air of volume fraction ``alpha_air`` at P_ATM (isothermal), which
-    adds the compliance alpha_air*P_ATM/p^2:  B_eff = B * p|p| / (p^2 + alpha_air*P_ATM*B).
-
-    ``refill``, a condition (CasADi expression): where it holds, p is taken at least
-    :func:`pressure_floor` (module docstring: a drained chamber refills).
-    """
-    B = V * B_o * B_h / (V * B_h + V_h * B_o)
-    if refill is not None:
-        p = ca.if_else(refill, ca.fmax(p, pressure_floor(alpha_air)), p)
-    return B * p * ca.fabs(p) / (p * p + alpha_air * P_ATM * B)
-
-
-def pressure_floor(alpha_air):
-    """alpha_air*P_ATM [Pa]: the pressure at which the entrained air (isothermal) fills the
-    whole chamber; below it a chamber being filled refills at the floor's modulus."""
-    return alpha_air * P_ATM
-
-
-class OilParams:
-    """Mix-in: oil and hose bulk moduli and entrained air (Table 4.x / eq. 4.4)."""
-
-    B_o = Param(1.5e9, unit="Pa", min=1e6, doc="oil bulk modulus")
-    B_h = Param(5e8, unit="Pa", min=1e6, doc="hose (wall) bulk modulus")
-    alpha_air = Param(1e-3, unit="1", min=1e-12, max=0.5,
-                      doc="entrained air volume fraction at atmospheric pressure")
-
-
-class HydraulicTwoPort(Component):
-    """Partial: flow q from port a to port b through the element, dp = a.p - b.p (no storage)."""
-
-    a = HydraulicPort(doc="inlet (flow a -> b is positive)")
-    b = HydraulicPort(doc="outlet")
-    q = Var(0.0, unit="m^3/s", doc="flow from a to b", nominal=1e-4)
-    dp = Var(0.0, unit="Pa", doc="pressure drop a.p - b.p", nominal=1e6)
-
-    def equations(self):
-        yield self.dp == self.a.p - self.b.p
-        yield self.a.q == self.q
-        yield self.a.q + self.b.q == 0
-        yield from self.flow()
-
-    def flow(self):
-        """Yield the equation for q (the element's law)."""
-        return iter(())
+from ..control.interfaces import RealInput, RealOutput
+from ..mechanical.interfaces import Flange
+from .interfaces import (OIL, P_ATM, HydraulicPort, HydraulicTwoPort, OilParams,  # noqa: F401
+                         bulk_modulus, pressure_floor)
 
 
 # ----------------------------------------------------------------------------- sources
 class Tank(Component):
-    """Reservoir at constant pressure.  Parameters: p [Pa].  Connectors: port."""
+    """Reservoir at constant pressure.  Connectors: port."""
 
     port = HydraulicPort()
     p = Param(P_ATM, unit="Pa", min=0, doc="tank pressure")
@@ -103,7 +29,7 @@ class Tank(Component):
 
 
 class PressureSource(Tank):
-    """Ideal pressure source (constant).  Parameters: p [Pa].  Connectors: port."""
+    """Ideal pressure source (constant).  Connectors: port."""
 
     p = Param(100e5, unit="Pa", min=0, doc="source pressure")
 
@@ -119,7 +45,7 @@ class SignalPressureSource(Component):
 
 
 class FlowSource(Component):
-    """Ideal flow source delivering Q into the circuit.  Parameters: Q [m^3/s].  Connectors: port."""
+    """Ideal flow source delivering Q into the circuit.  Connectors: port."""
 
     port = HydraulicPort()
     Q = Param(1e-4, unit="m^3/s", doc="delivered flow")
@@ -142,8 +68,7 @@ class SignalFlowSource(Component):
 class Volume(OilParams, Component):
     """Oil volume, eq. (4.2): dp/dt = B(V, p)/V * (sum of inflows - dV/dt).
 
-    Parameters: V [m^3] total volume; V_h [m^3] its hose share (eq. 4.4); B_o, B_h [Pa];
-    alpha_air [-].  States: p [Pa].  Connectors: port (connect any number of ports to it).
+    States: p [Pa].  Connectors: port (connect any number of ports to it).
     """
 
     port = HydraulicPort()
@@ -164,8 +89,7 @@ class PistonVolume(OilParams, Component):
     V = V0 + A*s,  dp/dt = B(V, p)/V * (port.q - A*der(s)),  flange.f = -(p - P_ATM)*A
     (the oil pushes what the flange carries toward +s with (p - P_ATM)*A).
 
-    Parameters: A [m^2], V0 [m^3] volume at s = 0, V_h [m^3] hose share, B_o, B_h [Pa],
-    alpha_air [-].  States: p [Pa].  Connectors: port (hydraulic), flange (translational).
+    States: p [Pa].  Connectors: port (hydraulic), flange (translational).
     """
 
     port = HydraulicPort()
@@ -190,13 +114,12 @@ class Orifice(HydraulicTwoPort):
 
     q = Cd * A * sqrt(2/rho) * dp / (dp^2 + dp_t^2)^(1/4)
 
-    Parameters: A [m^2] area; Cd [-] discharge coefficient; rho [kg/m^3]; dp_t [Pa] transition
-    pressure.  Connectors: a, b (hydraulic).
+    Connectors: a, b (hydraulic).
     """
 
     A = Param(1e-5, unit="m^2", min=0, doc="orifice area")
     Cd = Param(0.7, unit="1", min=0, doc="discharge coefficient")
-    rho = Param(850.0, unit="kg/m^3", min=1, doc="oil density")
+    rho = OIL.param("rho")
     dp_t = Param(1e5, unit="Pa", min=1e-3, doc="laminar/turbulent transition pressure")
 
     def area(self):
@@ -270,8 +193,8 @@ class Cylinder(OilParams, Component):
     F = (p_A - P_ATM)*A_a - (p_B - P_ATM)*A_b - F_f(v) + F_stop     (force on the rod)
     F_f = (Fc + (Fs - Fc)*exp(-(|v|/vs)^i)) * tanh(k_tanh*v) + kv*v   (4.5)
 
-    Parameters: see declarations.  Friction is 0 unless given (Fs, Fc, kv); the loader's
-    Table 4.4 values live in its parameter set (hydroflex.machines.loader.CYLINDERS).
+    Friction is 0 unless given (Fs, Fc, kv); the loader's Table 4.4 values live in its
+    parameter set (hydroflex.machines.loader.CYLINDERS).
     States: p_a, p_b [Pa]; the stroke x [m] and its rate v [m/s] (or the load's, after index
     reduction).  Connectors: a, b (hydraulic chambers), flange_a (housing), flange_b (rod).
     """
@@ -342,16 +265,25 @@ class Cylinder(OilParams, Component):
         yield self.flange_a.f == self.F
 
 
-class Pump(Component):
+class DisplacementParams:
+    """Mix-in: what every displacement unit run at a set shaft speed declares (eq. 4.1)."""
+
+    n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed in revolutions per second")
+    V_max = Param(45e-6, unit="m^3/rev", min=0, doc="maximum displacement per revolution")
+    eta_vol = Param(1.0, unit="1", min=0, max=1, doc="volumetric efficiency")
+    T = Param(0.05, unit="s", min=1e-4, doc="displacement response time constant")
+    C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="leakage coefficient outlet -> inlet")
+
+
+class Pump(DisplacementParams, Component):
     """Variable-displacement pump-motor, eq. (4.1): Q = eta_vol * n * V_k, minus leakage.
 
     The displacement follows its command with a first-order lag T: T dV_k/dt = V_cmd - V_k.
     Negative displacement reverses the flow (the unit motors).  Leakage C_leak*(b.p - a.p)
     flows back from outlet to inlet.
 
-    Parameters: n [rev/s] shaft speed; V_max [m^3/rev]; eta_vol [-] (1: leakage only through
-    C_leak); T [s]; C_leak [m^3/(s.Pa)].  States: V_k [m^3/rev].  Connectors: a (suction),
-    b (delivery), V_cmd (input, m^3/rev: connect it, or give it in ``inputs=``).  A pump
+    eta_vol = 1: leakage only through C_leak.  States: V_k [m^3/rev].  Connectors: a
+    (suction), b (delivery), V_cmd (input, m^3/rev: connect it, or give it in ``inputs=``).  A pump
     driven by a shaft: :class:`hydroflex.components.FixedPump`, ``VariablePump``.
     """
 
@@ -359,11 +291,6 @@ class Pump(Component):
     b = HydraulicPort(doc="delivery (outlet)")
     V_cmd = RealInput(doc="displacement command [m^3/rev]")
     Q_out = RealOutput(doc="delivered flow [m^3/s]")
-    n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed in revolutions per second")
-    V_max = Param(45e-6, unit="m^3/rev", min=0, doc="maximum displacement per revolution")
-    eta_vol = Param(1.0, unit="1", min=0, max=1, doc="volumetric efficiency")
-    T = Param(0.05, unit="s", min=1e-4, doc="displacement response time constant")
-    C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="leakage coefficient outlet -> inlet")
     V_k = Var(0.0, unit="m^3/rev", doc="displacement per revolution", nominal=1e-5)
     Q = Var(0.0, unit="m^3/s", doc="delivered flow (after leakage)", nominal=1e-4)
 
@@ -376,29 +303,23 @@ class Pump(Component):
         yield self.Q_out.u == self.Q
 
 
-class LoadSensingPump(Component):
+class LoadSensingPump(DisplacementParams, Component):
     """Load-sensing pump: displacement regulated to keep p_out = p_LS + margin (max p_max).
 
     A proportional compensator sets the displacement fraction: eps_cmd = 0.5 + (p_LS + margin -
     b.p)/dp_band (limited to 0..1, and cut back above p_max), followed by a first-order lag T.
     So the supply pressure settles within +-dp_band/2 of p_LS + margin.
 
-    Parameters: n [rev/s]; V_max [m^3/rev]; eta_vol (1 unless given); margin, dp_band,
-    p_max [Pa]; T [s].
     States: eps [-].  Connectors: a (suction), b (delivery), p_LS (input, Pa).
     """
 
     a = HydraulicPort(doc="suction")
     b = HydraulicPort(doc="delivery")
     p_LS = RealInput(doc="load-sensing pressure [Pa]")
-    n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed in revolutions per second")
-    V_max = Param(45e-6, unit="m^3/rev", min=0, doc="maximum displacement per revolution")
-    eta_vol = Param(1.0, unit="1", min=0, max=1, doc="volumetric efficiency")
+    T = DisplacementParams.T.replace(start=0.03)
     margin = Param(20e5, unit="Pa", min=0, doc="load-sensing margin")
     dp_band = Param(5e5, unit="Pa", min=1, doc="compensator proportional band")
     p_max = Param(200e5, unit="Pa", min=0, doc="pressure cut-off")
-    T = Param(0.03, unit="s", min=1e-4, doc="displacement response time constant")
-    C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="leakage coefficient outlet -> inlet")
     eps = Var(0.0, unit="1", doc="displacement fraction 0..1")
     Q = Var(0.0, unit="m^3/s", doc="delivered flow", nominal=1e-4)
 

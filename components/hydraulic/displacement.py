@@ -23,9 +23,9 @@ import casadi as ca
 
 from hydroflex.core import Component, Param, Var, der, time
 
-from .hydraulic import HydraulicPort
-from .rotational import RotFlange
-from .signals import RealInput
+from ..control.interfaces import RealInput
+from ..mechanical.interfaces import RotationalFlange
+from .interfaces import HydraulicPort
 
 TWO_PI = 2 * math.pi
 
@@ -36,13 +36,13 @@ class HydraulicMotor(Component):
     w = der(shaft.phi);  Q = D*w/(2*pi) + C_leak*(a.p - b.p)     (flow a -> b)
     tau = eta_hm * (a.p - b.p) * D/(2*pi)   (on the shaft, driving it toward +phi)
 
-    Parameters: D [m^3/rev]; eta_hm [-]; C_leak [m^3/(s.Pa)].  Variables: w [rad/s],
+    Variables: w [rad/s],
     n [rev/s], Q [m^3/s], tau [N.m].  Connectors: a (inlet), b (outlet), shaft (rotational).
     """
 
     a = HydraulicPort(doc="inlet (high pressure when motoring)")
     b = HydraulicPort(doc="outlet")
-    shaft = RotFlange(doc="output shaft")
+    shaft = RotationalFlange(doc="output shaft")
     D = Param(50e-6, unit="m^3/rev", min=0, doc="displacement per revolution")
     eta_hm = Param(1.0, unit="1", min=0.1, max=1, doc="hydro-mechanical efficiency")
     C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="internal leakage coefficient a -> b")
@@ -68,14 +68,13 @@ class FixedPump(Component):
     Q = D*w/(2*pi) - C_leak*(b.p - a.p)    (delivered from a into b)
     tau = (b.p - a.p) * D/(2*pi) / eta_hm    (the torque the drive supplies)
 
-    Parameters: D [m^3/rev]; n [rev/s] (used with ``speed=``); eta_hm [-]; C_leak
-    [m^3/(s.Pa)].  Variables: w [rad/s], Q [m^3/s], tau [N.m].  Connectors: a (suction),
+    Variables: w [rad/s], Q [m^3/s], tau [N.m].  Connectors: a (suction),
     b (delivery), shaft (rotational).
     """
 
     a = HydraulicPort(doc="suction")
     b = HydraulicPort(doc="delivery")
-    shaft = RotFlange(doc="drive shaft")
+    shaft = RotationalFlange(doc="drive shaft")
     D = Param(30e-6, unit="m^3/rev", min=0, doc="displacement per revolution")
     n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed when driven at speed= (rev/s)")
     eta_hm = Param(1.0, unit="1", min=0.1, max=1, doc="hydro-mechanical efficiency")
@@ -113,7 +112,6 @@ class VariablePump(FixedPump):
     """Variable-displacement pump: D = D_max * eps, the fraction eps following its command
     ``eps_cmd`` (clipped to -1..1; negative: the unit motors) with a first-order lag T.
 
-    Parameters: D_max [m^3/rev]; T [s]; and those of :class:`FixedPump` (its ``D`` unused).
     States: eps [-].  Connectors: a, b, shaft, eps_cmd (input, -1..1).
     """
 

@@ -42,8 +42,9 @@ import casadi as ca
 from hydroflex.core import Component, ModelError, Param, Var, der
 from hydroflex.smooth import reg_root
 
-from .hydraulic import FlowSensor, HydraulicPort, HydraulicTwoPort, PressureSensor
-from .signals import RealInput, RealOutput
+from ..control.interfaces import RealInput, RealOutput
+from .basic import FlowSensor, PressureSensor
+from .interfaces import OIL, HydraulicPort, HydraulicTwoPort
 
 __all__ = ["cavitation_floor", "choked_orifice_flow", "clip", "ProportionalValve43",
            "ShuttleValve", "MaxSelect", "OnOffValve", "DigitalFlowControlUnit",
@@ -79,7 +80,7 @@ class _MeteringParams:
     """Mix-in: the parameters of the metering law shared by every flow path of this module."""
 
     Cd = Param(0.7, unit="1", min=0, doc="discharge coefficient (sharp edge, turbulent)")
-    rho = Param(850.0, unit="kg/m^3", min=1, doc="oil density (ISO VG 46 mineral oil)")
+    rho = OIL.param("rho")
     dp_t = Param(1e5, unit="Pa", min=1e-3,
                  doc="laminar/turbulent transition pressure of the regularised root")
     # mineral oil releases its dissolved air at ~0.1-0.3 bar abs, far above its vapour
@@ -118,8 +119,6 @@ class ProportionalValve43(_MeteringParams, Component):
     the LS line is drained to tank when the spool is centred -- as in a real closed-centre LS
     section.  Feed it to :class:`MaxSelect` and then ``LoadSensingPump.p_LS``.
 
-    Parameters: f_n [Hz], zeta [-]; A_PA_max, A_BT_max, A_PB_max, A_AT_max, A_leak [m^2];
-    x_lap, x_ls [-]; Cd, rho, dp_t, p_cav, w_cav (metering law, module docstring).
     States: x [-] spool position, v [1/s] spool velocity.
     Connectors: P, T, A, B (hydraulic); cmd (input, -1..1); p_LS (output, Pa);
     x_spool (output, -1..1).
@@ -251,7 +250,6 @@ class OnOffValve(_MeteringParams, HydraulicTwoPort):
     steady-state initialisation (a Gauss-Newton) could not move an open valve's y off 0.
     Flow: q = choked_orifice_flow(a.p, b.p, A*max(y, 0) + A_leak) (module docstring).
 
-    Parameters: A [m^2] full area; T_sw [s]; A_leak [m^2]; Cd, rho, dp_t, p_cav, w_cav.
     States: y [-] opening.  Connectors: a, b (hydraulic), cmd (input, 0 = closed, 1 = open).
     """
 
@@ -393,8 +391,6 @@ class PumpMotor(Component):
         tau_i = (b.p - a.p) * V_max * eps / (2*pi),  tau = tau_i/eta_hm if tau_i > 0 (pumping)
               else tau_i*eta_hm (motoring: the shaft receives less than the ideal torque)
 
-    Parameters: n [rev/s]; V_max [m^3/rev]; eta_vol, eta_hm [-]; T [s]; C_leak [m^3/(s.Pa)];
-    eps_min, eps_max [-]; p_fill, p_cav [Pa absolute].
     States: eps [-] displacement fraction.  Connectors: a (tank side), b (supply side),
     eps_cmd (input, -1..1), Q_out (output, m^3/s delivered into b), tau (output, N.m shaft
     torque drawn from the engine, negative when motoring), P_hyd (output, W = (b.p - a.p)*Q).

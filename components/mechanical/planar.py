@@ -9,22 +9,10 @@ from __future__ import annotations
 
 import casadi as ca
 
-from hydroflex.core import Across, Component, Connector, Param, Through, Var, der
+from hydroflex.core import Component, Param, Var, der
 
-from .signals import RealInput, RealOutput
-from .translational import Flange
-
-
-class Frame(Connector):
-    """Planar frame: x, y [m], phi [rad]; fx, fy [N], tau [N.m] on the component (world frame)."""
-
-    domain = "planar"
-    x = Across(0.0, unit="m", doc="x position", nominal=1.0, state_priority=-1)
-    y = Across(0.0, unit="m", doc="y position", nominal=1.0, state_priority=-1)
-    phi = Across(0.0, unit="rad", doc="angle", state_priority=-1)
-    fx = Through(0.0, unit="N", doc="force x on the component", nominal=1e3)
-    fy = Through(0.0, unit="N", doc="force y on the component", nominal=1e3)
-    tau = Through(0.0, unit="N.m", doc="torque on the component", nominal=1e3)
+from ..control.interfaces import RealInput, RealOutput
+from .interfaces import Flange, Frame
 
 
 def rotate(phi, rx, ry):
@@ -79,7 +67,7 @@ class _Rigid(Component):
 class Body(_Rigid):
     """Rigid body with its frame at the centre of mass.
 
-    m*der(v) = f + m*g,  I*der(w) = tau.   Parameters: m [kg], I [kg.m^2], g_x, g_y [m/s^2].
+    m*der(v) = f + m*g,  I*der(w) = tau.
     States: x, y [m], phi [rad], vx, vy [m/s], w [rad/s].  Connectors: frame (at the CoM).
     """
 
@@ -95,9 +83,9 @@ class Body(_Rigid):
 
 class Bar(_Rigid):
     """Rigid bar of length L with its centre of mass in the middle and frames at both ends
-    (frame_a at -L/2, frame_b at +L/2 along the bar's own x axis).
+    (frame_a at -L/2, frame_b at +L/2 along the bar's own x axis).  I, if not given, is the
+    slender-rod value m*L^2/12.
 
-    Parameters: m [kg], L [m], I [kg.m^2] (if not given: the slender-rod value m*L^2/12).
     """
 
     frame_a = Frame()
@@ -123,7 +111,7 @@ class Bar(_Rigid):
 class PointMass(Component):
     """Point mass at a frame (no rotational inertia: the frame takes no torque).
 
-    Parameters: m [kg], g_x, g_y [m/s^2].  States: x, y, vx, vy.
+    States: x, y, vx, vy.
     """
 
     frame = Frame()
@@ -151,8 +139,8 @@ class ExternalLoad(Component):
     load can be picked up mid-run) and an external force (f_x, f_y) [N] in the world frame.
 
     The frame receives f = m_add*(a - g) - F_ext (the added mass moves with the frame); with
-    all inputs zero it does nothing.  Inputs: m_add [kg], f_x, f_y [N].  Parameters: g_x,
-    g_y [m/s^2].  Variables: vx, vy [m/s] the frame's velocity.
+    all inputs zero it does nothing.  Inputs: m_add [kg], f_x, f_y [N].  Variables: vx, vy
+    [m/s] the frame's velocity.
     """
 
     frame = Frame()
@@ -196,7 +184,7 @@ class Revolute(Component):
     """Revolute joint, optionally with a rotational spring-damper.
 
     phi_rel = frame_b.phi - frame_a.phi;  frame_b.tau = k*(phi_rel - phi_rel0) + c*der(phi_rel)
-    Parameters: k [N.m/rad], c [N.m.s/rad], phi_rel0 [rad].  Connectors: frame_a, frame_b.
+    Connectors: frame_a, frame_b.
     """
 
     frame_a = Frame()
@@ -231,7 +219,7 @@ class Prismatic(Component):
     """Prismatic joint along the unit axis (ex, ey) of frame_a, optionally spring-damped.
 
     frame_b = frame_a + R(phi_a)*(ex, ey)*s;  force along the axis at frame_b:
-    k*(s - s0) + c*der(s).   Parameters: ex, ey [-], k [N/m], c [N.s/m], s0 [m].
+    k*(s - s0) + c*der(s).
     """
 
     frame_a = Frame()

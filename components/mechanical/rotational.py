@@ -6,26 +6,20 @@ An inertia obeys J*der(w) = sum of its flange torques.
 """
 from __future__ import annotations
 
-from hydroflex.core import Across, Component, Connector, Param, Through, Var, der
+from hydroflex.core import Component, Param, Var, der
 
-from .signals import RealInput, RealOutput
-
-
-class RotFlange(Connector):
-    """Rotational flange: angle phi [rad], torque tau [N.m] on the component."""
-
-    domain = "rotational"
-    phi = Across(0.0, unit="rad", doc="absolute angle")
-    tau = Through(0.0, unit="N.m", doc="torque on the component", nominal=1e3)
+from ..control.interfaces import RealInput, RealOutput
+from ..deprecation import deprecated_names
+from .interfaces import RotationalFlange as Flange
 
 
 class Inertia(Component):
     """Rigid inertia: der(phi) = w, J*der(w) = flange.tau.
 
-    Parameters: J [kg.m^2].  States: phi [rad], w [rad/s].  Connectors: flange.
+    States: phi [rad], w [rad/s].  Connectors: flange.
     """
 
-    flange = RotFlange()
+    flange = Flange()
     J = Param(1.0, unit="kg.m^2", min=0, doc="moment of inertia")
     phi = Var(0.0, unit="rad", doc="angle")
     w = Var(0.0, unit="rad/s", doc="angular velocity")
@@ -36,11 +30,11 @@ class Inertia(Component):
         yield self.J * der(self.w) == self.flange.tau
 
 
-class RotCompliant(Component):
+class Compliant(Component):
     """Partial: phi_rel = flange_b.phi - flange_a.phi, torque tau from a to b."""
 
-    flange_a = RotFlange()
-    flange_b = RotFlange()
+    flange_a = Flange()
+    flange_b = Flange()
     phi_rel = Var(0.0, unit="rad", doc="relative angle flange_b - flange_a")
     tau = Var(0.0, unit="N.m", doc="torque in the element", nominal=1e3)
 
@@ -54,8 +48,8 @@ class RotCompliant(Component):
         return iter(())
 
 
-class RotSpring(RotCompliant):
-    """Torsion spring tau = c*(phi_rel - phi_rel0).  Parameters: c [N.m/rad], phi_rel0 [rad]."""
+class Spring(Compliant):
+    """Torsion spring tau = c*(phi_rel - phi_rel0)."""
 
     c = Param(1e4, unit="N.m/rad", min=0, doc="torsional stiffness")
     phi_rel0 = Param(0.0, unit="rad", doc="unstretched relative angle")
@@ -64,8 +58,8 @@ class RotSpring(RotCompliant):
         yield self.tau == self.c * (self.phi_rel - self.phi_rel0)
 
 
-class RotDamper(RotCompliant):
-    """Torsion damper tau = d*der(phi_rel).  Parameters: d [N.m.s/rad]."""
+class Damper(Compliant):
+    """Torsion damper tau = d*der(phi_rel)."""
 
     d = Param(10.0, unit="N.m.s/rad", min=0, doc="damping coefficient")
 
@@ -73,8 +67,8 @@ class RotDamper(RotCompliant):
         yield self.tau == self.d * der(self.phi_rel)
 
 
-class RotSpringDamper(RotCompliant):
-    """Torsion spring and damper in parallel.  Parameters: c, d, phi_rel0."""
+class SpringDamper(Compliant):
+    """Torsion spring and damper in parallel."""
 
     c = Param(1e4, unit="N.m/rad", min=0, doc="torsional stiffness")
     d = Param(10.0, unit="N.m.s/rad", min=0, doc="damping coefficient")
@@ -84,10 +78,10 @@ class RotSpringDamper(RotCompliant):
         yield self.tau == self.c * (self.phi_rel - self.phi_rel0) + self.d * der(self.phi_rel)
 
 
-class RotFixed(Component):
+class Fixed(Component):
     """Ground at angle phi0.  Connectors: flange."""
 
-    flange = RotFlange()
+    flange = Flange()
     phi0 = Param(0.0, unit="rad", doc="fixed angle")
 
     def equations(self):
@@ -97,7 +91,7 @@ class RotFixed(Component):
 class Torque(Component):
     """Torque from a signal on the flange.  Connectors: flange, tau (input) [N.m]."""
 
-    flange = RotFlange()
+    flange = Flange()
     tau = RealInput(doc="torque [N.m]")
 
     def equations(self):
@@ -107,7 +101,7 @@ class Torque(Component):
 class AngleSensor(Component):
     """Absolute angle.  Connectors: flange, phi (output) [rad]."""
 
-    flange = RotFlange()
+    flange = Flange()
     phi = RealOutput()
 
     def equations(self):
@@ -118,7 +112,7 @@ class AngleSensor(Component):
 class AngularSpeedSensor(Component):
     """Absolute angular velocity.  Connectors: flange, w (output) [rad/s]."""
 
-    flange = RotFlange()
+    flange = Flange()
     w = RealOutput()
 
     def equations(self):
@@ -129,11 +123,17 @@ class AngularSpeedSensor(Component):
 class TorqueSensor(Component):
     """Torque transmitted from flange_a to flange_b.  Connectors: flange_a, flange_b, tau (output)."""
 
-    flange_a = RotFlange()
-    flange_b = RotFlange()
+    flange_a = Flange()
+    flange_b = Flange()
     tau = RealOutput()
 
     def equations(self):
         yield self.flange_a.phi == self.flange_b.phi
         yield self.flange_a.tau + self.flange_b.tau == 0
         yield self.tau.u == self.flange_a.tau
+
+
+# the names before the domains had namespaces (hydroflex 0.1), for one release
+__getattr__ = deprecated_names(__name__, {
+    f"Rot{name}": (f"hydroflex.components.rotational.{name}", lambda name=name: globals()[name])
+    for name in ("Flange", "Compliant", "Spring", "Damper", "SpringDamper", "Fixed")})

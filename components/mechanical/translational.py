@@ -6,23 +6,15 @@ A mass obeys m*der(v) = sum of its flange forces + m*g_s.
 """
 from __future__ import annotations
 
-from hydroflex.core import Across, Component, Connector, Param, Through, Var, der
+from hydroflex.core import Component, Param, Var, der
 
-from .signals import RealInput, RealOutput
-
-
-class Flange(Connector):
-    """Translational flange: position s [m], force f [N] on the component (positive in +s)."""
-
-    domain = "translational"
-    s = Across(0.0, unit="m", doc="absolute position", nominal=0.1)
-    f = Through(0.0, unit="N", doc="force on the component, positive in +s", nominal=1e3)
+from ..control.interfaces import RealInput, RealOutput
+from .interfaces import Flange
 
 
 class Mass(Component):
     """Rigid mass: der(s) = v, m*der(v) = flange.f + m*g_s.
 
-    Parameters: m [kg]; g_s [m/s^2] gravity along +s (-9.81 when s points up).
     States: s [m], v [m/s].  Connectors: flange (connect any number of parts to it).
     """
 
@@ -57,7 +49,7 @@ class Compliant(Component):
 
 
 class Spring(Compliant):
-    """Linear spring f = c*(s_rel - s_rel0).  Parameters: c [N/m], s_rel0 [m]."""
+    """Linear spring f = c*(s_rel - s_rel0)."""
 
     c = Param(1e5, unit="N/m", min=0, doc="stiffness")
     s_rel0 = Param(0.0, unit="m", doc="unstretched length")
@@ -67,7 +59,7 @@ class Spring(Compliant):
 
 
 class Damper(Compliant):
-    """Linear damper f = d*der(s_rel).  Parameters: d [N.s/m]."""
+    """Linear damper f = d*der(s_rel)."""
 
     d = Param(1e3, unit="N.s/m", min=0, doc="damping coefficient")
 
@@ -76,7 +68,7 @@ class Damper(Compliant):
 
 
 class SpringDamper(Compliant):
-    """Spring and damper in parallel.  Parameters: c [N/m], d [N.s/m], s_rel0 [m]."""
+    """Spring and damper in parallel."""
 
     c = Param(1e5, unit="N/m", min=0, doc="stiffness")
     d = Param(1e3, unit="N.s/m", min=0, doc="damping coefficient")
@@ -96,7 +88,7 @@ class Rod(Compliant):
 
 
 class Fixed(Component):
-    """Ground at position s0.  Parameters: s0 [m].  Connectors: flange."""
+    """Ground at position s0.  Connectors: flange."""
 
     flange = Flange()
     s0 = Param(0.0, unit="m", doc="fixed position")

@@ -17,8 +17,8 @@ import numpy as np
 
 from hydroflex.components import (P_ATM, Accumulator, Constant, Cylinder, Fixed, FixedPump,
                                   HydraulicMotor, Inertia, Mass, Orifice, PlanarCylinder,
-                                  ProportionalValve43, ReliefValve, RotDamper, RotFixed, Tank,
-                                  Volume, planar)
+                                  ProportionalValve43, ReliefValve, Tank, Volume, planar,
+                                  rotational)
 from hydroflex.core import System
 
 G = 9.81
@@ -43,8 +43,8 @@ def motor_drive(cmd=1.0):
           relief=ReliefValve(p_crack=P["p_relief"], p_band=P["p_band"]),
           valve=ProportionalValve43(), cmd=Constant(k=cmd),
           motor=HydraulicMotor(D=P["D_motor"]), line_a=Volume(V=1e-4), line_b=Volume(V=1e-4),
-          shaft=Inertia(J=P["J"], start={"w": 0.0}), load=RotDamper(d=P["d"]),
-          ground=RotFixed())
+          shaft=Inertia(J=P["J"], start={"w": 0.0}), load=rotational.Damper(d=P["d"]),
+          ground=rotational.Fixed())
     s.connect(s.tank.port, s.pump.a, s.relief.b, s.valve.T)
     s.connect(s.pump.b, s.supply.port, s.relief.a, s.valve.P)
     s.connect(s.valve.A, s.line_a.port, s.motor.a)

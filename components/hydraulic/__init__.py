@@ -1,0 +1,16 @@
+"""Hydraulic domain: :mod:`.interfaces` (the port, the two-port partial, the oil :data:`OIL`,
+the low-pressure bulk modulus), :mod:`.basic` (sources, volumes, orifices and pressure valves,
+the cylinder, pumps, sensors), :mod:`.valves` (directional valves, load sensing, digital
+flow-control units, pump-motor), :mod:`.displacement` (shaft-driven pumps and motor),
+:mod:`.accumulator`, :mod:`.actuators` (the cylinder between planar frames)."""
+from .interfaces import (OIL, P_ATM, Fluid, FluidProperty, HydraulicPort, HydraulicTwoPort,
+                         OilParams, bulk_modulus, pressure_floor)
+from .basic import (CheckValve, Cylinder, DisplacementParams, FlowSensor, FlowSource, Hose,
+                    LoadSensingPump, Orifice, PistonVolume, PressureSensor, PressureSource,
+                    PressureValve, Pump, ReliefValve, SignalFlowSource, SignalPressureSource,
+                    Tank, VariableOrifice, Volume)
+from .valves import (DigitalFlowControlUnit, DigitalValveSystem4, MaxSelect, OnOffValve,
+                     ProportionalValve43, PumpMotor, ShuttleValve)
+from .displacement import FixedPump, HydraulicMotor, VariablePump
+from .accumulator import Accumulator
+from .actuators import PlanarCylinder

@@ -1,0 +1,4 @@
+"""Mechanical domain: :mod:`.interfaces` (translational and rotational flanges, the planar
+frame), :mod:`.translational`, :mod:`.rotational` (``rotational.Spring``, ...),
+:mod:`.planar` (multibody), :mod:`.beam` (the flexible GBE beam), :mod:`.vehicle` (tyre)."""
+from . import interfaces, translational, rotational, planar, beam, vehicle  # noqa: F401
