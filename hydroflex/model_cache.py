@@ -106,15 +106,19 @@ def own_start(model: CompiledModel) -> dict:
     parameters and input start values (what a run with none given asks for), or {} if that
     start warns or fails (the run then solves it and says so itself)."""
     u0 = np.array([fv.start for fv in model.inputs], float)
+    memo = model.cache.setdefault("initial_points", {})
+    before = set(memo)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             initial_point(model, model.param_values(), u0, 0.0)
         except Exception:                   # noqa: BLE001 - the run reports it
             return {}
-    if caught:
+    if caught:                              # forgotten here too: the run warns itself
+        for key in set(memo) - before:
+            memo.pop(key)
         return {}
-    return {"initial_points": dict(model.cache.get("initial_points", {}))}
+    return {"initial_points": dict(memo)}
 
 
 def _write(path: Path, name: str, model: CompiledModel):

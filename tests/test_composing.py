@@ -362,3 +362,14 @@ def test_cli_writes_the_outputs_or_every_variable(tmp_path):
                 np.testing.assert_array_equal(back[name].values, ref[name].values)
                 assert back[name].attrs["units"] == ref[name].attrs["units"]
             assert back.attrs["outputs"] == ref.attrs["outputs"]
+
+
+def test_a_start_that_warns_is_not_stored_so_the_run_still_warns():
+    from hydroflex.model_cache import own_start
+    s = System("closed")
+    s.add(vol=Volume(V=1e-5, start={"p": 0.0}))       # a closed chamber at 0 Pa
+    s.default_experiment["init"] = "steady"
+    m = compile_model(s)
+    assert own_start(m) == {}
+    with pytest.warns(hf.InitializationWarning, match="at its minimum"):
+        simulate(m, t_end=0.01, dt=1e-3)
