@@ -128,6 +128,26 @@ EXTRA_SCENARIOS = {s.name: s for s in [
              "their size (ch. 8.2.2 fig. 8.22: the pump-motor saturates; loader-digital)",
              10.0, 4.0, {"j_tilt": _step(2.0, 4.0, -0.5, ramp=0.3)},
              params=scaled_dfcu("tilt", 0.45)),
+    # the real-machine tests of ch. 8.2 replayed (loader-digital), the joystick as a human
+    # operator gives it (figs. 8.16, 8.21): ramps of a few tenths of a second up and down.
+    # Lifting (ch. 8.2.1): "the reference given by joystick rises above 0.6 ... Command signal
+    # lasts for 1.5 seconds": 0.65 reached in 0.3 s, held, released in 0.3 s, 1.5 s in all.
+    # That moves the tilt about 0.10 m (39 l/min into 7.7e-3 m^2), and from the carry
+    # position (tilt at 0.177 of its 0.27 m) it would hit the end stop; so the operator
+    # first tilts the tool down (-0.3 for 1.5 s from 0.5 s, 0.06 m) and lets it settle for
+    # 2 s, as the thesis's tool started the lift from below carry (fig. 8.16)
+    Scenario("replay-lift", "real-machine lifting test of ch. 8.2.1 (fig. 8.16): the tool "
+             "tilted down first (-0.3 from 0.5 s to 2 s), then from 4 s the tilt joystick to "
+             "0.65 in 0.3 s, held, back to zero at 5.5 s (1.5 s); loader-digital",
+             10.0, 5.5, {"j_tilt": ([0.0, 0.5, 0.8, 2.0, 2.0, 4.0, 4.3, 5.2, 5.5, 100.0],
+                                    [0.0, 0.0, -0.3, -0.3, 0.0, 0.0, 0.65, 0.65, 0.0, 0.0])}),
+    # Lowering (ch. 8.2.2): "Joystick command hits a negative 0.5 magnitude reference ... and
+    # it lasts approximately 2.7 seconds": -0.5 reached in 0.5 s from 1 s, held, released in
+    # 0.3 s, 2.7 s in all; the tilt moves about 0.15 m from carry, 0.03 m short of its end
+    Scenario("replay-lower", "real-machine lowering test of ch. 8.2.2 (fig. 8.21): the tilt "
+             "joystick to -0.5 in 0.5 s from 1 s, held, back to zero at 3.7 s (2.7 s); "
+             "loader-digital", 9.0, 3.7,
+             {"j_tilt": ([0.0, 1.0, 1.5, 3.4, 3.7, 100.0], [0.0, 0.0, -0.5, -0.5, 0.0, 0.0])}),
     # pump-motor lowering of the boom twice as fast as "lower-boom"; for loader-digital only:
     # on loader-prop the boom reaches its lowest position within 2 s
     Scenario("lower-boom-fast", "-0.5 on the lift joystick from 2 s for 2 s, with a 0.5 s "

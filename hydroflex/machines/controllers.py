@@ -10,7 +10,10 @@ command-shaping reference generator of fig. 6.1 (w_c = 10 rad/s) in front.
 
 - valve logic: a motion engages on its joystick (lift before tilt, never both); extending
   opens P-A and B-T; retracting opens P-A and B-T with the pump-motor motoring (gravity drives)
-  when p_A is above ``p_lower``, else pressing mode P-B and A-T.  A path opens only when the
+  when p_A is above ``p_lower``, else pressing mode P-B and A-T; a gravity lowering whose
+  p_A falls below ``p_press`` on the way switches to pressing mode (ch. 8.1.2: "without the
+  ramp, A chamber pressure drops to zero, which causes pump controller change to pressing
+  mode"): its paths close and P-B, A-T open once the supply matches p_B.  A path opens only when the
   pressure difference over it is below ``dp_open`` (10 bar) and closes 0.1 s after the joystick
   returns to zero;
 - pressure control: stand-by 30 bar with the valves closed; before a path opens the supply
@@ -76,14 +79,23 @@ class MotionLogic(Block):
     and B-T; 0: pressing mode P-B and A-T), ``dir`` (+1 extend, -1 retract), ``p_port`` [Pa]
     (the chamber the supply connects to) and the path states ``PA``, ``AT``, ``PB``, ``BT``."""
 
-    def __init__(self, dp_open=10e5, p_lower=20e5, T_close=0.1, deadband=0.02, vib_engages=True):
+    # p_press = 2 bar absolute, 1 bar above tank: the thesis's "drops to zero" on its gauge
+    # plots; below it the P-A path no longer feeds the pump-motor's inlet above its 0.8 bar
+    # filling pressure (HYDRAULICS pm_p_fill) at a lowering flow (20 mm^2 pass 12 l/min on
+    # 1.2 bar), so gravity has stopped driving the lowering.  The thesis gives no value; the
+    # sweep over it and the load in docs/experiments.md shows where the switch appears
+    def __init__(self, dp_open=10e5, p_lower=20e5, T_close=0.1, deadband=0.02, vib_engages=True,
+                 p_press=2e5):
         self.dp_open, self.p_lower, self.T_close, self.deadband = dp_open, p_lower, T_close, deadband
         self.vib_engages = vib_engages      # a detected vibration engages the motion from rest
+        self.p_press = p_press
 
     def build(self, b, j, allowed, vib, p_s, pA, pB, vib_start=None):
         dp_open = b.param("dp_open", self.dp_open, unit="Pa", doc="largest dp over an opening path")
         p_lower = b.param("p_lower", self.p_lower, unit="Pa",
                           doc="p_A above which lowering is driven by gravity (pump motoring)")
+        p_press = b.param("p_press", self.p_press, unit="Pa",
+                          doc="p_A below which a gravity lowering switches to pressing mode")
         dead = b.param("deadband", self.deadband, doc="joystick deadband")
         moving = ca.fabs(j) > dead
         held = b.add("close_delay", OffDelay(T=self.T_close), moving)         # 0.1 s close delay
@@ -102,14 +114,22 @@ class MotionLogic(Block):
         to_A_prev = b.state("to_A", 1.0)
         # the path is chosen when the motion engages and kept while it stays engaged
         choose = ca.logic_and(engaged, ca.logic_not(engaged_prev))
-        to_A = ca.if_else(choose, ca.logic_or(d > 0, pA > p_lower) * 1, to_A_prev)
+        # ... except that a gravity lowering (A side, retracting) whose p_A has fallen below
+        # p_press switches to pressing mode (ch. 8.1.2): the open paths close in this sample
+        # and P-B, A-T open once the supply has been brought to p_B (dp_open)
+        to_press = ca.logic_and(ca.logic_and(engaged_prev, to_A_prev),
+                                ca.logic_and(d < 0, pA < p_press))
+        to_A = ca.if_else(choose, ca.logic_or(d > 0, pA > p_lower) * 1,
+                          ca.if_else(to_press, 0, to_A_prev))
         p_port = ca.if_else(to_A, pA, pB)
         open_prev = b.state("open", 0.0)
-        is_open = ca.logic_and(engaged, ca.logic_or(open_prev, ca.fabs(p_s - p_port) < dp_open)) * 1
+        was_open = ca.logic_and(open_prev, ca.logic_not(to_press))
+        is_open = ca.logic_and(engaged, ca.logic_or(was_open, ca.fabs(p_s - p_port) < dp_open)) * 1
         for x, nxt in ((engaged_prev, engaged), (d_prev, d), (to_A_prev, to_A),
                        (open_prev, is_open)):
             b.update(x, nxt)
         out = {"engaged": engaged, "open": is_open, "to_A": to_A, "dir": d, "p_port": p_port,
+               "to_press": to_press * 1,
                "PA": is_open * to_A, "BT": is_open * to_A,
                "PB": is_open * (1 - to_A), "AT": is_open * (1 - to_A)}
         return out                      # recorded as signals <block>.<key>
