@@ -330,3 +330,107 @@ def test_digital_vibration_detection_opens_the_valves_from_rest(name):
                                         .values[0]).max()
     off_m, on_m = (json.loads(runs[d].attrs["metrics"]) for d in (False, True))
     assert on_m["rms_tyre_front"] < off_m["rms_tyre_front"]
+
+
+@pytest.mark.slow
+def test_no_ramp_lowering_switches_to_pressing_mode_where_p_A_falls_to_zero():
+    """Ch. 8.1.2: "without the ramp, A chamber pressure drops to zero, which causes pump
+    controller change to pressing mode".  Raw outputs of the tilt lowering at -0.2:
+    - 100 kg tip load (default): p_A dips further without the ramp than with it, but stays
+      above the logic's p_press (2 bar abs): gravity lowering throughout, P-B never opens;
+    - 30 kg (p_lower at 15 bar so that the lowering starts by gravity, static p_A 17 bar):
+      without the ramp p_A falls below p_press, the logic closes P-A/B-T and opens P-B/A-T
+      (pressing mode), and the tool goes down faster than the 12 l/min asked (A to tank:
+      "nearly free fall"); with the ramp p_A stays above p_press and nothing switches."""
+    from hydroflex.machines.loader import HYDRAULICS as H
+    p_press = 2e5
+    light = dict(params={"load.m": 30.0}, controller_params={"tilt_logic.p_lower": 15e5})
+    for kw, switches in (({}, False), (light, True)):
+        runs = {n: E.run_scenario("loader-digital", n, False, **kw)
+                for n in ("lower-tilt", "lower-tilt-noramp")}
+        t = runs["lower-tilt"].time.values
+        motion = (t >= 2.0) & (t <= 4.0)
+        pA = {n: ds["tilt_pA"].values[motion] for n, ds in runs.items()}
+        assert pA["lower-tilt-noramp"].min() < pA["lower-tilt"].min()
+        ramp = runs["lower-tilt"]
+        assert pA["lower-tilt"].min() > p_press
+        assert ramp["digital.tilt_logic.PB"].values.max() == 0.0
+        ds = runs["lower-tilt-noramp"]
+        g = lambda n: ds[f"digital.tilt_logic.{n}"].values
+        if not switches:
+            assert pA["lower-tilt-noramp"].min() > p_press and g("PB").max() == 0.0
+            continue
+        k = np.flatnonzero(g("to_press") > 0.5)[0]            # the switching sample
+        assert ds["digital.tilt_pA"].values[k] < p_press       # what the controller saw
+        assert ds["tilt_pA"].values[:k].min() < p_press + 1e5  # the plant's p_A near zero
+        after = t > t[k] + 0.1
+        assert g("to_A")[after & (t < 4.0)].max() == 0.0       # pressing mode to the stop
+        assert g("PB")[after & (t < 4.0)].min() == 1.0 and g("PA")[after].max() == 0.0
+        q_asked = 0.2 * H["pm_V_max"] * 2000 / 60
+        drop = float(ds["tilt_x"][0] - ds["tilt_x"][-1])
+        assert drop > 1.5 * q_asked * 2.0 / CYLINDERS["tilt"]["A_a"]
+
+
+@pytest.mark.slow
+def test_valves_close_and_reopen_at_once_when_the_stop_is_not_detected():
+    """Fig. 8.9 / 8.23: "valves are closed but opened at the next moment ... at the stopping
+    moment the vibration detection hasn't noticed a deflection big enough ... valves are
+    closed, which causes the sudden spike in the load pressure.  This event then triggers
+    the vibration damping sequence."  Raw outputs of the saturated lowering
+    (lower-tilt-fast-small-valves): the flow-starved motion keeps HP(P_L) below P_vib until
+    the valves close 0.1 s after the stop; the closing spike exceeds it; with damping the
+    tilt re-engages and its paths open again (after the supply is brought to p_A); without
+    damping they stay closed.  A step stop at full supply (lift-tilt) is detected before the
+    close: one closing, no reopening (the thesis's "in some other cases this might not even
+    happen")."""
+    P_vib = 3e5
+
+    def closings(ds):
+        op = ds["digital.tilt_logic.open"].values
+        t = ds.time.values
+        return t[1:][np.diff(op) < 0], t[1:][np.diff(op) > 0]
+
+    name = "lower-tilt-fast-small-valves"
+    t_stop = E.scenario(name).t_stop
+    off, on = (E.run_scenario("loader-digital", name, d) for d in (False, True))
+    t = on.time.values
+    shut, opened = closings(on)
+    assert len(shut) == 2 and shut[0] == pytest.approx(t_stop + 0.1, abs=0.021)
+    reopen = opened[opened > shut[0]][0]
+    assert reopen < shut[0] + 0.5 and shut[1] > reopen
+    hp = np.abs(on["digital.tilt_hp"].values)
+    assert hp[(t >= t_stop) & (t < shut[0])].max() < P_vib            # not detected before
+    gap = (t > shut[0]) & (t < reopen)
+    assert hp[gap].max() > P_vib and on["digital.tilt_vib"].values[gap].max() == 1.0
+    assert on["digital.tilt_logic.PA"].values[t > reopen + 0.01][0] == 1.0   # P-A again
+    shut_off, opened_off = closings(off)
+    assert len(shut_off) == 1 and not (opened_off > shut_off[0]).any()
+    step = E.run_scenario("loader-digital", "lift-tilt", True)
+    shut, opened = closings(step)
+    assert len(shut) == 1 and not (opened > shut[0]).any()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["replay-lift", "replay-lower"])
+def test_real_machine_replays_run_without_end_stop_contact(name):
+    """Ch. 8.2's joystick profiles (lifting: above 0.6 for 1.5 s; lowering: -0.5 for 2.7 s)
+    on raw outputs: the tilt cylinder's end-stop force is exactly zero inside 0 < x < stroke
+    (hydroflex.smooth.contact), so every sample keeps 10 mm (10 contact widths) from both
+    ends, with damping off and on; the joystick profile reaches its level and lasts as the
+    thesis says; the tilt moves (> 5 cm)."""
+    sc = E.scenario(name)
+    (tj, vj) = sc.joystick["j_tilt"]
+    tj, vj = np.asarray(tj), np.asarray(vj)
+    level = vj[np.argmax(np.abs(vj))]
+    on = tj[np.flatnonzero(np.abs(vj) > 0)[-1] + 1]             # the replay's release
+    begin = tj[np.flatnonzero((np.abs(vj) > 0) & (np.sign(vj) == np.sign(level)))[0] - 1]
+    if name == "replay-lift":
+        assert level > 0.6 and on - begin == pytest.approx(1.5)
+    else:
+        assert level == -0.5 and on - begin == pytest.approx(2.7)
+    stroke = CYLINDERS["tilt"]["stroke"]
+    for damping in (False, True):
+        ds = E.run_scenario("loader-digital", name, damping)
+        x = ds["tilt_x"].values
+        assert 0.010 < x.min() and x.max() < stroke - 0.010, (damping, x.min(), x.max())
+        assert x.max() - x.min() > 0.05
