@@ -333,7 +333,7 @@ def main():
         "### (e) Open loop the B chamber falls to zero after the valves close; damping avoids it",
         "", "Lowest rod-side (B) and piston-side (A) pressure of the moving cylinder after t_stop "
         "(absolute; tank is 1.01 bar):", "", e, "",
-        "Reproduced on loader-digital for the lifting motions (lift-tilt, lift), on loader-prop "
+        "Reproduced on loader-digital for the lifting motions (lift-tilt, lift-boom), on loader-prop "
         "only after a tilt-down stop. On the digital machine the closing on/off valves trap "
         "the rod side while the boom or tool rebounds from the stop, and open loop the "
         "rod-side pressure falls below atmospheric (the cavitation range, the 'zero' of a "
@@ -351,8 +351,8 @@ def main():
         "p_B up. The rod sides start at 10 bar (`static_init`); a 2 bar start gave the same "
         "minima (the motion resets them).", "",
         "## Digital machine: gain search", "",
-        "Objective: the residual after the first swing (`rms_late`) on lift-tilt, lift and "
-        "lower, without a larger first swing, tip acceleration or tyre motion; constraints "
+        "Objective: the residual after the first swing (`rms_late`) on lift-tilt, lift-boom and "
+        "lower-boom, without a larger first swing, tip acceleration or tyre motion; constraints "
         "from the thesis: Ts = 20 ms, the high-pass tau = 0.17 s, the 0.3 s vibration hold. "
         "`azimuth std in motion` is the oscillation during the last 1.5 s of the command.", "",
         search, "",
@@ -385,7 +385,9 @@ def main():
     if BEGIN in old and END in old:
         text = text.rstrip("\n") + "\n\n" + BEGIN + old.split(BEGIN, 1)[1].split(END, 1)[0] \
             + END + "\n"
-    path.write_text(text)
+    tmp = path.with_suffix(".md.tmp")          # a failed run leaves the old file whole
+    tmp.write_text(text)
+    tmp.replace(path)
     print(text)
 
 

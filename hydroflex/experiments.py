@@ -148,6 +148,12 @@ EXTRA_SCENARIOS = {s.name: s for s in [
              "joystick to -0.5 in 0.5 s from 1 s, held, back to zero at 3.7 s (2.7 s); "
              "loader-digital", 9.0, 3.7,
              {"j_tilt": ([0.0, 1.0, 1.5, 3.4, 3.7, 100.0], [0.0, 0.0, -0.5, -0.5, 0.0, 0.0])}),
+    # the lowering replay with the tilt DFCUs of lower-tilt-fast-small-valves: the real
+    # machine's flow saturated (fig. 8.22), the model's does so from about this valve size
+    Scenario("replay-lower-small-valves", "replay-lower with the tilt DFCUs at 0.45 of their "
+             "size (ch. 8.2.2 figs. 8.21-8.25: the flow saturates; loader-digital)", 9.0, 3.7,
+             {"j_tilt": ([0.0, 1.0, 1.5, 3.4, 3.7, 100.0], [0.0, 0.0, -0.5, -0.5, 0.0, 0.0])},
+             params=scaled_dfcu("tilt", 0.45)),
     # pump-motor lowering of the boom twice as fast as "lower-boom"; for loader-digital only:
     # on loader-prop the boom reaches its lowest position within 2 s
     Scenario("lower-boom-fast", "-0.5 on the lift joystick from 2 s for 2 s, with a 0.5 s "
