@@ -156,7 +156,7 @@ def section_d(runs):
 
 
 def section_e(runs):
-    lines = []
+    lines, vals = [], {}
     for machine, name, ch in (("loader-prop", "lift-tilt", "tilt"), ("loader-prop", "lower-tilt", "tilt"),
                               ("loader-digital", "lift-tilt", "tilt"),
                               ("loader-digital", "lower-tilt", "tilt"),
@@ -168,9 +168,10 @@ def section_e(runs):
         for ds in (off, on):
             row += [f"{min_after(ds, f'{ch}_pB', ts) * 1e-5:.2f}",
                     f"{min_after(ds, f'{ch}_pA', ts) * 1e-5:.1f}"]
+            vals[machine, name, bool(ds.attrs["damping"])] = min_after(ds, f"{ch}_pB", ts)
         lines.append(row)
     return md(["machine", "scenario", "chamber", "min p_B after t_stop, off [bar abs]",
-               "min p_A, off", "min p_B, on", "min p_A, on"], lines)
+               "min p_A, off", "min p_B, on", "min p_A, on"], lines), vals
 
 
 # the gain search (digital machine): (label, damping, controller_params); the new default
@@ -203,6 +204,8 @@ def gain_search(runs):
                   E.run_scenario("loader-digital", name, damping, controller_params=cp))
             r = m(ds)
             out[label, name] = r
+            if name == "lift-boom":
+                out["motion", label] = motion_std(ds, r["t_stop"]) * 1e3
             lines.append([label, name, f"{r['rms_azimuth'] * 1e3:.4f}",
                           f"{r['first_swing'] * 1e3:.3f}", f"{r['rms_late'] * 1e3:.4f}",
                           f"{motion_std(ds, r['t_stop']) * 1e3:.4f}", f"{r['peak_tip_acc']:.2f}",
@@ -244,12 +247,17 @@ def main():
     a, rel = section_a(runs)
     share = first_share(rows)
     swings = [x for v in rel.values() for x in (v[0], v[2]) if x is not None]
+    labelled = [(x, f"the {kind} swing of {k[0]} `{k[1]}`") for k, v in rel.items()
+                for x, kind in ((v[0], "stop"), (v[2], "start")) if x is not None]
     b = section_b(runs, shaped)
     c, c_better, c_n = section_c(runs)
     d, d_cases = section_d(runs)
-    e = section_e(runs)
+    e, pb = section_e(runs)
+    P_TANK = 1.01325e5
     search, S = gain_search(runs)
     phase, spread, later_better = stop_phase()
+
+    motion = {k[1]: v for k, v in S.items() if k[0] == "motion"}
 
     def ch(label_on, label_off, name, key):
         return pct(S[label_on, name][key], S[label_off, name][key])
@@ -280,8 +288,11 @@ def main():
         "within a few 20 ms samples, inside the first half period of the 3-8 Hz modes, and of "
         f"the {len(swings)} start and stop swings of the runs the feedback changes, "
         f"{sum(x < -0.05 for x in swings)} come out {-max(x for x in swings if x < -0.05):.0%}"
-        f"-{-min(swings):.0%} smaller, {sum(abs(x) <= 0.05 for x in swings)} within 5 % "
-        "(among them the stop swing of `lower-boom` on both machines). On loader-prop "
+        f"-{-min(swings):.0%} smaller, {sum(abs(x) <= 0.05 for x in swings)} within 5 % ("
+        + ", ".join(lab for x, lab in labelled if abs(x) <= 0.05) + ")"
+        + ("" if not any(x > 0.05 for x, _ in labelled) else ", and "
+           + ", ".join(f"{lab} grows ({x:+.0%})" for x, lab in labelled if x > 0.05))
+        + ". On loader-prop "
         "`added-mass` the late residual grows: the load step passes the high-pass (tau = "
         "0.17 s) and the feedback moves the tilt spool, so the tool creeps to a new angle "
         "(notebook 03). On the digital machine the vibration detection opens the tilt's "
@@ -344,9 +355,10 @@ def main():
         "change it. On the proportional machine the stop of a tilt-up motion does not "
         "decompress B at all: the tool's inertia keeps extending the cylinder, compressing B "
         "(the outlet side), and it is A that drops. After a tilt-down stop B is the "
-        "decompressed side and dips to a few tenths of a bar above tank open loop, about half a "
-        "bar higher damped: 'falls to zero' in gauge terms, 'damping avoids it' in direction and "
-        "size. The tilt ports' refill check valves (from tank, cracking 0.3 bar below it, i.e. "
+        f"decompressed side and dips to {(pb['loader-prop', 'lower-tilt', False] - P_TANK) * 1e-5:.1f} "
+        f"bar above tank open loop, {(pb['loader-prop', 'lower-tilt', True] - pb['loader-prop', 'lower-tilt', False]) * 1e-5:.1f} "
+        "bar higher damped: 'falls to zero' in gauge terms only roughly, 'damping avoids it' in "
+        "direction. The tilt ports' refill check valves (from tank, cracking 0.3 bar below it, i.e. "
         "at 0.7 bar absolute) never open in these loader-prop runs, so they are not what keeps "
         "p_B up. The rod sides start at 10 bar (`static_init`); a 2 bar start gave the same "
         "minima (the motion resets them).", "",
@@ -356,15 +368,23 @@ def main():
         "from the thesis: Ts = 20 ms, the high-pass tau = 0.17 s, the 0.3 s vibration hold. "
         "`azimuth std in motion` is the oscillation during the last 1.5 s of the command.", "",
         search, "",
-        "Findings. With the old pump loop (kp = 0.3) a larger k_vib lowered `rms_late` but "
-        "raised the oscillation *during* lifting and with it the first swing after the stop "
-        "(`lift-boom` got worse): the vibration term reaches the pump only through the PI "
-        "(eq. 6.5), and with kp = 0.3 the delivered damping flow at the lifting mode's 8 Hz is "
-        "a tenth of the demand, lagging 114 deg (beyond 90 deg it pumps energy in; ki = 20 "
-        "lags 173 deg and limit-cycles). With kp = 1 the delivered flow at 8 Hz is 0.38 of the "
-        "demand at 83 deg, and the damping calms the motion too. `lift-boom` was not a sign or "
-        "valve-logic bug. At the new default, P_vib = 1 or 10 bar (thesis: a threshold, no "
-        "value) and a 1 s hold instead of the thesis's 0.3 s change no metric by more than a "
+        "Findings. The vibration term reaches the pump only through the PI (eq. 6.5): with "
+        "kp = 0.3 the delivered damping flow at the lifting mode's 8 Hz is a tenth of the "
+        "demand, lagging 114 deg (beyond 90 deg it pumps energy in; ki = 20 lags 173 deg and "
+        "limit-cycles: rms_late "
+        + ", ".join(f"{n} {S['k_vib=3e-10, kp=0.3, ki=20', n]['rms_late'] * 1e3:.3f}" for n in SEARCH_SCENARIOS)
+        + " mrad); with kp = 1 it is 0.38 of the demand at 83 deg. On `lift-boom` the "
+        "oscillation during the motion (azimuth std over the last 1.5 s of the command) is, "
+        "with kp = 0.3, "
+        + ", ".join(f"{motion[lab]:.3f}" for lab in ("open loop, kp=0.3 (old pump loop)",
+                    "k_vib=1e-10, kp=0.3 (old default)", "k_vib=3e-10, kp=0.3", "k_vib=5e-10, kp=0.3"))
+        + " mrad open loop and at k_vib = 1, 3, 5e-10 (the damping hardly calms the motion), "
+        "and with kp = 1 "
+        + f"{motion['open loop, kp=1']:.3f} open loop, {motion[new]:.3f} at the default. "
+        "(Before each pair's friction was doubled, the kp = 0.3 loop also raised that "
+        "oscillation; with the doubled friction it no longer does.) At the new default, P_vib = 1 "
+        "or 10 bar (thesis: a threshold, no value) and a 1 s hold instead of the thesis's 0.3 s "
+        "change no metric by more than a "
         "few per cent, so the thesis's values stay. The new default kp = 1, "
         "k_vib = 2e-10 against the open loop with the same pump loop: rms_late "
         + ", ".join(f"{n} {ch(new, off1, n, 'rms_late')}" for n in SEARCH_SCENARIOS)
@@ -375,8 +395,13 @@ def main():
         + ". The price: kp = 1 brakes harder when the command stops, so the open loop with "
         "kp = 1 has a larger first swing than with kp = 0.3 (rms_azimuth "
         + ", ".join(f"{n} {ch(off1, off03, n, 'rms_azimuth')}" for n in SEARCH_SCENARIOS)
-        + "). k_vib = 3e-10 damps a little more but `lower-boom` limit-cycles at 4.5e-10; 2e-10 "
-        "keeps a gain margin above 2 on the pump-motor lowering. kp = 2 damps no better.", "",
+        + "). k_vib = 3e-10 damps a little more (rms_late "
+        + ", ".join(f"{n} {ch('k_vib=3e-10, kp=1', new, n, 'rms_late')}" for n in SEARCH_SCENARIOS)
+        + " against the default) but `lower-boom` limit-cycles at 4.5e-10 (rms_late "
+        f"{S['k_vib=4.5e-10, kp=1', 'lower-boom']['rms_late'] * 1e3:.4f} mrad); 2e-10 keeps a "
+        "gain margin above 2 on the pump-motor lowering. kp = 2 at 2e-10: rms_late "
+        + ", ".join(f"{n} {ch('k_vib=2e-10, kp=2', new, n, 'rms_late')}" for n in SEARCH_SCENARIOS)
+        + " against the default.", "",
     ])
     path = pathlib.Path(__file__).with_name("experiments.md")
     # keep the section of make_thesis_claims.py (its own generator) at the end

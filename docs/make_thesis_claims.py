@@ -129,6 +129,20 @@ def section():
     rows = []
     add = lambda *r: rows.append(r)
 
+    # ---------------------------------------------------------------- the scenarios
+    fast = run("lower-tilt-fast", False)
+    dx = {c: float(fast[f"{c}_x"][-1] - fast[f"{c}_x"][0]) for c in ("tilt", "lift")}
+    add("8.1.2, 8.2", "the load is lifted and lowered with the tilt cylinder only",
+        f"`lift-tilt`, `lower-tilt`, `lower-tilt-noramp`, `lower-tilt-fast` and the replays "
+        f"drive the tilt joystick (lower-tilt-fast: tilt stroke {dx['tilt'] * 1e3:+.0f} mm, "
+        f"lift {dx['lift'] * 1e3:+.2f} mm); the lift-cylinder cases are `lift-boom`, "
+        "`lower-boom`, `lower-boom-fast` (old names `lift`, `lower`, `lower-fast` still resolve)",
+        cmd("lower-tilt-fast"), "reproduced")
+    add("4.1, Table 4.4", "friction per cylinder F_s, F_c, k_v, v_s",
+        "each parallel pair, modelled as one cylinder of twice the area, has twice one "
+        "cylinder's F_s, F_c, k_v (same v_s): F_f = 2 x eq. (4.5) on the raw forces",
+        "`pytest -m slow tests/test_loader.py -k twice`", "reproduced")
+
     # ---------------------------------------------------------------- 8.1.1, loader-prop
     lt = {d: run("lift-tilt", d, P) for d in (False, True)}
     sh = run("lift-tilt", True, P, shaping=True)
@@ -175,7 +189,11 @@ def section():
         f"(shaped, damped), settling time {mn['settling_time']:.2f} -> "
         f"{ms['settling_time']:.2f} s; tilt half-travel later (finding (b))",
         cmd("lift-tilt", P) + " (`experiments.run_scenario(..., shaping=True)`)",
-        "reproduced" if ms["first_swing"] < 0.5 * mn["first_swing"] else "partly")
+        ("reproduced for the swing and the lag; " if ms["first_swing"] < 0.5 * mn["first_swing"]
+         else "partly: ")
+        + ("the oscillation lasts about as long" if abs(ms["settling_time"] - mn["settling_time"])
+           < 0.5 * mn["settling_time"] else "partly for the duration: the settling time to "
+           "0.05 mrad differs (the shaped motion is still ending at the stop)"))
     ma, mas = m(am[True]), m(am_sh)
     same = all(ma[k] == mas[k] for k in ("rms_late", "first_swing", "rms_tyre_front"))
     add("8.1.1", "command shaping does nothing against external disturbances (a load change, "
@@ -202,7 +220,7 @@ def section():
         f"{pct(mn['rms_tyre_front'], mo['rms_tyre_front'])}); impulse rms_late "
         f"{pct(i1['rms_late'], i0['rms_late'])}, front tyre "
         f"{pct(i1['rms_tyre_front'], i0['rms_tyre_front'])}",
-        cmd("lower-tilt", P), "reproduced for lowering; the impulse's boom residual falls where "
+        cmd("lower-tilt", P), "partly: lowering yes; the impulse's boom residual falls where "
         "the added mass's grows (the impulse leaves no static load change behind)"
         if i1["rms_late"] < i0["rms_late"] and a1["rms_late"] >= a0["rms_late"]
         else "reproduced")
@@ -291,8 +309,9 @@ def section():
         + (", ".join(f"{k:.0f}" for k in light) + " kg" if light else "none of the sweep")
         + " (sweep below)",
         cmd("lower-tilt-noramp", damping="off"),
-        "partly: the ramp raises the lowest p_A, but at the 100 kg load p_A stays 4 bar above "
-        "zero; the switch appears only for light loads (sweep below)")
+        "partly: the ramp raises the lowest p_A, but at the 100 kg load p_A stays "
+        f"{(base['lower-tilt-noramp']['pA_min'] - H['tank_p']) / 1e5:.0f} bar above zero gauge; "
+        "the switch appears only for light loads (sweep below)")
     ld = {d: run("lower-tilt", d) for d in (False, True)}
     vstd = {d: float(sel(ld[d], "tilt_v", 2.5, 4.0).std()) for d in (False, True)}
     vib = float(np.sqrt(np.mean(sel(ld[True], "digital.pump.vib", 2.5, 4.0) ** 2)))
@@ -368,20 +387,21 @@ def section():
         f"{(CYLINDERS['tilt']['stroke'] - rl[False]['tilt_x'].values.max()) * 1e3:.0f} mm "
         "short of its end stop", cmd("replay-lift"),
         "reproduced" if lift_move < 1.6 else "partly")
-    eps0 = float(sel(rl[False], "digital.eps_cmd", 0.2, 0.45).mean())
+    eps0 = float(sel(sb_run, "digital.eps_cmd", 6.0).mean())
     eps_leak = H["pm_C_leak"] * 30e5 / Q_FULL
     add("8.2.1, fig. 8.17", "before the motion the supply stands at 30 bar; the pump's "
         "control signal is a bit above zero displacement (its leakage)",
-        f"eps_cmd at stand-by {eps0:.4f} (leakage at 30 bar over the full flow: "
-        f"{eps_leak:.4f}), supply {float(sel(rl[False], 'p_supply', 0.2, 0.45).mean() - H['tank_p']) / 1e5:.1f} bar",
-        cmd("replay-lift", damping="off"),
+        f"eps_cmd at stand-by (added-mass, valves closed, from 6 s) {eps0:.4f}; the leakage "
+        f"at 30 bar over the full flow: {eps_leak:.4f}; supply "
+        f"{float(sel(sb_run, 'p_supply', 6.0).mean() - H['tank_p']) / 1e5:.2f} bar",
+        cmd("added-mass", damping="off"),
         "reproduced" if abs(eps0 - eps_leak) < 0.3 * eps_leak else "partly")
     ot = {d: float(opened(rl[d])[(tr >= 3.9)].mean() * (tr[-1] - 3.9)) for d in (False, True)}
     add("8.2.1, fig. 8.18", "damped, the valves stay open about 1.5 s longer than open loop",
         f"replay-lift (from 3.9 s): open {ot[False]:.2f} s open loop, {ot[True]:.2f} s damped "
         f"(+{ot[True] - ot[False]:.2f} s)", cmd("replay-lift"),
-        "partly: longer, by the 0.3 s hold, not 1.5 s (the model's tool settles faster than "
-        "the real machine's swinging load)")
+        f"partly: longer by {ot[True] - ot[False]:.2f} s (the vibration hold), not 1.5 s: the "
+        "replay's ramped stop hardly excites P_L, so the detection holds briefly")
     cl_r = {d: edges(rl[d])[0][-1] for d in (False, True)}
     swing = {d: float(np.ptp(sel(rl[d], "p_supply", cl_r[d], cl_r[d] + 1.0)) / 1e5)
              for d in (False, True)}
@@ -412,15 +432,19 @@ def section():
         f"max tilt p_A {pam[False]:.1f} -> {pam[True]:.1f} bar abs, peak tip acceleration "
         f"{acc[False]:.2f} -> {acc[True]:.2f} m/s^2, rms_late "
         f"{pct(lr[True]['rms_late'], lr[False]['rms_late'])}", cmd("replay-lift"),
-        "reproduced" if pam[True] < pam[False] and acc[True] < acc[False] else
+        "reproduced" if pam[True] < pam[False] and acc[True] < 0.8 * acc[False]
+        and lr[True]["rms_late"] < lr[False]["rms_late"] else
+        "partly: p_A and the peak acceleration a little lower, the residual after the stop "
         "not: with the operator's ramps the replay hardly vibrates (peak tip acceleration "
         f"{acc[False]:.1f} m/s^2 against {m(dl[False])['peak_tip_acc']:.1f} for the step of "
         "lift-tilt) and the damping adds its own motion")
     add("8.2.1", "on the real machine the damping works, but far less well than in the "
         "simulations", f"rms_late with damping: lift-tilt {pct(n['rms_late'], o['rms_late'])},"
         f" replay-lift {pct(lr[True]['rms_late'], lr[False]['rms_late'])}", cmd("replay-lift"),
-        "reproduced in direction (the model's reason: the gentle human command leaves little "
-        "to damp; the thesis's: unmodelled load swing)"
+        ("reproduced" if lr[True]["rms_late"] < lr[False]["rms_late"] else
+         "partly: less well indeed, but in the model the replay's residual grows with damping "
+         "(the gentle human command leaves little to damp; the thesis's reason, the load's "
+         "unmodelled swing, is not in the model)")
         if lr[True]["rms_late"] / lr[False]["rms_late"] > n["rms_late"] / o["rms_late"]
         else "not")
 
@@ -461,16 +485,20 @@ def section():
     c0 = edges(ds)[0][-1]
     after = ts > c0 + 0.05
     nxt = after & (ts < c0 + 1.0)
-    wrong = float(np.mean((ds["digital.eps_cmd"].values[nxt] > 0) & (ds["Q_meas"].values[nxt] < 0)))
+    wrong = float(np.mean((ds["digital.eps_cmd"].values[nxt] > 0.02)
+                          & (ds["Q_meas"].values[nxt] < -1 / 6e4)))
     recov = ts[after & (ds["p_supply"].values - H["tank_p"] > 29e5)]
     add("8.2.2, fig. 8.22", "open loop after the valves close the swashplate turns positive "
         "while the flow is still negative; the control current ramps up for about a second "
         "before the flow turns positive and the supply pressure rises (poor pressure gains)",
-        f"replay-lower-small-valves, open loop: after the close at {c0:.2f} s, eps_cmd > 0 "
-        f"with Q_meas < 0 in {wrong:.0%} of the next second; the supply reaches 29 bar "
+        f"replay-lower-small-valves, open loop: after the close at {c0:.2f} s, eps_cmd > 0.02 "
+        f"with Q_meas below -1 l/min in {wrong:.0%} of the next second; the supply reaches "
+        "29 bar "
         + (f"{recov[0] - c0:.2f} s after the close" if recov.size else "not within the run"),
         cmd("replay-lower-small-valves", damping="off"),
-        "partly" if recov.size and recov[0] - c0 > 0.3 else "not")
+        "reproduced" if recov.size and recov[0] - c0 > 0.6 and wrong > 0.1 else
+        "not: the pressure loop's integrator (added for the 30 bar stand-by) brings the supply "
+        "back within a few tenths of a second; the thesis's poor gains are not the model's")
     pmin = {d: float(sel(rs[d], "p_supply", 1.5, 4.5).min() / 1e5) for d in (False, True)}
     add("8.2.2, fig. 8.22", "damped, the supply pressure does not drop to zero as it does "
         "open loop",
@@ -493,7 +521,9 @@ def section():
         "p_A vibrates during the motion",
         f"median tilt p_B in the motion {pbw:.2f} bar abs; std of p_A in the motion "
         f"{paw[False]:.2f} bar open loop, {paw[True]:.2f} damped", cmd("replay-lower-small-valves"),
-        "reproduced" if pbw < 1.0 else "partly")
+        "reproduced" if pbw < 1.0 and min(paw.values()) > 1.0 else
+        "partly: p_B yes; p_A hardly vibrates in the starved motion (the supply at the "
+        "filling limit decouples the pump from the cylinder)" if pbw < 1.0 else "not")
     late_ch = (so[True]["rms_late"] - so[False]["rms_late"]) / so[False]["rms_late"]
     add("8.2.2, fig. 8.25", "after the stop, with the damping in effect, nothing really "
         "happens compared to open loop: the damping fails when lowering",
@@ -567,17 +597,23 @@ def section():
                      f"{b['pA_min'] / 1e5:.2f} | {a['pA_motion'] / 1e5:.1f} | "
                      f"{'yes' if a['switched'] else 'no'} / {'yes' if b['switched'] else 'no'} | "
                      f"{b['pA_min'] / 1e5:.1f}-{a['pA_min'] / 1e5:.1f} |")
+    dip = {k: (r["lower-tilt"]["pA0"] - r["lower-tilt-noramp"]["pA_min"],
+               r["lower-tilt"]["pA0"] - r["lower-tilt"]["pA_min"]) for k, r in sweep_p.items()}
+    floor = [r["lower-tilt-noramp"]["pA_min"] / 1e5 for k, r in sweep_p.items() if k <= 40]
     lines += ["", "Why: starting without the ramp the pump-motor draws the asked 12 l/min out "
               "of the A side within its 50 ms displacement lag, before the tool has "
               "accelerated; p_A falls by the tool's inertia, the breakaway friction and the "
-              "rod side's 10 bar start pressure going to tank (B-T), about 20 bar at 100 kg, "
-              "and the ramp halves the first of these. How far it falls below zero gauge is "
-              "bounded by the pump-motor's inlet: as the supply nears the 0.8 bar filling "
-              "pressure the motoring flow stops, so p_A floors at 1.5-3 bar abs for the light "
-              "loads. So the thesis's 'p_A drops to zero' appears for tip loads of about 40 kg "
-              "and less (the switch at 2 bar: " + (", ".join(f"{k:.0f}" for k in light) or
-                                                   "none")
-              + " kg), and at the 100 kg load only with a switch threshold of 5-10 bar abs "
+              "rod side's 10 bar start pressure going to tank (B-T): "
+              f"{dip[100.0][0] / 1e5:.1f} bar at 100 kg, {dip[100.0][1] / 1e5:.1f} bar with the "
+              "ramp, which lets the tool accelerate with the flow. How far it falls below zero "
+              "gauge is bounded by the pump-motor's inlet: as the supply nears the 0.8 bar "
+              "filling pressure the motoring flow stops, so p_A floors at "
+              f"{min(floor):.1f}-{max(floor):.1f} bar abs for 40 kg and less. So the thesis's "
+              "'p_A drops to zero' appears for tip loads of about 40 kg and less (the switch "
+              "at 2 bar: " + (", ".join(f"{k:.0f}" for k in light) or "none")
+              + " kg), and at the 100 kg load only with a switch threshold of "
+              f"{sweep_p[100.0]['lower-tilt-noramp']['pA_min'] / 1e5:.0f}-"
+              f"{sweep_p[100.0]['lower-tilt']['pA_min'] / 1e5:.0f} bar abs "
               "(the thesis gives none); with a lighter load the ramp no longer saves the "
               "lowering (its own minimum nears zero too).", "", END]
     return "\n".join(lines)
