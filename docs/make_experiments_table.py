@@ -392,10 +392,10 @@ def main():
         + ", ".join(f"{n} {ch(new, off1, n, 'rms_azimuth')}" for n in SEARCH_SCENARIOS)
         + "; against the old default (kp = 0.3, k_vib = 1e-10): rms_azimuth "
         + ", ".join(f"{n} {ch(new, old, n, 'rms_azimuth')}" for n in SEARCH_SCENARIOS)
-        + ". The price: kp = 1 brakes harder when the command stops, so the open loop with "
-        "kp = 1 has a larger first swing than with kp = 0.3 (rms_azimuth "
+        + ". The open loop alone with kp = 1 against kp = 0.3 (kp = 1 brakes harder when "
+        "the command stops): rms_azimuth "
         + ", ".join(f"{n} {ch(off1, off03, n, 'rms_azimuth')}" for n in SEARCH_SCENARIOS)
-        + "). k_vib = 3e-10 damps a little more (rms_late "
+        + ". k_vib = 3e-10 damps a little more (rms_late "
         + ", ".join(f"{n} {ch('k_vib=3e-10, kp=1', new, n, 'rms_late')}" for n in SEARCH_SCENARIOS)
         + " against the default) but `lower-boom` limit-cycles at 4.5e-10 (rms_late "
         f"{S['k_vib=4.5e-10, kp=1', 'lower-boom']['rms_late'] * 1e3:.4f} mrad); 2e-10 keeps a "

@@ -411,7 +411,7 @@ def test_valves_close_and_reopen_at_once_when_the_stop_is_not_detected():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["replay-lift", "replay-lower"])
+@pytest.mark.parametrize("name", ["replay-lift", "replay-lower", "replay-lower-small-valves"])
 def test_real_machine_replays_run_without_end_stop_contact(name):
     """Ch. 8.2's joystick profiles (lifting: above 0.6 for 1.5 s; lowering: -0.5 for 2.7 s)
     on raw outputs: the tilt cylinder's end-stop force is exactly zero inside 0 < x < stroke
@@ -434,3 +434,27 @@ def test_real_machine_replays_run_without_end_stop_contact(name):
         x = ds["tilt_x"].values
         assert 0.010 < x.min() and x.max() < stroke - 0.010, (damping, x.min(), x.max())
         assert x.max() - x.min() > 0.05
+
+
+@pytest.mark.slow
+def test_lowering_replay_with_small_valves_saturates_and_the_damping_fails():
+    """Fig. 8.22/8.25 on the replay of ch. 8.2.2 (raw outputs): with the tilt DFCUs at 0.45
+    the supply sits below the pump-motor's filling pressure for most of the -0.5 hold, the
+    flow falls short of the 30 l/min asked while eps_cmd sits at -1, in both runs; the
+    damping changes the boom's motion after the stop by less than a tenth of its size (the
+    RMS of the damped-minus-open-loop azimuth against the open loop's residual)."""
+    from hydroflex.machines.loader import HYDRAULICS as H
+    runs = {d: E.run_scenario("loader-digital", "replay-lower-small-valves", d)
+            for d in (False, True)}
+    t = runs[False].time.values
+    hold = (t >= 1.6) & (t <= 3.4)
+    for ds in runs.values():
+        assert np.mean(ds["p_supply"].values[hold] < H["pm_p_fill"]) > 0.9
+        assert np.mean(ds["digital.eps_cmd"].values[hold] <= -0.999) > 0.5
+        assert -ds["Q_meas"].values[hold].mean() < 0.85 * 0.5 * H["pm_V_max"] * 2000 / 60
+    after = t >= E.scenario("replay-lower-small-valves").t_stop + 0.3
+    az = {d: ds["azimuth"].values[after] for d, ds in runs.items()}
+    resid = az[False] - az[False][t[after] >= t[-1] - 1.0].mean()
+    diff = az[True] - az[False]
+    diff = diff - diff.mean()
+    assert np.sqrt(np.mean(diff ** 2)) < 0.1 * np.sqrt(np.mean(resid ** 2))
