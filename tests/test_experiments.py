@@ -458,3 +458,34 @@ def test_lowering_replay_with_small_valves_saturates_and_the_damping_fails():
     diff = az[True] - az[False]
     diff = diff - diff.mean()
     assert np.sqrt(np.mean(diff ** 2)) < 0.1 * np.sqrt(np.mean(resid ** 2))
+
+
+@pytest.mark.parametrize("p_low, j, switches", [(1.5e5, -0.3, True), (2.5e5, -0.3, False),
+                                                (1.5e5, 0.3, False)])
+def test_motion_logic_switches_a_gravity_lowering_to_pressing_mode_below_p_press(p_low, j, switches):
+    """The digital controller alone (no plant): the tilt retracts by gravity (p_A = 25 bar
+    above p_lower at engagement, P-A and B-T open); when the measured p_A falls to ``p_low``
+    the logic switches to pressing mode only below p_press = 2 bar and only while lowering:
+    P-A/B-T close in that sample, P-B/A-T open once the supply is within dp_open of p_B
+    (here at once: the supply is taken down with p_A, to 2 bar; p_B 0.5 bar) and stay so."""
+    from hydroflex.machines.controllers import digital_controller
+    ctrl = digital_controller(damping=False)
+    n, t_drop = 60, 0.6
+    p_A = lambda t: 25e5 if t < t_drop else p_low
+    ds = ctrl.simulate(n, inputs={"j_tilt": lambda t: j if t >= 0.2 else 0.0, "tilt_pA": p_A,
+                                  "tilt_pB": 0.5e5, "p_supply": lambda t: p_A(t) - 0.5e5,
+                                  "lift_pA": 40e5, "lift_pB": 5e5, "Q_meas": 0.0})
+    t = ds.time.values
+    g = lambda k: ds[f"tilt_logic.{k}"].values
+    before = (t >= 0.3) & (t < t_drop)
+    assert g("PA")[before].min() == 1.0 and g("PB")[before].max() == 0.0
+    later = t >= t_drop + 0.05
+    if switches:
+        k = np.flatnonzero(g("to_press") > 0.5)
+        assert t[k[0]] == pytest.approx(t_drop) and k.size == 1        # one switching sample
+        assert g("PA")[later].max() == 0.0 and g("BT")[later].max() == 0.0
+        assert g("PB")[later].min() == 1.0 and g("AT")[later].min() == 1.0
+        assert g("to_A")[later].max() == 0.0
+    else:
+        assert g("to_press").max() == 0.0
+        assert g("PA")[later].min() == 1.0 and g("PB").max() == 0.0
