@@ -189,11 +189,10 @@ def section():
         f"(shaped, damped), settling time {mn['settling_time']:.2f} -> "
         f"{ms['settling_time']:.2f} s; tilt half-travel later (finding (b))",
         cmd("lift-tilt", P) + " (`experiments.run_scenario(..., shaping=True)`)",
-        ("reproduced for the swing and the lag; " if ms["first_swing"] < 0.5 * mn["first_swing"]
-         else "partly: ")
-        + ("the oscillation lasts about as long" if abs(ms["settling_time"] - mn["settling_time"])
-           < 0.5 * mn["settling_time"] else "partly for the duration: the settling time to "
-           "0.05 mrad differs (the shaped motion is still ending at the stop)"))
+        ("reproduced" if abs(ms["settling_time"] - mn["settling_time"])
+         < 0.5 * mn["settling_time"] else "partly: the swing and the lag yes; the settling time "
+         "to 0.05 mrad differs (the shaped motion is still ending at the stop)")
+        if ms["first_swing"] < 0.5 * mn["first_swing"] else "not: the first swing stays")
     ma, mas = m(am[True]), m(am_sh)
     same = all(ma[k] == mas[k] for k in ("rms_late", "first_swing", "rms_tyre_front"))
     add("8.1.1", "command shaping does nothing against external disturbances (a load change, "
