@@ -31,6 +31,7 @@ import numpy as np
 
 from . import graph
 from .core import Component, ModelError, PortInstance, VarInstance, derivative_name, time
+from .eliminate import EliminationError, sparse_lu_solve
 from .progress import stage
 from .units import derivative_unit
 
@@ -349,15 +350,33 @@ def start_fingerprint(system: Component) -> tuple:
                                      for vi in system.declared() if vi.kind != "parameter"))
 
 
-def compile_model(system: Component, *, alias: bool = True, max_linear_block: int = 8) -> CompiledModel:
+LINEAR_BLOCK_MODES = ("eliminate", "solver")
+
+
+def check_linear_blocks(linear_blocks: str) -> str:
+    """``linear_blocks`` if it is one of :data:`LINEAR_BLOCK_MODES` (ModelError otherwise)."""
+    if linear_blocks not in LINEAR_BLOCK_MODES:
+        raise ModelError(f"linear_blocks must be one of {LINEAR_BLOCK_MODES}, not "
+                         f"{linear_blocks!r}")
+    return linear_blocks
+
+
+def compile_model(system: Component, *, alias: bool = True, max_linear_block: int = 8,
+                  linear_blocks: str = "eliminate") -> CompiledModel:
     """Compile ``system``; cached on it and always current.
+
+    ``linear_blocks``: what becomes of a linear block larger than ``max_linear_block`` (the
+    multibody accelerations and constraint forces): ``"eliminate"`` solves it in the generated
+    code by a sparse LU whose pivots are chosen at the start values
+    (:func:`hydroflex.eliminate.sparse_lu_solve`), so the solver never sees it; ``"solver"``
+    leaves its unknowns to IDAS as algebraic variables.
 
     The cache is keyed by the System's structure and start values (:func:`start_fingerprint`):
     after ``add``/``connect``/``set_start(...)`` the next call compiles again.  A parameter
     value changed on the System (``s.o.set(A=...)``, ``s.o.A = ...``) needs no recompilation
     (parameters are CasADi symbols): the cached model takes the new value.
     """
-    key = (alias, max_linear_block)
+    key = (alias, max_linear_block, check_linear_blocks(linear_blocks))
     cached = system.__dict__.get("_compiled")
     if cached is not None and cached.stats.get("key") == key:
         src = cached.cache.get("source")
@@ -366,7 +385,7 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
             return cached
     t0 = _time.perf_counter()
     with stage(f"compiling {system.name}"):
-        model = _Compiler(system, alias, max_linear_block).run()
+        model = _Compiler(system, alias, max_linear_block, linear_blocks).run()
     model.stats.update(seconds=_time.perf_counter() - t0, key=key)
     params = {vi.sym.name(): vi for vi in system.declared() if vi.kind == "parameter"}
     model.cache["source"] = {"system": weakref.ref(system), "starts": start_fingerprint(system),
@@ -376,13 +395,19 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
 
 
 class _Compiler:
-    def __init__(self, system, alias, max_linear_block):
+    def __init__(self, system, alias, max_linear_block, linear_blocks="eliminate"):
         self.system, self.use_alias, self.max_block = system, alias, max_linear_block
+        self.linear_blocks = linear_blocks
+        self.elimination_stats = []
         self.log: list[str] = []
 
     # -- helpers
     def name_map(self):
-        return {fv.sym.name(): fv.path for fv in self.flat.by_sym.values()}
+        # cached: by_sym only grows (index reduction adds derivatives)
+        if getattr(self, "_names", (None, -1))[1] != len(self.flat.by_sym):
+            self._names = ({fv.sym.name(): fv.path for fv in self.flat.by_sym.values()},
+                           len(self.flat.by_sym))
+        return self._names[0]
 
     def describe_vars(self, idx):
         return ", ".join(sorted(self.V[j].path for j in idx))
@@ -411,6 +436,7 @@ class _Compiler:
         unknown = {fv.sym.name() for fv in flat.vars}
         keep = []
         n_alias = 0
+        users: dict[str, set[str]] = {}
         for eq in flat.eqs:
             r = eq.res
             if self.aliases:
@@ -424,11 +450,17 @@ class _Compiler:
                 keep.append(Equation(r, eq.origin, eq.text, eq.level))
                 continue
             v, expr = target
-            # re-express earlier aliases that pointed at v
-            for k, e in list(self.aliases.items()):
-                if ca.depends_on(e, v):
-                    self.aliases[k] = ca.substitute(e, v, expr)
+            # re-express earlier aliases that pointed at v (users: symbol -> the aliases
+            # whose expression contains it, so this is not a scan over all aliases)
+            expr_syms = [s.name() for s in ca.symvar(expr)]
+            for k in users.pop(v.name(), ()):
+                if k in self.aliases:
+                    self.aliases[k] = ca.substitute(self.aliases[k], v, expr)
+                    for n in expr_syms:
+                        users.setdefault(n, set()).add(k)
             self.aliases[v.name()] = expr
+            for n in expr_syms:
+                users.setdefault(n, set()).add(v.name())
             unknown.discard(v.name())
             n_alias += 1
         # substitute all aliases into the kept equations in one pass
@@ -736,6 +768,28 @@ class _Compiler:
             x[i] = acc / A[i][i]
         return ca.vertcat(*x)
 
+    def eliminate_block(self, J, res, v, bcols, eliminated):
+        """The solution of the large linear block ``res(v) = J v + r0 = 0`` as expressions
+        (sparse LU, :func:`~hydroflex.eliminate.sparse_lu_solve`), or None where it is singular
+        at the start values (then the solver keeps it)."""
+        r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
+        Jn = np.array(self.start_value(J), dtype=float)
+        unknown = {fv.sym.name() for fv in self.V} | {fv.sym.name() for fv in self.flat.inputs}
+        const = np.zeros(J.shape, dtype=bool)
+        rr, cc = J.sparsity().get_triplet()
+        for r, c, e in zip(rr, cc, J.nonzeros()):
+            const[r, c] = not ca.depends_on(e, time) and \
+                not any(s.name() in unknown for s in ca.symvar(e))
+        first = self.V[bcols[0]].path
+        try:
+            sol, st = sparse_lu_solve(J, -r0, Jn, const_mask=const)
+        except EliminationError as err:
+            eliminated.append(f"kept for the solver (block with {first}): {err}")
+            return None
+        eliminated.append(f"eliminated (block with {first}): {st.describe()}")
+        self.elimination_stats.append(st)
+        return sol
+
     @staticmethod
     def tear(res, syms):
         """Solve what can be solved explicitly inside an implicit block.
@@ -781,6 +835,7 @@ class _Compiler:
         z_syms, z_info, alg, alg_eqs = [], [], [], []
         n_explicit = n_linear_blocks = 0
         sizes = []
+        eliminated: list[str] = []
 
         def resolve(expr):
             syms = [s for s in ca.symvar(expr) if s.name() in defs]
@@ -803,6 +858,11 @@ class _Compiler:
                     defs[self.V[j].sym.name()] = sol[k]
                 n_explicit += len(brows)
                 n_linear_blocks += len(brows) > 1
+            elif linear and self.linear_blocks == "eliminate" and \
+                    (sol := self.eliminate_block(J, res, v, bcols, eliminated)) is not None:
+                for k, j in enumerate(bcols):
+                    defs[self.V[j].sym.name()] = sol[k]
+                n_explicit += len(brows)
             elif linear:
                 # a large linear block (a multibody chain's accelerations and constraint
                 # forces): symbolic elimination would grow the expressions without bound, so
@@ -855,6 +915,11 @@ class _Compiler:
         self.log.append(f"BLT: {len(blocks)} blocks (largest {max(sizes, default=0)}); "
                         f"{n_explicit} variables solved explicitly ({n_linear_blocks} linear "
                         f"systems), {len(z_syms)} left implicit")
+        big = [n for n in sizes if n > self.max_block]
+        self.log.append(f"linear blocks ({self.linear_blocks}): blocks larger than "
+                        f"{self.max_block} before: {sorted(big, reverse=True)}; algebraic "
+                        f"unknowns the solver sees: {len(z_syms)}"
+                        + "".join(f"\n    {e}" for e in eliminated))
         vec = lambda xs: ca.vertcat(*xs) if xs else ca.SX(0, 1)
         return CompiledModel(
             name=flat.name, t=time, x=vec(state_syms), z=vec(z_syms),

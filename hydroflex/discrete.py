@@ -447,7 +447,8 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                          inputs=None, init=None, start=None, fix=None, free=(), controller_init=None,
                          solver="auto", rtol=1e-6, atol=1e-6, options=None, loop="mapaccum",
                          engine="auto", t0=0.0, variables="all",
-                         sensitivities=(), sensitivity_error_control=True) -> xr.Dataset:
+                         sensitivities=(), sensitivity_error_control=True,
+                         linear_blocks="eliminate") -> xr.Dataset:
     """Simulate ``plant`` (System or CompiledModel) under the sampled-data ``controller``.
 
     ``connect`` maps controller outputs to plant input paths (zero-order hold), or to a list
@@ -470,13 +471,15 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     ``sensitivity_error_control`` (default True) puts the sensitivities in IDAS's error test,
     so ``rtol``/``atol`` bound their error as they bound the states' (more steps); False keeps
     the plain run's steps, with the sensitivities' error uncontrolled.
+    ``linear_blocks``: passed to :func:`~hydroflex.compile.compile_model` for a System.
     Raises :class:`SimulationError` with the partial result (controller signals included).
     """
     if loop not in ("mapaccum", "python"):
         raise ModelError(f"loop must be 'mapaccum' or 'python', not {loop!r}")
     if engine not in ("auto", "native", "casadi"):
         raise ModelError(f"engine must be 'auto', 'native' or 'casadi', not {engine!r}")
-    model = compile_model(plant) if isinstance(plant, Component) else plant
+    model = compile_model(plant, linear_blocks=linear_blocks) \
+        if isinstance(plant, Component) else plant
     Ts = controller.Ts
     dt = float(dt) if dt is not None else (Ts / round(Ts / 1e-3) if Ts > 1e-3 else Ts)
     m = int(round(Ts / dt))

@@ -155,14 +155,15 @@ def scenario(name) -> Scenario:
 _PLANTS: dict = {}
 
 
-def plant(machine):
-    """The compiled plant of a loader variant (compiled once per process)."""
+def plant(machine, linear_blocks="eliminate"):
+    """The compiled plant of a loader variant (compiled once per process; ``linear_blocks``
+    as in :func:`hydroflex.compile.compile_model`)."""
     from .model_cache import compiled_model
     if machine not in MACHINES:
         raise ModelError(f"no loader {machine!r}; the machines are {list(MACHINES)}")
-    if machine not in _PLANTS:
-        _PLANTS[machine] = compiled_model(machine)     # compiled once, kept on disk
-    return _PLANTS[machine]
+    if (machine, linear_blocks) not in _PLANTS:
+        _PLANTS[machine, linear_blocks] = compiled_model(machine, linear_blocks)
+    return _PLANTS[machine, linear_blocks]
 
 
 _CONTROLLERS: dict = {}
@@ -193,10 +194,11 @@ def controller(machine, damping=True, shaping=False, **gains):
 
 def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
                  controller_params=None, gains=None, dt=1e-3, variables="outputs", loop="mapaccum",
-                 engine="auto"):
+                 engine="auto", linear_blocks="eliminate"):
     """Run scenario ``name`` (a name of :func:`scenario`, or a :class:`Scenario`) on
     ``machine`` under its controller, damping on or off (``loop``, ``engine``: as in
-    :func:`hydroflex.simulate_closed_loop`).
+    :func:`hydroflex.simulate_closed_loop`; ``linear_blocks``: how its plant is compiled,
+    :func:`hydroflex.compile.compile_model`).
 
     Returns the closed-loop dataset (plant outputs, controller signals) with ``attrs``:
     ``scenario``, ``machine``, ``damping``, ``shaping``, ``t_end``, ``t_stop``, ``metrics``
@@ -205,7 +207,7 @@ def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
     """
     from .discrete import simulate_closed_loop
     sc = scenario(name)
-    model = plant(machine)
+    model = plant(machine, linear_blocks)
     ctrl, connect, measure = controller(machine, damping, shaping, **(gains or {}))
     inputs = {**sc.joystick, **sc.plant_inputs}
     params = {**sc.params, **(params or {})} or None

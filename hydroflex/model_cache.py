@@ -28,7 +28,7 @@ import casadi as ca
 
 from .atomic import atomic_write
 from .cachedir import cache_dir
-from .compile import CompiledModel, compile_model
+from .compile import CompiledModel, check_linear_blocks, compile_model
 from .models import MODELS, load_model
 
 __all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory"]
@@ -59,20 +59,21 @@ def source_hash() -> str:
     return _SOURCE_HASH[0]
 
 
-def cache_path(name: str) -> Path:
-    """The disk cache entry of the shipped model ``name``."""
-    return cache_dir() / "models" / f"{name}-{source_hash()[:24]}.pkl"
+def cache_path(name: str, linear_blocks: str = "eliminate") -> Path:
+    """The disk cache entry of the shipped model ``name`` compiled with ``linear_blocks``."""
+    return cache_dir() / "models" / f"{name}-{linear_blocks}-{source_hash()[:24]}.pkl"
 
 
 def _disk_enabled() -> bool:
     return os.environ.get("HYDROFLEX_MODEL_CACHE", "1") not in ("0", "off", "no", "")
 
 
-def _read(path: Path, name: str) -> CompiledModel | None:
+def _read(path: Path, name: str, linear_blocks: str) -> CompiledModel | None:
     try:
         with open(path, "rb") as f, ca.global_unpickle_context():
             entry = pickle.load(f)
-        if entry.get("key") != source_hash() or entry.get("name") != name:
+        if entry.get("key") != source_hash() or entry.get("name") != name or \
+                entry.get("linear_blocks") != linear_blocks:
             return None
         model = entry["model"]
         return model if isinstance(model, CompiledModel) else None
@@ -82,10 +83,11 @@ def _read(path: Path, name: str) -> CompiledModel | None:
         return None
 
 
-def _write(path: Path, name: str, model: CompiledModel):
+def _write(path: Path, name: str, linear_blocks: str, model: CompiledModel):
     try:
         with ca.global_pickle_context():
             blob = pickle.dumps({"key": source_hash(), "name": name,
+                                 "linear_blocks": linear_blocks,
                                  "model": replace(model, cache={})},
                                 protocol=pickle.HIGHEST_PROTOCOL)
         with atomic_write(path) as tmp:
@@ -95,24 +97,27 @@ def _write(path: Path, name: str, model: CompiledModel):
                       f"({err}); it is compiled again next time", RuntimeWarning, stacklevel=3)
 
 
-def compiled_model(name: str) -> CompiledModel:
-    """The compiled shipped model ``name``: from this process, from the disk cache, or
+def compiled_model(name: str, linear_blocks: str = "eliminate") -> CompiledModel:
+    """The compiled shipped model ``name`` (``linear_blocks`` as in
+    :func:`~hydroflex.compile.compile_model`): from this process, from the disk cache, or
     compiled now (and stored in both).  ``model.stats["origin"]`` says which."""
-    if name in _MEMORY:
-        return _MEMORY[name]
+    check_linear_blocks(linear_blocks)
+    if (name, linear_blocks) in _MEMORY:
+        return _MEMORY[name, linear_blocks]
     if name not in MODELS:
         load_model(name)                    # the error naming the shipped models
     t0 = _time.perf_counter()
-    model = _read(cache_path(name), name) if _disk_enabled() else None
+    path = cache_path(name, linear_blocks)
+    model = _read(path, name, linear_blocks) if _disk_enabled() else None
     if model is not None:
         model.stats.update(origin="disk cache", load_seconds=_time.perf_counter() - t0)
     else:
-        model = compile_model(load_model(name))
+        model = compile_model(load_model(name), linear_blocks=linear_blocks)
         model.cache.pop("source", None)     # nobody else holds its System
         if _disk_enabled():
-            _write(cache_path(name), name, model)
+            _write(path, name, linear_blocks, model)
         model.stats["origin"] = "compiled"
-    _MEMORY[name] = model
+    _MEMORY[name, linear_blocks] = model
     return model
 
 

@@ -473,8 +473,12 @@ def check_result_size(what, nbytes):
 # ----------------------------------------------------------------------------- simulate
 def simulate(model, t_end: float | None = None, dt: float | None = None, *, solver="auto",
              rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init=None,
-             fix=None, free=(), t0=0.0, options=None, variables="all") -> xr.Dataset:
+             fix=None, free=(), t0=0.0, options=None, variables="all",
+             linear_blocks="eliminate") -> xr.Dataset:
     """Simulate ``model`` (a System, CompiledModel or shipped model name) from t0 to t_end, step dt.
+
+    ``linear_blocks`` is passed to :func:`~hydroflex.compile.compile_model` when ``model`` is
+    a System or a name ("eliminate" or "solver"); a CompiledModel keeps its own.
 
     ``rtol``/``atol`` apply to states scaled by their nominal values; ``params`` maps dotted
     parameter paths to values; ``inputs`` maps input paths to constants, tables or callables
@@ -501,7 +505,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     if variables not in ("all", "outputs"):
         raise ModelError(f"variables must be 'all' or 'outputs', not {variables!r}")
     if isinstance(model, str):
-        model = compiled_model(model)       # compiled once, kept on disk (model_cache)
+        model = compiled_model(model, linear_blocks)    # compiled once, kept on disk
     if isinstance(model, Component):
         de = model.__dict__.get("default_experiment", {})
     else:
@@ -517,7 +521,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
                       f"dt = {dt:g} s)", 8 * (n + 1))
     if isinstance(model, Component):
-        model = compile_model(model)
+        model = compile_model(model, linear_blocks=linear_blocks)
     check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
                       f"dt = {dt:g} s)", result_bytes(model, n + 1, variables == "all"))
     solver = _choose_solver(model, solver)

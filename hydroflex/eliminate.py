@@ -1,0 +1,141 @@
+"""Symbolic elimination of large linear blocks (``compile_model(linear_blocks="eliminate")``).
+
+A multibody chain leaves one large linear block after BLT: body accelerations, constraint
+forces and the frame kinematics, ``J(x) v = b(x)`` with a few nonzeros per row.  Instead of
+leaving ``v`` to IDAS, :func:`sparse_lu_solve` solves it in generated code: a sparse Gaussian
+elimination on the CasADi SX graph whose pivot sequence is chosen once, at compile time, from
+the numeric matrix at the start values:
+
+* Markowitz ordering (fewest ``(row count - 1) * (column count - 1)`` fill-in) keeps the
+  eliminated expressions small.  It is tearing in all but name: a kinematic equation
+  ``a_b = a_a + alpha x r`` has a unit pivot and no fill, so it is eliminated first, and what
+  is left at the end is the small coupled core (the loop-closure forces).
+* Threshold partial pivoting: a pivot must be at least ``threshold`` times the largest entry of
+  its column at the start values (the blocks mix compliances of 1e-13 with ones; a pivot
+  chosen by structure alone loses every digit on them).
+* Among admissible pivots of equal cost, one whose coefficient depends on parameters only is
+  preferred: it cannot pass through zero as the machine moves.
+
+The SX graph shares subexpressions, so the cost of the solution is the number of elimination
+operations (the fill), not the size of a formula tree.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["EliminationError", "EliminationStats", "sparse_lu_solve"]
+
+
+class EliminationError(ValueError):
+    """The block is singular at the start values (no admissible pivot)."""
+
+
+@dataclass
+class EliminationStats:
+    """What one elimination did: sizes, fill, and the smallest relative pivot."""
+    n: int
+    nnz: int
+    fill: int                 # entries created by the elimination
+    operations: int           # multiply-adds in the generated code
+    min_pivot_ratio: float    # smallest |pivot| / column max at the start values
+    fill_pivots: int          # pivots that created fill (the rest eliminated like tearing)
+
+    def describe(self) -> str:
+        return (f"{self.n} unknowns, {self.nnz} nonzeros, sparse LU fill {self.fill}, "
+                f"{self.operations} multiply-adds, {self.fill_pivots} of {self.n} pivots with fill, "
+                f"smallest pivot ratio {self.min_pivot_ratio:.2g}")
+
+
+def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.1,
+                    const_mask: np.ndarray | None = None):
+    """``(v, stats)`` with ``J v = b`` as SX expressions, by sparse Gaussian elimination.
+
+    ``J`` (n x n SX) and ``b`` (n SX) may depend on anything but ``v``; ``Jn`` is ``J`` at the
+    start values (dense numpy), used to choose the pivots; ``const_mask[i, j]`` marks entries
+    that depend on parameters only.  Raises :class:`EliminationError` if no admissible pivot
+    exists (the block is singular at the start values).
+    """
+    n = J.shape[0]
+    rows_sym: list[dict[int, ca.SX]] = [dict() for _ in range(n)]
+    rows_num: list[dict[int, float]] = [dict() for _ in range(n)]
+    cols: list[set[int]] = [set() for _ in range(n)]
+    Jc = ca.SX(J)
+    r_idx, c_idx = Jc.sparsity().get_triplet()
+    nz = Jc.nonzeros()
+    for r, c, e in zip(r_idx, c_idx, nz):
+        if e.is_zero():
+            continue
+        rows_sym[r][c] = e
+        rows_num[r][c] = float(Jn[r, c])
+        cols[c].add(r)
+    nnz0 = sum(len(r) for r in rows_sym)
+    rhs = [b[i] for i in range(n)]
+    const = (lambda i, j: bool(const_mask[i, j])) if const_mask is not None else (lambda i, j: False)
+    active_rows = set(range(n))
+    order: list[tuple[int, int]] = []
+    fill = ops = 0
+    min_ratio = np.inf
+    fill_pivots = 0
+    for step in range(n):
+        best = None
+        # Markowitz search over the admissible entries of every active column
+        for j in range(n):
+            if cols[j] is None:
+                continue
+            cj = len(cols[j])
+            colmax = max((abs(rows_num[i][j]) for i in cols[j]), default=0.0)
+            if colmax == 0.0:
+                continue
+            for i in cols[j]:
+                a = abs(rows_num[i][j])
+                if a < threshold * colmax or a == 0.0:
+                    continue
+                cost = ((len(rows_sym[i]) - 1) * (cj - 1), not const(i, j), -a / colmax)
+                if best is None or cost < best[0]:
+                    best = (cost, i, j, a / colmax)
+        if best is None:
+            raise EliminationError(f"linear block of {n} unknowns is singular at the start "
+                                   f"values after {step} eliminations")
+        cost, i, j, ratio = best
+        min_ratio = min(min_ratio, ratio)
+        fill_pivots += cost[0] > 0
+        order.append((i, j))
+        active_rows.discard(i)
+        piv_s, piv_n = rows_sym[i][j], rows_num[i][j]
+        prow_s = {c: e for c, e in rows_sym[i].items() if c != j}
+        prow_n = {c: rows_num[i][c] for c in prow_s}
+        for c in prow_s:
+            cols[c].discard(i)
+        targets = [k for k in cols[j] if k != i]
+        for k in targets:
+            f_s = rows_sym[k].pop(j) / piv_s
+            f_n = rows_num[k].pop(j) / piv_n
+            ops += 1
+            for c, e in prow_s.items():
+                if c in rows_sym[k]:
+                    rows_sym[k][c] = rows_sym[k][c] - f_s * e
+                    rows_num[k][c] = rows_num[k][c] - f_n * prow_n[c]
+                else:
+                    rows_sym[k][c] = -f_s * e
+                    rows_num[k][c] = -f_n * prow_n[c]
+                    cols[c].add(k)
+                    fill += 1
+                ops += 1
+            rhs[k] = rhs[k] - f_s * rhs[i]
+        cols[j] = None
+        rows_sym[i] = prow_s            # the pivot row keeps its remaining (later) columns
+        rows_sym[i][j] = piv_s
+    x: list[ca.SX | None] = [None] * n
+    for i, j in reversed(order):
+        acc = rhs[i]
+        for c, e in rows_sym[i].items():
+            if c != j:
+                acc = acc - e * x[c]
+                ops += 1
+        x[j] = acc / rows_sym[i][j]
+    stats = EliminationStats(n=n, nnz=nnz0, fill=fill, operations=ops,
+                             min_pivot_ratio=float(min_ratio), fill_pivots=fill_pivots)
+    return ca.vertcat(*x), stats
