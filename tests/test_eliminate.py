@@ -1,0 +1,235 @@
+"""Large linear blocks solved in generated code (linear_blocks="eliminate") against the solver
+path ("solver": IDAS keeps them) and against independent solutions."""
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import hydroflex as hf
+from hydroflex.components import planar as pl
+from hydroflex.eliminate import EliminationError, sparse_lu_solve
+
+from test_planar import _connect_chain, _fourbar_kinematics, _minimal_coordinate_solution
+
+
+def _agree(a: "xr.Dataset", b: "xr.Dataset", names, tol=1e-4, floor=1e-6):
+    """Largest deviation of b from a over ``names``, relative to each one's range; an output
+    that (almost) does not move is measured against ``floor`` times its magnitude instead
+    (both runs at rtol 1e-8: their noise is far below that)."""
+    worst = (0.0, "")
+    for k in names:
+        x, y = np.asarray(a[k].values, float), np.asarray(b[k].values, float)
+        scale = max(np.ptp(x), floor * np.max(np.abs(x)), 1e-300)
+        d = float(np.max(np.abs(x - y)) / scale)
+        worst = max(worst, (d, k))
+    assert worst[0] <= tol, f"{worst[1]} deviates by {worst[0]:.3g} of its range"
+    return worst
+
+
+# ------------------------------------------------------------------ the sparse LU itself
+def test_sparse_lu_matches_numpy_on_a_badly_scaled_sparse_system():
+    """A sparse system mixing a compliance of 1e-13 with unit entries and an entry that is
+    zero on the diagonal (it needs a pivot off the diagonal): the symbolic LU, evaluated at
+    other values of its symbols than the ones the pivots were chosen at, equals numpy's
+    dense solve to rounding."""
+    rng = np.random.default_rng(3)
+    n = 30
+    a = ca.SX.sym("a", n)
+    J = ca.SX(n, n)
+    for i in range(n):
+        J[i, i] = 1.0 + a[i] ** 2
+        J[i, (i + 1) % n] = a[(i + 3) % n]
+        J[(i + 7) % n, i] = 0.5 * ca.cos(a[i])
+    J[4, 4] = 1e-13 * (1 + a[4] ** 2)          # a compliance
+    J[9, 9] = 0                                  # no diagonal entry: must pivot off it
+    J[9, 3] = 2.0 + a[9]
+    b = ca.sin(a) + 1e-3 * ca.DM(rng.normal(size=n))
+    a0 = rng.normal(size=n)
+    Jn = np.array(ca.Function("J", [a], [ca.densify(J)])(a0))
+    x, stats = sparse_lu_solve(J, b, Jn)
+    f = ca.Function("f", [a], [x, J, b])
+    for val in (a0, a0 + 0.05 * rng.normal(size=n)):
+        xs, Js, bs = (np.array(v).ravel() if k != 1 else np.array(v) for k, v in enumerate(f(val)))
+        ref = np.linalg.solve(Js, bs)
+        assert np.max(np.abs(xs - ref)) <= 1e-9 * np.max(np.abs(ref))
+        assert np.max(np.abs(Js @ xs - bs)) <= 1e-12 * np.max(np.abs(bs))
+    assert stats.n == n and stats.min_pivot_ratio >= 0.1
+
+
+def test_sparse_lu_refuses_a_block_singular_at_the_start_values():
+    a = ca.SX.sym("a", 2)
+    J = ca.vertcat(ca.horzcat(a[0], a[1]), ca.horzcat(2 * a[0], 2 * a[1]))
+    with pytest.raises(EliminationError, match="singular"):
+        sparse_lu_solve(J, ca.vertcat(1, 2), np.array([[1.0, 1.0], [2.0, 2.0]]))
+
+
+def test_unknown_mode_is_a_clear_error():
+    with pytest.raises(hf.ModelError, match="linear_blocks"):
+        hf.compile_model(_pendulum_pair(), linear_blocks="qr")
+
+
+# ------------------------------------------------------------------ mechanisms
+def _pendulum_pair():
+    """A double pendulum (an open chain): its accelerations and joint forces form one linear
+    block; eliminated, every algebraic unknown is gone."""
+    s = hf.System("double_pendulum")
+    s.add(g=pl.Fixed(), j1=pl.Revolute(c=0.02), j2=pl.Revolute(),
+          b1=pl.Bar(m=1.0, L=0.5, guess={"x": 0.25, "y": 0.0, "phi": 0.0}),
+          b2=pl.Bar(m=2.0, L=0.4, guess={"x": 0.7, "y": 0.0, "phi": 0.0}))
+    s.j1.set_start(phi_rel=0.3)
+    s.j2.set_start(phi_rel=-0.5)
+    _connect_chain(s, (s.g.frame, s.j1.frame_a), (s.j1.frame_b, s.b1.frame_a),
+                   (s.b1.frame_b, s.j2.frame_a), (s.j2.frame_b, s.b2.frame_a))
+    return s
+
+
+def test_open_chain_becomes_an_ode_and_runs_on_cvodes():
+    s = _pendulum_pair()
+    old = hf.compile_model(s, linear_blocks="solver")
+    new = hf.compile_model(s, linear_blocks="eliminate")
+    assert not old.is_ode and new.is_ode
+    assert len(new.states) == len(old.states) == 4
+    assert any("eliminated (block" in line for line in new.log)
+    a = hf.simulate(old, 3.0, 1e-2, rtol=1e-10, atol=1e-10)
+    b = hf.simulate(new, 3.0, 1e-2, rtol=1e-10, atol=1e-10)
+    assert a.attrs["solver"] == "idas" and b.attrs["solver"] == "cvodes"
+    assert np.ptp(a["j2.phi_rel"].values) > 0.5                    # it really swung
+    _agree(a, b, [v.path for v in old.variables if np.ptp(a[v.path].values) > 0],
+           tol=1e-6)
+
+
+def _fourbar(s, a=0.3, b=1.0, c=0.8, d=0.9, th0=1.0, masses=(2.0, 3.0, 2.5), damping=0.05,
+             prefix=""):
+    P = np.array(_fourbar_kinematics(th0, a, b, c, d))
+    n = lambda k: prefix + k
+    s.add(**{n("g2"): pl.Fixed(), n("g4"): pl.Fixed(x0=d), n("j2"): pl.Revolute(c=damping),
+             n("j3"): pl.Revolute(), n("j4"): pl.Revolute(), n("j5"): pl.Revolute(),
+             n("crank"): pl.Bar(m=masses[0], L=a, start={"phi": th0}),
+             n("coupler"): pl.Bar(m=masses[1], L=b, guess=dict(zip("xy", P[1][:2]), phi=P[1][2])),
+             n("rocker"): pl.Bar(m=masses[2], L=c, guess=dict(zip("xy", P[2][:2]), phi=P[2][2]))})
+    g = lambda k: getattr(s, n(k))
+    g("crank").set_start(fixed=False, x=P[0][0], y=P[0][1])
+    _connect_chain(s, (g("g2").frame, g("j2").frame_a), (g("j2").frame_b, g("crank").frame_a),
+                   (g("crank").frame_b, g("j3").frame_a), (g("j3").frame_b, g("coupler").frame_a),
+                   (g("coupler").frame_b, g("j4").frame_a), (g("j4").frame_b, g("rocker").frame_b),
+                   (g("rocker").frame_a, g("j5").frame_b), (g("j5").frame_a, g("g4").frame))
+    return s
+
+
+def test_four_bar_eliminated_matches_solver_path_and_minimal_coordinates():
+    a, b, c, d, th0 = 0.3, 1.0, 0.8, 0.9, 1.0
+    masses, damping = (2.0, 3.0, 2.5), 0.05
+    s = _fourbar(hf.System("fourbar"))
+    old = hf.compile_model(s, linear_blocks="solver")
+    new = hf.compile_model(s, linear_blocks="eliminate")
+    assert len(new.states) == len(old.states) == 2
+    assert len(new.algebraics) < len(old.algebraics)
+    ds = {m: hf.simulate(model, 10.0, 1e-2, rtol=1e-10, atol=1e-10)
+          for m, model in (("solver", old), ("eliminate", new))}
+    inertias = [m * L ** 2 / 12 for m, L in zip(masses, (a, b, c))]
+    ref = _minimal_coordinate_solution(lambda q: _fourbar_kinematics(q, a, b, c, d, ca), masses,
+                                       inertias, lambda J: damping, th0, ds["solver"].time.values)
+    assert np.ptp(ref) > 1.0
+    for m in ds:
+        assert np.max(np.abs(ds[m]["crank.phi"].values - ref)) < 1e-5, m
+    names = [v.path for v in old.variables if np.ptp(ds["solver"][v.path].values) > 0]
+    _agree(ds["solver"], ds["eliminate"], names, tol=1e-6)
+
+
+def test_two_loop_mechanism_eliminated_matches_solver_path_and_minimal_coordinates():
+    """One crank drives a four-bar (coupler, rocker) and a slider-crank (rod, slider on a
+    rail): two closed loops, one degree of freedom. Reference: Lagrange's equation in the crank
+    angle over the closed-form kinematics of both loops."""
+    a, b, c, d, th0 = 0.3, 1.0, 0.8, 0.9, 1.0
+    masses4, damping = (2.0, 3.0, 2.5), 0.05
+    br, m_rod, m_sl = 0.7, 2.0, 4.0
+    s = _fourbar(hf.System("two_loops"))
+
+    def slider_kin(th, m=np):
+        Bx, By = a * m.cos(th), a * m.sin(th)
+        xs = Bx + m.sqrt(br * br - By * By)
+        atan2 = np.arctan2 if m is np else ca.atan2
+        return [[(Bx + xs) / 2, By / 2, atan2(-By, xs - Bx)], [xs, 0.0 * th, 0.0 * th]]
+    R = np.array(slider_kin(th0))
+    s.add(jr=pl.Revolute(), rod=pl.Bar(m=m_rod, L=br, guess=dict(zip("xy", R[0][:2]), phi=R[0][2])),
+          js=pl.Revolute(), slider=pl.Body(m=m_sl, I=0.01, guess={"x": R[1][0]}),
+          rail=pl.Prismatic(ex=1.0, ey=0.0, c=2.0, guess={"s": R[1][0]}))
+    _connect_chain(s, (s.crank.frame_b, s.jr.frame_a), (s.jr.frame_b, s.rod.frame_a),
+                   (s.rod.frame_b, s.js.frame_a), (s.js.frame_b, s.slider.frame),
+                   (s.g2.frame, s.rail.frame_a), (s.rail.frame_b, s.slider.frame))
+    old = hf.compile_model(s, linear_blocks="solver")
+    new = hf.compile_model(s, linear_blocks="eliminate")
+    assert len(new.states) == len(old.states) == 2
+    assert len(new.algebraics) < len(old.algebraics)
+    ds = {m: hf.simulate(model, 6.0, 1e-2, rtol=1e-10, atol=1e-10)
+          for m, model in (("solver", old), ("eliminate", new))}
+    kin = lambda q: _fourbar_kinematics(q, a, b, c, d, ca) + slider_kin(q, ca)
+    masses = [*masses4, m_rod, m_sl]
+    inertias = [m * L ** 2 / 12 for m, L in zip(masses4, (a, b, c))] + [m_rod * br ** 2 / 12, 0.01]
+    # generalized damping: the crank joint's c, and the rail's c (dx_slider/dq)^2
+    ref = _minimal_coordinate_solution(kin, masses, inertias,
+                                       lambda J: damping + 2.0 * J[12] ** 2, th0,
+                                       ds["solver"].time.values)
+    assert np.ptp(ref) > 0.5
+    for m in ds:
+        assert np.max(np.abs(ds[m]["crank.phi"].values - ref)) < 1e-5, m
+    names = [v.path for v in old.variables if np.ptp(ds["solver"][v.path].values) > 0]
+    _agree(ds["solver"], ds["eliminate"], names, tol=1e-6)
+
+
+# ------------------------------------------------------------------ the shipped models
+def _open_loop_pair(name, t_end, inputs=None):
+    from hydroflex.model_cache import compiled_model
+    out = {}
+    for mode in ("solver", "eliminate"):
+        model = compiled_model(name, mode)
+        out[mode] = (model, hf.simulate(model, t_end, 1e-3, rtol=1e-8, atol=1e-8,
+                                        inputs=inputs, variables="outputs"))
+    return out
+
+
+def test_rig_both_paths_agree():
+    out = _open_loop_pair("rig", 2.0)
+    _agree(out["solver"][1], out["eliminate"][1], [n for n, _, _ in out["solver"][0].outputs])
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::hydroflex.simulate.InputWarning")
+@pytest.mark.parametrize("name", ["loader-prop", "loader-digital"])
+def test_loader_open_loop_both_paths_agree(name):
+    from hydroflex.machines.loader import tilt_step_inputs
+    out = _open_loop_pair(name, 5.0, tilt_step_inputs(name))
+    old, new = out["solver"][0], out["eliminate"][0]
+    assert len(new.algebraics) <= 20 < len(old.algebraics)
+    _agree(out["solver"][1], out["eliminate"][1], [n for n, _, _ in old.outputs])
+
+
+@pytest.mark.slow
+def test_loader_prop_proportional_controller_both_paths_agree():
+    from hydroflex import experiments as E
+    sc = E.scenario("lift-tilt")
+    ctrl, connect, measure = E.controller("loader-prop", True)
+    ds = {}
+    for mode in ("solver", "eliminate"):
+        ds[mode] = hf.simulate_closed_loop(
+            E.plant("loader-prop", mode), ctrl, sc.t_end, 1e-3, connect=connect,
+            measure=measure, inputs={**sc.joystick, **sc.plant_inputs},
+            params=sc.params or None, rtol=1e-8, atol=1e-8, variables="outputs")
+    names = [k for k in ds["solver"].data_vars if ds["solver"][k].dtype.kind == "f"]
+    _agree(ds["solver"], ds["eliminate"], names)
+
+
+@pytest.mark.slow
+def test_loader_digital_scenario_metrics_both_paths_within_one_percent():
+    from hydroflex import experiments as E
+    for name in E.SCENARIOS:
+        m = {mode: json.loads(E.run_scenario("loader-digital", name, True,
+                                             linear_blocks=mode).attrs["metrics"])
+             for mode in ("solver", "eliminate")}
+        for k, v in m["solver"].items():
+            w = m["eliminate"][k]
+            if v is None or not np.isfinite(v):
+                assert w is None or not np.isfinite(w), (name, k)
+                continue
+            assert abs(w - v) <= 0.01 * abs(v) + 1e-12, (name, k, v, w)
