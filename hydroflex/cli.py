@@ -68,7 +68,7 @@ def cmd_models(args):
 
 def cmd_describe(args):
     from .model_cache import compiled_model
-    print(compiled_model(args.model).summary())
+    print(compiled_model(args.model, args.linear_blocks).summary())
 
 
 def cmd_simulate(args):
@@ -83,7 +83,7 @@ def cmd_simulate(args):
     params = parse_assignments(args.set)
     inputs = _read_inputs(args.input) if args.input else None
     ds = simulate(args.model, args.t_end, args.dt, solver=args.solver, params=params, inputs=inputs,
-                  init=args.init, rtol=args.rtol, atol=args.atol)
+                  init=args.init, rtol=args.rtol, atol=args.atol, linear_blocks=args.linear_blocks)
     out = write(ds, args.out)
     print(f"{args.model}: simulated {float(ds.time[-1]):g} s in {ds.attrs['wall_time']:.3f} s "
           f"({args.solver if args.solver != 'auto' else ds.attrs['solver']}); wrote {out}")
@@ -100,7 +100,8 @@ def _simulate_scenario(args):
         raise ModelError("--scenario sets the inputs and the horizon; drop --input/--t-end/--dt")
     check_output(args.out, "--out", suffixes=RESULT_SUFFIXES)
     ds = run_scenario(args.model, args.scenario, (args.damping or "on") == "on", args.shaping,
-                      params=parse_assignments(args.set) or None)
+                      params=parse_assignments(args.set) or None,
+                      linear_blocks=args.linear_blocks)
     out = write(ds, args.out)
     print(f"{args.model} {args.scenario} (damping {args.damping or 'on'}"
           f"{', command shaping' if args.shaping else ''}): {float(ds.time[-1]):g} s in "
@@ -184,6 +185,10 @@ def join_negative_numbers(argv):
     return out
 
 
+LINEAR_BLOCKS_HELP = ("large linear blocks (multibody accelerations and forces): solved in the "
+                      "generated code (eliminate, default) or left to the solver (solver)")
+
+
 def _one_line_warning(message, category, filename, lineno, line=None):
     return f"hydroflex: {category.__name__}: {' '.join(str(message).split())}\n"
 
@@ -197,6 +202,8 @@ def build_parser():
     sub.add_parser("models", help="list the shipped models").set_defaults(func=cmd_models)
     d = sub.add_parser("describe", help="compile a model and print its structure")
     d.add_argument("model")
+    d.add_argument("--linear-blocks", default="eliminate", choices=["eliminate", "solver"],
+                   help=LINEAR_BLOCKS_HELP)
     d.set_defaults(func=cmd_describe)
     s = sub.add_parser("simulate", help="simulate a shipped model and write CSV or netCDF")
     s.add_argument("model")
@@ -215,6 +222,8 @@ def build_parser():
     s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
                                                             "default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
+    s.add_argument("--linear-blocks", default="eliminate", choices=["eliminate", "solver"],
+                   help=LINEAR_BLOCKS_HELP)
     s.set_defaults(func=cmd_simulate)
     w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")
     w.add_argument("model")

@@ -330,6 +330,8 @@ class CompiledModel:
                  f"{len(self.params)} parameters, {len(self.inputs)} inputs, "
                  f"{len(self.outputs)} outputs; compiled in {self.stats.get('seconds', 0):.3f} s"]
         section = lambda title, items: lines.extend([title] + [f"  {s}" for s in items])
+        if "linear_blocks" in self.stats:
+            lines.append(self.stats["linear_blocks"])
         section("states:", [f"{v.path} [{v.unit}] start {v.start:g}" for v in self.states])
         section("algebraic variables:", [f"{v.path} [{v.unit}]" for v in self.algebraics])
         section("inputs:", [f"{v.path} [{v.unit}]" for v in self.inputs])
@@ -426,6 +428,7 @@ class _Compiler:
         self.select_states()
         model = self.blt_and_tear()
         model.stats["equations"] = n_eq0
+        model.stats["linear_blocks"] = self.block_report
         return model
 
     # -- 2. alias elimination
@@ -916,10 +919,11 @@ class _Compiler:
                         f"{n_explicit} variables solved explicitly ({n_linear_blocks} linear "
                         f"systems), {len(z_syms)} left implicit")
         big = [n for n in sizes if n > self.max_block]
-        self.log.append(f"linear blocks ({self.linear_blocks}): blocks larger than "
-                        f"{self.max_block} before: {sorted(big, reverse=True)}; algebraic "
-                        f"unknowns the solver sees: {len(z_syms)}"
-                        + "".join(f"\n    {e}" for e in eliminated))
+        self.block_report = (f"linear blocks ({self.linear_blocks}): blocks larger than "
+                             f"{self.max_block} before: {sorted(big, reverse=True)}; after: "
+                             f"the solver sees {len(z_syms)} algebraic unknowns"
+                             + "".join(f"\n    {e}" for e in eliminated))
+        self.log.append(self.block_report)
         vec = lambda xs: ca.vertcat(*xs) if xs else ca.SX(0, 1)
         return CompiledModel(
             name=flat.name, t=time, x=vec(state_syms), z=vec(z_syms),

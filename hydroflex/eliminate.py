@@ -101,7 +101,7 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
                                    f"values after {step} eliminations")
         cost, i, j, ratio = best
         min_ratio = min(min_ratio, ratio)
-        fill_pivots += cost[0] > 0
+        fill_before = fill
         order.append((i, j))
         active_rows.discard(i)
         piv_s, piv_n = rows_sym[i][j], rows_num[i][j]
@@ -125,6 +125,7 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
                     fill += 1
                 ops += 1
             rhs[k] = rhs[k] - f_s * rhs[i]
+        fill_pivots += fill > fill_before
         cols[j] = None
         rows_sym[i] = prow_s            # the pivot row keeps its remaining (later) columns
         rows_sym[i][j] = piv_s

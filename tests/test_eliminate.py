@@ -1,7 +1,5 @@
 """Large linear blocks solved in generated code (linear_blocks="eliminate") against the solver
 path ("solver": IDAS keeps them) and against independent solutions."""
-import json
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -205,28 +203,40 @@ def test_loader_open_loop_both_paths_agree(name):
     _agree(out["solver"][1], out["eliminate"][1], [n for n, _, _ in old.outputs])
 
 
+def _closed_loop_pair(machine, name, rtol=1e-8):
+    """Scenario ``name`` on ``machine`` under its controller on both paths, at ``rtol``."""
+    from hydroflex import experiments as E
+    from hydroflex.discrete import simulate_closed_loop
+    sc = E.scenario(name)
+    ctrl, connect, measure = E.controller(machine, True)
+    return sc, {mode: simulate_closed_loop(
+        E.plant(machine, mode), ctrl, sc.t_end, 1e-3, connect=connect, measure=measure,
+        inputs={**sc.joystick, **sc.plant_inputs}, params=sc.params or None, rtol=rtol,
+        atol=rtol, variables="outputs") for mode in ("solver", "eliminate")}
+
+
 @pytest.mark.slow
 def test_loader_prop_proportional_controller_both_paths_agree():
-    from hydroflex import experiments as E
-    sc = E.scenario("lift-tilt")
-    ctrl, connect, measure = E.controller("loader-prop", True)
-    ds = {}
-    for mode in ("solver", "eliminate"):
-        ds[mode] = hf.simulate_closed_loop(
-            E.plant("loader-prop", mode), ctrl, sc.t_end, 1e-3, connect=connect,
-            measure=measure, inputs={**sc.joystick, **sc.plant_inputs},
-            params=sc.params or None, rtol=1e-8, atol=1e-8, variables="outputs")
+    """Every output within 1e-4 of its range, or within twice the solver path's own change
+    from rtol 1e-8 to 1e-10 where that is larger: the supply pressure's start transient moves
+    by 2.8e-4 of its range on the solver path alone (measured), the paths differ by 2.1e-4."""
+    _, ds = _closed_loop_pair("loader-prop", "lift-tilt")
+    _, tight = _closed_loop_pair("loader-prop", "lift-tilt", rtol=1e-10)
     names = [k for k in ds["solver"].data_vars if ds["solver"][k].dtype.kind == "f"]
-    _agree(ds["solver"], ds["eliminate"], names)
+    for k in names:
+        noise = _agree(ds["solver"], tight["solver"], [k], tol=np.inf)[0]
+        _agree(ds["solver"], ds["eliminate"], [k], tol=max(1e-4, 2 * noise))
+        _agree(tight["solver"], tight["eliminate"], [k], tol=max(1e-4, 2 * noise))
 
 
 @pytest.mark.slow
 def test_loader_digital_scenario_metrics_both_paths_within_one_percent():
+    """At rtol 1e-8: at the default 1e-6 the damping ratio of lower-tilt moves by 1.6 %
+    between tolerances on the solver path alone (measured), more than the 1 % compared."""
     from hydroflex import experiments as E
     for name in E.SCENARIOS:
-        m = {mode: json.loads(E.run_scenario("loader-digital", name, True,
-                                             linear_blocks=mode).attrs["metrics"])
-             for mode in ("solver", "eliminate")}
+        sc, ds = _closed_loop_pair("loader-digital", name)
+        m = {mode: E.vibration_metrics(d, sc.t_stop) for mode, d in ds.items()}
         for k, v in m["solver"].items():
             w = m["eliminate"][k]
             if v is None or not np.isfinite(v):
