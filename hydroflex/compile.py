@@ -925,13 +925,21 @@ class _Compiler:
                              + "".join(f"\n    {e}" for e in eliminated))
         self.log.append(self.block_report)
         vec = lambda xs: ca.vertcat(*xs) if xs else ca.SX(0, 1)
+        # common subexpressions (sin(phi) built by several components, the same product in
+        # two equations) shared once over everything: exact, and 13-19 % fewer instructions
+        # in every generated function (measured on the loaders)
+        parts = [vec(ode), vec(alg), vec(exprs), vec(out_exprs)]
+        sizes = np.cumsum([0] + [q.numel() for q in parts])
+        shared = ca.cse(ca.vertcat(*parts)) if sizes[-1] else ca.SX(0, 1)
+        ode_e, alg_e, var_e, out_e = (shared[int(a):int(b)] if b > a else ca.SX(0, 1)
+                                      for a, b in zip(sizes[:-1], sizes[1:]))
         return CompiledModel(
             name=flat.name, t=time, x=vec(state_syms), z=vec(z_syms),
             u=vec([fv.sym for fv in flat.inputs]), p=vec([fv.sym for fv in flat.params]),
-            ode=vec(ode), alg=vec(alg), states=[self.V[j] for j in self.states],
+            ode=ode_e, alg=alg_e, states=[self.V[j] for j in self.states],
             algebraics=z_info, inputs=list(flat.inputs), params=list(flat.params),
-            variables=results, var_exprs=vec(exprs),
-            outputs=[(n, u, d) for n, _, u, d in flat.outputs], out_exprs=vec(out_exprs),
+            variables=results, var_exprs=var_e,
+            outputs=[(n, u, d) for n, _, u, d in flat.outputs], out_exprs=out_e,
             residual_eqs=alg_eqs, log=self.log,
             description=getattr(self.system, "description", ""),
             default_experiment=dict(getattr(self.system, "default_experiment", {})))

@@ -66,7 +66,9 @@ class VectorFunction:
                 self._map[n] = self.f.map(n)
             return [np.asarray(r).reshape(self.f.size1_out(i), n)
                     for i, r in enumerate(self._map[n](*args))]
-        w = {}
+        # one preallocated row per slot of CasADi's work vector (it already reuses slots), so
+        # each instruction is one numpy call writing in place: no array allocated per step
+        W = np.empty((max(self.f.sz_w(), 1), n))
         outs = [np.zeros((self.f.size1_out(i) * self.f.size2_out(i), n))
                 for i in range(self.f.n_out())]
         rows = [self.f.sparsity_out(i).row() for i in range(self.f.n_out())]
@@ -74,15 +76,23 @@ class VectorFunction:
             for ins in self.program:
                 kind = ins[0]
                 if kind == "const":
-                    w[ins[1]] = np.full(n, ins[2])
+                    W[ins[1]].fill(ins[2])
                 elif kind == "in":
                     i, nz = ins[2]
-                    w[ins[1]] = np.broadcast_to(np.asarray(args[i], float)[nz], (n,))
+                    W[ins[1]] = np.asarray(args[i], float)[nz]
                 elif kind == "u":
-                    w[ins[1]] = ins[2](w[ins[3]])
+                    fn = ins[2]
+                    if isinstance(fn, np.ufunc):
+                        fn(W[ins[3]], out=W[ins[1]])
+                    else:
+                        W[ins[1]] = fn(W[ins[3]])
                 elif kind == "b":
-                    w[ins[1]] = ins[2](w[ins[3]], w[ins[4]])
+                    fn = ins[2]
+                    if isinstance(fn, np.ufunc):
+                        fn(W[ins[3]], W[ins[4]], out=W[ins[1]])
+                    else:
+                        W[ins[1]] = fn(W[ins[3]], W[ins[4]])
                 else:
                     (i, nz), src = ins[1], ins[2]
-                    outs[i][rows[i][nz]] = w[src]
+                    outs[i][rows[i][nz]] = W[src]
         return outs

@@ -267,11 +267,87 @@ def case_tuning(quick=False):
     return out
 
 
+def case_linear_blocks(quick=False):
+    """The two compile paths side by side (issue 15): ``linear_blocks="eliminate"`` (the large
+    linear blocks solved in generated code) against ``"solver"`` (left to IDAS). Per path:
+    compile time and the algebraic unknowns the solver sees (both loaders); the loaders under
+    their controllers, lift-tilt 10 s, whole call warm (best of 3), with the integrator's
+    share; the loader-digital FMU (FMI 2.0) 10 s under fmpy, CS at a 20 ms communication step
+    and ME; the GBE cantilever n = 40, 2 s (and the cost exponent from n = 10 to 40); the rig's
+    simulate() against the hand-written CasADi CVODES integrator. ``quick``: no FMUs, GBE up to
+    n = 20, one repetition."""
+    import hydroflex
+    from hydroflex import experiments as E
+    from hydroflex.components import planar as pl
+    from hydroflex.components.beam import GBEBeam
+    from hydroflex.fmi import crosscheck
+    from hydroflex.model_cache import compiled_model
+    from hydroflex.simulate import simulate
+    from . import references as ref
+    modes = ("solver", "eliminate")
+    repeat = 1 if quick else 3
+    out = {"case": "linear_blocks"}
+    for machine in E.MACHINES:
+        for mode in modes:
+            t0 = time.perf_counter()
+            model = hydroflex.compile_model(hydroflex.load_model(machine), linear_blocks=mode)
+            out[f"{machine}.{mode}.compile_s"] = time.perf_counter() - t0
+            out[f"{machine}.{mode}.states"] = len(model.states)
+            out[f"{machine}.{mode}.algebraics"] = len(model.algebraics)
+            E.run_scenario(machine, "lift-tilt", True, linear_blocks=mode)     # warm-up, build
+            runs = [E.run_scenario(machine, "lift-tilt", True, linear_blocks=mode)
+                    for _ in range(repeat)]
+            best = min(runs, key=lambda d: d.attrs["wall_time_total"])
+            out[f"{machine}.{mode}.lift-tilt.wall_s"] = best.attrs["wall_time_total"]
+            out[f"{machine}.{mode}.lift-tilt.integrator_s"] = best.attrs["wall_time"]
+            out[f"{machine}.{mode}.lift-tilt.real_time_factor"] = (best.attrs["t_end"]
+                                                                  / best.attrs["wall_time_total"])
+            out[f"{machine}.{mode}.lift-tilt.engine"] = best.attrs["engine"]
+        out[f"{machine}.lift-tilt.speedup"] = (out[f"{machine}.solver.lift-tilt.wall_s"]
+                                               / out[f"{machine}.eliminate.lift-tilt.wall_s"])
+    if not quick:
+        for mode in modes:
+            x = crosscheck(compiled_model("loader-digital", mode), fmi_versions=("2.0",),
+                           cs_step=0.02, dt=0.02, t_end=10.0)["results"]["2.0"]
+            out[f"loader-digital.{mode}.fmu.export_s"] = x["export_time"]
+            for kind in ("me", "cs"):
+                out[f"loader-digital.{mode}.fmu.{kind}_s"] = x[kind]["wall_time"]
+                out[f"loader-digital.{mode}.fmu.{kind}_real_time_factor"] = 10.0 / x[kind]["wall_time"]
+                out[f"loader-digital.{mode}.fmu.{kind}_max_deviation"] = x[kind]["max_deviation"]
+    ns = (10, 20) if quick else (10, 20, 40)
+    for mode in modes:
+        cost = {}
+        for n in ns:
+            s = hydroflex.System(f"cantilever{n}")
+            s.add(ground=pl.Fixed(), beam=GBEBeam(n=n, L=1.5, M=50.0, curvature_correction=True),
+                  tip=pl.PointMass(m=100.0, guess={"x": 1.5}))
+            s.connect(s.ground.frame, s.beam.frame_a)
+            s.connect(s.beam.frame_b, s.tip.frame)
+            t0 = time.perf_counter()
+            model = hydroflex.compile_model(s, linear_blocks=mode)
+            out[f"gbe.n{n}.{mode}.compile_s"] = time.perf_counter() - t0
+            out[f"gbe.n{n}.{mode}.algebraics"] = len(model.algebraics)
+            cost[n] = _median_time(lambda: simulate(model, 2.0, 1e-3, variables="outputs"),
+                                   repeat)
+            out[f"gbe.n{n}.{mode}.simulate_2s_s"] = cost[n]
+        out[f"gbe.{mode}.cost_exponent"] = float(np.log(cost[ns[-1]] / cost[ns[0]])
+                                                 / np.log(ns[-1] / ns[0]))
+    F, scale = ref.rig_casadi_integrator(rtol=1e-6, atol=1e-6)
+    x0 = np.array(ref.RIG_START) / scale
+    hand = _median_time(lambda: F(x0=x0), 3 if quick else 11)
+    for mode in modes:
+        rig = hydroflex.compile_model(hydroflex.load_model("rig"), linear_blocks=mode)
+        t = _median_time(lambda: simulate(rig, 10.0, 1e-3, rtol=1e-6, atol=1e-6),
+                         3 if quick else 11)
+        out[f"rig.{mode}.simulate_over_casadi_hand"] = t / hand
+    return out
+
+
 CASES = {"rig": case_rig,
          "loader-prop": lambda quick=False: case_loader("loader-prop", quick),
          "loader-digital": lambda quick=False: case_loader("loader-digital", quick),
          "closed_loop": case_closed_loop, "gbe_scaling": case_gbe_scaling, "fmu": case_fmu,
-         "sweep": case_sweep, "tuning": case_tuning}
+         "sweep": case_sweep, "tuning": case_tuning, "linear_blocks": case_linear_blocks}
 
 
 def machine():
