@@ -67,8 +67,10 @@ EI_THESIS = K_THESIS * 1.5 / 10      # N.m^2
 CORRECTION = 1.0 / 24.0
 COMPILE_OPTIONS: dict = {}
 """Compiler options for models with a GBEBeam: none any more.  The chain's accelerations and
-constraint forces form one linear block of about 10*n unknowns, which the compiler now leaves
-to IDAS (n = 10 compiles in under a second)."""
+constraint forces form one linear block of about 10*n unknowns, which ``compile_model``
+solves by a sparse LU in the generated code (the cantilever alone becomes an ODE); pass
+``linear_blocks="solver"`` to leave it to IDAS, which scales better for a long chain alone
+(``hydroflex bench --case linear_blocks``)."""
 
 
 class BendingJoint(Component):

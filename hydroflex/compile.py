@@ -12,7 +12,10 @@ Stages (each logged in ``CompiledModel.log``):
 5. states       static state selection (dummy derivatives): a matroid-greedy choice of states,
                 preferring variables with user-given start values and the model's own states
 6. BLT/tearing  block-lower-triangular ordering; scalar and small linear blocks are solved
-                explicitly, the rest stays as implicit algebraic equations for IDAS
+                explicitly; a large linear block (a multibody chain's accelerations and
+                constraint forces) is solved by a sparse LU in the generated code
+                (``linear_blocks="eliminate"``, :mod:`hydroflex.eliminate`) or left to IDAS
+                (``"solver"``); nonlinear blocks are torn, their residuals stay implicit
 
 The result, :class:`CompiledModel`, is ``der(x) = ode(t,x,z,u,p)``, ``0 = alg(t,x,z,u,p)``
 with every original variable available as an expression of ``(t, x, z, u, p)``.
