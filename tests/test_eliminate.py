@@ -243,3 +243,37 @@ def test_loader_digital_scenario_metrics_both_paths_within_one_percent():
                 assert w is None or not np.isfinite(w), (name, k)
                 continue
             assert abs(w - v) <= 0.01 * abs(v) + 1e-12, (name, k, v, w)
+
+
+def _linearized_pair(build_or_name, **kw):
+    from hydroflex.linearize import linearize
+    from hydroflex.model_cache import compiled_model
+    models = {mode: (compiled_model(build_or_name, mode) if isinstance(build_or_name, str)
+                     else hf.compile_model(build_or_name, linear_blocks=mode))
+              for mode in ("solver", "eliminate")}
+    assert [v.path for v in models["solver"].states] == [v.path for v in models["eliminate"].states]
+    return {mode: linearize(m, **kw) for mode, m in models.items()}
+
+
+def test_four_bar_linearization_is_the_same_on_both_paths():
+    """The implicit-function elimination of the solver path's algebraics (linearize) and the
+    symbolic one give the same A, B, C, D: exact algebra on the same point, to rounding."""
+    s = _fourbar(hf.System("fourbar_lin"))
+    ss = _linearized_pair(s, x0=np.array([v.start for v in hf.compile_model(s).states]))
+    for M in "ABCD":
+        a, b = getattr(ss["solver"], M), getattr(ss["eliminate"], M)
+        assert a.shape == b.shape, M
+        if a.size == 0:                     # no inputs: B and D are empty
+            continue
+        assert np.allclose(a, b, rtol=1e-9, atol=1e-9 * max(np.abs(a).max(), 1.0)), M
+    assert np.abs(ss["solver"].A).max() > 1.0          # not a trivial system
+
+
+@pytest.mark.slow
+def test_loader_prop_modes_are_the_same_on_both_paths():
+    """At the static equilibrium: the same A (every state), so the same modes."""
+    ss = _linearized_pair("loader-prop")
+    a, b = ss["solver"].A, ss["eliminate"].A
+    assert np.max(np.abs(a - b)) <= 1e-7 * np.abs(a).max()
+    ea, eb = (np.sort_complex(np.linalg.eigvals(M)) for M in (a, b))
+    assert np.max(np.abs(ea - eb) / np.maximum(np.abs(ea), 1.0)) < 1e-6
