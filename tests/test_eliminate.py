@@ -277,3 +277,13 @@ def test_loader_prop_modes_are_the_same_on_both_paths():
     assert np.max(np.abs(a - b)) <= 1e-7 * np.abs(a).max()
     ea, eb = (np.sort_complex(np.linalg.eigvals(M)) for M in (a, b))
     assert np.max(np.abs(ea - eb) / np.maximum(np.abs(ea), 1.0)) < 1e-6
+
+
+def test_model_cache_keys_on_linear_blocks():
+    from hydroflex import model_cache
+    assert model_cache.cache_path("rig", "solver") != model_cache.cache_path("rig", "eliminate")
+    a, b = model_cache.compiled_model("rig", "solver"), model_cache.compiled_model("rig")
+    assert a is not b and b is model_cache.compiled_model("rig", "eliminate")
+    assert a.stats["key"][-1] == "solver" and b.stats["key"][-1] == "eliminate"
+    with pytest.raises(hf.ModelError, match="linear_blocks"):
+        model_cache.compiled_model("rig", "dense")
