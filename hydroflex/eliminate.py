@@ -18,6 +18,11 @@ the numeric matrix at the start values:
 
 The SX graph shares subexpressions, so the cost of the solution is the number of elimination
 operations (the fill), not the size of a formula tree.
+
+The pivot order is fixed at compile time: a mechanism driven far from the configuration of
+its start values could make a chosen pivot small (``hydroflex describe`` prints the smallest
+pivot ratio at the start values).  The solver path (``linear_blocks="solver"``) has no such
+limit; the tests compare the two on every shipped model.
 """
 from __future__ import annotations
 
@@ -73,7 +78,9 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
         cols[c].add(r)
     nnz0 = sum(len(r) for r in rows_sym)
     rhs = [b[i] for i in range(n)]
-    const = (lambda i, j: bool(const_mask[i, j])) if const_mask is not None else (lambda i, j: False)
+    # entries that depend on parameters only (an updated entry no longer counts as one)
+    constant = {(r, c) for r, c in zip(r_idx, c_idx)
+                if const_mask is not None and const_mask[r, c]}
     active_rows = set(range(n))
     order: list[tuple[int, int]] = []
     fill = ops = 0
@@ -93,7 +100,7 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
                 a = abs(rows_num[i][j])
                 if a < threshold * colmax or a == 0.0:
                     continue
-                cost = ((len(rows_sym[i]) - 1) * (cj - 1), not const(i, j), -a / colmax)
+                cost = ((len(rows_sym[i]) - 1) * (cj - 1), (i, j) not in constant, -a / colmax)
                 if best is None or cost < best[0]:
                     best = (cost, i, j, a / colmax)
         if best is None:
@@ -115,6 +122,7 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
             f_n = rows_num[k].pop(j) / piv_n
             ops += 1
             for c, e in prow_s.items():
+                constant.discard((k, c))
                 if c in rows_sym[k]:
                     rows_sym[k][c] = rows_sym[k][c] - f_s * e
                     rows_num[k][c] = rows_num[k][c] - f_n * prow_n[c]

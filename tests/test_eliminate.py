@@ -271,13 +271,22 @@ def test_four_bar_linearization_is_the_same_on_both_paths():
 
 @pytest.mark.slow
 def test_loader_prop_modes_are_the_same_on_both_paths():
-    """At the static equilibrium: the same A (every state), so the same modes."""
-    ss = _linearized_pair("loader-prop")
+    """At the same point (the solver path's static equilibrium): the same A, row by row to
+    rounding of the row's scale (the rows mix 1 with bulk-modulus terms of 2e9), so the
+    same modes."""
+    from hydroflex.linearize import operating_point
+    from hydroflex.model_cache import compiled_model
+    from hydroflex.linearize import linearize
+    old, new = (compiled_model("loader-prop", mode) for mode in ("solver", "eliminate"))
+    x0, z0 = operating_point(old)
+    z_of = dict(zip((v.path for v in old.algebraics), z0))
+    ss = {"solver": linearize(old, x0=x0, z0=z0),
+          "eliminate": linearize(new, x0=x0, z0=np.array([z_of[v.path] for v in new.algebraics]))}
     a, b = ss["solver"].A, ss["eliminate"].A
-    assert np.max(np.abs(a - b)) <= 1e-7 * np.abs(a).max()
+    row = np.maximum(np.abs(a).max(axis=1, keepdims=True), 1e-300)
+    assert np.max(np.abs(a - b) / row) <= 1e-8
     ea, eb = (np.sort_complex(np.linalg.eigvals(M)) for M in (a, b))
     assert np.max(np.abs(ea - eb) / np.maximum(np.abs(ea), 1.0)) < 1e-6
-
 
 def test_model_cache_keys_on_linear_blocks():
     from hydroflex import model_cache
