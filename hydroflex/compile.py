@@ -501,7 +501,9 @@ class _Compiler:
         if len(vs) == 2 and abs(abs(cv[0]) - abs(cv[1])) > 1e-14 * abs(cv[0]):
             return None
         rest = ca.substitute(r, ca.vertcat(*vs), ca.DM.zeros(len(vs)))
-        inputs = {fv.sym.name() for fv in self.flat.inputs}
+        if "_input_names" not in self.__dict__:         # the same set for every equation
+            self._input_names = {fv.sym.name() for fv in self.flat.inputs}
+        inputs = self._input_names
         if ca.depends_on(rest, time) or any(s.name() in inputs for s in ca.symvar(rest)):
             return None
         # choose which variable to eliminate: never a differentiated one or a derivative
