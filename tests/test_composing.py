@@ -261,7 +261,10 @@ def test_steady_start_far_from_the_guess_where_the_guess_chose_warns():
     # family's point nearest the default guess (atmospheric): the arm on its end stop
     from hydroflex.initialize import initial_point
     from hydroflex.machines import examples as ex
-    m = compile_model(ex.two_link_arm())
+    # on the solver path: on the eliminated system the plain Newton solve stops on the end
+    # stop at a scaled residual of 1e-5 (the stop's stiff force through the LU) and raises
+    # instead of landing, so the warning would not be reached
+    m = compile_model(ex.two_link_arm(), linear_blocks="solver")
     with pytest.warns(hf.InitializationWarning,
                       match=r"joint1\.phi_rel = .*far from the guess 0\.5 rad; the equations "
                             r"leave cyl\.cyl\.p_a free"):
