@@ -69,7 +69,7 @@ def cmd_models(args):
 
 def cmd_describe(args):
     from .model_cache import compiled_model
-    print(compiled_model(args.model).summary())
+    print(compiled_model(args.model, args.linear_blocks).summary())
 
 
 def cmd_simulate(args):
@@ -84,8 +84,10 @@ def cmd_simulate(args):
     params = parse_assignments(args.set)
     inputs = _read_inputs(args.input) if args.input else None
     ds = simulate(args.model, args.t_end, args.dt, solver=args.solver, params=params, inputs=inputs,
-                  init=args.init, rtol=args.rtol, atol=args.atol)
-    out = write(ds, args.out)
+                  init=args.init, rtol=args.rtol, atol=args.atol, linear_blocks=args.linear_blocks)
+    # the declared outputs unless every variable is asked for (a loader has about a thousand;
+    # a model without declared outputs writes everything)
+    out = write(ds, args.out, everything=args.variables == "all")
     print(f"{args.model}: simulated {float(ds.time[-1]):g} s in {ds.attrs['wall_time']:.3f} s "
           f"({args.solver if args.solver != 'auto' else ds.attrs['solver']}); wrote {out}")
 
@@ -101,7 +103,8 @@ def _simulate_scenario(args):
         raise ModelError("--scenario sets the inputs and the horizon; drop --input/--t-end/--dt")
     check_output(args.out, "--out", suffixes=RESULT_SUFFIXES)
     ds = run_scenario(args.model, args.scenario, (args.damping or "on") == "on", args.shaping,
-                      params=parse_assignments(args.set) or None)
+                      params=parse_assignments(args.set) or None,
+                      linear_blocks=args.linear_blocks)
     out = write(ds, args.out)
     print(f"{args.model} {args.scenario} (damping {args.damping or 'on'}"
           f"{', command shaping' if args.shaping else ''}): {float(ds.time[-1]):g} s in "
@@ -267,11 +270,26 @@ def join_negative_numbers(argv):
     return out
 
 
+LINEAR_BLOCKS_HELP = ("large linear blocks (multibody accelerations and forces): solved in the "
+                      "generated code (eliminate, default) or left to the solver (solver)")
+
+
 def _one_line_warning(message, category, filename, lineno, line=None):
     return f"hydroflex: {category.__name__}: {' '.join(str(message).split())}\n"
 
 
-def build_parser():
+CORE_COMMANDS = ("models", "describe", "simulate", "draw", "demo", "bench")
+"""Subcommands defined here; the others (export, crosscheck, sweep, ...) are registered by
+their modules, imported only when one of them (or the full help) is asked for."""
+
+
+def first_command(argv):
+    """The subcommand of a command line (its first word that is not an option), or None."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(command=None):
+    """The argument parser; ``command``: the subcommand asked for (None: all of them)."""
     ap = argparse.ArgumentParser(prog="hydroflex", description=__doc__,
                                  epilog="--quiet (anywhere on the line) silences progress and "
                                         "notices; they show only on a terminal anyway")
@@ -280,6 +298,8 @@ def build_parser():
     sub.add_parser("models", help="list the shipped models").set_defaults(func=cmd_models)
     d = sub.add_parser("describe", help="compile a model and print its structure")
     d.add_argument("model")
+    d.add_argument("--linear-blocks", default="eliminate", choices=["eliminate", "solver"],
+                   help=LINEAR_BLOCKS_HELP)
     d.set_defaults(func=cmd_describe)
     s = sub.add_parser("simulate", help="simulate a shipped model and write CSV or netCDF")
     s.add_argument("model")
@@ -292,12 +312,17 @@ def build_parser():
                    help="initialisation (default: the model's own; the loaders start at rest)")
     s.add_argument("--rtol", type=float, default=1e-6)
     s.add_argument("--atol", type=float, default=1e-6)
-    s.add_argument("--out", required=True, help="result file (.csv outputs, .nc everything)")
+    s.add_argument("--out", required=True, help="result file (.csv or .nc)")
+    s.add_argument("--variables", choices=["outputs", "all"], default="outputs",
+                   help="what the file holds: the declared outputs (default), or every "
+                        "variable of the model (a loader: about a thousand)")
     s.add_argument("--scenario", help="a thesis experiment on a loader under its controller "
                                       "(lift-tilt, lower-tilt, added-mass, impulse, lift, lower)")
     s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
                                                             "default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
+    s.add_argument("--linear-blocks", default="eliminate", choices=["eliminate", "solver"],
+                   help=LINEAR_BLOCKS_HELP)
     s.set_defaults(func=cmd_simulate)
     w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")
     w.add_argument("model")
@@ -313,9 +338,10 @@ def build_parser():
     b.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     b.add_argument("--case", action="append", help="run only this case (repeatable)")
     b.set_defaults(func=cmd_bench)
-    from .fmi.cli import register_cli as register_fmi
-    register_fmi(sub)
-    register_sweep(sub)
+    if command not in CORE_COMMANDS:     # their modules take a while to import
+        from .fmi.cli import register_cli as register_fmi
+        register_fmi(sub)
+        register_sweep(sub)
     return ap
 
 
@@ -331,7 +357,7 @@ def main(argv=None):
     format_warning = warnings.formatwarning
     warnings.formatwarning = _one_line_warning      # a warning is one line, as an error is
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(first_command(argv)).parse_args(argv)
         args.func(args)
     except (ModelError, ValueError) as err:
         print(f"hydroflex: error: {err}", file=sys.stderr)

@@ -12,7 +12,10 @@ Stages (each logged in ``CompiledModel.log``):
 5. states       static state selection (dummy derivatives): a matroid-greedy choice of states,
                 preferring variables with user-given start values and the model's own states
 6. BLT/tearing  block-lower-triangular ordering; scalar and small linear blocks are solved
-                explicitly, the rest stays as implicit algebraic equations for IDAS
+                explicitly; a large linear block (a multibody chain's accelerations and
+                constraint forces) is solved by a sparse LU in the generated code
+                (``linear_blocks="eliminate"``, :mod:`hydroflex.eliminate`) or left to IDAS
+                (``"solver"``); nonlinear blocks are torn, their residuals stay implicit
 
 The result, :class:`CompiledModel`, is ``der(x) = ode(t,x,z,u,p)``, ``0 = alg(t,x,z,u,p)``
 with every original variable available as an expression of ``(t, x, z, u, p)``.
@@ -31,8 +34,9 @@ import numpy as np
 
 from . import graph
 from .core import Component, ModelError, PortInstance, VarInstance, derivative_name, time
+from .eliminate import EliminationError, sparse_lu_solve
 from .progress import stage
-from .units import derivative_unit
+from .units import derivative_unit, format_value, is_angle
 
 DEFAULT_NOMINALS = {"Pa": 1e6, "m^3/s": 1e-4, "m^3": 1e-4, "N": 1e3, "m": 0.1, "m/s": 0.1,
                     "rad": 1.0, "rad/s": 1.0, "N.m": 1e3}
@@ -261,6 +265,7 @@ class CompiledModel:
     stats: dict = field(default_factory=dict)
     description: str = ""
     default_experiment: dict = field(default_factory=dict)
+    steady_hints: list = field(default_factory=list)   # [(held path, (decided paths))]
     cache: dict = field(default_factory=dict, repr=False)
 
     def sync(self) -> "CompiledModel":
@@ -329,16 +334,32 @@ class CompiledModel:
                  f"{len(self.params)} parameters, {len(self.inputs)} inputs, "
                  f"{len(self.outputs)} outputs; compiled in {self.stats.get('seconds', 0):.3f} s"]
         section = lambda title, items: lines.extend([title] + [f"  {s}" for s in items])
-        section("states:", [f"{v.path} [{v.unit}] start {v.start:g}" for v in self.states])
+        if "linear_blocks" in self.stats:
+            lines.append(self.stats["linear_blocks"])
+        section("states:", [f"{v.path} [{v.unit}] start {v.start:g}" if not is_angle(v.unit)
+                            else f"{v.path} start {format_value(v.start, v.unit)}"
+                            for v in self.states])
         section("algebraic variables:", [f"{v.path} [{v.unit}]" for v in self.algebraics])
         section("inputs:", [f"{v.path} [{v.unit}]" for v in self.inputs])
-        section("parameters:", [f"{v.path} = {v.start:g} [{v.unit}]  {v.doc}" for v in self.params])
+        section("parameters:", [f"{v.path} = {format_value(v.start, v.unit)}  {v.doc}"
+                                for v in self.params])
         section("outputs:", [f"{n} [{u}]  {d}" for n, u, d in self.outputs])
         section("compilation log:", self.log)
         return "\n".join(lines)
 
     def __str__(self):
         return self.summary()
+
+
+def steady_hints(system: Component) -> list:
+    """The components' :meth:`~hydroflex.core.Component.steady_hints` as dotted paths:
+    [(held path, (paths it decides))], for :func:`hydroflex.initialize.initial_point`."""
+    out = []
+    for comp in system.walk():
+        prefix = f"{comp.path}." if comp.path else ""
+        for held, decided in comp.steady_hints().items():
+            out.append((prefix + held, tuple(prefix + d for d in decided)))
+    return out
 
 
 def start_fingerprint(system: Component) -> tuple:
@@ -349,15 +370,33 @@ def start_fingerprint(system: Component) -> tuple:
                                      for vi in system.declared() if vi.kind != "parameter"))
 
 
-def compile_model(system: Component, *, alias: bool = True, max_linear_block: int = 8) -> CompiledModel:
+LINEAR_BLOCK_MODES = ("eliminate", "solver")
+
+
+def check_linear_blocks(linear_blocks: str) -> str:
+    """``linear_blocks`` if it is one of :data:`LINEAR_BLOCK_MODES` (ModelError otherwise)."""
+    if linear_blocks not in LINEAR_BLOCK_MODES:
+        raise ModelError(f"linear_blocks must be one of {LINEAR_BLOCK_MODES}, not "
+                         f"{linear_blocks!r}")
+    return linear_blocks
+
+
+def compile_model(system: Component, *, alias: bool = True, max_linear_block: int = 8,
+                  linear_blocks: str = "eliminate") -> CompiledModel:
     """Compile ``system``; cached on it and always current.
+
+    ``linear_blocks``: what becomes of a linear block larger than ``max_linear_block`` (the
+    multibody accelerations and constraint forces): ``"eliminate"`` solves it in the generated
+    code by a sparse LU whose pivots are chosen at the start values
+    (:func:`hydroflex.eliminate.sparse_lu_solve`), so the solver never sees it; ``"solver"``
+    leaves its unknowns to IDAS as algebraic variables.
 
     The cache is keyed by the System's structure and start values (:func:`start_fingerprint`):
     after ``add``/``connect``/``set_start(...)`` the next call compiles again.  A parameter
     value changed on the System (``s.o.set(A=...)``, ``s.o.A = ...``) needs no recompilation
     (parameters are CasADi symbols): the cached model takes the new value.
     """
-    key = (alias, max_linear_block)
+    key = (alias, max_linear_block, check_linear_blocks(linear_blocks))
     cached = system.__dict__.get("_compiled")
     if cached is not None and cached.stats.get("key") == key:
         src = cached.cache.get("source")
@@ -366,7 +405,7 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
             return cached
     t0 = _time.perf_counter()
     with stage(f"compiling {system.name}"):
-        model = _Compiler(system, alias, max_linear_block).run()
+        model = _Compiler(system, alias, max_linear_block, linear_blocks).run()
     model.stats.update(seconds=_time.perf_counter() - t0, key=key)
     params = {vi.sym.name(): vi for vi in system.declared() if vi.kind == "parameter"}
     model.cache["source"] = {"system": weakref.ref(system), "starts": start_fingerprint(system),
@@ -376,13 +415,19 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
 
 
 class _Compiler:
-    def __init__(self, system, alias, max_linear_block):
+    def __init__(self, system, alias, max_linear_block, linear_blocks="eliminate"):
         self.system, self.use_alias, self.max_block = system, alias, max_linear_block
+        self.linear_blocks = linear_blocks
+        self.elimination_stats = []
         self.log: list[str] = []
 
     # -- helpers
     def name_map(self):
-        return {fv.sym.name(): fv.path for fv in self.flat.by_sym.values()}
+        # cached: by_sym only grows (index reduction adds derivatives)
+        if getattr(self, "_names", (None, -1))[1] != len(self.flat.by_sym):
+            self._names = ({fv.sym.name(): fv.path for fv in self.flat.by_sym.values()},
+                           len(self.flat.by_sym))
+        return self._names[0]
 
     def describe_vars(self, idx):
         return ", ".join(sorted(self.V[j].path for j in idx))
@@ -401,6 +446,7 @@ class _Compiler:
         self.select_states()
         model = self.blt_and_tear()
         model.stats["equations"] = n_eq0
+        model.stats["linear_blocks"] = self.block_report
         return model
 
     # -- 2. alias elimination
@@ -411,6 +457,7 @@ class _Compiler:
         unknown = {fv.sym.name() for fv in flat.vars}
         keep = []
         n_alias = 0
+        users: dict[str, set[str]] = {}
         for eq in flat.eqs:
             r = eq.res
             if self.aliases:
@@ -424,11 +471,17 @@ class _Compiler:
                 keep.append(Equation(r, eq.origin, eq.text, eq.level))
                 continue
             v, expr = target
-            # re-express earlier aliases that pointed at v
-            for k, e in list(self.aliases.items()):
-                if ca.depends_on(e, v):
-                    self.aliases[k] = ca.substitute(e, v, expr)
+            # re-express earlier aliases that pointed at v (users: symbol -> the aliases
+            # whose expression contains it, so this is not a scan over all aliases)
+            expr_syms = [s.name() for s in ca.symvar(expr)]
+            for k in users.pop(v.name(), ()):
+                if k in self.aliases:
+                    self.aliases[k] = ca.substitute(self.aliases[k], v, expr)
+                    for n in expr_syms:
+                        users.setdefault(n, set()).add(k)
             self.aliases[v.name()] = expr
+            for n in expr_syms:
+                users.setdefault(n, set()).add(v.name())
             unknown.discard(v.name())
             n_alias += 1
         # substitute all aliases into the kept equations in one pass
@@ -463,7 +516,9 @@ class _Compiler:
         if len(vs) == 2 and abs(abs(cv[0]) - abs(cv[1])) > 1e-14 * abs(cv[0]):
             return None
         rest = ca.substitute(r, ca.vertcat(*vs), ca.DM.zeros(len(vs)))
-        inputs = {fv.sym.name() for fv in self.flat.inputs}
+        if "_input_names" not in self.__dict__:         # the same set for every equation
+            self._input_names = {fv.sym.name() for fv in self.flat.inputs}
+        inputs = self._input_names
         if ca.depends_on(rest, time) or any(s.name() in inputs for s in ca.symvar(rest)):
             return None
         # choose which variable to eliminate: never a differentiated one or a derivative
@@ -736,6 +791,28 @@ class _Compiler:
             x[i] = acc / A[i][i]
         return ca.vertcat(*x)
 
+    def eliminate_block(self, J, res, v, bcols, eliminated):
+        """The solution of the large linear block ``res(v) = J v + r0 = 0`` as expressions
+        (sparse LU, :func:`~hydroflex.eliminate.sparse_lu_solve`), or None where it is singular
+        at the start values (then the solver keeps it)."""
+        r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
+        Jn = np.array(self.start_value(J), dtype=float)
+        unknown = {fv.sym.name() for fv in self.V} | {fv.sym.name() for fv in self.flat.inputs}
+        const = np.zeros(J.shape, dtype=bool)
+        rr, cc = J.sparsity().get_triplet()
+        for r, c, e in zip(rr, cc, J.nonzeros()):
+            const[r, c] = not ca.depends_on(e, time) and \
+                not any(s.name() in unknown for s in ca.symvar(e))
+        first = self.V[bcols[0]].path
+        try:
+            sol, st = sparse_lu_solve(J, -r0, Jn, const_mask=const)
+        except EliminationError as err:
+            eliminated.append(f"kept for the solver (block with {first}): {err}")
+            return None
+        eliminated.append(f"eliminated (block with {first}): {st.describe()}")
+        self.elimination_stats.append(st)
+        return sol
+
     @staticmethod
     def tear(res, syms):
         """Solve what can be solved explicitly inside an implicit block.
@@ -781,6 +858,7 @@ class _Compiler:
         z_syms, z_info, alg, alg_eqs = [], [], [], []
         n_explicit = n_linear_blocks = 0
         sizes = []
+        eliminated: list[str] = []
 
         def resolve(expr):
             syms = [s for s in ca.symvar(expr) if s.name() in defs]
@@ -803,6 +881,11 @@ class _Compiler:
                     defs[self.V[j].sym.name()] = sol[k]
                 n_explicit += len(brows)
                 n_linear_blocks += len(brows) > 1
+            elif linear and self.linear_blocks == "eliminate" and \
+                    (sol := self.eliminate_block(J, res, v, bcols, eliminated)) is not None:
+                for k, j in enumerate(bcols):
+                    defs[self.V[j].sym.name()] = sol[k]
+                n_explicit += len(brows)
             elif linear:
                 # a large linear block (a multibody chain's accelerations and constraint
                 # forces): symbolic elimination would grow the expressions without bound, so
@@ -855,14 +938,29 @@ class _Compiler:
         self.log.append(f"BLT: {len(blocks)} blocks (largest {max(sizes, default=0)}); "
                         f"{n_explicit} variables solved explicitly ({n_linear_blocks} linear "
                         f"systems), {len(z_syms)} left implicit")
+        big = [n for n in sizes if n > self.max_block]
+        self.block_report = (f"linear blocks ({self.linear_blocks}): blocks larger than "
+                             f"{self.max_block} before: {sorted(big, reverse=True)}; after: "
+                             f"the solver sees {len(z_syms)} algebraic unknowns"
+                             + "".join(f"\n    {e}" for e in eliminated))
+        self.log.append(self.block_report)
         vec = lambda xs: ca.vertcat(*xs) if xs else ca.SX(0, 1)
+        # common subexpressions (sin(phi) built by several components, the same product in
+        # two equations) shared once over everything: exact, and 13-19 % fewer instructions
+        # in every generated function (measured on the loaders)
+        parts = [vec(ode), vec(alg), vec(exprs), vec(out_exprs)]
+        sizes = np.cumsum([0] + [q.numel() for q in parts])
+        shared = ca.cse(ca.vertcat(*parts)) if sizes[-1] else ca.SX(0, 1)
+        ode_e, alg_e, var_e, out_e = (shared[int(a):int(b)] if b > a else ca.SX(0, 1)
+                                      for a, b in zip(sizes[:-1], sizes[1:]))
         return CompiledModel(
             name=flat.name, t=time, x=vec(state_syms), z=vec(z_syms),
             u=vec([fv.sym for fv in flat.inputs]), p=vec([fv.sym for fv in flat.params]),
-            ode=vec(ode), alg=vec(alg), states=[self.V[j] for j in self.states],
+            ode=ode_e, alg=alg_e, states=[self.V[j] for j in self.states],
             algebraics=z_info, inputs=list(flat.inputs), params=list(flat.params),
-            variables=results, var_exprs=vec(exprs),
-            outputs=[(n, u, d) for n, _, u, d in flat.outputs], out_exprs=vec(out_exprs),
+            variables=results, var_exprs=var_e,
+            outputs=[(n, u, d) for n, _, u, d in flat.outputs], out_exprs=out_e,
             residual_eqs=alg_eqs, log=self.log,
             description=getattr(self.system, "description", ""),
-            default_experiment=dict(getattr(self.system, "default_experiment", {})))
+            default_experiment=dict(getattr(self.system, "default_experiment", {})),
+            steady_hints=steady_hints(self.system))

@@ -8,6 +8,17 @@ compiling.  Entries are written to a temporary file and renamed (a crash never l
 file); an entry that cannot be read (truncated, another CasADi) is ignored and rebuilt.
 ``HYDROFLEX_MODEL_CACHE=0`` turns the disk cache off.
 
+Pruning: every source change (an edit, an upgrade of hydroflex or CasADi) gives each model a
+new entry (about 1.2 MB for a loader).  After writing one, :func:`prune` deletes the entries
+of other versions: per model it keeps the current entry and the newest ``KEEP - 1`` others
+(``HYDROFLEX_MODEL_CACHE_KEEP``, default 3 in all: switching between two branches does not
+compile each time) that are younger than ``MAX_AGE_DAYS`` (30).
+
+The entry also carries the model's own initial point at its default parameters and inputs
+(the loaders' static equilibrium, solved once at compile time): a run from the cache with
+those values starts without solving it (and without importing scipy).  A start that warns or
+fails is not stored, so such a run solves and warns as ever.
+
 A model's parameters stay CasADi parameters, so one compiled model serves every parameter
 set (``simulate("loader-prop", params={...})``).  To change its structure or start values,
 build the System (``load_model(name)``) and compile that.
@@ -25,14 +36,22 @@ from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from .atomic import atomic_write
 from .cachedir import cache_dir
-from .compile import CompiledModel, compile_model
+from .compile import CompiledModel, check_linear_blocks, compile_model
 from .core import Component, ModelError
+from .initialize import initial_point
 from .models import MODELS, load_model
 
-__all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory"]
+__all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory", "prune", "KEEP",
+           "MAX_AGE_DAYS"]
+
+KEEP = 3
+"""Entries kept per model across source versions, the current one included."""
+MAX_AGE_DAYS = 30.0
+"""Entries of other versions older than this are deleted."""
 
 _MEMORY: dict[str, CompiledModel] = {}
 _SOURCE_HASH: list[str] = []
@@ -60,20 +79,21 @@ def source_hash() -> str:
     return _SOURCE_HASH[0]
 
 
-def cache_path(name: str) -> Path:
-    """The disk cache entry of the shipped model ``name``."""
-    return cache_dir() / "models" / f"{name}-{source_hash()[:24]}.pkl"
+def cache_path(name: str, linear_blocks: str = "eliminate") -> Path:
+    """The disk cache entry of the shipped model ``name`` compiled with ``linear_blocks``."""
+    return cache_dir() / "models" / f"{name}-{linear_blocks}-{source_hash()[:24]}.pkl"
 
 
 def _disk_enabled() -> bool:
     return os.environ.get("HYDROFLEX_MODEL_CACHE", "1") not in ("0", "off", "no", "")
 
 
-def _read(path: Path, name: str) -> CompiledModel | None:
+def _read(path: Path, name: str, linear_blocks: str) -> CompiledModel | None:
     try:
         with open(path, "rb") as f, ca.global_unpickle_context():
             entry = pickle.load(f)
-        if entry.get("key") != source_hash() or entry.get("name") != name:
+        if entry.get("key") != source_hash() or entry.get("name") != name or \
+                entry.get("linear_blocks") != linear_blocks:
             return None
         model = entry["model"]
         return model if isinstance(model, CompiledModel) else None
@@ -83,11 +103,32 @@ def _read(path: Path, name: str) -> CompiledModel | None:
         return None
 
 
-def _write(path: Path, name: str, model: CompiledModel):
+def own_start(model: CompiledModel) -> dict:
+    """``{"initial_points": memo}`` with the model's own initial point at its default
+    parameters and input start values (what a run with none given asks for), or {} if that
+    start warns or fails (the run then solves it and says so itself)."""
+    u0 = np.array([fv.start for fv in model.inputs], float)
+    memo = model.cache.setdefault("initial_points", {})
+    before = set(memo)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            initial_point(model, model.param_values(), u0, 0.0)
+        except Exception:                   # noqa: BLE001 - the run reports it
+            return {}
+    if caught:                              # forgotten here too: the run warns itself
+        for key in set(memo) - before:
+            memo.pop(key)
+        return {}
+    return {"initial_points": dict(memo)}
+
+
+def _write(path: Path, name: str, linear_blocks: str, model: CompiledModel):
     try:
         with ca.global_pickle_context():
             blob = pickle.dumps({"key": source_hash(), "name": name,
-                                 "model": replace(model, cache={})},
+                                 "linear_blocks": linear_blocks,
+                                 "model": replace(model, cache=own_start(model))},
                                 protocol=pickle.HIGHEST_PROTOCOL)
         with atomic_write(path) as tmp:
             tmp.write_bytes(blob)
@@ -96,35 +137,90 @@ def _write(path: Path, name: str, model: CompiledModel):
                       f"({err}); it is compiled again next time", RuntimeWarning, stacklevel=3)
 
 
-def compiled_model(name: str) -> CompiledModel:
-    """The compiled shipped model ``name``: from this process, from the disk cache, or
+def _keep() -> int:
+    text = os.environ.get("HYDROFLEX_MODEL_CACHE_KEEP", str(KEEP))
+    try:
+        return max(1, int(text))
+    except ValueError:
+        raise ValueError(f"HYDROFLEX_MODEL_CACHE_KEEP={text!r}: expected a whole number of "
+                         "entries to keep per model (at least 1)") from None
+
+
+def prune(keep: int | None = None, max_age_days: float = MAX_AGE_DAYS,
+          now: float | None = None) -> list[Path]:
+    """Delete the disk-cache entries of other source versions; return the deleted paths.
+
+    Per model name: the current version's entry (:func:`cache_path`) stays; of the others the
+    newest ``keep - 1`` (by modification time; ``keep`` defaults to
+    ``HYDROFLEX_MODEL_CACHE_KEEP`` or :data:`KEEP`) stay if younger than ``max_age_days``.
+    Files that are not entries (no ``NAME-HASH.pkl``) are left alone; a file that cannot be
+    deleted (another process, permissions) is skipped."""
+    keep = _keep() if keep is None else max(1, int(keep))
+    folder = cache_dir() / "models"
+    now = _time.time() if now is None else now
+    current = source_hash()[:24]
+    groups: dict[str, list[tuple[float, Path]]] = {}
+    try:
+        entries = list(folder.glob("*-*.pkl"))
+    except OSError:
+        return []
+    for path in entries:
+        name, _, digest = path.stem.rpartition("-")
+        if len(digest) != 24 or digest == current:
+            continue
+        try:
+            groups.setdefault(name, []).append((path.stat().st_mtime, path))
+        except OSError:
+            continue
+    removed = []
+    for name, items in groups.items():
+        items.sort(reverse=True)
+        # the current entry takes one of the ``keep`` places whether or not it exists yet
+        for k, (mtime, path) in enumerate(items):
+            if k < keep - 1 and now - mtime <= max_age_days * 86400:
+                continue
+            try:
+                path.unlink()
+                removed.append(path)
+            except OSError:
+                pass
+    return removed
+
+
+def compiled_model(name: str, linear_blocks: str = "eliminate") -> CompiledModel:
+    """The compiled shipped model ``name`` (``linear_blocks`` as in
+    :func:`~hydroflex.compile.compile_model`): from this process, from the disk cache, or
     compiled now (and stored in both).  ``model.stats["origin"]`` says which."""
-    if name in _MEMORY:
-        return _MEMORY[name]
+    check_linear_blocks(linear_blocks)
+    if (name, linear_blocks) in _MEMORY:
+        return _MEMORY[name, linear_blocks]
     if name not in MODELS:
         load_model(name)                    # the error naming the shipped models
     t0 = _time.perf_counter()
-    model = _read(cache_path(name), name) if _disk_enabled() else None
+    path = cache_path(name, linear_blocks)
+    model = _read(path, name, linear_blocks) if _disk_enabled() else None
     if model is not None:
         model.stats.update(origin="disk cache", load_seconds=_time.perf_counter() - t0)
     else:
-        model = compile_model(load_model(name))
+        model = compile_model(load_model(name), linear_blocks=linear_blocks)
         model.cache.pop("source", None)     # nobody else holds its System
         if _disk_enabled():
-            _write(cache_path(name), name, model)
+            _write(path, name, linear_blocks, model)
+            prune()
         model.stats["origin"] = "compiled"
-    _MEMORY[name] = model
+    _MEMORY[name, linear_blocks] = model
     return model
 
 
-def as_compiled_model(model, who: str) -> CompiledModel:
+def as_compiled_model(model, who: str, linear_blocks: str = "eliminate") -> CompiledModel:
     """The compiled model of a shipped model name (:func:`compiled_model`: compiled once), a
-    System (compiled now) or a CompiledModel (as it is); ModelError naming ``who`` (the
-    function that needs it) for anything else."""
+    System (compiled now, ``linear_blocks`` as in :func:`~hydroflex.compile.compile_model`) or
+    a CompiledModel (as it is); ModelError naming ``who`` (the function that needs it) for
+    anything else."""
     if isinstance(model, str):
-        model = compiled_model(model)
+        model = compiled_model(model, linear_blocks)
     if isinstance(model, Component):
-        model = compile_model(model)
+        model = compile_model(model, linear_blocks=linear_blocks)
     if not isinstance(model, CompiledModel):
         raise ModelError(f"{who} needs a System, a CompiledModel or a shipped model name, not "
                          f"{type(model).__name__}")

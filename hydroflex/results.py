@@ -17,6 +17,7 @@ import xarray as xr
 
 from .atomic import atomic_write
 from .core import ModelError
+from .units import HALF_TURN, is_angle, wrap_angle
 from .vectorized import VectorFunction
 
 RESULT_SUFFIXES = (".csv", ".nc")
@@ -26,6 +27,30 @@ def output_names(ds: xr.Dataset) -> list[str]:
     """The model's declared outputs in a result (all data variables if none are declared)."""
     names = json.loads(ds.attrs.get("outputs", "[]"))
     return names or list(ds.data_vars)
+
+
+def display(ds: xr.Dataset, breaks: bool = True) -> xr.Dataset:
+    """A copy of ``ds`` for showing: every angle (units ``rad`` or ``deg``) wrapped into
+    (-180, 180] and in degrees (``display(ds)["phi"].plot()``); where a wrapped angle jumps
+    by more than half a turn between two samples, ``breaks`` puts a NaN so a plot does not
+    draw the jump.  ``ds`` itself keeps the continuous angles (integrate, differentiate,
+    count turns on it); the copy's angle variables say ``wrapped`` in their attrs."""
+    out = ds.copy()
+    for name, da in ds.data_vars.items():
+        unit = da.attrs.get("units", "")
+        if not is_angle(unit) or not np.issubdtype(da.dtype, np.floating):
+            continue
+        deg = da.values * (180.0 / HALF_TURN[unit])
+        shown = wrap_angle(deg, "deg")
+        if breaks and shown.ndim and "time" in da.dims:
+            axis = da.dims.index("time")
+            jump = np.abs(np.diff(shown, axis=axis)) > 180.0
+            pad = [(0, 0)] * shown.ndim
+            pad[axis] = (1, 0)
+            shown = np.where(np.pad(jump, pad), np.nan, shown)
+        out[name] = da.copy(data=shown)
+        out[name].attrs.update(units="deg", wrapped="(-180, 180] deg, for display")
+    return out
 
 
 def to_csv(ds: xr.Dataset, path, variables=None) -> Path:
@@ -39,10 +64,19 @@ def to_csv(ds: xr.Dataset, path, variables=None) -> Path:
 
 
 def to_netcdf(ds: xr.Dataset, path) -> Path:
-    """netCDF of the whole Dataset."""
+    """netCDF of the whole Dataset.
+
+    Written in the netCDF-3 (64-bit offset) format by xarray's scipy engine, which every
+    netCDF reader opens (``xarray.open_dataset``, netCDF4, ncdump): a loader's thousand
+    variables take about half a second where the HDF5-based netCDF-4 writer took about ten
+    (HDF5 creates each variable slowly).  A Dataset netCDF-3 cannot hold (64-bit integers,
+    strings in data) is written as netCDF-4."""
     path = Path(path)
     with atomic_write(path) as tmp:
-        ds.to_netcdf(tmp)
+        try:
+            ds.to_netcdf(tmp, engine="scipy")
+        except (TypeError, ValueError):
+            ds.to_netcdf(tmp, engine="netcdf4")
     return path
 
 
@@ -54,12 +88,17 @@ def check_format(path) -> Path:
     return path
 
 
-def write(ds: xr.Dataset, path, variables=None) -> Path:
-    """Write ``.csv`` (outputs) or ``.nc`` (everything) by the file's suffix."""
+def write(ds: xr.Dataset, path, variables=None, everything=None) -> Path:
+    """Write ``.csv`` or ``.nc`` by the file's suffix: the listed ``variables``, else the
+    outputs (:func:`output_names`); ``everything`` (the default for ``.nc``): every variable
+    of the Dataset (CSV: as many columns)."""
     path = check_format(path)
+    if everything is None:
+        everything = path.suffix == ".nc" and not variables
+    cols = list(ds.data_vars) if everything else list(variables or output_names(ds))
     if path.suffix == ".nc":
-        return to_netcdf(ds, path)
-    return to_csv(ds, path, variables)
+        return to_netcdf(ds if everything else ds[cols], path)
+    return to_csv(ds, path, cols)
 
 
 def output_meta(model, names):

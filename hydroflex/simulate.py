@@ -37,8 +37,12 @@ from .results import BoundsWarning, variable_bounds  # noqa: F401,E402
 # ----------------------------------------------------------------------------- simulate
 def simulate(model, t_end: float | None = None, dt: float | None = None, *, solver="auto",
              rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init=None,
-             fix=None, free=(), t0=0.0, options=None, variables="all") -> xr.Dataset:
+             fix=None, free=(), t0=0.0, options=None, variables="all",
+             linear_blocks="eliminate") -> xr.Dataset:
     """Simulate ``model`` (a System, CompiledModel or shipped model name) from t0 to t_end, step dt.
+
+    ``linear_blocks`` is passed to :func:`~hydroflex.compile.compile_model` when ``model`` is
+    a System or a name ("eliminate" or "solver"); a CompiledModel keeps its own.
 
     ``rtol``/``atol`` apply to states scaled by their nominal values; ``params`` maps dotted
     parameter paths to values; ``inputs`` maps input paths to constants, tables or callables
@@ -65,7 +69,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     if variables not in ("all", "outputs"):
         raise ModelError(f"variables must be 'all' or 'outputs', not {variables!r}")
     if not isinstance(model, Component):    # a System is compiled below, after the checks
-        model = as_compiled_model(model, "simulate")    # a name: compiled once, kept on disk
+        model = as_compiled_model(model, "simulate", linear_blocks)  # a name: compiled once
     if isinstance(model, Component):
         de = model.__dict__.get("default_experiment", {})
     else:
@@ -80,7 +84,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     # before compiling: the time grid alone must fit; after: every trajectory of the result
     check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
                       f"dt = {dt:g} s)", 8 * (n + 1))
-    model = as_compiled_model(model, "simulate")
+    model = as_compiled_model(model, "simulate", linear_blocks)
     check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
                       f"dt = {dt:g} s)", result_bytes(model, n + 1, variables == "all"))
     solver = choose_solver(model, solver)

@@ -1,6 +1,7 @@
 """Composing one's own machine as a notebook does: edit a value, run again, get the model as it
 is now (issue 19); the shipped models' compile cache; initialisation messages."""
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -130,6 +131,47 @@ def test_cache_key_follows_the_sources(model_cache, monkeypatch):
         model_cache.compiled_model("rigg")
 
 
+def test_prune_keeps_the_current_and_the_newest_other_versions(model_cache, tmp_path):
+    import os
+    folder = tmp_path / "models"
+    folder.mkdir()
+    now = 1.0e9
+    current = model_cache.cache_path("rig")
+    current.write_bytes(b"current")
+    os.utime(current, (now - 90 * 86400, now - 90 * 86400))   # old, but the current version
+    others = {}
+    for k, age_days in enumerate([1, 2, 3, 5, 40]):            # five other versions of rig
+        path = folder / f"rig-{k:024x}.pkl"
+        path.write_bytes(b"old version")
+        os.utime(path, (now - age_days * 86400, now - age_days * 86400))
+        others[age_days] = path
+    young_other_model = folder / f"loader-prop-{7:024x}.pkl"
+    young_other_model.write_bytes(b"x")
+    os.utime(young_other_model, (now - 86400, now - 86400))
+    stranger = folder / "notes.txt"
+    stranger.write_text("not an entry")
+    removed = model_cache.prune(keep=3, max_age_days=30, now=now)
+    assert sorted(removed) == sorted([others[3], others[5], others[40]])
+    assert current.exists() and others[1].exists() and others[2].exists()
+    assert young_other_model.exists() and stranger.exists()    # per model; non-entries stay
+    # by age: with a limit of 1.5 days the 2-day-old version goes, the 1-day-old ones stay
+    assert model_cache.prune(keep=3, max_age_days=1.5, now=now) == [others[2]]
+    # keep=1: the current entry alone (the old current one too: it is never pruned)
+    assert sorted(model_cache.prune(keep=1, now=now)) == sorted([others[1], young_other_model])
+    assert sorted(p.name for p in folder.iterdir()) == sorted([current.name, "notes.txt"])
+
+
+def test_a_new_compile_prunes_the_other_versions(model_cache, tmp_path, monkeypatch):
+    folder = tmp_path / "models"
+    folder.mkdir()
+    stale = [folder / f"rig-{k:024x}.pkl" for k in range(4)]
+    for path in stale:
+        path.write_bytes(b"old version")
+    monkeypatch.setenv("HYDROFLEX_MODEL_CACHE_KEEP", "1")
+    model_cache.compiled_model("rig")
+    assert sorted(p.name for p in folder.iterdir()) == [model_cache.cache_path("rig").name]
+
+
 # ----------------------------------------------------------------------------- low pressure
 def test_drained_chamber_refills_in_the_hand_calculated_time():
     """A chamber at 0 Pa fed from 100 bar through an orifice refills (it stayed at 0 Pa before
@@ -205,12 +247,31 @@ def test_steady_start_on_a_drained_chamber_warns():
         simulate(s, t_end=0.01, dt=1e-3, init="steady", start={"vol.p": 0.0})
 
 
-def test_steady_start_far_from_the_guess_warns():
-    s = divider()                                  # equilibrium 20.8 bar; guess 80 bar
-    with pytest.warns(hf.InitializationWarning, match=r"vol\.p = 2\.08\d*e\+06 \(far from the "
-                                                      r"guess 8e\+06 Pa\)"):
+def test_steady_start_far_from_the_guess_of_a_decided_equilibrium_is_silent():
+    s = divider()                  # equilibrium 20.8 bar, the only one; guess 80 bar
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", hf.InitializationWarning)
         ds = simulate(s, t_end=0.01, dt=1e-3, init="steady", start={"vol.p": 80e5})
     assert float(ds["vol.p"][0]) == pytest.approx(divider_pressure(1e-7, 2e-7), rel=1e-3)
+
+
+def test_steady_start_far_from_the_guess_where_the_guess_chose_warns():
+    # the two-link arm without a pressure guess and without the components' hints: the sealed
+    # chamber's pressure is free in the steady equations, and the plain solve takes the
+    # family's point nearest the default guess (atmospheric): the arm on its end stop
+    from hydroflex.initialize import initial_point
+    from hydroflex.machines import examples as ex
+    # on the solver path: on the eliminated system the plain Newton solve stops on the end
+    # stop at a scaled residual of 1e-5 (the stop's stiff force through the LU) and raises
+    # instead of landing, so the warning would not be reached
+    m = compile_model(ex.two_link_arm(), linear_blocks="solver")
+    with pytest.warns(hf.InitializationWarning,
+                      match=r"joint1\.phi_rel = .*far from the guess 0\.5 rad; the equations "
+                            r"leave cyl\.cyl\.p_a free"):
+        x0, _, _ = initial_point(m, m.param_values(), np.zeros(m.u.numel()), mode="steady",
+                                 hints=False)
+    phi = x0[[fv.path for fv in m.states].index("joint1.phi_rel")]
+    assert phi < 0.0                                     # below the guess, on the stop
 
 
 # ----------------------------------------------------------------------------- init messages
@@ -237,3 +298,81 @@ def test_unconnected_signal_input_warns_once_with_its_path():
         warnings.simplefilter("error", hf.InputWarning)
         simulate(s, t_end=0.01, dt=1e-3)                            # once per model
         simulate(s, t_end=0.01, dt=1e-3, inputs={"pump.V_cmd.u": 5e-6})
+
+
+# ----------------------------------------------------------------------------- angles shown
+def test_wrap_angle_into_the_half_open_turn():
+    from hydroflex.units import wrap_angle
+    deg = np.array([1470.0, 180.0, -180.0, 540.0, -181.0, 0.0, -0.0, 359.0])
+    np.testing.assert_allclose(wrap_angle(deg, "deg"), [30, 180, 180, 180, 179, 0, 0, -1],
+                               atol=1e-12)
+    assert wrap_angle(-math.pi, "rad") == pytest.approx(math.pi)
+
+
+def test_angles_are_wrapped_for_display_and_continuous_in_the_results():
+    from hydroflex.components import Inertia
+    from hydroflex.results import display
+    phi0, w = math.radians(1470.0), 2 * math.pi * 1.3        # 4 turns and 30 deg; 1.3 rev/s
+    s = System("spin")
+    s.add(shaft=Inertia(J=1.0, start={"phi": phi0, "w": w}))
+    ds = simulate(s, t_end=2.0, dt=1e-2, rtol=1e-10, atol=1e-10)
+    t, phi = ds.time.values, ds["shaft.phi"].values
+    np.testing.assert_allclose(phi, phi0 + w * t, rtol=1e-9)  # raw: continuous, unwrapped
+    shown = display(ds)["shaft.phi"]
+    assert shown.attrs["units"] == "deg" and "wrapped" in shown.attrs
+    ok = np.isfinite(shown.values)
+    assert np.all((shown.values[ok] > -180) & (shown.values[ok] <= 180))
+    assert float(shown[0]) == pytest.approx(30.0, abs=1e-9)
+    # the shown angle is the continuous one less whole turns; NaN only at the wraps (2.6 turns
+    # from 30 deg pass +-180 deg three times)
+    turns = (np.degrees(phi[ok]) - shown.values[ok]) / 360.0
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-9)
+    assert np.sum(~ok) == 3
+    assert ds["shaft.w"].attrs["units"] == "rad/s" and \
+        np.array_equal(display(ds)["shaft.w"].values, ds["shaft.w"].values)   # a rate: as is
+    text = compile_model(s).summary()
+    assert "shaft.phi start 0.523599 [rad] (30 deg) wrapped from 25.6563 (+4 turns)" in text
+
+
+def test_a_cache_entry_carries_the_model_s_own_start(model_cache):
+    m = model_cache.compiled_model("rig")
+    solved = simulate("rig", t_end=0.2, dt=0.01)               # its start solved in-process
+    model_cache.clear_memory()
+    loaded = model_cache.compiled_model("rig")
+    assert loaded.stats["origin"] == "disk cache" and loaded is not m
+    assert len(loaded.cache["initial_points"]) == 1             # found, not solved again
+    again = simulate("rig", t_end=0.2, dt=0.01)
+    for name in solved.data_vars:
+        np.testing.assert_array_equal(again[name].values, solved[name].values)
+
+
+# ----------------------------------------------------------------------------- result files
+def test_cli_writes_the_outputs_or_every_variable(tmp_path):
+    import xarray as xr
+
+    from hydroflex.cli import main
+    from hydroflex.results import output_names
+    ref = simulate("rig", t_end=0.05, dt=0.01)
+    outputs = output_names(ref)
+    assert 0 < len(outputs) < len(ref.data_vars)
+    for extra, expect in (([], outputs), (["--variables", "all"], list(ref.data_vars))):
+        out = tmp_path / f"r{len(extra)}.nc"
+        assert main(["simulate", "rig", "--t-end", "0.05", "--dt", "0.01", "--out", str(out),
+                     *extra]) == 0
+        with xr.open_dataset(out) as back:
+            assert sorted(back.data_vars) == sorted(expect)
+            for name in expect:                                # netCDF-3 holds float64 exactly
+                np.testing.assert_array_equal(back[name].values, ref[name].values)
+                assert back[name].attrs["units"] == ref[name].attrs["units"]
+            assert back.attrs["outputs"] == ref.attrs["outputs"]
+
+
+def test_a_start_that_warns_is_not_stored_so_the_run_still_warns():
+    from hydroflex.model_cache import own_start
+    s = System("closed")
+    s.add(vol=Volume(V=1e-5, start={"p": 0.0}))       # a closed chamber at 0 Pa
+    s.default_experiment["init"] = "steady"
+    m = compile_model(s)
+    assert own_start(m) == {}
+    with pytest.warns(hf.InitializationWarning, match="at its minimum"):
+        simulate(m, t_end=0.01, dt=1e-3)
