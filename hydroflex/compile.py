@@ -34,9 +34,13 @@ import numpy as np
 
 from . import graph
 from .core import Component, ModelError, PortInstance, VarInstance, derivative_name, time
-from .eliminate import EliminationError, sparse_lu_solve
+from .eliminate import PIVOT_WARN_RATIO, EliminationError, sparse_lu_solve
 from .progress import stage
 from .units import derivative_unit, format_value, is_angle
+
+PIVOT_CHECK_POINTS = 65
+"""Output points at which a run checks the eliminated blocks' pivots
+(:meth:`CompiledModel.pivot_degradations`): 2-5 ms on a loader (122 pivots), a few % of a run."""
 
 DEFAULT_NOMINALS = {"Pa": 1e6, "m^3/s": 1e-4, "m^3": 1e-4, "N": 1e3, "m": 0.1, "m/s": 0.1,
                     "rad": 1.0, "rad/s": 1.0, "N.m": 1e3}
@@ -266,6 +270,11 @@ class CompiledModel:
     description: str = ""
     default_experiment: dict = field(default_factory=dict)
     steady_hints: list = field(default_factory=list)   # [(held path, (decided paths))]
+    # the eliminated blocks' state-dependent pivots: [(block, pivot variable, ratio at the
+    # start values)] and their
+    # |pivot| / column max as expressions of (t, x, z, u, p) (see pivot_degradations)
+    pivot_names: list = field(default_factory=list)
+    pivot_exprs: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
     cache: dict = field(default_factory=dict, repr=False)
 
     def sync(self) -> "CompiledModel":
@@ -320,6 +329,40 @@ class CompiledModel:
                     "out": self.out_exprs}[name]
             self.cache[name] = ca.Function(name, args, [ca.densify(expr)], names, [name])
         return self.cache[name]
+
+    def pivot_degradations(self, grid, X, Z, U, p, limit: float = PIVOT_WARN_RATIO,
+                           points: int = PIVOT_CHECK_POINTS) -> list:
+        """[(block, pivot variable, time, ratio, ratio at the start values the pivots were
+        chosen at)]: each pivot of an eliminated
+        linear block whose ``|pivot| / max |column entry|`` falls below ``limit`` on the
+        trajectory (X, Z, U at the times ``grid``), at its smallest; [] without any.
+
+        The pivot order of ``linear_blocks="eliminate"`` is chosen once at the start values
+        (each pivot at >= 0.1 of its column there); this is the run-time check that it still
+        suits the configurations the run went through.  It looks at ``points`` output points
+        spread evenly over the run, the first and the last included (the configuration moves
+        slowly against the output grid; a pivot passing through zero between two of them is
+        not seen)."""
+        names = getattr(self, "pivot_names", [])
+        nt = int(np.size(grid))
+        if not names or nt == 0:
+            return []
+        k = np.unique(np.linspace(0, nt - 1, min(nt, points)).round().astype(int))
+        key = ("pivots", k.size)
+        if key not in self.cache:
+            f = ca.Function("pivots", [self.t, self.x, self.z, self.u, self.p],
+                            [ca.densify(self.pivot_exprs)])
+            self.cache[key] = f.map(k.size)
+        g = np.asarray(grid, float)[k]
+        R = self.cache[key](g[None, :], X[:, k], Z[:, k] if Z.size else np.zeros((0, k.size)),
+                            U[:, k], p)
+        R = np.asarray(R, float).reshape(len(names), k.size)
+        R = np.where(np.isfinite(R), R, 0.0)        # 0/0 at a vanished column: degraded
+        out = []
+        for i in np.flatnonzero(R.min(axis=1) < limit):
+            j = int(np.argmin(R[i]))
+            out.append((names[i][0], names[i][1], float(g[j]), float(R[i, j]), names[i][2]))
+        return out
 
     def summary(self) -> str:
         """States, algebraic variables, parameters, equation counts and index-reduction steps."""
@@ -419,6 +462,9 @@ class _Compiler:
         self.system, self.use_alias, self.max_block = system, alias, max_linear_block
         self.linear_blocks = linear_blocks
         self.elimination_stats = []
+        self.pivot_names: list[tuple[str, str, float]] = []   # (block, pivot variable, ratio
+        # at the start values)
+        self.pivot_exprs: list[ca.SX] = []
         self.log: list[str] = []
 
     # -- helpers
@@ -811,6 +857,9 @@ class _Compiler:
             return None
         eliminated.append(f"eliminated (block with {first}): {st.describe()}")
         self.elimination_stats.append(st)
+        for j, ratio, ratio0 in st.pivot_ratios:
+            self.pivot_names.append((first, self.V[bcols[j]].path, ratio0))
+            self.pivot_exprs.append(ratio)
         return sol
 
     @staticmethod
@@ -963,4 +1012,5 @@ class _Compiler:
             residual_eqs=alg_eqs, log=self.log,
             description=getattr(self.system, "description", ""),
             default_experiment=dict(getattr(self.system, "default_experiment", {})),
-            steady_hints=steady_hints(self.system))
+            steady_hints=steady_hints(self.system), pivot_names=list(self.pivot_names),
+            pivot_exprs=vec(self.pivot_exprs))

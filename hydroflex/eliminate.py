@@ -26,12 +26,26 @@ limit; the tests compare the two on every shipped model.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["EliminationError", "EliminationStats", "sparse_lu_solve"]
+__all__ = ["EliminationError", "EliminationStats", "PIVOT_WARN_RATIO", "PivotWarning",
+           "sparse_lu_solve"]
+
+PIVOT_WARN_RATIO = 1e-6
+"""A run warns (:class:`PivotWarning`) where a fixed pivot falls below this fraction of the
+largest entry of its column at an output point.  The pivots were chosen at >= ``threshold``
+(0.1) of it; as one falls to a ratio r the eliminated solution's rounding error grows as
+about 5e-17 / r relative (measured on the double pendulum against a dense solve of the
+solver path's block: 3e-12 at r = 1e-5, 5e-10 at 1e-7, 7e-6 at 1e-11, NaN at 0), so below
+1e-6 it exceeds ~1e-10, within reach of the tolerances a run uses."""
+
+
+class PivotWarning(RuntimeWarning):
+    """A pivot of an eliminated linear block degraded during a run (the fixed pivot order
+    chosen at the start values no longer suits the configuration)."""
 
 
 class EliminationError(ValueError):
@@ -47,6 +61,11 @@ class EliminationStats:
     operations: int           # multiply-adds in the generated code
     min_pivot_ratio: float    # smallest |pivot| / column max at the start values
     fill_pivots: int          # pivots that created fill (the rest eliminated like tearing)
+    # [(column, |pivot| / max |column entry| as SX, its value at the start values)] for the
+    # pivots whose ratio can change
+    # with the state (a pivot alone in its column, or in a column of parameter-only entries,
+    # keeps its start ratio)
+    pivot_ratios: list = field(default_factory=list, repr=False)
 
     def describe(self) -> str:
         return (f"{self.n} unknowns, {self.nnz} nonzeros, sparse LU fill {self.fill}, "
@@ -86,6 +105,7 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
     fill = ops = 0
     min_ratio = np.inf
     fill_pivots = 0
+    pivot_ratios: list = []
     for step in range(n):
         best = None
         # Markowitz search over the admissible entries of every active column
@@ -108,6 +128,10 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
                                    f"values after {step} eliminations")
         cost, i, j, ratio = best
         min_ratio = min(min_ratio, ratio)
+        others = [k for k in cols[j] if k != i]
+        if others and not all((k, j) in constant for k in cols[j]):
+            col = ca.vertcat(*[ca.fabs(rows_sym[k][j]) for k in [i] + others])
+            pivot_ratios.append((j, ca.fabs(rows_sym[i][j]) / ca.mmax(col), ratio))
         fill_before = fill
         order.append((i, j))
         active_rows.discard(i)
@@ -146,5 +170,6 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
                 ops += 1
         x[j] = acc / rows_sym[i][j]
     stats = EliminationStats(n=n, nnz=nnz0, fill=fill, operations=ops,
-                             min_pivot_ratio=float(min_ratio), fill_pivots=fill_pivots)
+                             min_pivot_ratio=float(min_ratio), fill_pivots=fill_pivots,
+                             pivot_ratios=pivot_ratios)
     return ca.vertcat(*x), stats

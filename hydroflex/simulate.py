@@ -23,6 +23,7 @@ import xarray as xr
 
 from .compile import CompiledModel, check_param_map, compile_model
 from .core import Component, ModelError
+from .eliminate import PIVOT_WARN_RATIO, PivotWarning
 from .initialize import initial_point
 from .model_cache import compiled_model
 from .vectorized import VectorFunction
@@ -299,6 +300,7 @@ def _dataset(model, grid, X, Z, U, p, meta, everything=True):
     ds = xr.Dataset(data, coords={"time": ("time", grid, {"units": "s"})})
     ds.attrs["_bounds_violations"] = json.dumps(_bounds_violations(model, grid, V, p)
                                                 if nv else [])
+    ds.attrs["_pivot_degradations"] = json.dumps(model.pivot_degradations(grid, X, Z, U, p))
     ds.attrs.update(model=model.name, outputs=json.dumps([o[0] for o in model.outputs]),
                     parameters=json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
                     **meta)
@@ -365,6 +367,21 @@ def _bounds_violations(model, grid, V, p=None):
 
 def _check_bounds(model, ds):
     _warn_bounds(model, json.loads(ds.attrs.pop("_bounds_violations", "[]")))
+    for text in pivot_messages(model.name, ds.attrs.pop("_pivot_degradations", "[]")):
+        warnings.warn(text, PivotWarning, stacklevel=3)
+
+
+def pivot_messages(name: str, degradations) -> list[str]:
+    """One sentence per degraded pivot of :meth:`CompiledModel.pivot_degradations` (a list,
+    or its JSON text as kept in a Dataset's attrs)."""
+    if isinstance(degradations, str):
+        degradations = json.loads(degradations)
+    return [f"{name}: the pivot on {var} of the eliminated linear block (with {block}) "
+            f"fell to {ratio:.2g} of its column at t = {t:.6g} s ({r0:.2g} at the start values "
+            f"it was chosen at; warning below {PIVOT_WARN_RATIO:g}): the pivot order fixed at "
+            f"compile time loses accuracy in this configuration; compile with "
+            f"linear_blocks=\"solver\""
+            for block, var, t, ratio, r0 in degradations]
 
 
 def _warn_bounds(model, violations):
@@ -657,4 +674,8 @@ def failure(head, err, partial, t_reached, bad, out, fast) -> SimulationError:
     if fast:
         msg += f"; fastest-changing states: {', '.join(fast)}"
     msg += f". Solver said: {str(err).strip().splitlines()[-1][:300]}"
+    pivots = pivot_messages(partial.attrs.get("model", "model"),
+                            partial.attrs.pop("_pivot_degradations", "[]"))
+    if pivots:
+        msg += ". Also: " + "; ".join(pivots)
     return SimulationError(msg, partial, t_reached, bad + out)

@@ -1,5 +1,7 @@
 """Large linear blocks solved in generated code (linear_blocks="eliminate") against the solver
 path ("solver": IDAS keeps them) and against independent solutions."""
+import warnings
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -296,3 +298,52 @@ def test_model_cache_keys_on_linear_blocks():
     assert a.stats["key"][-1] == "solver" and b.stats["key"][-1] == "eliminate"
     with pytest.raises(hf.ModelError, match="linear_blocks"):
         model_cache.compiled_model("rig", "dense")
+
+
+# ------------------------------------------------------------------ the run-time pivot guard
+def test_a_pivot_that_vanishes_away_from_the_compile_configuration_warns():
+    """The double pendulum compiled at j1 = 0.3 rad: one fixed pivot is proportional to
+    cos(j1.phi_rel). Started hanging straight down at rest (j1 = -pi/2) it vanishes (to
+    rounding), the matrix itself staying regular: the eliminated run warns, naming the pivot
+    variable and the solver path; the solver path (no fixed pivots) stays at rest and says
+    nothing, and the same model run near its compile configuration says nothing either."""
+    from hydroflex.eliminate import PIVOT_WARN_RATIO, PivotWarning
+    s = _pendulum_pair()
+    new = hf.compile_model(s, linear_blocks="eliminate")
+    old = hf.compile_model(s, linear_blocks="solver")
+    assert new.pivot_names and not old.pivot_names
+    hanging = {"j1.phi_rel": -np.pi / 2, "j2.phi_rel": 0.0}
+    with pytest.warns(PivotWarning, match=r'b1\.phi.*linear_blocks="solver"') as rec:
+        hf.simulate(new, 1.0, 1e-2, init="start", start=hanging)
+    ratio = float(str(rec[0].message).split("fell to ")[1].split()[0])
+    assert ratio < PIVOT_WARN_RATIO
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PivotWarning)
+        ref = hf.simulate(old, 1.0, 1e-2, init="start", start=hanging)
+        hf.simulate(new, 0.2, 1e-2)                 # a short swing from the start values
+    # the exact solution stays at rest: the solver path does, to rounding
+    assert np.max(np.abs(ref["j1.phi_rel"].values + np.pi / 2)) < 1e-12
+
+
+@pytest.mark.filterwarnings("ignore::hydroflex.simulate.InputWarning")
+def test_a_normal_loader_run_passes_the_pivot_guard():
+    """loader-prop's tilt step (1 s, open loop): the guard evaluates its state-dependent
+    pivots (about 120) and none falls below the warning ratio."""
+    from hydroflex.eliminate import PivotWarning
+    from hydroflex.machines.loader import tilt_step_inputs
+    from hydroflex.model_cache import compiled_model
+    model = compiled_model("loader-prop", "eliminate")
+    assert len(model.pivot_names) > 50
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PivotWarning)
+        ds = hf.simulate(model, 1.0, 1e-3, inputs=tilt_step_inputs("loader-prop"),
+                         variables="outputs")
+    assert "_pivot_degradations" not in ds.attrs
+    # the check covers every such pivot: at the start values, with a limit above 1, it
+    # reports each one at the ratio the compiler chose it at (>= the 0.1 threshold)
+    start = lambda vs: np.array([[v.start] for v in vs]).reshape(len(vs), 1)
+    rep = model.pivot_degradations(np.zeros(1), start(model.states), start(model.algebraics),
+                                   start(model.inputs), model.param_values(), limit=2.0)
+    assert len(rep) == len(model.pivot_names)
+    for block, var, t, ratio, chosen in rep:
+        assert chosen >= 0.1 and abs(ratio - chosen) <= 1e-9 * chosen, (var, ratio, chosen)
