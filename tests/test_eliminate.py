@@ -347,3 +347,49 @@ def test_a_normal_loader_run_passes_the_pivot_guard():
     assert len(rep) == len(model.pivot_names)
     for block, var, t, ratio, chosen in rep:
         assert chosen >= 0.1 and abs(ratio - chosen) <= 1e-9 * chosen, (var, ratio, chosen)
+
+
+# ------------------------------------------------------------------ the error test on both paths
+def test_idas_masked_error_norm_counts_the_suppressed_algebraics():
+    """Why the solver path takes fewer steps at the same rtol: with suppress_algebraic IDAS's
+    error test is the WRMS norm over the states divided by the length of the whole vector
+    (states and algebraics), so every algebraic unknown left to IDAS loosens the error test
+    on the states by sqrt(N / n_states).  A damped oscillator with dummy algebraics takes
+    fewer steps and ends farther from the exact solution the more of them it carries."""
+    x = ca.SX.sym("x", 2)
+    ode = ca.vertcat(x[1], -x[0] - 0.1 * x[1])
+    t_end = 20.0
+    lam = np.roots([1.0, 0.1, 1.0])                 # x'' + 0.1 x' + x = 0, x(0) = 1, x'(0) = 0
+    c = np.linalg.solve(np.array([[1, 1], lam]), [1.0, 0.0])
+    exact = np.real(c @ np.exp(lam * t_end))
+    steps, errors = [], []
+    for nz in (1, 236):
+        z = ca.SX.sym("z", nz)
+        F = ca.integrator("F", "idas", {"x": x, "z": z, "ode": ode, "alg": z - ca.sum1(x)}, 0.0,
+                          t_end, {"abstol": 1e-6, "reltol": 1e-6, "suppress_algebraic": True,
+                                  "calc_ic": False})
+        r = F(x0=[1.0, 0.0], z0=np.ones(nz))
+        steps.append(F.stats()["nsteps"])
+        errors.append(abs(float(r["xf"][0]) - exact))
+    assert steps[1] < 0.9 * steps[0] and errors[1] > 2 * errors[0], (steps, errors)
+
+
+def test_four_bar_eliminated_is_at_least_as_accurate_as_the_solver_path_at_the_same_rtol():
+    """The four-bar leaves 32 algebraics to IDAS on the solver path, 2 eliminated: at the
+    same rtol the eliminated run's state error (against rtol 1e-11) is no larger: its steps
+    buy accuracy (measured 5.6x and 2.3x smaller at rtol 1e-6 and 1e-7), not rounding noise
+    of the LU (the eliminated derivatives match a dense solve to ~1e-12 on the loaders)."""
+    s = _fourbar(hf.System("fourbar_rtol"))
+    paths = {mode: hf.compile_model(s, linear_blocks=mode) for mode in ("solver", "eliminate")}
+    assert paths["solver"].z.numel() > 10 * paths["eliminate"].z.numel()
+    names = [v.path for v in paths["solver"].states]
+    nominal = np.array([v.scale for v in paths["solver"].states])[:, None]
+    ref = hf.simulate(paths["solver"], 4.0, 1e-2, rtol=1e-11, atol=1e-11)
+    R = np.vstack([ref[k].values for k in names])
+    for rtol in (1e-6, 1e-7):
+        err = {}
+        for mode, m in paths.items():
+            ds = hf.simulate(m, 4.0, 1e-2, rtol=rtol, atol=rtol)
+            X = np.vstack([ds[k].values for k in names])
+            err[mode] = float(np.max(np.abs(X - R) / (np.abs(R) + nominal)))
+        assert err["eliminate"] <= err["solver"], (rtol, err)
