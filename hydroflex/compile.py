@@ -38,9 +38,10 @@ from .eliminate import PIVOT_WARN_RATIO, EliminationError, sparse_lu_solve
 from .progress import stage
 from .units import derivative_unit, format_value, is_angle
 
-PIVOT_CHECK_POINTS = 65
+PIVOT_CHECK_POINTS = 33
 """Output points at which a run checks the eliminated blocks' pivots
-(:meth:`CompiledModel.pivot_degradations`): 2-5 ms on a loader (122 pivots), a few % of a run."""
+(:meth:`CompiledModel.pivot_degradations`): 3-4 ms of a loader's 10 s closed-loop lift-tilt
+(122 pivots; 1.4-2 % of the whole call, measured; 65 points cost 8-11 ms)."""
 
 DEFAULT_NOMINALS = {"Pa": 1e6, "m^3/s": 1e-4, "m^3": 1e-4, "N": 1e3, "m": 0.1, "m/s": 0.1,
                     "rad": 1.0, "rad/s": 1.0, "N.m": 1e3}
