@@ -21,8 +21,13 @@ operations (the fill), not the size of a formula tree.
 
 The pivot order is fixed at compile time: a mechanism driven far from the configuration of
 its start values could make a chosen pivot small (``hydroflex describe`` prints the smallest
-pivot ratio at the start values).  The solver path (``linear_blocks="solver"``) has no such
-limit; the tests compare the two on every shipped model.
+pivot ratio at the start values).  Every run checks it: each pivot whose ratio can change
+with the state is kept as an expression (``EliminationStats.pivot_ratios``,
+``CompiledModel.pivot_degradations``), evaluated at output points spread over the run, and a
+ratio below :data:`PIVOT_WARN_RATIO` raises a :class:`PivotWarning` naming the block and the
+pivot variable (and is added to a solver failure's message).  The solver path
+(``linear_blocks="solver"``) has no such limit; the tests compare the two on every shipped
+model.
 """
 from __future__ import annotations
 
