@@ -272,8 +272,8 @@ class CompiledModel:
     default_experiment: dict = field(default_factory=dict)
     steady_hints: list = field(default_factory=list)   # [(held path, (decided paths))]
     # the eliminated blocks' state-dependent pivots: [(block, pivot variable, ratio at the
-    # start values)] and their
-    # |pivot| / column max as expressions of (t, x, z, u, p) (see pivot_degradations)
+    # start values)] and their |pivot| / column max as expressions of (t, x, z, u, p)
+    # (see pivot_degradations)
     pivot_names: list = field(default_factory=list)
     pivot_exprs: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
     cache: dict = field(default_factory=dict, repr=False)
@@ -334,9 +334,9 @@ class CompiledModel:
     def pivot_degradations(self, grid, X, Z, U, p, limit: float = PIVOT_WARN_RATIO,
                            points: int = PIVOT_CHECK_POINTS) -> list:
         """[(block, pivot variable, time, ratio, ratio at the start values the pivots were
-        chosen at)]: each pivot of an eliminated
-        linear block whose ``|pivot| / max |column entry|`` falls below ``limit`` on the
-        trajectory (X, Z, U at the times ``grid``), at its smallest; [] without any.
+        chosen at)]: each pivot of an eliminated linear block whose ``|pivot| / max |column
+        entry|`` falls below ``limit`` on the trajectory (X, Z, U at the times ``grid``), at
+        its smallest; [] without any.  Points where X or Z is not finite are skipped.
 
         The pivot order of ``linear_blocks="eliminate"`` is chosen once at the start values
         (each pivot at >= 0.1 of its column there); this is the run-time check that it still
@@ -359,6 +359,8 @@ class CompiledModel:
                             U[:, k], p)
         R = np.asarray(R, float).reshape(len(names), k.size)
         R = np.where(np.isfinite(R), R, 0.0)        # 0/0 at a vanished column: degraded
+        finite = np.isfinite(X[:, k]).all(axis=0) & np.isfinite(Z[:, k]).all(axis=0)
+        R[:, ~finite] = np.inf
         out = []
         for i in np.flatnonzero(R.min(axis=1) < limit):
             j = int(np.argmin(R[i]))
@@ -463,8 +465,8 @@ class _Compiler:
         self.system, self.use_alias, self.max_block = system, alias, max_linear_block
         self.linear_blocks = linear_blocks
         self.elimination_stats = []
-        self.pivot_names: list[tuple[str, str, float]] = []   # (block, pivot variable, ratio
-        # at the start values)
+        # (block, pivot variable, its ratio at the start values) and the ratio's expression
+        self.pivot_names: list[tuple[str, str, float]] = []
         self.pivot_exprs: list[ca.SX] = []
         self.log: list[str] = []
 
