@@ -393,3 +393,23 @@ def test_four_bar_eliminated_is_at_least_as_accurate_as_the_solver_path_at_the_s
             X = np.vstack([ds[k].values for k in names])
             err[mode] = float(np.max(np.abs(X - R) / (np.abs(R) + nominal)))
         assert err["eliminate"] <= err["solver"], (rtol, err)
+
+
+def test_a_solver_failure_names_a_degraded_pivot():
+    """The hanging double pendulum's degraded pivot, as a failing run's partial result carries
+    it: the SimulationError's message names it after the solver's own words."""
+    import json
+    from hydroflex.simulate import failure
+    s = _pendulum_pair()
+    new = hf.compile_model(s, linear_blocks="eliminate")
+    x = np.array([[-np.pi / 2, 0.0, 0.0, 0.0]] * 3).T
+    found = new.pivot_degradations(np.arange(3.0), x, np.zeros((0, 3)), np.zeros((0, 3)),
+                                   new.param_values())
+    assert [var for _, var, *_ in found] == ["der(b1.phi,2)"]
+    partial = hf.simulate(new, 0.02, 1e-2)
+    partial.attrs["_pivot_degradations"] = json.dumps(found)
+    err = failure("double_pendulum: the CVODES solver failed", RuntimeError("CV_CONV_FAILURE"),
+                  partial, 0.02, [], [], [])
+    msg = str(err)
+    assert msg.index("CV_CONV_FAILURE") < msg.index("der(b1.phi,2)")
+    assert 'linear_blocks="solver"' in msg and "_pivot_degradations" not in err.partial.attrs
