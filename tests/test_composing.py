@@ -261,9 +261,12 @@ def test_steady_start_far_from_the_guess_where_the_guess_chose_warns():
     # family's point nearest the default guess (atmospheric): the arm on its end stop
     from hydroflex.initialize import initial_point
     from hydroflex.machines import examples as ex
-    # on the solver path: on the eliminated system the plain Newton solve stops on the end
-    # stop at a scaled residual of 1e-5 (the stop's stiff force through the LU) and raises
-    # instead of landing, so the warning would not be reached
+    # on the solver path: on the eliminated system the plain solve raises instead of landing,
+    # so the warning would not be reached. Not a noise floor there (the solver path's point
+    # has a scaled residual of 1e-15 in the eliminated equations, their rounding ~3e-16): from
+    # this guess the damped Gauss-Newton ends in a local minimum of the residual that is no
+    # root, near joint1.phi_rel = 1.64 rad (1.5e-7 after its 400 evaluations; the polish
+    # steps then cycle between 3e-6 and 2e-3)
     m = compile_model(ex.two_link_arm(), linear_blocks="solver")
     with pytest.warns(hf.InitializationWarning,
                       match=r"joint1\.phi_rel = .*far from the guess 0\.5 rad; the equations "
