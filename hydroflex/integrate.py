@@ -12,6 +12,7 @@ import numpy as np
 
 from .compile import CompiledModel
 from .core import ModelError
+from .eliminate import pivot_messages
 
 
 class SimulationError(RuntimeError):
@@ -222,4 +223,8 @@ def failure(head, err, partial, t_reached, bad, out, fast) -> SimulationError:
     if fast:
         msg += f"; fastest-changing states: {', '.join(fast)}"
     msg += f". Solver said: {str(err).strip().splitlines()[-1][:300]}"
+    pivots = pivot_messages(partial.attrs.get("model", "model"),
+                            partial.attrs.pop("_pivot_degradations", "[]"))
+    if pivots:
+        msg += ". Also: " + "; ".join(pivots)
     return SimulationError(msg, partial, t_reached, bad + out)

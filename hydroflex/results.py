@@ -17,6 +17,7 @@ import xarray as xr
 
 from .atomic import atomic_write
 from .core import ModelError
+from .eliminate import PivotWarning, pivot_messages
 from .units import HALF_TURN, is_angle, wrap_angle
 from .vectorized import VectorFunction
 
@@ -177,6 +178,7 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True):
     ds = xr.Dataset(data, coords={"time": ("time", grid, {"units": "s"})})
     ds.attrs["_bounds_violations"] = json.dumps(bounds_violations(model, grid, V, p)
                                                 if nv else [])
+    ds.attrs["_pivot_degradations"] = json.dumps(model.pivot_degradations(grid, X, Z, U, p))
     ds.attrs.update(model=model.name, outputs=json.dumps([o[0] for o in model.outputs]),
                     parameters=json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
                     **meta)
@@ -243,7 +245,11 @@ def bounds_violations(model, grid, V, p=None):
 
 
 def check_bounds(model, ds):
+    """The BoundsWarnings of a run, and a PivotWarning per pivot of an eliminated linear block
+    that degraded during it (:func:`hydroflex.eliminate.pivot_messages`)."""
     warn_bounds(model, json.loads(ds.attrs.pop("_bounds_violations", "[]")))
+    for text in pivot_messages(model.name, ds.attrs.pop("_pivot_degradations", "[]")):
+        warnings.warn(text, PivotWarning, stacklevel=3)
 
 
 def warn_bounds(model, violations):

@@ -1,5 +1,7 @@
 """Large linear blocks solved in generated code (linear_blocks="eliminate") against the solver
 path ("solver": IDAS keeps them) and against independent solutions."""
+import warnings
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -296,3 +298,118 @@ def test_model_cache_keys_on_linear_blocks():
     assert a.stats["key"][-1] == "solver" and b.stats["key"][-1] == "eliminate"
     with pytest.raises(hf.ModelError, match="linear_blocks"):
         model_cache.compiled_model("rig", "dense")
+
+
+# ------------------------------------------------------------------ the run-time pivot guard
+def test_a_pivot_that_vanishes_away_from_the_compile_configuration_warns():
+    """The double pendulum compiled at j1 = 0.3 rad: one fixed pivot is proportional to
+    cos(j1.phi_rel). Started hanging straight down at rest (j1 = -pi/2) it vanishes (to
+    rounding), the matrix itself staying regular: the eliminated run warns, naming the pivot
+    variable and the solver path; the solver path (no fixed pivots) stays at rest and says
+    nothing, and the same model run near its compile configuration says nothing either."""
+    from hydroflex.eliminate import PIVOT_WARN_RATIO, PivotWarning
+    s = _pendulum_pair()
+    new = hf.compile_model(s, linear_blocks="eliminate")
+    old = hf.compile_model(s, linear_blocks="solver")
+    assert new.pivot_names and not old.pivot_names
+    hanging = {"j1.phi_rel": -np.pi / 2, "j2.phi_rel": 0.0}
+    with pytest.warns(PivotWarning, match=r'b1\.phi.*linear_blocks="solver"') as rec:
+        hf.simulate(new, 1.0, 1e-2, init="start", start=hanging)
+    ratio = float(str(rec[0].message).split("fell to ")[1].split()[0])
+    assert ratio < PIVOT_WARN_RATIO
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PivotWarning)
+        ref = hf.simulate(old, 1.0, 1e-2, init="start", start=hanging)
+        hf.simulate(new, 0.2, 1e-2)                 # a short swing from the start values
+    # the exact solution stays at rest: the solver path does, to rounding
+    assert np.max(np.abs(ref["j1.phi_rel"].values + np.pi / 2)) < 1e-12
+
+
+@pytest.mark.filterwarnings("ignore::hydroflex.simulate.InputWarning")
+def test_a_normal_loader_run_passes_the_pivot_guard():
+    """loader-prop's tilt step (1 s, open loop): the guard evaluates its state-dependent
+    pivots (about 120) and none falls below the warning ratio."""
+    from hydroflex.eliminate import PivotWarning
+    from hydroflex.machines.loader import tilt_step_inputs
+    from hydroflex.model_cache import compiled_model
+    model = compiled_model("loader-prop", "eliminate")
+    assert len(model.pivot_names) > 50
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PivotWarning)
+        ds = hf.simulate(model, 1.0, 1e-3, inputs=tilt_step_inputs("loader-prop"),
+                         variables="outputs")
+    assert "_pivot_degradations" not in ds.attrs
+    # the check covers every such pivot: at the start values, with a limit above 1, it
+    # reports each one at the ratio the compiler chose it at (>= the 0.1 threshold)
+    start = lambda vs: np.array([[v.start] for v in vs]).reshape(len(vs), 1)
+    rep = model.pivot_degradations(np.zeros(1), start(model.states), start(model.algebraics),
+                                   start(model.inputs), model.param_values(), limit=2.0)
+    assert len(rep) == len(model.pivot_names)
+    for block, var, t, ratio, chosen in rep:
+        assert chosen >= 0.1 and abs(ratio - chosen) <= 1e-9 * chosen, (var, ratio, chosen)
+
+
+# ------------------------------------------------------------------ the error test on both paths
+def test_idas_masked_error_norm_counts_the_suppressed_algebraics():
+    """Why the solver path takes fewer steps at the same rtol: with suppress_algebraic IDAS's
+    error test is the WRMS norm over the states divided by the length of the whole vector
+    (states and algebraics), so every algebraic unknown left to IDAS loosens the error test
+    on the states by sqrt(N / n_states).  A damped oscillator with dummy algebraics takes
+    fewer steps and ends farther from the exact solution the more of them it carries."""
+    x = ca.SX.sym("x", 2)
+    ode = ca.vertcat(x[1], -x[0] - 0.1 * x[1])
+    t_end = 20.0
+    lam = np.roots([1.0, 0.1, 1.0])                 # x'' + 0.1 x' + x = 0, x(0) = 1, x'(0) = 0
+    c = np.linalg.solve(np.array([[1, 1], lam]), [1.0, 0.0])
+    exact = np.real(c @ np.exp(lam * t_end))
+    steps, errors = [], []
+    for nz in (1, 236):
+        z = ca.SX.sym("z", nz)
+        F = ca.integrator("F", "idas", {"x": x, "z": z, "ode": ode, "alg": z - ca.sum1(x)}, 0.0,
+                          t_end, {"abstol": 1e-6, "reltol": 1e-6, "suppress_algebraic": True,
+                                  "calc_ic": False})
+        r = F(x0=[1.0, 0.0], z0=np.ones(nz))
+        steps.append(F.stats()["nsteps"])
+        errors.append(abs(float(r["xf"][0]) - exact))
+    assert steps[1] < 0.9 * steps[0] and errors[1] > 2 * errors[0], (steps, errors)
+
+
+def test_four_bar_eliminated_is_at_least_as_accurate_as_the_solver_path_at_the_same_rtol():
+    """The four-bar leaves 32 algebraics to IDAS on the solver path, 2 eliminated: at the
+    same rtol the eliminated run's state error (against rtol 1e-11) is no larger: its steps
+    buy accuracy (measured 5.6x and 2.3x smaller at rtol 1e-6 and 1e-7), not rounding noise
+    of the LU (the eliminated derivatives match a dense solve to ~1e-12 on the loaders)."""
+    s = _fourbar(hf.System("fourbar_rtol"))
+    paths = {mode: hf.compile_model(s, linear_blocks=mode) for mode in ("solver", "eliminate")}
+    assert paths["solver"].z.numel() > 10 * paths["eliminate"].z.numel()
+    names = [v.path for v in paths["solver"].states]
+    nominal = np.array([v.scale for v in paths["solver"].states])[:, None]
+    ref = hf.simulate(paths["solver"], 4.0, 1e-2, rtol=1e-11, atol=1e-11)
+    R = np.vstack([ref[k].values for k in names])
+    for rtol in (1e-6, 1e-7):
+        err = {}
+        for mode, m in paths.items():
+            ds = hf.simulate(m, 4.0, 1e-2, rtol=rtol, atol=rtol)
+            X = np.vstack([ds[k].values for k in names])
+            err[mode] = float(np.max(np.abs(X - R) / (np.abs(R) + nominal)))
+        assert err["eliminate"] <= err["solver"], (rtol, err)
+
+
+def test_a_solver_failure_names_a_degraded_pivot():
+    """The hanging double pendulum's degraded pivot, as a failing run's partial result carries
+    it: the SimulationError's message names it after the solver's own words."""
+    import json
+    from hydroflex.integrate import failure
+    s = _pendulum_pair()
+    new = hf.compile_model(s, linear_blocks="eliminate")
+    x = np.array([[-np.pi / 2, 0.0, 0.0, 0.0]] * 3).T
+    found = new.pivot_degradations(np.arange(3.0), x, np.zeros((0, 3)), np.zeros((0, 3)),
+                                   new.param_values())
+    assert [var for _, var, *_ in found] == ["der(b1.phi,2)"]
+    partial = hf.simulate(new, 0.02, 1e-2)
+    partial.attrs["_pivot_degradations"] = json.dumps(found)
+    err = failure("double_pendulum: the CVODES solver failed", RuntimeError("CV_CONV_FAILURE"),
+                  partial, 0.02, [], [], [])
+    msg = str(err)
+    assert msg.index("CV_CONV_FAILURE") < msg.index("der(b1.phi,2)")
+    assert 'linear_blocks="solver"' in msg and "_pivot_degradations" not in err.partial.attrs
