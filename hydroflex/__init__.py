@@ -6,6 +6,7 @@ Pipeline: declare (:mod:`hydroflex.core`, ``hydroflex.components``) -> compose
 """
 from .core import Component, Connector, ModelError, Param, System, Var, der, time
 from .compile import CompiledModel, StructureError, compile_model
+from .eliminate import PivotWarning
 from .initialize import InitializationError, InitializationWarning
 from .simulate import BoundsWarning, InputWarning, SimulationError, simulate
 from .models import list_models, load_model
@@ -13,6 +14,6 @@ from .results import to_csv
 
 __version__ = "0.1.0"
 __all__ = ["Component", "Connector", "ModelError", "Param", "System", "Var", "der", "time",
-           "CompiledModel", "StructureError", "compile_model", "InitializationError",
+           "CompiledModel", "StructureError", "compile_model", "PivotWarning", "InitializationError",
            "BoundsWarning", "InputWarning", "InitializationWarning", "SimulationError", "simulate",
            "list_models", "load_model", "to_csv"]

@@ -313,6 +313,7 @@ def test_a_pivot_that_vanishes_away_from_the_compile_configuration_warns():
     old = hf.compile_model(s, linear_blocks="solver")
     assert new.pivot_names and not old.pivot_names
     hanging = {"j1.phi_rel": -np.pi / 2, "j2.phi_rel": 0.0}
+    assert hf.PivotWarning is PivotWarning          # importable from the package, as the others
     with pytest.warns(PivotWarning, match=r'b1\.phi.*linear_blocks="solver"') as rec:
         hf.simulate(new, 1.0, 1e-2, init="start", start=hanging)
     ratio = float(str(rec[0].message).split("fell to ")[1].split()[0])
