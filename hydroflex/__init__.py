@@ -14,6 +14,6 @@ from .results import to_csv
 
 __version__ = "0.1.0"
 __all__ = ["Component", "Connector", "ModelError", "Param", "System", "Var", "der", "time",
-           "CompiledModel", "StructureError", "compile_model", "PivotWarning", "InitializationError",
-           "BoundsWarning", "InputWarning", "InitializationWarning", "SimulationError", "simulate",
-           "list_models", "load_model", "to_csv"]
+           "CompiledModel", "StructureError", "compile_model", "PivotWarning",
+           "InitializationError", "BoundsWarning", "InputWarning", "InitializationWarning",
+           "SimulationError", "simulate", "list_models", "load_model", "to_csv"]
