@@ -66,31 +66,10 @@ def import_graph(mods) -> Graph:
 
 
 def cycles(edges):
-    """Strongly connected components of more than one module (Tarjan), each sorted."""
-    index, low, stack, on, sccs, counter = {}, {}, [], set(), [], [0]
-
-    def visit(v):
-        index[v] = low[v] = counter[0]
-        counter[0] += 1
-        stack.append(v)
-        on.add(v)
-        for w in edges.get(v, ()):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                sccs.append(sorted(comp))
-    for v in list(edges):
-        if v not in index:
-            visit(v)
-    return sccs
+    """Strongly connected components of more than one module, each sorted (the compiler's
+    own Tarjan, :func:`hydroflex.graph.tarjan`, over the modules numbered)."""
+    from hydroflex.graph import tarjan
+    names = sorted(set(edges) | {w for ws in edges.values() for w in ws})
+    number = {name: k for k, name in enumerate(names)}
+    succ = [[number[w] for w in edges.get(name, ())] for name in names]
+    return [sorted(names[k] for k in comp) for comp in tarjan(len(names), succ) if len(comp) > 1]
