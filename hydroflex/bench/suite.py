@@ -160,20 +160,29 @@ def case_closed_loop(quick=False):
     return out
 
 
+def gbe_cantilever(n):
+    """The bench's GBE cantilever of ``n`` elements: L = 1.5 m, M = 50 kg, a 100 kg tip mass,
+    gravity on, released from its undeflected shape."""
+    import hydroflex
+    from hydroflex.components import planar as pl
+    from hydroflex.components.beam import GBEBeam
+    s = hydroflex.System(f"cantilever{n}")
+    s.add(ground=pl.Fixed(), beam=GBEBeam(n=n, L=1.5, M=50.0, curvature_correction=True),
+          tip=pl.PointMass(m=100.0, guess={"x": 1.5}))
+    s.connect(s.ground.frame, s.beam.frame_a)
+    s.connect(s.beam.frame_b, s.tip.frame)
+    return s
+
+
 def case_gbe_scaling(quick=False):
     """Cost of one simulation as the flexible boom is refined: a GBE cantilever (L = 1.5 m,
     M = 50 kg, 100 kg tip mass, gravity on) released from its undeflected shape, 2 s at
     1 ms output; compile time, size and simulate wall time for n = 5, 10, 20, 40."""
     import hydroflex
-    from hydroflex.components import planar as pl
-    from hydroflex.components.beam import COMPILE_OPTIONS, GBEBeam
+    from hydroflex.components.beam import COMPILE_OPTIONS
     out = {"case": "gbe_scaling"}
     for n in ((5, 10) if quick else (5, 10, 20, 40)):
-        s = hydroflex.System(f"cantilever{n}")
-        s.add(ground=pl.Fixed(), beam=GBEBeam(n=n, L=1.5, M=50.0, curvature_correction=True),
-              tip=pl.PointMass(m=100.0, guess={"x": 1.5}))
-        s.connect(s.ground.frame, s.beam.frame_a)
-        s.connect(s.beam.frame_b, s.tip.frame)
+        s = gbe_cantilever(n)
         t0 = time.perf_counter()
         model = hydroflex.compile_model(s, **COMPILE_OPTIONS)
         out[f"n{n}.compile_s"] = time.perf_counter() - t0
@@ -281,8 +290,6 @@ def case_linear_blocks(quick=False):
     n = 20, one repetition."""
     import hydroflex
     from hydroflex import experiments as E
-    from hydroflex.components import planar as pl
-    from hydroflex.components.beam import GBEBeam
     from hydroflex.fmi import crosscheck
     from hydroflex.model_cache import compiled_model
     from hydroflex.simulate import simulate
@@ -322,11 +329,7 @@ def case_linear_blocks(quick=False):
     for mode in modes:
         cost = {}
         for n in ns:
-            s = hydroflex.System(f"cantilever{n}")
-            s.add(ground=pl.Fixed(), beam=GBEBeam(n=n, L=1.5, M=50.0, curvature_correction=True),
-                  tip=pl.PointMass(m=100.0, guess={"x": 1.5}))
-            s.connect(s.ground.frame, s.beam.frame_a)
-            s.connect(s.beam.frame_b, s.tip.frame)
+            s = gbe_cantilever(n)
             t0 = time.perf_counter()
             model = hydroflex.compile_model(s, linear_blocks=mode)
             out[f"gbe.n{n}.{mode}.compile_s"] = time.perf_counter() - t0
