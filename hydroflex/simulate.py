@@ -62,9 +62,12 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
       steady start, e.g. a joint angle (``free=["joint1.phi_rel"]``) or the pressure of a
       chamber closed by a leaking valve that the load decides.  Use it when fixing a value
       leaves a mechanism over-determined ("no consistent initial point").
-    - A steady start on a chamber at its floor (0 Pa) or far from a given guess warns
-      (:class:`~hydroflex.initialize.InitializationWarning`); give a guess of the pressure
-      that holds the load, e.g. ``start={"cyl.p_a": 40e5}``.
+    - Where the plain steady solve fails or lands on a chamber at its floor, the components'
+      hints are tried (a cylinder holds its stroke, which gives the pressures that hold the
+      load).  A steady start still on a chamber at its floor (0 Pa), or far from a guess
+      where the equations leave a direction free (so the guess chose the point), warns
+      (:class:`~hydroflex.initialize.InitializationWarning`, naming the free variables); give
+      a guess of the pressure that holds the load, e.g. ``start={"cyl.p_a": 40e5}``, or ``fix``.
     """
     if variables not in ("all", "outputs"):
         raise ModelError(f"variables must be 'all' or 'outputs', not {variables!r}")
