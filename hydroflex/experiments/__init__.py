@@ -178,18 +178,14 @@ def scenario(name) -> Scenario:
                          f"{sorted(SCENARIOS) + sorted(EXTRA_SCENARIOS)}") from None
 
 
-_PLANTS: dict = {}
-
-
 def plant(machine, linear_blocks="eliminate"):
-    """The compiled plant of a loader variant (compiled once per process; ``linear_blocks``
-    as in :func:`hydroflex.compile.compile_model`)."""
+    """The compiled plant of a loader variant (``linear_blocks`` as in
+    :func:`hydroflex.compile.compile_model`): compiled once per process and kept on disk, by
+    :func:`hydroflex.model_cache.compiled_model`."""
     from ..model_cache import compiled_model
     if machine not in MACHINES:
         raise ModelError(f"no loader {machine!r}; the machines are {list(MACHINES)}")
-    if (machine, linear_blocks) not in _PLANTS:
-        _PLANTS[machine, linear_blocks] = compiled_model(machine, linear_blocks)
-    return _PLANTS[machine, linear_blocks]
+    return compiled_model(machine, linear_blocks)
 
 
 _CONTROLLERS: dict = {}
