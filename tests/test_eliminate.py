@@ -117,16 +117,23 @@ def _fourbar(s, a=0.3, b=1.0, c=0.8, d=0.9, th0=1.0, masses=(2.0, 3.0, 2.5), dam
     return s
 
 
-def test_four_bar_eliminated_matches_solver_path_and_minimal_coordinates():
-    a, b, c, d, th0 = 0.3, 1.0, 0.8, 0.9, 1.0
-    masses, damping = (2.0, 3.0, 2.5), 0.05
-    s = _fourbar(hf.System("fourbar"))
+def _one_dof_on_both_paths(s, t_end):
+    """A one-degree-of-freedom mechanism compiled on both paths (two states each, fewer
+    algebraics once eliminated) and run to ``t_end`` at rtol 1e-10: (solver-path model,
+    {path: Dataset})."""
     old = hf.compile_model(s, linear_blocks="solver")
     new = hf.compile_model(s, linear_blocks="eliminate")
     assert len(new.states) == len(old.states) == 2
     assert len(new.algebraics) < len(old.algebraics)
-    ds = {m: hf.simulate(model, 10.0, 1e-2, rtol=1e-10, atol=1e-10)
-          for m, model in (("solver", old), ("eliminate", new))}
+    return old, {m: hf.simulate(model, t_end, 1e-2, rtol=1e-10, atol=1e-10)
+                 for m, model in (("solver", old), ("eliminate", new))}
+
+
+def test_four_bar_eliminated_matches_solver_path_and_minimal_coordinates():
+    a, b, c, d, th0 = 0.3, 1.0, 0.8, 0.9, 1.0
+    masses, damping = (2.0, 3.0, 2.5), 0.05
+    s = _fourbar(hf.System("fourbar"))
+    old, ds = _one_dof_on_both_paths(s, 10.0)
     inertias = [m * L ** 2 / 12 for m, L in zip(masses, (a, b, c))]
     ref = _minimal_coordinate_solution(lambda q: _fourbar_kinematics(q, a, b, c, d, ca), masses,
                                        inertias, lambda J: damping, th0, ds["solver"].time.values)
@@ -158,12 +165,7 @@ def test_two_loop_mechanism_eliminated_matches_solver_path_and_minimal_coordinat
     _connect_chain(s, (s.crank.frame_b, s.jr.frame_a), (s.jr.frame_b, s.rod.frame_a),
                    (s.rod.frame_b, s.js.frame_a), (s.js.frame_b, s.slider.frame),
                    (s.g2.frame, s.rail.frame_a), (s.rail.frame_b, s.slider.frame))
-    old = hf.compile_model(s, linear_blocks="solver")
-    new = hf.compile_model(s, linear_blocks="eliminate")
-    assert len(new.states) == len(old.states) == 2
-    assert len(new.algebraics) < len(old.algebraics)
-    ds = {m: hf.simulate(model, 6.0, 1e-2, rtol=1e-10, atol=1e-10)
-          for m, model in (("solver", old), ("eliminate", new))}
+    old, ds = _one_dof_on_both_paths(s, 6.0)
     kin = lambda q: _fourbar_kinematics(q, a, b, c, d, ca) + slider_kin(q, ca)
     masses = [*masses4, m_rod, m_sl]
     inertias = [m * L ** 2 / 12 for m, L in zip(masses4, (a, b, c))] + [m_rod * br ** 2 / 12, 0.01]
