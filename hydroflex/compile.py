@@ -344,7 +344,7 @@ class CompiledModel:
         spread evenly over the run, the first and the last included (the configuration moves
         slowly against the output grid; a pivot passing through zero between two of them is
         not seen)."""
-        names = getattr(self, "pivot_names", [])
+        names = self.pivot_names
         nt = int(np.size(grid))
         if not names or nt == 0:
             return []

@@ -233,7 +233,7 @@ def _hinted(model, solve, held, guesses, start, free_paths):
     index = _var_index(model)
     given = {fv.path for fv in model.variables if fv.start_given or fv.guess_given} | set(start)
     hold = {}
-    for path, decided in getattr(model, "steady_hints", ()):
+    for path, decided in model.steady_hints:
         if (path in index and path in given and path not in held and path not in free_paths
                 and not any(d in given or d in held for d in decided)):
             hold[path] = model.variables[index[path]].start if path not in start \
