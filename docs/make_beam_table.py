@@ -19,7 +19,7 @@ from hydroflex.linearize import linearize, modes, operating_point
 L, M, MT = 1.5, 50.0, 100.0
 TEMPLATE = """# The GBE flexible beam: convergence
 
-`components/beam.py: GBEBeam` is the lumped-parameter beam of thesis ch. 3: n generalized beam
+`components/mechanical/beam.py: GBEBeam` is the lumped-parameter beam of thesis ch. 3: n generalized beam
 elements, each two rigid halves joined by a revolute joint with k = E*Izz/l (eq. 3.13).
 
 Case: L = 1.5 m, M = 50 kg, EI = 2.758704e6 N.m^2 (the thesis' 320 990 N.m/deg at n = 10),
@@ -40,7 +40,7 @@ that refinement does not help does not hold for this pure-bending GBE.
 *corrected* (`curvature_correction=True`, parameter `beam.w` = 1/24): by Euler-Maclaurin the
 midpoint-rule error is an end term, (l^2/24)(kappa(0) - X kappa'(0) - kappa(X)), which vanishes at
 a free tip; it is put back at the clamped root through the first two joints (module docstring of
-`components/beam.py`), a symmetric (conservative) compliance. Errors then fall as n^-3 (static tip
+`components/mechanical/beam.py`), a symmetric (conservative) compliance. Errors then fall as n^-3 (static tip
 deflection error -1/(16 n^3)). The interior form M_i = k(theta_i - (theta_{i-1} - 2 theta_i +
 theta_{i+1})/24) was tried first, with several ghost choices: it removed only 1-2 % of the error
 (and symmetric ghosts made it worse), so it was not kept.
