@@ -248,8 +248,14 @@ def check_bounds(model, ds):
     """The BoundsWarnings of a run, and a PivotWarning per pivot of an eliminated linear block
     that degraded during it (:func:`hydroflex.eliminate.pivot_messages`)."""
     warn_bounds(model, json.loads(ds.attrs.pop("_bounds_violations", "[]")))
-    for text in pivot_messages(model.name, ds.attrs.pop("_pivot_degradations", "[]")):
-        warnings.warn(text, PivotWarning, stacklevel=3)
+    warn_pivots(model, ds.attrs.pop("_pivot_degradations", "[]"), stacklevel=4)
+
+
+def warn_pivots(model, degradations, stacklevel=3):
+    """A PivotWarning per degraded pivot of :meth:`CompiledModel.pivot_degradations` (a list,
+    or its JSON text as kept in a Dataset's attrs)."""
+    for text in pivot_messages(model.name, degradations):
+        warnings.warn(text, PivotWarning, stacklevel=stacklevel)
 
 
 def warn_bounds(model, violations):

@@ -416,3 +416,17 @@ def test_a_solver_failure_names_a_degraded_pivot():
     msg = str(err)
     assert msg.index("CV_CONV_FAILURE") < msg.index("der(b1.phi,2)")
     assert 'linear_blocks="solver"' in msg and "_pivot_degradations" not in err.partial.attrs
+
+
+def test_a_sweep_records_a_degraded_pivot_in_its_runs():
+    """The hanging double pendulum of the guard test, swept over the link mass: each run's
+    warning names the degraded pivot (the sweep's own batch path checks them, as simulate)."""
+    from hydroflex.sweep import sweep
+    new = hf.compile_model(_pendulum_pair(), linear_blocks="eliminate")
+    mass = next(fv.path for fv in new.params if fv.path.endswith(".m"))
+    ds = sweep(new, grid={mass: [1.0, 2.0]}, outputs=["j1.phi_rel"], t_end=0.5, dt=1e-2,
+               init="start",
+               start={"j1.phi_rel": -np.pi / 2, "j2.phi_rel": 0.0})
+    assert list(ds["status"].values) == ["ok", "ok"]
+    assert all("der(b1.phi,2)" in w and 'linear_blocks="solver"' in w
+               for w in ds["warning"].values), list(ds["warning"].values)

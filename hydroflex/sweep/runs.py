@@ -13,7 +13,7 @@ from ..core import ModelError
 from ..initialize import InitializationError, initial_point
 from ..inputs import InputProfile
 from ..integrate import SimulationError, choose_solver, integrator_for, scaled_dae
-from ..results import bounds_violations, result_values, warn_bounds
+from ..results import bounds_violations, result_values, warn_bounds, warn_pivots
 from .settings import RunResult, Settings
 
 
@@ -113,6 +113,7 @@ def _run_batch(model, s: Settings, rows, threads):
             V, Y = result_values(model, grid, X[j], Z[j], U, p, everything=everything)
             if everything:
                 warn_bounds(model, bounds_violations(model, grid, V, p))
+            warn_pivots(model, model.pivot_degradations(grid, X[j], Z[j], U, p))
         rows_of = {"V": V, "U": U, "Y": Y}
         done[i] = RunResult(i, "ok", "", "; ".join(str(w.message) for w in caught),
                             np.array([rows_of[where[name][0]][where[name][1]]
