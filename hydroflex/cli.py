@@ -192,7 +192,8 @@ def cmd_sweep(args):
     t = time.perf_counter()
     extra = {} if named is None else dict(damping=(args.damping or "on") == "on",
                                           shaping=args.shaping)
-    ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True),
+    ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True) or None,
+               samples=_sampled_design(args),
                params=parse_assignments(args.set, "--set", False) or None,
                outputs=args.output, t_end=args.t_end, dt=args.dt, executor=args.executor,
                workers=args.workers, scheduler=args.scheduler, out=args.out, **extra)
@@ -215,14 +216,43 @@ def cmd_sweep(args):
             print(f"  lowest rms_azimuth {float(ds['rms_azimuth'][best]) * 1e3:.4g} mrad at {at}")
 
 
+def _sampled_design(args):
+    """The design of ``--range PATH=lo:hi[:log] --samples N --design lhs|sobol|saltelli
+    --seed S``, or None with ``--grid``."""
+    from .sweep.designs import make_design, parse_range_options
+    if bool(args.grid) == bool(args.range):
+        raise ModelError("sweep needs --grid PATH=v1,v2,... or --range PATH=lo:hi with "
+                         "--samples N (one of them)")
+    if not args.range:
+        if args.samples is not None or args.design is not None or args.seed is not None:
+            raise ModelError("--samples, --design and --seed go with --range PATH=lo:hi")
+        return None
+    ranges = parse_range_options(args.range)
+    if args.samples is None:
+        raise ModelError("--range needs --samples N (the number of sampled runs; saltelli: "
+                         "the base size, N (d + 2) runs)")
+    return make_design(args.design or "lhs", ranges, args.samples,
+                       0 if args.seed is None else args.seed)
+
+
 def register_sweep(subparsers):
     from .sweep.settings import EXECUTORS
     """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
     s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; write "
                                             "DIR/sweep.nc (resumable)")
     s.add_argument("model", help="a shipped model (hydroflex models), e.g. rig, loader-prop")
-    s.add_argument("--grid", action="append", required=True, metavar="PATH=v1,v2,...",
+    s.add_argument("--grid", action="append", metavar="PATH=v1,v2,...",
                    help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
+    s.add_argument("--range", action="append", metavar="PATH=lo:hi[:log]",
+                   help="a sampled parameter's range (uniform, or log-uniform with :log); "
+                        "repeat for each; with --samples instead of --grid")
+    s.add_argument("--samples", type=int, metavar="N",
+                   help="sampled runs over the --range's (saltelli: base size, N (d + 2) runs)")
+    s.add_argument("--design", choices=["lhs", "sobol", "saltelli"],
+                   help="sampling design (default lhs; saltelli: for sensitivity indices)")
+    s.add_argument("--seed", type=int, metavar="S",
+                   help="seed of the design (default 0: the same command gives the same "
+                        "points, so it resumes)")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
     s.add_argument("--output", action="append", help="result variable (default: the outputs)")
     s.add_argument("--scenario", metavar="NAME|MODULE:NAME",

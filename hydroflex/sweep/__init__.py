@@ -20,6 +20,14 @@ Paths: plant parameters, controller parameters prefixed by the controller's name
 controller object is kept per process, so the closed loop it compiles on the plant
 (``model.cache``) is built once per process or worker and reused by every later run.
 
+Designs beyond grids (:mod:`~hydroflex.sweep.designs`): ``samples=latin_hypercube(ranges, n,
+seed)``, ``sobol_design`` or ``saltelli_design`` over ``{path: (lo, hi[, "log"])}``; the
+first- and total-order Sobol' indices of a per-run metric over a Saltelli sweep:
+:func:`~hydroflex.sweep.sensitivity.sobol_indices` (scipy's estimators and bootstrap)::
+
+    design = saltelli_design({"load.m": (50, 200), "prop.k_PL": (6e-8, 2.4e-7, "log")}, 64, 1)
+    table = sobol_indices(sweep("loader-prop", "lift-tilt", samples=design), "rms_late")
+
 Executors (results do not depend on the executor or the number of workers):
 
 ``serial``     in this process, one run after another: the runs of a chunk go through the
@@ -55,9 +63,14 @@ The package: :mod:`~hydroflex.sweep.settings` (the bottom module: option names, 
 benchmarks in :mod:`hydroflex.bench.sweeps`.
 """
 from .api import resolve_model, sweep
+from .designs import (DESIGNS, Design, ParameterRange, latin_hypercube, make_design,
+                      saltelli_design, sobol_design)
 from .runs import run_chunk
 from .settings import EXECUTORS, SCENARIO_KEYS, SIMULATE_OPTIONS, RunResult, Settings
+from .sensitivity import sobol_indices
 from .store import Results, Store, fingerprint
 
 __all__ = ["sweep", "resolve_model", "run_chunk", "RunResult", "Settings", "Results", "Store",
            "fingerprint", "EXECUTORS", "SIMULATE_OPTIONS", "SCENARIO_KEYS"]
+__all__ += ["Design", "ParameterRange", "DESIGNS", "latin_hypercube", "sobol_design",
+            "saltelli_design", "make_design", "sobol_indices"]

@@ -19,6 +19,7 @@ from ..model_cache import as_compiled_model
 from ..progress import bar as progress_bar
 from ..results import output_meta
 from ..integrate import check_result_size, check_tolerances, output_steps, result_bytes
+from .designs import Design
 from .executors import execute, executor_kind, worker_count
 from .settings import SCENARIO_KEYS, SIMULATE_OPTIONS, Settings
 from .store import Results, Store, fingerprint
@@ -56,6 +57,8 @@ def _table(model, grid, samples, check=None):
         paths = list(grid)
         values = list(itertools.product(*[numbers("grid", p, grid[p]) for p in paths]))
     else:
+        if isinstance(samples, Design):                  # latin_hypercube, saltelli_design, ...
+            samples = samples.samples()
         if hasattr(samples, "to_dict") and hasattr(samples, "columns"):     # a DataFrame
             samples = {c: samples[c].to_numpy() for c in samples.columns}
         if isinstance(samples, (list, tuple)):                             # list of dicts
@@ -87,7 +90,9 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
 
     ``model``: System, CompiledModel or shipped model name. ``grid``: {path: values}, every
     combination (the last path varies fastest); ``samples``: {path: values} of equal length, a
-    list of {path: value} or a DataFrame, one run per row. ``outputs``: names of declared
+    list of {path: value}, a DataFrame, one run per row, or a sampled design
+    (:mod:`hydroflex.sweep.designs`: ``latin_hypercube``, ``sobol_design``,
+    ``saltelli_design``), whose description goes into ``attrs["design"]``. ``outputs``: names of declared
     outputs, inputs or variables (default: the declared outputs). ``t_end``, ``dt`` [s],
     ``inputs``, ``params`` (fixed for every run) and further ``simulate`` options
     (solver, rtol, atol, init, start, fix, t0, options) are shared by all runs.
@@ -146,6 +151,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
                      damping=int(s.damping), shaping=int(s.shaping),
                      t_stop=_named(scenario).t_stop, t_end=s.t_end, dt=s.dt,
                      controller=ctrl.name, controller_sample_time=ctrl.Ts)
+        attrs.update(samples.attrs() if isinstance(samples, Design) else {})
         return _run_sweep(plant, s, meta, paths, values, rows, fp, attrs, metrics,
                           executor, workers, scheduler, out, chunk, progress)
     if damping is not None or shaping:
@@ -182,6 +188,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
         except ModelError as err:
             raise ModelError(f"run {i}: {err}") from None
     attrs = dict(model=model.name, t_end=s.t_end, dt=s.dt)
+    attrs.update(samples.attrs() if isinstance(samples, Design) else {})
     return _run_sweep(model, s, meta, paths, values, rows, fingerprint(model, s, paths, values),
                       attrs, metrics, executor, workers, scheduler, out, chunk, progress)
 
