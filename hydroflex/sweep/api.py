@@ -92,9 +92,9 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     combination (the last path varies fastest); ``samples``: {path: values} of equal length, a
     list of {path: value}, a DataFrame, one run per row, or a sampled design
     (:mod:`hydroflex.sweep.designs`: ``latin_hypercube``, ``sobol_design``,
-    ``saltelli_design``), whose description goes into ``attrs["design"]``. ``outputs``: names of declared
-    outputs, inputs or variables (default: the declared outputs). ``t_end``, ``dt`` [s],
-    ``inputs``, ``params`` (fixed for every run) and further ``simulate`` options
+    ``saltelli_design``), whose description goes into ``attrs["design"]``. ``outputs``: names
+    of declared outputs, inputs or variables (default: the declared outputs). ``t_end``,
+    ``dt`` [s], ``inputs``, ``params`` (fixed for every run) and further ``simulate`` options
     (solver, rtol, atol, init, start, fix, t0, options) are shared by all runs.
     ``scenario``: a mapping or object with any of t_end, dt, inputs, params, outputs, metrics
     (or a callable ``scenario(model)`` returning one); explicit arguments take precedence.

@@ -63,9 +63,11 @@ def _check_runs(ds, design: Design, y, name):
     bad = np.flatnonzero((status != "ok") | ~np.isfinite(y))
     if bad.size:
         k = int(bad[0])
-        why = (f"status {str(status[k])!r}" + (f": {' '.join(str(ds['error'].values[k]).split())[:200]}"
-                                          if "error" in ds.variables else "")
-               if status[k] != "ok" else f"{name} = {y[k]}")
+        if status[k] == "ok":
+            why = f"{name} = {y[k]}"
+        else:
+            error = " ".join(str(ds["error"].values[k]).split()) if "error" in ds.variables else ""
+            why = f"status {str(status[k])!r}" + (f": {error[:200]}" if error else "")
         raise ModelError(f"sobol_indices: {bad.size} of the {design.runs} runs have no finite "
                          f"{name} (first: run {k}, {why}); every run of a Saltelli design is "
                          "needed: rerun the sweep (out= resumes) or narrow the ranges")
