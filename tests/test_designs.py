@@ -6,8 +6,6 @@ S_i = a_i^2 var(x_i) / sum_j a_j^2 var(x_j) run through a sweep. Tolerances are 
 bootstrap confidence intervals of the estimates."""
 import argparse
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -230,27 +228,30 @@ def test_a_design_sweep_resumes_from_its_seed(tmp_path):
         sweep(rig, samples=latin_hypercube(RANGES, 6, seed=10), **kw)
 
 
-def test_cli_design_round_trip_and_sensitivity_of_its_file(tmp_path):
-    code = ("import argparse, sys; from hydroflex.cli import register_sweep as register_cli; "
-            "ap = argparse.ArgumentParser(); register_cli(ap.add_subparsers()); "
-            "a = ap.parse_args(sys.argv[1:]); a.func(a)")
+def test_cli_design_round_trip_and_sensitivity_of_its_file(tmp_path, capsys):
+    ap = argparse.ArgumentParser()
+    register_cli(ap.add_subparsers())
     out = tmp_path / "s"
-    r = subprocess.run([sys.executable, "-c", code, "sweep", "rig",
-                        "--range", "orifice.A=5e-6:2e-5:log", "--range", "load.m=400:600",
-                        "--samples", "4", "--design", "saltelli", "--seed", "3",
-                        "--t-end", "0.2", "--dt", "1e-3", "--out", str(out)],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert "16 runs (16 ok, 0 failed)" in r.stdout          # 4 (2 + 2)
-    design = saltelli_design(RANGES, 4, seed=3)
+    argv = ["sweep", "rig", "--range", "orifice.A=5e-6:2e-5:log", "--range", "load.m=400:600",
+            "--samples", "4", "--design", "saltelli", "--t-end", "0.2", "--dt", "1e-3",
+            "--out", str(out)]
+    args = ap.parse_args(argv)
+    args.func(args)
+    assert "16 runs (16 ok, 0 failed)" in capsys.readouterr().out       # 4 (2 + 2)
+    design = saltelli_design(RANGES, 4, seed=0)                   # --seed defaults to 0
     with xr.open_dataset(out / "sweep.nc") as ds:
         np.testing.assert_array_equal(ds["orifice.A"].values, design.points[:, 0])
         np.testing.assert_array_equal(ds["load.m"].values, design.points[:, 1])
         x_end = ds["x"].isel(time=-1).values
         t = sobol_indices(ds, x_end)                         # the design from the file's attrs
     assert list(t.index) == ["orifice.A", "load.m"]
-    again = subprocess.run(r.args, capture_output=True, text=True, timeout=120)
-    assert "16 already in" in again.stdout and "0 computed" in again.stdout, again.stdout
+    args = ap.parse_args(argv)                                    # the same command resumes
+    args.func(args)
+    text = capsys.readouterr().out
+    assert "16 already in" in text and "0 computed" in text, text
+    args = ap.parse_args(argv + ["--seed", "1"])                  # other points: refused
+    with pytest.raises(ModelError, match="different sweep"):
+        args.func(args)
 
     ap = argparse.ArgumentParser()
     register_cli(ap.add_subparsers())

@@ -9,7 +9,8 @@ matplotlib.use("Agg")
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
 
-SLOW = {"06_gain_tuning.ipynb"}          # grid and gradient searches on both loaders: minutes
+SLOW = {"06_gain_tuning.ipynb",            # grid and gradient searches on both loaders: minutes
+        "08_sensitivity.ipynb"}            # 256 closed-loop runs of a Saltelli design: minutes
 
 
 @pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW else p
