@@ -44,18 +44,13 @@ class ParameterRange:
     scale: str = "linear"
 
     def from_unit(self, u):
-        """Values for points ``u`` in [0, 1): lo + u (hi - lo), or lo (hi/lo)^u on a log scale."""
+        """Values for points ``u`` in [0, 1): lo + u (hi - lo), or lo (hi/lo)^u on a log scale
+        (clipped to [lo, hi] against the rounding of exp(log(lo)))."""
         u = np.asarray(u, float)
         if self.scale == "log":
-            return np.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo)))
+            x = np.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo)))
+            return np.clip(x, self.lo, self.hi)
         return self.lo + u * (self.hi - self.lo)
-
-    def to_unit(self, x):
-        """The inverse of :meth:`from_unit`."""
-        x = np.asarray(x, float)
-        if self.scale == "log":
-            return (np.log(x) - math.log(self.lo)) / (math.log(self.hi) - math.log(self.lo))
-        return (x - self.lo) / (self.hi - self.lo)
 
 
 def parse_ranges(ranges) -> tuple[ParameterRange, ...]:
