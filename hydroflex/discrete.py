@@ -53,7 +53,7 @@ from .core import Component, ModelError, check_number
 from .initialize import initial_point
 from .vectorized import VectorFunction
 from .inputs import InputProfile
-from .loop import CasadiEngine, Loop, NativeEngine, line_flags, native_loop
+from .loop import CasadiEngine, Loop, NativeEngine, line_flags, native_columns, native_loop
 from .integrate import (call_dense, choose_solver, failure, inputs_reach_algebraics,
                         scaled_dae, whole_steps)
 from .results import check_bounds, diagnose, result_dataset
@@ -434,7 +434,8 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
     if not done:
         raise _failure(model, controller, L, grid, Xall, U, Sg, p, meta, run.fail, run.ACC,
                        run.S, D, pc, acc0, C, variables)
-    ds = _results(model, controller, grid, Xall, U, Sg, p, meta, variables)
+    ds = _results(model, controller, grid, Xall, U, Sg, p, meta, variables,
+                  native_columns(model) if native is not None else None)
     check_bounds(model, ds)
     if sens_index:
         ds = ds.assign(_output_sensitivities(model, controller, L, native, grid, Xall, U, p, pc,
@@ -645,10 +646,10 @@ def _controller_inputs(ctrl, L, meas, ctab):
     return cin
 
 
-def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables):
+def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables, columns=None):
     nx = model.x.numel()
     ds = result_dataset(model, grid, Xall[:nx], Xall[nx:], U, p, meta,
-                        everything=variables == "all")
+                        everything=variables == "all", columns=columns)
     signals = {f"{ctrl.name}.{s['name']}": xr.Variable("time", Sg[k], {
         "units": s["unit"], "long_name": s["doc"] or s["name"], "controller": ctrl.name,
         "kind": s["kind"], "sample_time": ctrl.Ts}) for k, s in enumerate(ctrl.signals)}

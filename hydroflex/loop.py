@@ -389,3 +389,31 @@ def native_loop(L, engine, options, meta):
         return None
     meta["engine"], meta["solver"] = "native", "idas"
     return L.native
+
+
+COLUMNS_MIN_INSTRUCTIONS = 500
+"""Below this many SX instructions a run's outputs stay with numpy
+(:class:`~hydroflex.vectorized.VectorFunction`): its cost is then per instruction, not per
+point, and a C build would not pay."""
+
+
+def native_columns(model: CompiledModel):
+    """For a run on the native engine: a ``columns`` hook of
+    :func:`hydroflex.results.result_dataset` that evaluates the computed outputs/variables in
+    C (:class:`hydroflex.native.ColumnFunction`, built once per function and cached on the
+    model), or None for numpy where the function is small or C cannot be built."""
+    from . import native
+
+    def columns(f):
+        if f.n_instructions() < COLUMNS_MIN_INSTRUCTIONS:
+            return None
+        key = ("native_columns", id(f))
+        hit = model.cache.get(key)
+        if hit is None or hit[0] is not f:
+            try:
+                cf = native.ColumnFunction(f)
+            except (native.NativeError, RuntimeError):
+                cf = None
+            model.cache[key] = hit = (f, cf)
+        return hit[1]
+    return columns

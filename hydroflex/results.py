@@ -151,10 +151,15 @@ def _value_plan(model, everything=True):
     return model.cache[key]
 
 
-def result_values(model, grid, X, Z, U, p, everything=True):
-    """(V, Y): every variable's trajectory (none unless ``everything``) and the outputs'."""
+def result_values(model, grid, X, Z, U, p, everything=True, columns=None):
+    """(V, Y): every variable's trajectory (none unless ``everything``) and the outputs'.
+    ``columns``: a callable that turns the CasADi function of the computed rows into an
+    evaluator like :class:`~hydroflex.vectorized.VectorFunction` (the native engine's compiled
+    one, :class:`hydroflex.native.ColumnFunction`), or None (numpy)."""
     nt = grid.size
     plan, f = _value_plan(model, everything)
+    if columns is not None:
+        f = columns(f.f) or f
     P = p[:, None] if f.supported else np.repeat(p[:, None], nt, axis=1)
     C, = f(grid[None, :], X, Z if Z.size else np.zeros((0, nt)), U, P)
     rows = {"x": X, "z": Z, "u": U, "f": C}
@@ -165,8 +170,8 @@ def result_values(model, grid, X, Z, U, p, everything=True):
     return values[:nv], values[nv:]
 
 
-def result_dataset(model, grid, X, Z, U, p, meta, everything=True):
-    V, Y = result_values(model, grid, X, Z, U, p, everything)
+def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None):
+    V, Y = result_values(model, grid, X, Z, U, p, everything, columns)
     nv = V.shape[0]
     data = {}
     for k, fv in enumerate(model.variables[:nv]):

@@ -53,8 +53,8 @@ from ..cachedir import cache_dir
 from ..integrate import scaled_dae
 from ..progress import stage
 
-__all__ = ["available", "NativeError", "NativeLoop", "cache_dir", "fallback_notice",
-           "sundials_source"]
+__all__ = ["available", "ColumnFunction", "NativeError", "NativeLoop", "cache_dir",
+           "fallback_notice", "sundials_source"]
 
 _HERE = Path(__file__).resolve().parent
 _DRIVER = _HERE / "closed_loop.c"
@@ -183,6 +183,10 @@ def _load_driver(link: list[str]):
     f = lib.hf_closed_loop
     f.restype = ctypes.c_int
     f.argtypes = [ctypes.POINTER(ctypes.c_void_p)] + [ctypes.c_void_p] * 15
+    c = lib.hf_columns
+    c.restype = ctypes.c_int
+    c.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p,
+                  ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long]
     return lib, f
 
 
@@ -292,6 +296,51 @@ def _symbol(lib, name):
 
 def _safe(name):
     return "".join(c if c.isalnum() else "_" for c in name)[:40]
+
+
+class ColumnFunction:
+    """``ColumnFunction(f)(*arrays)``: the CasADi function ``f`` compiled to C and evaluated
+    at every column of its inputs in one C loop (``hf_columns`` of the driver), the interface
+    of :class:`hydroflex.vectorized.VectorFunction`: inputs (size_i, n) or (size_i, 1) (the
+    same for every column), dense outputs (size_o, n). The library is built once (cached as
+    the engine's others are); :class:`NativeError` where it cannot be."""
+
+    supported = True                     # a (size, 1) input counts for every column
+
+    def __init__(self, f: ca.Function):
+        lib, _ = _driver()
+        self._columns = lib.hf_columns
+        g = ca.Function("hf_col", [ca.densify(a) for a in f.sx_in()],
+                        [ca.densify(o) for o in f.call(f.sx_in())])
+        with stage(f"generating and compiling C for {f.name()} ({f.n_instructions()} "
+                   "instructions)"):
+            path = _build(f"columns_{_safe(f.name())}", _codegen("hf_col", [g]), ["-lm"], "-O1")
+        self._lib = ctypes.CDLL(str(path))
+        self._f, self._work = _symbol(self._lib, "hf_col"), _symbol(self._lib, "hf_col_work")
+        self.sizes_in = [g.nnz_in(i) for i in range(g.n_in())]
+        self.sizes_out = [g.nnz_out(i) for i in range(g.n_out())]
+
+    def __call__(self, *args):
+        n = max((np.shape(a)[1] for a in args if np.ndim(a) == 2), default=1)
+        keep, ptrs, strides = [], [], []
+        for a, size in zip(args, self.sizes_in):
+            a = np.asarray(a, dtype=float)
+            if a.ndim != 2 or a.shape[0] != size or a.shape[1] not in (1, n):
+                raise ValueError(f"ColumnFunction: an input of shape {a.shape}, expected "
+                                 f"({size}, {n}) or ({size}, 1)")
+            if size and a.shape[1] > 1 and a.strides[0] != 8:
+                a = np.asfortranarray(a)  # each column's entries next to each other
+            keep.append(a)
+            ptrs.append(a.ctypes.data)
+            strides.append(a.strides[1] // 8 if a.shape[1] > 1 else 0)
+        outs = [np.empty((size, n), order="F") for size in self.sizes_out]
+        A = (ctypes.c_void_p * len(ptrs))(*ptrs)
+        R = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
+        As = (ctypes.c_long * len(ptrs))(*strides)
+        Rs = (ctypes.c_long * len(outs))(*[o.shape[0] for o in outs])
+        if self._columns(self._f, self._work, len(ptrs), A, As, len(outs), R, Rs, n):
+            raise RuntimeError("ColumnFunction: the generated function failed")
+        return outs
 
 
 class NativeLoop:

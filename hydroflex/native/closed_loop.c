@@ -418,6 +418,26 @@ done:
   return flag;
 }
 
+/* f (a generated CasADi function and its work-size query) at n points: input i of point j
+ * at A[i] + j * astride[i] (stride 0: the same for every point, e.g. the parameters), output r
+ * at R[r] + j * rstride[r]; dense inputs and outputs. The numbers a run's dataset needs (its
+ * outputs and variables on the output grid) in one C loop instead of one numpy operation per
+ * SX instruction. Returns 0, or -1 where f fails (work arrays), -2 at the point that failed. */
+int hf_columns(void *f, void *work_fn, long n_in, const double *const *A, const long *astride,
+               long n_out, double *const *R, const long *rstride, long n) {
+  hf_fun F;
+  memset(&F, 0, sizeof F);
+  if (fun_init(&F, f, work_fn)) { fun_free(&F); return -1; }
+  int ret = 0;
+  for (long j = 0; j < n && !ret; j++) {
+    for (long i = 0; i < n_in; i++) F.arg[i] = A[i] + j * astride[i];
+    for (long r = 0; r < n_out; r++) F.res[r] = R[r] + j * rstride[r];
+    if (F.f(F.arg, F.res, F.iw, F.w, 0)) ret = -2;
+  }
+  fun_free(&F);
+  return ret;
+}
+
 /* A self-test of the SUNDIALS build this library links: IDAS with the sparse KLU solver on
  * y' = -y, y(0) = 1, from 0 to 1 at rtol 1e-8. Returns y(1) (exp(-1)), or NaN where a call
  * fails. A library built with other real or index types gives a wrong value or NaN. */
