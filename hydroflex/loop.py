@@ -294,6 +294,7 @@ class NativeEngine(LoopEngine):
         N = D.shape[1]
         stats = {"nsteps": int(status[3]), "nfevals": int(status[4]), "njevals": int(status[5]),
                  "netfails": int(status[6]), "nncfails": int(status[7]),
+                 "nniters": int(status[8]),
                  "restarts": int((flags == 2).sum()) + (N if reinit_each_sample else 0)}
         return LoopRun(ACC, TRAJ, S, fail, done_k, stats, sens)
 

@@ -70,3 +70,35 @@ def test_native_engine_refuses_casadi_options():
     with pytest.raises(ModelError, match="engine must be"):
         simulate_closed_loop(experiments.plant("loader-prop"), ctrl, 0.2, 1e-3, connect=connect,
                              measure=measure, inputs=sc.joystick, engine="fast")
+
+
+def test_column_function_matches_casadi_on_every_column():
+    """The compiled column evaluator (a run's outputs in C) against CasADi's own evaluation
+    of the same function, column by column: inputs given per column, as one column for all
+    (the parameters), as a row slice of a Fortran-ordered array (the engine's trajectory) and
+    C-ordered; a NaN stays in its column. Agreement to 1e-13 relative (the same operations in
+    another order of evaluation by the C compiler at most)."""
+    import casadi as ca
+    from hydroflex.native import ColumnFunction
+    x, p, t = ca.SX.sym("x", 3), ca.SX.sym("p", 2), ca.SX.sym("t")
+    expr = ca.vertcat(ca.sin(x[0]) * p[0] + x[1] ** 2 / (1 + x[2] ** 2),
+                      ca.tanh(p[1] * t) - ca.sqrt(ca.fabs(x[2])), ca.fmax(x[0], p[1]) * t)
+    f = ca.Function("f", [t, x, p], [expr])
+    cf = ColumnFunction(f)
+    rng = np.random.default_rng(1)
+    n = 37
+    big = np.asfortranarray(rng.standard_normal((5, n)))
+    X = big[1:4]                                          # rows of a Fortran-ordered array
+    X[0, 5] = np.nan
+    T = np.linspace(0.0, 2.0, n)[None, :]
+    P = np.array([[1.5], [-0.7]])
+    got, = cf(T, X, P)
+    want = np.asarray(f.map(n)(T, X, np.repeat(P, n, axis=1)))
+    finite = np.isfinite(want)
+    assert np.array_equal(finite, np.isfinite(got))
+    assert not finite[:, 5].all() and finite[:, 6].all()
+    assert np.allclose(got[finite], want[finite], rtol=1e-13, atol=1e-300)
+    got_c, = cf(T, np.ascontiguousarray(X), P)
+    assert np.array_equal(got_c[finite], got[finite])
+    with pytest.raises(ValueError, match="expected"):
+        cf(T, X[:2], P)

@@ -65,6 +65,26 @@ _LOCK = threading.Lock()
 _STATE: dict = {}
 
 
+DELTA_CJ = None
+"""IDA's ``IDASetDeltaCjLSetup`` for the closed loop, the relative change of the BDF
+coefficient c_j at which IDA builds a new Jacobian and LU (0: SUNDIALS's default, 0.25;
+None: :func:`delta_cj` of the plant)."""
+
+JACOBIAN_HEAVY = 4.0
+"""A plant whose generated Jacobian has more than this many times the SX instructions of its
+residual (an eliminated multibody block: 8-11x on the loaders, 2.2-2.5x on their solver
+paths) updates it less often (:func:`delta_cj`)."""
+
+
+def delta_cj(res: ca.Function, jac: ca.Function) -> float:
+    """IDA's c_j change threshold for a plant: 0.5 where its Jacobian is heavy
+    (:data:`JACOBIAN_HEAVY`), else 0 (SUNDIALS's 0.25). Measured on the loaders' lift-tilt
+    (docs/bench.md): 0.5 cuts the eliminated loaders' Jacobians 2.5x (756 -> 294 on
+    loader-digital) for 13 % more residuals and 2 % more steps; on the solver path, whose
+    Jacobian costs about two residuals, it does not pay."""
+    return 0.5 if jac.n_instructions() > JACOBIAN_HEAVY * res.n_instructions() else 0.0
+
+
 class NativeError(RuntimeError):
     """The native engine cannot be built or loaded here (the message says why)."""
 
@@ -282,6 +302,7 @@ def _plant_library(model, sensitivities=False):
             name = f"plant_sens_{_safe(model.name)}"
         else:
             funs, name = [res, jac], f"plant_{_safe(model.name)}"
+            model.cache["native_plant_dcj"] = delta_cj(res, jac)
         with stage(f"generating and compiling C for {model.name}"
                    + (" (sensitivities)" if sensitivities else "")):
             path = _build(name, _codegen("hf_plant", funs), ["-lm"], "-O1")
@@ -356,6 +377,9 @@ class NativeLoop:
         _, Nx, Nz = scaled_dae(md)
         self.scale = np.r_[Nx, Nz].astype(float)
         self.plant = _plant_library(md)
+        self.dcj = md.cache.get("native_plant_dcj")
+        if self.dcj is None:
+            self.dcj = md.cache["native_plant_dcj"] = delta_cj(*_plant_functions(md))
         # the loop's functions: controller with its measurements, and the DAE input vector
         tk, off = ca.SX.sym("tk"), ca.SX.sym("off")
         y = ca.SX.sym("y", nx + nz)
@@ -433,7 +457,7 @@ class NativeLoop:
         return self._sens[0], self._sens[1]
 
     def run(self, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample, max_steps=200000,
-            directions=None, sens_errcon=True):
+            directions=None, sens_errcon=True, dcj=None):
         """Run N = D.shape[1] samples. Returns ACC, TRAJ, S and status: samples done, IDA flag,
         time reached, steps, residuals, Jacobians, error-test and Newton failures; with
         ``directions`` (npc, Ns) in the controller's parameters also ACCS (nacc, N, Ns) and
@@ -455,11 +479,12 @@ class NativeLoop:
         if flags.size != N * m:
             raise ValueError("flags: one per output interval (0 same line, 1 new line, 2 jump)")
         p_ext, pc = f64(np.r_[p, 0.0]), f64(pc)
-        tol = f64([rtol, atol, dt, max_steps])
+        dcj = dcj if dcj is not None else DELTA_CJ if DELTA_CJ is not None else self.dcj
+        tol = f64([rtol, atol, dt, max_steps, dcj])
         ACC = np.zeros((acc0.size, N), order="F")
         TRAJ = np.zeros(((nx + nz) * m, N), order="F")
         S = np.zeros((self.ns, N), order="F")
-        status = np.zeros(8)
+        status = np.zeros(9)
         if Ns:
             ACCS = np.zeros((acc0.size, N, Ns), order="F")
             TRAJS = np.zeros(((nx + nz) * m, N, Ns), order="F")

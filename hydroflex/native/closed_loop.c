@@ -161,13 +161,14 @@ static int jacobian(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_V
 }
 
 static void add_counts(void *mem, double *counts) {
-  long v[5] = {0, 0, 0, 0, 0};
+  long v[6] = {0, 0, 0, 0, 0, 0};
   IDAGetNumSteps(mem, &v[0]);
   IDAGetNumResEvals(mem, &v[1]);
   IDAGetNumJacEvals(mem, &v[2]);
   IDAGetNumErrTestFails(mem, &v[3]);
   IDAGetNumNonlinSolvConvFails(mem, &v[4]);
-  for (int i = 0; i < 5; i++) counts[i] += (double)v[i];
+  IDAGetNumNonlinSolvIters(mem, &v[5]);
+  for (int i = 0; i < 6; i++) counts[i] += (double)v[i];
 }
 
 /* funs: hf_res, hf_res_work, hf_jac, hf_jac_work, hf_jac_sparsity_out, hf_ctrl, hf_ctrl_work,
@@ -183,7 +184,8 @@ static void add_counts(void *mem, double *counts) {
  *   flags  [N*m]                  per output interval: 0 the table inputs continue the line of
  *                                 the interval before, 1 a new line (a kink), 2 a jump
  *   scale  [nx+nz]                nominal values (y = scale * y_scaled)
- *   p      [np+1], pc [npc], tol = [rtol, atol, dt, max_steps]
+ *   p      [np+1], pc [npc], tol = [rtol, atol, dt, max_steps, dcj] (dcj > 0: IDA's
+ *                                 IDASetDeltaCjLSetup, where the SUNDIALS has it; 0: default)
  *   PCS    [npc, Ns]              the sensitivity directions in the controller's parameters
  * Results:
  *   ACC    [nx+nz+nd+ny, N]       after each sample: x, z, xd_next, commands held over it
@@ -191,9 +193,10 @@ static void add_counts(void *mem, double *counts) {
  *   S      [ns, N]                the controller's signals at each sample
  *   ACCS   [nx+nz+nd+ny, N, Ns]   d(ACC)/d(sigma) along each direction (Ns > 0)
  *   TRAJS  [(nx+nz)*m, N, Ns]     d(TRAJ)/d(sigma)
- *   status [8]                    samples done, IDA flag (0 ok), time reached, and IDA's
+ *   status [9]                    samples done, IDA flag (0 ok), time reached, and IDA's
  *                                 steps, residual evaluations, Jacobians, error-test failures,
- *                                 Newton convergence failures (summed over reinitialisations)
+ *                                 Newton convergence failures, Newton iterations (summed over
+ *                                 reinitialisations)
  * Returns 0 on success, the (negative) IDA flag otherwise; the arrays hold what was done.
  */
 int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, const double *D,
@@ -213,9 +216,9 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
   const double rtol = tol[0], atol = tol[1], dt = tol[2];
   int flag = 0;
   long k_done = 0;
-  double counts[5] = {0, 0, 0, 0, 0};
+  double counts[6] = {0, 0, 0, 0, 0, 0};
   double t = D[0];
-  for (int i = 0; i < 8; i++) status[i] = 0;
+  for (int i = 0; i < 9; i++) status[i] = 0;
   status[2] = t;
 
   SUNContext sunctx = NULL;
@@ -334,6 +337,7 @@ int hf_closed_loop(void *const *funs, const long *sizes, const double *acc0, con
           IDASetId(mem, id);
           IDASetSuppressAlg(mem, SUNTRUE);
           IDASetMaxNumSteps(mem, (long)tol[3]);
+          if (tol[4] > 0 && IDASetDeltaCjLSetup) IDASetDeltaCjLSetup(mem, tol[4]);
           LS = SUNLinSol_KLU(yy, A, sunctx);
           if (!LS || IDASetLinearSolver(mem, LS, A) || IDASetJacFn(mem, jacobian)) {
             flag = -106; goto done;
@@ -399,7 +403,7 @@ done:
   status[0] = (double)k_done;
   status[1] = flag;
   status[2] = t;
-  for (int i = 0; i < 5; i++) status[3 + i] = counts[i];
+  for (int i = 0; i < 6; i++) status[3 + i] = counts[i];
   if (mem) IDAFree(&mem);
   if (LS) SUNLinSolFree(LS);
   if (A) SUNMatDestroy(A);

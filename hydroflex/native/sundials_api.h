@@ -89,5 +89,8 @@ int IDAGetNumResEvals(void *ida_mem, long int *nrevals);
 int IDAGetNumJacEvals(void *ida_mem, long int *njevals);
 int IDAGetNumErrTestFails(void *ida_mem, long int *netfails);
 int IDAGetNumNonlinSolvConvFails(void *ida_mem, long int *nncfails);
+int IDAGetNumNonlinSolvIters(void *ida_mem, long int *nniters);
+/* SUNDIALS >= 6.2 only: weak, so the driver still links (and skips it) against an older one */
+int IDASetDeltaCjLSetup(void *ida_mem, sunrealtype dcj) __attribute__((weak));
 
 #endif
