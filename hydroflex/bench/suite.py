@@ -283,11 +283,13 @@ def case_linear_blocks(quick=False):
     """The two compile paths side by side (issue 15): ``linear_blocks="eliminate"`` (the large
     linear blocks solved in generated code) against ``"solver"`` (left to IDAS). Per path:
     compile time and the algebraic unknowns the solver sees (both loaders); the loaders under
-    their controllers, lift-tilt 10 s, whole call warm (best of 3), with the integrator's
-    share; the loader-digital FMU (FMI 2.0) 10 s under fmpy, CS at a 20 ms communication step
-    and ME; the GBE cantilever n = 40, 2 s (and the cost exponent from n = 10 to 40); the rig's
-    simulate() against the hand-written CasADi CVODES integrator. ``quick``: no FMUs, GBE up to
-    n = 20, one repetition."""
+    their controllers, lift-tilt 10 s, whole call warm (best of 3; wall and CPU time), with the
+    integrator's share and steps; loader-prop's closed loop at equal rtol and at equal accuracy
+    (largest output error over range against the solver path at rtol 1e-10, steps, CPU time,
+    at rtol 1e-6 on both paths and 4e-6 eliminated); the loader-digital FMU (FMI 2.0) 10 s
+    under fmpy, CS at a 20 ms communication step and ME; the GBE cantilever n = 40, 2 s (and
+    the cost exponent from n = 10 to 40); the rig's simulate() against the hand-written CasADi
+    CVODES integrator. ``quick``: no FMUs, GBE up to n = 20, one repetition."""
     import hydroflex
     from hydroflex import experiments as E
     from hydroflex.fmi import crosscheck
@@ -305,9 +307,16 @@ def case_linear_blocks(quick=False):
             out[f"{machine}.{mode}.states"] = len(model.states)
             out[f"{machine}.{mode}.algebraics"] = len(model.algebraics)
             E.run_scenario(machine, "lift-tilt", True, linear_blocks=mode)     # warm-up, build
-            runs = [E.run_scenario(machine, "lift-tilt", True, linear_blocks=mode)
-                    for _ in range(repeat)]
+            runs, cpu = [], []
+            for _ in range(repeat):
+                c0 = time.process_time()
+                runs.append(E.run_scenario(machine, "lift-tilt", True, linear_blocks=mode))
+                cpu.append(time.process_time() - c0)
             best = min(runs, key=lambda d: d.attrs["wall_time_total"])
+            # CPU time of the process: less moved by other jobs on a shared machine
+            out[f"{machine}.{mode}.lift-tilt.cpu_s"] = min(cpu)
+            out[f"{machine}.{mode}.lift-tilt.steps"] = \
+                json.loads(best.attrs["solver_stats"])["nsteps"]
             out[f"{machine}.{mode}.lift-tilt.wall_s"] = best.attrs["wall_time_total"]
             out[f"{machine}.{mode}.lift-tilt.integrator_s"] = best.attrs["wall_time"]
             out[f"{machine}.{mode}.lift-tilt.real_time_factor"] = (best.attrs["t_end"]
@@ -315,6 +324,29 @@ def case_linear_blocks(quick=False):
             out[f"{machine}.{mode}.lift-tilt.engine"] = best.attrs["engine"]
         out[f"{machine}.lift-tilt.speedup"] = (out[f"{machine}.solver.lift-tilt.wall_s"]
                                                / out[f"{machine}.eliminate.lift-tilt.wall_s"])
+    # equal rtol vs equal accuracy (loader-prop, proportional controller): each path's largest
+    # output error over its range against the solver path at rtol = atol = 1e-10
+    from hydroflex.discrete import simulate_closed_loop
+    sc = E.scenario("lift-tilt")
+    ctrl, connect, measure = E.controller("loader-prop", True)
+
+    def prop_run(mode, rtol):
+        return simulate_closed_loop(E.plant("loader-prop", mode), ctrl, sc.t_end, 1e-3,
+                                    connect=connect, measure=measure, rtol=rtol, atol=rtol,
+                                    inputs={**sc.joystick, **sc.plant_inputs},
+                                    variables="outputs")
+    tight = prop_run("solver", 1e-10)
+    names = [o for o in json.loads(tight.attrs["outputs"]) if np.ptp(tight[o].values) > 0]
+    for mode, rtol in (("solver", 1e-6), ("eliminate", 1e-6), ("eliminate", 4e-6)):
+        prop_run(mode, rtol)                                  # warm-up (a new loop layout)
+        c0 = time.process_time()
+        ds = prop_run(mode, rtol)
+        key = f"loader-prop.{mode}.rtol{rtol:g}"
+        out[f"{key}.cpu_s"] = time.process_time() - c0
+        out[f"{key}.steps"] = json.loads(ds.attrs["solver_stats"])["nsteps"]
+        out[f"{key}.error_over_range"] = max(
+            float(np.max(np.abs(ds[o].values - tight[o].values)) / np.ptp(tight[o].values))
+            for o in names)
     if not quick:
         for mode in modes:
             x = crosscheck(compiled_model("loader-digital", mode), fmi_versions=("2.0",),

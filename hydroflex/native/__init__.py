@@ -459,11 +459,13 @@ class NativeLoop:
     def run(self, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample, max_steps=200000,
             directions=None, sens_errcon=True, dcj=None):
         """Run N = D.shape[1] samples. Returns ACC, TRAJ, S and status: samples done, IDA flag,
-        time reached, steps, residuals, Jacobians, error-test and Newton failures; with
+        time reached, steps, residuals, Jacobians, error-test and Newton failures, Newton
+        iterations; with
         ``directions`` (npc, Ns) in the controller's parameters also ACCS (nacc, N, Ns) and
         TRAJS ((nx+nz)*m, N, Ns), the forward sensitivities of ACC and TRAJ along them;
         ``sens_errcon`` puts them in IDAS's error test (their error controlled by rtol/atol;
-        more steps), otherwise the steps are those of the plain run."""
+        more steps), otherwise the steps are those of the plain run. ``dcj``: IDA's c_j change
+        threshold for a new Jacobian (default :data:`DELTA_CJ`, else :func:`delta_cj`)."""
         nx, nz, nd, ny, nu, nt, nc, m = self.sizes_fixed
         N = D.shape[1]
         npc = len(self.L.ctrl.params)
