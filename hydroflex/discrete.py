@@ -648,12 +648,12 @@ def _controller_inputs(ctrl, L, meas, ctab):
 
 def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables, columns=None):
     nx = model.x.numel()
-    ds = result_dataset(model, grid, Xall[:nx], Xall[nx:], U, p, meta,
-                        everything=variables == "all", columns=columns)
     signals = {f"{ctrl.name}.{s['name']}": xr.Variable("time", Sg[k], {
         "units": s["unit"], "long_name": s["doc"] or s["name"], "controller": ctrl.name,
         "kind": s["kind"], "sample_time": ctrl.Ts}) for k, s in enumerate(ctrl.signals)}
-    return ds.assign(signals)              # one merge, not one per signal
+    # the signals built into the one Dataset (a merge afterwards costs about as much again)
+    return result_dataset(model, grid, Xall[:nx], Xall[nx:], U, p, meta,
+                          everything=variables == "all", columns=columns, extra=signals)
 
 
 def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, acc0, C, variables):

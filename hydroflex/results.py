@@ -170,7 +170,10 @@ def result_values(model, grid, X, Z, U, p, everything=True, columns=None):
     return values[:nv], values[nv:]
 
 
-def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None):
+def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None, extra=None):
+    """The run's Dataset (``extra``: more {name: xarray.Variable on "time"}, built in, e.g.
+    a controller's signals: one Dataset instead of a merge; ``columns``: as in
+    :func:`result_values`)."""
     V, Y = result_values(model, grid, X, Z, U, p, everything, columns)
     nv = V.shape[0]
     data = {}
@@ -180,6 +183,7 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None)
         data[fv.path] = ("time", U[k], {"units": fv.unit, "long_name": fv.doc or "input"})
     for k, (name, unit, doc) in enumerate(model.outputs):
         data[name] = ("time", Y[k], {"units": unit, "long_name": doc or name, "output": 1})
+    data.update(extra or {})
     ds = xr.Dataset(data, coords={"time": ("time", grid, {"units": "s"})})
     ds.attrs["_bounds_violations"] = json.dumps(bounds_violations(model, grid, V, p)
                                                 if nv else [])
