@@ -53,8 +53,8 @@ from ..cachedir import cache_dir
 from ..integrate import scaled_dae
 from ..progress import stage
 
-__all__ = ["available", "NativeError", "NativeLoop", "cache_dir", "fallback_notice",
-           "sundials_source"]
+__all__ = ["available", "ColumnFunction", "NativeError", "NativeLoop", "cache_dir",
+           "fallback_notice", "sundials_source"]
 
 _HERE = Path(__file__).resolve().parent
 _DRIVER = _HERE / "closed_loop.c"
@@ -63,6 +63,26 @@ _SUNDIALS = ["sundials_idas", "sundials_sunlinsolklu", "sundials_sunmatrixsparse
              "sundials_nvecserial"]
 _LOCK = threading.Lock()
 _STATE: dict = {}
+
+
+DELTA_CJ = None
+"""IDA's ``IDASetDeltaCjLSetup`` for the closed loop, the relative change of the BDF
+coefficient c_j at which IDA builds a new Jacobian and LU (0: SUNDIALS's default, 0.25;
+None: :func:`delta_cj` of the plant)."""
+
+JACOBIAN_HEAVY = 4.0
+"""A plant whose generated Jacobian has more than this many times the SX instructions of its
+residual (an eliminated multibody block: 8-11x on the loaders, 2.2-2.5x on their solver
+paths) updates it less often (:func:`delta_cj`)."""
+
+
+def delta_cj(res: ca.Function, jac: ca.Function) -> float:
+    """IDA's c_j change threshold for a plant: 0.5 where its Jacobian is heavy
+    (:data:`JACOBIAN_HEAVY`), else 0 (SUNDIALS's 0.25). Measured on the loaders' lift-tilt
+    (docs/bench.md): 0.5 cuts the eliminated loaders' Jacobians 2.5x (756 -> 294 on
+    loader-digital) for 13 % more residuals and 2 % more steps; on the solver path, whose
+    Jacobian costs about two residuals, it does not pay."""
+    return 0.5 if jac.n_instructions() > JACOBIAN_HEAVY * res.n_instructions() else 0.0
 
 
 class NativeError(RuntimeError):
@@ -183,6 +203,10 @@ def _load_driver(link: list[str]):
     f = lib.hf_closed_loop
     f.restype = ctypes.c_int
     f.argtypes = [ctypes.POINTER(ctypes.c_void_p)] + [ctypes.c_void_p] * 15
+    c = lib.hf_columns
+    c.restype = ctypes.c_int
+    c.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p,
+                  ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long]
     return lib, f
 
 
@@ -278,6 +302,7 @@ def _plant_library(model, sensitivities=False):
             name = f"plant_sens_{_safe(model.name)}"
         else:
             funs, name = [res, jac], f"plant_{_safe(model.name)}"
+            model.cache["native_plant_dcj"] = delta_cj(res, jac)
         with stage(f"generating and compiling C for {model.name}"
                    + (" (sensitivities)" if sensitivities else "")):
             path = _build(name, _codegen("hf_plant", funs), ["-lm"], "-O1")
@@ -294,6 +319,51 @@ def _safe(name):
     return "".join(c if c.isalnum() else "_" for c in name)[:40]
 
 
+class ColumnFunction:
+    """``ColumnFunction(f)(*arrays)``: the CasADi function ``f`` compiled to C and evaluated
+    at every column of its inputs in one C loop (``hf_columns`` of the driver), the interface
+    of :class:`hydroflex.vectorized.VectorFunction`: inputs (size_i, n) or (size_i, 1) (the
+    same for every column), dense outputs (size_o, n). The library is built once (cached as
+    the engine's others are); :class:`NativeError` where it cannot be."""
+
+    supported = True                     # a (size, 1) input counts for every column
+
+    def __init__(self, f: ca.Function):
+        lib, _ = _driver()
+        self._columns = lib.hf_columns
+        g = ca.Function("hf_col", [ca.densify(a) for a in f.sx_in()],
+                        [ca.densify(o) for o in f.call(f.sx_in())])
+        with stage(f"generating and compiling C for {f.name()} ({f.n_instructions()} "
+                   "instructions)"):
+            path = _build(f"columns_{_safe(f.name())}", _codegen("hf_col", [g]), ["-lm"], "-O1")
+        self._lib = ctypes.CDLL(str(path))
+        self._f, self._work = _symbol(self._lib, "hf_col"), _symbol(self._lib, "hf_col_work")
+        self.sizes_in = [g.nnz_in(i) for i in range(g.n_in())]
+        self.sizes_out = [g.nnz_out(i) for i in range(g.n_out())]
+
+    def __call__(self, *args):
+        n = max((np.shape(a)[1] for a in args if np.ndim(a) == 2), default=1)
+        keep, ptrs, strides = [], [], []
+        for a, size in zip(args, self.sizes_in):
+            a = np.asarray(a, dtype=float)
+            if a.ndim != 2 or a.shape[0] != size or a.shape[1] not in (1, n):
+                raise ValueError(f"ColumnFunction: an input of shape {a.shape}, expected "
+                                 f"({size}, {n}) or ({size}, 1)")
+            if size and a.shape[1] > 1 and a.strides[0] != 8:
+                a = np.asfortranarray(a)  # each column's entries next to each other
+            keep.append(a)
+            ptrs.append(a.ctypes.data)
+            strides.append(a.strides[1] // 8 if a.shape[1] > 1 else 0)
+        outs = [np.empty((size, n), order="F") for size in self.sizes_out]
+        A = (ctypes.c_void_p * len(ptrs))(*ptrs)
+        R = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
+        As = (ctypes.c_long * len(ptrs))(*strides)
+        Rs = (ctypes.c_long * len(outs))(*[o.shape[0] for o in outs])
+        if self._columns(self._f, self._work, len(ptrs), A, As, len(outs), R, Rs, n):
+            raise RuntimeError("ColumnFunction: the generated function failed")
+        return outs
+
+
 class NativeLoop:
     """One plant + controller layout compiled for :func:`closed_loop.c` (built from a
     ``hydroflex.loop.Loop``)."""
@@ -307,6 +377,9 @@ class NativeLoop:
         _, Nx, Nz = scaled_dae(md)
         self.scale = np.r_[Nx, Nz].astype(float)
         self.plant = _plant_library(md)
+        self.dcj = md.cache.get("native_plant_dcj")
+        if self.dcj is None:
+            self.dcj = md.cache["native_plant_dcj"] = delta_cj(*_plant_functions(md))
         # the loop's functions: controller with its measurements, and the DAE input vector
         tk, off = ca.SX.sym("tk"), ca.SX.sym("off")
         y = ca.SX.sym("y", nx + nz)
@@ -384,13 +457,15 @@ class NativeLoop:
         return self._sens[0], self._sens[1]
 
     def run(self, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample, max_steps=200000,
-            directions=None, sens_errcon=True):
+            directions=None, sens_errcon=True, dcj=None):
         """Run N = D.shape[1] samples. Returns ACC, TRAJ, S and status: samples done, IDA flag,
-        time reached, steps, residuals, Jacobians, error-test and Newton failures; with
+        time reached, steps, residuals, Jacobians, error-test and Newton failures, Newton
+        iterations; with
         ``directions`` (npc, Ns) in the controller's parameters also ACCS (nacc, N, Ns) and
         TRAJS ((nx+nz)*m, N, Ns), the forward sensitivities of ACC and TRAJ along them;
         ``sens_errcon`` puts them in IDAS's error test (their error controlled by rtol/atol;
-        more steps), otherwise the steps are those of the plain run."""
+        more steps), otherwise the steps are those of the plain run. ``dcj``: IDA's c_j change
+        threshold for a new Jacobian (default :data:`DELTA_CJ`, else :func:`delta_cj`)."""
         nx, nz, nd, ny, nu, nt, nc, m = self.sizes_fixed
         N = D.shape[1]
         npc = len(self.L.ctrl.params)
@@ -406,11 +481,12 @@ class NativeLoop:
         if flags.size != N * m:
             raise ValueError("flags: one per output interval (0 same line, 1 new line, 2 jump)")
         p_ext, pc = f64(np.r_[p, 0.0]), f64(pc)
-        tol = f64([rtol, atol, dt, max_steps])
+        dcj = dcj if dcj is not None else DELTA_CJ if DELTA_CJ is not None else self.dcj
+        tol = f64([rtol, atol, dt, max_steps, dcj])
         ACC = np.zeros((acc0.size, N), order="F")
         TRAJ = np.zeros(((nx + nz) * m, N), order="F")
         S = np.zeros((self.ns, N), order="F")
-        status = np.zeros(8)
+        status = np.zeros(9)
         if Ns:
             ACCS = np.zeros((acc0.size, N, Ns), order="F")
             TRAJS = np.zeros(((nx + nz) * m, N, Ns), order="F")
