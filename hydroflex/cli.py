@@ -194,8 +194,10 @@ def cmd_sweep(args):
                                           shaping=args.shaping)
     ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True),
                params=parse_assignments(args.set, "--set", False) or None,
-               outputs=args.output, t_end=args.t_end, dt=args.dt, executor=args.executor,
-               workers=args.workers, scheduler=args.scheduler, out=args.out, **extra)
+               outputs=args.output, t_end=args.t_end, dt=args.dt,
+               executor=args.executor or ("dask" if args.scheduler else "serial"),
+               workers=args.workers, scheduler=args.scheduler, chunk=args.chunk, out=args.out,
+               **extra)
     ok = int((ds["status"] == "ok").sum())
     loaded = int(ds.attrs.get("runs_loaded", 0))
     print(f"{args.model}: {ds.sizes['run']} runs ({ok} ok, {ds.sizes['run'] - ok} failed"
@@ -238,11 +240,15 @@ def register_sweep(subparsers):
                    help="end time [s] (default: the scenario's or the model's)")
     s.add_argument("--dt", type=float, default=None,
                    help="output step [s] (default: the model's; 1 ms with --scenario)")
-    s.add_argument("--executor", default="serial", choices=EXECUTORS,
-                   help="where the runs go (default serial)")
+    s.add_argument("--executor", default=None, choices=EXECUTORS,
+                   help="where the runs go (default serial; dask with --scheduler)")
     s.add_argument("--workers", type=int, default=None,
                    help="threads, processes or Dask workers (default: the number of CPUs)")
-    s.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: local)")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: a local "
+                        "cluster of --workers processes); see docs/cluster.md")
+    s.add_argument("--chunk", type=int, default=None, metavar="N",
+                   help="runs per task (default: about four tasks per worker)")
     s.add_argument("--out", required=True, help="result directory (chunks/, sweep.nc)")
     s.set_defaults(func=cmd_sweep)
     return s

@@ -213,6 +213,9 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     if workers is not None and not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ModelError(f"workers must be a whole number >= 1 (None: the CPU count), "
                          f"not {workers!r}")
+    if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise ModelError(f"chunk must be a whole number of runs >= 1 (None: chosen per "
+                         f"executor), not {chunk!r}")
     store = None
     if out is not None:
         check_output(out, "out", directory=True)

@@ -31,7 +31,11 @@ class Job:
     settings: Settings
 
 
+# the compiled models a worker process holds, by the Job key (the blob's hash); the last few
+# only, so that a long-lived cluster worker serving sweep after sweep of other models stays
+# bounded (each one holds its integrators and closed loops in its cache)
 _WORKER_MODELS: dict[str, CompiledModel] = {}
+WORKER_MODELS_KEPT = 4
 
 
 def pack(model: CompiledModel, s: Settings) -> Job:
@@ -59,10 +63,14 @@ def pack(model: CompiledModel, s: Settings) -> Job:
 
 def remote_chunk(job: Job, rows):
     """Worker side: unpickle the model once per process, then solve the rows."""
-    if job.key not in _WORKER_MODELS:
+    model = _WORKER_MODELS.pop(job.key, None)
+    if model is None:
         with ca.global_unpickle_context():
-            _WORKER_MODELS[job.key] = pickle.loads(job.model)
-    return run_chunk(_WORKER_MODELS[job.key], job.settings, rows)
+            model = pickle.loads(job.model)
+        while len(_WORKER_MODELS) >= WORKER_MODELS_KEPT:
+            _WORKER_MODELS.pop(next(iter(_WORKER_MODELS)))      # the least recently used
+    _WORKER_MODELS[job.key] = model                               # now the most recent
+    return run_chunk(model, job.settings, rows)
 
 
 def _chunks(todo, size):
@@ -100,32 +108,43 @@ def executor_kind(executor, scheduler) -> str:
     if scheduler is not None and kind != "dask":
         raise ModelError("a scheduler address (scheduler=, --scheduler) needs the dask "
                          "executor")
+    if scheduler is not None and not (isinstance(executor, str) and isinstance(scheduler, str)
+                                      and scheduler.strip()):
+        raise ModelError(f"scheduler must be a Dask scheduler address such as "
+                         f"'tcp://10.0.0.5:8786' (with executor='dask'), not {scheduler!r}")
     return kind
+
+
+def chunk_size(s, kind, n_todo, workers, chunk=None) -> int:
+    """Runs per task: ``chunk`` if given; else in this process a closed-loop run per chunk
+    (each saved as it ends) and 16 or more open-loop runs (one CasADi map); on workers about
+    four tasks per worker thread (load balance and what a lost worker takes with it), at most
+    4 closed-loop runs (each takes a tenth of a second or more, so the task's own overhead of
+    a few ms is small beside one) or 32 open-loop ones (milliseconds each: batched)."""
+    if chunk:
+        return int(chunk)
+    local = kind in ("serial", "threads")
+    if isinstance(s, ClosedLoop):
+        return 1 if local else max(1, min(4, -(-n_todo // (4 * workers))))
+    if local:
+        return max(16, 4 * workers)
+    return max(1, min(32, -(-n_todo // (4 * workers))))
 
 
 def execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar):
     """Run the todo rows in chunks on the executor; ``on_done(results)`` as each chunk ends."""
     kind = executor_kind(executor, scheduler)
-    local = kind in ("serial", "threads")
-    if chunk:
-        size = int(chunk)
-    elif isinstance(s, ClosedLoop):     # a run takes seconds: small chunks, saved as they end
-        size = 1 if local else max(1, min(4, -(-len(todo) // (4 * workers))))
-    elif local:
-        size = max(16, 4 * workers)
-    else:                       # about four tasks per worker, at most 32 runs each
-        size = max(1, min(32, -(-len(todo) // (4 * workers))))
-    pieces = _chunks(todo, size)
-    if local:
+    if kind in ("serial", "threads"):
         threads = workers if kind == "threads" else 1
-        for piece in pieces:
+        for piece in _chunks(todo, chunk_size(s, kind, len(todo), workers, chunk)):
             on_done(run_chunk(model, s, piece, threads))
             bar.update(len(piece))
         return
     job = pack(model, s)
     if kind == "dask":
-        _execute_dask(job, pieces, executor, workers, scheduler, on_done, bar)
+        _execute_dask(job, todo, executor, workers, scheduler, chunk, on_done, bar)
         return
+    pieces = _chunks(todo, chunk_size(s, kind, len(todo), workers, chunk))
     if kind == "processes":
         _execute_own_pool(job, pieces, workers, s, on_done, bar)
         return
@@ -236,7 +255,47 @@ def _lost(piece, err, s, on_done) -> str:
     return msg
 
 
-def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
+def connect(address, timeout=60.0):
+    """A ``distributed.Client`` of the Dask scheduler at ``address`` ("tcp://host:port");
+    ModelError naming the address and how to start one if it cannot be reached."""
+    from distributed import Client
+    try:
+        return Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError) as err:
+        raise ModelError(f"cannot reach the Dask scheduler at {address!r} ({err}); start one "
+                         f"with `dask scheduler` and its workers with `dask worker ADDRESS` "
+                         "(docs/cluster.md)") from None
+
+
+def cluster_threads(client, wait=60.0) -> int:
+    """The worker threads connected to ``client``'s scheduler; with none yet, waits up to
+    ``wait`` s for the first one (a batch system may start workers later: then the tasks
+    simply wait for them, after a warning)."""
+    def count():
+        return sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
+    n = count()
+    if not n:
+        try:
+            client.wait_for_workers(1, timeout=wait)
+        except TimeoutError:
+            warnings.warn(f"sweep: no Dask worker connected to {client.scheduler.address} "
+                          f"after {wait:g} s; the runs wait for one (start workers with "
+                          f"`dask worker {client.scheduler.address}`)", RuntimeWarning,
+                          stacklevel=5)
+        n = count()
+    return max(n, 1)
+
+
+def _execute_dask(job, todo, client, workers, scheduler, chunk, on_done, bar):
+    """On Dask: a LocalCluster of ``workers`` processes started for this sweep, the scheduler
+    at ``scheduler`` (a cluster of separate ``dask worker`` processes) or a Client of the
+    caller's. The job (the pickled model, 2 MB for a loader) goes to every worker once per
+    sweep (scattered); a worker unpickles it once and keeps it (:func:`remote_chunk`), with
+    the integrators and the closed loop it builds on the first run, for every later run and
+    sweep of that model. A worker that dies takes the tasks it holds with it: the scheduler
+    runs them again on another worker (``distributed.scheduler.allowed-failures``, 3 by
+    default), then gives up on them (KilledWorker), and those runs are recorded as failed
+    and not saved, so that a resumed sweep computes exactly them."""
     import logging
 
     from distributed import Client, LocalCluster, as_completed
@@ -245,17 +304,21 @@ def _execute_dask(job, pieces, client, workers, scheduler, on_done, bar):
         # CRITICAL: a worker's lost connection while the cluster shuts down is logged as an
         # error with a CommClosedError traceback; a task's own failure comes back through
         # its future (and is recorded with the run) either way
-        client = Client(scheduler) if scheduler else Client(LocalCluster(
+        client = connect(scheduler) if scheduler else Client(LocalCluster(
             n_workers=workers, threads_per_worker=1, dashboard_address=None,
-            silence_logs=logging.CRITICAL))
+            silence_logs=logging.CRITICAL), set_as_default=False)
     try:
+        if scheduler or not own:            # a cluster of its own size
+            workers = cluster_threads(client)
+        pieces = _chunks(todo, chunk_size(job.settings, "dask", len(todo), workers, chunk))
         # hash=False: a key of its own, so a warm cluster releasing an earlier sweep's copy of
         # the same job cannot take this one with it
         job_f = client.scatter(job, broadcast=True, hash=False)
         futures = {client.submit(remote_chunk, job_f, piece, pure=False): piece
                    for piece in pieces}
         lost = []
-        if not _collect(as_completed(futures), futures, job.settings, on_done, bar, lost) \
+        if not _collect(as_completed(futures, loop=client.loop), futures, job.settings, on_done,
+                        bar, lost) \
                 and lost:
             _nothing_came_back(lost)
     finally:
