@@ -236,21 +236,36 @@ def case_sweep(quick=False):
     """Sweeps, in one run: 64 runs of the rig (hydroflex.bench.sweeps.benchmark_sweep) and 16
     runs of the digital loader's lift-tilt scenario under its controller over k_vib
     (benchmark_closed_loop_sweep): runs per second serial, threads, processes and Dask
-    LocalCluster on 2 workers (cold: pool or cluster started by the sweep; warm: reused), best
-    of three, the speed-ups over serial, the per-run overhead over a single simulate call and
-    the largest difference from serial, and the machine's own cap for two CPU-bound processes
-    (:func:`machine_parallel_cap`). ``quick``: 16 rig runs, 4 loader runs of 6 s, one
-    repetition."""
+    LocalCluster on 2 workers (cold: pool or cluster started by the sweep; warm: reused), and
+    on a cluster started as one is (``dask scheduler`` + 2 ``dask worker`` processes, reached
+    by its address, warm), best of three, the speed-ups over serial, the per-run overhead of a
+    serial sweep over a single run (wall time, and the caller's CPU time with its fraction of
+    a run, which a shared machine does not inflate), the largest difference from serial, and
+    the machine's own cap for two CPU-bound processes (:func:`machine_parallel_cap`, measured
+    before and after) beside the loader's 2-worker speed-up. ``quick``: 16 rig runs, 4 loader
+    runs of 6 s, one repetition."""
     from .sweeps import benchmark_closed_loop_sweep, benchmark_sweep
+    cap_before = machine_parallel_cap()
     rig = benchmark_sweep(n_runs=16 if quick else 64, repeat=1 if quick else 3)
     loader = benchmark_closed_loop_sweep(n_runs=4 if quick else 16, t_end=6.0 if quick else None,
                                          repeat=1 if quick else 3)
-    out = {"case": "sweep", "machine_parallel_cap": machine_parallel_cap(), **rig,
+    cap = (cap_before + machine_parallel_cap()) / 2
+    out = {"case": "sweep", "machine_parallel_cap": cap,
+           "machine_parallel_cap_range": [min(cap_before, cap), max(cap_before, cap)], **rig,
            **{f"loader_digital.{k}": v for k, v in loader.items()}}
-    best = lambda r: max(r["speedup"][k] for k in ("processes_warm", "dask_warm"))
+    warm = ("processes_warm", "dask_warm", "dask_scheduler_warm")
+    best = lambda r: max(r["speedup"][k] for k in warm)
+    out["loader_digital.best_2_worker_speedup"] = best(loader)
+    out["loader_digital.best_2_worker_speedup_over_cap"] = best(loader) / cap
     out["goals"] = {"rig: parallel speed-up on 2 workers >= 1.8x (warm pool)": best(rig) >= 1.8,
                     "loader-digital closed loop: parallel speed-up on 2 workers >= 1.8x "
-                    "(warm pool)": best(loader) >= 1.8}
+                    "(warm pool)": best(loader) >= 1.8,
+                    "loader-digital closed loop: 2 workers reach 90 % of the machine's own "
+                    "cap": best(loader) >= 0.9 * cap,
+                    "per-run overhead of a sweep <= 5 % of a run (CPU time), rig":
+                        rig["overhead_fraction_cpu"] <= 0.05,
+                    "per-run overhead of a sweep <= 5 % of a run (CPU time), closed loop":
+                        loader["overhead_fraction_cpu"] <= 0.05}
     return out
 
 

@@ -25,11 +25,40 @@ def _best(fn, repeat):
     return min(times), ds
 
 
+def _cpu_overhead(single, whole, n, repeat):
+    """The serial sweep's CPU cost over its runs, in the calling process's CPU time
+    (time.process_time, which other processes on a shared machine inflate far less than wall
+    time): (one run alone [s], the sweep's overhead per run [s], its fixed cost per sweep
+    [s]). ``single()`` runs one run, ``whole(k)`` a sweep of k runs; a sweep of 1 and of ``n``
+    runs give the per-run cost as the slope, (T_n - T_1) / (n - 1), and the fixed cost
+    (setup, fingerprint, assembly) as what is left of T_1; they alternate with the single runs
+    ``repeat`` times, the shortest of each counts."""
+    alone, one, many = [], [], []
+    for _ in range(repeat):
+        t = time.process_time()
+        single()
+        single()
+        alone.append((time.process_time() - t) / 2)
+        t = time.process_time()
+        whole(1)
+        one.append(time.process_time() - t)
+        t = time.process_time()
+        whole(n)
+        many.append(time.process_time() - t)
+    per_run = (min(many) - min(one)) / (n - 1)
+    return min(alone), per_run - min(alone), min(one) - per_run
+
+
 def _time_executors(run, warm_up, workers, repeat):
     """Wall time and result of ``run(executor)`` per executor: serial, threads, processes and
     dask (cold: the sweep starts its own pool or cluster) and warm (a pool / LocalCluster that
-    has run ``warm_up(executor)`` first)."""
+    has run ``warm_up(executor)`` first), and "dask_scheduler_warm": a cluster started as one
+    is (``dask scheduler`` and ``workers`` ``dask worker`` processes,
+    :class:`hydroflex.sweep.cluster.ProcessCluster`) reached by its address, warmed up the same
+    way."""
     from distributed import Client, LocalCluster
+
+    from ..sweep.cluster import ProcessCluster
     timing, results = {}, {}
     for name in ("serial", "threads", "processes", "dask"):
         timing[name], results[name] = _best(lambda: run(name), repeat)
@@ -40,7 +69,18 @@ def _time_executors(run, warm_up, workers, repeat):
             Client(cl) as client:
         warm_up(client)
         timing["dask_warm"], results["dask_warm"] = _best(lambda: run(client), repeat)
+    with ProcessCluster(workers) as cluster:
+        warm_up(cluster.address)
+        timing["dask_scheduler_warm"], results["dask_scheduler_warm"] = _best(
+            lambda: run(cluster.address), repeat)
     return timing, results
+
+
+def _on(executor):
+    """sweep() keywords for an executor name, pool, Client or scheduler address."""
+    if isinstance(executor, str) and "://" in executor:
+        return {"executor": "dask", "scheduler": executor}
+    return {"executor": executor}
 
 
 def benchmark_sweep(n_runs=64, t_end=10.0, dt=1e-3, workers=2, model="rig",
@@ -56,13 +96,18 @@ def benchmark_sweep(n_runs=64, t_end=10.0, dt=1e-3, workers=2, model="rig",
     t_sim = _best(lambda: [simulate(m, t_end, dt, variables="outputs", params={path: v})
                            for v in grid[path][:8]], repeat)[0] / 8
     timing, results = _time_executors(
-        lambda ex: sweep(m, executor=ex, workers=workers, **kw),
-        lambda ex: sweep(m, executor=ex, **dict(kw, grid={path: grid[path][:2 * workers]})),
+        lambda ex: sweep(m, workers=workers, **_on(ex), **kw),
+        lambda ex: sweep(m, chunk=1, **_on(ex), **dict(kw, grid={path: grid[path][:4 * workers]})),
         workers, repeat)
+    cpu_run, cpu_over, cpu_fixed = _cpu_overhead(
+        lambda: simulate(m, t_end, dt, variables="outputs", params={path: grid[path][0]}),
+        lambda k: sweep(m, **dict(kw, grid={path: grid[path][:k]})), n_runs, max(repeat, 3))
     ref = results["serial"]
     outs = json.loads(ref.attrs["outputs"])
     return {"n_runs": n_runs, "workers": workers, "simulate_s": t_sim,
             "overhead_per_run_s": timing["serial"] / n_runs - t_sim,
+            "simulate_cpu_s": cpu_run, "overhead_per_run_cpu_s": cpu_over,
+            "overhead_fraction_cpu": cpu_over / cpu_run, "sweep_fixed_cpu_s": cpu_fixed,
             "runs_per_s": {k: n_runs / v for k, v in timing.items()},
             "speedup": {k: timing["serial"] / v for k, v in timing.items()},
             "max_diff": {k: max(float(np.nanmax(np.abs(ds[o].values - ref[o].values)))
@@ -87,14 +132,21 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
     _, cl, _ = closed_loop_setup(model, scenario, ["azimuth"], t_end, None, {}, True, False, {})
     cl.run(model, {path: grid[path][0]})                 # builds the loop in this process
     t_sim = _best(lambda: [cl.run(model, {path: v}) for v in grid[path][:2]], repeat)[0] / 2
-    warm = dict(kw, grid={path: grid[path][:workers]})
+    # four one-run tasks per worker: every worker has built the loop before the timed sweeps
+    warm = dict(kw, grid={path: grid[path][:4 * workers]})
     timing, results = _time_executors(
-        lambda ex: sweep(model, scenario, executor=ex, workers=workers, **kw),
-        lambda ex: sweep(model, scenario, executor=ex, chunk=1, **warm), workers, repeat)
+        lambda ex: sweep(model, scenario, workers=workers, **_on(ex), **kw),
+        lambda ex: sweep(model, scenario, chunk=1, **_on(ex), **warm), workers, repeat)
+    cpu_run, cpu_over, cpu_fixed = _cpu_overhead(
+        lambda: cl.run(model, {path: grid[path][0]}),
+        lambda k: sweep(model, scenario, **dict(kw, grid={path: grid[path][:k]})), n_runs,
+        max(repeat, 2))
     ref = results["serial"]
     return {"n_runs": n_runs, "machine": machine_of(machine), "scenario": scenario,
             "swept": path, "t_end": cl.t_end, "workers": workers, "simulate_s": t_sim,
             "overhead_per_run_s": timing["serial"] / n_runs - t_sim,
+            "simulate_cpu_s": cpu_run, "overhead_per_run_cpu_s": cpu_over,
+            "overhead_fraction_cpu": cpu_over / cpu_run, "sweep_fixed_cpu_s": cpu_fixed,
             "runs_per_s": {k: n_runs / v for k, v in timing.items()},
             "speedup": {k: timing["serial"] / v for k, v in timing.items()},
             "failed_runs": {k: int((ds["status"] != "ok").sum()) for k, ds in results.items()},

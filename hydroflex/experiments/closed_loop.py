@@ -32,7 +32,8 @@ FEEDBACK_GAINS = {"loader-prop": "k_PL", "loader-digital": "k_vib"}
 def machine_of(model) -> str:
     """The loader variant ("loader-prop", "loader-digital") of a machine name or its compiled
     plant; ModelError for anything else."""
-    name = model if isinstance(model, str) else getattr(model, "name", repr(model))
+    # getattr with a default would build repr(model) every time: of a compiled loader, 0.1 s
+    name = model if isinstance(model, str) else getattr(model, "name", None) or repr(model)
     machine = name.replace("_", "-")
     if machine not in MACHINES:
         raise ModelError(f"a named scenario runs a loader under its controller; {name!r} is none "
