@@ -38,7 +38,11 @@ Executors (results do not depend on the executor or the number of workers):
                memory) costs only its own chunk: the pool is restarted for the others. A
                script starts such a sweep under ``if __name__ == "__main__":``.
 ``dask``       ``dask.distributed``: a LocalCluster of ``workers`` processes, or the scheduler at
-               ``scheduler``.
+               ``scheduler`` ("tcp://host:port": a cluster of ``dask worker`` processes on
+               any machines, sized by the worker threads it has; docs/cluster.md). Each
+               worker unpickles the model once and keeps it with its closed loop for later
+               sweeps; the runs of a worker that dies are retried on another by Dask, then
+               recorded as failed, and a resume computes them.
 An existing ``concurrent.futures`` executor or ``distributed.Client`` may be given as
 ``executor`` to reuse warm workers.
 
@@ -50,8 +54,9 @@ again with the same arguments, the sweep computes only the runs that are not the
 The package: :mod:`~hydroflex.sweep.settings` (the bottom module: option names, ``Settings``,
 ``RunResult``), :mod:`~hydroflex.sweep.runs` (one chunk of runs), :mod:`~hydroflex.sweep.store`
 (the fingerprint, ``out/``, the assembled results), :mod:`~hydroflex.sweep.executors`,
-:mod:`~hydroflex.sweep.api` (:func:`sweep`). The closed-loop scenario runs live in
-:mod:`hydroflex.experiments.closed_loop`, the command line in :mod:`hydroflex.cli`, the
+:mod:`~hydroflex.sweep.api` (:func:`sweep`), :mod:`~hydroflex.sweep.cluster` (a scheduler and
+workers started as separate processes, for tests and benchmarks). The closed-loop scenario
+runs live in :mod:`hydroflex.experiments.closed_loop`, the command line in :mod:`hydroflex.cli`, the
 benchmarks in :mod:`hydroflex.bench.sweeps`.
 """
 from .api import resolve_model, sweep
