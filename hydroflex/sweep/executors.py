@@ -272,7 +272,7 @@ def cluster_threads(client, wait=60.0) -> int:
     ``wait`` s for the first one (a batch system may start workers later: then the tasks
     simply wait for them, after a warning)."""
     def count():
-        return sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
+        return sum(client.nthreads().values())
     n = count()
     if not n:
         try:
