@@ -16,12 +16,15 @@ from ..sweep import resolve_model, sweep
 
 
 def _best(fn, repeat):
-    """(shortest wall time of ``repeat`` calls of ``fn``, the last result)."""
+    """(shortest wall time of ``repeat`` calls of ``fn``, the last result); the last call's
+    wall time is kept as ``ds.attrs["bench_wall_s"]`` of a Dataset result."""
     times, ds = [], None
     for _ in range(repeat):
         t = time.perf_counter()
         ds = fn()
         times.append(time.perf_counter() - t)
+    if hasattr(ds, "attrs"):
+        ds.attrs["bench_wall_s"] = times[-1]
     return min(times), ds
 
 
@@ -150,6 +153,10 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
             "runs_per_s": {k: n_runs / v for k, v in timing.items()},
             "speedup": {k: timing["serial"] / v for k, v in timing.items()},
             "failed_runs": {k: int((ds["status"] != "ok").sum()) for k, ds in results.items()},
+            # the runs' own wall times over the sweep's (its last repetition): how many runs
+            # were in progress at once on average, whatever the machine's load did to each
+            "overlap": {k: float(ds["wall_time"].sum()) / ds.attrs["bench_wall_s"]
+                        for k, ds in results.items()},
             "max_diff": {k: max(float(np.nanmax(np.abs(ds[o].values - ref[o].values)))
                                 for o in ("azimuth", "tilt_pA", "rms_azimuth"))
                          for k, ds in results.items()}}
