@@ -24,7 +24,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
-from hydroflex.fmi.export import export_fmu
+from hydroflex.fmi.export import UNITS, export_fmu
 from hydroflex.fmi.spec import ExportSpec, VariableInfo as V
 
 # ----------------------------------------------------------------------------------- models
@@ -190,7 +190,7 @@ def test_validate_fmu(fmu, model, version, kind):
     names = zipfile.ZipFile(path).namelist()
     platform = "linux64" if version == "2.0" else "x86_64-linux"
     assert f"binaries/{platform}/{model if model != 'dae' else 'series'}.so" in names
-    assert {"sources/model.c", "sources/hf_core.c", "sources/model_casadi.inc"} <= set(names)
+    assert {"sources/model.c", "sources/hf_core.c"} | {f"sources/{f}" for f, _, _ in UNITS} <= set(names)
     assert ("sources/buildDescription.xml" in names) == (version == "3.0")
     md = read_model_description(path)
     assert (md.modelExchange is not None) == (kind in ("me", "both"))

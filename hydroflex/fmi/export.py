@@ -2,9 +2,11 @@
 
 The FMU is C code, built here with gcc into a self-contained shared library (libc and libm only):
 
-* ``model_casadi.inc``: CasADi-generated ``hf_dae`` (ode, alg, out), ``hf_jac`` (d[ode;alg]/d[x;z]),
-  ``hf_fwd`` (forward directional derivatives) and ``hf_sample`` (the update of a sampled part at
-  its sample instants, empty for a continuous model), all static, with per-instance work arrays;
+* ``model_*.c`` (:data:`UNITS`): CasADi-generated ``hf_dae`` (ode, alg, out), ``hf_jac``
+  (d[ode;alg]/d[x;z]), ``hf_jac_z`` (d(alg)/dz), ``hf_alg`` (alg alone), ``hf_fwd`` (forward directional derivatives),
+  ``hf_sample`` (the update of a sampled part at its sample instants, empty for a continuous
+  model) and ``hf_init`` / ``hf_init_jac`` (the initialization), with per-instance work arrays, in
+  several files that gcc compiles in parallel, each at the optimisation its use needs;
 * ``model.c``: generated tables (names, start, bounds, nominals, dependencies) in an ``HFModel``;
 * ``hf_core.c``: hand-written Newton solve of z, directional derivatives, FMU state, the
   samples of a sampled part (time events) and the embedded SDIRK4 stiff solver for Co-Simulation;
@@ -40,7 +42,18 @@ C_DIR = Path(__file__).parent / "c"
 HEADERS = {"2.0": ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
            "3.0": ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 KINDS = {"me": ["me"], "cs": ["cs"], "both": ["me", "cs"]}
-CFLAGS = ["-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", "-Wall", "-Wno-unused-function"]
+CFLAGS = ["-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", "-Wall", "-Wno-unused-function"]
+# The generated functions by file, with the optimisation each file is compiled with (gcc's time
+# on straight-line code grows steeply with the level; the measurements are in docs/bench.md): the
+# residuals that every solver step calls at -O2; the Co-Simulation solver's Jacobian, evaluated
+# about once per communication step, at -O1 (much faster to compile, about as fast to run); the
+# initialization (called once per start) and the directional derivatives at -O0. Every file is
+# self-contained C (its helpers carry the file's name), its functions hidden in the binary by
+# -fvisibility=hidden.
+UNITS = (("model_dae.c", ("hf_dae", "hf_alg", "hf_jac_z", "hf_sample"), "-O2"),
+         ("model_jac.c", ("hf_jac",), "-O1"),
+         ("model_fwd.c", ("hf_fwd",), "-O0"),
+         ("model_init.c", ("hf_init", "hf_init_jac"), "-O0"))
 
 
 def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path:
@@ -78,18 +91,18 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path
     run, initial = md.dependencies(spec)
     casadi_code = _casadi_code(spec)
     token = "{" + str(uuid.UUID(bytes=hashlib.sha256(
-        "\n".join([casadi_code, fmi_version, kind, identifier] + [f"{v.name} {v.unit} {v.info}" for v in rows])
+        "\n".join([*casadi_code.values(), fmi_version, kind, identifier] + [f"{v.name} {v.unit} {v.info}" for v in rows])
         .encode()).digest()[:16])) + "}"
     tool = f"hydroflex {_version()} (CasADi {ca.__version__})"
     date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     functions = "fmi2Functions.c" if fmi_version == "2.0" else "fmi3Functions.c"
-    compiled = [functions, "hf_core.c", "model.c"]
+    compiled = [functions, "hf_core.c", "model.c", *casadi_code]
     if fmi_version == "2.0":
         xml = md.fmi2(spec, rows, run, initial, token, identifier, kinds, compiled, tool, date)
     else:
         xml = md.fmi3(spec, rows, run, initial, token, identifier, kinds, tool, date)
     sources = {name: (C_DIR / name).read_text() for name in [functions, "hf_core.c", "hf_core.h"] + HEADERS[fmi_version]}
-    sources["model_casadi.inc"] = casadi_code
+    sources.update(casadi_code)
     sources["model.c"] = _model_c(spec, rows, run, initial, identifier, token, kinds)
     if fmi_version == "3.0":
         sources["buildDescription.xml"] = md.build_description(identifier, compiled)
@@ -125,19 +138,36 @@ def _platform(fmi_version: str) -> str:
 
 
 def _compile(src: Path, files: list[str], binary: Path) -> None:
+    """Compile each file to an object (in parallel, the largest first; the generated files at
+    their :data:`UNITS` optimisation), then link the shared library."""
+    from concurrent.futures import ThreadPoolExecutor
     cc = os.environ.get("CC", "gcc")
     if not shutil.which(cc):
         raise RuntimeError(f"C compiler {cc!r} not found (set CC)")
-    cmd = [cc, *CFLAGS, "-I", str(src), *[str(src / f) for f in files], "-o", str(binary), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode:
-        raise RuntimeError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{proc.stderr}")
+    level = {name: opt for name, _, opt in UNITS}
+
+    def run(cmd):
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode:
+            raise RuntimeError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{proc.stderr}")
+    objects = [src / f"{Path(f).stem}.o" for f in files]
+    jobs = sorted(zip(files, objects), key=lambda fo: -(src / fo[0]).stat().st_size)
+    cmds = [[cc, *[level.get(f, flag) if flag == "-O2" else flag for flag in CFLAGS], "-I", str(src), "-c",
+             str(src / f), "-o", str(o)] for f, o in jobs]
+    with ThreadPoolExecutor(max(1, min(len(cmds), os.cpu_count() or 1))) as pool:
+        list(pool.map(run, cmds))
+    run([cc, "-shared", *objects, "-o", str(binary), "-lm"])
 
 
 def _jacobian(spec: ExportSpec):
     """d[ode; alg]/d[x; z], sparse: generated dense, its zeros made gcc take minutes on the
     loaders (the C side scatters the nonzeros, ``jac_colind``/``jac_row`` in model.c)."""
     return ca.jacobian(ca.vertcat(spec.ode, spec.alg), ca.vertcat(spec.x, spec.z))
+
+
+def _jacobian_z(spec: ExportSpec):
+    """d(alg)/dz, sparse: all the Newton solve of z and the directional derivatives need."""
+    return ca.jacobian(spec.alg, spec.z)
 
 
 def _init_jacobian(spec: ExportSpec):
@@ -148,8 +178,8 @@ def _init_jacobian(spec: ExportSpec):
     return ca.jacobian(spec.init.residual, w)
 
 
-def _casadi_code(spec: ExportSpec) -> str:
-    """C code of hf_dae, hf_jac and hf_fwd (dense outputs, see c/hf_core.h)."""
+def _casadi_code(spec: ExportSpec) -> dict[str, str]:
+    """{file name: C code} of the generated functions by :data:`UNITS` (see c/hf_core.h)."""
     t, x, z, u, p = spec.t, spec.x, spec.z, spec.u, spec.p
     args = [t, x, z, u, p]
     seeds = [ca.SX.sym(name, v.numel()) for name, v in (("dx", x), ("dz", z), ("du", u), ("dp", p))]
@@ -170,14 +200,22 @@ def _casadi_code(spec: ExportSpec) -> str:
     res = ca.densify(spec.init.residual) if spec.init is not None else ca.SX(0, 1)
     functions.append(ca.Function("hf_init", args + [xe], [res], opts))
     functions.append(ca.Function("hf_init_jac", args + [xe], [_init_jacobian(spec)], opts))
+    functions.append(ca.Function("hf_jac_z", args, [_jacobian_z(spec)], opts))
+    functions.append(ca.Function("hf_alg", args, [ca.densify(spec.alg)], opts))
     free = [f.name() + ": " + ", ".join(map(str, f.free_sx())) for f in functions if f.has_free()]
     if free:
         raise ValueError(f"ExportSpec {spec.name!r}: equations use symbols that are not t, x, z, u, p (or the "
                          f"discrete states xd): {free}")
-    cg = ca.CodeGenerator("model_casadi.c", {"with_header": False})
-    for f in functions:
-        cg.add(f)
-    return cg.dump()
+    by_name = {f.name(): f for f in functions}
+    code = {}
+    for file, names, _ in UNITS:
+        cg = ca.CodeGenerator(file, {"with_header": False})
+        for name in names:
+            cg.add(by_name.pop(name))
+        # exported from the file, hidden in the FMU's binary (-fvisibility=hidden)
+        code[file] = "#define CASADI_SYMBOL_EXPORT\n" + cg.dump()
+    assert not by_name, f"functions in no file: {sorted(by_name)}"
+    return code
 
 
 def _c_string(text: str) -> str:
@@ -221,6 +259,7 @@ def _model_c(spec, rows, run, initial, identifier, token, kinds) -> str:
     dep_ptr, dep_idx = _csr(rows, run)
     sp = _jacobian(spec).sparsity()
     isp = _init_jacobian(spec).sparsity()
+    zsp = _jacobian_z(spec).sparsity()
     labels = spec.init.labels if spec.init is not None else []
     label_c = ",\n    ".join(_c_string(lab) for lab in labels) or "0"
     ini_ptr, ini_idx = _csr(rows, initial)
@@ -234,8 +273,11 @@ def _model_c(spec, rows, run, initial, identifier, token, kinds) -> str:
 
 #include "hf_core.h"
 
-#define CASADI_SYMBOL_EXPORT static
-#include "model_casadi.inc"
+/* the generated functions (model_*.c) */
+#define HF_FUNCTION(f) int f(const double** arg, double** res, hf_int* iw, double* w, int mem); \
+    int f##_work(hf_int* sz_arg, hf_int* sz_res, hf_int* sz_iw, hf_int* sz_w);
+HF_FUNCTION(hf_dae) HF_FUNCTION(hf_jac) HF_FUNCTION(hf_fwd) HF_FUNCTION(hf_sample) HF_FUNCTION(hf_init)
+HF_FUNCTION(hf_init_jac) HF_FUNCTION(hf_jac_z) HF_FUNCTION(hf_alg)
 
 static const char* const names[] = {{
     {names}}};
@@ -246,7 +288,9 @@ static const char* const names[] = {{
 {_c_array("int", "jac_colind", [str(k) for k in sp.colind()])}\
 {_c_array("int", "jac_row", [str(k) for k in sp.row()])}\
 {_c_array("int", "init_colind", [str(k) for k in isp.colind()])}\
-{_c_array("int", "init_row", [str(k) for k in isp.row()])}
+{_c_array("int", "init_row", [str(k) for k in isp.row()])}\
+{_c_array("int", "jacz_colind", [str(k) for k in zsp.colind()])}\
+{_c_array("int", "jacz_row", [str(k) for k in zsp.row()])}
 static const char* const init_labels[] = {{
     {label_c}}};
 
@@ -257,10 +301,12 @@ const HFModel hf_model = {{
     names, start, vmin, vmax, nominal,
     {_c_double(spec.tolerance)},
     {int("me" in kinds)}, {int("cs" in kinds)},
-    {{hf_dae, hf_jac, hf_fwd, hf_sample, hf_init, hf_init_jac}},
-    {{hf_dae_work, hf_jac_work, hf_fwd_work, hf_sample_work, hf_init_work, hf_init_jac_work}},
+    {{hf_dae, hf_jac, hf_fwd, hf_sample, hf_init, hf_init_jac, hf_jac_z, hf_alg}},
+    {{hf_dae_work, hf_jac_work, hf_fwd_work, hf_sample_work, hf_init_work, hf_init_jac_work, hf_jac_z_work,
+      hf_alg_work}},
     dep_ptr, dep_idx, ini_ptr, ini_idx,
     {sp.nnz()}, jac_colind, jac_row,
     {isp.size1()}, {_c_string(spec.init.mode if spec.init is not None else "")}, init_labels,
-    {isp.nnz()}, init_colind, init_row}};
+    {isp.nnz()}, init_colind, init_row,
+    {zsp.nnz()}, jacz_colind, jacz_row}};
 """

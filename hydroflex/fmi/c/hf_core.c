@@ -169,7 +169,11 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->f = zalloc(m->nx, sizeof(double));
     in->g = zalloc(m->nz, sizeof(double));
     in->jac = zalloc((size_t)n * n, sizeof(double));
-    in->jnz = zalloc(m->jac_nnz > 0 ? (size_t)m->jac_nnz : 1, sizeof(double));
+    in->jnz = zalloc(m->jac_nnz > m->jacz_nnz ? (size_t)m->jac_nnz : (size_t)m->jacz_nnz + 1, sizeof(double));
+    in->lz = zalloc((size_t)m->nz * m->nz, sizeof(double));
+    in->rz = zalloc(m->nz, sizeof(double));
+    in->pz = zalloc(m->nz, sizeof(int));
+    in->lsp = zalloc(2 * (size_t)n * n + 2 * (size_t)n + 2, sizeof(int));
     in->lu = zalloc((size_t)n * n, sizeof(double));
     in->piv = zalloc(n, sizeof(int));
     in->seed = zalloc(n + m->nu + m->np, sizeof(double));
@@ -186,7 +190,7 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
         size_t nr = (size_t)m->n_init, nw = (size_t)n;
         in->ini = zalloc(3 * nr + 5 * nw + nr * nw + nw * nw + (size_t)m->init_nnz + 1, sizeof(double));
     }
-    if ((m->n_init > 0 && !in->ini) || !in->xdn || !in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz ||
+    if ((m->n_init > 0 && !in->ini) || !in->xdn || !in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz || !in->lz || !in->rz || !in->pz || !in->lsp ||
         !in->lu || !in->piv || !in->seed || !in->sens || !in->sol || !in->K || !in->X0 || !in->base || !in->err) {
         hf_free(in);
         return NULL;
@@ -217,7 +221,7 @@ void hf_free(HFInstance* in) {
     reg_remove(in, OBJ_INSTANCE);
     void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->jnz, in->lu,
                       in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom, in->rs,
-                      in->xdn, in->ini};
+                      in->xdn, in->ini, in->lz, in->rz, in->pz, in->lsp};
     for (size_t k = 0; k < sizeof(blocks) / sizeof(blocks[0]); k++) free(blocks[k]);
     free(in);
 }
@@ -283,14 +287,36 @@ static int lu_factor(int n, double* A, int* piv, double* rs, const double* cs) {
             for (int j = 0; j < n; j++) {
                 double tmp = A[k + j * n]; A[k + j * n] = A[p + j * n]; A[p + j * n] = tmp;
             }
-        for (int i = k + 1; i < n; i++) A[i + k * n] /= d;
+        int nr = 0;  /* the rows of the nonzero multipliers of column k (in piv[k+1..]: free until then) */
+        for (int i = k + 1; i < n; i++)
+            if ((A[i + k * n] /= d) != 0) piv[n - 1 - nr++] = i;
         for (int j = k + 1; j < n; j++) {
             double a = A[k + j * n];
             if (a != 0)
-                for (int i = k + 1; i < n; i++) A[i + j * n] -= A[i + k * n] * a;
+                for (int r = 0; r < nr; r++) {
+                    int i = piv[n - 1 - r];
+                    A[i + j * n] -= A[i + k * n] * a;
+                }
         }
     }
     return 0;
+}
+
+/* the nonzeros of the factors of lu_factor, by column (CCS): the strict lower part L in
+ * ptr[0..n] / idx, the strict upper part U in ptr[n+1..2n+1] / idx + n*n (the models' Newton
+ * matrices are sparse: on the eliminated loaders L and U keep about a third of the entries) */
+static void lu_pattern(int n, const double* A, int* ptr, int* idx) {
+    int *lp = ptr, *up = ptr + n + 1, *li = idx, *ui = idx + (size_t)n * n, nl = 0, nu = 0;
+    for (int k = 0; k < n; k++) {
+        lp[k] = nl;
+        up[k] = nu;
+        for (int i = 0; i < k; i++)
+            if (A[i + k * n] != 0) ui[nu++] = i;
+        for (int i = k + 1; i < n; i++)
+            if (A[i + k * n] != 0) li[nl++] = i;
+    }
+    lp[n] = nl;
+    up[n] = nu;
 }
 
 /* solve A y = b with the factors of lu_factor (same rs, cs); b is overwritten by y */
@@ -305,6 +331,27 @@ static void lu_solve(int n, const double* A, const int* piv, const double* rs, c
     for (int k = n - 1; k >= 0; k--) {
         b[k] /= A[k + k * n];
         for (int i = 0; i < k; i++) b[i] -= A[i + k * n] * b[k];
+    }
+    for (int i = 0; i < n; i++) b[i] *= cs[i];
+}
+
+/* lu_solve with the nonzero pattern of the factors from lu_pattern: the same result, the zeros skipped */
+static void lu_solve_sparse(int n, const double* A, const int* piv, const double* rs, const double* cs, const int* ptr,
+                            const int* idx, double* b) {
+    const int *lp = ptr, *up = ptr + n + 1, *li = idx, *ui = idx + (size_t)n * n;
+    for (int i = 0; i < n; i++) b[i] *= rs[i];
+    for (int k = 0; k < n; k++) {
+        double tmp = b[k]; b[k] = b[piv[k]]; b[piv[k]] = tmp;
+    }
+    for (int k = 0; k < n; k++) {
+        double bk = b[k];
+        if (bk != 0)
+            for (int r = lp[k]; r < lp[k + 1]; r++) b[li[r]] -= A[li[r] + k * n] * bk;
+    }
+    for (int k = n - 1; k >= 0; k--) {
+        double bk = b[k] /= A[k + k * n];
+        if (bk != 0)
+            for (int r = up[k]; r < up[k + 1]; r++) b[ui[r]] -= A[ui[r] + k * n] * bk;
     }
     for (int i = 0; i < n; i++) b[i] *= cs[i];
 }
@@ -339,16 +386,21 @@ static int eval_jac(HFInstance* in, double t, const double* x, const double* z) 
     return 1;
 }
 
-/* factor d(alg)/dz at (t, x, z) into in->lu */
+/* factor d(alg)/dz at (T, x, z) into in->lz (its own generated function: the whole Jacobian of an
+ * eliminated loader is over a thousand times the work of this block) */
 static int factor_gz(HFInstance* in) {
-    int n = NX + NZ;
-    if (!eval_jac(in, T, in->x, in->z)) {
+    const HFModel* m = in->m;
+    double t = T;
+    in->arg[0] = &t; in->arg[1] = in->x; in->arg[2] = in->z; in->arg[3] = in->u; in->arg[4] = in->p;
+    in->res[0] = in->jnz;
+    if (m->fn[HF_JAC_Z](in->arg, in->res, in->iw, in->w, 0) || !all_finite(in->jnz, m->jacz_nnz)) {
         log_error(in, "non-finite Jacobian of the model at t = %g", T);
         return 0;
     }
+    memset(in->lz, 0, (size_t)NZ * NZ * sizeof(double));
     for (int j = 0; j < NZ; j++)
-        for (int i = 0; i < NZ; i++) in->lu[i + j * NZ] = in->jac[(NX + i) + (NX + j) * n];
-    int k = lu_factor(NZ, in->lu, in->piv, in->rs, in->nom + NX);
+        for (int k = m->jacz_colind[j]; k < m->jacz_colind[j + 1]; k++) in->lz[m->jacz_row[k] + j * NZ] = in->jnz[k];
+    int k = lu_factor(NZ, in->lz, in->pz, in->rz, in->nom + NX);
     if (k) {
         log_error(in, "d(alg)/dz is singular at t = %g (column of %s)", T, in->m->names[1 + 2 * NX + k - 1]);
         return 0;
@@ -362,39 +414,58 @@ static double norm2(const double* v, int n) {
     return sqrt(s);
 }
 
-/* Newton with backtracking for 0 = alg(t, x, z, u, p), starting from the current z;
- * leaves der(x) and y evaluated at the solution */
+/* alg(T, x, z) alone into g; 0 if it is not finite */
+static int eval_alg(HFInstance* in, const double* z, double* g) {
+    double t = T;
+    in->arg[0] = &t; in->arg[1] = in->x; in->arg[2] = z; in->arg[3] = in->u; in->arg[4] = in->p;
+    in->res[0] = g;
+    return !in->m->fn[HF_ALG](in->arg, in->res, in->iw, in->w, 0) && all_finite(g, NZ);
+}
+
+/* Newton with backtracking for 0 = alg(t, x, z, u, p), starting from the current z, on alg alone
+ * (on an eliminated loader a fiftieth of the whole model); then der(x) and y evaluated at the
+ * solution */
 static int solve_z(HFInstance* in) {
     const double* nom = in->m->nominal + 1 + 2 * NX;
-    if (!eval_dae(in, T, in->x, in->z, in->dx, in->g, in->y)) {
+    int converged = NZ == 0;
+    if (!converged && !eval_alg(in, in->z, in->g)) {
         log_error(in, "the model evaluates to NaN or Inf at t = %g", T);
         return HF_ERROR;
     }
-    for (int it = 0; it < NEWTON_Z_MAX; it++) {
+    for (int it = 0; it < NEWTON_Z_MAX && !converged; it++) {
         double r0 = norm2(in->g, NZ);
-        if (r0 == 0) return HF_OK;  /* also the case nz = 0 */
+        if (r0 == 0) break;
         if (!factor_gz(in)) return HF_ERROR;
         for (int i = 0; i < NZ; i++) in->sol[i] = -in->g[i];
-        lu_solve(NZ, in->lu, in->piv, in->rs, in->nom + NX, in->sol);
+        lu_solve(NZ, in->lz, in->pz, in->rz, in->nom + NX, in->sol);
         double lambda = 1, r1 = INFINITY, *zt = in->X0;
         for (int ls = 0; ls <= 10; ls++, lambda *= 0.5) {
             r1 = INFINITY;
             for (int i = 0; i < NZ; i++) zt[i] = in->z[i] + lambda * in->sol[i];
-            if (eval_dae(in, T, in->x, zt, in->dx, in->g, in->y) && (r1 = norm2(in->g, NZ)) <= (1 - 1e-4 * lambda) * r0)
-                break;
+            if (eval_alg(in, zt, in->g) && (r1 = norm2(in->g, NZ)) <= (1 - 1e-4 * lambda) * r0) break;
         }
-        if (!isfinite(r1)) break;
+        if (!isfinite(r1)) {
+            eval_alg(in, in->z, in->g);
+            break;
+        }
         double step = 0;
         for (int i = 0; i < NZ; i++) {
             double s = fabs(zt[i] - in->z[i]) / (fabs(zt[i]) + nom[i]);
             if (s > step) step = s;
         }
         memcpy(in->z, zt, NZ * sizeof(double));
-        if (step <= NEWTON_Z_TOL) return HF_OK;
+        converged = step <= NEWTON_Z_TOL;
     }
-    log_error(in, "Newton iteration for the algebraic variables did not converge at t = %g (|alg| = %g)", T,
-              norm2(in->g, NZ));
-    return HF_ERROR;
+    if (NZ > 0 && !converged && norm2(in->g, NZ) != 0) {
+        log_error(in, "Newton iteration for the algebraic variables did not converge at t = %g (|alg| = %g)", T,
+                  norm2(in->g, NZ));
+        return HF_ERROR;
+    }
+    if (!eval_dae(in, T, in->x, in->z, in->dx, in->g, in->y)) {
+        log_error(in, "the model evaluates to NaN or Inf at t = %g", T);
+        return HF_ERROR;
+    }
+    return HF_OK;
 }
 
 int hf_update(HFInstance* in) {
@@ -723,7 +794,7 @@ int hf_directional(HFInstance* in, const unsigned* unknowns, size_t nun, const u
     if (NZ > 0) {
         if (!factor_gz(in)) return HF_ERROR;
         for (int i = 0; i < NZ; i++) in->seed[NX + i] = -in->sens[NX + i];
-        lu_solve(NZ, in->lu, in->piv, in->rs, in->nom + NX, in->seed + NX);
+        lu_solve(NZ, in->lz, in->pz, in->rz, in->nom + NX, in->seed + NX);
         if (!eval_fwd(in)) goto fail;
     }
     for (size_t k = 0; k < nun; k++) {
@@ -814,12 +885,14 @@ static double wrms(const double* v, const double* a, const double* b, const doub
     return n ? sqrt(s / n) : 0;
 }
 
-/* one SDIRK step of size h from (t, x, z); the stage unknowns end in in->X0 = [x_n+1; z_n+1].
- * Returns 0 and the error norm, or -1 if a stage Newton iteration failed. */
-static int sdirk_step(HFInstance* in, double t, double h, double* errn) {
+/* one SDIRK step of size h from (t, x, z) with the Newton matrix factored in in->lu; the stage
+ * unknowns end in in->X0 = [x_n+1; z_n+1]. Returns 0, the error norm and the slowest contraction
+ * rate of the stage Newton iterations (0 if every stage converged in one iteration), or -1 if a
+ * stage Newton iteration failed. */
+static int sdirk_step(HFInstance* in, double t, double h, double* errn, double* theta_max, int* newton, double* eta_io) {
     const int n = NX + NZ;
     const double rtol = in->dyn[HF_D_TOL];
-    double *X = in->X0, *Z = in->X0 + NX, *nom = in->nom, hg = h * GAM, eta = 1;
+    double *X = in->X0, *Z = in->X0 + NX, *nom = in->nom, hg = h * GAM, eta = *eta_io;
     memcpy(Z, in->z, NZ * sizeof(double));
     for (int s = 0; s < NS; s++) {
         double* Ks = in->K + s * NX;
@@ -832,15 +905,17 @@ static int sdirk_step(HFInstance* in, double t, double h, double* errn) {
         double dn_prev = 0;
         int converged = 0;
         for (int k = 0; k < NEWTON_STAGE_MAX && !converged; k++) {
+            ++*newton;
             if (!eval_dae(in, t + SC[s] * h, X, Z, in->f, in->g, NULL)) return -1;
             for (int i = 0; i < NX; i++) in->sol[i] = -(X[i] - in->base[i] - hg * in->f[i]);
             for (int i = 0; i < NZ; i++) in->sol[NX + i] = -in->g[i];
-            lu_solve(n, in->lu, in->piv, in->rs, in->nom, in->sol);
+            lu_solve_sparse(n, in->lu, in->piv, in->rs, in->nom, in->lsp, in->lsp + 2 * n + 2, in->sol);
             for (int i = 0; i < n; i++) X[i] += in->sol[i];
             double dn = wrms(in->sol, X, X, nom, n, rtol);
             if (k > 0) {
                 double theta = dn / dn_prev;
                 if (theta >= 0.99) return -1;
+                if (theta > *theta_max) *theta_max = theta;
                 eta = theta / (1 - theta);
             } else {
                 eta = pow(fmax(eta, DBL_EPSILON), 0.8);
@@ -849,6 +924,7 @@ static int sdirk_step(HFInstance* in, double t, double h, double* errn) {
             dn_prev = dn;
         }
         if (!converged) return -1;
+        *eta_io = eta;
         for (int i = 0; i < NX; i++) Ks[i] = (X[i] - in->base[i]) / hg;
     }
     for (int i = 0; i < NX; i++) {
@@ -857,7 +933,7 @@ static int sdirk_step(HFInstance* in, double t, double h, double* errn) {
         in->err[i] = h * e;
     }
     memset(in->err + NX, 0, NZ * sizeof(double));
-    lu_solve(n, in->lu, in->piv, in->rs, in->nom, in->err);
+    lu_solve_sparse(n, in->lu, in->piv, in->rs, in->nom, in->lsp, in->lsp + 2 * n + 2, in->err);
     *errn = wrms(in->err, in->x, X, nom, NX, rtol);
     return isfinite(*errn) ? 0 : -1;
 }
@@ -870,13 +946,34 @@ static int factor_newton(HFInstance* in, double h) {
             double a = in->jac[i + j * n];
             in->lu[i + j * n] = i < NX ? (i == j) - h * GAM * a : a;
         }
-    return lu_factor(n, in->lu, in->piv, in->rs, in->nom) == 0;
+    if (lu_factor(n, in->lu, in->piv, in->rs, in->nom)) return 0;
+    lu_pattern(n, in->lu, in->lsp, in->lsp + 2 * n + 2);
+    return 1;
 }
+
+/* Jacobian and factor reuse (the strategy of Hairer & Wanner's RADAU5): the Jacobian is evaluated
+ * at the start of each doStep (so that a doStep depends on the FMU state alone and a rolled-back
+ * step repeats exactly), then again only after a step whose Newton iterations contracted slower
+ * than JAC_THETA, or when a Newton iteration with an older Jacobian fails. The Newton matrix is
+ * factored again only when h changes; h is held when the error control would raise it by less
+ * than HOLD_MAX. On the eliminated loaders the Jacobian costs about seven residuals and the dense
+ * LU of [x; z] about as much again, so evaluating both at every step was most of the work. */
+#ifndef HF_JAC_THETA
+#define HF_JAC_THETA 0.1
+#endif
+#ifndef HF_HOLD_MAX
+#define HF_HOLD_MAX 1.2
+#endif
 
 static int integrate(HFInstance* in, double t_comm, double H, double* last_time) {
     const double t_end = t_comm + H, rtol = in->dyn[HF_D_TOL];
     const double* nom = in->m->nominal + 1;
-    int steps = 0, rejected = 0, jac_fresh = 0;
+    int steps = 0, rejected = 0, jacs = 0, factors = 0, newton = 0;
+    int jac_here = 0;     /* in->jac is the Jacobian at the current point */
+    int jac_wanted = 1;   /* evaluate it before the next step */
+    double h_lu = 0;      /* the step size of the Newton matrix factored in in->lu (0: none) */
+    double eta = 1;       /* the Newton error factor of the last stage, carried to the next step's first stage while
+                           * the factors stay (Hairer & Wanner's FACCON); 1 with new factors */
     T = t_comm;
     *last_time = T;
     if (hf_update(in) != HF_OK) return HF_ERROR;
@@ -887,19 +984,35 @@ static int integrate(HFInstance* in, double t_comm, double H, double* last_time)
         h = fmin(fmax(h, 1e-10), H);
     }
     while (T < t_end) {
-        const double hmin = 1e-14 * fmax(1, fabs(T)), h_wanted = h;
-        int clipped = T + 1.1 * h >= t_end;
-        if (clipped) h = t_end - T;
+        /* the rest of the communication step in equal steps of at most the proposal h_wanted (so that
+         * the factors last to its end, instead of one short step at the end of each) */
+        const double hmin = 1e-14 * fmax(1, fabs(T)), h_wanted = h, rest = t_end - T;
+        const double parts = rest <= 1.1 * h ? 1 : ceil(rest / h - 1e-9);
+        int clipped = parts == 1;
+        h = clipped ? rest : rest / parts;
         if (++steps > MAX_STEPS) {
             hf_log(in, HF_DISCARD, "logStatusDiscard", "doStep: more than %d internal steps at t = %g", MAX_STEPS, T);
             return HF_DISCARD;
         }
-        if (!jac_fresh && !(jac_fresh = eval_jac(in, T, in->x, in->z))) {
-            hf_log(in, HF_DISCARD, "logStatusDiscard", "doStep: non-finite Jacobian at t = %g", T);
-            return HF_DISCARD;
+        if (jac_wanted) {
+            if (!eval_jac(in, T, in->x, in->z)) {
+                hf_log(in, HF_DISCARD, "logStatusDiscard", "doStep: non-finite Jacobian at t = %g", T);
+                return HF_DISCARD;
+            }
+            jac_here = 1;
+            jac_wanted = 0;
+            h_lu = 0;
+            jacs++;
         }
-        double errn = INFINITY;
-        int ok = factor_newton(in, h) && sdirk_step(in, T, h, &errn) == 0;
+        double errn = INFINITY, theta = 0;
+        int ok = 1;
+        if (!(fabs(h - h_lu) <= 1e-9 * h)) {           /* a new h (not the rounding of rest / parts) */
+            ok = factor_newton(in, h);
+            h_lu = ok ? h : 0;
+            eta = 1;
+            factors++;
+        }
+        ok = ok && sdirk_step(in, T, h, &errn, &theta, &newton, &eta) == 0;
         /* a step must not end where the model is not finite */
         ok = ok && eval_dae(in, clipped ? t_end : T + h, in->X0, in->X0 + NX, in->f, in->g, NULL);
         if (ok && errn <= 1) {
@@ -907,14 +1020,21 @@ static int integrate(HFInstance* in, double t_comm, double H, double* last_time)
             memcpy(in->x, in->X0, NX * sizeof(double));
             memcpy(in->z, in->X0 + NX, NZ * sizeof(double));
             VALID = 0;
-            jac_fresh = 0;
+            jac_here = 0;
+            jac_wanted = theta > HF_JAC_THETA;
             double fac = errn > 0 ? fmin(5, fmax(0.2, 0.9 * pow(errn, -0.25))) : 5;
-            h = clipped && fac >= 1 ? fmax(h * fac, h_wanted) : h * fac;
+            if (fac < 1)
+                h *= fac;
+            else                                           /* held below HOLD_MAX: the same steps, factors */
+                h = fac <= HF_HOLD_MAX ? h_wanted : fmax(h * fac, h_wanted);
             if (hf_update(in) != HF_OK) return HF_ERROR;  /* z polished, der(x) at the new point */
             *last_time = T;
         } else {
             rejected++;
-            h *= ok ? fmax(0.2, 0.9 * pow(errn, -0.25)) : 0.25;
+            if (!ok && !jac_here)
+                jac_wanted = 1;                            /* retry h with the Jacobian of here */
+            else
+                h *= ok ? fmax(0.2, 0.9 * pow(errn, -0.25)) : 0.25;
         }
         if (h < hmin) {
             hf_log(in, HF_DISCARD, "logStatusDiscard", "doStep: step size %g below the minimum at t = %g (%s)", h, T,
@@ -923,7 +1043,8 @@ static int integrate(HFInstance* in, double t_comm, double H, double* last_time)
         }
     }
     in->dyn[HF_D_H] = h;
-    hf_log(in, HF_OK, "logEvents", "doStep to t = %g: %d internal steps, %d rejected", T, steps, rejected);
+    hf_log(in, HF_OK, "logEvents", "doStep to t = %g: %d internal steps, %d rejected, %d Jacobians, %d factorizations, "
+           "%d Newton iterations", T, steps, rejected, jacs, factors, newton);
     return HF_OK;
 }
 

@@ -32,8 +32,12 @@ typedef int (*hf_work_fn)(hf_int* sz_arg, hf_int* sz_res, hf_int* sz_iw, hf_int*
  *                    fwd: (t,x,z,u,p,dx,dz,du,dp) -> (dode, dalg, dout)
                    sample: (t,xd,u,p) -> (xd at the next sample, yd, sd)
  *                   init: (t,x,z,u,p,x_entry) -> the residual of the initialization (n_init rows)
- *               init_jac: (t,x,z,u,p,x_entry) -> its nonzeros d/d[x;z] in init_colind / init_row */
-enum { HF_DAE, HF_JAC, HF_FWD, HF_TICK, HF_INIT, HF_INIT_JAC, HF_NFUN };
+ *               init_jac: (t,x,z,u,p,x_entry) -> its nonzeros d/d[x;z] in init_colind / init_row
+ *                  jac_z: (t,x,z,u,p) -> the nonzeros of d(alg)/dz alone, in jacz_colind / jacz_row
+ *                         (the Newton solve of z and the directional derivatives need only this
+ *                         block, a small part of jac on an eliminated model)
+ *                    alg: (t,x,z,u,p) -> alg alone (the residual of that Newton solve) */
+enum { HF_DAE, HF_JAC, HF_FWD, HF_TICK, HF_INIT, HF_INIT_JAC, HF_JAC_Z, HF_ALG, HF_NFUN };
 
 /* status codes: the values of fmi2Status and fmi3Status */
 enum { HF_OK = 0, HF_WARNING = 1, HF_DISCARD = 2, HF_ERROR = 3, HF_FATAL = 4 };
@@ -70,6 +74,9 @@ typedef struct {
     const char* const* init_labels;
     int init_nnz;
     const int *init_colind, *init_row;
+    /* sparsity of d(alg)/dz (CCS, nz x nz) */
+    int jacz_nnz;
+    const int *jacz_colind, *jacz_row;
 } HFModel;
 
 typedef struct HFInstance HFInstance;
@@ -101,6 +108,10 @@ struct HFInstance {
     int* piv;
     double *K, *X0, *base, *err, *nom;  /* embedded solver; nom: nominals of [x; z] */
     double* rs;       /* row scales of the factored matrix in lu (equilibration) */
+    double *lz, *rz;  /* LU factors of d(alg)/dz and their row scales (apart from lu, which keeps the
+                       * Co-Simulation solver's Newton matrix across its steps) */
+    int* pz;
+    int* lsp;         /* the nonzero pattern of the factors in lu (lu_pattern: pointers, then indices) */
     double* ini;      /* work of hf_initialize (allocated only if the model has an initialization) */
     int modes;        /* the FMI layer's legal values of dyn[HF_D_MODE] (bit mask), for state checks */
     char msg[1024];
