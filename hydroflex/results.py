@@ -14,6 +14,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import xarray as xr
+from xarray.backends import BackendArray
+from xarray.core import indexing
 
 from .atomic import atomic_write
 from .core import ModelError
@@ -122,6 +124,31 @@ class BoundsWarning(UserWarning):
     """A variable left its declared [min, max] range during a run."""
 
 
+def _sources(model, exprs):
+    """Where each of ``exprs`` comes from: a state/algebraic/input/parameter row, a constant,
+    or None (to be evaluated)."""
+    where = {}
+    for src, vec in (("x", model.x), ("z", model.z), ("u", model.u), ("p", model.p)):
+        for i in range(vec.numel()):
+            where[vec[i].name()] = (src, i)
+    out = []
+    for k in range(exprs.numel()):
+        e = exprs[k]
+        if e.is_symbolic() and e.name() in where:
+            out.append(where[e.name()])
+        elif e.is_constant():
+            out.append(("c", float(e)))
+        else:
+            out.append(None)
+    return out
+
+
+def _vector_function(model, computed):
+    args = [model.t, model.x, model.z, model.u, model.p]
+    return VectorFunction(ca.Function("computed", args, [ca.densify(ca.vertcat(*computed))
+                                                         if computed else ca.DM(0, 1)]))
+
+
 def _value_plan(model, everything=True):
     """How to get each variable's and output's trajectory: copy a state/algebraic/input/
     parameter row, a constant, or evaluate one of the remaining expressions (vectorised).
@@ -129,34 +156,28 @@ def _value_plan(model, everything=True):
     key = ("value_plan", everything)
     if key in model.cache:
         return model.cache[key]
-    where = {}
-    for src, vec in (("x", model.x), ("z", model.z), ("u", model.u), ("p", model.p)):
-        for i in range(vec.numel()):
-            where[vec[i].name()] = (src, i)
-    plan, computed = [], []
     exprs = ca.vertcat(model.var_exprs, model.out_exprs) if everything else model.out_exprs
-    for k in range(exprs.numel()):
-        e = exprs[k]
-        if e.is_symbolic() and e.name() in where:
-            plan.append(where[e.name()])
-        elif e.is_constant():
-            plan.append(("c", float(e)))
-        else:
-            plan.append(("f", len(computed)))
-            computed.append(e)
-    args = [model.t, model.x, model.z, model.u, model.p]
-    f = ca.Function("computed", args, [ca.densify(ca.vertcat(*computed)) if computed
-                                       else ca.DM(0, 1)])
-    model.cache[key] = (plan, VectorFunction(f))
+    plan, computed = [], []
+    for k, src in enumerate(_sources(model, exprs)):
+        if src is None:
+            src = ("f", len(computed))
+            computed.append(exprs[k])
+        plan.append(src)
+    model.cache[key] = (plan, _vector_function(model, computed))
     return model.cache[key]
+
+
+def _arguments(f, grid, X, Z, U, p):
+    nt = grid.size
+    P = p[:, None] if f.supported else np.repeat(p[:, None], nt, axis=1)
+    return grid[None, :], X, Z if Z.size else np.zeros((0, nt)), U, P
 
 
 def result_values(model, grid, X, Z, U, p, everything=True):
     """(V, Y): every variable's trajectory (none unless ``everything``) and the outputs'."""
     nt = grid.size
     plan, f = _value_plan(model, everything)
-    P = p[:, None] if f.supported else np.repeat(p[:, None], nt, axis=1)
-    C, = f(grid[None, :], X, Z if Z.size else np.zeros((0, nt)), U, P)
+    C, = f(*_arguments(f, grid, X, Z, U, p))
     rows = {"x": X, "z": Z, "u": U, "f": C}
     values = np.empty((len(plan), nt))
     for k, (src, ref) in enumerate(plan):
@@ -165,23 +186,120 @@ def result_values(model, grid, X, Z, U, p, everything=True):
     return values[:nv], values[nv:]
 
 
-def result_dataset(model, grid, X, Z, U, p, meta, everything=True):
-    V, Y = result_values(model, grid, X, Z, U, p, everything)
-    nv = V.shape[0]
+class _Deferred:
+    """The variables of a run that neither the run nor its checks need (no output, no bounds):
+    evaluated together, once, when the Dataset's user first reads one of them. A copy or a
+    pickle holds the values (evaluated then), not the model's function."""
+
+    def __init__(self, f, args):
+        self.f, self.args, self.values = f, args, None
+
+    def get(self):
+        if self.values is None:
+            self.values, = self.f(*self.args)
+            self.f = self.args = None
+        return self.values
+
+    def __getstate__(self):
+        return {"f": None, "args": None, "values": self.get()}
+
+
+class _DeferredRow(BackendArray):
+    """Row ``k`` of a :class:`_Deferred` as a lazily indexed xarray array."""
+
+    def __init__(self, block, k, n):
+        self.block, self.k = block, k
+        self.shape, self.dtype = (n,), np.dtype(float)
+
+    def __getitem__(self, key):
+        return indexing.explicit_indexing_adapter(key, self.shape, indexing.IndexingSupport.BASIC,
+                                                  self._raw)
+
+    def _raw(self, key):
+        return self.block.get()[self.k][key]
+
+
+def _dataset_plan(model, everything):
+    """result_dataset's plan: as :func:`_value_plan`, with the evaluated variables split into
+    those needed at once (the outputs, and the variables whose bounds the run checks: "f") and
+    the rest (deferred until read: "d")."""
+    key = ("dataset_plan", everything)
+    if key in model.cache:
+        return model.cache[key]
+    nv = len(model.variables) if everything else 0
+    exprs = ca.vertcat(model.var_exprs, model.out_exprs) if everything else model.out_exprs
+    lo, hi = variable_bounds(model)
+    plan, now, later = [], [], []
+    for k, src in enumerate(_sources(model, exprs)):
+        if src is None:
+            if k >= nv or lo[k] > -np.inf or hi[k] < np.inf:
+                src = ("f", len(now))
+                now.append(exprs[k])
+            else:
+                src = ("d", len(later))
+                later.append(exprs[k])
+        plan.append(src)
+    model.cache[key] = (plan, _vector_function(model, now),
+                        _vector_function(model, later) if later else None)
+    return model.cache[key]
+
+
+def _template(model, grid, everything):
+    """An empty Dataset of a run's variables, inputs and outputs over ``grid`` (kept per model
+    for the last grid): copying it and setting the data is about three times faster than
+    building each run's Dataset from scratch, most of a short run's cost after the integrator."""
+    key = ("dataset_template", everything)
+    cached = model.cache.get(key)
+    if cached is not None and cached.sizes["time"] == grid.size and \
+            np.array_equal(cached.variables["time"].values, grid):
+        return cached
+    nv = len(model.variables) if everything else 0
+    blank = np.broadcast_to(0.0, grid.shape)
     data = {}
-    for k, fv in enumerate(model.variables[:nv]):
-        data[fv.path] = ("time", V[k], {"units": fv.unit, "long_name": fv.doc})
+    for fv in model.variables[:nv]:
+        data[fv.path] = ("time", blank, {"units": fv.unit, "long_name": fv.doc})
+    for fv in model.inputs:
+        data[fv.path] = ("time", blank, {"units": fv.unit, "long_name": fv.doc or "input"})
+    for name, unit, doc in model.outputs:
+        data[name] = ("time", blank, {"units": unit, "long_name": doc or name, "output": 1})
+    model.cache[key] = xr.Dataset(data, coords={"time": ("time", grid.copy(), {"units": "s"})})
+    return model.cache[key]
+
+
+def result_dataset(model, grid, X, Z, U, p, meta, everything=True):
+    """The Dataset of a run: every variable (with ``everything``), input and output over
+    ``grid``. Variables that are not outputs and have no bounds to check are evaluated when
+    first read (an analysis reading a few of a loader's thousand variables pays for those)."""
+    nt = grid.size
+    plan, f_now, f_later = _dataset_plan(model, everything)
+    C, = f_now(*_arguments(f_now, grid, X, Z, U, p))
+    later = _Deferred(f_later, _arguments(f_later, grid, X, Z, U, p)) if f_later else None
+    rows = {"x": X, "z": Z, "u": U, "f": C}
+    nv = len(model.variables) if everything else 0
+    values = []
+    for src, ref in plan:
+        if src == "d":
+            values.append(indexing.LazilyIndexedArray(_DeferredRow(later, ref, nt)))
+        elif src == "c":
+            values.append(np.full(nt, ref))
+        elif src == "p":
+            values.append(np.full(nt, p[ref]))
+        else:
+            values.append(rows[src][ref])
+    ds = _template(model, grid, everything).copy(deep=False)
+    var = ds.variables
+    for fv, v in zip(model.variables[:nv], values[:nv]):
+        var[fv.path].data = v
     for k, fv in enumerate(model.inputs):
-        data[fv.path] = ("time", U[k], {"units": fv.unit, "long_name": fv.doc or "input"})
-    for k, (name, unit, doc) in enumerate(model.outputs):
-        data[name] = ("time", Y[k], {"units": unit, "long_name": doc or name, "output": 1})
-    ds = xr.Dataset(data, coords={"time": ("time", grid, {"units": "s"})})
-    ds.attrs["_bounds_violations"] = json.dumps(bounds_violations(model, grid, V, p)
-                                                if nv else [])
-    ds.attrs["_pivot_degradations"] = json.dumps(model.pivot_degradations(grid, X, Z, U, p))
-    ds.attrs.update(model=model.name, outputs=json.dumps([o[0] for o in model.outputs]),
-                    parameters=json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
-                    **meta)
+        var[fv.path].data = U[k]
+    for (name, _, _), v in zip(model.outputs, values[nv:]):
+        var[name].data = v
+    ds.attrs = {"_bounds_violations": json.dumps(bounds_violations(model, grid, values, p)
+                                                 if nv else []),
+                "_pivot_degradations": json.dumps(model.pivot_degradations(grid, X, Z, U, p)),
+                "model": model.name, "outputs": json.dumps([o[0] for o in model.outputs]),
+                "parameters": json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
+                **meta}
     return ds
 
 
