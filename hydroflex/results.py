@@ -286,14 +286,10 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True):
             values.append(np.full(nt, p[ref]))
         else:
             values.append(rows[src][ref])
-    ds = _template(model, grid, everything).copy(deep=False)
-    var = ds.variables
-    for fv, v in zip(model.variables[:nv], values[:nv]):
-        var[fv.path].data = v
-    for k, fv in enumerate(model.inputs):
-        var[fv.path].data = U[k]
-    for (name, _, _), v in zip(model.outputs, values[nv:]):
-        var[name].data = v
+    data = {fv.path: v for fv, v in zip(model.variables[:nv], values[:nv])}
+    data.update((fv.path, U[k]) for k, fv in enumerate(model.inputs))
+    data.update((name, v) for (name, _, _), v in zip(model.outputs, values[nv:]))
+    ds = _template(model, grid, everything).copy(deep=False, data=data)
     ds.attrs = {"_bounds_violations": json.dumps(bounds_violations(model, grid, values, p)
                                                  if nv else []),
                 "_pivot_degradations": json.dumps(model.pivot_degradations(grid, X, Z, U, p)),
