@@ -540,11 +540,13 @@ def test_plain_c_importer_under_valgrind(fmu, tmp_path):
 
 def test_embedded_lu_solves_badly_scaled_systems_that_need_row_swaps(tmp_path):
     """The C solver's dense LU (hf_core.c) against numpy: a random system whose columns differ by
-    1e6 in scale (forces next to accelerations, as in the loaders) and that needs pivoting."""
+    1e6 in scale (forces next to accelerations, as in the loaders) and that needs pivoting; the
+    solve on the factors' nonzero pattern (lu_pattern, lu_solve_sparse) gives the dense solve's
+    result bit for bit (it skips exact zeros only, in the same order)."""
     from hydroflex.fmi.export import C_DIR
     src = (C_DIR / "hf_core.c").read_text()
     code = src[src.index("static int lu_factor"):src.index("static int all_finite")]
-    (tmp_path / "lu.c").write_text("#include <math.h>\n" + code.replace("static ", ""))
+    (tmp_path / "lu.c").write_text("#include <math.h>\n#include <stddef.h>\n" + code.replace("static ", ""))
     subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-o", str(tmp_path / "lu.so"),
                     str(tmp_path / "lu.c"), "-lm"], check=True)
     lib = ctypes.CDLL(str(tmp_path / "lu.so"))
@@ -563,3 +565,10 @@ def test_embedded_lu_solves_badly_scaled_systems_that_need_row_swaps(tmp_path):
     exact = np.linalg.solve(A, b)
     assert np.max(np.abs(np.array(y) - exact) / cs) < 1e-9 * np.max(np.abs(exact) / cs)
     assert list(piv) != list(range(n))             # rows were swapped
+    pattern = (ctypes.c_int * (2 * n * n + 2 * n + 2))()
+    lib.lu_pattern(n, M, pattern, ctypes.byref(pattern, (2 * n + 2) * ctypes.sizeof(ctypes.c_int)))
+    assert pattern[n] + pattern[2 * n + 1] < 0.9 * n * n   # the factors are sparse: zeros to skip
+    z = (dbl * n)(*b)
+    lib.lu_solve_sparse(n, M, piv, rs, (dbl * n)(*cs), pattern,
+                        ctypes.byref(pattern, (2 * n + 2) * ctypes.sizeof(ctypes.c_int)), z)
+    assert np.array_equal(np.array(z), np.array(y))
