@@ -294,6 +294,11 @@ class CompiledModel:
             raise ModelError(f"model {self.name!r} was compiled before its System changed "
                              "(a component or connection added, or a start value set); "
                              "simulate the System itself, or compile_model(system) again")
+        return self.take_parameters(src)
+
+    def take_parameters(self, src) -> "CompiledModel":
+        """The parameter values of the System in ``src`` (``cache["source"]``), its structure
+        and start values checked by the caller."""
         for fv, vi in zip(self.params, src["params"]):
             fv.start = float(vi.start)
         return self
@@ -447,8 +452,7 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     if cached is not None and cached.stats.get("key") == key:
         src = cached.cache.get("source")
         if src is not None and src["starts"] == start_fingerprint(system):
-            cached.sync()
-            return cached
+            return cached.take_parameters(src)      # the start values just checked
     t0 = _time.perf_counter()
     with stage(f"compiling {system.name}"):
         model = _Compiler(system, alias, max_linear_block, linear_blocks).run()

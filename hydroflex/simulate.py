@@ -85,8 +85,9 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     check_param_map(params)
     name = getattr(model, "name", "model")
     # before compiling: the time grid alone must fit; after: every trajectory of the result
-    check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
-                      f"dt = {dt:g} s)", 8 * (n + 1))
+    if isinstance(model, Component):
+        check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
+                          f"dt = {dt:g} s)", 8 * (n + 1))
     model = as_compiled_model(model, "simulate", linear_blocks)
     check_result_size(f"{name}: a run of {n + 1:.4g} output points (t_end = {t_end:g} s, "
                       f"dt = {dt:g} s)", result_bytes(model, n + 1, variables == "all"))
