@@ -193,3 +193,26 @@ def test_cli_ctrl_c_prints_one_line_and_exits_130(monkeypatch, capsys, tmp_path)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "interrupted" in err[0] and str(out) in err[0] \
         and "resume" in err[0]
+
+
+def test_variables_read_later_equal_the_eager_values_and_survive_copies():
+    """The Dataset defers the variables that are neither outputs nor bounded until they are read
+    (hydroflex.results.result_dataset): each equals the eager evaluation of every variable
+    (result_values) exactly, also after a pickle, a deep copy and a time slice."""
+    import copy
+    import pickle
+
+    from hydroflex.results import result_values
+    model = compile_model(hydroflex.load_model("rig"))
+    ds = simulate(model, 0.5, 1e-3)
+    grid = ds.time.values
+    X = np.array([ds[fv.path].values for fv in model.states])
+    empty = np.zeros((0, grid.size))
+    V, Y = result_values(model, grid, X, empty, empty, model.param_values(None))
+    copies = [pickle.loads(pickle.dumps(ds)), copy.deepcopy(ds)]
+    for k, fv in enumerate(model.variables):
+        for d in [ds] + copies:
+            assert np.array_equal(d[fv.path].values, V[k]), fv.path
+        assert np.array_equal(ds.isel(time=slice(10, 20))[fv.path].values, V[k][10:20])
+    for k, (name, _, _) in enumerate(model.outputs):
+        assert np.array_equal(ds[name].values, Y[k])
