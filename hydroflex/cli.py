@@ -238,8 +238,8 @@ def _sampled_design(args):
 
 
 def register_sweep(subparsers):
-    from .sweep.settings import EXECUTORS
     """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
+    from .sweep.settings import EXECUTORS
     s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; write "
                                             "DIR/sweep.nc (resumable)")
     s.add_argument("model", help="a shipped model (hydroflex models), e.g. rig, loader-prop")
