@@ -56,8 +56,10 @@ benchmarks in :mod:`hydroflex.bench.sweeps`.
 """
 from .api import resolve_model, sweep
 from .runs import run_chunk
-from .settings import EXECUTORS, SCENARIO_KEYS, SIMULATE_OPTIONS, RunResult, Settings
-from .store import Results, Store, fingerprint
+from .settings import (EXECUTORS, KEEP, SCENARIO_KEYS, SIMULATE_OPTIONS, Keep, RunResult,
+                       Settings)
+from .store import Results, Store, chunk_dataset, fingerprint, open_sweep
 
-__all__ = ["sweep", "resolve_model", "run_chunk", "RunResult", "Settings", "Results", "Store",
-           "fingerprint", "EXECUTORS", "SIMULATE_OPTIONS", "SCENARIO_KEYS"]
+__all__ = ["sweep", "open_sweep", "resolve_model", "run_chunk", "RunResult", "Settings", "Keep",
+           "Results", "Store", "chunk_dataset", "fingerprint", "EXECUTORS", "SIMULATE_OPTIONS",
+           "SCENARIO_KEYS", "KEEP"]

@@ -1,14 +1,16 @@
 """The sweep itself (:func:`sweep`): check every argument, build the parameter table, resume from
-``out/``, run what is missing on the executor, assemble one Dataset over (run, time)."""
+``out/``, run what is missing on the executor, each chunk into the store as it ends, and open
+the store as one Dataset over (run, time) (lazily, Dask arrays; in memory without ``out``)."""
 from __future__ import annotations
 
 import itertools
 import json
+import warnings
 
 import numpy as np
 import xarray as xr
 
-from ..atomic import atomic_write, check_output
+from ..atomic import check_output
 from ..compile import CompiledModel, check_param_map
 from ..core import ModelError
 from ..experiments import METRIC_SI
@@ -20,8 +22,8 @@ from ..progress import bar as progress_bar
 from ..results import output_meta
 from ..integrate import check_result_size, check_tolerances, output_steps, result_bytes
 from .executors import execute, executor_kind, worker_count
-from .settings import SCENARIO_KEYS, SIMULATE_OPTIONS, Settings
-from .store import Results, Store, fingerprint
+from .settings import KEEP, SCENARIO_KEYS, SIMULATE_OPTIONS, Keep, Settings
+from .store import Results, Store, chunk_dataset, fingerprint
 
 
 def resolve_model(model) -> CompiledModel:
@@ -82,7 +84,7 @@ def _table(model, grid, samples, check=None):
 def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=None, dt=None,
           inputs=None, params=None, metrics=None, damping=None, shaping=False,
           executor="serial", workers=None, scheduler=None, out=None, chunk=None, progress=None,
-          **simulate_options) -> xr.Dataset:
+          keep="outputs", keep_every=1, **simulate_options) -> xr.Dataset:
     """Simulate ``model`` once per row of a parameter table; one Dataset over (run, time).
 
     ``model``: System, CompiledModel or shipped model name. ``grid``: {path: values}, every
@@ -97,9 +99,23 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     outputs over time) and adds one variable per name along ``run``.
     ``executor``: "serial", "threads", "processes", "dask" or an existing
     concurrent.futures executor or distributed.Client; ``workers``: threads or processes
-    (default: the CPU count); ``scheduler``: a Dask scheduler address. ``out``: directory for
-    incremental results and resuming; ``chunk``: runs per task; ``progress``: show a bar
-    (default: when on a terminal).
+    (default: the CPU count); ``scheduler``: a Dask scheduler address. ``chunk``: runs per
+    task; ``progress``: show a bar (default: when on a terminal).
+
+    ``out``: the result directory. Each chunk of runs is written there as it finishes (one
+    compressed netCDF-4 file per chunk, ``out/chunks/``; nothing else holds the runs) and the
+    result is that store opened lazily (Dask arrays): the caller never holds more than one
+    chunk of trajectories. Called again with the same arguments, the sweep computes only the
+    runs not in the store. Open it later with :func:`hydroflex.sweep.open_sweep`. Without
+    ``out`` the runs are kept in memory.
+
+    ``keep``: what is kept of each run: "outputs" (default: the outputs over time), "all"
+    (every variable, input and output of the model, or of the plant and the controller's
+    outputs; not with ``outputs=``) or "metrics" (no trajectories: status, error, warning,
+    the swept values and the metrics per run: the scenario's, the user's ``metrics``, or, for
+    a plant sweep with neither, each output's ``<name>_final``, ``<name>_min`` and
+    ``<name>_max``). ``keep_every``: keep every K-th output point (``time[::K]`` of the
+    ``dt`` grid; the runs still integrate and report on the full grid).
 
     **Named closed-loop scenarios.** With ``scenario`` the name of a thesis experiment
     (``hydroflex.experiments.SCENARIOS``: "lift-tilt", "added-mass", ...) and ``model`` a
@@ -123,6 +139,13 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     if isinstance(scenario, str):
         if inputs is not None:
             raise ModelError("a named scenario sets the inputs; drop inputs=")
+        _check_keep(keep, keep_every, outputs)
+        if keep == "all":
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                plant, s, _ = closed_loop_setup(model, scenario, None, t_end, dt, params,
+                                                damping, shaping, simulate_options)
+            outputs = list(dict.fromkeys([*s.outputs, *(fv.path for fv in plant.variables)]))
         plant, s, meta = closed_loop_setup(model, scenario, outputs, t_end, dt, params,
                                             damping, shaping, simulate_options)
         ctrl = s.controller()[0]
@@ -130,7 +153,8 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
                                lambda p: check_closed_loop_path(plant, ctrl, p))
         check_damping_off(ctrl, s.machine, damping, paths)
         _check_fixed_and_swept(paths, s.params)
-        _check_sweep_size(plant, s, len(values))
+        kept = _keep(keep, keep_every, metrics, summaries=False)
+        _check_sweep_size(plant, s, len(values), kept, out is not None)
         clash = set(paths) & (set(s.outputs) | set(METRIC_SI) |
                               {"status", "error", "warning", "run", "time"})
         if clash:
@@ -141,13 +165,13 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
                 check_closed_loop_row(plant, s, row)
             except ModelError as err:
                 raise ModelError(f"run {i}: {err}") from None
-        fp = fingerprint(plant, s, paths, values)
+        fp = fingerprint(plant, s, paths, values, _kept_extra(kept, metrics))
         attrs = dict(model=plant.name, machine=s.machine, scenario=scenario,
                      damping=int(s.damping), shaping=int(s.shaping),
                      t_stop=_named(scenario).t_stop, t_end=s.t_end, dt=s.dt,
                      controller=ctrl.name, controller_sample_time=ctrl.Ts)
         return _run_sweep(plant, s, meta, paths, values, rows, fp, attrs, metrics,
-                          executor, workers, scheduler, out, chunk, progress)
+                          executor, workers, scheduler, out, chunk, progress, kept)
     if damping is not None or shaping:
         raise ModelError("damping= and shaping= go with a named closed-loop scenario "
                          "(scenario='lift-tilt', ...)")
@@ -159,19 +183,25 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     sc = _scenario(scenario, model)
     pick = lambda value, key, default=None: value if value is not None else sc.get(key, default)
     de = model.default_experiment
-    outputs = tuple(pick(outputs, "outputs", [o[0] for o in model.outputs]))
+    _check_keep(keep, keep_every, outputs)
+    if keep == "all":
+        outputs = [o[0] for o in model.outputs] + [fv.path for fv in model.inputs] \
+            + [fv.path for fv in model.variables]
+    outputs = tuple(dict.fromkeys(pick(outputs, "outputs", [o[0] for o in model.outputs])))
     if not outputs:
         raise ModelError(f"model {model.name!r} declares no outputs; pass outputs=[...]")
     meta, mode = output_meta(model, outputs)
     check_param_map(pick(params, "params"))
+    metrics = pick(metrics, "metrics")
+    kept = _keep(keep, keep_every, metrics, summaries=metrics is None)
     s = Settings(float(pick(t_end, "t_end", de.get("t_end", 10.0))),
                  float(pick(dt, "dt", de.get("dt", 1e-3))), outputs, mode,
-                 dict(pick(params, "params", {})), pick(inputs, "inputs"), simulate_options)
-    metrics = pick(metrics, "metrics")
+                 dict(pick(params, "params", {})), pick(inputs, "inputs"), simulate_options,
+                 kept if metrics is None else None)   # the user's metrics need whole runs
     check_tolerances(s.get("rtol"), s.get("atol"))
     paths, values = _table(model, grid, samples)
     _check_fixed_and_swept(paths, s.params)
-    _check_sweep_size(model, s, len(values))
+    _check_sweep_size(model, s, len(values), kept, out is not None)
     clash = set(paths) & (set(outputs) | {"status", "error", "warning", "run", "time"})
     if clash:
         raise ModelError(f"swept parameter {sorted(clash)[0]!r} clashes with a result name")
@@ -182,8 +212,41 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
         except ModelError as err:
             raise ModelError(f"run {i}: {err}") from None
     attrs = dict(model=model.name, t_end=s.t_end, dt=s.dt)
-    return _run_sweep(model, s, meta, paths, values, rows, fingerprint(model, s, paths, values),
-                      attrs, metrics, executor, workers, scheduler, out, chunk, progress)
+    return _run_sweep(model, s, meta, paths, values, rows,
+                      fingerprint(model, s, paths, values, _kept_extra(kept, metrics)),
+                      attrs, metrics, executor, workers, scheduler, out, chunk, progress, kept)
+
+
+def _check_keep(keep, keep_every, outputs):
+    if keep not in KEEP:
+        raise ModelError(f"keep must be one of {list(KEEP)} (--keep), not {keep!r}")
+    if isinstance(keep_every, bool) or not isinstance(keep_every, (int, np.integer)) \
+            or keep_every < 1:
+        raise ModelError(f"keep_every (--keep-every) must be a whole number >= 1, not "
+                         f"{keep_every!r}")
+    if keep == "metrics" and keep_every != 1:
+        raise ModelError("keep_every (--keep-every) thins trajectories; keep='metrics' keeps "
+                         "none")
+    if keep == "all" and outputs is not None:
+        raise ModelError("keep='all' (--keep all) keeps every variable; drop outputs= "
+                         "(--output) or keep the outputs (keep='outputs')")
+
+
+def _keep(keep, keep_every, metrics, summaries) -> Keep:
+    """What the sweep keeps (the summaries: a plant sweep's metrics without any of its own)."""
+    return Keep(keep, int(keep_every), summaries=summaries and keep == "metrics")
+
+
+def _kept_extra(kept: Keep, metrics) -> dict:
+    """What the fingerprint adds for ``kept`` and the user's metrics (nothing for the
+    defaults, so that earlier stores of default sweeps still resume)."""
+    extra = {}
+    if (kept.what, kept.every) != ("outputs", 1):
+        extra["keep"] = [kept.what, kept.every]
+    if metrics is not None:
+        extra["metrics"] = f"{getattr(metrics, '__module__', '')}." \
+                           f"{getattr(metrics, '__qualname__', repr(metrics))}"
+    return extra
 
 
 
@@ -195,32 +258,39 @@ def _check_fixed_and_swept(paths, params):
                          "(params=, --set); give it in one of them")
 
 
-def _check_sweep_size(model, s, n_runs):
-    """Refuse a sweep whose result (every run's outputs) and one chunk of runs in flight
-    would not fit in memory, before anything runs."""
+def _check_sweep_size(model, s, n_runs, kept: Keep, stored):
+    """Refuse a sweep whose kept results (those held in memory: every run's without a store,
+    none with one) and one chunk of runs in flight would not fit in memory, before anything
+    runs."""
     nt = output_steps(s.t_end, s.dt, s.get("t0") if isinstance(s, Settings) else 0.0) + 1
-    nbytes = 8 * nt * n_runs * len(s.outputs) + result_bytes(model, nt * min(n_runs, 16),
-                                                             s.variables == "all")
+    held = 0 if stored else n_runs
+    nbytes = 8 * kept.times(np.empty(nt)).size * held * len(s.outputs) \
+        + result_bytes(model, nt * min(n_runs, 16), s.variables == "all")
     check_result_size(f"{model.name}: a sweep of {n_runs} runs of {nt:.4g} output points "
                       f"(t_end = {s.t_end:g} s, dt = {s.dt:g} s)", nbytes)
 
 
 def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics, executor,
-               workers, scheduler, out, chunk, progress):
-    """The part every sweep shares: resume from ``out``, run what is missing chunk by chunk
-    (saving each), assemble, add the user's metrics, write ``out/sweep.nc``."""
+               workers, scheduler, out, chunk, progress, kept: Keep):
+    """The part every sweep shares: resume from ``out``, run what is missing chunk by chunk,
+    each chunk reduced to what is kept, given the user's metrics and written to the store as
+    it ends; then the store opened as the result."""
     kind = executor_kind(executor, scheduler)        # before anything is written to out
     if workers is not None and not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ModelError(f"workers must be a whole number >= 1 (None: the CPU count), "
                          f"not {workers!r}")
+    grid = s.grid
+    nt, times = grid.size, kept.times(grid)
+    names = () if kept.what == "metrics" else s.outputs
     store = None
     if out is not None:
         check_output(out, "out", directory=True)
         store = Store(out, fingerprint, {"model": model.name, "parameters": paths,
                                           "runs": len(rows)})
-    results = Results(s, meta, paths, values)
-    for part in store.load(paths, values, s) if store else []:
-        results.add_dataset(part)
+    results = Results(len(rows), store)
+    if store:
+        results.done[store.load(paths, values, times, names)] = True
+    loaded = int(results.done.sum())
     todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
     workers = worker_count(kind, workers, len(todo))
 
@@ -228,25 +298,29 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
 
     def on_done(chunk_results, persist=True):
         nonlocal computed
-        results.add(chunk_results)
+        if metrics is None:         # reduced where they ran (open loop) or here
+            ds = chunk_dataset([kept.apply(r, s.outputs, nt) for r in chunk_results],
+                               s.outputs, meta, times, paths, values)
+        else:                       # the user's metrics see the whole run, then it is thinned
+            ds = _add_metrics(chunk_dataset(chunk_results, s.outputs, meta, grid, paths,
+                                            values), metrics)
+            if kept.what == "metrics":
+                ds = ds.drop_dims("time")
+            elif kept.every > 1:
+                ds = ds.isel(time=slice(None, None, kept.every)).copy(deep=True)
         if persist:                 # lost runs (a dead worker) are neither computed nor saved
             computed += len(chunk_results)
-            if store:
-                store.save(results.dataset([r.index for r in chunk_results]))
+        results.add(ds, persist)
 
     with progress_bar(len(rows), f"sweep {model.name} ({executor})", progress,
-             initial=int(results.done.sum())) as bar_:
+             initial=loaded) as bar_:
         if todo:
             execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar_)
     ds = results.dataset()
-    ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(s.outputs)),
+    ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(names)),
                     parameters=json.dumps(dict(s.params)), runs=len(rows),
-                    runs_loaded=len(rows) - len(todo), runs_computed=computed)
-    if metrics is not None:
-        ds = _add_metrics(ds, metrics)
-    if store:
-        with atomic_write(store.dir / "sweep.nc") as tmp:
-            ds.to_netcdf(tmp)
+                    runs_loaded=loaded, runs_computed=computed, keep=kept.what,
+                    keep_every=kept.every)
     return ds
 
 

@@ -141,14 +141,20 @@ def _call_nan(f, args):
 
 
 def run_chunk(model, s: Settings, rows, threads=1) -> list[RunResult]:
-    """Solve ``rows`` [(run index, {path: value})], one :class:`RunResult` per row."""
+    """Solve ``rows`` [(run index, {path: value})], one :class:`RunResult` per row (its
+    outputs reduced to what the sweep keeps, ``Settings.keep``)."""
     if isinstance(s, ClosedLoop):
         # one after another: outside its native C loop a closed-loop run is Python holding
         # the GIL, so threads would mostly wait (processes and Dask run side by side)
         return [run_closed_loop(model, s, i, row) for i, row in rows]
     if model.x.numel():
-        return _run_batch(model, s, rows, threads)
-    return [_run_one(model, s, i, row) for i, row in rows]
+        results = _run_batch(model, s, rows, threads)
+    else:
+        results = [_run_one(model, s, i, row) for i, row in rows]
+    if s.keep is not None:      # decimate or summarise where the run ran: less to send back
+        nt = s.grid.size
+        results = [s.keep.apply(r, s.outputs, nt) for r in results]
+    return results
 
 
 

@@ -1,6 +1,17 @@
 """A sweep's results and their storage: :func:`fingerprint` (what must match to resume),
-:class:`Store` (``out/``: sweep.json, chunks/*.nc, sweep.nc) and :class:`Results` (the runs
-filled chunk by chunk, as one Dataset over (run, time))."""
+:class:`Store` (``out/``: sweep.json and chunks/*.nc, one compressed netCDF-4 file per finished
+chunk of runs: the one copy of the results, opened lazily at the end), :func:`chunk_dataset`
+(one chunk's runs as a Dataset), :class:`Results` (what the caller holds while the runs come
+in: which runs are done, and the chunks that are not on disk) and :func:`open_sweep`.
+
+Why one netCDF file per chunk and not a Zarr store appended along ``run`` (measured on 16-run
+chunks of the rig, 10 s at 1 ms, 240 kB of outputs a run, in docs/bench.md): a chunk file is
+written whole to a temporary name and renamed, so it is complete or absent whatever kills the
+sweep, where a Zarr append grows the arrays' metadata and their chunk files in separate steps;
+and it was the cheaper of the two to write (Zarr's default codecs 11.5 ms a run for 190 kB,
+netCDF-4 with blosc-lz4 7.6 ms for 142 kB, uncompressed netCDF 5.2 ms for 246 kB). Zarr opens a
+large store faster (one metadata read instead of one file open per chunk), which a sweep pays
+once at its end."""
 from __future__ import annotations
 
 import hashlib
@@ -9,6 +20,7 @@ import os
 import warnings
 from pathlib import Path
 
+import netCDF4
 import numpy as np
 import xarray as xr
 
@@ -17,13 +29,14 @@ from ..core import ModelError
 from ..experiments import METRIC_SI, scenario
 from ..experiments.closed_loop import ClosedLoop
 from ..inputs import input_profile
-from .settings import RunResult, Settings
+from .settings import SUMMARIES, RunResult
 
 
-def fingerprint(model, s, paths, values) -> str:
+def fingerprint(model, s, paths, values, extra=None) -> str:
     """What must match for ``out/`` to be resumed: model structure, the settings (an open-loop
     :class:`Settings` with its inputs, or a closed-loop :class:`ClosedLoop` with its controller
-    and scenario) and the parameter table."""
+    and scenario), the parameter table and ``extra`` (what is kept and the user's metrics, when
+    not the defaults)."""
     if isinstance(s, ClosedLoop):
         ctrl = s.controller()[0]
         cl = s
@@ -35,7 +48,7 @@ def fingerprint(model, s, paths, values) -> str:
                 "settings": [cl.machine, cl.scenario, cl.damping, cl.shaping, cl.t_end, cl.dt,
                              list(cl.outputs), cl.variables, sorted(cl.params.items()),
                              json.dumps(cl.sim, sort_keys=True, default=repr)],
-                "paths": paths, "values": values.tolist()}
+                "paths": paths, "values": values.tolist(), **(extra or {})}
         return hashlib.sha256(json.dumps(desc, default=repr).encode()).hexdigest()
     grid = s.grid
     U = np.concatenate([a.ravel() for a in input_profile(model, s.inputs, grid)])
@@ -45,13 +58,29 @@ def fingerprint(model, s, paths, values) -> str:
             "settings": [s.t_end, s.dt, list(s.outputs), s.variables, sorted(s.params.items()),
                          json.dumps(s.sim, sort_keys=True, default=repr)],
             "inputs": hashlib.sha256(U.tobytes()).hexdigest(),
-            "paths": paths, "values": values.tolist()}
+            "paths": paths, "values": values.tolist(), **(extra or {})}
     return hashlib.sha256(json.dumps(desc, default=repr).encode()).hexdigest()
 
 
 
+CHUNK_GLOB = "runs-*.nc"
+# blosc-lz4 (byte shuffle) where the netCDF library has the filter (the netCDF4 wheels do), else
+# zlib; both lossless (the runs read back bit for bit)
+CODEC = (dict(compression="blosc_lz4", complevel=5) if netCDF4.__has_blosc_support__
+         else dict(zlib=True, complevel=1, shuffle=True))
+
+
+def chunk_encoding(ds: xr.Dataset) -> dict:
+    """The netCDF-4 encoding of a chunk: its trajectories compressed, one HDF5 chunk each."""
+    return {name: dict(CODEC, chunksizes=var.shape) for name, var in ds.data_vars.items()
+            if var.dtype.kind == "f" and var.ndim == 2 and var.size}
+
+
 class Store:
-    """``out/``: sweep.json (what the sweep is), chunks/*.nc (finished runs), sweep.nc.
+    """``out/``: sweep.json (what the sweep is) and chunks/runs-*.nc, the finished runs (each
+    file one chunk: its outputs over (run, time), its per-run scalars, its swept values; no
+    second copy of them). The store is the result: :meth:`open` (and :func:`open_sweep`) opens
+    it lazily, as Dask arrays.
 
     Each chunk carries the sweep's fingerprint and its runs' parameter values; on resume a
     chunk is used only if they match this sweep (a ``chunks/`` left by another sweep is an
@@ -62,6 +91,7 @@ class Store:
         self.dir = Path(out)
         self.chunks = self.dir / "chunks"
         self.fingerprint, self.manifest = fingerprint, manifest
+        self.opened: dict[Path, xr.Dataset] = {}       # chunk files read by load()
         try:
             self.chunks.mkdir(parents=True, exist_ok=True)
         except OSError as err:
@@ -93,8 +123,9 @@ class Store:
                       f"as {aside.name}, its runs are computed again", RuntimeWarning,
                       stacklevel=4)
 
-    def _mismatch(self, part, paths, values, s) -> str | None:
-        """Why the chunk ``part`` is not runs of this sweep (None if it is)."""
+    def _mismatch(self, part, paths, values, times, names) -> str | None:
+        """Why the chunk ``part`` is not runs of this sweep (None if it is); ``times``: the
+        kept output times, ``names``: the variables it must hold."""
         fp = part.attrs.get("sweep_fingerprint")
         if fp is not None and fp != self.fingerprint:
             return "its runs have another model, settings or parameter table"
@@ -110,94 +141,163 @@ class Store:
                 j = int(np.flatnonzero(there != values[idx, k])[0])
                 return f"its run {int(idx[j])} has {p} = {there[j]:g}, this sweep's " \
                        f"{values[idx[j], k]:g}"
-        if part["time"].size != s.grid.size or not np.allclose(part["time"].values, s.grid,
-                                                                rtol=1e-12, atol=0):
+        there = part["time"].values if "time" in part.coords else times[:0]
+        if there.size != times.size or not np.allclose(there, times, rtol=1e-12, atol=0):
             return "its time grid differs"
-        missing = [n for n in (*s.outputs, "status", "error", "warning") if n not in part]
+        missing = [n for n in (*names, "status", "error", "warning") if n not in part]
         if missing:
             return f"it lacks {missing[0]!r}"
         return None
 
-    def load(self, paths, values, s) -> list[xr.Dataset]:
-        """The chunks of this sweep already computed (ModelError for another sweep's)."""
-        parts = []
-        for f in sorted(self.chunks.glob("runs-*.nc")):
+    def close(self):
+        for part in self.opened.values():
+            part.close()
+        self.opened.clear()
+
+    def files(self) -> list[Path]:
+        return sorted(self.chunks.glob(CHUNK_GLOB))
+
+    def load(self, paths, values, times, names) -> np.ndarray:
+        """The runs of this sweep already in the store (ModelError for another sweep's
+        chunk), read from the chunk files' run, swept-value and status variables (the
+        trajectories stay on disk)."""
+        done = []
+        for f in self.files():
             try:
-                with xr.open_dataset(f) as ds:
-                    part = ds.load()
+                part = xr.open_dataset(f, engine="netcdf4", chunks={})
                 if "run" not in part.dims or "status" not in part:
+                    part.close()
                     raise ValueError("no runs in it")
+                part["status"].load()       # reads: a damaged file fails here
+                why = self._mismatch(part, paths, values, times, names)
+                idx = part["run"].values.astype(int)
             except Exception as err:            # truncated, garbage: not a chunk at all
                 self._set_aside(f, err)
                 continue
-            why = self._mismatch(part, paths, values, s)
+            # kept open for the result: closing a chunk file and opening it again while an
+            # earlier sweep's Dataset of this process holds it fails (an HDF error)
+            self.opened[f] = part
             if why:
+                self.close()
                 raise ModelError(f"{f} is not a chunk of this sweep ({why}); give another out "
                                  f"directory or remove {self.chunks}")
-            parts.append(part)
+            done.append(idx)
         path = self.dir / "sweep.json"
         if not path.exists():
             with atomic_write(path) as tmp:
                 tmp.write_text(json.dumps({"fingerprint": self.fingerprint, **self.manifest},
                                           indent=1))
-        return parts
+        return np.concatenate(done) if done else np.zeros(0, int)
 
     def save(self, ds: xr.Dataset):
+        """One chunk, compressed, to a temporary file renamed into place (complete or
+        absent)."""
         runs = ds.run.values
         path = self.chunks / f"runs-{runs.min():07d}-{runs.max():07d}.nc"
         ds.attrs["sweep_fingerprint"] = self.fingerprint
-        with atomic_write(path) as tmp:     # a chunk file is complete or absent
-            ds.to_netcdf(tmp)
+        with atomic_write(path) as tmp:
+            ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds))
+
+    def open(self) -> xr.Dataset | None:
+        """Every chunk in the store as one Dataset over (run, time), lazily (Dask arrays, one
+        block per chunk file); None for an empty store."""
+        return open_chunks(self.files(), opened=self.opened)
+
+
+def open_chunks(files, parts=(), opened=None) -> xr.Dataset | None:
+    """The chunk files ``files`` (lazily, one Dask block each) and the in-memory chunks
+    ``parts`` as one Dataset in run order (None for none). (Each file is opened by
+    ``open_dataset`` and the pieces concatenated here: what ``open_mfdataset`` does, but
+    ``open_mfdataset`` over files another lazily opened sweep of this process still holds
+    fails with an HDF error after a chunk was read and closed, netCDF4 1.7.5.)"""
+    opened = opened or {}
+    pieces = [opened[f] if f in opened else xr.open_dataset(f, engine="netcdf4", chunks={})
+              for f in files] + list(parts)
+    if not pieces:
+        return None
+    pieces.sort(key=lambda d: int(d["run"].values[0]) if d.sizes["run"] else -1)
+    ds = pieces[0] if len(pieces) == 1 else xr.concat(
+        pieces, "run", data_vars="minimal", coords="minimal", compat="override",
+        join="override", combine_attrs="drop_conflicts")
+    ds.attrs.pop("sweep_fingerprint", None)
+    return ds
+
+
+def open_sweep(out) -> xr.Dataset:
+    """The sweep stored in ``out`` (by ``sweep(..., out=out)`` or ``hydroflex sweep --out``),
+    lazily: Dask arrays over its chunk files; the runs not computed yet are absent. A
+    single file of it, if one is wanted: ``open_sweep(out).to_netcdf("sweep.nc")`` (written
+    chunk by chunk)."""
+    out = Path(out)
+    ds = open_chunks(sorted((out / "chunks").glob(CHUNK_GLOB)))
+    if ds is None:
+        raise ModelError(f"{out} holds no sweep results (no chunks/{CHUNK_GLOB})")
+    path = out / "sweep.json"
+    if path.exists():
+        info = json.loads(path.read_text())
+        ds.attrs.update(model=info.get("model", ""), runs=info.get("runs", ds.sizes["run"]))
+    return ds
+
+
+def metric_meta(name, meta) -> tuple[str, str]:
+    """(units, long_name) of a per-run metric: a scenario metric's SI unit, a summary's
+    (``<output>_final``, ``_min``, ``_max``) the output's, none for the user's own."""
+    if name in METRIC_SI:
+        return METRIC_SI[name]
+    output, _, kind = name.rpartition("_")
+    if kind in SUMMARIES and output in meta:
+        return meta[output][0], f"{kind} of {output}"
+    return "", name
+
+
+def chunk_dataset(results: list[RunResult], outputs, meta, times, paths, values) -> xr.Dataset:
+    """The runs ``results`` as a Dataset: ``outputs`` over (run, time) (none if the runs kept
+    no trajectories), status, error, warning and every metric along run, the swept values
+    as coordinates."""
+    idx = np.array([r.index for r in results], int)
+    data = {}
+    if times.size:
+        Y = np.stack([r.outputs for r in results]) if results else \
+            np.zeros((0, len(outputs), times.size))
+        data = {name: (("run", "time"), Y[:, k],
+                       {"units": meta[name][0], "long_name": meta[name][1]})
+                for k, name in enumerate(outputs)}
+    for key in ("status", "error", "warning"):
+        data[key] = ("run", np.array([getattr(r, key) for r in results], dtype=object))
+    names = list(dict.fromkeys(name for r in results for name in r.metrics))
+    for name in names:
+        units, long_name = metric_meta(name, meta)
+        data[name] = ("run", np.array([r.metrics.get(name, np.nan) for r in results], float),
+                      {"units": units, "long_name": long_name})
+    coords = {"run": idx}
+    if times.size:
+        coords["time"] = ("time", times, {"units": "s"})
+    coords.update({p: ("run", values[idx, k]) for k, p in enumerate(paths)})
+    return xr.Dataset(data, coords=coords)
 
 
 class Results:
-    """The sweep's results, filled chunk by chunk in run order: outputs (run, output, time),
-    status, error and warning per run."""
+    """What the caller holds of a sweep while its runs come in: which runs are done, and the
+    chunks not written to a store (every chunk without ``out``; with it, only the runs of a
+    lost worker, which are not saved so that a resume computes them). With a store, a finished
+    chunk is written and dropped: the caller never holds more than the chunk in hand."""
 
-    def __init__(self, s: Settings, meta, paths, values):
-        self.s, self.meta, self.paths, self.values = s, meta, paths, values
-        n = len(values)
-        self.Y = np.full((n, len(s.outputs), s.grid.size), np.nan)
-        self.text = {key: np.full(n, "", dtype=object) for key in ("status", "error", "warning")}
-        self.scalars: dict[str, np.ndarray] = {}        # per-run metrics of closed-loop runs
-        self.done = np.zeros(n, bool)
+    def __init__(self, n_runs, store: Store | None = None):
+        self.store = store
+        self.done = np.zeros(n_runs, bool)
+        self.parts: list[xr.Dataset] = []
 
-    def _scalar(self, name):
-        if name not in self.scalars:
-            self.scalars[name] = np.full(len(self.values), np.nan)
-        return self.scalars[name]
+    def add(self, ds: xr.Dataset, persist=True):
+        """A finished chunk: written to the store (``persist`` and a store) or kept here."""
+        if self.store is not None and persist:
+            self.store.save(ds)
+        else:
+            self.parts.append(ds)
+        self.done[ds["run"].values.astype(int)] = True
 
-    def add(self, results: list[RunResult]):
-        for r in results:
-            i = r.index
-            self.Y[i] = r.outputs
-            self.text["status"][i], self.text["error"][i], self.text["warning"][i] = \
-                r.status, r.error, r.warning
-            for name, v in r.metrics.items():
-                self._scalar(name)[i] = v
-            self.done[i] = True
-
-    def add_dataset(self, ds):
-        idx = ds.run.values.astype(int)
-        for k, name in enumerate(self.s.outputs):
-            self.Y[idx, k] = ds[name].values
-        for key, arr in self.text.items():
-            arr[idx] = ds[key].values.astype(str)
-        for name, var in ds.data_vars.items():
-            if var.dims == ("run",) and name not in self.text:
-                self._scalar(name)[idx] = var.values
-        self.done[idx] = True
-
-    def dataset(self, idx=None) -> xr.Dataset:
-        """All runs, or the runs ``idx``, as a Dataset over (run, time)."""
-        idx = np.arange(len(self.values)) if idx is None else np.asarray(idx, int)
-        data = {name: (("run", "time"), self.Y[idx, k],
-                       {"units": self.meta[name][0], "long_name": self.meta[name][1]})
-                for k, name in enumerate(self.s.outputs)}
-        data.update({key: ("run", arr[idx]) for key, arr in self.text.items()})
-        data.update({name: ("run", arr[idx], dict(zip(("units", "long_name"),
-                                                      METRIC_SI.get(name, ("", name)))))
-                     for name, arr in self.scalars.items()})
-        coords = {"run": idx, "time": ("time", self.s.grid, {"units": "s"})}
-        coords.update({p: ("run", self.values[idx, k]) for k, p in enumerate(self.paths)})
-        return xr.Dataset(data, coords=coords)
+    def dataset(self) -> xr.Dataset:
+        """All the runs in run order: the store's chunks lazily (Dask arrays) and the chunks
+        held here."""
+        if self.store is None:
+            return open_chunks([], self.parts)
+        return open_chunks(self.store.files(), self.parts, self.store.opened)
