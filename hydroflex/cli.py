@@ -195,18 +195,20 @@ def cmd_sweep(args):
     ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True),
                params=parse_assignments(args.set, "--set", False) or None,
                outputs=args.output, t_end=args.t_end, dt=args.dt, executor=args.executor,
-               workers=args.workers, scheduler=args.scheduler, out=args.out, **extra)
+               workers=args.workers, scheduler=args.scheduler, out=args.out, keep=args.keep,
+               keep_every=args.keep_every, **extra)
     ok = int((ds["status"] == "ok").sum())
     loaded = int(ds.attrs.get("runs_loaded", 0))
     print(f"{args.model}: {ds.sizes['run']} runs ({ok} ok, {ds.sizes['run'] - ok} failed"
           + (f"; {loaded} already in {args.out}, {ds.sizes['run'] - loaded} computed"
              if loaded else "")
-          + f") in {time.perf_counter() - t:.2f} s; wrote {Path(args.out) / 'sweep.nc'}")
+          + f") in {time.perf_counter() - t:.2f} s; results in {args.out} "
+          f"(hydroflex.sweep.open_sweep)")
     if ok == 0:
         first = " ".join(str(ds["error"].values[0]).split())
         raise RuntimeError(f"sweep: every one of the {ds.sizes['run']} runs failed (run 0: "
-                           f"{first[:300]}); see the error variable of "
-                           f"{Path(args.out) / 'sweep.nc'}")
+                           f"{first[:300]}); see the error variable of the results in "
+                           f"{args.out}")
     if named is not None and "rms_azimuth" in ds:
         best = int(np.nanargmin(np.where(ds["status"] == "ok", ds["rms_azimuth"], np.nan))) \
             if ok else None
@@ -216,10 +218,10 @@ def cmd_sweep(args):
 
 
 def register_sweep(subparsers):
-    from .sweep.settings import EXECUTORS
+    from .sweep.settings import EXECUTORS, KEEP
     """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
-    s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; write "
-                                            "DIR/sweep.nc (resumable)")
+    s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; results "
+                                            "stream into DIR (resumable)")
     s.add_argument("model", help="a shipped model (hydroflex models), e.g. rig, loader-prop")
     s.add_argument("--grid", action="append", required=True, metavar="PATH=v1,v2,...",
                    help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
@@ -243,7 +245,15 @@ def register_sweep(subparsers):
     s.add_argument("--workers", type=int, default=None,
                    help="threads, processes or Dask workers (default: the number of CPUs)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (default: local)")
-    s.add_argument("--out", required=True, help="result directory (chunks/, sweep.nc)")
+    s.add_argument("--keep", choices=KEEP, default="outputs",
+                   help="what is kept of each run: the outputs over time (default), all "
+                        "variables, or the metrics only (scalars per run; a plant sweep "
+                        "without metrics keeps each output's final, min and max)")
+    s.add_argument("--keep-every", type=int, default=1, metavar="K",
+                   help="keep every K-th output point (time[::K]; default 1)")
+    s.add_argument("--out", required=True,
+                   help="result directory: sweep.json and chunks/*.nc, one compressed file per "
+                        "finished chunk (open with hydroflex.sweep.open_sweep)")
     s.set_defaults(func=cmd_sweep)
     return s
 
@@ -251,7 +261,8 @@ def register_sweep(subparsers):
 DRAW_SUFFIXES = (".png", ".svg", ".pdf")
 # options that take a number: "--dt -1e-3" reaches argparse as "--dt=-1e-3" (argparse would
 # take "-1e-3" for an option and say the number is missing)
-NUMBER_OPTIONS = ("--t-end", "--dt", "--rtol", "--atol", "--time", "--cs-step", "--workers")
+NUMBER_OPTIONS = ("--t-end", "--dt", "--rtol", "--atol", "--time", "--cs-step", "--workers",
+                  "--keep-every")
 
 
 def join_negative_numbers(argv):

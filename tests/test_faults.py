@@ -24,7 +24,7 @@ import hydroflex.sweep.executors as hs
 from hydroflex import BoundsWarning, ModelError, System, compile_model, simulate
 from hydroflex.cli import main
 from hydroflex.components import SignalFlowSource, Volume
-from hydroflex.sweep import sweep
+from hydroflex.sweep import open_sweep, sweep
 
 SHORT = ["--t-end", "1", "--dt", "0.01"]
 EARLIER = b"an earlier result\n" * 20
@@ -107,16 +107,20 @@ def test_a_full_disk_keeps_the_earlier_figure(tmp_path, monkeypatch):
 
 
 def test_a_full_disk_keeps_the_earlier_sweep_result(rig, tmp_path, monkeypatch):
-    kw = dict(grid={"orifice.A": [1e-5, 2e-5]}, t_end=0.1, dt=0.01, out=tmp_path,
-              progress=False)
+    """The store's chunk files are its one copy: a chunk that cannot be written leaves the
+    finished ones (and sweep.json) as they were, and no temporary file."""
+    kw = dict(grid={"orifice.A": [1e-5, 2e-5, 3e-5]}, t_end=0.1, dt=0.01, out=tmp_path,
+              chunk=1, progress=False)
     sweep(rig, **kw)
-    earlier = {f: (tmp_path / f).read_bytes() for f in ("sweep.nc", "sweep.json")}
+    os.remove(tmp_path / "chunks" / "runs-0000002-0000002.nc")      # one chunk to compute
+    chunks = tmp_path / "chunks"
+    earlier = {f: f.read_bytes() for f in (tmp_path / "sweep.json", *chunks.iterdir())}
     monkeypatch.setattr(xr.Dataset, "to_netcdf",
                         lambda self, p, *a, **k: _full_disk_after_a_few_bytes(p))
-    with pytest.raises(OSError, match="cannot write .*sweep.nc: No space left"):
+    with pytest.raises(OSError, match="cannot write .*runs-0000002-0000002.nc: No space left"):
         sweep(rig, **kw)
-    assert {f: (tmp_path / f).read_bytes() for f in earlier} == earlier
-    assert sorted(os.listdir(tmp_path)) == ["chunks", "sweep.json", "sweep.nc"]
+    assert {f: f.read_bytes() for f in earlier} == earlier
+    assert sorted(os.listdir(chunks)) == ["runs-0000000-0000000.nc", "runs-0000001-0000001.nc"]
 
 
 def test_a_full_disk_keeps_the_earlier_fmu(tmp_path, monkeypatch):
@@ -166,7 +170,6 @@ def test_stale_chunks_of_another_sweep_are_not_taken_as_its_own(rig, tmp_path):
     kw = dict(t_end=0.5, dt=0.01, out=tmp_path, progress=False)
     sweep(rig, grid={"orifice.A": [5e-6, 2e-5]}, **kw)
     os.remove(tmp_path / "sweep.json")
-    os.remove(tmp_path / "sweep.nc")
     with pytest.raises(ModelError, match=r"runs-0000000-0000001.nc is not a chunk of this sweep"):
         sweep(rig, grid={"load.m": [400.0, 600.0]}, **kw)
     assert not (tmp_path / "sweep.json").exists()       # the directory is not claimed
@@ -201,7 +204,6 @@ def test_a_damaged_chunk_is_set_aside_and_its_runs_computed_again(rig, tmp_path,
     bad = tmp_path / "chunks" / "runs-0000001-0000001.nc"
     data = bad.read_bytes()
     bad.write_bytes(data[:len(data) // 2] if damage == "truncated" else b"\x00garbage" * 50)
-    os.remove(tmp_path / "sweep.nc")
     with pytest.warns(RuntimeWarning, match=r"runs-0000001-0000001.nc is unreadable.*set aside"):
         ds = sweep(rig, out=tmp_path, **kw)
     assert ds.attrs["runs_loaded"] == 2 and ds.attrs["runs_computed"] == 1
@@ -327,8 +329,8 @@ def test_a_sweep_in_which_every_run_fails_exits_non_zero(tmp_path, capsys):
     assert rc == 1 and "1 runs (0 ok, 1 failed)" in stdout
     errors = [line for line in err if line.startswith("hydroflex: error:")]
     assert len(errors) == 1 and "every one of the 1 runs failed" in errors[0]
-    assert str(tmp_path / "s" / "sweep.nc") in errors[0]
-    with xr.open_dataset(tmp_path / "s" / "sweep.nc") as ds:     # the record is kept
+    assert str(tmp_path / "s") in errors[0]
+    with open_sweep(tmp_path / "s") as ds:                       # the record is kept
         assert list(ds["status"].values) == ["failed"]
 
 

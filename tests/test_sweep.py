@@ -14,7 +14,7 @@ import hydroflex.sweep.executors as hx
 import hydroflex.sweep.runs as hr
 from hydroflex import Component, ModelError, Param, System, Var, compile_model, der, simulate
 from hydroflex.cli import register_sweep as register_cli
-from hydroflex.sweep import sweep
+from hydroflex.sweep import open_sweep, sweep
 
 AREAS = [5e-6, 1e-5, 2e-5]
 
@@ -124,9 +124,9 @@ def test_resume_after_interruption_computes_only_the_missing_runs(rig, tmp_path,
     assert computed == list(range(8))                      # 4..7 only on resuming
     for name in ("x", "v", "p", "orifice.A"):
         np.testing.assert_array_equal(ds[name].values, fresh[name].values)
-    on_disk = xr.open_dataset(tmp_path / "sweep.nc")
+    on_disk = open_sweep(tmp_path)                       # the store is the result
     np.testing.assert_array_equal(on_disk["x"].values, fresh["x"].values)
-    on_disk.close()
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["chunks", "sweep.json"]
     sweep(rig, **kw)
     assert len(computed) == 8                              # all done: nothing recomputed
     with pytest.raises(ModelError, match="different sweep"):
@@ -290,10 +290,10 @@ def test_cli_round_trip(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "6 runs (6 ok, 0 failed)" in r.stdout
-    with xr.open_dataset(out / "sweep.nc") as ds:
+    with open_sweep(out) as ds:
         assert ds.sizes == {"run": 6, "time": 201}
         assert list(ds["load.m"].values) == [400.0, 500.0, 600.0] * 2
-        assert ds.attrs["runs_computed"] == 6 and ds.attrs["runs_loaded"] == 0
+        assert ds.attrs["model"] == "rig" and ds.attrs["runs"] == 6
     again = subprocess.run(r.args, capture_output=True, text=True, timeout=120)
     assert "6 already in" in again.stdout and "0 computed" in again.stdout, again.stdout
     ap = argparse.ArgumentParser()
@@ -414,6 +414,6 @@ def test_closed_loop_cli(prop_plant, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "2 runs (2 ok, 0 failed)" in text and "lowest rms_azimuth" in text
     assert "controller.k_PL=2.4e-07" in text           # feedback on beats open loop
-    with xr.open_dataset(out / "sweep.nc") as ds:
+    with open_sweep(out) as ds:
         assert ds["controller.k_PL"].values.tolist() == [0.0, 2.4e-7]
         assert ds["rms_azimuth"].dims == ("run",) and ds.attrs["machine"] == "loader-prop"

@@ -1,0 +1,158 @@
+"""The sweep's store (issue 18): results stream to one compressed file per chunk, the caller
+holds one chunk at a time, one copy on disk, what is kept (outputs, all, metrics, every K-th
+point), the lazy result equals the in-memory one, resume from the store."""
+import gc
+import weakref
+
+import numpy as np
+import pytest
+
+import hydroflex
+import hydroflex.sweep.api as sa
+import hydroflex.sweep.executors as hx
+from hydroflex import ModelError, compile_model
+from hydroflex.sweep import open_sweep, sweep
+
+GRID = {"orifice.A": np.linspace(5e-6, 2e-5, 6)}
+KW = dict(grid=GRID, t_end=0.3, dt=1e-3, chunk=2, progress=False)
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return compile_model(hydroflex.load_model("rig"))
+
+
+@pytest.fixture(scope="module")
+def full(rig):
+    return sweep(rig, **KW)
+
+
+def test_the_caller_never_holds_more_than_one_chunk(rig, tmp_path, monkeypatch):
+    """Every chunk Dataset the caller builds is gone (written, dropped) before the next one
+    is built: what the caller holds does not grow with the number of runs."""
+    alive, most = [], [0]
+    real = sa.chunk_dataset
+
+    def tracked(*args):
+        gc.collect()
+        most[0] = max(most[0], sum(r() is not None for r in alive))
+        ds = real(*args)
+        alive.append(weakref.ref(ds))
+        return ds
+    monkeypatch.setattr(sa, "chunk_dataset", tracked)
+    sweep(rig, **dict(KW, grid={"orifice.A": np.linspace(5e-6, 2e-5, 12)}), out=tmp_path)
+    assert len(alive) == 6 and most[0] == 0         # none left alive when the next is built
+    # without a store the chunks are the result: all of them stay (the control case)
+    alive.clear()
+    ds = sweep(rig, **dict(KW, grid={"orifice.A": np.linspace(5e-6, 2e-5, 12)}))
+    assert most[0] == 5 and ds.sizes["run"] == 12
+
+
+def test_one_compressed_copy_on_disk(rig, full, tmp_path):
+    ds = sweep(rig, out=tmp_path, **KW)
+    files = sorted((tmp_path / "chunks").iterdir())
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["chunks", "sweep.json"]
+    assert [f.name for f in files] == [f"runs-{k:07d}-{k + 1:07d}.nc" for k in (0, 2, 4)]
+    import netCDF4
+    runs = []
+    for f in files:
+        with netCDF4.Dataset(f) as nc:
+            runs += list(nc["run"][:])
+            filters = nc["x"].filters()
+            assert filters["blosc"] or filters["zlib"]            # compressed, losslessly
+    assert runs == list(range(6))                                 # each run in one file
+    for name in ("x", "v", "p"):                                  # bit for bit
+        np.testing.assert_array_equal(ds[name].values, full[name].values)
+    # compressed: longer runs (a file's own overhead, ~30 kB of HDF5 metadata, aside)
+    sweep(rig, out=tmp_path / "long", **dict(KW, t_end=3.0, chunk=6))
+    (f,) = (tmp_path / "long" / "chunks").iterdir()
+    assert f.stat().st_size < 0.8 * 6 * 3 * 3001 * 8
+
+
+def test_the_lazy_result_equals_the_eager_one(rig, full, tmp_path):
+    import dask.array as da
+    lazy = sweep(rig, out=tmp_path, **KW)
+    assert isinstance(lazy["x"].data, da.Array) and not isinstance(full["x"].data, da.Array)
+    assert lazy["x"].dims == ("run", "time") and lazy["x"].attrs == full["x"].attrs
+    assert set(lazy.variables) == set(full.variables)
+    for name in full.variables:
+        np.testing.assert_array_equal(lazy[name].values, full[name].values, err_msg=name)
+    again = open_sweep(tmp_path)
+    np.testing.assert_array_equal(again["p"].values, full["p"].values)
+
+
+def test_keep_metrics_is_the_full_sweep_summarised(rig, full, tmp_path):
+    ds = sweep(rig, keep="metrics", out=tmp_path, **KW)
+    assert "time" not in ds.dims and list(ds["status"].values) == ["ok"] * 6
+    for name in ("x", "v", "p"):
+        assert name not in ds
+        y = full[name].values
+        np.testing.assert_array_equal(ds[f"{name}_final"].values, y[:, -1])
+        np.testing.assert_array_equal(ds[f"{name}_min"].values, y.min(axis=1))
+        np.testing.assert_array_equal(ds[f"{name}_max"].values, y.max(axis=1))
+    assert ds["p_max"].attrs["units"] == "Pa"
+    np.testing.assert_array_equal(ds["orifice.A"].values, GRID["orifice.A"])
+
+
+def test_keep_metrics_with_the_users_metrics(rig, tmp_path):
+    def rise(run):
+        x = run["x"].values
+        return {"rise": float(x[-1] - x[0])}
+    with_traj = sweep(rig, metrics=rise, **KW)
+    only = sweep(rig, metrics=rise, keep="metrics", out=tmp_path, **KW)
+    assert "x" not in only and "x_final" not in only
+    np.testing.assert_array_equal(only["rise"].values, with_traj["rise"].values)
+
+
+def test_keep_every_is_the_full_sweep_sliced(rig, full, tmp_path):
+    ds = sweep(rig, keep_every=7, out=tmp_path, **KW)
+    ref = full.isel(time=slice(None, None, 7))
+    np.testing.assert_array_equal(ds["time"].values, ref["time"].values)
+    for name in ("x", "v", "p"):
+        np.testing.assert_array_equal(ds[name].values, ref[name].values)
+
+
+def test_keep_all_keeps_every_variable(rig, full):
+    ds = sweep(rig, keep="all", **dict(KW, grid={"orifice.A": GRID["orifice.A"][:2]}))
+    assert {fv.path for fv in rig.variables} <= set(ds.data_vars)
+    for name in ("x", "v", "p"):
+        np.testing.assert_array_equal(ds[name].values, full[name].values[:2])
+    with pytest.raises(ModelError, match="keep='all'.*drop outputs="):
+        sweep(rig, keep="all", outputs=["x"], **KW)
+    with pytest.raises(ModelError, match="keep must be one of"):
+        sweep(rig, keep="some", **KW)
+    with pytest.raises(ModelError, match="keep_every .*whole number"):
+        sweep(rig, keep_every=0, **KW)
+
+
+def test_resume_reads_the_store(rig, full, tmp_path, monkeypatch):
+    real, computed = hx.run_chunk, []
+
+    def counting(model, s, rows, threads=1, stop_after=None):
+        if stop_after is not None and len(computed) >= stop_after:
+            raise KeyboardInterrupt
+        computed.extend(i for i, _ in rows)
+        return real(model, s, rows, threads)
+
+    kw = dict(KW, keep_every=5, out=tmp_path)
+    monkeypatch.setattr(hx, "run_chunk", lambda *a: counting(*a, stop_after=2))
+    with pytest.raises(KeyboardInterrupt):
+        sweep(rig, **kw)
+    monkeypatch.setattr(hx, "run_chunk", counting)
+    ds = sweep(rig, **kw)
+    assert computed == list(range(6)) and ds.attrs["runs_loaded"] == 2
+    np.testing.assert_array_equal(ds["x"].values, full["x"].values[:, ::5])
+    with pytest.raises(ModelError, match="different sweep"):       # kept otherwise
+        sweep(rig, **dict(kw, keep_every=1))
+
+
+def test_cli_keep_metrics(tmp_path, capsys):
+    from hydroflex.cli import main
+    out = tmp_path / "m"
+    rc = main(["sweep", "rig", "--grid", "orifice.A=1e-5,2e-5", "--t-end", "0.2", "--dt",
+               "1e-3", "--keep", "metrics", "--out", str(out)])
+    assert rc == 0 and "2 runs (2 ok, 0 failed)" in capsys.readouterr().out
+    ds = open_sweep(out)
+    assert "time" not in ds.dims and np.isfinite(ds["x_final"].values).all()
+    assert main(["sweep", "rig", "--grid", "orifice.A=1e-5", "--keep-every", "0", "--out",
+                 str(tmp_path / "k")]) == 2
