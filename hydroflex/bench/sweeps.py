@@ -101,3 +101,64 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
             "max_diff": {k: max(float(np.nanmax(np.abs(ds[o].values - ref[o].values)))
                                 for o in ("azimuth", "tilt_pA", "rms_azimuth"))
                          for k, ds in results.items()}}
+
+
+# ------------------------------------------------------------------ memory and disk (issue 18)
+def _cli_sweep_in_child(out, n_runs, t_end, dt, extra=()) -> dict:
+    """``hydroflex sweep rig --grid orifice.A=5e-6:2e-5:N --t-end T --dt DT --out OUT`` in a
+    child process: its wall time [s] and peak RSS [MB] (``ru_maxrss`` of the child alone, so
+    the benchmark process is not counted)."""
+    import os
+    import subprocess
+    import sys
+    code = ("import resource, sys; from hydroflex.cli import main; rc = main(sys.argv[1:]); "
+            "print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); "
+            "sys.exit(rc)")
+    args = [sys.executable, "-c", code, "sweep", "rig", "--grid",
+            f"orifice.A=5e-6:2e-5:{n_runs}", "--t-end", str(t_end), "--dt", str(dt),
+            "--out", str(out), *extra]
+    t = time.perf_counter()
+    r = subprocess.run(args, capture_output=True, text=True, env=dict(os.environ))
+    wall = time.perf_counter() - t
+    if r.returncode != 0:
+        raise RuntimeError(f"sweep of {n_runs} runs failed: {r.stderr[-500:]}")
+    rss_kb = int(next(line.split()[1] for line in r.stdout.splitlines()
+                      if line.startswith("MAXRSS")))
+    return {"runs": n_runs, "wall_s": wall, "peak_rss_mb": rss_kb / 1024}
+
+
+def _disk(path) -> int:
+    import os
+    return sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(path) for f in fs)
+
+
+def benchmark_sweep_memory(n_small=1000, n_large=10000, t_end=10.0, dt=1e-3) -> dict:
+    """Caller peak RSS of the issue's rig sweep (outputs kept, serial, into a store) at
+    ``n_small`` and ``n_large`` runs, each in a child process, and their ratio (flat: 1.0);
+    the disk per run with the outputs kept (one compressed copy) against the raw outputs."""
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        small = _cli_sweep_in_child(f"{tmp}/small", n_small, t_end, dt)
+        small["disk_per_run_kb"] = _disk(f"{tmp}/small") / n_small / 1e3
+        large = _cli_sweep_in_child(f"{tmp}/large", n_large, t_end, dt)
+        large["disk_per_run_kb"] = _disk(f"{tmp}/large") / n_large / 1e3
+    nt = int(round(t_end / dt)) + 1
+    raw = 3 * nt * 8 / 1e3              # the rig's three outputs, float64
+    return {"small": small, "large": large,
+            "rss_ratio_large_vs_small": large["peak_rss_mb"] / small["peak_rss_mb"],
+            "raw_outputs_per_run_kb": raw,
+            "disk_vs_raw": large["disk_per_run_kb"] / raw}
+
+
+def benchmark_sweep_metrics_only(n_runs=10000, t_end=10.0, dt=1e-3, workers=2) -> dict:
+    """The rig sweep with ``--keep metrics`` on ``workers`` processes (the issue's 10^5 runs
+    with ``n_runs=100000``): runs per second, the caller's peak RSS, the disk it takes."""
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        got = _cli_sweep_in_child(f"{tmp}/m", n_runs, t_end, dt,
+                                  ("--keep", "metrics", "--executor", "processes",
+                                   "--workers", str(workers)))
+        got["disk_mb"] = _disk(f"{tmp}/m") / 1e6
+    got["runs_per_s"] = n_runs / got["wall_s"]
+    got["workers"] = workers
+    return got

@@ -286,7 +286,10 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     if out is not None:
         check_output(out, "out", directory=True)
         store = Store(out, fingerprint, {"model": model.name, "parameters": paths,
-                                          "runs": len(rows)})
+                                          "runs": len(rows)},
+                      dict(attrs, swept=json.dumps(paths), outputs=json.dumps(list(names)),
+                           parameters=json.dumps(dict(s.params), default=str), keep=kept.what,
+                           keep_every=kept.every))
     results = Results(len(rows), store)
     if store:
         results.done[store.load(paths, values, times, names)] = True

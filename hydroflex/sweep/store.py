@@ -66,14 +66,17 @@ def fingerprint(model, s, paths, values, extra=None) -> str:
 CHUNK_GLOB = "runs-*.nc"
 # blosc-lz4 (byte shuffle) where the netCDF library has the filter (the netCDF4 wheels do), else
 # zlib; both lossless (the runs read back bit for bit)
-CODEC = (dict(compression="blosc_lz4", complevel=5) if netCDF4.__has_blosc_support__
-         else dict(zlib=True, complevel=1, shuffle=True))
+ZLIB = dict(zlib=True, complevel=1, shuffle=True)
+CODEC = dict(compression="blosc_lz4", complevel=5) if netCDF4.__has_blosc_support__ else ZLIB
+SMALL = 128         # values: a trajectory this short is stored as it is
 
 
-def chunk_encoding(ds: xr.Dataset) -> dict:
-    """The netCDF-4 encoding of a chunk: its trajectories compressed, one HDF5 chunk each."""
-    return {name: dict(CODEC, chunksizes=var.shape) for name, var in ds.data_vars.items()
-            if var.dtype.kind == "f" and var.ndim == 2 and var.size}
+def chunk_encoding(ds: xr.Dataset, codec=None) -> dict:
+    """The netCDF-4 encoding of a chunk: its trajectories compressed (``codec``, default
+    CODEC), one HDF5 chunk each."""
+    return {name: dict(codec or CODEC, chunksizes=var.shape)
+            for name, var in ds.data_vars.items()
+            if var.dtype.kind == "f" and var.ndim == 2 and var.size >= SMALL}
 
 
 class Store:
@@ -87,8 +90,9 @@ class Store:
     error, with or without its sweep.json), and an unreadable chunk (truncated, garbage) is
     set aside as ``*.corrupt`` and its runs computed again."""
 
-    def __init__(self, out, fingerprint, manifest):
+    def __init__(self, out, fingerprint, manifest, attrs=None):
         self.dir = Path(out)
+        self.attrs = attrs or {}                        # the result's, for open_sweep
         self.chunks = self.dir / "chunks"
         self.fingerprint, self.manifest = fingerprint, manifest
         self.opened: dict[Path, xr.Dataset] = {}       # chunk files read by load()
@@ -185,8 +189,8 @@ class Store:
         path = self.dir / "sweep.json"
         if not path.exists():
             with atomic_write(path) as tmp:
-                tmp.write_text(json.dumps({"fingerprint": self.fingerprint, **self.manifest},
-                                          indent=1))
+                tmp.write_text(json.dumps({"fingerprint": self.fingerprint, **self.manifest,
+                                           "attrs": self.attrs}, indent=1, default=str))
         return np.concatenate(done) if done else np.zeros(0, int)
 
     def save(self, ds: xr.Dataset):
@@ -195,8 +199,15 @@ class Store:
         runs = ds.run.values
         path = self.chunks / f"runs-{runs.min():07d}-{runs.max():07d}.nc"
         ds.attrs["sweep_fingerprint"] = self.fingerprint
-        with atomic_write(path) as tmp:
-            ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds))
+        try:
+            with atomic_write(path) as tmp:
+                ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds))
+        except OSError as err:
+            if CODEC is ZLIB or not isinstance(err.__cause__, RuntimeError):
+                raise
+            # blosc refuses a buffer it cannot shrink (an HDF error): zlib stores it anyway
+            with atomic_write(path) as tmp:
+                ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds, ZLIB))
 
     def open(self) -> xr.Dataset | None:
         """Every chunk in the store as one Dataset over (run, time), lazily (Dask arrays, one
@@ -212,7 +223,10 @@ def open_chunks(files, parts=(), opened=None) -> xr.Dataset | None:
     fails with an HDF error after a chunk was read and closed, netCDF4 1.7.5.)"""
     opened = opened or {}
     pieces = [opened[f] if f in opened else xr.open_dataset(f, engine="netcdf4", chunks={})
-              for f in files] + list(parts)
+              for f in files]
+    # chunks held in memory beside lazy ones: as Dask arrays of their own size (Dask cannot
+    # size blocks of the text variables itself)
+    pieces += [p.chunk({"run": p.sizes["run"]}) if pieces else p for p in parts]
     if not pieces:
         return None
     pieces.sort(key=lambda d: int(d["run"].values[0]) if d.sizes["run"] else -1)
@@ -235,7 +249,8 @@ def open_sweep(out) -> xr.Dataset:
     path = out / "sweep.json"
     if path.exists():
         info = json.loads(path.read_text())
-        ds.attrs.update(model=info.get("model", ""), runs=info.get("runs", ds.sizes["run"]))
+        ds.attrs.update(info.get("attrs", {}), model=info.get("model", ""),
+                        runs=info.get("runs", ds.sizes["run"]))
     return ds
 
 
