@@ -43,13 +43,27 @@ An existing ``concurrent.futures`` executor or ``distributed.Client`` may be giv
 ``executor`` to reuse warm workers.
 
 A run that fails (solver, initialisation) is recorded with ``status`` "failed", its error
-message and its partial data (NaN after the failure); the others go on. With ``out=DIR`` each
-finished chunk is written to ``DIR/chunks/`` at once and the result to ``DIR/sweep.nc``; called
-again with the same arguments, the sweep computes only the runs that are not there yet.
+message and its partial data (NaN after the failure); the others go on.
+
+Storage: with ``out=DIR`` each finished chunk of runs is written at once to
+``DIR/chunks/runs-FIRST-LAST.nc`` (netCDF-4, trajectories compressed losslessly with
+blosc-lz4, zlib where the netCDF library lacks it; a temporary file renamed into place, so a
+chunk is complete or absent) and dropped: the caller never holds more than one chunk of
+trajectories, and the chunk files are the only copy (no second ``sweep.nc``). The result is
+the store opened lazily (Dask arrays, one block per chunk); :func:`open_sweep` opens it later.
+Called again with the same arguments, the sweep reads which runs the store holds (their run,
+swept values and status, not their trajectories) and computes only the others. Without
+``out`` the runs are held in memory. Why netCDF per chunk rather than Zarr: docs/sweeps.md.
+
+What is kept (``keep=``, ``--keep``): "outputs" (default), "all" (every variable) or
+"metrics" (scalars per run: status, error, the swept values, the scenario's or the user's
+metrics, or for a plant sweep with neither each output's ``_final``, ``_min`` and ``_max``;
+computed where the run ran, so only scalars travel back); ``keep_every=K`` keeps
+``time[::K]``.
 
 The package: :mod:`~hydroflex.sweep.settings` (the bottom module: option names, ``Settings``,
 ``RunResult``), :mod:`~hydroflex.sweep.runs` (one chunk of runs), :mod:`~hydroflex.sweep.store`
-(the fingerprint, ``out/``, the assembled results), :mod:`~hydroflex.sweep.executors`,
+(the fingerprint, the chunk store ``out/``, the chunk Datasets, :func:`open_sweep`), :mod:`~hydroflex.sweep.executors`,
 :mod:`~hydroflex.sweep.api` (:func:`sweep`). The closed-loop scenario runs live in
 :mod:`hydroflex.experiments.closed_loop`, the command line in :mod:`hydroflex.cli`, the
 benchmarks in :mod:`hydroflex.bench.sweeps`.

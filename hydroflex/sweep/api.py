@@ -291,8 +291,9 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
                            parameters=json.dumps(dict(s.params), default=str), keep=kept.what,
                            keep_every=kept.every))
     results = Results(len(rows), store)
-    if store:
-        results.done[store.load(paths, values, times, names)] = True
+    for part in store.load(paths, values, times, names) if store else []:
+        results.parts.append(part)
+        results.done[part["run"].values] = True
     loaded = int(results.done.sum())
     todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
     workers = worker_count(kind, workers, len(todo))
@@ -319,7 +320,7 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
              initial=loaded) as bar_:
         if todo:
             execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar_)
-    ds = results.dataset()
+    ds = results.dataset(times)
     ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(names)),
                     parameters=json.dumps(dict(s.params)), runs=len(rows),
                     runs_loaded=loaded, runs_computed=computed, keep=kept.what,

@@ -17,9 +17,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import threading
 import warnings
 from pathlib import Path
 
+import dask
+import dask.array as da
 import netCDF4
 import numpy as np
 import xarray as xr
@@ -95,7 +98,6 @@ class Store:
         self.attrs = attrs or {}                        # the result's, for open_sweep
         self.chunks = self.dir / "chunks"
         self.fingerprint, self.manifest = fingerprint, manifest
-        self.opened: dict[Path, xr.Dataset] = {}       # chunk files read by load()
         try:
             self.chunks.mkdir(parents=True, exist_ok=True)
         except OSError as err:
@@ -127,9 +129,10 @@ class Store:
                       f"as {aside.name}, its runs are computed again", RuntimeWarning,
                       stacklevel=4)
 
-    def _mismatch(self, part, paths, values, times, names) -> str | None:
-        """Why the chunk ``part`` is not runs of this sweep (None if it is); ``times``: the
-        kept output times, ``names``: the variables it must hold."""
+    def _mismatch(self, part, there, paths, values, times, names) -> str | None:
+        """Why the chunk ``part`` (its scalars, :func:`read_chunk`; ``there``: its output
+        times) is not runs of this sweep (None if it is); ``times``: the kept output times,
+        ``names``: the outputs it must hold."""
         fp = part.attrs.get("sweep_fingerprint")
         if fp is not None and fp != self.fingerprint:
             return "its runs have another model, settings or parameter table"
@@ -140,12 +143,11 @@ class Store:
         if swept != set(paths):
             return (f"it sweeps {sorted(swept)}, this sweep {sorted(paths)}")
         for k, p in enumerate(paths):
-            there = part[p].values.astype(float)
-            if not np.array_equal(there, values[idx, k]):
-                j = int(np.flatnonzero(there != values[idx, k])[0])
-                return f"its run {int(idx[j])} has {p} = {there[j]:g}, this sweep's " \
+            got = part[p].values.astype(float)
+            if not np.array_equal(got, values[idx, k]):
+                j = int(np.flatnonzero(got != values[idx, k])[0])
+                return f"its run {int(idx[j])} has {p} = {got[j]:g}, this sweep's " \
                        f"{values[idx[j], k]:g}"
-        there = part["time"].values if "time" in part.coords else times[:0]
         if there.size != times.size or not np.allclose(there, times, rtol=1e-12, atol=0):
             return "its time grid differs"
         missing = [n for n in (*names, "status", "error", "warning") if n not in part]
@@ -153,49 +155,34 @@ class Store:
             return f"it lacks {missing[0]!r}"
         return None
 
-    def close(self):
-        for part in self.opened.values():
-            part.close()
-        self.opened.clear()
-
     def files(self) -> list[Path]:
         return sorted(self.chunks.glob(CHUNK_GLOB))
 
-    def load(self, paths, values, times, names) -> np.ndarray:
-        """The runs of this sweep already in the store (ModelError for another sweep's
-        chunk), read from the chunk files' run, swept-value and status variables (the
-        trajectories stay on disk)."""
-        done = []
+    def load(self, paths, values, times, names) -> list[xr.Dataset]:
+        """The chunks of this sweep already in the store (ModelError for another sweep's),
+        each as :func:`read_chunk` gives it: scalars read, trajectories left on disk."""
+        parts = []
         for f in self.files():
             try:
-                part = xr.open_dataset(f, engine="netcdf4", chunks={})
-                if "run" not in part.dims or "status" not in part:
-                    part.close()
-                    raise ValueError("no runs in it")
-                part["status"].load()       # reads: a damaged file fails here
-                why = self._mismatch(part, paths, values, times, names)
-                idx = part["run"].values.astype(int)
+                part, there = read_chunk(f)
             except Exception as err:            # truncated, garbage: not a chunk at all
                 self._set_aside(f, err)
                 continue
-            # kept open for the result: closing a chunk file and opening it again while an
-            # earlier sweep's Dataset of this process holds it fails (an HDF error)
-            self.opened[f] = part
+            why = self._mismatch(part, there, paths, values, times, names)
             if why:
-                self.close()
                 raise ModelError(f"{f} is not a chunk of this sweep ({why}); give another out "
                                  f"directory or remove {self.chunks}")
-            done.append(idx)
+            parts.append(part)
         path = self.dir / "sweep.json"
         if not path.exists():
             with atomic_write(path) as tmp:
                 tmp.write_text(json.dumps({"fingerprint": self.fingerprint, **self.manifest,
                                            "attrs": self.attrs}, indent=1, default=str))
-        return np.concatenate(done) if done else np.zeros(0, int)
+        return parts
 
-    def save(self, ds: xr.Dataset):
+    def save(self, ds: xr.Dataset) -> xr.Dataset:
         """One chunk, compressed, to a temporary file renamed into place (complete or
-        absent)."""
+        absent); returns it as the store holds it (:func:`on_disk`)."""
         runs = ds.run.values
         path = self.chunks / f"runs-{runs.min():07d}-{runs.max():07d}.nc"
         ds.attrs["sweep_fingerprint"] = self.fingerprint
@@ -208,44 +195,95 @@ class Store:
             # blosc refuses a buffer it cannot shrink (an HDF error): zlib stores it anyway
             with atomic_write(path) as tmp:
                 ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds, ZLIB))
-
-    def open(self) -> xr.Dataset | None:
-        """Every chunk in the store as one Dataset over (run, time), lazily (Dask arrays, one
-        block per chunk file); None for an empty store."""
-        return open_chunks(self.files(), opened=self.opened)
+        return on_disk(ds, path)
 
 
-def open_chunks(files, parts=(), opened=None) -> xr.Dataset | None:
-    """The chunk files ``files`` (lazily, one Dask block each) and the in-memory chunks
-    ``parts`` as one Dataset in run order (None for none). (Each file is opened by
-    ``open_dataset`` and the pieces concatenated here: what ``open_mfdataset`` does, but
-    ``open_mfdataset`` over files another lazily opened sweep of this process still holds
-    fails with an HDF error after a chunk was read and closed, netCDF4 1.7.5.)"""
-    opened = opened or {}
-    pieces = [opened[f] if f in opened else xr.open_dataset(f, engine="netcdf4", chunks={})
-              for f in files]
-    # chunks held in memory beside lazy ones: as Dask arrays of their own size (Dask cannot
-    # size blocks of the text variables itself)
-    pieces += [p.chunk({"run": p.sizes["run"]}) if pieces else p for p in parts]
-    if not pieces:
-        return None
-    pieces.sort(key=lambda d: int(d["run"].values[0]) if d.sizes["run"] else -1)
-    ds = pieces[0] if len(pieces) == 1 else xr.concat(
-        pieces, "run", data_vars="minimal", coords="minimal", compat="override",
-        join="override", combine_attrs="drop_conflicts")
-    ds.attrs.pop("sweep_fingerprint", None)
+# netCDF-C and HDF5 are not thread-safe: Dask's threads read chunk files one at a time
+READ_LOCK = threading.Lock()
+
+
+def read_variable(path, name) -> np.ndarray:
+    """One (run, time) variable of a chunk file (the file is open for this read only)."""
+    with READ_LOCK, netCDF4.Dataset(path) as nc:
+        nc.set_auto_mask(False)
+        return np.asarray(nc[name][:], float)
+
+
+def _lazy(path, name, shape):
+    return da.from_delayed(dask.delayed(read_variable, pure=True)(str(path), name), shape,
+                           dtype=float)
+
+
+def on_disk(ds: xr.Dataset, path) -> xr.Dataset:
+    """The chunk ``ds`` written to ``path``, as the result holds it: its scalars (copies),
+    its trajectories as Dask arrays read from ``path`` when computed, no time coordinate
+    (the result has one)."""
+    data = {}
+    for name, var in ds.data_vars.items():
+        data[name] = (var.dims, _lazy(path, name, var.shape) if var.ndim == 2 else
+                      var.values.copy(), dict(var.attrs))
+    coords = {c: (ds[c].dims, ds[c].values.copy()) for c in ds.coords if c != "time"}
+    return xr.Dataset(data, coords=coords)
+
+
+def read_chunk(path) -> tuple[xr.Dataset, np.ndarray]:
+    """(the chunk file ``path`` as the result holds it, :func:`on_disk`; its output times)."""
+    with READ_LOCK, netCDF4.Dataset(path) as nc:
+        nc.set_auto_mask(False)
+        if "run" not in nc.variables or "status" not in nc.variables:
+            raise ValueError("no runs in it")
+        listed = set(getattr(nc, "coordinates", "").split())
+        for v in nc.variables.values():
+            listed |= set(getattr(v, "coordinates", "").split())
+        run = np.asarray(nc["run"][:]).astype(int)
+        times = np.asarray(nc["time"][:], float) if "time" in nc.variables else np.zeros(0)
+        data, coords = {}, {"run": run}
+        for name, v in nc.variables.items():
+            if name in ("run", "time"):
+                continue
+            attrs = {a: v.getncattr(a) for a in v.ncattrs() if a in ("units", "long_name")}
+            if v.dimensions == ("run",):
+                got = v[:]
+                got = np.array(got, dtype=object) if v.dtype is str else np.asarray(got)
+                (coords if name in listed else data)[name] = ("run", got, attrs)
+            elif v.dimensions == ("run", "time"):
+                data[name] = (("run", "time"), _lazy(path, name, (run.size, times.size)),
+                              attrs)
+        attrs = {a: nc.getncattr(a) for a in nc.ncattrs() if a == "sweep_fingerprint"}
+    return xr.Dataset(data, coords=coords, attrs=attrs), times
+
+
+def assemble(parts, times) -> xr.Dataset:
+    """The chunks ``parts`` (in memory, or as the store holds them) as one Dataset over
+    (run, time) in run order, ``times`` its output times."""
+    parts = sorted((p.drop_vars("time") if "time" in p.coords else p for p in parts),
+                   key=lambda d: int(d["run"].values[0]) if d.sizes["run"] else -1)
+    ds = parts[0] if len(parts) == 1 else xr.concat(
+        parts, "run", data_vars="minimal", coords="minimal", compat="override",
+        join="outer", combine_attrs="override")
+    ds.attrs = {}
+    if "time" in ds.dims:
+        ds = ds.assign_coords(time=("time", times, {"units": "s"}))
+    run = ds["run"].values
+    if run.size > 1 and not bool((np.diff(run) > 0).all()):
+        ds = ds.isel(run=np.argsort(run, kind="stable"))
     return ds
 
 
 def open_sweep(out) -> xr.Dataset:
-    """The sweep stored in ``out`` (by ``sweep(..., out=out)`` or ``hydroflex sweep --out``),
-    lazily: Dask arrays over its chunk files; the runs not computed yet are absent. A
-    single file of it, if one is wanted: ``open_sweep(out).to_netcdf("sweep.nc")`` (written
-    chunk by chunk)."""
+    """The sweep stored in ``out`` (by ``sweep(..., out=out)`` or ``hydroflex sweep --out``):
+    its per-run scalars read, its trajectories as Dask arrays over the chunk files; the runs
+    not computed yet are absent. A single file of it, if one is wanted:
+    ``open_sweep(out).to_netcdf("sweep.nc")`` (written block by block)."""
     out = Path(out)
-    ds = open_chunks(sorted((out / "chunks").glob(CHUNK_GLOB)))
-    if ds is None:
+    parts, times = [], None
+    for f in sorted((out / "chunks").glob(CHUNK_GLOB)):
+        part, there = read_chunk(f)
+        parts.append(part)
+        times = there if times is None else times
+    if not parts:
         raise ModelError(f"{out} holds no sweep results (no chunks/{CHUNK_GLOB})")
+    ds = assemble(parts, times)
     path = out / "sweep.json"
     if path.exists():
         info = json.loads(path.read_text())
@@ -292,10 +330,11 @@ def chunk_dataset(results: list[RunResult], outputs, meta, times, paths, values)
 
 
 class Results:
-    """What the caller holds of a sweep while its runs come in: which runs are done, and the
-    chunks not written to a store (every chunk without ``out``; with it, only the runs of a
-    lost worker, which are not saved so that a resume computes them). With a store, a finished
-    chunk is written and dropped: the caller never holds more than the chunk in hand."""
+    """What the caller holds of a sweep while its runs come in: which runs are done, every
+    run's scalars, and the trajectories of the chunks not written to a store (every chunk
+    without ``out``; with it, only the runs of a lost worker, which are not saved so that a
+    resume computes them). With a store, a finished chunk is written and its trajectories
+    dropped: the caller never holds more than the chunk in hand."""
 
     def __init__(self, n_runs, store: Store | None = None):
         self.store = store
@@ -305,14 +344,11 @@ class Results:
     def add(self, ds: xr.Dataset, persist=True):
         """A finished chunk: written to the store (``persist`` and a store) or kept here."""
         if self.store is not None and persist:
-            self.store.save(ds)
-        else:
-            self.parts.append(ds)
+            ds = self.store.save(ds)
+        self.parts.append(ds)
         self.done[ds["run"].values.astype(int)] = True
 
-    def dataset(self) -> xr.Dataset:
-        """All the runs in run order: the store's chunks lazily (Dask arrays) and the chunks
-        held here."""
-        if self.store is None:
-            return open_chunks([], self.parts)
-        return open_chunks(self.store.files(), self.parts, self.store.opened)
+    def dataset(self, times) -> xr.Dataset:
+        """All the runs in run order over ``times``: the stored chunks' trajectories lazily
+        (Dask arrays), the others in memory."""
+        return assemble(self.parts, times)
