@@ -190,6 +190,8 @@ def test_chunks_of_other_settings_or_values_are_refused(rig, tmp_path):
     with xr.open_dataset(tmp_path / "b" / "chunks" / "runs-0000000-0000001.nc") as ds:
         old = ds.load()
     del old.attrs["sweep_fingerprint"]
+    for var in old.variables.values():
+        var.encoding = {}
     old.to_netcdf(tmp_path / "a" / "chunks" / "runs-0000000-0000001.nc")
     with pytest.raises(ModelError, match=r"its run 1 has orifice.A = 3e-05, this sweep's 2e-05"):
         sweep(rig, out=tmp_path / "a", **kw)

@@ -7,7 +7,6 @@ from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import pytest
-import xarray as xr
 
 import hydroflex
 import hydroflex.sweep.executors as hx

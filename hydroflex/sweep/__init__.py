@@ -62,11 +62,11 @@ computed where the run ran, so only scalars travel back); ``keep_every=K`` keeps
 ``time[::K]``.
 
 The package: :mod:`~hydroflex.sweep.settings` (the bottom module: option names, ``Settings``,
-``RunResult``), :mod:`~hydroflex.sweep.runs` (one chunk of runs), :mod:`~hydroflex.sweep.store`
-(the fingerprint, the chunk store ``out/``, the chunk Datasets, :func:`open_sweep`), :mod:`~hydroflex.sweep.executors`,
-:mod:`~hydroflex.sweep.api` (:func:`sweep`). The closed-loop scenario runs live in
-:mod:`hydroflex.experiments.closed_loop`, the command line in :mod:`hydroflex.cli`, the
-benchmarks in :mod:`hydroflex.bench.sweeps`.
+``RunResult``, ``Keep``), :mod:`~hydroflex.sweep.runs` (one chunk of runs),
+:mod:`~hydroflex.sweep.store` (the fingerprint, the chunk store ``out/``, the chunk Datasets,
+:func:`open_sweep`), :mod:`~hydroflex.sweep.executors`, :mod:`~hydroflex.sweep.api`
+(:func:`sweep`). The closed-loop scenario runs live in :mod:`hydroflex.experiments.closed_loop`,
+the command line in :mod:`hydroflex.cli`, the benchmarks in :mod:`hydroflex.bench.sweeps`.
 """
 from .api import resolve_model, sweep
 from .runs import run_chunk
