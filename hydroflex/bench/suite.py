@@ -247,10 +247,14 @@ def case_sweep(quick=False):
                                          repeat=1 if quick else 3)
     out = {"case": "sweep", "machine_parallel_cap": machine_parallel_cap(), **rig,
            **{f"loader_digital.{k}": v for k, v in loader.items()}}
+    from .sweeps import store_rows      # caller RSS, disk per run, metrics only (issue 18)
+    out.update(store_rows(quick))
     best = lambda r: max(r["speedup"][k] for k in ("processes_warm", "dask_warm"))
     out["goals"] = {"rig: parallel speed-up on 2 workers >= 1.8x (warm pool)": best(rig) >= 1.8,
                     "loader-digital closed loop: parallel speed-up on 2 workers >= 1.8x "
-                    "(warm pool)": best(loader) >= 1.8}
+                    "(warm pool)": best(loader) >= 1.8,
+                    "caller peak RSS flat: 10x the runs within 1.2x": out["store.rss_ratio"]
+                    <= 1.2}
     return out
 
 

@@ -162,3 +162,21 @@ def benchmark_sweep_metrics_only(n_runs=10000, t_end=10.0, dt=1e-3, workers=2) -
     got["runs_per_s"] = n_runs / got["wall_s"]
     got["workers"] = workers
     return got
+
+
+def store_rows(quick=False) -> dict:
+    """The memory and disk rows of ``hydroflex bench --case sweep`` (issue 18): caller peak
+    RSS at 10^3 and 10^4 rig runs (quick: 10^2, 10^3), disk per run with the outputs kept,
+    and a metrics-only sweep on 2 processes of 10^4 runs (quick: 10^3; the issue's 10^5 with
+    the environment variable HYDROFLEX_BENCH_METRICS_RUNS=100000)."""
+    import os
+    small, large = (100, 1000) if quick else (1000, 10000)
+    n_metrics = int(os.environ.get("HYDROFLEX_BENCH_METRICS_RUNS", 1000 if quick else 10000))
+    memory = benchmark_sweep_memory(small, large)
+    metrics = benchmark_sweep_metrics_only(n_metrics)
+    return {"store.rss_mb": {small: memory["small"]["peak_rss_mb"],
+                             large: memory["large"]["peak_rss_mb"]},
+            "store.rss_ratio": memory["rss_ratio_large_vs_small"],
+            "store.disk_per_run_kb": memory["large"]["disk_per_run_kb"],
+            "store.raw_outputs_per_run_kb": memory["raw_outputs_per_run_kb"],
+            "store.metrics_only": metrics}
