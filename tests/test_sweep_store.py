@@ -156,3 +156,37 @@ def test_cli_keep_metrics(tmp_path, capsys):
     assert "time" not in ds.dims and np.isfinite(ds["x_final"].values).all()
     assert main(["sweep", "rig", "--grid", "orifice.A=1e-5", "--keep-every", "0", "--out",
                  str(tmp_path / "k")]) == 2
+
+
+@pytest.mark.slow
+def test_a_sweep_killed_with_sigkill_resumes_from_its_store_bit_for_bit(rig, tmp_path):
+    """kill -9 of the command line mid-sweep: the chunk files already renamed into place are
+    complete, a resume computes the rest, and the result equals an uninterrupted sweep."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "k"
+    argv = [sys.executable, "-m", "hydroflex.cli", "sweep", "rig", "--grid",
+            "orifice.A=5e-6:2e-5:96", "--t-end", "1", "--dt", "1e-3", "--out", str(out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None:
+            if len(list((out / "chunks").glob("runs-*.nc"))) >= 2:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the sweep ended before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    kept = len(list((out / "chunks").glob("runs-*.nc")))
+    assert 2 <= kept < 6                                     # 16 runs a chunk, 6 chunks
+    ds = sweep(rig, grid={"orifice.A": np.linspace(5e-6, 2e-5, 96)}, t_end=1.0, dt=1e-3,
+               out=out, progress=False)
+    assert ds.attrs["runs_loaded"] == 16 * kept and ds.attrs["runs_computed"] == 96 - 16 * kept
+    fresh = sweep(rig, grid={"orifice.A": np.linspace(5e-6, 2e-5, 96)}, t_end=1.0, dt=1e-3,
+                  progress=False)
+    for name in ("x", "v", "p", "status"):
+        np.testing.assert_array_equal(ds[name].values, fresh[name].values)
