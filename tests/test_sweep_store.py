@@ -29,23 +29,35 @@ def full(rig):
 
 def test_the_caller_never_holds_more_than_one_chunk(rig, tmp_path, monkeypatch):
     """Every chunk Dataset the caller builds is gone (written, dropped) before the next one
-    is built: what the caller holds does not grow with the number of runs."""
-    alive, most = [], [0]
-    real = sa.chunk_dataset
+    is built, and what it keeps of a stored chunk until the end is its scalars and a lazy
+    reference to its file: no trajectory stays in memory, however many runs."""
+    import dask.array as da
+    alive, most, made = [], [0], []
+    real_chunk, real_results = sa.chunk_dataset, sa.Results
 
     def tracked(*args):
         gc.collect()
         most[0] = max(most[0], sum(r() is not None for r in alive))
-        ds = real(*args)
+        ds = real_chunk(*args)
         alive.append(weakref.ref(ds))
         return ds
+
+    def results(*args):
+        made.append(real_results(*args))
+        return made[-1]
     monkeypatch.setattr(sa, "chunk_dataset", tracked)
-    sweep(rig, **dict(KW, grid={"orifice.A": np.linspace(5e-6, 2e-5, 12)}), out=tmp_path)
+    monkeypatch.setattr(sa, "Results", results)
+    grid = {"orifice.A": np.linspace(5e-6, 2e-5, 12)}
+    sweep(rig, **dict(KW, grid=grid), out=tmp_path)
     assert len(alive) == 6 and most[0] == 0         # none left alive when the next is built
-    # without a store the chunks are the result: all of them stay (the control case)
-    alive.clear()
-    ds = sweep(rig, **dict(KW, grid={"orifice.A": np.linspace(5e-6, 2e-5, 12)}))
-    assert most[0] == 5 and ds.sizes["run"] == 12
+    held = [values for chunk in made[0].parts for dims, values, _ in chunk.data.values()
+            if len(dims) == 2]
+    assert len(held) == 6 * 3 and all(isinstance(v, da.Array) for v in held)
+    # without a store the chunks are the result: their trajectories stay (the control case)
+    sweep(rig, **dict(KW, grid=grid))
+    held = [values for chunk in made[1].parts for dims, values, _ in chunk.data.values()
+            if len(dims) == 2]
+    assert len(held) == 6 * 3 and all(isinstance(v, np.ndarray) for v in held)
 
 
 def test_one_compressed_copy_on_disk(rig, full, tmp_path):

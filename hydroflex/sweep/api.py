@@ -293,7 +293,7 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     results = Results(len(rows), store)
     for part in store.load(paths, values, times, names) if store else []:
         results.parts.append(part)
-        results.done[part["run"].values] = True
+        results.done[part.runs] = True
     loaded = int(results.done.sum())
     todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
     workers = worker_count(kind, workers, len(todo))

@@ -19,6 +19,7 @@ import json
 import os
 import threading
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import dask
@@ -158,9 +159,9 @@ class Store:
     def files(self) -> list[Path]:
         return sorted(self.chunks.glob(CHUNK_GLOB))
 
-    def load(self, paths, values, times, names) -> list[xr.Dataset]:
-        """The chunks of this sweep already in the store (ModelError for another sweep's),
-        each as :func:`read_chunk` gives it: scalars read, trajectories left on disk."""
+    def load(self, paths, values, times, names) -> list[Chunk]:
+        """The chunks of this sweep already in the store (ModelError for another sweep's):
+        their scalars read, their trajectories left on disk (:func:`read_chunk`)."""
         parts = []
         for f in self.files():
             try:
@@ -172,7 +173,7 @@ class Store:
             if why:
                 raise ModelError(f"{f} is not a chunk of this sweep ({why}); give another out "
                                  f"directory or remove {self.chunks}")
-            parts.append(part)
+            parts.append(Chunk.of(part))
         path = self.dir / "sweep.json"
         if not path.exists():
             with atomic_write(path) as tmp:
@@ -180,7 +181,7 @@ class Store:
                                            "attrs": self.attrs}, indent=1, default=str))
         return parts
 
-    def save(self, ds: xr.Dataset) -> xr.Dataset:
+    def save(self, ds: xr.Dataset) -> Chunk:
         """One chunk, compressed, to a temporary file renamed into place (complete or
         absent); returns it as the store holds it (:func:`on_disk`)."""
         runs = ds.run.values
@@ -214,20 +215,41 @@ def _lazy(path, name, shape):
                            dtype=float)
 
 
-def on_disk(ds: xr.Dataset, path) -> xr.Dataset:
-    """The chunk ``ds`` written to ``path``, as the result holds it: its scalars (copies),
-    its trajectories as Dask arrays read from ``path`` when computed, no time coordinate
-    (the result has one)."""
-    data = {}
-    for name, var in ds.data_vars.items():
-        data[name] = (var.dims, _lazy(path, name, var.shape) if var.ndim == 2 else
-                      var.values.copy(), dict(var.attrs))
-    coords = {c: (ds[c].dims, ds[c].values.copy()) for c in ds.coords if c != "time"}
-    return xr.Dataset(data, coords=coords)
+@dataclass
+class Chunk:
+    """One chunk of runs as the result holds it until the end: its run indices, its variables
+    {name: (dims, values, attrs)} (per-run scalars as arrays; trajectories as Dask arrays read
+    from its file when computed, or arrays for a chunk not stored) and its swept values. Plain
+    arrays, not a Dataset: a few hundred bytes a run, whatever the number of chunks."""
+
+    runs: np.ndarray
+    data: dict
+    coords: dict
+
+    @classmethod
+    def of(cls, ds: xr.Dataset, path=None) -> "Chunk":
+        """The chunk ``ds``; with ``path`` (the file it was written to) its trajectories are
+        read from there when computed, and ``ds`` can go."""
+        data = {}
+        for name, var in ds.data_vars.items():
+            if var.ndim == 2:
+                values = _lazy(path, name, var.shape) if path is not None else var.data
+            else:
+                values = np.array(var.values)
+            data[name] = (var.dims, values, dict(var.attrs))
+        coords = {c: np.array(ds[c].values) for c in ds.coords
+                  if c not in ("run", "time") and ds[c].dims == ("run",)}
+        return cls(np.asarray(ds["run"].values, int), data, coords)
+
+
+def on_disk(ds: xr.Dataset, path) -> Chunk:
+    """The chunk ``ds`` written to ``path``, as the result holds it (:class:`Chunk`)."""
+    return Chunk.of(ds, path)
 
 
 def read_chunk(path) -> tuple[xr.Dataset, np.ndarray]:
-    """(the chunk file ``path`` as the result holds it, :func:`on_disk`; its output times)."""
+    """(the chunk file ``path``: its scalars read, its trajectories Dask arrays read from it
+    when computed, no time coordinate; its output times)."""
     with READ_LOCK, netCDF4.Dataset(path) as nc:
         nc.set_auto_mask(False)
         if "run" not in nc.variables or "status" not in nc.variables:
@@ -253,20 +275,38 @@ def read_chunk(path) -> tuple[xr.Dataset, np.ndarray]:
     return xr.Dataset(data, coords=coords, attrs=attrs), times
 
 
-def assemble(parts, times) -> xr.Dataset:
-    """The chunks ``parts`` (in memory, or as the store holds them) as one Dataset over
-    (run, time) in run order, ``times`` its output times."""
-    parts = sorted((p.drop_vars("time") if "time" in p.coords else p for p in parts),
-                   key=lambda d: int(d["run"].values[0]) if d.sizes["run"] else -1)
-    ds = parts[0] if len(parts) == 1 else xr.concat(
-        parts, "run", data_vars="minimal", coords="minimal", compat="override",
-        join="outer", combine_attrs="override")
-    ds.attrs = {}
-    if "time" in ds.dims:
-        ds = ds.assign_coords(time=("time", times, {"units": "s"}))
-    run = ds["run"].values
-    if run.size > 1 and not bool((np.diff(run) > 0).all()):
-        ds = ds.isel(run=np.argsort(run, kind="stable"))
+def assemble(chunks, times) -> xr.Dataset:
+    """The :class:`Chunk` s ``chunks`` as one Dataset over (run, time) in run order, ``times``
+    its output times; a variable a chunk lacks (a metric of runs that all failed there) is
+    NaN in its runs."""
+    chunks = sorted(chunks, key=lambda c: int(c.runs[0]) if c.runs.size else -1)
+    runs = np.concatenate([c.runs for c in chunks])
+    first = {}
+    for c in chunks:
+        for name, (dims, _, attrs) in c.data.items():
+            first.setdefault(name, (dims, attrs))
+    data = {}
+    for name, (dims, attrs) in first.items():
+        blocks = []
+        for c in chunks:
+            if name in c.data:
+                blocks.append(c.data[name][1])
+            else:
+                blocks.append(np.full((c.runs.size, times.size)[:len(dims)], np.nan))
+        if any(isinstance(b, da.Array) for b in blocks):
+            values = da.concatenate([da.asarray(b) if not isinstance(b, da.Array) else b
+                                     for b in blocks], axis=0)
+        else:
+            values = np.concatenate(blocks, axis=0)
+        data[name] = (dims, values, attrs)
+    coords = {"run": runs}
+    if any(dims == ("run", "time") for dims, _ in first.values()):
+        coords["time"] = ("time", times, {"units": "s"})
+    for name in chunks[0].coords:
+        coords[name] = ("run", np.concatenate([c.coords[name] for c in chunks]))
+    ds = xr.Dataset(data, coords=coords)
+    if runs.size > 1 and not bool((np.diff(runs) > 0).all()):
+        ds = ds.isel(run=np.argsort(runs, kind="stable"))
     return ds
 
 
@@ -279,7 +319,7 @@ def open_sweep(out) -> xr.Dataset:
     parts, times = [], None
     for f in sorted((out / "chunks").glob(CHUNK_GLOB)):
         part, there = read_chunk(f)
-        parts.append(part)
+        parts.append(Chunk.of(part))
         times = there if times is None else times
     if not parts:
         raise ModelError(f"{out} holds no sweep results (no chunks/{CHUNK_GLOB})")
@@ -339,14 +379,13 @@ class Results:
     def __init__(self, n_runs, store: Store | None = None):
         self.store = store
         self.done = np.zeros(n_runs, bool)
-        self.parts: list[xr.Dataset] = []
+        self.parts: list[Chunk] = []
 
     def add(self, ds: xr.Dataset, persist=True):
         """A finished chunk: written to the store (``persist`` and a store) or kept here."""
-        if self.store is not None and persist:
-            ds = self.store.save(ds)
-        self.parts.append(ds)
-        self.done[ds["run"].values.astype(int)] = True
+        chunk = self.store.save(ds) if self.store is not None and persist else Chunk.of(ds)
+        self.parts.append(chunk)
+        self.done[chunk.runs] = True
 
     def dataset(self, times) -> xr.Dataset:
         """All the runs in run order over ``times``: the stored chunks' trajectories lazily
