@@ -260,10 +260,10 @@ def _check_fixed_and_swept(paths, params):
 
 def _check_sweep_size(model, s, n_runs, kept: Keep, stored):
     """Refuse a sweep whose kept results (those held in memory: every run's without a store,
-    none with one) and one chunk of runs in flight would not fit in memory, before anything
-    runs."""
+    twice while the chunks are joined at the end; none with one) and one chunk of runs in
+    flight would not fit in memory, before anything runs."""
     nt = output_steps(s.t_end, s.dt, s.get("t0") if isinstance(s, Settings) else 0.0) + 1
-    held = 0 if stored else n_runs
+    held = 0 if stored else 2 * n_runs
     nbytes = 8 * kept.times(np.empty(nt)).size * held * len(s.outputs) \
         + result_bytes(model, nt * min(n_runs, 16), s.variables == "all")
     check_result_size(f"{model.name}: a sweep of {n_runs} runs of {nt:.4g} output points "
