@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -198,18 +197,19 @@ def cmd_sweep(args):
                outputs=args.output, t_end=args.t_end, dt=args.dt,
                executor=args.executor or ("dask" if args.scheduler else "serial"),
                workers=args.workers, scheduler=args.scheduler, chunk=args.chunk, out=args.out,
-               **extra)
+               keep=args.keep, keep_every=args.keep_every, **extra)
     ok = int((ds["status"] == "ok").sum())
     loaded = int(ds.attrs.get("runs_loaded", 0))
     print(f"{args.model}: {ds.sizes['run']} runs ({ok} ok, {ds.sizes['run'] - ok} failed"
           + (f"; {loaded} already in {args.out}, {ds.sizes['run'] - loaded} computed"
              if loaded else "")
-          + f") in {time.perf_counter() - t:.2f} s; wrote {Path(args.out) / 'sweep.nc'}")
+          + f") in {time.perf_counter() - t:.2f} s; results in {args.out} "
+          f"(hydroflex.sweep.open_sweep)")
     if ok == 0:
         first = " ".join(str(ds["error"].values[0]).split())
         raise RuntimeError(f"sweep: every one of the {ds.sizes['run']} runs failed (run 0: "
-                           f"{first[:300]}); see the error variable of "
-                           f"{Path(args.out) / 'sweep.nc'}")
+                           f"{first[:300]}); see the error variable of the results in "
+                           f"{args.out}")
     if named is not None and "rms_azimuth" in ds:
         best = int(np.nanargmin(np.where(ds["status"] == "ok", ds["rms_azimuth"], np.nan))) \
             if ok else None
@@ -239,9 +239,9 @@ def _sampled_design(args):
 
 def register_sweep(subparsers):
     """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
-    from .sweep.settings import EXECUTORS
-    s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; write "
-                                            "DIR/sweep.nc (resumable)")
+    from .sweep.settings import EXECUTORS, KEEP
+    s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; results "
+                                            "stream into DIR (resumable)")
     s.add_argument("model", help="a shipped model (hydroflex models), e.g. rig, loader-prop")
     s.add_argument("--grid", action="append", metavar="PATH=v1,v2,...",
                    help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
@@ -279,7 +279,15 @@ def register_sweep(subparsers):
                         "cluster of --workers processes); see docs/cluster.md")
     s.add_argument("--chunk", type=int, default=None, metavar="N",
                    help="runs per task (default: about four tasks per worker)")
-    s.add_argument("--out", required=True, help="result directory (chunks/, sweep.nc)")
+    s.add_argument("--keep", choices=KEEP, default="outputs",
+                   help="what is kept of each run: the outputs over time (default), all "
+                        "variables, or the metrics only (scalars per run; a plant sweep "
+                        "without metrics keeps each output's final, min and max)")
+    s.add_argument("--keep-every", type=int, default=1, metavar="K",
+                   help="keep every K-th output point (time[::K]; default 1)")
+    s.add_argument("--out", required=True,
+                   help="result directory: sweep.json and chunks/*.nc, one compressed file per "
+                        "finished chunk (open with hydroflex.sweep.open_sweep)")
     s.set_defaults(func=cmd_sweep)
     return s
 
@@ -287,7 +295,8 @@ def register_sweep(subparsers):
 DRAW_SUFFIXES = (".png", ".svg", ".pdf")
 # options that take a number: "--dt -1e-3" reaches argparse as "--dt=-1e-3" (argparse would
 # take "-1e-3" for an option and say the number is missing)
-NUMBER_OPTIONS = ("--t-end", "--dt", "--rtol", "--atol", "--time", "--cs-step", "--workers")
+NUMBER_OPTIONS = ("--t-end", "--dt", "--rtol", "--atol", "--time", "--cs-step", "--workers",
+                  "--keep-every")
 
 
 def join_negative_numbers(argv):

@@ -16,7 +16,7 @@ import hydroflex
 from hydroflex import Component, ModelError, Param, System, Var, compile_model, der
 from hydroflex.cli import register_sweep as register_cli
 from hydroflex.sweep import (latin_hypercube, make_design, saltelli_design, sobol_design,
-                             sobol_indices, sweep)
+                             open_sweep, sobol_indices, sweep)
 from hydroflex.sweep.designs import design_from_attrs
 
 RANGES = {"orifice.A": (5e-6, 2e-5, "log"), "load.m": (400.0, 600.0)}
@@ -222,7 +222,7 @@ def test_a_design_sweep_resumes_from_its_seed(tmp_path):
     again = sweep(rig, samples=latin_hypercube(RANGES, 6, seed=9), **kw)
     assert again.attrs["runs_loaded"] == 6 and again.attrs["runs_computed"] == 0
     np.testing.assert_array_equal(again["x"].values, first["x"].values)
-    with xr.open_dataset(tmp_path / "sweep.nc") as ds:
+    with open_sweep(tmp_path) as ds:
         assert design_from_attrs(ds.attrs).seed == 9
     with pytest.raises(ModelError, match="different sweep"):
         sweep(rig, samples=latin_hypercube(RANGES, 6, seed=10), **kw)
@@ -239,7 +239,7 @@ def test_cli_design_round_trip_and_sensitivity_of_its_file(tmp_path, capsys):
     args.func(args)
     assert "16 runs (16 ok, 0 failed)" in capsys.readouterr().out       # 4 (2 + 2)
     design = saltelli_design(RANGES, 4, seed=0)                   # --seed defaults to 0
-    with xr.open_dataset(out / "sweep.nc") as ds:
+    with open_sweep(out) as ds:
         np.testing.assert_array_equal(ds["orifice.A"].values, design.points[:, 0])
         np.testing.assert_array_equal(ds["load.m"].values, design.points[:, 1])
         x_end = ds["x"].isel(time=-1).values

@@ -14,13 +14,12 @@ import warnings
 import cloudpickle
 import numpy as np
 import pytest
-import xarray as xr
 
 import hydroflex
 import hydroflex.sweep.executors as hx
 from hydroflex import ModelError, compile_model
 from hydroflex.cli import register_sweep
-from hydroflex.sweep import sweep
+from hydroflex.sweep import open_sweep, sweep
 from hydroflex.sweep.cluster import ProcessCluster
 
 AREAS = list(np.linspace(5e-6, 2e-5, 8))
@@ -60,7 +59,7 @@ def test_plant_and_closed_loop_sweeps_on_a_cluster_equal_serial(cluster, rig, tm
                           "--dt", "1e-3", "--scheduler", cluster.address, "--chunk", "2",
                           "--out", str(tmp_path / "rig")])
     args.func(args)
-    with xr.open_dataset(tmp_path / "rig" / "sweep.nc") as ds:
+    with open_sweep(tmp_path / "rig") as ds:
         assert list(ds["status"].values) == ["ok"] * len(AREAS)
         np.testing.assert_array_equal(ds["x"].values, ref["x"].values)
     with cluster.client() as client:

@@ -253,6 +253,8 @@ def case_sweep(quick=False):
     out = {"case": "sweep", "machine_parallel_cap": cap,
            "machine_parallel_cap_range": [min(cap_before, cap), max(cap_before, cap)], **rig,
            **{f"loader_digital.{k}": v for k, v in loader.items()}}
+    from .sweeps import store_rows      # caller RSS, disk per run, metrics only (issue 18)
+    out.update(store_rows(quick))
     warm = ("processes_warm", "dask_warm", "dask_scheduler_warm")
     best = lambda r: max(r["speedup"][k] for k in warm)
     out["loader_digital.best_2_worker_speedup"] = best(loader)
@@ -265,7 +267,9 @@ def case_sweep(quick=False):
                     "per-run overhead of a sweep <= 5 % of a run (CPU time), rig":
                         rig["overhead_fraction_cpu"] <= 0.05,
                     "per-run overhead of a sweep <= 5 % of a run (CPU time), closed loop":
-                        loader["overhead_fraction_cpu"] <= 0.05}
+                        loader["overhead_fraction_cpu"] <= 0.05,
+                    "caller peak RSS flat: 10x the runs within 1.2x": out["store.rss_ratio"]
+                    <= 1.2}
     return out
 
 

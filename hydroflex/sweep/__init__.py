@@ -55,27 +55,45 @@ An existing ``concurrent.futures`` executor or ``distributed.Client`` may be giv
 ``executor`` to reuse warm workers.
 
 A run that fails (solver, initialisation) is recorded with ``status`` "failed", its error
-message and its partial data (NaN after the failure); the others go on. With ``out=DIR`` each
-finished chunk is written to ``DIR/chunks/`` at once and the result to ``DIR/sweep.nc``; called
-again with the same arguments, the sweep computes only the runs that are not there yet.
+message and its partial data (NaN after the failure); the others go on.
+
+Storage: with ``out=DIR`` each finished chunk of runs is written at once to
+``DIR/chunks/runs-FIRST-LAST.nc`` (netCDF-4, trajectories compressed losslessly with
+blosc-lz4, zlib where the netCDF library lacks it; a temporary file renamed into place, so a
+chunk is complete or absent) and dropped: the caller never holds more than one chunk of
+trajectories, and the chunk files are the only copy (no second ``sweep.nc``). The result is
+the store opened lazily (Dask arrays, one block per chunk); :func:`open_sweep` opens it later.
+Called again with the same arguments, the sweep reads which runs the store holds (their run,
+swept values and status, not their trajectories) and computes only the others. Without
+``out`` the runs are held in memory. Why netCDF per chunk rather than Zarr: docs/sweeps.md.
+
+What is kept (``keep=``, ``--keep``): "outputs" (default), "all" (every variable) or
+"metrics" (scalars per run: status, error, the swept values, the scenario's or the user's
+metrics, or for a plant sweep with neither each output's ``_final``, ``_min`` and ``_max``;
+computed where the run ran, so only scalars travel back); ``keep_every=K`` keeps
+``time[::K]``.
 
 The package: :mod:`~hydroflex.sweep.settings` (the bottom module: option names, ``Settings``,
-``RunResult``), :mod:`~hydroflex.sweep.runs` (one chunk of runs), :mod:`~hydroflex.sweep.store`
-(the fingerprint, ``out/``, the assembled results), :mod:`~hydroflex.sweep.executors`,
-:mod:`~hydroflex.sweep.api` (:func:`sweep`), :mod:`~hydroflex.sweep.cluster` (a scheduler and
-workers started as separate processes, for tests and benchmarks). The closed-loop scenario
-runs live in :mod:`hydroflex.experiments.closed_loop`, the command line in :mod:`hydroflex.cli`, the
-benchmarks in :mod:`hydroflex.bench.sweeps`.
+``RunResult``, ``Keep``), :mod:`~hydroflex.sweep.runs` (one chunk of runs),
+:mod:`~hydroflex.sweep.store` (the fingerprint, the chunk store ``out/``, the chunk Datasets,
+:func:`open_sweep`), :mod:`~hydroflex.sweep.executors`, :mod:`~hydroflex.sweep.api`
+(:func:`sweep`), :mod:`~hydroflex.sweep.cluster` (a scheduler and workers started as separate
+processes, for tests and benchmarks), :mod:`~hydroflex.sweep.designs` and
+:mod:`~hydroflex.sweep.sensitivity` (sampled designs, Sobol' indices). The closed-loop scenario
+runs live in :mod:`hydroflex.experiments.closed_loop`, the command line in :mod:`hydroflex.cli`,
+the benchmarks in :mod:`hydroflex.bench.sweeps`.
 """
 from .api import resolve_model, sweep
 from .designs import (DESIGNS, Design, ParameterRange, latin_hypercube, make_design,
                       saltelli_design, sobol_design)
 from .runs import run_chunk
-from .settings import EXECUTORS, SCENARIO_KEYS, SIMULATE_OPTIONS, RunResult, Settings
+from .settings import (EXECUTORS, KEEP, SCENARIO_KEYS, SIMULATE_OPTIONS, Keep, RunResult,
+                       Settings)
 from .sensitivity import sobol_indices
-from .store import Results, Store, fingerprint
+from .store import Results, Store, chunk_dataset, fingerprint, open_sweep
 
-__all__ = ["sweep", "resolve_model", "run_chunk", "RunResult", "Settings", "Results", "Store",
-           "fingerprint", "EXECUTORS", "SIMULATE_OPTIONS", "SCENARIO_KEYS"]
+__all__ = ["sweep", "open_sweep", "resolve_model", "run_chunk", "RunResult", "Settings", "Keep",
+           "Results", "Store", "chunk_dataset", "fingerprint", "EXECUTORS", "SIMULATE_OPTIONS",
+           "SCENARIO_KEYS", "KEEP"]
 __all__ += ["Design", "ParameterRange", "DESIGNS", "latin_hypercube", "sobol_design",
             "saltelli_design", "make_design", "sobol_indices"]

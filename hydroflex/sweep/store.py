@@ -1,14 +1,30 @@
 """A sweep's results and their storage: :func:`fingerprint` (what must match to resume),
-:class:`Store` (``out/``: sweep.json, chunks/*.nc, sweep.nc) and :class:`Results` (the runs
-filled chunk by chunk, as one Dataset over (run, time))."""
+:class:`Store` (``out/``: sweep.json and chunks/*.nc, one compressed netCDF-4 file per finished
+chunk of runs: the one copy of the results, opened lazily at the end), :func:`chunk_dataset`
+(one chunk's runs as a Dataset), :class:`Results` (what the caller holds while the runs come
+in: which runs are done, and the chunks that are not on disk) and :func:`open_sweep`.
+
+Why one netCDF file per chunk and not a Zarr store appended along ``run`` (measured on 16-run
+chunks of the rig, 10 s at 1 ms, 240 kB of outputs a run, in docs/bench.md): a chunk file is
+written whole to a temporary name and renamed, so it is complete or absent whatever kills the
+sweep, where a Zarr append grows the arrays' metadata and their chunk files in separate steps;
+and it was the cheaper of the two to write (Zarr's default codecs 11.5 ms a run for 190 kB,
+netCDF-4 with blosc-lz4 7.6 ms for 142 kB, uncompressed netCDF 5.2 ms for 246 kB). Zarr opens a
+large store faster (one metadata read instead of one file open per chunk), which a sweep pays
+once at its end."""
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+import threading
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
+import dask
+import dask.array as da
+import netCDF4
 import numpy as np
 import xarray as xr
 
@@ -17,13 +33,14 @@ from ..core import ModelError
 from ..experiments import METRIC_SI, scenario
 from ..experiments.closed_loop import ClosedLoop
 from ..inputs import input_profile
-from .settings import RunResult, Settings
+from .settings import SUMMARIES, RunResult
 
 
-def fingerprint(model, s, paths, values) -> str:
+def fingerprint(model, s, paths, values, extra=None) -> str:
     """What must match for ``out/`` to be resumed: model structure, the settings (an open-loop
     :class:`Settings` with its inputs, or a closed-loop :class:`ClosedLoop` with its controller
-    and scenario) and the parameter table."""
+    and scenario), the parameter table and ``extra`` (what is kept and the user's metrics, when
+    not the defaults)."""
     if isinstance(s, ClosedLoop):
         ctrl = s.controller()[0]
         cl = s
@@ -35,7 +52,7 @@ def fingerprint(model, s, paths, values) -> str:
                 "settings": [cl.machine, cl.scenario, cl.damping, cl.shaping, cl.t_end, cl.dt,
                              list(cl.outputs), cl.variables, sorted(cl.params.items()),
                              json.dumps(cl.sim, sort_keys=True, default=repr)],
-                "paths": paths, "values": values.tolist()}
+                "paths": paths, "values": values.tolist(), **(extra or {})}
         return hashlib.sha256(json.dumps(desc, default=repr).encode()).hexdigest()
     grid = s.grid
     U = np.concatenate([a.ravel() for a in input_profile(model, s.inputs, grid)])
@@ -45,21 +62,41 @@ def fingerprint(model, s, paths, values) -> str:
             "settings": [s.t_end, s.dt, list(s.outputs), s.variables, sorted(s.params.items()),
                          json.dumps(s.sim, sort_keys=True, default=repr)],
             "inputs": hashlib.sha256(U.tobytes()).hexdigest(),
-            "paths": paths, "values": values.tolist()}
+            "paths": paths, "values": values.tolist(), **(extra or {})}
     return hashlib.sha256(json.dumps(desc, default=repr).encode()).hexdigest()
 
 
 
+CHUNK_GLOB = "runs-*.nc"
+# blosc-lz4 (byte shuffle) where the netCDF library has the filter (the netCDF4 wheels do), else
+# zlib; both lossless (the runs read back bit for bit)
+ZLIB = dict(zlib=True, complevel=1, shuffle=True)
+CODEC = dict(compression="blosc_lz4", complevel=5) if netCDF4.__has_blosc_support__ else ZLIB
+SMALL = 128         # values: a trajectory this short is stored as it is
+
+
+def chunk_encoding(ds: xr.Dataset, codec=None) -> dict:
+    """The netCDF-4 encoding of a chunk: its trajectories compressed (``codec``, default
+    CODEC), one HDF5 chunk each."""
+    return {name: dict(codec or CODEC, chunksizes=var.shape)
+            for name, var in ds.data_vars.items()
+            if var.dtype.kind == "f" and var.ndim == 2 and var.size >= SMALL}
+
+
 class Store:
-    """``out/``: sweep.json (what the sweep is), chunks/*.nc (finished runs), sweep.nc.
+    """``out/``: sweep.json (what the sweep is) and chunks/runs-*.nc, the finished runs (each
+    file one chunk: its outputs over (run, time), its per-run scalars, its swept values; no
+    second copy of them). The store is the result: :meth:`open` (and :func:`open_sweep`) opens
+    it lazily, as Dask arrays.
 
     Each chunk carries the sweep's fingerprint and its runs' parameter values; on resume a
     chunk is used only if they match this sweep (a ``chunks/`` left by another sweep is an
     error, with or without its sweep.json), and an unreadable chunk (truncated, garbage) is
     set aside as ``*.corrupt`` and its runs computed again."""
 
-    def __init__(self, out, fingerprint, manifest):
+    def __init__(self, out, fingerprint, manifest, attrs=None):
         self.dir = Path(out)
+        self.attrs = attrs or {}                        # the result's, for open_sweep
         self.chunks = self.dir / "chunks"
         self.fingerprint, self.manifest = fingerprint, manifest
         try:
@@ -93,8 +130,10 @@ class Store:
                       f"as {aside.name}, its runs are computed again", RuntimeWarning,
                       stacklevel=4)
 
-    def _mismatch(self, part, paths, values, s) -> str | None:
-        """Why the chunk ``part`` is not runs of this sweep (None if it is)."""
+    def _mismatch(self, part, there, paths, values, times, names) -> str | None:
+        """Why the chunk ``part`` (its scalars, :func:`read_chunk`; ``there``: its output
+        times) is not runs of this sweep (None if it is); ``times``: the kept output times,
+        ``names``: the outputs it must hold."""
         fp = part.attrs.get("sweep_fingerprint")
         if fp is not None and fp != self.fingerprint:
             return "its runs have another model, settings or parameter table"
@@ -105,99 +144,250 @@ class Store:
         if swept != set(paths):
             return (f"it sweeps {sorted(swept)}, this sweep {sorted(paths)}")
         for k, p in enumerate(paths):
-            there = part[p].values.astype(float)
-            if not np.array_equal(there, values[idx, k]):
-                j = int(np.flatnonzero(there != values[idx, k])[0])
-                return f"its run {int(idx[j])} has {p} = {there[j]:g}, this sweep's " \
+            got = part[p].values.astype(float)
+            if not np.array_equal(got, values[idx, k]):
+                j = int(np.flatnonzero(got != values[idx, k])[0])
+                return f"its run {int(idx[j])} has {p} = {got[j]:g}, this sweep's " \
                        f"{values[idx[j], k]:g}"
-        if part["time"].size != s.grid.size or not np.allclose(part["time"].values, s.grid,
-                                                                rtol=1e-12, atol=0):
+        if there.size != times.size or not np.allclose(there, times, rtol=1e-12, atol=0):
             return "its time grid differs"
-        missing = [n for n in (*s.outputs, "status", "error", "warning") if n not in part]
+        missing = [n for n in (*names, "status", "error", "warning") if n not in part]
         if missing:
             return f"it lacks {missing[0]!r}"
         return None
 
-    def load(self, paths, values, s) -> list[xr.Dataset]:
-        """The chunks of this sweep already computed (ModelError for another sweep's)."""
+    def files(self) -> list[Path]:
+        return sorted(self.chunks.glob(CHUNK_GLOB))
+
+    def load(self, paths, values, times, names) -> list[Chunk]:
+        """The chunks of this sweep already in the store (ModelError for another sweep's):
+        their scalars read, their trajectories left on disk (:func:`read_chunk`)."""
         parts = []
-        for f in sorted(self.chunks.glob("runs-*.nc")):
+        for f in self.files():
             try:
-                with xr.open_dataset(f) as ds:
-                    part = ds.load()
-                if "run" not in part.dims or "status" not in part:
-                    raise ValueError("no runs in it")
+                part, there = read_chunk(f)
             except Exception as err:            # truncated, garbage: not a chunk at all
                 self._set_aside(f, err)
                 continue
-            why = self._mismatch(part, paths, values, s)
+            why = self._mismatch(part, there, paths, values, times, names)
             if why:
                 raise ModelError(f"{f} is not a chunk of this sweep ({why}); give another out "
                                  f"directory or remove {self.chunks}")
-            parts.append(part)
+            parts.append(Chunk.of(part))
         path = self.dir / "sweep.json"
         if not path.exists():
             with atomic_write(path) as tmp:
-                tmp.write_text(json.dumps({"fingerprint": self.fingerprint, **self.manifest},
-                                          indent=1))
+                tmp.write_text(json.dumps({"fingerprint": self.fingerprint, **self.manifest,
+                                           "attrs": self.attrs}, indent=1, default=str))
         return parts
 
-    def save(self, ds: xr.Dataset):
+    def save(self, ds: xr.Dataset) -> Chunk:
+        """One chunk, compressed, to a temporary file renamed into place (complete or
+        absent); returns it as the store holds it (:func:`on_disk`)."""
         runs = ds.run.values
         path = self.chunks / f"runs-{runs.min():07d}-{runs.max():07d}.nc"
         ds.attrs["sweep_fingerprint"] = self.fingerprint
-        with atomic_write(path) as tmp:     # a chunk file is complete or absent
-            ds.to_netcdf(tmp)
+        try:
+            with atomic_write(path) as tmp:
+                ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds))
+        except OSError as err:
+            if CODEC is ZLIB or not isinstance(err.__cause__, RuntimeError):
+                raise
+            # blosc refuses a buffer it cannot shrink (an HDF error): zlib stores it anyway
+            with atomic_write(path) as tmp:
+                ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds, ZLIB))
+        return on_disk(ds, path)
+
+
+# netCDF-C and HDF5 are not thread-safe: Dask's threads read chunk files one at a time
+READ_LOCK = threading.Lock()
+
+
+def read_variable(path, name) -> np.ndarray:
+    """One (run, time) variable of a chunk file (the file is open for this read only)."""
+    with READ_LOCK, netCDF4.Dataset(path) as nc:
+        nc.set_auto_mask(False)
+        return np.asarray(nc[name][:], float)
+
+
+def _lazy(path, name, shape):
+    return da.from_delayed(dask.delayed(read_variable, pure=True)(str(path), name), shape,
+                           dtype=float)
+
+
+@dataclass
+class Chunk:
+    """One chunk of runs as the result holds it until the end: its run indices, its variables
+    {name: (dims, values, attrs)} (per-run scalars as arrays; trajectories as Dask arrays read
+    from its file when computed, or arrays for a chunk not stored) and its swept values. Plain
+    arrays, not a Dataset: a few hundred bytes a run, whatever the number of chunks."""
+
+    runs: np.ndarray
+    data: dict
+    coords: dict
+
+    @classmethod
+    def of(cls, ds: xr.Dataset, path=None) -> "Chunk":
+        """The chunk ``ds``; with ``path`` (the file it was written to) its trajectories are
+        read from there when computed, and ``ds`` can go."""
+        data = {}
+        for name, var in ds.data_vars.items():
+            if var.ndim == 2:
+                values = _lazy(path, name, var.shape) if path is not None else var.data
+            else:
+                values = np.array(var.values)
+            data[name] = (var.dims, values, dict(var.attrs))
+        coords = {c: np.array(ds[c].values) for c in ds.coords
+                  if c not in ("run", "time") and ds[c].dims == ("run",)}
+        return cls(np.asarray(ds["run"].values, int), data, coords)
+
+
+def on_disk(ds: xr.Dataset, path) -> Chunk:
+    """The chunk ``ds`` written to ``path``, as the result holds it (:class:`Chunk`)."""
+    return Chunk.of(ds, path)
+
+
+def read_chunk(path) -> tuple[xr.Dataset, np.ndarray]:
+    """(the chunk file ``path``: its scalars read, its trajectories Dask arrays read from it
+    when computed, no time coordinate; its output times)."""
+    with READ_LOCK, netCDF4.Dataset(path) as nc:
+        nc.set_auto_mask(False)
+        if "run" not in nc.variables or "status" not in nc.variables:
+            raise ValueError("no runs in it")
+        listed = set(getattr(nc, "coordinates", "").split())
+        for v in nc.variables.values():
+            listed |= set(getattr(v, "coordinates", "").split())
+        run = np.asarray(nc["run"][:]).astype(int)
+        times = np.asarray(nc["time"][:], float) if "time" in nc.variables else np.zeros(0)
+        data, coords = {}, {"run": run}
+        for name, v in nc.variables.items():
+            if name in ("run", "time"):
+                continue
+            attrs = {a: v.getncattr(a) for a in v.ncattrs() if a in ("units", "long_name")}
+            if v.dimensions == ("run",):
+                got = v[:]
+                got = np.array(got, dtype=object) if v.dtype is str else np.asarray(got)
+                (coords if name in listed else data)[name] = ("run", got, attrs)
+            elif v.dimensions == ("run", "time"):
+                data[name] = (("run", "time"), _lazy(path, name, (run.size, times.size)),
+                              attrs)
+        attrs = {a: nc.getncattr(a) for a in nc.ncattrs() if a == "sweep_fingerprint"}
+    return xr.Dataset(data, coords=coords, attrs=attrs), times
+
+
+def assemble(chunks, times) -> xr.Dataset:
+    """The :class:`Chunk` s ``chunks`` as one Dataset over (run, time) in run order, ``times``
+    its output times; a variable a chunk lacks (a metric of runs that all failed there) is
+    NaN in its runs."""
+    chunks = sorted(chunks, key=lambda c: int(c.runs[0]) if c.runs.size else -1)
+    runs = np.concatenate([c.runs for c in chunks])
+    first = {}
+    for c in chunks:
+        for name, (dims, _, attrs) in c.data.items():
+            first.setdefault(name, (dims, attrs))
+    data = {}
+    for name, (dims, attrs) in first.items():
+        blocks = []
+        for c in chunks:
+            if name in c.data:
+                blocks.append(c.data[name][1])
+            else:
+                blocks.append(np.full((c.runs.size, times.size)[:len(dims)], np.nan))
+        if any(isinstance(b, da.Array) for b in blocks):
+            values = da.concatenate([da.asarray(b) if not isinstance(b, da.Array) else b
+                                     for b in blocks], axis=0)
+        else:
+            values = np.concatenate(blocks, axis=0)
+        data[name] = (dims, values, attrs)
+    coords = {"run": runs}
+    if any(dims == ("run", "time") for dims, _ in first.values()):
+        coords["time"] = ("time", times, {"units": "s"})
+    for name in chunks[0].coords:
+        coords[name] = ("run", np.concatenate([c.coords[name] for c in chunks]))
+    ds = xr.Dataset(data, coords=coords)
+    if runs.size > 1 and not bool((np.diff(runs) > 0).all()):
+        ds = ds.isel(run=np.argsort(runs, kind="stable"))
+    return ds
+
+
+def open_sweep(out) -> xr.Dataset:
+    """The sweep stored in ``out`` (by ``sweep(..., out=out)`` or ``hydroflex sweep --out``):
+    its per-run scalars read, its trajectories as Dask arrays over the chunk files; the runs
+    not computed yet are absent. A single file of it, if one is wanted:
+    ``open_sweep(out).to_netcdf("sweep.nc")`` (written block by block)."""
+    out = Path(out)
+    parts, times = [], None
+    for f in sorted((out / "chunks").glob(CHUNK_GLOB)):
+        part, there = read_chunk(f)
+        parts.append(Chunk.of(part))
+        times = there if times is None else times
+    if not parts:
+        raise ModelError(f"{out} holds no sweep results (no chunks/{CHUNK_GLOB})")
+    ds = assemble(parts, times)
+    path = out / "sweep.json"
+    if path.exists():
+        info = json.loads(path.read_text())
+        ds.attrs.update(info.get("attrs", {}), model=info.get("model", ""),
+                        runs=info.get("runs", ds.sizes["run"]))
+    return ds
+
+
+def metric_meta(name, meta) -> tuple[str, str]:
+    """(units, long_name) of a per-run metric: a scenario metric's SI unit, a summary's
+    (``<output>_final``, ``_min``, ``_max``) the output's, none for the user's own."""
+    if name in METRIC_SI:
+        return METRIC_SI[name]
+    output, _, kind = name.rpartition("_")
+    if kind in SUMMARIES and output in meta:
+        return meta[output][0], f"{kind} of {output}"
+    return "", name
+
+
+def chunk_dataset(results: list[RunResult], outputs, meta, times, paths, values) -> xr.Dataset:
+    """The runs ``results`` as a Dataset: ``outputs`` over (run, time) (none if the runs kept
+    no trajectories), status, error, warning and every metric along run, the swept values
+    as coordinates."""
+    idx = np.array([r.index for r in results], int)
+    data = {}
+    if times.size:
+        Y = np.stack([r.outputs for r in results]) if results else \
+            np.zeros((0, len(outputs), times.size))
+        data = {name: (("run", "time"), Y[:, k],
+                       {"units": meta[name][0], "long_name": meta[name][1]})
+                for k, name in enumerate(outputs)}
+    for key in ("status", "error", "warning"):
+        data[key] = ("run", np.array([getattr(r, key) for r in results], dtype=object))
+    names = list(dict.fromkeys(name for r in results for name in r.metrics))
+    for name in names:
+        units, long_name = metric_meta(name, meta)
+        data[name] = ("run", np.array([r.metrics.get(name, np.nan) for r in results], float),
+                      {"units": units, "long_name": long_name})
+    coords = {"run": idx}
+    if times.size:
+        coords["time"] = ("time", times, {"units": "s"})
+    coords.update({p: ("run", values[idx, k]) for k, p in enumerate(paths)})
+    return xr.Dataset(data, coords=coords)
 
 
 class Results:
-    """The sweep's results, filled chunk by chunk in run order: outputs (run, output, time),
-    status, error and warning per run."""
+    """What the caller holds of a sweep while its runs come in: which runs are done, every
+    run's scalars, and the trajectories of the chunks not written to a store (every chunk
+    without ``out``; with it, only the runs of a lost worker, which are not saved so that a
+    resume computes them). With a store, a finished chunk is written and its trajectories
+    dropped: the caller never holds more than the chunk in hand."""
 
-    def __init__(self, s: Settings, meta, paths, values):
-        self.s, self.meta, self.paths, self.values = s, meta, paths, values
-        n = len(values)
-        self.Y = np.full((n, len(s.outputs), s.grid.size), np.nan)
-        self.text = {key: np.full(n, "", dtype=object) for key in ("status", "error", "warning")}
-        self.scalars: dict[str, np.ndarray] = {}        # per-run metrics of closed-loop runs
-        self.done = np.zeros(n, bool)
+    def __init__(self, n_runs, store: Store | None = None):
+        self.store = store
+        self.done = np.zeros(n_runs, bool)
+        self.parts: list[Chunk] = []
 
-    def _scalar(self, name):
-        if name not in self.scalars:
-            self.scalars[name] = np.full(len(self.values), np.nan)
-        return self.scalars[name]
+    def add(self, ds: xr.Dataset, persist=True):
+        """A finished chunk: written to the store (``persist`` and a store) or kept here."""
+        chunk = self.store.save(ds) if self.store is not None and persist else Chunk.of(ds)
+        self.parts.append(chunk)
+        self.done[chunk.runs] = True
 
-    def add(self, results: list[RunResult]):
-        for r in results:
-            i = r.index
-            self.Y[i] = r.outputs
-            self.text["status"][i], self.text["error"][i], self.text["warning"][i] = \
-                r.status, r.error, r.warning
-            for name, v in r.metrics.items():
-                self._scalar(name)[i] = v
-            self.done[i] = True
-
-    def add_dataset(self, ds):
-        idx = ds.run.values.astype(int)
-        for k, name in enumerate(self.s.outputs):
-            self.Y[idx, k] = ds[name].values
-        for key, arr in self.text.items():
-            arr[idx] = ds[key].values.astype(str)
-        for name, var in ds.data_vars.items():
-            if var.dims == ("run",) and name not in self.text:
-                self._scalar(name)[idx] = var.values
-        self.done[idx] = True
-
-    def dataset(self, idx=None) -> xr.Dataset:
-        """All runs, or the runs ``idx``, as a Dataset over (run, time)."""
-        idx = np.arange(len(self.values)) if idx is None else np.asarray(idx, int)
-        data = {name: (("run", "time"), self.Y[idx, k],
-                       {"units": self.meta[name][0], "long_name": self.meta[name][1]})
-                for k, name in enumerate(self.s.outputs)}
-        data.update({key: ("run", arr[idx]) for key, arr in self.text.items()})
-        data.update({name: ("run", arr[idx], dict(zip(("units", "long_name"),
-                                                      METRIC_SI.get(name, ("", name)))))
-                     for name, arr in self.scalars.items()})
-        coords = {"run": idx, "time": ("time", self.s.grid, {"units": "s"})}
-        coords.update({p: ("run", self.values[idx, k]) for k, p in enumerate(self.paths)})
-        return xr.Dataset(data, coords=coords)
+    def dataset(self, times) -> xr.Dataset:
+        """All the runs in run order over ``times``: the stored chunks' trajectories lazily
+        (Dask arrays), the others in memory."""
+        return assemble(self.parts, times)
