@@ -271,7 +271,7 @@ def _check_sweep_size(model, s, n_runs, kept: Keep, stored):
     flight would not fit in memory, before anything runs."""
     nt = output_steps(s.t_end, s.dt, s.get("t0") if isinstance(s, Settings) else 0.0) + 1
     held = 0 if stored else 2 * n_runs
-    nbytes = 8 * kept.times(np.empty(nt)).size * held * len(s.outputs) \
+    nbytes = 8 * kept.n_times(nt) * held * len(s.outputs) \
         + result_bytes(model, nt * min(n_runs, 16), s.variables == "all")
     check_result_size(f"{model.name}: a sweep of {n_runs} runs of {nt:.4g} output points "
                       f"(t_end = {s.t_end:g} s, dt = {s.dt:g} s)", nbytes)

@@ -84,6 +84,10 @@ class Keep:
         """The kept output times of ``grid``."""
         return grid[:0] if self.what == "metrics" else grid[::self.every]
 
+    def n_times(self, nt: int) -> int:
+        """How many of ``nt`` output points are kept (without building the grid)."""
+        return 0 if self.what == "metrics" else -(-nt // self.every)
+
     def apply(self, r: RunResult, names, nt) -> RunResult:
         """``r`` with what is kept of its outputs (over ``nt`` points); a result already
         reduced (its outputs not over ``nt`` points) is returned as it is."""
