@@ -102,23 +102,17 @@ def test_a_failed_run_is_recorded_and_the_others_go_on(executor):
         np.testing.assert_allclose(ds["x"].isel(run=k), 1 / (1 - ks[k] * t), rtol=1e-6)
 
 
-def test_resume_after_interruption_computes_only_the_missing_runs(rig, tmp_path, monkeypatch):
+def test_resume_after_interruption_computes_only_the_missing_runs(rig, tmp_path, chunk_counter):
     kw = dict(grid={"orifice.A": np.linspace(5e-6, 2e-5, 8)}, t_end=0.3, dt=1e-3, chunk=2,
               out=tmp_path, progress=False)
     fresh = sweep(rig, **dict(kw, out=None))
-    real, computed = hx.run_chunk, []
-
-    def counting(model, s, rows, threads=1, stop_after=None):
-        if stop_after is not None and len(computed) >= stop_after:
-            raise KeyboardInterrupt
-        computed.extend(i for i, _ in rows)
-        return real(model, s, rows, threads)
-
-    monkeypatch.setattr(hx, "run_chunk", lambda *a: counting(*a, stop_after=4))
+    computed = chunk_counter.computed
+    computed.clear()                                       # count from here: not the fresh runs
+    chunk_counter.interrupt_after(4)
     with pytest.raises(KeyboardInterrupt):
         sweep(rig, **kw)
     assert computed == [0, 1, 2, 3] and len(list((tmp_path / "chunks").glob("*.nc"))) == 2
-    monkeypatch.setattr(hx, "run_chunk", counting)
+    chunk_counter.resume()
     ds = sweep(rig, **kw)
     assert computed == list(range(8))                      # 4..7 only on resuming
     for name in ("x", "v", "p", "orifice.A"):

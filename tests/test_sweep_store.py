@@ -9,7 +9,6 @@ import pytest
 
 import hydroflex
 import hydroflex.sweep.api as sa
-import hydroflex.sweep.executors as hx
 from hydroflex import ModelError, compile_model
 from hydroflex.sweep import open_sweep, sweep
 
@@ -137,20 +136,13 @@ def test_keep_all_keeps_every_variable(rig, full):
         sweep(rig, keep_every=0, **KW)
 
 
-def test_resume_reads_the_store(rig, full, tmp_path, monkeypatch):
-    real, computed = hx.run_chunk, []
-
-    def counting(model, s, rows, threads=1, stop_after=None):
-        if stop_after is not None and len(computed) >= stop_after:
-            raise KeyboardInterrupt
-        computed.extend(i for i, _ in rows)
-        return real(model, s, rows, threads)
-
+def test_resume_reads_the_store(rig, full, tmp_path, chunk_counter):
+    computed = chunk_counter.computed
     kw = dict(KW, keep_every=5, out=tmp_path)
-    monkeypatch.setattr(hx, "run_chunk", lambda *a: counting(*a, stop_after=2))
+    chunk_counter.interrupt_after(2)
     with pytest.raises(KeyboardInterrupt):
         sweep(rig, **kw)
-    monkeypatch.setattr(hx, "run_chunk", counting)
+    chunk_counter.resume()
     ds = sweep(rig, **kw)
     assert computed == list(range(6)) and ds.attrs["runs_loaded"] == 2
     np.testing.assert_array_equal(ds["x"].values, full["x"].values[:, ::5])
