@@ -33,17 +33,18 @@ def _best(fn, repeat):
 def _cpu_overhead(single, whole, n, repeat):
     """The serial sweep's CPU cost over its runs, in the calling process's CPU time
     (time.process_time, which other processes on a shared machine inflate far less than wall
-    time): (one run alone [s], the sweep's overhead per run [s], its fixed cost per sweep
-    [s]). ``single()`` runs one run, ``whole(k)`` a sweep of k runs; a sweep of 1 and of ``n``
-    runs give the per-run cost as the slope, (T_n - T_1) / (n - 1), and the fixed cost
-    (setup, fingerprint, assembly) as what is left of T_1; they alternate with the single runs
-    ``repeat`` times, the shortest of each counts."""
+    time): (a run alone [s], the sweep's overhead per run [s], its fixed cost per sweep [s]).
+    ``single(k)`` runs run k of the sweep alone, ``whole(k)`` a sweep of its first k runs; a
+    sweep of 1 and of ``n`` runs give the per-run cost as the slope, (T_n - T_1) / (n - 1),
+    against the same runs 1..n-1 alone (their cost depends on the swept value), and the fixed
+    cost (setup, fingerprint, assembly) as what is left of T_1; they alternate ``repeat``
+    times, the shortest of each counts."""
     alone, one, many = [], [], []
     for _ in range(repeat):
         t = time.process_time()
-        single()
-        single()
-        alone.append((time.process_time() - t) / 2)
+        for k in range(1, n):
+            single(k)
+        alone.append((time.process_time() - t) / (n - 1))
         t = time.process_time()
         whole(1)
         one.append(time.process_time() - t)
@@ -105,7 +106,7 @@ def benchmark_sweep(n_runs=64, t_end=10.0, dt=1e-3, workers=2, model="rig",
         lambda ex: sweep(m, chunk=1, **_on(ex), **dict(kw, grid={path: grid[path][:4 * workers]})),
         workers, repeat)
     cpu_run, cpu_over, cpu_fixed = _cpu_overhead(
-        lambda: simulate(m, t_end, dt, variables="outputs", params={path: grid[path][0]}),
+        lambda k: simulate(m, t_end, dt, variables="outputs", params={path: grid[path][k]}),
         lambda k: sweep(m, **dict(kw, grid={path: grid[path][:k]})), n_runs, max(repeat, 3))
     ref = results["serial"]
     outs = json.loads(ref.attrs["outputs"])
@@ -143,7 +144,7 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
         lambda ex: sweep(model, scenario, workers=workers, **_on(ex), **kw),
         lambda ex: sweep(model, scenario, chunk=1, **_on(ex), **warm), workers, repeat)
     cpu_run, cpu_over, cpu_fixed = _cpu_overhead(
-        lambda: cl.run(model, {path: grid[path][0]}),
+        lambda k: cl.run(model, {path: grid[path][k]}),
         lambda k: sweep(model, scenario, **dict(kw, grid={path: grid[path][:k]})), n_runs,
         max(repeat, 2))
     ref = results["serial"]
