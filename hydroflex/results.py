@@ -149,24 +149,6 @@ def _vector_function(model, computed):
                                                          if computed else ca.DM(0, 1)]))
 
 
-def _value_plan(model, everything=True):
-    """How to get each variable's and output's trajectory: copy a state/algebraic/input/
-    parameter row, a constant, or evaluate one of the remaining expressions (vectorised).
-    With ``everything=False`` only the outputs."""
-    key = ("value_plan", everything)
-    if key in model.cache:
-        return model.cache[key]
-    exprs = ca.vertcat(model.var_exprs, model.out_exprs) if everything else model.out_exprs
-    plan, computed = [], []
-    for k, src in enumerate(_sources(model, exprs)):
-        if src is None:
-            src = ("f", len(computed))
-            computed.append(exprs[k])
-        plan.append(src)
-    model.cache[key] = (plan, _vector_function(model, computed))
-    return model.cache[key]
-
-
 def _arguments(f, grid, X, Z, U, p):
     nt = grid.size
     P = p[:, None] if f.supported else np.repeat(p[:, None], nt, axis=1)
@@ -179,7 +161,7 @@ def result_values(model, grid, X, Z, U, p, everything=True, columns=None):
     evaluator like :class:`~hydroflex.vectorized.VectorFunction` (the native engine's compiled
     one, :class:`hydroflex.native.ColumnFunction`), or None (numpy)."""
     nt = grid.size
-    plan, f = _value_plan(model, everything)
+    plan, f, _ = _value_plan(model, everything)
     if columns is not None:
         f = columns(f.f) or f
     C, = f(*_arguments(f, grid, X, Z, U, p))
@@ -224,20 +206,23 @@ class _DeferredRow(BackendArray):
         return self.block.get()[self.k][key]
 
 
-def _dataset_plan(model, everything):
-    """result_dataset's plan: as :func:`_value_plan`, with the evaluated variables split into
-    those needed at once (the outputs, and the variables whose bounds the run checks: "f") and
-    the rest (deferred until read: "d")."""
-    key = ("dataset_plan", everything)
+def _value_plan(model, everything=True, defer=False):
+    """How to get each variable's and output's trajectory: copy a state/algebraic/input/
+    parameter row, a constant, or evaluate one of the remaining expressions (vectorised):
+    (plan, the function of the rows evaluated at once ("f"), the function of the deferred
+    ones ("d") or None). With ``everything=False`` only the outputs; with ``defer`` the
+    variables that are neither outputs nor bounded (none of the run's checks needs them) are
+    deferred until read (:func:`result_dataset`)."""
+    key = ("value_plan", everything, defer)
     if key in model.cache:
         return model.cache[key]
     nv = len(model.variables) if everything else 0
     exprs = ca.vertcat(model.var_exprs, model.out_exprs) if everything else model.out_exprs
-    lo, hi = variable_bounds(model)
+    lo, hi = variable_bounds(model) if defer else (None, None)
     plan, now, later = [], [], []
     for k, src in enumerate(_sources(model, exprs)):
         if src is None:
-            if k >= nv or lo[k] > -np.inf or hi[k] < np.inf:
+            if not defer or k >= nv or lo[k] > -np.inf or hi[k] < np.inf:
                 src = ("f", len(now))
                 now.append(exprs[k])
             else:
@@ -279,7 +264,7 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None,
     {name: xarray.Variable on "time"}, built in (e.g. a controller's signals: one Dataset
     instead of a merge)."""
     nt = grid.size
-    plan, f_now, f_later = _dataset_plan(model, everything)
+    plan, f_now, f_later = _value_plan(model, everything, defer=True)
     if columns is not None:
         f_now = columns(f_now.f) or f_now
     C, = f_now(*_arguments(f_now, grid, X, Z, U, p))
