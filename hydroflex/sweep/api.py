@@ -158,7 +158,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
                                lambda p: check_closed_loop_path(plant, ctrl, p))
         check_damping_off(ctrl, s.machine, damping, paths)
         _check_fixed_and_swept(paths, s.params)
-        kept = _keep(keep, keep_every, metrics, summaries=False)
+        kept = _keep(keep, keep_every, summaries=False)
         _check_sweep_size(plant, s, len(values), kept, out is not None)
         clash = set(paths) & (set(s.outputs) | set(METRIC_SI) |
                               {"status", "error", "warning", "run", "time"})
@@ -199,7 +199,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     meta, mode = output_meta(model, outputs)
     check_param_map(pick(params, "params"))
     metrics = pick(metrics, "metrics")
-    kept = _keep(keep, keep_every, metrics, summaries=metrics is None)
+    kept = _keep(keep, keep_every, summaries=metrics is None)
     s = Settings(float(pick(t_end, "t_end", de.get("t_end", 10.0))),
                  float(pick(dt, "dt", de.get("dt", 1e-3))), outputs, mode,
                  dict(pick(params, "params", {})), pick(inputs, "inputs"), simulate_options,
@@ -239,7 +239,7 @@ def _check_keep(keep, keep_every, outputs):
                          "(--output) or keep the outputs (keep='outputs')")
 
 
-def _keep(keep, keep_every, metrics, summaries) -> Keep:
+def _keep(keep, keep_every, summaries) -> Keep:
     """What the sweep keeps (the summaries: a plant sweep's metrics without any of its own)."""
     return Keep(keep, int(keep_every), summaries=summaries and keep == "metrics")
 
@@ -292,18 +292,17 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     grid = s.grid
     nt, times = grid.size, kept.times(grid)
     names = () if kept.what == "metrics" else s.outputs
+    attrs = dict(attrs, swept=json.dumps(paths), outputs=json.dumps(list(names)),
+                 parameters=json.dumps(dict(s.params), default=str), runs=len(rows),
+                 keep=kept.what, keep_every=kept.every)
     store = None
     if out is not None:
         check_output(out, "out", directory=True)
         store = Store(out, fingerprint, {"model": model.name, "parameters": paths,
-                                          "runs": len(rows)},
-                      dict(attrs, swept=json.dumps(paths), outputs=json.dumps(list(names)),
-                           parameters=json.dumps(dict(s.params), default=str), keep=kept.what,
-                           keep_every=kept.every))
+                                          "runs": len(rows)}, attrs)
     results = Results(len(rows), store)
     for part in store.load(paths, values, times, names) if store else []:
-        results.parts.append(part)
-        results.done[part.runs] = True
+        results.add_chunk(part)
     loaded = int(results.done.sum())
     todo = [(int(i), rows[i]) for i in np.flatnonzero(~results.done)]
     workers = worker_count(kind, workers, len(todo))
@@ -331,10 +330,7 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
         if todo:
             execute(model, s, todo, executor, workers, scheduler, chunk, on_done, bar_)
     ds = results.dataset(times)
-    ds.attrs.update(attrs, swept=json.dumps(paths), outputs=json.dumps(list(names)),
-                    parameters=json.dumps(dict(s.params)), runs=len(rows),
-                    runs_loaded=loaded, runs_computed=computed, keep=kept.what,
-                    keep_every=kept.every)
+    ds.attrs.update(attrs, runs_loaded=loaded, runs_computed=computed)
     return ds
 
 

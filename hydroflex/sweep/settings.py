@@ -72,13 +72,11 @@ class Keep:
     ``every``-th output point from t0: ``time[::every]``) or "metrics" (no trajectories, the
     scalars per run only); ``summaries``: with "metrics", each output's final value, minimum
     and maximum as metrics ``<output>_final``, ``_min``, ``_max`` (a plant sweep without
-    metrics of its own); ``drop``: drop the trajectories of "metrics" here (False when the
-    user's metrics still need them)."""
+    metrics of its own)."""
 
     what: str = "outputs"
     every: int = 1
     summaries: bool = False
-    drop: bool = True
 
     def times(self, grid):
         """The kept output times of ``grid``."""

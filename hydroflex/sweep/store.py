@@ -156,14 +156,16 @@ class Store:
             return f"it lacks {missing[0]!r}"
         return None
 
-    def files(self) -> list[Path]:
-        return sorted(self.chunks.glob(CHUNK_GLOB))
+    @staticmethod
+    def chunk_files(out) -> list[Path]:
+        """The chunk files of the store ``out``, in run order."""
+        return sorted((Path(out) / "chunks").glob(CHUNK_GLOB))
 
     def load(self, paths, values, times, names) -> list[Chunk]:
         """The chunks of this sweep already in the store (ModelError for another sweep's):
         their scalars read, their trajectories left on disk (:func:`read_chunk`)."""
         parts = []
-        for f in self.files():
+        for f in self.chunk_files(self.dir):
             try:
                 part, there = read_chunk(f)
             except Exception as err:            # truncated, garbage: not a chunk at all
@@ -183,7 +185,7 @@ class Store:
 
     def save(self, ds: xr.Dataset) -> Chunk:
         """One chunk, compressed, to a temporary file renamed into place (complete or
-        absent); returns it as the store holds it (:func:`on_disk`)."""
+        absent); returns it as the store holds it (:class:`Chunk`, read from the file)."""
         runs = ds.run.values
         path = self.chunks / f"runs-{runs.min():07d}-{runs.max():07d}.nc"
         ds.attrs["sweep_fingerprint"] = self.fingerprint
@@ -196,7 +198,7 @@ class Store:
             # blosc refuses a buffer it cannot shrink (an HDF error): zlib stores it anyway
             with atomic_write(path) as tmp:
                 ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds, ZLIB))
-        return on_disk(ds, path)
+        return Chunk.of(ds, path)
 
 
 # netCDF-C and HDF5 are not thread-safe: Dask's threads read chunk files one at a time
@@ -240,11 +242,6 @@ class Chunk:
         coords = {c: np.array(ds[c].values) for c in ds.coords
                   if c not in ("run", "time") and ds[c].dims == ("run",)}
         return cls(np.asarray(ds["run"].values, int), data, coords)
-
-
-def on_disk(ds: xr.Dataset, path) -> Chunk:
-    """The chunk ``ds`` written to ``path``, as the result holds it (:class:`Chunk`)."""
-    return Chunk.of(ds, path)
 
 
 def read_chunk(path) -> tuple[xr.Dataset, np.ndarray]:
@@ -317,7 +314,7 @@ def open_sweep(out) -> xr.Dataset:
     ``open_sweep(out).to_netcdf("sweep.nc")`` (written block by block)."""
     out = Path(out)
     parts, times = [], None
-    for f in sorted((out / "chunks").glob(CHUNK_GLOB)):
+    for f in Store.chunk_files(out):
         part, there = read_chunk(f)
         parts.append(Chunk.of(part))
         times = there if times is None else times
@@ -383,7 +380,11 @@ class Results:
 
     def add(self, ds: xr.Dataset, persist=True):
         """A finished chunk: written to the store (``persist`` and a store) or kept here."""
-        chunk = self.store.save(ds) if self.store is not None and persist else Chunk.of(ds)
+        self.add_chunk(self.store.save(ds) if self.store is not None and persist
+                       else Chunk.of(ds))
+
+    def add_chunk(self, chunk: Chunk):
+        """A chunk as the result holds it (one just saved, or one already in the store)."""
         self.parts.append(chunk)
         self.done[chunk.runs] = True
 
