@@ -316,7 +316,8 @@ def join_negative_numbers(argv):
 
 
 LINEAR_BLOCKS_HELP = ("large linear blocks (multibody accelerations and forces): solved in the "
-                      "generated code (eliminate, default) or left to the solver (solver)")
+                      "generated code (eliminate), left to the solver (solver), or either by "
+                      "an estimate of their cost per block (auto, default)")
 
 
 def _one_line_warning(message, category, filename, lineno, line=None):
@@ -343,7 +344,7 @@ def build_parser(command=None):
     sub.add_parser("models", help="list the shipped models").set_defaults(func=cmd_models)
     d = sub.add_parser("describe", help="compile a model and print its structure")
     d.add_argument("model")
-    d.add_argument("--linear-blocks", default="eliminate", choices=["eliminate", "solver"],
+    d.add_argument("--linear-blocks", default="auto", choices=["auto", "eliminate", "solver"],
                    help=LINEAR_BLOCKS_HELP)
     d.set_defaults(func=cmd_describe)
     s = sub.add_parser("simulate", help="simulate a shipped model and write CSV or netCDF")
@@ -366,7 +367,7 @@ def build_parser(command=None):
     s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
                                                             "default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
-    s.add_argument("--linear-blocks", default="eliminate", choices=["eliminate", "solver"],
+    s.add_argument("--linear-blocks", default="auto", choices=["auto", "eliminate", "solver"],
                    help=LINEAR_BLOCKS_HELP)
     s.set_defaults(func=cmd_simulate)
     w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")

@@ -15,7 +15,8 @@ Stages (each logged in ``CompiledModel.log``):
                 explicitly; a large linear block (a multibody chain's accelerations and
                 constraint forces) is solved by a sparse LU in the generated code
                 (``linear_blocks="eliminate"``, :mod:`hydroflex.eliminate`) or left to IDAS
-                (``"solver"``); nonlinear blocks are torn, their residuals stay implicit
+                (``"solver"``), or either by an estimate of their cost (``"auto"``,
+                the default); nonlinear blocks are torn, their residuals stay implicit
 
 The result, :class:`CompiledModel`, is ``der(x) = ode(t,x,z,u,p)``, ``0 = alg(t,x,z,u,p)``
 with every original variable available as an expression of ``(t, x, z, u, p)``.
@@ -34,7 +35,7 @@ import numpy as np
 
 from . import graph
 from .core import Component, ModelError, PortInstance, VarInstance, derivative_name, time
-from .eliminate import PIVOT_WARN_RATIO, EliminationError, sparse_lu_solve
+from .eliminate import PIVOT_WARN_RATIO, BlockEstimate, EliminationError, sparse_lu_solve
 from .progress import stage
 from .units import derivative_unit, format_value, is_angle
 
@@ -421,26 +422,32 @@ def start_fingerprint(system: Component) -> tuple:
                                      for vi in system.declared() if vi.kind != "parameter"))
 
 
-LINEAR_BLOCK_MODES = ("eliminate", "solver")
+LINEAR_BLOCK_MODES = ("auto", "eliminate", "solver")
 
 
 def check_linear_blocks(linear_blocks: str) -> str:
     """``linear_blocks`` if it is one of :data:`LINEAR_BLOCK_MODES` (ModelError otherwise)."""
-    if linear_blocks not in LINEAR_BLOCK_MODES:
-        raise ModelError(f"linear_blocks must be one of {LINEAR_BLOCK_MODES}, not "
-                         f"{linear_blocks!r}")
+    if not isinstance(linear_blocks, str) or linear_blocks not in LINEAR_BLOCK_MODES:
+        raise ModelError(f"linear_blocks must be one of {', '.join(map(repr, LINEAR_BLOCK_MODES))}"
+                         f", not {linear_blocks!r}")
     return linear_blocks
 
 
 def compile_model(system: Component, *, alias: bool = True, max_linear_block: int = 8,
-                  linear_blocks: str = "eliminate") -> CompiledModel:
+                  linear_blocks: str = "auto") -> CompiledModel:
     """Compile ``system``; cached on it and always current.
 
     ``linear_blocks``: what becomes of a linear block larger than ``max_linear_block`` (the
     multibody accelerations and constraint forces): ``"eliminate"`` solves it in the generated
     code by a sparse LU whose pivots are chosen at the start values
     (:func:`hydroflex.eliminate.sparse_lu_solve`), so the solver never sees it; ``"solver"``
-    leaves its unknowns to IDAS as algebraic variables.
+    leaves its unknowns to IDAS as algebraic variables; ``"auto"`` (default) decides per
+    block by :class:`hydroflex.eliminate.BlockEstimate`: eliminated while
+    ``min(derivative rows, unknowns read) x LU operations / block size`` is at most
+    :data:`hydroflex.eliminate.AUTO_WORK_PER_UNKNOWN` (200: the loaders' mechanism block, 111,
+    and GBE chains up to 26 elements, 197, are eliminated; longer chains, 40 elements: 337,
+    stay with the solver, where they run 2x faster).  ``model.stats["linear_block_choices"]``
+    and :meth:`CompiledModel.summary` give each block's figures and the choice.
 
     The cache is keyed by the System's structure and start values (:func:`start_fingerprint`):
     after ``add``/``connect``/``set_start(...)`` the next call compiles again.  A parameter
@@ -465,10 +472,11 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
 
 
 class _Compiler:
-    def __init__(self, system, alias, max_linear_block, linear_blocks="eliminate"):
+    def __init__(self, system, alias, max_linear_block, linear_blocks="auto"):
         self.system, self.use_alias, self.max_block = system, alias, max_linear_block
         self.linear_blocks = linear_blocks
         self.elimination_stats = []
+        self.block_choices: list[dict] = []     # linear_blocks="auto": each block's figures
         # (block, pivot variable, its ratio at the start values) and the ratio's expression
         self.pivot_names: list[tuple[str, str, float]] = []
         self.pivot_exprs: list[ca.SX] = []
@@ -500,7 +508,18 @@ class _Compiler:
         model = self.blt_and_tear()
         model.stats["equations"] = n_eq0
         model.stats["linear_blocks"] = self.block_report
+        model.stats["linear_blocks_resolved"] = self.resolved
+        if self.linear_blocks == "auto":
+            model.stats["linear_block_choices"] = self.block_choices
         return model
+
+    def resolved_linear_blocks(self) -> str:
+        """What ``linear_blocks`` came to: "eliminate" or "solver" (every block chosen alike
+        by "auto"; the mode itself otherwise), "mixed", or "none" (no block was weighed)."""
+        if self.linear_blocks != "auto":
+            return self.linear_blocks
+        chosen = {c["choice"] for c in self.block_choices}
+        return chosen.pop() if len(chosen) == 1 else ("mixed" if chosen else "none")
 
     # -- 2. alias elimination
     def eliminate_aliases(self):
@@ -847,7 +866,8 @@ class _Compiler:
     def eliminate_block(self, J, res, v, bcols, eliminated):
         """The solution of the large linear block ``res(v) = J v + r0 = 0`` as expressions
         (sparse LU, :func:`~hydroflex.eliminate.sparse_lu_solve`), or None where it is singular
-        at the start values (then the solver keeps it)."""
+        at the start values or ``linear_blocks="auto"`` leaves it to the solver (then the
+        solver keeps it)."""
         r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
         Jn = np.array(self.start_value(J), dtype=float)
         unknown = {fv.sym.name() for fv in self.V} | {fv.sym.name() for fv in self.flat.inputs}
@@ -862,12 +882,51 @@ class _Compiler:
         except EliminationError as err:
             eliminated.append(f"kept for the solver (block with {first}): {err}")
             return None
-        eliminated.append(f"eliminated (block with {first}): {st.describe()}")
+        how = ""
+        if self.linear_blocks == "auto":
+            est = self.block_estimate(res, v, bcols, st.operations)
+            self.block_choices.append({"block": first,
+                                       "unknowns": [self.V[j].path for j in bcols],
+                                       "n": est.n, "reads": est.reads,
+                                       "rows": est.rows, "operations": est.operations,
+                                       "work_per_unknown": est.work_per_unknown,
+                                       "choice": est.choice})
+            if est.choice == "solver":
+                eliminated.append(f"kept for the solver (block with {first}): "
+                                  f"{est.describe()}")
+                return None
+            how = f"; {est.describe()}"
+        eliminated.append(f"eliminated (block with {first}): {st.describe()}{how}")
         self.elimination_stats.append(st)
         for j, ratio, ratio0 in st.pivot_ratios:
             self.pivot_names.append((first, self.V[bcols[j]].path, ratio0))
             self.pivot_exprs.append(ratio)
         return sol
+
+    def block_estimate(self, res, v, bcols, operations) -> BlockEstimate:
+        """The figures of :class:`~hydroflex.eliminate.BlockEstimate` for the block ``res(v)``:
+        ``reads`` from its equations with the blocks before it substituted (they read states
+        and the algebraics left implicit before it); ``rows``: the state derivatives among
+        the variables that depend on the block, itself included (the BLT successors reached
+        from its variables through the equations that read them)."""
+        own = {s.name() for s in ca.symvar(v)}
+        unknowns = {fv.sym.name() for fv in self.V}
+        reads = {s.name() for s in ca.symvar(res)} & unknowns - own
+        if getattr(self, "_readers", None) is None:
+            readers: dict[int, list[int]] = {}
+            for j in self.unknowns:
+                for k in self.inc[self.eq_of[j]]:
+                    readers.setdefault(k, []).append(j)     # j's equation reads k
+            self._readers = readers
+        reached, stack = set(bcols), list(bcols)
+        while stack:
+            for j in self._readers.get(stack.pop(), ()):
+                if j not in reached:
+                    reached.add(j)
+                    stack.append(j)
+        derivatives = {self.A[j] for j in self.states}
+        return BlockEstimate(n=len(bcols), reads=len(reads), rows=len(reached & derivatives),
+                             operations=operations)
 
     @staticmethod
     def tear(res, syms):
@@ -937,7 +996,7 @@ class _Compiler:
                     defs[self.V[j].sym.name()] = sol[k]
                 n_explicit += len(brows)
                 n_linear_blocks += len(brows) > 1
-            elif linear and self.linear_blocks == "eliminate" and \
+            elif linear and self.linear_blocks != "solver" and \
                     (sol := self.eliminate_block(J, res, v, bcols, eliminated)) is not None:
                 for k, j in enumerate(bcols):
                     defs[self.V[j].sym.name()] = sol[k]
@@ -995,7 +1054,10 @@ class _Compiler:
                         f"{n_explicit} variables solved explicitly ({n_linear_blocks} linear "
                         f"systems), {len(z_syms)} left implicit")
         big = [n for n in sizes if n > self.max_block]
-        self.block_report = (f"linear blocks ({self.linear_blocks}): blocks larger than "
+        self.resolved = self.resolved_linear_blocks()
+        mode = self.linear_blocks if self.linear_blocks != "auto" else \
+            f"auto -> {self.resolved}" if self.resolved != "none" else "auto: none to weigh"
+        self.block_report = (f"linear blocks ({mode}): blocks larger than "
                              f"{self.max_block} before: {sorted(big, reverse=True)}; after: "
                              f"the solver sees {len(z_syms)} algebraic unknowns"
                              + "".join(f"\n    {e}" for e in eliminated))

@@ -28,6 +28,28 @@ ratio below :data:`PIVOT_WARN_RATIO` raises a :class:`PivotWarning` naming the b
 pivot variable (and is added to a solver failure's message).  The solver path
 (``linear_blocks="solver"``) has no such limit; the tests compare the two on every shipped
 model.
+
+``linear_blocks="auto"`` (the default) decides per block, from figures known once its LU is
+built (:class:`BlockEstimate`): eliminating the block makes the ODE rows that depend on it
+(``rows``: the state derivatives among the variables it reaches in the BLT order) depend on
+every unknown it reads (``reads``: an irreducible block's structural inverse is full), so
+the Jacobian costs about ``min(rows, reads)`` AD sweeps through the LU's ``operations`` at
+each Jacobian update; leaving it to the solver costs the integrator's vector work and
+triangular solves on ``n`` more unknowns at every step.  Per step that is about
+``0.12 * min(rows, reads) * operations`` (Jacobian updates per step, measured: 0.11-0.14)
+against ``~24 * n``, so the block is eliminated while
+``min(rows, reads) * operations / n <= AUTO_WORK_PER_UNKNOWN`` (200).  Calibrated on CPU
+time, both paths side by side (docs/bench.md): the GBE cantilever's block gives
+67 / 111 / 150 / 189 / 249 / 337 at n = 10 / 15 / 20 / 25 / 30 / 40 elements, with
+eliminate / solver CPU time 0.7-0.8, 1.0, 0.8-1.1, 1.0, 1.2-1.5, 2.2-2.7 (even near the
+crossover: chains up to 26 elements, 197, are eliminated, from 27, 205, on left to the
+solver); the
+loaders' mechanism block gives 111 and their Z-bar block 27 (their closed loop is 1.4-2x
+faster eliminated); the double pendulum and the two-link arm 8 and 10.  What it is not:
+the Jacobian's nonzeros or the LU fill alone: the eliminated path has fewer of both on every
+model measured, the 40-element chain included (3279 and 5659 against 5702 and 15 942); what
+the dense rows cost is their evaluation (the chain's eliminated Jacobian takes 331 668 SX
+instructions against 24 401), not their count.
 """
 from __future__ import annotations
 
@@ -38,8 +60,13 @@ import json
 
 import numpy as np
 
-__all__ = ["EliminationError", "EliminationStats", "PIVOT_WARN_RATIO", "PivotWarning",
-           "sparse_lu_solve"]
+__all__ = ["AUTO_WORK_PER_UNKNOWN", "BlockEstimate", "EliminationError", "EliminationStats",
+           "PIVOT_WARN_RATIO", "PivotWarning", "sparse_lu_solve"]
+
+AUTO_WORK_PER_UNKNOWN = 200.0
+"""``linear_blocks="auto"`` eliminates a block while its :attr:`BlockEstimate.work_per_unknown`
+(Jacobian sweeps x LU operations per unknown it removes) is at most this; above it the solver
+keeps the block (see the module docstring for the measurements behind it)."""
 
 PIVOT_WARN_RATIO = 1e-6
 """A run warns (:class:`PivotWarning`) where a fixed pivot falls below this fraction of the
@@ -79,6 +106,48 @@ class EliminationStats:
                 f"{self.operations} multiply-adds, "
                 f"{self.fill_pivots} of {self.n} pivots with fill, "
                 f"smallest pivot ratio {self.min_pivot_ratio:.2g}")
+
+
+@dataclass
+class BlockEstimate:
+    """The figures ``linear_blocks="auto"`` weighs for one large linear block.
+
+    ``n``: its unknowns (what the solver carries if it keeps the block); ``reads``: the
+    distinct unknowns outside it that its equations read (states and earlier algebraics, the
+    columns its eliminated solution depends on); ``rows``: the state derivatives that depend
+    on it (the ODE rows the elimination makes dense over ``reads``); ``operations``:
+    the multiply-adds of its sparse LU (:attr:`EliminationStats.operations`)."""
+    n: int
+    reads: int
+    rows: int
+    operations: int
+
+    @property
+    def sweeps(self) -> int:
+        """AD sweeps the eliminated Jacobian needs (forward per column or reverse per row)."""
+        return max(1, min(self.rows, self.reads))
+
+    @property
+    def dense_entries(self) -> int:
+        """Jacobian nonzeros the elimination makes (``rows x reads``; for the record)."""
+        return self.rows * self.reads
+
+    @property
+    def work_per_unknown(self) -> float:
+        """Estimated Jacobian work of eliminating, per unknown the solver is spared."""
+        return self.sweeps * self.operations / self.n
+
+    @property
+    def choice(self) -> str:
+        """"eliminate" or "solver", by :data:`AUTO_WORK_PER_UNKNOWN`."""
+        return "eliminate" if self.work_per_unknown <= AUTO_WORK_PER_UNKNOWN else "solver"
+
+    def describe(self) -> str:
+        rel = "<=" if self.choice == "eliminate" else ">"
+        return (f"auto chose {self.choice}: min({self.rows} derivative rows, {self.reads} "
+                f"unknowns read) x {self.operations} LU operations / {self.n} unknowns = "
+                f"{self.work_per_unknown:.0f} {rel} {AUTO_WORK_PER_UNKNOWN:g} "
+                f"(dense Jacobian entries if eliminated {self.dense_entries})")
 
 
 def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.1,

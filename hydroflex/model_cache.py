@@ -79,8 +79,9 @@ def source_hash() -> str:
     return _SOURCE_HASH[0]
 
 
-def cache_path(name: str, linear_blocks: str = "eliminate") -> Path:
-    """The disk cache entry of the shipped model ``name`` compiled with ``linear_blocks``."""
+def cache_path(name: str, linear_blocks: str = "auto") -> Path:
+    """The disk cache entry of the shipped model ``name`` compiled with ``linear_blocks`` (an
+    "auto" entry is its own: what auto resolves to is decided by the sources the key hashes)."""
     return cache_dir() / "models" / f"{name}-{linear_blocks}-{source_hash()[:24]}.pkl"
 
 
@@ -187,7 +188,7 @@ def prune(keep: int | None = None, max_age_days: float = MAX_AGE_DAYS,
     return removed
 
 
-def compiled_model(name: str, linear_blocks: str = "eliminate") -> CompiledModel:
+def compiled_model(name: str, linear_blocks: str = "auto") -> CompiledModel:
     """The compiled shipped model ``name`` (``linear_blocks`` as in
     :func:`~hydroflex.compile.compile_model`): from this process, from the disk cache, or
     compiled now (and stored in both).  ``model.stats["origin"]`` says which."""
@@ -212,11 +213,12 @@ def compiled_model(name: str, linear_blocks: str = "eliminate") -> CompiledModel
     return model
 
 
-def as_compiled_model(model, who: str, linear_blocks: str = "eliminate") -> CompiledModel:
+def as_compiled_model(model, who: str, linear_blocks: str = "auto") -> CompiledModel:
     """The compiled model of a shipped model name (:func:`compiled_model`: compiled once), a
     System (compiled now, ``linear_blocks`` as in :func:`~hydroflex.compile.compile_model`) or
     a CompiledModel (as it is); ModelError naming ``who`` (the function that needs it) for
     anything else."""
+    check_linear_blocks(linear_blocks)         # also where a CompiledModel makes it moot
     if isinstance(model, str):
         model = compiled_model(model, linear_blocks)
     if isinstance(model, Component):

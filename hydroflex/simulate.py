@@ -38,11 +38,11 @@ from .results import BoundsWarning, variable_bounds  # noqa: F401,E402
 def simulate(model, t_end: float | None = None, dt: float | None = None, *, solver="auto",
              rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init=None,
              fix=None, free=(), t0=0.0, options=None, variables="all",
-             linear_blocks="eliminate") -> xr.Dataset:
+             linear_blocks="auto") -> xr.Dataset:
     """Simulate ``model`` (a System, CompiledModel or shipped model name) from t0 to t_end, step dt.
 
     ``linear_blocks`` is passed to :func:`~hydroflex.compile.compile_model` when ``model`` is
-    a System or a name ("eliminate" or "solver"); a CompiledModel keeps its own.
+    a System or a name ("auto", "eliminate" or "solver"); a CompiledModel keeps its own.
 
     ``rtol``/``atol`` apply to states scaled by their nominal values; ``params`` maps dotted
     parameter paths to values; ``inputs`` maps input paths to constants, tables or callables

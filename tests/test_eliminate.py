@@ -295,9 +295,12 @@ def test_loader_prop_modes_are_the_same_on_both_paths():
 def test_model_cache_keys_on_linear_blocks():
     from hydroflex import model_cache
     assert model_cache.cache_path("rig", "solver") != model_cache.cache_path("rig", "eliminate")
+    assert model_cache.cache_path("rig", "auto") not in (model_cache.cache_path("rig", "solver"),
+                                                         model_cache.cache_path("rig", "eliminate"))
     a, b = model_cache.compiled_model("rig", "solver"), model_cache.compiled_model("rig")
-    assert a is not b and b is model_cache.compiled_model("rig", "eliminate")
-    assert a.stats["key"][-1] == "solver" and b.stats["key"][-1] == "eliminate"
+    assert a is not b and b is model_cache.compiled_model("rig", "auto")
+    assert b is not model_cache.compiled_model("rig", "eliminate")
+    assert a.stats["key"][-1] == "solver" and b.stats["key"][-1] == "auto"
     with pytest.raises(hf.ModelError, match="linear_blocks"):
         model_cache.compiled_model("rig", "dense")
 
@@ -430,3 +433,117 @@ def test_a_sweep_records_a_degraded_pivot_in_its_runs():
     assert list(ds["status"].values) == ["ok", "ok"]
     assert all("der(b1.phi,2)" in w and 'linear_blocks="solver"' in w
                for w in ds["warning"].values), list(ds["warning"].values)
+
+
+# ------------------------------------------------------------------ linear_blocks="auto"
+def _gbe(n):
+    from hydroflex.bench.suite import gbe_cantilever
+    return lambda: gbe_cantilever(n)
+
+
+def _rows_reading(expr, syms):
+    """The rows of ``expr`` whose structural Jacobian has an entry in the columns ``syms``."""
+    S = ca.jacobian_sparsity(expr, syms)
+    return sorted(set(S.get_triplet()[0]))
+
+
+def _columns_read(expr, syms):
+    S = ca.jacobian_sparsity(expr, syms)
+    return sorted(set(S.get_triplet()[1]))
+
+
+def _at_random_point(model, seed=0):
+    rng = np.random.default_rng(seed)
+    args = [0.1, rng.normal(size=model.x.numel()), rng.normal(size=model.z.numel()),
+            rng.normal(size=model.u.numel()), model.param_values()]
+    return [np.asarray(model.function(k)(*args)).ravel() for k in ("ode", "alg")]
+
+
+@pytest.mark.parametrize("build, expect", [(_pendulum_pair, "eliminate"), (_gbe(10), "eliminate"),
+                                           (_gbe(28), "solver")],
+                         ids=["double-pendulum", "gbe-10", "gbe-28"])
+def test_auto_weighs_each_block_by_what_its_sparsity_says(build, expect):
+    """One large linear block each: auto's figures for it, computed again here from the
+    solver and eliminate paths' sparsity patterns: ``n`` the algebraics elimination removes,
+    ``reads`` the states the block's equations read (solver path), ``rows`` the ODE rows that
+    read the block (solver path), and on the eliminated path exactly those rows depend on
+    exactly those states (the dense rows: a full structural inverse); ``operations`` as the
+    eliminate path reports its LU.  The choice is the rule's on them, and the auto model is
+    the chosen path's (the same unknowns, the same functions and a short run to the bit)."""
+    import re
+
+    from hydroflex.eliminate import AUTO_WORK_PER_UNKNOWN
+    paths = {mode: hf.compile_model(build(), linear_blocks=mode)
+             for mode in ("auto", "solver", "eliminate")}
+    auto, old, new = paths["auto"], paths["solver"], paths["eliminate"]
+    [c] = auto.stats["linear_block_choices"]
+    assert [v.path for v in old.states] == [v.path for v in new.states]
+    assert new.z.numel() == 0 and c["n"] == old.z.numel()
+    assert sorted(c["unknowns"]) == sorted(v.path for v in old.algebraics)
+    reads = _columns_read(old.alg, old.x)
+    rows = _rows_reading(old.ode, old.z)
+    assert (c["reads"], c["rows"]) == (len(reads), len(rows))
+    S = ca.jacobian_sparsity(new.ode, new.x)
+    r, k = S.get_triplet()
+    for row in rows:
+        assert sorted(kk for rr, kk in zip(r, k) if rr == row) == reads
+    ops = [int(m) for m in re.findall(r"(\d+) multiply-adds", new.stats["linear_blocks"])]
+    assert [c["operations"]] == ops
+    work = min(len(rows), len(reads)) * ops[0] / c["n"]
+    assert c["work_per_unknown"] == pytest.approx(work, rel=1e-12)
+    assert c["choice"] == expect == ("eliminate" if work <= AUTO_WORK_PER_UNKNOWN else "solver")
+    assert auto.stats["linear_blocks_resolved"] == expect
+    chosen = paths[expect]
+    assert [v.path for v in auto.algebraics] == [v.path for v in chosen.algebraics]
+    for a, b in zip(_at_random_point(auto), _at_random_point(chosen)):
+        np.testing.assert_array_equal(a, b)
+    ds = {m: hf.simulate(paths[m], 0.02, 1e-3, variables="outputs") for m in ("auto", expect)}
+    assert ds["auto"].attrs["solver"] == ("cvodes" if expect == "eliminate" else "idas")
+    for k in ds[expect].data_vars:
+        np.testing.assert_array_equal(ds["auto"][k].values, ds[expect][k].values)
+    summary = auto.summary()
+    assert f"linear blocks (auto -> {expect})" in summary
+    assert ("eliminated (block" if expect == "eliminate" else "kept for the solver") in summary
+    assert f"auto chose {expect}: min({len(rows)} derivative rows, {len(reads)} unknowns " \
+           f"read) x {ops[0]} LU operations / {c['n']} unknowns" in summary
+
+
+@pytest.mark.parametrize("name", ["loader-prop",
+                                  pytest.param("loader-digital", marks=pytest.mark.slow)])
+def test_auto_keeps_the_loaders_eliminated(name, capsys):
+    """Both loader blocks (the Z-bar's and the mechanism's) are eliminated: the auto model is
+    the eliminate path's, and ``hydroflex describe`` says so with the figures."""
+    from hydroflex.cli import main
+    from hydroflex.model_cache import compiled_model
+    auto, new = compiled_model(name, "auto"), compiled_model(name, "eliminate")
+    assert auto.stats["linear_blocks_resolved"] == "eliminate"
+    choices = auto.stats["linear_block_choices"]
+    assert [c["choice"] for c in choices] == ["eliminate"] * len(choices) and len(choices) == 2
+    assert [v.path for v in auto.algebraics] == [v.path for v in new.algebraics]
+    assert [v.path for v in auto.states] == [v.path for v in new.states]
+    for a, b in zip(_at_random_point(auto), _at_random_point(new)):
+        np.testing.assert_array_equal(a, b)
+    if name == "loader-prop":       # its solver path is compiled for other tests anyway
+        old = compiled_model(name, "solver")
+        assert sorted(p for c in choices for p in c["unknowns"]) == \
+            sorted(set(v.path for v in old.algebraics) - set(v.path for v in new.algebraics))
+    assert main(["describe", name]) == 0
+    out = capsys.readouterr().out
+    assert "linear blocks (auto -> eliminate)" in out
+    for c in choices:
+        assert f"min({c['rows']} derivative rows, {c['reads']} unknowns read) x " \
+               f"{c['operations']} LU operations / {c['n']} unknowns = " \
+               f"{c['work_per_unknown']:.0f} <=" in out
+
+
+def test_bad_linear_blocks_is_a_one_line_error():
+    from hydroflex.model_cache import compiled_model
+    for call in (lambda: hf.compile_model(_pendulum_pair(), linear_blocks="Auto"),
+                 lambda: compiled_model("rig", None),
+                 lambda: hf.simulate(hf.compile_model(_pendulum_pair()), 0.1,
+                                     linear_blocks="fast")):
+        with pytest.raises(hf.ModelError) as err:
+            call()
+        msg = str(err.value)
+        assert "\n" not in msg and msg.startswith("linear_blocks must be one of 'auto', "
+                                                   "'eliminate', 'solver', not ")

@@ -308,14 +308,15 @@ def case_linear_blocks(quick=False):
     at rtol 1e-6 on both paths and 4e-6 eliminated); the loader-digital FMU (FMI 2.0) 10 s
     under fmpy, CS at a 20 ms communication step and ME; the GBE cantilever n = 40, 2 s (and
     the cost exponent from n = 10 to 40); the rig's simulate() against the hand-written CasADi
-    CVODES integrator. ``quick``: no FMUs, GBE up to n = 20, one repetition."""
+    CVODES integrator; the same rows for ``"auto"`` (with the path it resolved to; no FMU).
+    ``quick``: no FMUs, GBE up to n = 20, one repetition."""
     import hydroflex
     from hydroflex import experiments as E
     from hydroflex.fmi import crosscheck
     from hydroflex.model_cache import compiled_model
     from hydroflex.simulate import simulate
     from . import references as ref
-    modes = ("solver", "eliminate")
+    modes = ("solver", "eliminate", "auto")
     repeat = 1 if quick else 3
     out = {"case": "linear_blocks"}
     for machine in E.MACHINES:
@@ -325,6 +326,7 @@ def case_linear_blocks(quick=False):
             out[f"{machine}.{mode}.compile_s"] = time.perf_counter() - t0
             out[f"{machine}.{mode}.states"] = len(model.states)
             out[f"{machine}.{mode}.algebraics"] = len(model.algebraics)
+            out[f"{machine}.{mode}.resolved"] = model.stats["linear_blocks_resolved"]
             E.run_scenario(machine, "lift-tilt", True, linear_blocks=mode)     # warm-up, build
             runs, cpu = [], []
             for _ in range(repeat):
@@ -367,7 +369,7 @@ def case_linear_blocks(quick=False):
             float(np.max(np.abs(ds[o].values - tight[o].values)) / np.ptp(tight[o].values))
             for o in names)
     if not quick:
-        for mode in modes:
+        for mode in ("solver", "eliminate"):
             x = crosscheck(compiled_model("loader-digital", mode), fmi_versions=("2.0",),
                            cs_step=0.02, dt=0.02, t_end=10.0)["results"]["2.0"]
             out[f"loader-digital.{mode}.fmu.export_s"] = x["export_time"]
@@ -385,6 +387,7 @@ def case_linear_blocks(quick=False):
             model = hydroflex.compile_model(s, linear_blocks=mode)
             out[f"gbe.n{n}.{mode}.compile_s"] = time.perf_counter() - t0
             out[f"gbe.n{n}.{mode}.algebraics"] = len(model.algebraics)
+            out[f"gbe.n{n}.{mode}.resolved"] = model.stats["linear_blocks_resolved"]
             cost[n] = _median_time(lambda: simulate(model, 2.0, 1e-3, variables="outputs"),
                                    repeat)
             out[f"gbe.n{n}.{mode}.simulate_2s_s"] = cost[n]

@@ -178,7 +178,7 @@ def scenario(name) -> Scenario:
                          f"{sorted(SCENARIOS) + sorted(EXTRA_SCENARIOS)}") from None
 
 
-def plant(machine, linear_blocks="eliminate"):
+def plant(machine, linear_blocks="auto"):
     """The compiled plant of a loader variant (``linear_blocks`` as in
     :func:`hydroflex.compile.compile_model`): compiled once per process and kept on disk, by
     :func:`hydroflex.model_cache.compiled_model`."""
@@ -216,7 +216,7 @@ def controller(machine, damping=True, shaping=False, **gains):
 
 def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
                  controller_params=None, gains=None, dt=1e-3, variables="outputs", loop="mapaccum",
-                 engine="auto", linear_blocks="eliminate"):
+                 engine="auto", linear_blocks="auto"):
     """Run scenario ``name`` (a name of :func:`scenario`, or a :class:`Scenario`) on
     ``machine`` under its controller, damping on or off (``loop``, ``engine``: as in
     :func:`hydroflex.simulate_closed_loop`; ``linear_blocks``: how its plant is compiled,
