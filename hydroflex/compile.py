@@ -444,8 +444,8 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     leaves its unknowns to IDAS as algebraic variables; ``"auto"`` (default) decides per
     block by :class:`hydroflex.eliminate.BlockEstimate`: eliminated while
     ``min(derivative rows, unknowns read) x LU operations / block size`` is at most
-    :data:`hydroflex.eliminate.AUTO_WORK_PER_UNKNOWN` (200: the loaders' mechanism block, 111,
-    and GBE chains up to 26 elements, 197, are eliminated; longer chains, 40 elements: 337,
+    :data:`hydroflex.eliminate.AUTO_WORK_PER_UNKNOWN` (170: the loaders' mechanism block, 111,
+    and GBE chains up to 22 elements, 166, are eliminated; longer chains, 40 elements: 337,
     stay with the solver, where they run 2x faster).  ``model.stats["linear_block_choices"]``
     and :meth:`CompiledModel.summary` give each block's figures and the choice.
 

@@ -37,13 +37,14 @@ the Jacobian costs about ``min(rows, reads)`` AD sweeps through the LU's ``opera
 each Jacobian update; leaving it to the solver costs the integrator's vector work and
 triangular solves on ``n`` more unknowns at every step.  Per step that is about
 ``0.12 * min(rows, reads) * operations`` (Jacobian updates per step, measured: 0.11-0.14)
-against ``~24 * n``, so the block is eliminated while
-``min(rows, reads) * operations / n <= AUTO_WORK_PER_UNKNOWN`` (200).  Calibrated on CPU
-time, both paths side by side (docs/bench.md): the GBE cantilever's block gives
-67 / 111 / 150 / 189 / 249 / 337 at n = 10 / 15 / 20 / 25 / 30 / 40 elements, with
-eliminate / solver CPU time 0.7-0.8, 1.0, 0.8-1.1, 1.0, 1.2-1.5, 2.2-2.7 (even near the
-crossover: chains up to 26 elements, 197, are eliminated, from 27, 205, on left to the
-solver); the
+against ``~20 * n``, so the block is eliminated while
+``min(rows, reads) * operations / n <= AUTO_WORK_PER_UNKNOWN`` (170).  Calibrated on CPU
+time, the paths side by side in one process (docs/bench.md, three runs): the GBE
+cantilever's block gives 67 / 111 / 150 / 189 / 205 / 249 / 293 / 337 at n = 10 / 15 / 20 /
+25 / 27 / 30 / 35 / 40 elements, with eliminate / solver CPU time 0.7-0.8, 0.76-1.04,
+0.78-0.82 (one run 1.14), 1.03-1.16, 1.22, 1.45-1.63, 1.16-1.19, 2.0-2.7: chains up to 22
+elements (166) are eliminated, from 23 (174) on left to the solver, where the two are within
+about 15 % of each other; the
 loaders' mechanism block gives 111 and their Z-bar block 27 (their closed loop is 1.4-2x
 faster eliminated); the double pendulum and the two-link arm 8 and 10.  What it is not:
 the Jacobian's nonzeros or the LU fill alone: the eliminated path has fewer of both on every
@@ -63,7 +64,7 @@ import numpy as np
 __all__ = ["AUTO_WORK_PER_UNKNOWN", "BlockEstimate", "EliminationError", "EliminationStats",
            "PIVOT_WARN_RATIO", "PivotWarning", "sparse_lu_solve"]
 
-AUTO_WORK_PER_UNKNOWN = 200.0
+AUTO_WORK_PER_UNKNOWN = 170.0
 """``linear_blocks="auto"`` eliminates a block while its :attr:`BlockEstimate.work_per_unknown`
 (Jacobian sweeps x LU operations per unknown it removes) is at most this; above it the solver
 keeps the block (see the module docstring for the measurements behind it)."""

@@ -460,7 +460,8 @@ def _at_random_point(model, seed=0):
 
 
 @pytest.mark.parametrize("build, expect", [(_pendulum_pair, "eliminate"), (_gbe(10), "eliminate"),
-                                           (_gbe(28), "solver")],
+                                           pytest.param(_gbe(28), "solver",
+                                                        marks=pytest.mark.slow)],
                          ids=["double-pendulum", "gbe-10", "gbe-28"])
 def test_auto_weighs_each_block_by_what_its_sparsity_says(build, expect):
     """One large linear block each: auto's figures for it, computed again here from the
@@ -506,6 +507,21 @@ def test_auto_weighs_each_block_by_what_its_sparsity_says(build, expect):
     assert ("eliminated (block" if expect == "eliminate" else "kept for the solver") in summary
     assert f"auto chose {expect}: min({len(rows)} derivative rows, {len(reads)} unknowns " \
            f"read) x {ops[0]} LU operations / {c['n']} unknowns" in summary
+
+
+def test_auto_leaves_a_block_above_the_crossover_to_the_solver(monkeypatch):
+    """The short chain's block (67 per unknown) under a crossover of 50: kept for the solver,
+    and the model is the solver path's (the 28-element chain does this at 170, slow above)."""
+    from hydroflex import eliminate
+    monkeypatch.setattr(eliminate, "AUTO_WORK_PER_UNKNOWN", 50.0)
+    s = _gbe(10)()
+    auto, old = (hf.compile_model(s, linear_blocks=m) for m in ("auto", "solver"))
+    [c] = auto.stats["linear_block_choices"]
+    assert c["work_per_unknown"] > 50.0 and c["choice"] == "solver"
+    assert auto.stats["linear_blocks_resolved"] == "solver" and "> 50 (" in auto.summary()
+    assert [v.path for v in auto.algebraics] == [v.path for v in old.algebraics]
+    for a, b in zip(_at_random_point(auto), _at_random_point(old)):
+        np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("name", ["loader-prop",
