@@ -539,7 +539,7 @@ def test_auto_keeps_the_loaders_eliminated(name, capsys):
     assert [v.path for v in auto.states] == [v.path for v in new.states]
     for a, b in zip(_at_random_point(auto), _at_random_point(new)):
         np.testing.assert_array_equal(a, b)
-    if name == "loader-prop":       # its solver path is compiled for other tests anyway
+    if name == "loader-digital":    # (slow) the unknowns auto weighed: the solver path's extra
         old = compiled_model(name, "solver")
         assert sorted(p for c in choices for p in c["unknowns"]) == \
             sorted(set(v.path for v in old.algebraics) - set(v.path for v in new.algebraics))
