@@ -881,6 +881,9 @@ class _Compiler:
             sol, st = sparse_lu_solve(J, -r0, Jn, const_mask=const)
         except EliminationError as err:
             eliminated.append(f"kept for the solver (block with {first}): {err}")
+            if self.linear_blocks == "auto":
+                self.block_choices.append({"block": first, "n": len(bcols),
+                                           "choice": "solver", "singular": True})
             return None
         how = ""
         if self.linear_blocks == "auto":
