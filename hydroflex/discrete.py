@@ -541,9 +541,12 @@ def _assemble(model, controller, L, grid, tk, run, acc0, x0, z0, U, C, p, pc):
     lay, m = L.layout, L.m
     N = run.ACC.shape[1]
     nx, nz = lay.nx, lay.nz
-    Xall = np.empty((nx + nz, N * m + 1), order="F")   # TRAJ's own layout: a plain copy
+    if run.points is not None:              # TRAJ is a view of its columns 1: (no copy)
+        Xall = run.points
+    else:
+        Xall = np.empty((nx + nz, N * m + 1), order="F")   # TRAJ's own layout: a plain copy
+        Xall[:, 1:] = run.TRAJ.reshape(nx + nz, m * N, order="F")
     Xall[:, 0] = np.r_[x0, z0]
-    Xall[:, 1:] = run.TRAJ.reshape(nx + nz, m * N, order="F")
     Y = np.hstack([acc0[lay.y, None], run.ACC[lay.y]])     # commands held from t_k
     # controller at t_N (the final point holds its commands)
     Sfin = np.full((len(controller.signals), 1), np.nan)
@@ -559,10 +562,12 @@ def _assemble(model, controller, L, grid, tk, run, acc0, x0, z0, U, C, p, pc):
         Y = np.hstack([Y, yN])
     else:
         Y = np.hstack([Y, Y[:, -1:]])
-    idx = np.minimum(np.arange(N * m + 1) // m, N)
-    for r, j in L.driven.items():
-        U[r] = Y[j, 1:][idx]
-    Sg = np.hstack([run.S, Sfin])[:, idx]
+    # each sample's value held over its m output points, the final point's alone
+    held = lambda A: np.repeat(A, m, axis=1)[:, :N * m + 1]
+    rows = list(L.driven.items())
+    if rows:
+        U[[r for r, _ in rows]] = held(Y[[j for _, j in rows], 1:])
+    Sg = held(np.hstack([run.S, Sfin]))
     return Xall, U, Sg, done
 
 
@@ -648,7 +653,7 @@ def _controller_inputs(ctrl, L, meas, ctab):
 
 def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables, columns=None):
     nx = model.x.numel()
-    signals = {f"{ctrl.name}.{s['name']}": xr.Variable("time", Sg[k], {
+    signals = {f"{ctrl.name}.{s['name']}": (Sg[k], {
         "units": s["unit"], "long_name": s["doc"] or s["name"], "controller": ctrl.name,
         "kind": s["kind"], "sample_time": ctrl.Ts}) for k, s in enumerate(ctrl.signals)}
     # the signals built into the one Dataset (a merge afterwards costs about as much again)

@@ -61,7 +61,23 @@ def describe_equation(model, eq, res, names=None) -> str:
 
 
 def _var_index(model):
-    return {fv.path: k for k, fv in enumerate(model.variables)}
+    """{variable path: its row in model.variables} (kept on the model; read only)."""
+    index = model.cache.get("variable_index")
+    if index is None or len(index) != len(model.variables):
+        index = model.cache["variable_index"] = {fv.path: k for k, fv in
+                                                 enumerate(model.variables)}
+    return index
+
+
+def _free_states(model, patterns):
+    """The sorted paths of the states matching any of the glob ``patterns`` (kept per
+    pattern list on the model)."""
+    memo = model.cache.setdefault("free_states", {})
+    key = tuple(patterns)
+    if key not in memo:
+        memo[key] = tuple(sorted(fv.path for fv in model.states
+                                 if any(fnmatch.fnmatchcase(fv.path, pat) for pat in patterns)))
+    return memo[key]
 
 
 def _problem(model, mode, held_paths, free=()):
@@ -182,8 +198,7 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     held.update(fix)
     held_paths = tuple(sorted(held))
     patterns = [free] if isinstance(free, str) else list(free)
-    free_paths = tuple(sorted(fv.path for fv in model.states
-                              if any(fnmatch.fnmatchcase(fv.path, pat) for pat in patterns)))
+    free_paths = _free_states(model, patterns)
     if patterns and not free_paths:
         raise ModelError(f"model {model.name!r}: no state matches free={patterns}")
     # the same question has the same answer: a repeated run (open loop vs damped, a sweep

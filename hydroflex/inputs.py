@@ -33,6 +33,14 @@ def warn_missing_inputs(model, inputs, stacklevel=3):
                       stacklevel=stacklevel)
 
 
+def _constant(path, spec) -> float:
+    """A constant input's value; ModelError unless it is a finite number."""
+    value = float(spec)
+    if not np.isfinite(value):
+        raise ModelError(f"input {path}: {value} is not a finite number")
+    return value
+
+
 def input_table(path, spec, grid):
     """Values of one input at the grid points: (left limits, right limits)."""
     if callable(spec):
@@ -43,9 +51,7 @@ def input_table(path, spec, grid):
                              f"{grid[bad[0]]:g} s; inputs must be finite")
         return v, v
     if np.isscalar(spec):
-        v = np.full(grid.size, float(spec))
-        if not np.isfinite(float(spec)):
-            raise ModelError(f"input {path}: {float(spec)} is not a finite number")
+        v = np.full(grid.size, _constant(path, spec))
         return v, v
     hold = False
     if isinstance(spec, dict):
@@ -110,18 +116,26 @@ class InputProfile:
         if unknown:
             raise ModelError(f"model {model.name!r} has no input {sorted(unknown)[0]!r}; its "
                              f"inputs are {names}")
-        n = grid.size
-        left = np.zeros((len(names), n))
-        right = np.zeros((len(names), n))
+        n, nu = grid.size, len(names)
+        right = np.empty((nu, n))
+        left = {}                           # the rows that are not constants: their left limits
         for k, fv in enumerate(model.inputs):
             spec = inputs.get(fv.path, fv.start)
-            left[k], right[k] = input_table(fv.path, spec, grid)
-        dt = np.diff(grid)
+            if np.isscalar(spec):           # a constant (most of a loader's inputs): no line
+                right[k] = _constant(fv.path, spec)
+            else:
+                left[k], right[k] = input_table(fv.path, spec, grid)
+        rows = sorted(left)
         self.grid = grid
         self.U = right
         self.u0 = right[:, :-1]
-        self.slope = (left[:, 1:] - right[:, :-1]) / dt if n > 1 else np.zeros((len(names), 0))
-        self.jumping = left != right
+        self.slope = np.zeros((nu, max(n - 1, 0)))
+        self.jumping = np.zeros((nu, n), dtype=bool)
+        if rows:
+            L = np.array([left[k] for k in rows])
+            if n > 1:
+                self.slope[rows] = (L[:, 1:] - right[rows, :-1]) / np.diff(grid)
+            self.jumping[rows] = L != right[rows]
 
     def jumps(self, rows=None) -> np.ndarray:
         """The grid indices where one of the inputs (of ``rows``, default all) jumps."""

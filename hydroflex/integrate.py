@@ -204,8 +204,16 @@ def result_bytes(model, n_points, everything=True) -> int:
     return 8 * int(n_points) * rows
 
 
+SMALL_RESULT = 16 << 20
+"""Bytes below which :func:`check_result_size` does not ask the system (a result this small
+is never what exhausts a process's memory; reading /proc costs a short run ~5 %)."""
+
+
 def check_result_size(what, nbytes):
-    """ModelError if ``nbytes`` will not fit in :func:`available_memory`."""
+    """ModelError if ``nbytes`` will not fit in :func:`available_memory` (not checked below
+    :data:`SMALL_RESULT`)."""
+    if nbytes < SMALL_RESULT:
+        return
     free = available_memory()
     if nbytes > free:
         raise ModelError(f"{what} would need about {_size(nbytes)} of memory, more than the "

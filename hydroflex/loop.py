@@ -244,7 +244,9 @@ class LoopRun:
     """What an engine returns: ``ACC`` (acc after each sample), ``TRAJ`` (the plant's points
     of each sample, (nx + nz) * m rows), ``S`` (the controller's signals of each sample),
     ``fail`` ((sample, error) or None), ``done`` (samples completed), ``stats`` (solver
-    counters) and ``sens`` ((ACCS, TRAJS), the forward sensitivities, or None)."""
+    counters), ``sens`` ((ACCS, TRAJS), the forward sensitivities, or None) and ``points``
+    (None, or the (nx + nz, N * m + 1) array whose columns 1: TRAJ is a view of: the output
+    grid's points without a copy, column 0 left for the start)."""
 
     ACC: np.ndarray
     TRAJ: np.ndarray
@@ -253,6 +255,7 @@ class LoopRun:
     done: int
     stats: dict
     sens: tuple | None = None
+    points: np.ndarray | None = None
 
 
 class LoopEngine:
@@ -281,9 +284,12 @@ class NativeEngine(LoopEngine):
 
     def run(self, acc0, D, p, pc) -> LoopRun:
         flags, reinit_each_sample = self.flags, self.reinit_each_sample
+        nx, nz, *_, m = self.native.sizes_fixed
+        points = np.zeros((nx + nz, D.shape[1] * m + 1), order="F")
         got = self.native.run(acc0, D, flags, p, pc, self.rtol, self.atol, self.dt,
                               reinit_each_sample=reinit_each_sample,
-                              directions=self.directions, sens_errcon=self.sens_errcon)
+                              directions=self.directions, sens_errcon=self.sens_errcon,
+                              points=points)
         ACC, TRAJ, S, status = got[:4]
         sens = got[4:] or None
         done_k, flag = int(status[0]), int(status[1])
@@ -296,7 +302,7 @@ class NativeEngine(LoopEngine):
                  "netfails": int(status[6]), "nncfails": int(status[7]),
                  "nniters": int(status[8]),
                  "restarts": int((flags == 2).sum()) + (N if reinit_each_sample else 0)}
-        return LoopRun(ACC, TRAJ, S, fail, done_k, stats, sens)
+        return LoopRun(ACC, TRAJ, S, fail, done_k, stats, sens, points)
 
 
 class CasadiEngine(LoopEngine):

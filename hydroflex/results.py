@@ -234,15 +234,18 @@ def _value_plan(model, everything=True, defer=False):
     return model.cache[key]
 
 
-def _template(model, grid, everything):
+def _template(model, grid, everything, extra_attrs=None):
     """An empty Dataset of a run's variables, inputs and outputs over ``grid`` (kept per model
     for the last grid): copying it and setting the data is about three times faster than
-    building each run's Dataset from scratch, most of a short run's cost after the integrator."""
-    key = ("dataset_template", everything)
-    cached = model.cache.get(key)
-    if cached is not None and cached.sizes["time"] == grid.size and \
-            np.array_equal(cached.variables["time"].values, grid):
-        return cached
+    building each run's Dataset from scratch, most of a short run's cost after the integrator.
+    ``extra_attrs``: {name: attrs} of more variables on "time" (a controller's signals), kept in
+    the template too (one per set of them)."""
+    extra_attrs = extra_attrs or {}
+    key = ("dataset_template", everything,
+           json.dumps(extra_attrs, sort_keys=True, default=str) if extra_attrs else None)
+    cached = model.cache.get(key)           # (template, its grid as a numpy array)
+    if cached is not None and cached[1].shape == grid.shape and np.array_equal(cached[1], grid):
+        return cached[0]
     nv = len(model.variables) if everything else 0
     blank = np.broadcast_to(0.0, grid.shape)
     data = {}
@@ -252,8 +255,11 @@ def _template(model, grid, everything):
         data[fv.path] = ("time", blank, {"units": fv.unit, "long_name": fv.doc or "input"})
     for name, unit, doc in model.outputs:
         data[name] = ("time", blank, {"units": unit, "long_name": doc or name, "output": 1})
-    model.cache[key] = xr.Dataset(data, coords={"time": ("time", grid.copy(), {"units": "s"})})
-    return model.cache[key]
+    for name, attrs in extra_attrs.items():
+        data[name] = ("time", blank, dict(attrs))
+    own = np.array(grid, float)
+    model.cache[key] = (xr.Dataset(data, coords={"time": ("time", own, {"units": "s"})}), own)
+    return model.cache[key][0]
 
 
 def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None, extra=None):
@@ -261,8 +267,8 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None,
     ``grid``. Variables that are not outputs and have no bounds to check are evaluated when
     first read (an analysis reading a few of a loader's thousand variables pays for those).
     ``columns``: as in :func:`result_values` (for the rows computed at once); ``extra``: more
-    {name: xarray.Variable on "time"}, built in (e.g. a controller's signals: one Dataset
-    instead of a merge)."""
+    variables on "time", {name: (values, attrs)}, built in (e.g. a controller's signals: one
+    Dataset from the cached template instead of a merge afterwards)."""
     nt = grid.size
     plan, f_now, f_later = _value_plan(model, everything, defer=True)
     if columns is not None:
@@ -284,16 +290,28 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None,
     data = {fv.path: v for fv, v in zip(model.variables[:nv], values[:nv])}
     data.update((fv.path, U[k]) for k, fv in enumerate(model.inputs))
     data.update((name, v) for (name, _, _), v in zip(model.outputs, values[nv:]))
-    ds = _template(model, grid, everything).copy(deep=False, data=data)
-    if extra:
-        ds = ds.assign(extra)
+    extra = extra or {}
+    data.update((name, v) for name, (v, _) in extra.items())
+    ds = _template(model, grid, everything, {name: a for name, (_, a) in extra.items()}) \
+        .copy(deep=False, data=data)
     ds.attrs = {"_bounds_violations": json.dumps(bounds_violations(model, grid, values, p)
                                                  if nv else []),
                 "_pivot_degradations": json.dumps(model.pivot_degradations(grid, X, Z, U, p)),
                 "model": model.name, "outputs": json.dumps([o[0] for o in model.outputs]),
-                "parameters": json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}),
-                **meta}
+                "parameters": parameters_json(model, p), **meta}
     return ds
+
+
+def parameters_json(model, p) -> str:
+    """The JSON text of {parameter path: value} of ``p`` (the last one kept on the model: runs
+    with the same values, the usual case, do not format a loader's 600 numbers again)."""
+    p = np.asarray(p, float)
+    key = p.tobytes()
+    last = model.cache.get("parameters_json")
+    if last is None or last[0] != key:
+        last = model.cache["parameters_json"] = (
+            key, json.dumps({fv.path: float(v) for fv, v in zip(model.params, p)}))
+    return last[1]
 
 
 def variable_bounds(model, p=None):

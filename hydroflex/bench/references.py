@@ -75,3 +75,25 @@ def rig_casadi_integrator(t_end=10.0, dt=1e-3, rtol=1e-6, atol=1e-6, prm=RIG):
     F_int = ca.integrator("rig_hand", "cvodes", {"x": s, "ode": ode}, 0.0, grid,
                           {"abstol": atol, "reltol": rtol, "max_num_steps": 200000})
     return F_int, scale
+
+
+def rig_casadi_run(F, scale):
+    """The whole hand-written call of :func:`rig_casadi_integrator` ``F``: the rig from
+    RIG_START, its states (x, v, p) unscaled as a numpy array (3, n + 1) at t = 0 and at every
+    output point, as :func:`hydroflex.simulate` gives its outputs.
+
+    Through CasADi's buffer interface, the fastest way a hand-written call gets numpy arrays
+    (``F(x0=...)["xf"].full()`` converts through a DM, which for 30 000 values costs about as
+    much as the integration itself)."""
+    buf, run = F.buffer()
+    args = [np.array(RIG_START) / scale] + [np.zeros(F.nnz_in(i)) for i in range(1, F.n_in())]
+    outs = [np.empty((F.size1_out(i), F.size2_out(i)), order="F") for i in range(F.n_out())]
+    for i, a in enumerate(args):
+        buf.set_arg(i, memoryview(a))
+    for i, o in enumerate(outs):
+        buf.set_res(i, memoryview(o.ravel(order="K")))
+    run()
+    Y = np.empty((3, outs[0].shape[1] + 1))
+    Y[:, 0] = RIG_START
+    Y[:, 1:] = outs[0] * scale[:, None]
+    return Y

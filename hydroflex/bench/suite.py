@@ -39,8 +39,8 @@ def case_rig(quick=False):
     F, scale = ref.rig_casadi_integrator(rtol=1e-6, atol=1e-6)
     x0 = np.array(ref.RIG_START) / scale
 
-    def hand_run():
-        ds["hand"] = np.asarray(F(x0=x0)["xf"]) * scale[:, None]
+    def hand_run():                         # the same outputs at the same points, as numpy
+        ds["hand"] = ref.rig_casadi_run(F, scale)
     out = {"case": "rig", "compile_s": t_compile, "states": len(model.states),
            "algebraics": len(model.algebraics), "equations": model.stats["equations"]}
     out["hydroflex_simulate_s"] = _median_time(hydroflex_run, repeat)
@@ -49,6 +49,8 @@ def case_rig(quick=False):
     out["hydroflex_integrator_s"] = statistics.median(
         [simulate(rig, 10.0, 1e-3).attrs["wall_time"] for _ in range(repeat)])
     out["casadi_hand_s"] = _median_time(hand_run, repeat)
+    out["casadi_hand_through_dm_s"] = _median_time(
+        lambda: np.asarray(F(x0=x0)["xf"]) * scale[:, None], repeat)
     for method in ("BDF", "LSODA"):
         def scipy_run(method=method):
             ds[method] = ref.rig_scipy(method=method, rtol=1e-6)[1]
@@ -61,6 +63,8 @@ def case_rig(quick=False):
         Y = np.hstack([np.array(ref.RIG_START)[:, None], Y]) if Y.shape[1] == hf.shape[1] - 1 else Y
         dev[name] = float(max(np.max(np.abs(hf[k] - Y[k])) / np.ptp(Y[k]) for k in range(3)))
     out["max_deviation_vs"] = dev
+    # the hand-written call gives x, v, p at every point as numpy (rig_casadi_run): the same
+    # outputs as simulate(variables="outputs"); the default simulate() gives all 42 variables
     out["ratio_simulate_vs_casadi_hand"] = out["hydroflex_simulate_s"] / out["casadi_hand_s"]
     out["ratio_outputs_only_vs_casadi_hand"] = (out["hydroflex_simulate_outputs_only_s"]
                                                 / out["casadi_hand_s"])
@@ -390,13 +394,14 @@ def case_linear_blocks(quick=False):
             out[f"gbe.n{n}.{mode}.simulate_2s_s"] = cost[n]
         out[f"gbe.{mode}.cost_exponent"] = float(np.log(cost[ns[-1]] / cost[ns[0]])
                                                  / np.log(ns[-1] / ns[0]))
+    # as case_rig's outputs-only row: the whole call against the whole hand-written one giving
+    # the same outputs at the same points
     F, scale = ref.rig_casadi_integrator(rtol=1e-6, atol=1e-6)
-    x0 = np.array(ref.RIG_START) / scale
-    hand = _median_time(lambda: F(x0=x0), 3 if quick else 11)
+    hand = _median_time(lambda: ref.rig_casadi_run(F, scale), 3 if quick else 11)
     for mode in modes:
         rig = hydroflex.compile_model(hydroflex.load_model("rig"), linear_blocks=mode)
-        t = _median_time(lambda: simulate(rig, 10.0, 1e-3, rtol=1e-6, atol=1e-6),
-                         3 if quick else 11)
+        t = _median_time(lambda: simulate(rig, 10.0, 1e-3, rtol=1e-6, atol=1e-6,
+                                          variables="outputs"), 3 if quick else 11)
         out[f"rig.{mode}.simulate_over_casadi_hand"] = t / hand
     return out
 

@@ -276,23 +276,24 @@ def residual(t, y, t_stop):
 
 def vibration_metrics(ds, t_stop, band=5e-5, first=0.3):
     """The metrics of the module docstring from a dataset with the loader outputs."""
-    t = ds.time.values
+    values = lambda name: ds.variables[name].values     # without building a DataArray each
+    t = values("time")
     after = t >= t_stop
-    r = residual(t, ds["azimuth"].values, t_stop)
+    r = residual(t, values("azimuth"), t_stop)
     out = {"t_stop": float(t_stop), "peak_azimuth": float(np.abs(r).max()),
            "rms_azimuth": float(np.sqrt(np.mean(r ** 2))), "zeta": damping_ratio(r)}
     outside = np.flatnonzero(np.abs(r) > band)
     out["settling_time"] = float(t[after][outside[-1]] - t_stop) if outside.size else 0.0
-    out["peak_tip_acc"] = float(np.abs(ds["tip_acc"].values[after]).max())
+    out["peak_tip_acc"] = float(np.abs(values("tip_acc")[after]).max())
     for tyre in ("front", "rear"):
         out[f"rms_tyre_{tyre}"] = float(np.sqrt(np.mean(
-            residual(t, ds[f"tyre_{tyre}"].values, t_stop) ** 2)))
-    out["min_pressure"] = float(min(ds[n].values.min() for n in
+            residual(t, values(f"tyre_{tyre}"), t_stop) ** 2)))
+    out["min_pressure"] = float(min(values(n).min() for n in
                                     ("lift_pA", "lift_pB", "tilt_pA", "tilt_pB")))
     early = t[after] < t_stop + first
     out["first_swing"] = float(np.abs(r[early]).max()) if early.any() else math.nan
     out["rms_late"] = float(np.sqrt(np.mean(r[~early] ** 2))) if (~early).any() else math.nan
-    out["min_pB_after"] = float(min(ds[n].values[after].min() for n in ("lift_pB", "tilt_pB")))
+    out["min_pB_after"] = float(min(values(n)[after].min() for n in ("lift_pB", "tilt_pB")))
     return out
 
 

@@ -89,9 +89,30 @@ class NativeError(RuntimeError):
     """The native engine cannot be built or loaded here (the message says why)."""
 
 
+PLANT_OPT = "-O1"
+"""gcc's optimisation level for the generated plant, loop and output functions. Measured on
+the eliminated loaders (lift-tilt's mid-run point, a C harness calling the compiled function,
+best of 5 interleaved rounds): the residual and Jacobian cost the same at -O1,
+-O2 and -O3 within the 10 % noise of a shared machine (loader-digital 7.8 / 38 us at -O1,
+8.3 / 45 us at -O2, 8.9 / 45 us at -O3), while gcc takes 1.7x (-O2) and 2x (-O3) as long
+(16 s of CPU at -O1 for loader-digital): straight-line generated code gains nothing from
+gcc's loop and scheduling passes."""
+
+
+def _reproducible_flags() -> list[str]:
+    """``-ffp-contract=off`` where gcc would otherwise fuse a*b + c into one rounding (FMA):
+    every target whose baseline instruction set has FMA (aarch64, ppc64le, s390x, riscv64).
+    On x86-64 the baseline has none (and hydroflex never passes -march), so the flag changes
+    nothing there and is left out (the compiled libraries keep their cache keys). Results then
+    do not depend on the CPU they were computed on."""
+    import platform
+    return [] if platform.machine().lower() in ("x86_64", "amd64", "i386", "i686") \
+        else ["-ffp-contract=off"]
+
+
 def _flags():
     cc = os.environ.get("HYDROFLEX_CC", "gcc")
-    cflags = shlex.split(os.environ.get("HYDROFLEX_CFLAGS", ""))
+    cflags = _reproducible_flags() + shlex.split(os.environ.get("HYDROFLEX_CFLAGS", ""))
     return cc, cflags
 
 
@@ -305,7 +326,7 @@ def _plant_library(model, sensitivities=False):
             model.cache["native_plant_dcj"] = delta_cj(res, jac)
         with stage(f"generating and compiling C for {model.name}"
                    + (" (sensitivities)" if sensitivities else "")):
-            path = _build(name, _codegen("hf_plant", funs), ["-lm"], "-O1")
+            path = _build(name, _codegen("hf_plant", funs), ["-lm"], PLANT_OPT)
         model.cache[key] = ctypes.CDLL(str(path))
     return model.cache[key]
 
@@ -335,7 +356,8 @@ class ColumnFunction:
                         [ca.densify(o) for o in f.call(f.sx_in())])
         with stage(f"generating and compiling C for {f.name()} ({f.n_instructions()} "
                    "instructions)"):
-            path = _build(f"columns_{_safe(f.name())}", _codegen("hf_col", [g]), ["-lm"], "-O1")
+            path = _build(f"columns_{_safe(f.name())}", _codegen("hf_col", [g]), ["-lm"],
+                          PLANT_OPT)
         self._lib = ctypes.CDLL(str(path))
         self._f, self._work = _symbol(self._lib, "hf_col"), _symbol(self._lib, "hf_col_work")
         self.sizes_in = [g.nnz_in(i) for i in range(g.n_in())]
@@ -412,7 +434,7 @@ class NativeLoop:
         self.ns = s.numel()
         with stage(f"generating and compiling C for {L.ctrl.name} on {md.name}"):
             path = _build(f"loop_{_safe(md.name)}_{_safe(L.ctrl.name)}",
-                          _codegen("hf_loop", [ctrl, uvec]), ["-lm"], "-O1")
+                          _codegen("hf_loop", [ctrl, uvec]), ["-lm"], PLANT_OPT)
         self.loop = ctypes.CDLL(str(path))
         self.funs = (ctypes.c_void_p * 9)(
             *(_symbol(self.plant, n) for n in ("hf_res", "hf_res_work", "hf_jac", "hf_jac_work",
@@ -446,7 +468,7 @@ class NativeLoop:
             plant_s = _plant_library(md, sensitivities=True)
             with stage(f"generating and compiling C for {self.L.ctrl.name}'s sensitivities"):
                 path = _build(f"loop_sens_{_safe(md.name)}_{_safe(self.L.ctrl.name)}",
-                              _codegen("hf_loop_sens", [csens, usens]), ["-lm"], "-O1")
+                              _codegen("hf_loop_sens", [csens, usens]), ["-lm"], PLANT_OPT)
             lib = ctypes.CDLL(str(path))
             funs = (ctypes.c_void_p * 15)(*list(self.funs),
                                           _symbol(plant_s, "hf_sres"),
@@ -457,7 +479,7 @@ class NativeLoop:
         return self._sens[0], self._sens[1]
 
     def run(self, acc0, D, flags, p, pc, rtol, atol, dt, reinit_each_sample, max_steps=200000,
-            directions=None, sens_errcon=True, dcj=None):
+            directions=None, sens_errcon=True, dcj=None, points=None):
         """Run N = D.shape[1] samples. Returns ACC, TRAJ, S and status: samples done, IDA flag,
         time reached, steps, residuals, Jacobians, error-test and Newton failures, Newton
         iterations; with
@@ -465,7 +487,9 @@ class NativeLoop:
         TRAJS ((nx+nz)*m, N, Ns), the forward sensitivities of ACC and TRAJ along them;
         ``sens_errcon`` puts them in IDAS's error test (their error controlled by rtol/atol;
         more steps), otherwise the steps are those of the plain run. ``dcj``: IDA's c_j change
-        threshold for a new Jacobian (default :data:`DELTA_CJ`, else :func:`delta_cj`)."""
+        threshold for a new Jacobian (default :data:`DELTA_CJ`, else :func:`delta_cj`). ``points``:
+        a zeroed Fortran-ordered (nx + nz, N * m + 1) array whose columns 1: receive TRAJ (TRAJ
+        is then a view of them; column 0 is left to the caller), or None."""
         nx, nz, nd, ny, nu, nt, nc, m = self.sizes_fixed
         N = D.shape[1]
         npc = len(self.L.ctrl.params)
@@ -484,7 +508,16 @@ class NativeLoop:
         dcj = dcj if dcj is not None else DELTA_CJ if DELTA_CJ is not None else self.dcj
         tol = f64([rtol, atol, dt, max_steps, dcj])
         ACC = np.zeros((acc0.size, N), order="F")
-        TRAJ = np.zeros(((nx + nz) * m, N), order="F")
+        TRAJ = None
+        if points is not None:          # TRAJ a view of its columns 1: (no copy for the results)
+            if points.shape != (nx + nz, N * m + 1) or not points.flags.f_contiguous:
+                raise ValueError(f"points: expected a Fortran-ordered ({nx + nz}, {N * m + 1}) "
+                                 "array")
+            TRAJ = points[:, 1:].reshape((nx + nz) * m, N, order="F")
+            if not np.shares_memory(TRAJ, points):
+                raise ValueError("points: its columns 1: do not reshape to TRAJ without a copy")
+        if TRAJ is None:
+            TRAJ = np.zeros(((nx + nz) * m, N), order="F")
         S = np.zeros((self.ns, N), order="F")
         status = np.zeros(9)
         if Ns:
