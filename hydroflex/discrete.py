@@ -563,12 +563,24 @@ def _assemble(model, controller, L, grid, tk, run, acc0, x0, z0, U, C, p, pc):
     else:
         Y = np.hstack([Y, Y[:, -1:]])
     # each sample's value held over its m output points, the final point's alone
-    held = lambda A: np.repeat(A, m, axis=1)[:, :N * m + 1]
-    rows = list(L.driven.items())
-    if rows:
-        U[[r for r, _ in rows]] = held(Y[[j for _, j in rows], 1:])
-    Sg = held(np.hstack([run.S, Sfin]))
+    for r, j in L.driven.items():
+        _hold(U[r:r + 1], Y[j:j + 1, 1:], m)
+    Sg = np.empty((run.S.shape[0], N * m + 1))
+    _hold(Sg, np.hstack([run.S, Sfin]), m)
     return Xall, U, Sg, done
+
+
+def _hold(out, values, m):
+    """out[:, i] = values[:, i // m]: the N + 1 columns of ``values`` (n, N + 1) each held over
+    m output points of ``out`` (n, N * m + 1), the last column at the final point alone;
+    written in place without temporaries."""
+    N = values.shape[1] - 1
+    blocks = out[:, :N * m].reshape(out.shape[0], N, m)
+    if np.shares_memory(blocks, out):
+        blocks[...] = values[:, :N, None]
+        out[:, N * m] = values[:, N]
+    else:                                   # not a view of out: index instead
+        out[...] = values[:, np.minimum(np.arange(N * m + 1) // m, N)]
 
 
 def sensitivity_name(output, param) -> str:
