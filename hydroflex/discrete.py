@@ -541,9 +541,12 @@ def _assemble(model, controller, L, grid, tk, run, acc0, x0, z0, U, C, p, pc):
     lay, m = L.layout, L.m
     N = run.ACC.shape[1]
     nx, nz = lay.nx, lay.nz
-    Xall = np.empty((nx + nz, N * m + 1), order="F")   # TRAJ's own layout: a plain copy
+    if run.points is not None:              # TRAJ is a view of its columns 1: (no copy)
+        Xall = run.points
+    else:
+        Xall = np.empty((nx + nz, N * m + 1), order="F")   # TRAJ's own layout: a plain copy
+        Xall[:, 1:] = run.TRAJ.reshape(nx + nz, m * N, order="F")
     Xall[:, 0] = np.r_[x0, z0]
-    Xall[:, 1:] = run.TRAJ.reshape(nx + nz, m * N, order="F")
     Y = np.hstack([acc0[lay.y, None], run.ACC[lay.y]])     # commands held from t_k
     # controller at t_N (the final point holds its commands)
     Sfin = np.full((len(controller.signals), 1), np.nan)
@@ -559,11 +562,25 @@ def _assemble(model, controller, L, grid, tk, run, acc0, x0, z0, U, C, p, pc):
         Y = np.hstack([Y, yN])
     else:
         Y = np.hstack([Y, Y[:, -1:]])
-    idx = np.minimum(np.arange(N * m + 1) // m, N)
+    # each sample's value held over its m output points, the final point's alone
     for r, j in L.driven.items():
-        U[r] = Y[j, 1:][idx]
-    Sg = np.hstack([run.S, Sfin])[:, idx]
+        _hold(U[r:r + 1], Y[j:j + 1, 1:], m)
+    Sg = np.empty((run.S.shape[0], N * m + 1))
+    _hold(Sg, np.hstack([run.S, Sfin]), m)
     return Xall, U, Sg, done
+
+
+def _hold(out, values, m):
+    """out[:, i] = values[:, i // m]: the N + 1 columns of ``values`` (n, N + 1) each held over
+    m output points of ``out`` (n, N * m + 1), the last column at the final point alone;
+    written in place without temporaries."""
+    N = values.shape[1] - 1
+    blocks = out[:, :N * m].reshape(out.shape[0], N, m)
+    if np.shares_memory(blocks, out):
+        blocks[...] = values[:, :N, None]
+        out[:, N * m] = values[:, N]
+    else:                                   # not a view of out: index instead
+        out[...] = values[:, np.minimum(np.arange(N * m + 1) // m, N)]
 
 
 def sensitivity_name(output, param) -> str:
@@ -648,7 +665,7 @@ def _controller_inputs(ctrl, L, meas, ctab):
 
 def _results(model, ctrl, grid, Xall, U, Sg, p, meta, variables, columns=None):
     nx = model.x.numel()
-    signals = {f"{ctrl.name}.{s['name']}": xr.Variable("time", Sg[k], {
+    signals = {f"{ctrl.name}.{s['name']}": (Sg[k], {
         "units": s["unit"], "long_name": s["doc"] or s["name"], "controller": ctrl.name,
         "kind": s["kind"], "sample_time": ctrl.Ts}) for k, s in enumerate(ctrl.signals)}
     # the signals built into the one Dataset (a merge afterwards costs about as much again)
