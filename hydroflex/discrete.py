@@ -327,7 +327,7 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
                          solver="auto", rtol=1e-6, atol=1e-6, options=None, loop="mapaccum",
                          engine="auto", t0=0.0, variables="all",
                          sensitivities=(), sensitivity_error_control=True,
-                         linear_blocks="eliminate") -> xr.Dataset:
+                         linear_blocks="auto") -> xr.Dataset:
     """Simulate ``plant`` (System or CompiledModel) under the sampled-data ``controller``.
 
     ``connect`` maps controller outputs to plant input paths (zero-order hold), or to a list
