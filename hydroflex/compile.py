@@ -464,9 +464,21 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     return model
 
 
+def compile_reference(system: Component, *, alias: bool = True, max_linear_block: int = 8,
+                       linear_blocks: str = "eliminate") -> CompiledModel:
+    """``system`` compiled by the reference implementation of the stages that
+    :func:`compile_model` batches (alias elimination and BLT one equation and one block at a
+    time, with CasADi calls on each): slower, the same model; not cached (for tests)."""
+    model = _Compiler(system, alias, max_linear_block, check_linear_blocks(linear_blocks),
+                      reference=True).run()
+    return model
+
+
 class _Compiler:
-    def __init__(self, system, alias, max_linear_block, linear_blocks="eliminate"):
+    def __init__(self, system, alias, max_linear_block, linear_blocks="eliminate",
+                 reference=False):
         self.system, self.use_alias, self.max_block = system, alias, max_linear_block
+        self.reference = reference          # the one-equation-at-a-time stages (tests)
         self.linear_blocks = linear_blocks
         self.elimination_stats = []
         # (block, pivot variable, its ratio at the start values) and the ratio's expression
@@ -492,7 +504,10 @@ class _Compiler:
                         f"{len(flat.params)} parameters, {len(flat.inputs)} inputs, {n_eq0} equations")
         self.aliases: dict[str, ca.SX] = {}       # sym name -> expression
         if self.use_alias:
-            self.eliminate_aliases()
+            if self.reference:
+                self.eliminate_aliases_reference()
+            else:
+                self.eliminate_aliases()
         self.setup_structure()
         self.check_structure()
         self.pantelides()
@@ -504,6 +519,171 @@ class _Compiler:
 
     # -- 2. alias elimination
     def eliminate_aliases(self):
+        """Alias elimination, equation by equation in flattening order, as
+        :meth:`eliminate_aliases_reference` does it, but decided on numbers: one Jacobian of
+        all equations gives each equation's unknowns and (constant) coefficients, the aliases
+        are kept as ``a = alpha * root + offset`` (alpha a number, the offset a combination of
+        the equations' parameter parts), and the expressions are built once at the end.  An
+        equation where substituting the aliases could cancel terms (two of its unknowns are
+        aliases of one variable, or one is an alias of parameters alone), or where the choice
+        of variable depends on the order CasADi lists the symbols (a tie), takes the reference
+        path on its substituted residual."""
+        flat = self.flat
+        eqs = flat.eqs
+        if not eqs:
+            return self.eliminate_aliases_reference()
+        known_der = {fv.path[4:-1] for fv in flat.vars if fv.level > 0}
+        diffed = {fv.sym.name() for fv in flat.vars if fv.level == 0 and fv.path in known_der}
+        V = flat.vars
+        nv, n_eq = len(V), len(eqs)
+        X = ca.vertcat(*[fv.sym for fv in V])
+        R = ca.vertcat(*[e.res for e in eqs])
+        TU = ca.vertcat(time, *[fv.sym for fv in flat.inputs])
+        P = ca.vertcat(*[fv.sym for fv in flat.params]) if flat.params else ca.SX(0, 1)
+        J = ca.jacobian(R, X)
+        jr, jc = J.sparsity().get_triplet()
+        Jnz = J.nz[:]
+        everything = ca.vertcat(X, P, TU)
+        nonconst = set(ca.jacobian_sparsity(Jnz, everything).get_triplet()[0])
+        jval = np.asarray(ca.Function("jval", [everything], [Jnz])(np.zeros(everything.numel())),
+                          float).ravel()
+        rows: list[list[tuple[int, float | None]]] = [[] for _ in range(n_eq)]
+        for m, (r, c) in enumerate(zip(jr, jc)):
+            rows[r].append((c, None if m in nonconst else float(jval[m])))
+        tdep = set(ca.jacobian_sparsity(R, TU).get_triplet()[0])
+        R0 = ca.substitute(R, X, ca.DM.zeros(nv))
+        basis = [R0]                     # offsets are combinations of these SX entries
+        n_basis = n_eq
+        alpha: dict[int, float] = {}     # aliased variable -> alpha, root (-1: none), offset
+        root: dict[int, int] = {}
+        offset: dict[int, dict[int, float]] = {}
+        users: dict[int, set[int]] = {}
+        keep: list[Equation] = []
+        unknown = {fv.sym.name() for fv in V}
+        vidx = {fv.sym.name(): i for i, fv in enumerate(V)}
+        score = [self._keep_score(fv.sym, diffed) for fv in V]
+
+        def add(acc, coef, off):
+            for b, w in off.items():
+                acc[b] = acc.get(b, 0.0) + coef * w
+
+        def make_alias(v, o, cv_v, cv_o, rest):
+            """v = -(cv_o * o + rest) / cv_v, rest a combination of the basis."""
+            a = -cv_o / cv_v if o >= 0 else 0.0
+            off = {b: -w / cv_v for b, w in rest.items()}
+            for u in users.pop(v, ()):
+                add(offset[u], alpha[u], off)
+                alpha[u] *= a
+                root[u] = o
+                if o >= 0:
+                    users.setdefault(o, set()).add(u)
+            alpha[v], root[v], offset[v] = a, o, off
+            if o >= 0:
+                users.setdefault(o, set()).add(v)
+            unknown.discard(V[v].sym.name())
+
+        def expressions(idx):
+            """The current alias expressions of the variables ``idx`` (SX column)."""
+            if len(basis) > 1:
+                basis[:] = [ca.vertcat(*basis)]
+            B = basis[0]
+            nb = B.numel()
+            ri, ci, av, mi, mj, mv = [], [], [], [], [], []
+            for k, u in enumerate(idx):
+                if root[u] >= 0:
+                    ri.append(k), ci.append(root[u]), av.append(alpha[u])
+                for b, w in offset[u].items():
+                    mi.append(k), mj.append(b), mv.append(w)
+            A = ca.DM.triplet(ri, ci, ca.DM(av), len(idx), nv)
+            M = ca.DM.triplet(mi, mj, ca.DM(mv), len(idx), nb)
+            return ca.mtimes(A, X) + ca.mtimes(M, B)
+
+        n_alias = 0
+        for k, eq in enumerate(eqs):
+            fast = True
+            roots: dict[int, float | None] = {}
+            for u, c in rows[k]:
+                if u in alpha:
+                    w = root[u]
+                    c = None if c is None else alpha[u] * c
+                else:
+                    w = u
+                if w < 0 or w in roots:         # a cancellation is possible
+                    fast = False
+                    break
+                roots[w] = c
+            if fast:
+                vs = list(roots)
+                cv = list(roots.values())
+                if len(vs) not in (1, 2) or any(c is None or c == 0 for c in cv) or \
+                        (len(vs) == 2 and abs(abs(cv[0]) - abs(cv[1])) > 1e-14 * abs(cv[0])) \
+                        or k in tdep:
+                    keep.append(eq)
+                    continue
+                if len(vs) == 2 and score[vs[0]] == score[vs[1]]:
+                    # a tie: the first in CasADi's order of symbols is eliminated
+                    if any(u in alpha for u, _ in rows[k]):
+                        fast = False            # (its order after the substitution)
+                    else:
+                        first = next(vidx[s.name()] for s in ca.symvar(eq.res)
+                                     if s.name() in vidx)
+                        j = vs.index(first)
+                else:
+                    j = min(range(len(vs)), key=lambda i: score[vs[i]])
+                if fast:
+                    v = vs[j]
+                    if V[v].sym.name() in diffed or V[v].level > 0:
+                        keep.append(eq)
+                        continue
+                    rest = {k: 1.0}
+                    for u, c in rows[k]:
+                        if u in alpha:
+                            add(rest, c, offset[u])
+                    o = vs[1 - j] if len(vs) == 2 else -1
+                    make_alias(v, o, cv[j], cv[1 - j] if o >= 0 else 0.0, rest)
+                    n_alias += 1
+                    continue
+            # the reference path on the substituted residual
+            r = eq.res
+            sub = [u for u, _ in rows[k] if u in alpha]
+            if sub:
+                r = ca.substitute(r, ca.vertcat(*[V[u].sym for u in sub]), expressions(sub))
+            vs = [s for s in ca.symvar(r) if s.name() in unknown]
+            parts = self._alias_parts(r, vs, diffed)
+            if parts is None:
+                keep.append(Equation(r, eq.origin, eq.text, eq.level))
+                continue
+            v, o, cv_v, cv_o, rest = parts
+            basis.append(rest)
+            make_alias(vidx[v.name()], -1 if o is None else vidx[o.name()], cv_v, cv_o,
+                       {n_basis: 1.0})
+            n_basis += 1
+            n_alias += 1
+        # substitute all aliases into the kept equations in one pass
+        idx = list(alpha)
+        if idx:
+            vals = expressions(idx)
+            self.aliases = dict(zip([V[u].sym.name() for u in idx], ca.vertsplit(vals)))
+            if keep:
+                res = ca.vertsplit(ca.substitute(ca.vertcat(*[e.res for e in keep]),
+                                                 ca.vertcat(*[V[u].sym for u in idx]), vals))
+                out = []
+                for r, e in zip(res, keep):
+                    r = ca.simplify(r) if r.is_constant() else r
+                    if r.is_constant():
+                        if abs(float(r)) > 0:
+                            raise StructureError(f"equation reduces to {float(r):g} == 0 after "
+                                                 f"alias elimination: "
+                                                 f"{e.describe(self.name_map())}")
+                        continue
+                    out.append(Equation(r, e.origin, e.text, e.level))
+                keep = out
+        flat.eqs = keep
+        self.log.append(f"aliases: {n_alias} variables eliminated by trivial equations")
+
+    def eliminate_aliases_reference(self):
+        """Alias elimination one equation at a time with CasADi calls on each (the reference
+        :meth:`eliminate_aliases` is tested against)."""
         flat = self.flat
         known_der = {fv.path[4:-1] for fv in flat.vars if fv.level > 0}
         diffed = {fv.sym.name() for fv in flat.vars if fv.level == 0 and fv.path in known_der}
@@ -558,6 +738,16 @@ class _Compiler:
 
     def _alias_target(self, r, vs, diffed):
         """(var, expression) if r is a = +-b + c or a = c (c: parameters only), else None."""
+        parts = self._alias_parts(r, vs, diffed)
+        if parts is None:
+            return None
+        v, o, cv_v, cv_o, rest = parts
+        others = cv_o * o if o is not None else ca.SX(0)
+        return v, -(others + rest) / cv_v
+
+    def _alias_parts(self, r, vs, diffed):
+        """(var, other var or None, their coefficients, the parameter part) of an alias
+        equation ``cv_v var + cv_o other + rest = 0`` (see :meth:`_alias_target`), or None."""
         if len(vs) not in (1, 2) or not ca.is_linear(r, ca.vertcat(*vs)):
             return None
         coeffs = [ca.jacobian(r, v) for v in vs]
@@ -580,8 +770,8 @@ class _Compiler:
         v = vs[k]
         if v.name() in diffed or self.flat.by_sym[v.name()].level > 0:
             return None
-        others = sum((cv[j] * vs[j] for j in range(len(vs)) if j != k), ca.SX(0))
-        return v, -(others + rest) / cv[k]
+        o = vs[1 - k] if len(vs) == 2 else None
+        return v, o, cv[k], cv[1 - k] if o is not None else 0.0, rest
 
     def _keep_score(self, s, diffed):
         fv = self.flat.by_sym[s.name()]
