@@ -1090,6 +1090,85 @@ class _Compiler:
                 break
         return {syms[k].name(): e for k, e in solved.items()}, left
 
+    def resolve_all(self, exprs, outputs, defs):
+        """``exprs`` with the explicit solutions ``defs`` substituted, and ``outputs`` with the
+        aliases and then ``defs`` substituted: two ``substitute`` calls on all of them (what
+        ``resolve`` does to each).  Scalar SX lists in, lists out."""
+        def sub(es, table):
+            names = [n for n in table]
+            if not es or not names:
+                return list(es)
+            syms = ca.vertcat(*[self.flat.by_sym[n].sym for n in names])
+            vals = ca.vertcat(*[table[n] for n in names])
+            sizes = [e.numel() for e in es]
+            out = ca.substitute(ca.vertcat(*[e if s == 1 else ca.vec(e) for e, s in zip(es, sizes)]),
+                                syms, vals)
+            if all(s == 1 for s in sizes):
+                return ca.vertsplit(out)
+            ends = np.cumsum(sizes)
+            return [ca.reshape(out[int(b - s):int(b)], e.shape)
+                    for e, s, b in zip(es, sizes, ends)]
+        outputs = sub(sub(outputs, self.aliases), defs)
+        return sub(exprs, defs), outputs
+
+    def blocks_by_level(self, blocks, rows, var_of, pos, succ, defs, records, solve_block):
+        """The blocks in levels (a block's level is one more than the highest of the blocks
+        it uses, so the blocks of one level are independent): each level's residuals are
+        resolved by one ``substitute``, and its scalar linear blocks (most of them) are
+        solved together (one Jacobian, one linearity test, one division); the other blocks of
+        the level go through ``solve_block`` one by one.  Fills ``records`` (by block)."""
+        block_of = [0] * len(rows)
+        for b, block in enumerate(blocks):
+            for k in block:
+                block_of[k] = b
+        level = [0] * len(blocks)
+        for b, block in enumerate(blocks):       # every block after the blocks it uses
+            level[b] = 1 + max((level[block_of[s]] for k in block for s in succ[k]
+                                if block_of[s] != b), default=-1)
+        by_level: dict[int, list[int]] = {}
+        for b in range(len(blocks)):
+            by_level.setdefault(level[b], []).append(b)
+        def_syms, def_vals = ca.SX(0, 1), ca.SX(0, 1)
+        for lev in sorted(by_level):
+            bs = by_level[lev]
+            brows = {b: [rows[k] for k in blocks[b]] for b in bs}
+            bcols = {b: [var_of[r] for r in brows[b]] for b in bs}
+            allrows = [r for b in bs for r in brows[b]]
+            res = ca.vertcat(*[self.E[r].res for r in allrows])
+            if def_syms.numel():
+                res = ca.substitute(res, def_syms, def_vals)
+            res = ca.vertsplit(res)
+            start, at = {}, 0
+            for b in bs:
+                start[b], at = at, at + len(brows[b])
+            before = list(defs)
+            scalar = [b for b in bs if len(brows[b]) == 1] if self.max_block >= 1 else []
+            if scalar:
+                rs = ca.vertcat(*[res[start[b]] for b in scalar])
+                vs = ca.vertcat(*[self.V[bcols[b][0]].sym for b in scalar])
+                J = ca.jacobian(rs, vs)
+                jr, jc = J.sparsity().get_triplet()
+                if len(jr) == len(scalar) and all(r == c for r, c in zip(jr, jc)):
+                    d = ca.diag(J)
+                    nonlinear = ca.which_depends(d, vs, 1, True)
+                    sol = ca.vertsplit(-ca.substitute(rs, vs, ca.DM.zeros(len(scalar))) / d)
+                    for k, b in enumerate(scalar):
+                        if nonlinear[k]:
+                            continue
+                        defs[self.V[bcols[b][0]].sym.name()] = sol[k]
+                        records[b] = {"z": [], "explicit": 1, "linear": False,
+                                      "eliminated": [], "pivots": ([], [], [])}
+            for b in bs:
+                if records[b] is None:
+                    r = ca.vertcat(*res[start[b]:start[b] + len(brows[b])])
+                    v = ca.vertcat(*[self.V[j].sym for j in bcols[b]])
+                    J = ca.jacobian(r, v)
+                    records[b] = solve_block(brows[b], bcols[b], r, J, not ca.depends_on(J, v))
+            new = list(defs)[len(before):]       # dicts keep their insertion order
+            if new:
+                def_syms = ca.vertcat(def_syms, *[self.flat.by_sym[n].sym for n in new])
+                def_vals = ca.vertcat(def_vals, *[defs[n] for n in new])
+
     def blt_and_tear(self) -> CompiledModel:
         flat = self.flat
         unk = self.unknowns
@@ -1112,46 +1191,70 @@ class _Compiler:
                 return expr
             return ca.substitute(expr, ca.vertcat(*syms), ca.vertcat(*[defs[s.name()] for s in syms]))
 
-        for block in blocks:
-            brows = [rows[k] for k in block]
-            bcols = [var_of[r] for r in brows]
-            res = resolve(ca.vertcat(*[self.E[r].res for r in brows]))
+        def solve_block(brows, bcols, res, J, linear):
+            """One block, its residuals ``res`` resolved and ``J`` their Jacobian: what it adds
+            to ``defs`` (here) and to the model (the returned record)."""
+            rec = {"z": [], "explicit": 0, "linear": False, "eliminated": [], "pivots": ([], [], [])}
             v = ca.vertcat(*[self.V[j].sym for j in bcols])
-            J = ca.jacobian(res, v)
-            linear = not ca.depends_on(J, v)
-            sizes.append(len(brows))
             if linear and len(brows) <= self.max_block:
                 r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
                 sol = -r0 / J if len(brows) == 1 else self.solve_linear(J, -r0)
                 for k, j in enumerate(bcols):
                     defs[self.V[j].sym.name()] = sol[k]
-                n_explicit += len(brows)
-                n_linear_blocks += len(brows) > 1
-            elif linear and self.linear_blocks == "eliminate" and \
-                    (sol := self.eliminate_block(J, res, v, bcols, eliminated)) is not None:
+                rec["explicit"] = len(brows)
+                rec["linear"] = len(brows) > 1
+                return rec
+            n_piv = (len(self.pivot_names), len(self.pivot_exprs), len(self.elimination_stats))
+            sol = self.eliminate_block(J, res, v, bcols, rec["eliminated"]) if \
+                linear and self.linear_blocks == "eliminate" else None
+            # the pivots of this block, taken out to be put back in the order of the blocks
+            rec["pivots"] = (self.pivot_names[n_piv[0]:], self.pivot_exprs[n_piv[1]:],
+                             self.elimination_stats[n_piv[2]:])
+            del self.pivot_names[n_piv[0]:], self.pivot_exprs[n_piv[1]:]
+            del self.elimination_stats[n_piv[2]:]
+            if sol is not None:
                 for k, j in enumerate(bcols):
                     defs[self.V[j].sym.name()] = sol[k]
-                n_explicit += len(brows)
+                rec["explicit"] = len(brows)
             elif linear:
                 # a large linear block (a multibody chain's accelerations and constraint
                 # forces): symbolic elimination would grow the expressions without bound, so
                 # IDAS solves it (its Newton iteration converges in one step on it)
-                for k, j in enumerate(bcols):
-                    z_syms.append(self.V[j].sym)
-                    z_info.append(self.V[j])
-                    alg.append(res[k])
-                    alg_eqs.append(self.E[brows[k]])
+                rec["z"] = [(self.V[j], res[k], self.E[brows[k]]) for k, j in enumerate(bcols)]
             else:
                 torn, residuals = self.tear([res[k] for k in range(len(brows))],
                                             [self.V[j].sym for j in bcols])
                 defs.update(torn)
-                n_explicit += len(torn)
-                for k, j in enumerate(bcols):
-                    if k in residuals:
-                        z_syms.append(self.V[j].sym)
-                        z_info.append(self.V[j])
-                        alg.append(residuals[k])
-                        alg_eqs.append(self.E[brows[k]])
+                rec["explicit"] = len(torn)
+                rec["z"] = [(self.V[j], residuals[k], self.E[brows[k]])
+                            for k, j in enumerate(bcols) if k in residuals]
+            return rec
+
+        records: list[dict] = [None] * len(blocks)
+        if self.reference:
+            for b, block in enumerate(blocks):
+                brows = [rows[k] for k in block]
+                bcols = [var_of[r] for r in brows]
+                res = resolve(ca.vertcat(*[self.E[r].res for r in brows]))
+                v = ca.vertcat(*[self.V[j].sym for j in bcols])
+                J = ca.jacobian(res, v)
+                records[b] = solve_block(brows, bcols, res, J, not ca.depends_on(J, v))
+        else:
+            self.blocks_by_level(blocks, rows, var_of, pos, succ, defs, records, solve_block)
+        for block, rec in zip(blocks, records):
+            sizes.append(len(block))
+            n_explicit += rec["explicit"]
+            n_linear_blocks += rec["linear"]
+            eliminated += rec["eliminated"]
+            for fv, r, eq in rec["z"]:
+                z_syms.append(fv.sym)
+                z_info.append(fv)
+                alg.append(r)
+                alg_eqs.append(eq)
+            names, exprs, stats = rec["pivots"]
+            self.pivot_names += names
+            self.pivot_exprs += exprs
+            self.elimination_stats += stats
         if n_torn := sum(len(b) for b in blocks) - n_explicit - len(z_syms):
             raise StructureError(f"internal: {n_torn} variables lost in tearing")
         # the ODE: der(state) is a state, an implicit unknown, or explicit
@@ -1161,17 +1264,22 @@ class _Compiler:
             ode.append(defs.get(d.sym.name(), d.sym))
         # every model variable (including aliases) as an expression of (t, x, z, u, p)
         results = [fv for fv in flat.vars if fv.level == 0]
-        exprs = []
-        for fv in results:
-            e = self.aliases.get(fv.sym.name(), fv.sym)
-            exprs.append(resolve(e))
-        out_exprs = []
-        for name, e, unit, doc in flat.outputs:
-            e = ca.SX(e)
-            syms = [s for s in ca.symvar(e) if s.name() in self.aliases]
-            if syms:
-                e = ca.substitute(e, ca.vertcat(*syms), ca.vertcat(*[self.aliases[s.name()] for s in syms]))
-            out_exprs.append(resolve(e))
+        if self.reference:
+            exprs = []
+            for fv in results:
+                e = self.aliases.get(fv.sym.name(), fv.sym)
+                exprs.append(resolve(e))
+            out_exprs = []
+            for name, e, unit, doc in flat.outputs:
+                e = ca.SX(e)
+                syms = [s for s in ca.symvar(e) if s.name() in self.aliases]
+                if syms:
+                    e = ca.substitute(e, ca.vertcat(*syms), ca.vertcat(*[self.aliases[s.name()] for s in syms]))
+                out_exprs.append(resolve(e))
+        else:
+            exprs, out_exprs = self.resolve_all(
+                [self.aliases.get(fv.sym.name(), fv.sym) for fv in results],
+                [ca.SX(e) for _, e, _, _ in flat.outputs], defs)
         names = {fv.sym.name() for fv in flat.params + flat.inputs} | {s.name() for s in state_syms} \
             | {s.name() for s in z_syms}
         everything = ca.vertcat(*[ca.SX(e) for e in ode + alg + exprs + out_exprs])
