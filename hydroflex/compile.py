@@ -1040,12 +1040,20 @@ class _Compiler:
         at the start values (then the solver keeps it)."""
         r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
         Jn = np.array(self.start_value(J), dtype=float)
-        unknown = {fv.sym.name() for fv in self.V} | {fv.sym.name() for fv in self.flat.inputs}
         const = np.zeros(J.shape, dtype=bool)
         rr, cc = J.sparsity().get_triplet()
-        for r, c, e in zip(rr, cc, J.nonzeros()):
-            const[r, c] = not ca.depends_on(e, time) and \
-                not any(s.name() in unknown for s in ca.symvar(e))
+        if self.reference:
+            unknown = {fv.sym.name() for fv in self.V} | {fv.sym.name() for fv in self.flat.inputs}
+            for r, c, e in zip(rr, cc, J.nonzeros()):
+                const[r, c] = not ca.depends_on(e, time) and \
+                    not any(s.name() in unknown for s in ca.symvar(e))
+        else:
+            # an entry is constant unless it depends on time, a variable or an input: one
+            # structural Jacobian of all entries
+            varying = ca.vertcat(time, *[fv.sym for fv in self.V + self.flat.inputs])
+            dep = set(ca.jacobian_sparsity(J.nz[:], varying).get_triplet()[0])
+            for m, (r, c) in enumerate(zip(rr, cc)):
+                const[r, c] = m not in dep
         first = self.V[bcols[0]].path
         try:
             sol, st = sparse_lu_solve(J, -r0, Jn, const_mask=const)

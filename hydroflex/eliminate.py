@@ -114,23 +114,33 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
     min_ratio = np.inf
     fill_pivots = 0
     pivot_ratios: list = []
+    def column_best(j):
+        """The column's best admissible pivot (cost, row, ratio), the first of equal cost in
+        the order of ``cols[j]``, or None."""
+        cj = len(cols[j])
+        colmax = max((abs(rows_num[i][j]) for i in cols[j]), default=0.0)
+        if colmax == 0.0:
+            return None
+        out = None
+        for i in cols[j]:
+            a = abs(rows_num[i][j])
+            if a < threshold * colmax or a == 0.0:
+                continue
+            cost = ((len(rows_sym[i]) - 1) * (cj - 1), (i, j) not in constant, -a / colmax)
+            if out is None or cost < out[0]:
+                out = (cost, i, a / colmax)
+        return out
+
+    # each column's best pivot, computed again only where the last elimination changed the
+    # column (its rows, their values or their lengths): the Markowitz search over every
+    # active column, first column first, without rescanning all of them at each step
+    best_of: list = [column_best(j) for j in range(n)]
     for step in range(n):
         best = None
-        # Markowitz search over the admissible entries of every active column
         for j in range(n):
-            if cols[j] is None:
-                continue
-            cj = len(cols[j])
-            colmax = max((abs(rows_num[i][j]) for i in cols[j]), default=0.0)
-            if colmax == 0.0:
-                continue
-            for i in cols[j]:
-                a = abs(rows_num[i][j])
-                if a < threshold * colmax or a == 0.0:
-                    continue
-                cost = ((len(rows_sym[i]) - 1) * (cj - 1), (i, j) not in constant, -a / colmax)
-                if best is None or cost < best[0]:
-                    best = (cost, i, j, a / colmax)
+            cb = best_of[j]
+            if cb is not None and cols[j] is not None and (best is None or cb[0] < best[0]):
+                best = (cb[0], cb[1], j, cb[2])
         if best is None:
             raise EliminationError(f"linear block of {n} unknowns is singular at the start "
                                    f"values after {step} eliminations")
@@ -167,6 +177,13 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
             rhs[k] = rhs[k] - f_s * rhs[i]
         fill_pivots += fill > fill_before
         cols[j] = None
+        best_of[j] = None
+        dirty = set(prow_s)
+        for k in targets:
+            dirty.update(rows_sym[k])
+        for c in dirty:
+            if cols[c] is not None:
+                best_of[c] = column_best(c)
         rows_sym[i] = prow_s            # the pivot row keeps its remaining (later) columns
         rows_sym[i][j] = piv_s
     x: list[ca.SX | None] = [None] * n
