@@ -99,18 +99,24 @@ class Equation:
 
 def _residuals(value, origin: str) -> list[ca.SX]:
     """``lhs == rhs`` (scalar or vector SX) -> list of residuals ``lhs - rhs``."""
+    sides = _equation_sides(value, origin)
+    return [lhs - rhs for lhs, rhs in sides]
+
+
+def _equation_sides(value, origin: str) -> list[tuple[ca.SX, ca.SX]]:
+    """``lhs == rhs`` (scalar or vector SX) -> list of its scalar sides ``(lhs, rhs)``."""
     if isinstance(value, (list, tuple)):
-        return [r for v in value for r in _residuals(v, origin)]
+        return [r for v in value for r in _equation_sides(v, origin)]
     if isinstance(value, (bool, np.bool_)):
         raise ModelError(f"{origin}: an equation evaluated to the constant {value}; write "
                          "equations with symbols as `lhs == rhs`")
-    value = ca.SX(value)
+    if not isinstance(value, ca.SX):
+        value = ca.SX(value)
     out = []
-    for k in range(value.numel()):
-        e = value[k]
+    for e in ([value] if value.numel() == 1 else ca.vertsplit(ca.vec(value))):
         if not e.is_op(ca.OP_EQ):
             raise ModelError(f"{origin}: equation {str(e)[:80]!r} is not of the form lhs == rhs")
-        out.append(e.dep(0) - e.dep(1))
+        out.append((e.dep(0), e.dep(1)))
     return out
 
 
@@ -148,14 +154,21 @@ class Flat:
     def _flatten(self, system):
         comps = list(system.walk())
         ports: list[PortInstance] = []
+        sides: list[tuple[ca.SX, ca.SX]] = []
         for comp in comps:
             where = f"{comp.path or system.name} ({type(comp).__name__})"
             for i, eq in enumerate(comp.equations()):
-                for r in _residuals(eq, where):
-                    self.eqs.append(Equation(r, where, str(eq)))
+                for lhs, rhs in _equation_sides(eq, where):
+                    sides.append((lhs, rhs))
+                    self.eqs.append(Equation(None, where, str(eq)))
             for port in comp._ports.values():
                 if port.owner is comp:
                     ports.append(port)
+        if sides:        # the residuals lhs - rhs, all in one subtraction
+            res = ca.vertsplit(ca.vertcat(*[s[0] for s in sides])
+                               - ca.vertcat(*[s[1] for s in sides]))
+            for eq, r in zip(self.eqs, res):
+                eq.res = r
         # declarations are registered after equations() ran, so every der() symbol exists
         for comp in comps:
             for vi in comp._decls.values():
