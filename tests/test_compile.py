@@ -1,6 +1,7 @@
 """The compiler: index reduction against hand-reduced equivalents, and errors in user words."""
 import ast
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -255,3 +256,74 @@ def test_unknown_parameter_suggests_case_insensitive_and_close_paths():
         model.param_index("cylinder.a")
     close = ast.literal_eval(str(err.value).split("did you mean one of ")[1].rstrip("?"))
     assert 0 < len(close) <= 6
+
+
+# --------------------------------------------------------------------------- batched stages
+def _fourbar():
+    """The four-bar of test_planar (a closed planar loop)."""
+    from hydroflex.components import planar as pl
+    s = System("fourbar")
+    s.add(g2=pl.Fixed(), g4=pl.Fixed(x0=0.9), j2=pl.Revolute(c=0.05), j3=pl.Revolute(),
+          j4=pl.Revolute(), j5=pl.Revolute(),
+          crank=pl.Bar(m=2.0, L=0.3, start={"phi": 1.0}),
+          coupler=pl.Bar(m=3.0, L=1.0, guess={"x": 0.6, "y": 0.6, "phi": -0.1}),
+          rocker=pl.Bar(m=2.5, L=0.8, guess={"x": 0.95, "y": 0.4, "phi": 1.6}))
+    s.crank.set_start(fixed=False, x=0.3 / 2 * np.cos(1.0), y=0.3 / 2 * np.sin(1.0))
+    for a, b in [(s.g2.frame, s.j2.frame_a), (s.j2.frame_b, s.crank.frame_a),
+                 (s.crank.frame_b, s.j3.frame_a), (s.j3.frame_b, s.coupler.frame_a),
+                 (s.coupler.frame_b, s.j4.frame_a), (s.j4.frame_b, s.rocker.frame_b),
+                 (s.rocker.frame_a, s.j5.frame_b), (s.j5.frame_a, s.g4.frame)]:
+        s.connect(a, b)
+    return s
+
+
+def _cantilever():
+    """A GBE beam (n = 3) clamped at a Fixed, with a tip mass."""
+    from hydroflex.components import planar as pl
+    from hydroflex.components.beam import GBEBeam
+    s = System("cantilever")
+    s.add(ground=pl.Fixed(), beam=GBEBeam(n=3, L=1.0, M=2.0, g=(0.0, -9.81)),
+          tip=pl.PointMass(m=1.0, g_y=-9.81, guess={"x": 1.0, "y": 0.0}))
+    s.connect(s.ground.frame, s.beam.frame_a)
+    s.connect(s.beam.frame_b, s.tip.frame)
+    return s
+
+
+def _assert_same_model(make, linear_blocks):
+    """compile_model (batched alias elimination and BLT) builds the model that the
+    one-equation-at-a-time reference builds: the same states, algebraic variables, log and
+    pivots, and the same functions at random points.  The two build the same formulas in
+    the same order, so the values agree to rounding (1e-12 relative, far above the 1e-16 of
+    a reordered sum and far below any modelling difference)."""
+    from hydroflex.compile import compile_reference
+    ref = compile_reference(make(), linear_blocks=linear_blocks)
+    new = compile_model(make(), linear_blocks=linear_blocks)
+    assert [v.path for v in new.states] == [v.path for v in ref.states]
+    assert [v.path for v in new.algebraics] == [v.path for v in ref.algebraics]
+    assert [v.path for v in new.variables] == [v.path for v in ref.variables]
+    assert new.log == ref.log
+    assert new.pivot_names == ref.pivot_names
+    rng = np.random.default_rng(3)
+    for _ in range(2):
+        x = np.array([v.start for v in ref.states]) + 1e-3 * rng.standard_normal(ref.x.numel())
+        z = np.array([v.start for v in ref.algebraics]) + 1e-3 * rng.standard_normal(ref.z.numel())
+        args = (0.2, x, z, 0.1 * rng.standard_normal(ref.u.numel()), ref.param_values())
+        for f in ("ode", "alg", "vars", "out"):
+            a, b = (np.asarray(m.function(f)(*args), float).ravel() for m in (ref, new))
+            np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.max(np.abs(a), initial=1))
+        jac = [np.asarray(ca.Function("J", [m.t, m.x, m.z, m.u, m.p], [ca.jacobian(
+            ca.vertcat(m.ode, m.alg), ca.vertcat(m.x, m.z))])(*args), float) for m in (ref, new)]
+        np.testing.assert_allclose(jac[1], jac[0], rtol=1e-12,
+                                   atol=1e-12 * np.max(np.abs(jac[0]), initial=1))
+
+
+@pytest.mark.parametrize("make", [lambda: hydroflex.load_model("rig"), _fourbar, _cantilever],
+                         ids=["rig", "fourbar", "gbe-beam"])
+@pytest.mark.parametrize("linear_blocks", ["eliminate", "solver"])
+def test_batched_stages_build_the_reference_model(make, linear_blocks):
+    _assert_same_model(make, linear_blocks)
+
+
+@pytest.mark.parametrize("linear_blocks", ["eliminate", pytest.param("solver", marks=pytest.mark.slow)])
+def test_batched_stages_build_the_reference_loader(linear_blocks):
+    _assert_same_model(lambda: hydroflex.load_model("loader-digital"), linear_blocks)
