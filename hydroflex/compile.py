@@ -553,16 +553,25 @@ class _Compiler:
         R = ca.vertcat(*[e.res for e in eqs])
         TU = ca.vertcat(time, *[fv.sym for fv in flat.inputs])
         P = ca.vertcat(*[fv.sym for fv in flat.params]) if flat.params else ca.SX(0, 1)
-        J = ca.jacobian(R, X)
-        jr, jc = J.sparsity().get_triplet()
-        Jnz = J.nz[:]
-        everything = ca.vertcat(X, P, TU)
-        nonconst = set(ca.jacobian_sparsity(Jnz, everything).get_triplet()[0])
-        jval = np.asarray(ca.Function("jval", [everything], [Jnz])(np.zeros(everything.numel())),
-                          float).ravel()
+        # each equation's unknowns; the coefficients (constant or not, and their values) of
+        # the equations with at most two (only those can be aliases without a cancellation)
+        sr, sc = ca.jacobian_sparsity(R, X).get_triplet()
         rows: list[list[tuple[int, float | None]]] = [[] for _ in range(n_eq)]
-        for m, (r, c) in enumerate(zip(jr, jc)):
-            rows[r].append((c, None if m in nonconst else float(jval[m])))
+        for r, c in zip(sr, sc):
+            rows[r].append((c, None))
+        few = [k for k in range(n_eq) if len(rows[k]) <= 2]
+        if few:
+            J = ca.jacobian(R[few], X)
+            jr, jc = J.sparsity().get_triplet()
+            Jnz = J.nz[:]
+            everything = ca.vertcat(X, P, TU)
+            nonconst = set(ca.jacobian_sparsity(Jnz, everything).get_triplet()[0])
+            jval = np.asarray(ca.Function("jval", [everything], [Jnz])(
+                np.zeros(everything.numel())), float).ravel()
+            coef = {(few[r], c): None if m in nonconst else float(jval[m])
+                    for m, (r, c) in enumerate(zip(jr, jc))}
+            for k in few:
+                rows[k] = [(c, coef.get((k, c))) for c, _ in rows[k]]
         tdep = set(ca.jacobian_sparsity(R, TU).get_triplet()[0])
         R0 = ca.substitute(R, X, ca.DM.zeros(nv))
         basis = [R0]                     # offsets are combinations of these SX entries
@@ -597,19 +606,24 @@ class _Compiler:
 
         def expressions(idx):
             """The current alias expressions of the variables ``idx`` (SX column)."""
-            if len(basis) > 1:
-                basis[:] = [ca.vertcat(*basis)]
-            B = basis[0]
-            nb = B.numel()
-            ri, ci, av, mi, mj, mv = [], [], [], [], [], []
+            ri, ci, av, mi, mj, mv, xi, xj, xv = [], [], [], [], [], [], [], [], []
             for k, u in enumerate(idx):
                 if root[u] >= 0:
                     ri.append(k), ci.append(root[u]), av.append(alpha[u])
                 for b, w in offset[u].items():
-                    mi.append(k), mj.append(b), mv.append(w)
+                    if b < n_eq:
+                        mi.append(k), mj.append(b), mv.append(w)
+                    else:
+                        xi.append(k), xj.append(b - n_eq), xv.append(w)
             A = ca.DM.triplet(ri, ci, ca.DM(av), len(idx), nv)
-            M = ca.DM.triplet(mi, mj, ca.DM(mv), len(idx), nb)
-            return ca.mtimes(A, X) + ca.mtimes(M, B)
+            M = ca.DM.triplet(mi, mj, ca.DM(mv), len(idx), n_eq)
+            out = ca.mtimes(A, X) + ca.mtimes(M, R0)
+            if xi:      # the parameter parts of aliases found on the reference path
+                if len(basis) > 1:           # (a few: one vertcat of them, when new)
+                    basis[1:] = [ca.vertcat(*basis[1:])]
+                out += ca.mtimes(ca.DM.triplet(xi, xj, ca.DM(xv), len(idx), n_basis - n_eq),
+                                 basis[1])
+            return out
 
         n_alias = 0
         for k, eq in enumerate(eqs):
