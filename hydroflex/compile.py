@@ -872,6 +872,39 @@ class _Compiler:
         self.A[j] = len(self.V) - 1
         return self.A[j]
 
+    def differentiate_rows(self, rows: list[int]):
+        """:meth:`differentiate` each of ``rows`` in turn (the same derivatives and
+        equations, in the same order), with one ``jtimes`` and one time Jacobian for all."""
+        if len(set(rows)) != len(rows) or len(rows) < 2:
+            for r in rows:
+                self.differentiate(r)
+            return
+        js_of = []
+        for i in rows:
+            js = sorted(self.inc[i])
+            for j in js:
+                if self.A[j] < 0:
+                    self.new_derivative(j)
+            js_of.append(js)
+        res = ca.vertcat(*[self.E[i].res for i in rows])
+        if self.flat.inputs:
+            if "_input_vector" not in self.__dict__:
+                self._input_vector = ca.vertcat(*[fv.sym for fv in self.flat.inputs])
+            hit = set(ca.jacobian_sparsity(res, self._input_vector).get_triplet()[0])
+            if hit:
+                self.differentiate(rows[min(hit)])        # raises, naming the input
+                raise StructureError("internal: an input in a differentiated equation")
+        js = sorted({j for s in js_of for j in s})
+        v = ca.vertcat(*[self.V[j].sym for j in js])
+        dv = ca.vertcat(*[self.V[self.A[j]].sym for j in js])
+        dres = ca.vertsplit(ca.jtimes(res, v, dv) + ca.jacobian(res, time))
+        for i, d in zip(rows, dres):
+            eq = self.E[i]
+            self.E.append(Equation(d, eq.origin, eq.text, eq.level + 1))
+            self.inc.append(self.incidence(d))
+            self.B.append(-1)
+            self.B[i] = len(self.E) - 1
+
     def differentiate(self, i: int) -> int:
         eq = self.E[i]
         js = sorted(self.inc[i])
@@ -911,9 +944,12 @@ class _Compiler:
                     break
                 for j in sorted(seen_cols):
                     self.new_derivative(j)
-                for r in colored_rows:
-                    self.differentiate(r)
-                    n_diff += 1
+                if self.reference:
+                    for r in colored_rows:
+                        self.differentiate(r)
+                else:
+                    self.differentiate_rows(colored_rows)
+                n_diff += len(colored_rows)
                 for j in sorted(seen_cols):
                     match_col[self.A[j]] = self.B[match_col[j]]
                     match_row[self.B[match_col[j]]] = self.A[j]
