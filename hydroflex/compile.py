@@ -1185,7 +1185,7 @@ class _Compiler:
     def blocks_by_level(self, blocks, rows, var_of, pos, succ, defs, records, solve_block):
         """The blocks in levels (a block's level is one more than the highest of the blocks
         it uses, so the blocks of one level are independent): each level's residuals are
-        resolved by one ``substitute``, and its scalar linear blocks (most of them) are
+        resolved by one ``substitute`` (of the solutions it uses), and its scalar linear blocks (most of them) are
         solved together (one Jacobian, one linearity test, one division); the other blocks of
         the level go through ``solve_block`` one by one.  Fills ``records`` (by block)."""
         block_of = [0] * len(rows)
@@ -1199,20 +1199,20 @@ class _Compiler:
         by_level: dict[int, list[int]] = {}
         for b in range(len(blocks)):
             by_level.setdefault(level[b], []).append(b)
-        def_syms, def_vals = ca.SX(0, 1), ca.SX(0, 1)
         for lev in sorted(by_level):
             bs = by_level[lev]
             brows = {b: [rows[k] for k in blocks[b]] for b in bs}
             bcols = {b: [var_of[r] for r in brows[b]] for b in bs}
             allrows = [r for b in bs for r in brows[b]]
             res = ca.vertcat(*[self.E[r].res for r in allrows])
-            if def_syms.numel():
-                res = ca.substitute(res, def_syms, def_vals)
+            used = [s for s in ca.symvar(res) if s.name() in defs] if defs else []
+            if used:
+                res = ca.substitute(res, ca.vertcat(*used),
+                                    ca.vertcat(*[defs[s.name()] for s in used]))
             res = ca.vertsplit(res)
             start, at = {}, 0
             for b in bs:
                 start[b], at = at, at + len(brows[b])
-            before = list(defs)
             scalar = [b for b in bs if len(brows[b]) == 1] if self.max_block >= 1 else []
             if scalar:
                 rs = ca.vertcat(*[res[start[b]] for b in scalar])
@@ -1235,10 +1235,6 @@ class _Compiler:
                     v = ca.vertcat(*[self.V[j].sym for j in bcols[b]])
                     J = ca.jacobian(r, v)
                     records[b] = solve_block(brows[b], bcols[b], r, J, not ca.depends_on(J, v))
-            new = list(defs)[len(before):]       # dicts keep their insertion order
-            if new:
-                def_syms = ca.vertcat(def_syms, *[self.flat.by_sym[n].sym for n in new])
-                def_vals = ca.vertcat(def_vals, *[defs[n] for n in new])
 
     def blt_and_tear(self) -> CompiledModel:
         flat = self.flat
@@ -1353,7 +1349,8 @@ class _Compiler:
                 [ca.SX(e) for _, e, _, _ in flat.outputs], defs)
         names = {fv.sym.name() for fv in flat.params + flat.inputs} | {s.name() for s in state_syms} \
             | {s.name() for s in z_syms}
-        everything = ca.vertcat(*[ca.SX(e) for e in ode + alg + exprs + out_exprs])
+        everything = ca.vertcat(*[e if isinstance(e, ca.SX) else ca.SX(e)
+                                  for e in ode + alg + exprs + out_exprs])
         leftover = [s for s in ca.symvar(everything)
                     if s.name() not in names and not ca.is_equal(s, time)]
         if leftover:
