@@ -1119,7 +1119,7 @@ class _Compiler:
                 const[r, c] = m not in dep
         first = self.V[bcols[0]].path
         try:
-            sol, st = sparse_lu_solve(J, -r0, Jn, const_mask=const)
+            sol, st = sparse_lu_solve(J, -r0, Jn, const_mask=const, batched=not self.reference)
         except EliminationError as err:
             eliminated.append(f"kept for the solver (block with {first}): {err}")
             return None

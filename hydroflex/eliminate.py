@@ -82,12 +82,13 @@ class EliminationStats:
 
 
 def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.1,
-                    const_mask: np.ndarray | None = None):
+                    const_mask: np.ndarray | None = None, batched: bool = True):
     """``(v, stats)`` with ``J v = b`` as SX expressions, by sparse Gaussian elimination.
 
     ``J`` (n x n SX) and ``b`` (n SX) may depend on anything but ``v``; ``Jn`` is ``J`` at the
     start values (dense numpy), used to choose the pivots; ``const_mask[i, j]`` marks entries
-    that depend on parameters only.  Raises :class:`EliminationError` if no admissible pivot
+    that depend on parameters only.  ``batched=False``: the updates with one CasADi call per
+    scalar operation (the reference the batched updates are tested against).  Raises :class:`EliminationError` if no admissible pivot
     exists (the block is singular at the start values).
     """
     n = J.shape[0]
@@ -159,7 +160,44 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
         for c in prow_s:
             cols[c].discard(i)
         targets = [k for k in cols[j] if k != i]
-        for k in targets:
+        if batched and targets:
+            # the same updates as below with one CasADi call per kind of operation: the
+            # multipliers, their products with the pivot row (one outer product), the
+            # updated entries, the fill and the right-hand sides (the same expressions)
+            pcols = list(prow_s)
+            m, p = len(targets), len(pcols)
+            F = ca.vertcat(*[rows_sym[k].pop(j) for k in targets]) / piv_s
+            upd, upd_at, fill_at = [], [], []
+            for a, k in enumerate(targets):
+                f_n = rows_num[k].pop(j) / piv_n
+                ops += 1
+                for b, c in enumerate(pcols):
+                    constant.discard((k, c))
+                    if c in rows_sym[k]:
+                        upd.append((k, c))
+                        upd_at.append(b * m + a)
+                        rows_num[k][c] = rows_num[k][c] - f_n * prow_n[c]
+                    else:
+                        fill_at.append((k, c, b * m + a))
+                        rows_num[k][c] = -f_n * prow_n[c]
+                        cols[c].add(k)
+                        fill += 1
+                    ops += 1
+            if p:
+                E = ca.horzcat(*[prow_s[c] for c in pcols])
+                if upd:
+                    new = ca.vertcat(*[rows_sym[k][c] for k, c in upd]) - \
+                        ca.vec(ca.densify(ca.mtimes(F, E)).nz[upd_at])
+                    for (k, c), e in zip(upd, ca.vertsplit(new)):
+                        rows_sym[k][c] = e
+                if fill_at:
+                    new = ca.vec(ca.densify(ca.mtimes(-F, E)).nz[[q for _, _, q in fill_at]])
+                    for (k, c, _), e in zip(fill_at, ca.vertsplit(new)):
+                        rows_sym[k][c] = e
+            new = ca.vertcat(*[rhs[k] for k in targets]) - F * rhs[i]
+            for k, e in zip(targets, ca.vertsplit(new)):
+                rhs[k] = e
+        for k in targets if not batched else ():
             f_s = rows_sym[k].pop(j) / piv_s
             f_n = rows_num[k].pop(j) / piv_n
             ops += 1

@@ -430,3 +430,24 @@ def test_a_sweep_records_a_degraded_pivot_in_its_runs():
     assert list(ds["status"].values) == ["ok", "ok"]
     assert all("der(b1.phi,2)" in w and 'linear_blocks="solver"' in w
                for w in ds["warning"].values), list(ds["warning"].values)
+
+
+@pytest.mark.parametrize("n, density", [(8, 0.5), (40, 0.15)])
+def test_batched_updates_build_the_scalar_elimination(n, density):
+    """sparse_lu_solve's batched updates (one CasADi call per kind of operation in a step)
+    build the same elimination as one call per scalar operation: the same pivots, fill and
+    pivot ratios, and the same solution (bit for bit: the same operations on the same
+    operands), on random sparse blocks whose entries depend on a symbol."""
+    rng = np.random.default_rng(n)
+    A = rng.standard_normal((n, n)) * (rng.random((n, n)) < density) + 3 * np.eye(n)
+    x = ca.SX.sym("x", 2)
+    J = ca.SX(ca.sparsify(ca.DM(A))) * (1 + x[0] ** 2)
+    b = ca.vertcat(*[x[1] * (k + 1) for k in range(n)])
+    (s1, st1), (s2, st2) = (sparse_lu_solve(J, b, A, batched=flag) for flag in (False, True))
+    assert st1.fill > 0 and st1.describe() == st2.describe()
+    assert [r[0] for r in st1.pivot_ratios] == [r[0] for r in st2.pivot_ratios]
+    f = ca.Function("f", [x], [s1, s2, ca.vertcat(*[r[1] for r in st1.pivot_ratios]),
+                               ca.vertcat(*[r[1] for r in st2.pivot_ratios])])
+    v1, v2, r1, r2 = (np.asarray(y, float).ravel() for y in f([0.3, -0.7]))
+    assert np.array_equal(v1, v2) and np.array_equal(r1, r2)
+    np.testing.assert_allclose(A * (1 + 0.3 ** 2) @ v1, -0.7 * np.arange(1, n + 1), rtol=1e-10)
