@@ -88,8 +88,9 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
     ``J`` (n x n SX) and ``b`` (n SX) may depend on anything but ``v``; ``Jn`` is ``J`` at the
     start values (dense numpy), used to choose the pivots; ``const_mask[i, j]`` marks entries
     that depend on parameters only.  ``batched=False``: the updates with one CasADi call per
-    scalar operation (the reference the batched updates are tested against).  Raises :class:`EliminationError` if no admissible pivot
-    exists (the block is singular at the start values).
+    scalar operation (the reference the batched updates are tested against).  Raises
+    :class:`EliminationError` if no admissible pivot exists (the block is singular at the
+    start values).
     """
     n = J.shape[0]
     rows_sym: list[dict[int, ca.SX]] = [dict() for _ in range(n)]

@@ -324,6 +324,7 @@ def test_batched_stages_build_the_reference_model(make, linear_blocks):
     _assert_same_model(make, linear_blocks)
 
 
-@pytest.mark.parametrize("linear_blocks", ["eliminate", pytest.param("solver", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("linear_blocks",
+                         ["eliminate", pytest.param("solver", marks=pytest.mark.slow)])
 def test_batched_stages_build_the_reference_loader(linear_blocks):
     _assert_same_model(lambda: hydroflex.load_model("loader-digital"), linear_blocks)
