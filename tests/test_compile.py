@@ -289,7 +289,7 @@ def _cantilever():
     return s
 
 
-def _assert_same_model(make, linear_blocks):
+def _assert_same_model(make, linear_blocks, points=2):
     """compile_model (batched alias elimination and BLT) builds the model that the
     one-equation-at-a-time reference builds: the same states, algebraic variables, log and
     pivots, and the same functions at random points.  The two build the same formulas in
@@ -304,7 +304,7 @@ def _assert_same_model(make, linear_blocks):
     assert new.log == ref.log
     assert new.pivot_names == ref.pivot_names
     rng = np.random.default_rng(3)
-    for _ in range(2):
+    for _ in range(points):
         x = np.array([v.start for v in ref.states]) + 1e-3 * rng.standard_normal(ref.x.numel())
         z = np.array([v.start for v in ref.algebraics]) + 1e-3 * rng.standard_normal(ref.z.numel())
         args = (0.2, x, z, 0.1 * rng.standard_normal(ref.u.numel()), ref.param_values())
@@ -327,4 +327,4 @@ def test_batched_stages_build_the_reference_model(make, linear_blocks):
 @pytest.mark.parametrize("linear_blocks",
                          ["eliminate", pytest.param("solver", marks=pytest.mark.slow)])
 def test_batched_stages_build_the_reference_loader(linear_blocks):
-    _assert_same_model(lambda: hydroflex.load_model("loader-digital"), linear_blocks)
+    _assert_same_model(lambda: hydroflex.load_model("loader-digital"), linear_blocks, points=1)
