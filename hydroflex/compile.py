@@ -100,18 +100,24 @@ class Equation:
 
 def _residuals(value, origin: str) -> list[ca.SX]:
     """``lhs == rhs`` (scalar or vector SX) -> list of residuals ``lhs - rhs``."""
+    sides = _equation_sides(value, origin)
+    return [lhs - rhs for lhs, rhs in sides]
+
+
+def _equation_sides(value, origin: str) -> list[tuple[ca.SX, ca.SX]]:
+    """``lhs == rhs`` (scalar or vector SX) -> list of its scalar sides ``(lhs, rhs)``."""
     if isinstance(value, (list, tuple)):
-        return [r for v in value for r in _residuals(v, origin)]
+        return [r for v in value for r in _equation_sides(v, origin)]
     if isinstance(value, (bool, np.bool_)):
         raise ModelError(f"{origin}: an equation evaluated to the constant {value}; write "
                          "equations with symbols as `lhs == rhs`")
-    value = ca.SX(value)
+    if not isinstance(value, ca.SX):
+        value = ca.SX(value)
     out = []
-    for k in range(value.numel()):
-        e = value[k]
+    for e in ([value] if value.numel() == 1 else ca.vertsplit(ca.vec(value))):
         if not e.is_op(ca.OP_EQ):
             raise ModelError(f"{origin}: equation {str(e)[:80]!r} is not of the form lhs == rhs")
-        out.append(e.dep(0) - e.dep(1))
+        out.append((e.dep(0), e.dep(1)))
     return out
 
 
@@ -149,14 +155,21 @@ class Flat:
     def _flatten(self, system):
         comps = list(system.walk())
         ports: list[PortInstance] = []
+        sides: list[tuple[ca.SX, ca.SX]] = []
         for comp in comps:
             where = f"{comp.path or system.name} ({type(comp).__name__})"
             for i, eq in enumerate(comp.equations()):
-                for r in _residuals(eq, where):
-                    self.eqs.append(Equation(r, where, str(eq)))
+                for lhs, rhs in _equation_sides(eq, where):
+                    sides.append((lhs, rhs))
+                    self.eqs.append(Equation(None, where, str(eq)))
             for port in comp._ports.values():
                 if port.owner is comp:
                     ports.append(port)
+        if sides:        # the residuals lhs - rhs, all in one subtraction
+            res = ca.vertsplit(ca.vertcat(*[s[0] for s in sides])
+                               - ca.vertcat(*[s[1] for s in sides]))
+            for eq, r in zip(self.eqs, res):
+                eq.res = r
         # declarations are registered after equations() ran, so every der() symbol exists
         for comp in comps:
             for vi in comp._decls.values():
@@ -471,9 +484,21 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     return model
 
 
+def compile_reference(system: Component, *, alias: bool = True, max_linear_block: int = 8,
+                       linear_blocks: str = "eliminate") -> CompiledModel:
+    """``system`` compiled by the reference implementation of the stages that
+    :func:`compile_model` batches (alias elimination and BLT one equation and one block at a
+    time, with CasADi calls on each): slower, the same model; not cached (for tests)."""
+    model = _Compiler(system, alias, max_linear_block, check_linear_blocks(linear_blocks),
+                      reference=True).run()
+    return model
+
+
 class _Compiler:
-    def __init__(self, system, alias, max_linear_block, linear_blocks="auto"):
+    def __init__(self, system, alias, max_linear_block, linear_blocks="auto",
+                 reference=False):
         self.system, self.use_alias, self.max_block = system, alias, max_linear_block
+        self.reference = reference          # the one-equation-at-a-time stages (tests)
         self.linear_blocks = linear_blocks
         self.elimination_stats = []
         self.block_choices: list[dict] = []     # linear_blocks="auto": each block's figures
@@ -500,7 +525,10 @@ class _Compiler:
                         f"{len(flat.params)} parameters, {len(flat.inputs)} inputs, {n_eq0} equations")
         self.aliases: dict[str, ca.SX] = {}       # sym name -> expression
         if self.use_alias:
-            self.eliminate_aliases()
+            if self.reference:
+                self.eliminate_aliases_reference()
+            else:
+                self.eliminate_aliases()
         self.setup_structure()
         self.check_structure()
         self.pantelides()
@@ -523,6 +551,185 @@ class _Compiler:
 
     # -- 2. alias elimination
     def eliminate_aliases(self):
+        """Alias elimination, equation by equation in flattening order, as
+        :meth:`eliminate_aliases_reference` does it, but decided on numbers: one Jacobian of
+        all equations gives each equation's unknowns and (constant) coefficients, the aliases
+        are kept as ``a = alpha * root + offset`` (alpha a number, the offset a combination of
+        the equations' parameter parts), and the expressions are built once at the end.  An
+        equation where substituting the aliases could cancel terms (two of its unknowns are
+        aliases of one variable, or one is an alias of parameters alone), or where the choice
+        of variable depends on the order CasADi lists the symbols (a tie), takes the reference
+        path on its substituted residual."""
+        flat = self.flat
+        eqs = flat.eqs
+        if not eqs:
+            return self.eliminate_aliases_reference()
+        known_der = {fv.path[4:-1] for fv in flat.vars if fv.level > 0}
+        diffed = {fv.sym.name() for fv in flat.vars if fv.level == 0 and fv.path in known_der}
+        V = flat.vars
+        nv, n_eq = len(V), len(eqs)
+        X = ca.vertcat(*[fv.sym for fv in V])
+        R = ca.vertcat(*[e.res for e in eqs])
+        TU = ca.vertcat(time, *[fv.sym for fv in flat.inputs])
+        P = ca.vertcat(*[fv.sym for fv in flat.params]) if flat.params else ca.SX(0, 1)
+        # each equation's unknowns; the coefficients (constant or not, and their values) of
+        # the equations with at most two (only those can be aliases without a cancellation)
+        sr, sc = ca.jacobian_sparsity(R, X).get_triplet()
+        rows: list[list[tuple[int, float | None]]] = [[] for _ in range(n_eq)]
+        for r, c in zip(sr, sc):
+            rows[r].append((c, None))
+        few = [k for k in range(n_eq) if len(rows[k]) <= 2]
+        if few:
+            J = ca.jacobian(R[few], X)
+            jr, jc = J.sparsity().get_triplet()
+            Jnz = J.nz[:]
+            everything = ca.vertcat(X, P, TU)
+            nonconst = set(ca.jacobian_sparsity(Jnz, everything).get_triplet()[0])
+            jval = np.asarray(ca.Function("jval", [everything], [Jnz])(
+                np.zeros(everything.numel())), float).ravel()
+            coef = {(few[r], c): None if m in nonconst else float(jval[m])
+                    for m, (r, c) in enumerate(zip(jr, jc))}
+            for k in few:
+                rows[k] = [(c, coef.get((k, c))) for c, _ in rows[k]]
+        tdep = set(ca.jacobian_sparsity(R, TU).get_triplet()[0])
+        R0 = ca.substitute(R, X, ca.DM.zeros(nv))
+        basis = [R0]                     # offsets are combinations of these SX entries
+        n_basis = n_eq
+        alpha: dict[int, float] = {}     # aliased variable -> alpha, root (-1: none), offset
+        root: dict[int, int] = {}
+        offset: dict[int, dict[int, float]] = {}
+        users: dict[int, set[int]] = {}
+        keep: list[Equation] = []
+        unknown = {fv.sym.name() for fv in V}
+        vidx = {fv.sym.name(): i for i, fv in enumerate(V)}
+        score = [self._keep_score(fv.sym, diffed) for fv in V]
+
+        def add(acc, coef, off):
+            for b, w in off.items():
+                acc[b] = acc.get(b, 0.0) + coef * w
+
+        def make_alias(v, o, cv_v, cv_o, rest):
+            """v = -(cv_o * o + rest) / cv_v, rest a combination of the basis."""
+            a = -cv_o / cv_v if o >= 0 else 0.0
+            off = {b: -w / cv_v for b, w in rest.items()}
+            for u in users.pop(v, ()):
+                add(offset[u], alpha[u], off)
+                alpha[u] *= a
+                root[u] = o
+                if o >= 0:
+                    users.setdefault(o, set()).add(u)
+            alpha[v], root[v], offset[v] = a, o, off
+            if o >= 0:
+                users.setdefault(o, set()).add(v)
+            unknown.discard(V[v].sym.name())
+
+        def expressions(idx):
+            """The current alias expressions of the variables ``idx`` (SX column)."""
+            ri, ci, av, mi, mj, mv, xi, xj, xv = [], [], [], [], [], [], [], [], []
+            for k, u in enumerate(idx):
+                if root[u] >= 0:
+                    ri.append(k), ci.append(root[u]), av.append(alpha[u])
+                for b, w in offset[u].items():
+                    if b < n_eq:
+                        mi.append(k), mj.append(b), mv.append(w)
+                    else:
+                        xi.append(k), xj.append(b - n_eq), xv.append(w)
+            A = ca.DM.triplet(ri, ci, ca.DM(av), len(idx), nv)
+            M = ca.DM.triplet(mi, mj, ca.DM(mv), len(idx), n_eq)
+            out = ca.mtimes(A, X) + ca.mtimes(M, R0)
+            if xi:      # the parameter parts of aliases found on the reference path
+                if len(basis) > 1:           # (a few: one vertcat of them, when new)
+                    basis[1:] = [ca.vertcat(*basis[1:])]
+                out += ca.mtimes(ca.DM.triplet(xi, xj, ca.DM(xv), len(idx), n_basis - n_eq),
+                                 basis[1])
+            return out
+
+        n_alias = 0
+        for k, eq in enumerate(eqs):
+            fast = True
+            roots: dict[int, float | None] = {}
+            for u, c in rows[k]:
+                if u in alpha:
+                    w = root[u]
+                    c = None if c is None else alpha[u] * c
+                else:
+                    w = u
+                if w < 0 or w in roots:         # a cancellation is possible
+                    fast = False
+                    break
+                roots[w] = c
+            if fast:
+                vs = list(roots)
+                cv = list(roots.values())
+                if len(vs) not in (1, 2) or any(c is None or c == 0 for c in cv) or \
+                        (len(vs) == 2 and abs(abs(cv[0]) - abs(cv[1])) > 1e-14 * abs(cv[0])) \
+                        or k in tdep:
+                    keep.append(eq)
+                    continue
+                if len(vs) == 2 and score[vs[0]] == score[vs[1]]:
+                    # a tie: the first in CasADi's order of symbols is eliminated
+                    if any(u in alpha for u, _ in rows[k]):
+                        fast = False            # (its order after the substitution)
+                    else:
+                        first = next(vidx[s.name()] for s in ca.symvar(eq.res)
+                                     if s.name() in vidx)
+                        j = vs.index(first)
+                else:
+                    j = min(range(len(vs)), key=lambda i: score[vs[i]])
+                if fast:
+                    v = vs[j]
+                    if V[v].sym.name() in diffed or V[v].level > 0:
+                        keep.append(eq)
+                        continue
+                    rest = {k: 1.0}
+                    for u, c in rows[k]:
+                        if u in alpha:
+                            add(rest, c, offset[u])
+                    o = vs[1 - j] if len(vs) == 2 else -1
+                    make_alias(v, o, cv[j], cv[1 - j] if o >= 0 else 0.0, rest)
+                    n_alias += 1
+                    continue
+            # the reference path on the substituted residual
+            r = eq.res
+            sub = [u for u, _ in rows[k] if u in alpha]
+            if sub:
+                r = ca.substitute(r, ca.vertcat(*[V[u].sym for u in sub]), expressions(sub))
+            vs = [s for s in ca.symvar(r) if s.name() in unknown]
+            parts = self._alias_parts(r, vs, diffed)
+            if parts is None:
+                keep.append(Equation(r, eq.origin, eq.text, eq.level))
+                continue
+            v, o, cv_v, cv_o, rest = parts
+            basis.append(rest)
+            make_alias(vidx[v.name()], -1 if o is None else vidx[o.name()], cv_v, cv_o,
+                       {n_basis: 1.0})
+            n_basis += 1
+            n_alias += 1
+        # substitute all aliases into the kept equations in one pass
+        idx = list(alpha)
+        if idx:
+            vals = expressions(idx)
+            self.aliases = dict(zip([V[u].sym.name() for u in idx], ca.vertsplit(vals)))
+            if keep:
+                res = ca.vertsplit(ca.substitute(ca.vertcat(*[e.res for e in keep]),
+                                                 ca.vertcat(*[V[u].sym for u in idx]), vals))
+                out = []
+                for r, e in zip(res, keep):
+                    r = ca.simplify(r) if r.is_constant() else r
+                    if r.is_constant():
+                        if abs(float(r)) > 0:
+                            raise StructureError(f"equation reduces to {float(r):g} == 0 after "
+                                                 f"alias elimination: "
+                                                 f"{e.describe(self.name_map())}")
+                        continue
+                    out.append(Equation(r, e.origin, e.text, e.level))
+                keep = out
+        flat.eqs = keep
+        self.log.append(f"aliases: {n_alias} variables eliminated by trivial equations")
+
+    def eliminate_aliases_reference(self):
+        """Alias elimination one equation at a time with CasADi calls on each (the reference
+        :meth:`eliminate_aliases` is tested against)."""
         flat = self.flat
         known_der = {fv.path[4:-1] for fv in flat.vars if fv.level > 0}
         diffed = {fv.sym.name() for fv in flat.vars if fv.level == 0 and fv.path in known_der}
@@ -577,6 +784,16 @@ class _Compiler:
 
     def _alias_target(self, r, vs, diffed):
         """(var, expression) if r is a = +-b + c or a = c (c: parameters only), else None."""
+        parts = self._alias_parts(r, vs, diffed)
+        if parts is None:
+            return None
+        v, o, cv_v, cv_o, rest = parts
+        others = cv_o * o if o is not None else ca.SX(0)
+        return v, -(others + rest) / cv_v
+
+    def _alias_parts(self, r, vs, diffed):
+        """(var, other var or None, their coefficients, the parameter part) of an alias
+        equation ``cv_v var + cv_o other + rest = 0`` (see :meth:`_alias_target`), or None."""
         if len(vs) not in (1, 2) or not ca.is_linear(r, ca.vertcat(*vs)):
             return None
         coeffs = [ca.jacobian(r, v) for v in vs]
@@ -599,8 +816,8 @@ class _Compiler:
         v = vs[k]
         if v.name() in diffed or self.flat.by_sym[v.name()].level > 0:
             return None
-        others = sum((cv[j] * vs[j] for j in range(len(vs)) if j != k), ca.SX(0))
-        return v, -(others + rest) / cv[k]
+        o = vs[1 - k] if len(vs) == 2 else None
+        return v, o, cv[k], cv[1 - k] if o is not None else 0.0, rest
 
     def _keep_score(self, s, diffed):
         fv = self.flat.by_sym[s.name()]
@@ -674,6 +891,39 @@ class _Compiler:
         self.A[j] = len(self.V) - 1
         return self.A[j]
 
+    def differentiate_rows(self, rows: list[int]):
+        """:meth:`differentiate` each of ``rows`` in turn (the same derivatives and
+        equations, in the same order), with one ``jtimes`` and one time Jacobian for all."""
+        if len(set(rows)) != len(rows) or len(rows) < 2:
+            for r in rows:
+                self.differentiate(r)
+            return
+        js_of = []
+        for i in rows:
+            js = sorted(self.inc[i])
+            for j in js:
+                if self.A[j] < 0:
+                    self.new_derivative(j)
+            js_of.append(js)
+        res = ca.vertcat(*[self.E[i].res for i in rows])
+        if self.flat.inputs:
+            if "_input_vector" not in self.__dict__:
+                self._input_vector = ca.vertcat(*[fv.sym for fv in self.flat.inputs])
+            hit = set(ca.jacobian_sparsity(res, self._input_vector).get_triplet()[0])
+            if hit:
+                self.differentiate(rows[min(hit)])        # raises, naming the input
+                raise StructureError("internal: an input in a differentiated equation")
+        js = sorted({j for s in js_of for j in s})
+        v = ca.vertcat(*[self.V[j].sym for j in js])
+        dv = ca.vertcat(*[self.V[self.A[j]].sym for j in js])
+        dres = ca.vertsplit(ca.jtimes(res, v, dv) + ca.jacobian(res, time))
+        for i, d in zip(rows, dres):
+            eq = self.E[i]
+            self.E.append(Equation(d, eq.origin, eq.text, eq.level + 1))
+            self.inc.append(self.incidence(d))
+            self.B.append(-1)
+            self.B[i] = len(self.E) - 1
+
     def differentiate(self, i: int) -> int:
         eq = self.E[i]
         js = sorted(self.inc[i])
@@ -713,9 +963,12 @@ class _Compiler:
                     break
                 for j in sorted(seen_cols):
                     self.new_derivative(j)
-                for r in colored_rows:
-                    self.differentiate(r)
-                    n_diff += 1
+                if self.reference:
+                    for r in colored_rows:
+                        self.differentiate(r)
+                else:
+                    self.differentiate_rows(colored_rows)
+                n_diff += len(colored_rows)
                 for j in sorted(seen_cols):
                     match_col[self.A[j]] = self.B[match_col[j]]
                     match_row[self.B[match_col[j]]] = self.A[j]
@@ -870,15 +1123,23 @@ class _Compiler:
         solver keeps it)."""
         r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
         Jn = np.array(self.start_value(J), dtype=float)
-        unknown = {fv.sym.name() for fv in self.V} | {fv.sym.name() for fv in self.flat.inputs}
         const = np.zeros(J.shape, dtype=bool)
         rr, cc = J.sparsity().get_triplet()
-        for r, c, e in zip(rr, cc, J.nonzeros()):
-            const[r, c] = not ca.depends_on(e, time) and \
-                not any(s.name() in unknown for s in ca.symvar(e))
+        if self.reference:
+            unknown = {fv.sym.name() for fv in self.V} | {fv.sym.name() for fv in self.flat.inputs}
+            for r, c, e in zip(rr, cc, J.nonzeros()):
+                const[r, c] = not ca.depends_on(e, time) and \
+                    not any(s.name() in unknown for s in ca.symvar(e))
+        else:
+            # an entry is constant unless it depends on time, a variable or an input: one
+            # structural Jacobian of all entries
+            varying = ca.vertcat(time, *[fv.sym for fv in self.V + self.flat.inputs])
+            dep = set(ca.jacobian_sparsity(J.nz[:], varying).get_triplet()[0])
+            for m, (r, c) in enumerate(zip(rr, cc)):
+                const[r, c] = m not in dep
         first = self.V[bcols[0]].path
         try:
-            sol, st = sparse_lu_solve(J, -r0, Jn, const_mask=const)
+            sol, st = sparse_lu_solve(J, -r0, Jn, const_mask=const, batched=not self.reference)
         except EliminationError as err:
             eliminated.append(f"kept for the solver (block with {first}): {err}")
             if self.linear_blocks == "auto":
@@ -962,6 +1223,81 @@ class _Compiler:
                 break
         return {syms[k].name(): e for k, e in solved.items()}, left
 
+    def resolve_all(self, exprs, outputs, defs):
+        """``exprs`` with the explicit solutions ``defs`` substituted, and ``outputs`` with the
+        aliases and then ``defs`` substituted: two ``substitute`` calls on all of them (what
+        ``resolve`` does to each).  Scalar SX lists in, lists out."""
+        def sub(es, table):
+            names = [n for n in table]
+            if not es or not names:
+                return list(es)
+            syms = ca.vertcat(*[self.flat.by_sym[n].sym for n in names])
+            vals = ca.vertcat(*[table[n] for n in names])
+            sizes = [e.numel() for e in es]
+            out = ca.substitute(ca.vertcat(*[e if s == 1 else ca.vec(e) for e, s in zip(es, sizes)]),
+                                syms, vals)
+            if all(s == 1 for s in sizes):
+                return ca.vertsplit(out)
+            ends = np.cumsum(sizes)
+            return [ca.reshape(out[int(b - s):int(b)], e.shape)
+                    for e, s, b in zip(es, sizes, ends)]
+        outputs = sub(sub(outputs, self.aliases), defs)
+        return sub(exprs, defs), outputs
+
+    def blocks_by_level(self, blocks, rows, var_of, pos, succ, defs, records, solve_block):
+        """The blocks in levels (a block's level is one more than the highest of the blocks
+        it uses, so the blocks of one level are independent): each level's residuals are
+        resolved by one ``substitute`` (of the solutions it uses), and its scalar linear blocks (most of them) are
+        solved together (one Jacobian, one linearity test, one division); the other blocks of
+        the level go through ``solve_block`` one by one.  Fills ``records`` (by block)."""
+        block_of = [0] * len(rows)
+        for b, block in enumerate(blocks):
+            for k in block:
+                block_of[k] = b
+        level = [0] * len(blocks)
+        for b, block in enumerate(blocks):       # every block after the blocks it uses
+            level[b] = 1 + max((level[block_of[s]] for k in block for s in succ[k]
+                                if block_of[s] != b), default=-1)
+        by_level: dict[int, list[int]] = {}
+        for b in range(len(blocks)):
+            by_level.setdefault(level[b], []).append(b)
+        for lev in sorted(by_level):
+            bs = by_level[lev]
+            brows = {b: [rows[k] for k in blocks[b]] for b in bs}
+            bcols = {b: [var_of[r] for r in brows[b]] for b in bs}
+            allrows = [r for b in bs for r in brows[b]]
+            res = ca.vertcat(*[self.E[r].res for r in allrows])
+            used = [s for s in ca.symvar(res) if s.name() in defs] if defs else []
+            if used:
+                res = ca.substitute(res, ca.vertcat(*used),
+                                    ca.vertcat(*[defs[s.name()] for s in used]))
+            res = ca.vertsplit(res)
+            start, at = {}, 0
+            for b in bs:
+                start[b], at = at, at + len(brows[b])
+            scalar = [b for b in bs if len(brows[b]) == 1] if self.max_block >= 1 else []
+            if scalar:
+                rs = ca.vertcat(*[res[start[b]] for b in scalar])
+                vs = ca.vertcat(*[self.V[bcols[b][0]].sym for b in scalar])
+                J = ca.jacobian(rs, vs)
+                jr, jc = J.sparsity().get_triplet()
+                if len(jr) == len(scalar) and all(r == c for r, c in zip(jr, jc)):
+                    d = ca.diag(J)
+                    nonlinear = ca.which_depends(d, vs, 1, True)
+                    sol = ca.vertsplit(-ca.substitute(rs, vs, ca.DM.zeros(len(scalar))) / d)
+                    for k, b in enumerate(scalar):
+                        if nonlinear[k]:
+                            continue
+                        defs[self.V[bcols[b][0]].sym.name()] = sol[k]
+                        records[b] = {"z": [], "explicit": 1, "linear": False,
+                                      "eliminated": [], "pivots": ([], [], [], [])}
+            for b in bs:
+                if records[b] is None:
+                    r = ca.vertcat(*res[start[b]:start[b] + len(brows[b])])
+                    v = ca.vertcat(*[self.V[j].sym for j in bcols[b]])
+                    J = ca.jacobian(r, v)
+                    records[b] = solve_block(brows[b], bcols[b], r, J, not ca.depends_on(J, v))
+
     def blt_and_tear(self) -> CompiledModel:
         flat = self.flat
         unk = self.unknowns
@@ -984,46 +1320,72 @@ class _Compiler:
                 return expr
             return ca.substitute(expr, ca.vertcat(*syms), ca.vertcat(*[defs[s.name()] for s in syms]))
 
-        for block in blocks:
-            brows = [rows[k] for k in block]
-            bcols = [var_of[r] for r in brows]
-            res = resolve(ca.vertcat(*[self.E[r].res for r in brows]))
+        def solve_block(brows, bcols, res, J, linear):
+            """One block, its residuals ``res`` resolved and ``J`` their Jacobian: what it adds
+            to ``defs`` (here) and to the model (the returned record)."""
+            rec = {"z": [], "explicit": 0, "linear": False, "eliminated": [], "pivots": ([], [], [], [])}
             v = ca.vertcat(*[self.V[j].sym for j in bcols])
-            J = ca.jacobian(res, v)
-            linear = not ca.depends_on(J, v)
-            sizes.append(len(brows))
             if linear and len(brows) <= self.max_block:
                 r0 = ca.substitute(res, v, ca.DM.zeros(v.numel()))
                 sol = -r0 / J if len(brows) == 1 else self.solve_linear(J, -r0)
                 for k, j in enumerate(bcols):
                     defs[self.V[j].sym.name()] = sol[k]
-                n_explicit += len(brows)
-                n_linear_blocks += len(brows) > 1
-            elif linear and self.linear_blocks != "solver" and \
-                    (sol := self.eliminate_block(J, res, v, bcols, eliminated)) is not None:
+                rec["explicit"] = len(brows)
+                rec["linear"] = len(brows) > 1
+                return rec
+            n_piv = (len(self.pivot_names), len(self.pivot_exprs), len(self.elimination_stats),
+                     len(self.block_choices))
+            sol = self.eliminate_block(J, res, v, bcols, rec["eliminated"]) if \
+                linear and self.linear_blocks != "solver" else None
+            # the pivots of this block, taken out to be put back in the order of the blocks
+            rec["pivots"] = (self.pivot_names[n_piv[0]:], self.pivot_exprs[n_piv[1]:],
+                             self.elimination_stats[n_piv[2]:], self.block_choices[n_piv[3]:])
+            del self.pivot_names[n_piv[0]:], self.pivot_exprs[n_piv[1]:]
+            del self.elimination_stats[n_piv[2]:], self.block_choices[n_piv[3]:]
+            if sol is not None:
                 for k, j in enumerate(bcols):
                     defs[self.V[j].sym.name()] = sol[k]
-                n_explicit += len(brows)
+                rec["explicit"] = len(brows)
             elif linear:
                 # a large linear block (a multibody chain's accelerations and constraint
                 # forces): symbolic elimination would grow the expressions without bound, so
                 # IDAS solves it (its Newton iteration converges in one step on it)
-                for k, j in enumerate(bcols):
-                    z_syms.append(self.V[j].sym)
-                    z_info.append(self.V[j])
-                    alg.append(res[k])
-                    alg_eqs.append(self.E[brows[k]])
+                rec["z"] = [(self.V[j], res[k], self.E[brows[k]]) for k, j in enumerate(bcols)]
             else:
                 torn, residuals = self.tear([res[k] for k in range(len(brows))],
                                             [self.V[j].sym for j in bcols])
                 defs.update(torn)
-                n_explicit += len(torn)
-                for k, j in enumerate(bcols):
-                    if k in residuals:
-                        z_syms.append(self.V[j].sym)
-                        z_info.append(self.V[j])
-                        alg.append(residuals[k])
-                        alg_eqs.append(self.E[brows[k]])
+                rec["explicit"] = len(torn)
+                rec["z"] = [(self.V[j], residuals[k], self.E[brows[k]])
+                            for k, j in enumerate(bcols) if k in residuals]
+            return rec
+
+        records: list[dict] = [None] * len(blocks)
+        if self.reference:
+            for b, block in enumerate(blocks):
+                brows = [rows[k] for k in block]
+                bcols = [var_of[r] for r in brows]
+                res = resolve(ca.vertcat(*[self.E[r].res for r in brows]))
+                v = ca.vertcat(*[self.V[j].sym for j in bcols])
+                J = ca.jacobian(res, v)
+                records[b] = solve_block(brows, bcols, res, J, not ca.depends_on(J, v))
+        else:
+            self.blocks_by_level(blocks, rows, var_of, pos, succ, defs, records, solve_block)
+        for block, rec in zip(blocks, records):
+            sizes.append(len(block))
+            n_explicit += rec["explicit"]
+            n_linear_blocks += rec["linear"]
+            eliminated += rec["eliminated"]
+            for fv, r, eq in rec["z"]:
+                z_syms.append(fv.sym)
+                z_info.append(fv)
+                alg.append(r)
+                alg_eqs.append(eq)
+            names, exprs, stats, choices = rec["pivots"]
+            self.block_choices += choices
+            self.pivot_names += names
+            self.pivot_exprs += exprs
+            self.elimination_stats += stats
         if n_torn := sum(len(b) for b in blocks) - n_explicit - len(z_syms):
             raise StructureError(f"internal: {n_torn} variables lost in tearing")
         # the ODE: der(state) is a state, an implicit unknown, or explicit
@@ -1033,20 +1395,26 @@ class _Compiler:
             ode.append(defs.get(d.sym.name(), d.sym))
         # every model variable (including aliases) as an expression of (t, x, z, u, p)
         results = [fv for fv in flat.vars if fv.level == 0]
-        exprs = []
-        for fv in results:
-            e = self.aliases.get(fv.sym.name(), fv.sym)
-            exprs.append(resolve(e))
-        out_exprs = []
-        for name, e, unit, doc in flat.outputs:
-            e = ca.SX(e)
-            syms = [s for s in ca.symvar(e) if s.name() in self.aliases]
-            if syms:
-                e = ca.substitute(e, ca.vertcat(*syms), ca.vertcat(*[self.aliases[s.name()] for s in syms]))
-            out_exprs.append(resolve(e))
+        if self.reference:
+            exprs = []
+            for fv in results:
+                e = self.aliases.get(fv.sym.name(), fv.sym)
+                exprs.append(resolve(e))
+            out_exprs = []
+            for name, e, unit, doc in flat.outputs:
+                e = ca.SX(e)
+                syms = [s for s in ca.symvar(e) if s.name() in self.aliases]
+                if syms:
+                    e = ca.substitute(e, ca.vertcat(*syms), ca.vertcat(*[self.aliases[s.name()] for s in syms]))
+                out_exprs.append(resolve(e))
+        else:
+            exprs, out_exprs = self.resolve_all(
+                [self.aliases.get(fv.sym.name(), fv.sym) for fv in results],
+                [ca.SX(e) for _, e, _, _ in flat.outputs], defs)
         names = {fv.sym.name() for fv in flat.params + flat.inputs} | {s.name() for s in state_syms} \
             | {s.name() for s in z_syms}
-        everything = ca.vertcat(*[ca.SX(e) for e in ode + alg + exprs + out_exprs])
+        everything = ca.vertcat(*[e if isinstance(e, ca.SX) else ca.SX(e)
+                                  for e in ode + alg + exprs + out_exprs])
         leftover = [s for s in ca.symvar(everything)
                     if s.name() not in names and not ca.is_equal(s, time)]
         if leftover:

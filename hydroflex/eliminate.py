@@ -152,13 +152,15 @@ class BlockEstimate:
 
 
 def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.1,
-                    const_mask: np.ndarray | None = None):
+                    const_mask: np.ndarray | None = None, batched: bool = True):
     """``(v, stats)`` with ``J v = b`` as SX expressions, by sparse Gaussian elimination.
 
     ``J`` (n x n SX) and ``b`` (n SX) may depend on anything but ``v``; ``Jn`` is ``J`` at the
     start values (dense numpy), used to choose the pivots; ``const_mask[i, j]`` marks entries
-    that depend on parameters only.  Raises :class:`EliminationError` if no admissible pivot
-    exists (the block is singular at the start values).
+    that depend on parameters only.  ``batched=False``: the updates with one CasADi call per
+    scalar operation (the reference the batched updates are tested against).  Raises
+    :class:`EliminationError` if no admissible pivot exists (the block is singular at the
+    start values).
     """
     n = J.shape[0]
     rows_sym: list[dict[int, ca.SX]] = [dict() for _ in range(n)]
@@ -184,23 +186,33 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
     min_ratio = np.inf
     fill_pivots = 0
     pivot_ratios: list = []
+    def column_best(j):
+        """The column's best admissible pivot (cost, row, ratio), the first of equal cost in
+        the order of ``cols[j]``, or None."""
+        cj = len(cols[j])
+        colmax = max((abs(rows_num[i][j]) for i in cols[j]), default=0.0)
+        if colmax == 0.0:
+            return None
+        out = None
+        for i in cols[j]:
+            a = abs(rows_num[i][j])
+            if a < threshold * colmax or a == 0.0:
+                continue
+            cost = ((len(rows_sym[i]) - 1) * (cj - 1), (i, j) not in constant, -a / colmax)
+            if out is None or cost < out[0]:
+                out = (cost, i, a / colmax)
+        return out
+
+    # each column's best pivot, computed again only where the last elimination changed the
+    # column (its rows, their values or their lengths): the Markowitz search over every
+    # active column, first column first, without rescanning all of them at each step
+    best_of: list = [column_best(j) for j in range(n)]
     for step in range(n):
         best = None
-        # Markowitz search over the admissible entries of every active column
         for j in range(n):
-            if cols[j] is None:
-                continue
-            cj = len(cols[j])
-            colmax = max((abs(rows_num[i][j]) for i in cols[j]), default=0.0)
-            if colmax == 0.0:
-                continue
-            for i in cols[j]:
-                a = abs(rows_num[i][j])
-                if a < threshold * colmax or a == 0.0:
-                    continue
-                cost = ((len(rows_sym[i]) - 1) * (cj - 1), (i, j) not in constant, -a / colmax)
-                if best is None or cost < best[0]:
-                    best = (cost, i, j, a / colmax)
+            cb = best_of[j]
+            if cb is not None and cols[j] is not None and (best is None or cb[0] < best[0]):
+                best = (cb[0], cb[1], j, cb[2])
         if best is None:
             raise EliminationError(f"linear block of {n} unknowns is singular at the start "
                                    f"values after {step} eliminations")
@@ -219,7 +231,44 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
         for c in prow_s:
             cols[c].discard(i)
         targets = [k for k in cols[j] if k != i]
-        for k in targets:
+        if batched and targets:
+            # the same updates as below with one CasADi call per kind of operation: the
+            # multipliers, their products with the pivot row (one outer product), the
+            # updated entries, the fill and the right-hand sides (the same expressions)
+            pcols = list(prow_s)
+            m, p = len(targets), len(pcols)
+            F = ca.vertcat(*[rows_sym[k].pop(j) for k in targets]) / piv_s
+            upd, upd_at, fill_at = [], [], []
+            for a, k in enumerate(targets):
+                f_n = rows_num[k].pop(j) / piv_n
+                ops += 1
+                for b, c in enumerate(pcols):
+                    constant.discard((k, c))
+                    if c in rows_sym[k]:
+                        upd.append((k, c))
+                        upd_at.append(b * m + a)
+                        rows_num[k][c] = rows_num[k][c] - f_n * prow_n[c]
+                    else:
+                        fill_at.append((k, c, b * m + a))
+                        rows_num[k][c] = -f_n * prow_n[c]
+                        cols[c].add(k)
+                        fill += 1
+                    ops += 1
+            if p:
+                E = ca.horzcat(*[prow_s[c] for c in pcols])
+                if upd:
+                    new = ca.vertcat(*[rows_sym[k][c] for k, c in upd]) - \
+                        ca.vec(ca.densify(ca.mtimes(F, E)).nz[upd_at])
+                    for (k, c), e in zip(upd, ca.vertsplit(new)):
+                        rows_sym[k][c] = e
+                if fill_at:
+                    new = ca.vec(ca.densify(ca.mtimes(-F, E)).nz[[q for _, _, q in fill_at]])
+                    for (k, c, _), e in zip(fill_at, ca.vertsplit(new)):
+                        rows_sym[k][c] = e
+            new = ca.vertcat(*[rhs[k] for k in targets]) - F * rhs[i]
+            for k, e in zip(targets, ca.vertsplit(new)):
+                rhs[k] = e
+        for k in targets if not batched else ():
             f_s = rows_sym[k].pop(j) / piv_s
             f_n = rows_num[k].pop(j) / piv_n
             ops += 1
@@ -237,6 +286,13 @@ def sparse_lu_solve(J: ca.SX, b: ca.SX, Jn: np.ndarray, *, threshold: float = 0.
             rhs[k] = rhs[k] - f_s * rhs[i]
         fill_pivots += fill > fill_before
         cols[j] = None
+        best_of[j] = None
+        dirty = set(prow_s)
+        for k in targets:
+            dirty.update(rows_sym[k])
+        for c in dirty:
+            if cols[c] is not None:
+                best_of[c] = column_best(c)
         rows_sym[i] = prow_s            # the pivot row keeps its remaining (later) columns
         rows_sym[i][j] = piv_s
     x: list[ca.SX | None] = [None] * n
