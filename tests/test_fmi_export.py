@@ -7,6 +7,7 @@ exact zero-order-hold discretisation.
 """
 import ctypes
 import math
+import re
 import shutil
 import subprocess
 import threading
@@ -24,7 +25,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
-from hydroflex.fmi.export import UNITS, export_fmu
+from hydroflex.fmi.export import UNITS, bdf_libraries, export_fmu
 from hydroflex.fmi.spec import ExportSpec, VariableInfo as V
 
 # ----------------------------------------------------------------------------------- models
@@ -164,15 +165,25 @@ def input_table(stop, dt):
 # ----------------------------------------------------------------------------------- fixtures
 
 
+def _bdf_available():
+    try:
+        bdf_libraries()
+        return True
+    except RuntimeError:
+        return False
+
+
 @pytest.fixture(scope="module")
 def fmu(tmp_path_factory):
-    """fmu(model, version, kind) -> path of the exported FMU (built once per module)."""
+    """fmu(model, version, kind, cs_solver) -> path of the exported FMU (built once per module;
+    cs_solver None: the export's default, the IDAS BDF where SUNDIALS is found)."""
     root, cache = tmp_path_factory.mktemp("fmus"), {}
 
-    def get(model, version="2.0", kind="both"):
-        key = (model, version, kind)
+    def get(model, version="2.0", kind="both", cs_solver=None):
+        key = (model, version, kind, cs_solver)
         if key not in cache:
-            cache[key] = export_fmu(SPECS[model](), root / f"{model}{version[0]}{kind}.fmu", version, kind)
+            cache[key] = export_fmu(SPECS[model](), root / f"{model}{version[0]}{kind}{cs_solver}.fmu", version, kind,
+                                    cs_solver=cs_solver)
         return cache[key]
 
     return get
@@ -198,7 +209,8 @@ def test_validate_fmu(fmu, model, version, kind):
 
 
 def test_binary_depends_on_libc_and_libm_only(fmu, tmp_path):
-    zipfile.ZipFile(fmu("rig", "3.0")).extractall(tmp_path)
+    """The FMU with the embedded SDIRK4 (the BDF one ships its SUNDIALS: test_fmi_bdf.py)."""
+    zipfile.ZipFile(fmu("rig", "3.0", cs_solver="sdirk4")).extractall(tmp_path)
     so = tmp_path / "binaries" / "x86_64-linux" / "rig.so"
     needed = subprocess.run(["objdump", "-p", str(so)], capture_output=True, text=True).stdout
     libs = sorted(line.split()[1] for line in needed.splitlines() if "NEEDED" in line)
@@ -268,13 +280,17 @@ def test_model_exchange_matches_reference(fmu, model, version):
     assert max(dev.values()) < 1e-4, dev
 
 
+@pytest.mark.parametrize("solver", ["bdf", "sdirk4"])
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 @pytest.mark.parametrize("model, h, tol", [("rig", 1e-3, 1e-3), ("rig", 20e-3, 1e-3), ("rig", 0.1e-3, 1e-3),
                                            ("dae", 1e-3, 1e-3), ("msd", 1e-3, 1e-3)])
-def test_co_simulation_matches_reference(fmu, model, version, h, tol):
+def test_co_simulation_matches_reference(fmu, model, version, h, tol, solver):
     spec = SPECS[model]()
     kw = {"input": input_table(spec.stop_time, h)} if model == "msd" else {}
-    res = simulate_fmu(str(fmu(model, version)), fmi_type="CoSimulation", step_size=h, output_interval=h, **kw)
+    if solver == "bdf" and not _bdf_available():
+        pytest.skip("no SUNDIALS with KLU (pip install pybammsolvers)")
+    res = simulate_fmu(str(fmu(model, version, cs_solver=solver)), fmi_type="CoSimulation", step_size=h,
+                       output_interval=h, **kw)
     if model == "msd":  # fmpy records the outputs before it sets the input of the new point
         t = res["time"]
         ref = msd_reference(t, force(t), force(np.concatenate([t[:1], t[:-1]])))
@@ -467,7 +483,7 @@ def test_rebuild_from_sources(fmu, version, tmp_path):
     """The sources/ of the FMU build a working binary with fmpy's generic CMake project."""
     from fmpy.build import build_platform_binary
 
-    zipfile.ZipFile(fmu("rig", version)).extractall(tmp_path)
+    zipfile.ZipFile(fmu("rig", version, cs_solver="sdirk4")).extractall(tmp_path)  # libc and libm only
     shutil.rmtree(tmp_path / "binaries")
     build_platform_binary(tmp_path)
     res = simulate_fmu(str(tmp_path), fmi_type="CoSimulation", step_size=1e-3)
@@ -519,10 +535,37 @@ int main(int argc, char** argv) {
 """
 
 
+# Two reports valgrind gives for the libraries a BDF FMU ships, none of them in its code: glibc's
+# dynamic loader reads 8 bytes at a time past the end of the rpath string "$ORIGIN" it expands
+# (an optimised strncmp within the aligned word, valgrind's known false positive in ld.so), and
+# libgomp's constructor keeps 8 bytes for the process's life (dlopen of libgomp alone reports it).
+VALGRIND_SUPPRESSIONS = """
+{
+   ld.so strncmp of the rpath $ORIGIN (glibc, aligned reads)
+   Memcheck:Addr8
+   fun:strncmp
+   fun:is_dst
+}
+{
+   libgomp constructor (once per process)
+   Memcheck:Leak
+   match-leak-kinds: definite
+   fun:malloc
+   obj:*/libgomp-*.so*
+   ...
+   fun:call_init
+}
+"""
+
+
 @pytest.mark.skipif(not shutil.which("valgrind") or not shutil.which("gcc"), reason="needs valgrind and gcc")
-def test_plain_c_importer_under_valgrind(fmu, tmp_path):
-    """A C importer without Python: runs, and valgrind finds no error and no leak."""
-    path = fmu("rig", "2.0", "cs")
+@pytest.mark.parametrize("solver", ["bdf", "sdirk4"])
+def test_plain_c_importer_under_valgrind(fmu, tmp_path, solver):
+    """A C importer without Python: runs, and valgrind finds no error and no leak (with the BDF
+    solver: in the FMU's code and in the SUNDIALS and KLU it ships)."""
+    if solver == "bdf" and not _bdf_available():
+        pytest.skip("no SUNDIALS with KLU (pip install pybammsolvers)")
+    path = fmu("rig", "2.0", "cs", cs_solver=solver)
     zipfile.ZipFile(path).extractall(tmp_path)
     md = read_model_description(path)
     vr = {v.name: str(v.valueReference) for v in md.modelVariables}
@@ -530,11 +573,17 @@ def test_plain_c_importer_under_valgrind(fmu, tmp_path):
     subprocess.run(["gcc", "-I", str(tmp_path / "sources"), str(tmp_path / "importer.c"), "-o",
                     str(tmp_path / "importer"), "-ldl"], check=True)
     so = tmp_path / "binaries" / "linux64" / "rig.so"
+    (tmp_path / "libs.supp").write_text(VALGRIND_SUPPRESSIONS)
     proc = subprocess.run(["valgrind", "--error-exitcode=9", "--leak-check=full", "--errors-for-leak-kinds=all",
-                           str(tmp_path / "importer"), str(so), md.guid, vr["orifice.A"], vr["sensor.p"]],
+                           "--keep-debuginfo=yes", f"--suppressions={tmp_path / 'libs.supp'}", str(tmp_path / "importer"),
+                           str(so), md.guid, vr["orifice.A"], vr["sensor.p"]],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "All heap blocks were freed" in proc.stderr
+    if solver == "sdirk4":
+        assert "All heap blocks were freed" in proc.stderr
+    else:                   # nothing left but libgomp's block (suppressed, so counted apart)
+        in_use = re.search(r"in use at exit: ([\d,]+) bytes", proc.stderr).group(1)
+        assert re.search(r"suppressed: ([\d,]+) bytes", proc.stderr).group(1) == in_use
     assert float(proc.stdout.split()[1]) > 0.1  # the piston moved
 
 

@@ -42,6 +42,8 @@ TARGETS = {"me": 1e-4, "cs": 1e-3}
 FMI_TYPES = {"me": "ModelExchange", "cs": "CoSimulation"}
 SOLVERS = {"me": "fmpy's CVode (BDF, Newton; atol = rtol x each state's nominal)",
            "cs": "the FMU's embedded SDIRK4 (atol = rtol x each state's nominal)"}
+CS_SOLVERS = {"sdirk4": SOLVERS["cs"],
+              "bdf": "the FMU's IDAS BDF with KLU (atol = rtol x each state's nominal)"}
 TIGHTEST = 1e-10            # the tightest tolerance a failed run is tried again at
 RETRY_FACTOR = 10.0         # tolerance steps of the retries: rtol/10, rtol/100, ...
 MAX_RETRIES = 4             # at most rtol/1e4 (a retry of a loader costs about a run)
@@ -105,7 +107,8 @@ def _on_grid(res, grid, names):
 
 
 def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1e-3, t_end=None, dt=None,
-               params=None, inputs=None, out_dir=None, *, fmus=None, rtol=1e-8, verbose=False) -> dict:
+               params=None, inputs=None, out_dir=None, *, fmus=None, rtol=1e-8, verbose=False,
+               cs_solver=None) -> dict:
     """Cross-check the FMUs of ``model`` (a shipped model name, a System or a CompiledModel).
 
     ``cs_step`` [s]: CS communication step; ``t_end``/``dt`` [s]: horizon and output step (default:
@@ -113,8 +116,9 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
     constant | (step times, values)} (module docstring; default: the model's
     ``default_experiment["check_inputs"]``, if any); ``out_dir``: where the FMUs are written
     (default: a temporary directory); ``fmus``: {version: path} of already exported FMUs (kind
-    both) to check instead of exporting; ``rtol``: native tolerance (atol the same).
-    Returns the summary dict (``summary["ok"]``: every target met and no validation problem).
+    both) to check instead of exporting; ``rtol``: native tolerance (atol the same);
+    ``cs_solver``: the exported FMUs' Co-Simulation solver ("bdf", "sdirk4"; None: the export's
+    default, :func:`hydroflex.fmi.export_fmu`). Returns the summary dict (``summary["ok"]``: every target met and no validation problem).
     """
     from fmpy import extract, read_model_description, simulate_fmu
     from fmpy.validation import validate_fmu
@@ -169,7 +173,7 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
             else:
                 t0 = _time.perf_counter()
                 path = export_model(cm, root / f"{cm.name}_fmi{version[0]}.fmu", version, "both",
-                                    outputs=names, t_end=t_end, dt=dt)
+                                    outputs=names, t_end=t_end, dt=dt, cs_solver=cs_solver)
                 entry["export_time"] = _time.perf_counter() - t0
             progress.update()
             entry["fmu"] = path.name
@@ -181,6 +185,7 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
             entry["validation"] = [str(p) for p in validate_fmu(str(path))]
             unzipped = extract(str(path), unzipdir=str(Path(tmp) / f"x{version[0]}"))
             tol = float(read_model_description(str(path)).defaultExperiment.tolerance)
+            solvers = dict(SOLVERS, cs=CS_SOLVERS[fmu_cs_solver(unzipped)])
             for kind in kinds:
                 run = dict(fmi_type=FMI_TYPES[kind], stop_time=t_end, output_interval=dt if kind == "me"
                            else cs_step, start_values=params, input=fmu_table, output=names)
@@ -202,10 +207,10 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
                                "target": TARGETS[kind], "ok": ok, "wall_time": wall, "rtf": wall / t_end,
                                "fmpy_over_native": wall / max(ds.attrs["wall_time"], 1e-12),
                                "excluded_points": int((~mask).sum()),
-                               "tolerance": tol, "solver": SOLVERS[kind] + (f", communication step {cs_step:g} s"
+                               "tolerance": tol, "solver": solvers[kind] + (f", communication step {cs_step:g} s"
                                                                             if kind == "cs" else "")}
                 if dev[worst] > TARGETS[kind]:
-                    entry[kind].update(_diagnose(kind, version, tol, dev[worst], worst, cs_step,
+                    entry[kind].update(_diagnose(kind, version, tol, dev[worst], worst, cs_step, solvers[kind],
                                                  lambda r: max(deviation(relative_tolerance=r).values())))
                     summary.setdefault("hints", []).append(entry[kind]["hint"])
                 summary["ok"] &= ok
@@ -216,7 +221,13 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
     return summary
 
 
-def _diagnose(kind, version, tol, dev, worst, cs_step, deviation_at) -> dict:
+def fmu_cs_solver(unzipped) -> str:
+    """The Co-Simulation solver of an (unzipped) hydroflex FMU: "bdf" if its sources have the
+    IDAS solver (hf_bdf.c), else "sdirk4"."""
+    return "bdf" if (Path(unzipped) / "sources" / "hf_bdf.c").exists() else "sdirk4"
+
+
+def _diagnose(kind, version, tol, dev, worst, cs_step, solver, deviation_at) -> dict:
     """Run a failed comparison again at tighter tolerances; say which tolerance and solver it used
     and what to try (``deviation_at(rtol)``: the largest deviation of a run at that tolerance)."""
     target, retries, passes = TARGETS[kind], {}, None
@@ -228,7 +239,7 @@ def _diagnose(kind, version, tol, dev, worst, cs_step, deviation_at) -> dict:
             break
         r /= RETRY_FACTOR
     what = (f"FMI {version} {FMI_TYPES[kind]} deviates {dev:.2e} ({worst}) > target {target:g} at the "
-            f"DefaultExperiment tolerance rtol = {tol:g} with {SOLVERS[kind]}")
+            f"DefaultExperiment tolerance rtol = {tol:g} with {solver}")
     if passes is not None:
         hint = (f"{what}; it passes at rtol = {passes:g} (deviation {retries[f'{passes:.0e}']:.2e}): export the "
                 f"model with tolerance={passes:g} (or set default_experiment['tolerance'] = {passes:g}) so that the "

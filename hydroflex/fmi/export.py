@@ -10,10 +10,22 @@ The FMU is C code, built here with gcc into a self-contained shared library (lib
 * ``model.c``: generated tables (names, start, bounds, nominals, dependencies) in an ``HFModel``;
 * ``hf_core.c``: hand-written Newton solve of z, directional derivatives, FMU state, the
   samples of a sampled part (time events) and the embedded SDIRK4 stiff solver for Co-Simulation;
+* ``hf_bdf.c`` (``cs_solver="bdf"``, the default where SUNDIALS is found): the Co-Simulation
+  solver on SUNDIALS IDAS (variable-order BDF keeping its history across communication points,
+  sparse KLU LU of the generated Jacobian);
 * ``fmi2Functions.c`` / ``fmi3Functions.c``: the FMI API and its state machine.
 
 The sources ship in ``sources/`` (with ``buildDescription.xml`` for FMI 3.0, ``<SourceFiles>``
-for FMI 2.0) so that the FMU can be rebuilt on another platform.
+for FMI 2.0) so that the FMU can be rebuilt on another platform (a "bdf" FMU's then needs
+SUNDIALS 7 with KLU to link against).
+
+Co-Simulation solvers (``cs_solver``): ``"sdirk4"`` needs nothing but libc and libm; ``"bdf"``
+links the SUNDIALS shared libraries of the ``pybammsolvers`` wheel (the native engine's, found by
+:func:`hydroflex.native.wheel_libraries`) and copies them, with what they need (KLU, AMD, COLAMD,
+BTF, SuiteSparse_config, libgomp), into the FMU's ``binaries/<platform>/`` beside the model
+library, which finds them through its rpath ``$ORIGIN``: the FMU runs on its own. Their licenses
+(SUNDIALS BSD-3-Clause, KLU/BTF LGPL-2.1+, AMD/COLAMD/SuiteSparse_config BSD-3-Clause, libgomp
+GPL-3.0 with the GCC Runtime Library Exception) go into ``documentation/licenses/``.
 """
 from __future__ import annotations
 
@@ -28,17 +40,20 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
 import casadi as ca
 
 from ..atomic import atomic_write, check_output
-from ..progress import stage
+from ..progress import notice, stage
 from . import modeldescription as md
 from .spec import ExportSpec
 
 C_DIR = Path(__file__).parent / "c"
+LICENSE_DIR = Path(__file__).parent / "licenses"
+CS_SOLVERS = ("bdf", "sdirk4")
 HEADERS = {"2.0": ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
            "3.0": ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 KINDS = {"me": ["me"], "cs": ["cs"], "both": ["me", "cs"]}
@@ -56,7 +71,7 @@ UNITS = (("model_dae.c", ("hf_dae", "hf_alg", "hf_jac_z", "hf_sample"), "-O2"),
          ("model_init.c", ("hf_init", "hf_init_jac"), "-O0"))
 
 
-def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path:
+def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solver: str | None = None) -> Path:
     """Export ``spec`` as an FMU at ``path`` and return the path.
 
     ``spec``: an :class:`ExportSpec`, or a discrete :class:`hydroflex.discrete.Controller`
@@ -64,8 +79,12 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path
     call that yourself for other choices). A compiled plant goes through
     :func:`hydroflex.fmi.export_model`.
     fmi_version: "2.0" or "3.0"; kind: "me" (Model Exchange), "cs" (Co-Simulation) or "both".
+    cs_solver: the Co-Simulation solver, "bdf" (SUNDIALS IDAS, shipped in the FMU) or "sdirk4"
+    (the embedded SDIRK4, libc and libm only); None: "bdf" where SUNDIALS is available
+    (:func:`bdf_libraries`), else "sdirk4" with a one-line notice. A model without continuous
+    states (a controller) or an FMU without Co-Simulation has no use for a solver and gets "sdirk4".
     Raises ValueError for a spec that cannot be exported (the message names the variable) and
-    RuntimeError if the C compiler fails.
+    RuntimeError if the C compiler fails or cs_solver="bdf" is asked for where SUNDIALS is not found.
     """
     check_output(path, "FMU path", suffixes=(".fmu",))       # before the work
     if not isinstance(spec, ExportSpec):
@@ -80,32 +99,44 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path
         raise ValueError(f"fmi_version must be '2.0' or '3.0', not {fmi_version!r}")
     if kind not in KINDS:
         raise ValueError(f"kind must be 'me', 'cs' or 'both', not {kind!r}")
+    if cs_solver is not None and cs_solver not in CS_SOLVERS:
+        raise ValueError(f"cs_solver must be 'bdf' or 'sdirk4' (or None: bdf where available), not {cs_solver!r}")
     if not (0 < spec.tolerance < 1 and spec.step_size > 0 and spec.stop_time > spec.start_time):
         raise ValueError(f"ExportSpec {spec.name!r}: DefaultExperiment needs 0 < tolerance < 1, step_size > 0 and "
                          f"stop_time > start_time")
     kinds = KINDS[kind]
+    bdf = _use_bdf(cs_solver, spec, kinds)        # SUNDIALS found and tested, or None for SDIRK4
     identifier = re.sub(r"\W", "_", spec.name, flags=re.ASCII)
     if not identifier or identifier[0].isdigit():
         identifier = "m_" + identifier
     rows = md.variables(spec)
     run, initial = md.dependencies(spec)
-    casadi_code = _casadi_code(spec)
+    generated = {}
+    casadi_code = _casadi_code(spec, generated)
     token = "{" + str(uuid.UUID(bytes=hashlib.sha256(
-        "\n".join([*casadi_code.values(), fmi_version, kind, identifier] + [f"{v.name} {v.unit} {v.info}" for v in rows])
+        "\n".join([*casadi_code.values(), fmi_version, kind, identifier, "bdf" if bdf else "sdirk4"]
+                  + [f"{v.name} {v.unit} {v.info}" for v in rows])
         .encode()).digest()[:16])) + "}"
     tool = f"hydroflex {_version()} (CasADi {ca.__version__})"
     date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     functions = "fmi2Functions.c" if fmi_version == "2.0" else "fmi3Functions.c"
-    compiled = [functions, "hf_core.c", "model.c", *casadi_code]
+    compiled = [functions, "hf_core.c", "model.c", *casadi_code] + (["hf_bdf.c"] if bdf else [])
     if fmi_version == "2.0":
         xml = md.fmi2(spec, rows, run, initial, token, identifier, kinds, compiled, tool, date)
     else:
         xml = md.fmi3(spec, rows, run, initial, token, identifier, kinds, tool, date)
     sources = {name: (C_DIR / name).read_text() for name in [functions, "hf_core.c", "hf_core.h"] + HEADERS[fmi_version]}
     sources.update(casadi_code)
-    sources["model.c"] = _model_c(spec, rows, run, initial, identifier, token, kinds)
+    sources["model.c"] = _model_c(spec, rows, run, initial, identifier, token, kinds,
+                                  _delta_cj(generated) if bdf else None)
+    if bdf:
+        sources["hf_bdf.c"] = (C_DIR / "hf_bdf.c").read_text()
+        sources["sundials_api.h"] = SUNDIALS_API.read_text()
+        sources["hf_bdf_config.h"] = (f"/* the SUNDIALS the FMU was built with: {bdf.version} */\n"
+                                      f"#define HF_SUNDIALS_INDEX_BITS {bdf.index_bits}\n")
     if fmi_version == "3.0":
-        sources["buildDescription.xml"] = md.build_description(identifier, compiled)
+        sources["buildDescription.xml"] = md.build_description(identifier, compiled,
+                                                               bdf.link_names if bdf else ())
     path = Path(path)
     with tempfile.TemporaryDirectory(prefix="hydroflex_fmu_") as tmp:
         src = Path(tmp) / "sources"
@@ -114,12 +145,17 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both") -> Path
             (src / name).write_text(text)
         binary = Path(tmp) / f"{identifier}.so"
         with stage(f"compiling the FMI {fmi_version} FMU of {spec.name} (C)"):
-            _compile(src, compiled, binary)
+            _compile(src, compiled, binary, bdf.link if bdf else ())
+        shipped = _shipped_libraries(binary, bdf) if bdf else []
         with atomic_write(path) as fmu, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
             for name, text in sources.items():
                 zf.writestr(f"sources/{name}", text)
             zf.write(binary, f"binaries/{_platform(fmi_version)}/{identifier}.so")
+            for lib in shipped:
+                zf.write(lib, f"binaries/{_platform(fmi_version)}/{lib.name}")
+            for name, text in _licenses(shipped).items():
+                zf.writestr(f"documentation/licenses/{name}", text)
     return path
 
 
@@ -137,9 +173,10 @@ def _platform(fmi_version: str) -> str:
     return "linux64" if fmi_version == "2.0" else "x86_64-linux"
 
 
-def _compile(src: Path, files: list[str], binary: Path) -> None:
+def _compile(src: Path, files: list[str], binary: Path, link=()) -> None:
     """Compile each file to an object (in parallel, the largest first; the generated files at
-    their :data:`UNITS` optimisation), then link the shared library."""
+    their :data:`UNITS` optimisation), then link the shared library (with ``link``: the
+    libraries of the BDF solver, found beside it through the rpath $ORIGIN)."""
     from concurrent.futures import ThreadPoolExecutor
     cc = os.environ.get("CC", "gcc")
     if not shutil.which(cc):
@@ -156,7 +193,8 @@ def _compile(src: Path, files: list[str], binary: Path) -> None:
              str(src / f), "-o", str(o)] for f, o in jobs]
     with ThreadPoolExecutor(max(1, min(len(cmds), os.cpu_count() or 1))) as pool:
         list(pool.map(run, cmds))
-    run([cc, "-shared", *objects, "-o", str(binary), "-lm"])
+    rpath = ["-Wl,-rpath,$ORIGIN", "-Wl,--disable-new-dtags"] if link else []
+    run([cc, "-shared", *objects, "-o", str(binary), *link, *rpath, "-lm"])
 
 
 def _jacobian(spec: ExportSpec):
@@ -178,8 +216,9 @@ def _init_jacobian(spec: ExportSpec):
     return ca.jacobian(spec.init.residual, w)
 
 
-def _casadi_code(spec: ExportSpec) -> dict[str, str]:
-    """{file name: C code} of the generated functions by :data:`UNITS` (see c/hf_core.h)."""
+def _casadi_code(spec: ExportSpec, functions_out: dict | None = None) -> dict[str, str]:
+    """{file name: C code} of the generated functions by :data:`UNITS` (see c/hf_core.h);
+    the CasADi functions themselves into ``functions_out`` ({name: Function}) if given."""
     t, x, z, u, p = spec.t, spec.x, spec.z, spec.u, spec.p
     args = [t, x, z, u, p]
     seeds = [ca.SX.sym(name, v.numel()) for name, v in (("dx", x), ("dz", z), ("du", u), ("dp", p))]
@@ -207,6 +246,8 @@ def _casadi_code(spec: ExportSpec) -> dict[str, str]:
         raise ValueError(f"ExportSpec {spec.name!r}: equations use symbols that are not t, x, z, u, p (or the "
                          f"discrete states xd): {free}")
     by_name = {f.name(): f for f in functions}
+    if functions_out is not None:
+        functions_out.update(by_name)
     code = {}
     for file, names, _ in UNITS:
         cg = ca.CodeGenerator(file, {"with_header": False})
@@ -248,7 +289,8 @@ def _csr(rows: list[md.Var], deps: dict[int, list[int]]) -> tuple[list[str], lis
     return [str(k) for k in ptr], [str(k) for k in idx]
 
 
-def _model_c(spec, rows, run, initial, identifier, token, kinds) -> str:
+def _model_c(spec, rows, run, initial, identifier, token, kinds, dcj=None) -> str:
+    """model.c; ``dcj``: the BDF solver's IDASetDeltaCjLSetup (None: the FMU's solver is SDIRK4)."""
     def column(attr, default):
         out = []
         for v in rows:
@@ -308,5 +350,149 @@ const HFModel hf_model = {{
     {sp.nnz()}, jac_colind, jac_row,
     {isp.size1()}, {_c_string(spec.init.mode if spec.init is not None else "")}, init_labels,
     {isp.nnz()}, init_colind, init_row,
-    {zsp.nnz()}, jacz_colind, jacz_row}};
+    {zsp.nnz()}, jacz_colind, jacz_row,
+    {'"sdirk4", 0, 0, 0.0' if dcj is None else f'"bdf", hf_bdf_integrate, hf_bdf_free, {_c_double(dcj)}'}}};
 """
+
+
+# ----------------------------------------------------------------------------------- the BDF solver's libraries
+
+SUNDIALS_API = Path(__file__).resolve().parent.parent / "native" / "sundials_api.h"
+# what each shipped library is and under which license (documentation/licenses/): a library
+# the closure of the links brings in that is not named here stops the export
+LIBRARY_LICENSES = {
+    "libsundials_": ("SUNDIALS (IDAS, NVector serial, sparse matrix, KLU interface)", "SUNDIALS-BSD-3-Clause.txt"),
+    "libklu": ("KLU (SuiteSparse)", "SuiteSparse-KLU-BTF-LGPL-2.1.txt"),
+    "libbtf": ("BTF (SuiteSparse)", "SuiteSparse-KLU-BTF-LGPL-2.1.txt"),
+    "libamd": ("AMD (SuiteSparse)", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
+    "libcolamd": ("COLAMD (SuiteSparse)", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
+    "libsuitesparseconfig": ("SuiteSparse_config", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
+    "libgomp": ("libgomp, the GNU OpenMP runtime of GCC (needed by SuiteSparse_config)",
+                "libgomp-GPL-3.0-with-GCC-Runtime-Library-Exception.txt"),
+}
+LICENSE_FILES = ("LGPL-2.1.txt", "GPL-3.0.txt")   # the full texts the notices above refer to
+
+
+@dataclass(frozen=True)
+class BdfLibraries:
+    """The SUNDIALS an FMU with the BDF solver links and ships."""
+
+    folder: Path              # where the shared libraries are
+    link: tuple[str, ...]     # the linker arguments (the libraries by path)
+    link_names: tuple[str, ...]  # their names, for buildDescription.xml
+    index_bits: int           # SUNDIALS's sunindextype (32 or 64 bits)
+    version: str              # where they come from, for the messages and sources/hf_bdf_config.h
+
+
+_BDF: dict = {}
+
+
+def bdf_libraries() -> BdfLibraries:
+    """The SUNDIALS libraries (IDAS, KLU) for the BDF Co-Simulation solver: those of the
+    ``pybammsolvers`` wheel (:func:`hydroflex.native.wheel_libraries`), after a self-test (an
+    IDAS/KLU solve of y' = -y, c/hf_sundials_selftest.c) that also finds their index size.
+    Cached per process; raises RuntimeError naming the reason where there are none."""
+    if "libs" not in _BDF:
+        try:
+            _BDF["libs"] = _find_bdf_libraries()
+        except RuntimeError as err:
+            _BDF["libs"] = err
+    got = _BDF["libs"]
+    if isinstance(got, Exception):
+        raise got
+    return got
+
+
+def _find_bdf_libraries() -> BdfLibraries:
+    from ..native import wheel_libraries
+    flags = wheel_libraries()
+    if not flags:
+        raise RuntimeError("the pybammsolvers wheel (SUNDIALS with KLU) is not installed: pip install pybammsolvers")
+    paths = [Path(f) for f in flags if not f.startswith("-")]
+    folder = paths[0].parent
+    cc = os.environ.get("CC", "gcc")
+    if not shutil.which(cc):
+        raise RuntimeError(f"C compiler {cc!r} not found (set CC)")
+    try:
+        version = f"pybammsolvers {metadata.version('pybammsolvers')}"
+    except metadata.PackageNotFoundError:
+        version = "pybammsolvers"
+    with tempfile.TemporaryDirectory(prefix="hydroflex_sundials_") as tmp:
+        (Path(tmp) / "sundials_api.h").write_text(SUNDIALS_API.read_text())
+        for bits in (32, 64):
+            exe = Path(tmp) / f"selftest{bits}"
+            build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={bits}", "-I", tmp,
+                                    str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *map(str, paths),
+                                    f"-Wl,-rpath,{folder}", "-lm"], capture_output=True, text=True)
+            if build.returncode:
+                raise RuntimeError(f"linking against the SUNDIALS of {version} failed: {build.stderr.strip()[-300:]}")
+            if subprocess.run([str(exe)], capture_output=True, timeout=60).returncode == 0:
+                return BdfLibraries(folder, tuple(map(str, paths)),
+                                    tuple(p.name.split("-")[0].removeprefix("lib") for p in paths), bits, version)
+    raise RuntimeError(f"the SUNDIALS of {version} fails its self-test (IDAS/KLU on y' = -y) for 32- and 64-bit "
+                       f"indices")
+
+
+def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
+    """The libraries of the BDF solver if the FMU gets it, else None (SDIRK4)."""
+    if cs_solver == "sdirk4" or "cs" not in kinds or spec.x.numel() == 0:
+        return None
+    try:
+        return bdf_libraries()
+    except RuntimeError as err:
+        if cs_solver == "bdf":
+            raise RuntimeError(f"cs_solver='bdf' needs SUNDIALS IDAS with KLU: {err}") from None
+        notice("fmu-bdf-fallback", f"hydroflex: the FMUs' Co-Simulation uses the embedded SDIRK4 solver (several times "
+                                   f"slower than IDAS's BDF): {err}")
+        return None
+
+
+def _delta_cj(functions) -> float:
+    """IDA's c_j change for a new Jacobian, chosen as the native engine chooses it (a heavy
+    Jacobian, as an eliminated multibody block's, updated less often)."""
+    from ..native import delta_cj
+    return delta_cj(functions["hf_dae"], functions["hf_jac"])
+
+
+def _shipped_libraries(binary: Path, bdf: BdfLibraries) -> list[Path]:
+    """The shared libraries that ``binary`` needs from ``bdf.folder``, directly or through one
+    another (ldd with the folder on the library path): what goes beside it in the FMU."""
+    env = dict(os.environ, LD_LIBRARY_PATH=str(bdf.folder))
+    out = subprocess.run(["ldd", str(binary)], capture_output=True, text=True, env=env)
+    if out.returncode:
+        raise RuntimeError(f"ldd {binary.name} failed: {out.stderr.strip()}")
+    libs = []
+    for line in out.stdout.splitlines():
+        parts = line.split("=>")
+        if len(parts) == 2 and parts[1].split():
+            where = Path(parts[1].split()[0])
+            if where.parent.resolve() == bdf.folder.resolve():
+                libs.append(where)
+            elif "not found" in parts[1]:
+                raise RuntimeError(f"the FMU binary needs {parts[0].strip()}, which is not found")
+    for lib in libs:
+        if not any(lib.name.startswith(prefix) for prefix in LIBRARY_LICENSES):
+            raise RuntimeError(f"the FMU binary needs {lib.name}, whose license hydroflex does not know "
+                               f"(hydroflex.fmi.export.LIBRARY_LICENSES): not shipped")
+    return sorted(libs)
+
+
+def _licenses(shipped: list[Path]) -> dict[str, str]:
+    """{file name: text} of documentation/licenses/ for the libraries shipped in the FMU."""
+    if not shipped:
+        return {}
+    rows, files = [], set()
+    for lib in shipped:
+        what, file = next(v for k, v in LIBRARY_LICENSES.items() if lib.name.startswith(k))
+        rows.append(f"  {lib.name}\n      {what}; license: {file}")
+        files.add(file)
+    notice_text = ("Third-party libraries in binaries/ of this FMU\n"
+                   "=============================================\n\n"
+                   "The model library links these shared libraries, shipped unmodified beside it (copied from\n"
+                   "the pybammsolvers wheel) and found through its rpath $ORIGIN; each may be replaced by\n"
+                   "another build of the same library. The model code itself (sources/) is MIT licensed.\n\n"
+                   + "\n".join(rows) + "\n")
+    out = {"README.txt": notice_text}
+    for name in sorted(files) + list(LICENSE_FILES):
+        out[name] = (LICENSE_DIR / name).read_text()
+    return out

@@ -324,12 +324,17 @@ def fmi3(spec, rows, run, initial, token, identifier, kinds, tool, date) -> str:
     return _tostring(root)
 
 
-def build_description(identifier: str, sources: list[str]) -> str:
-    """FMI 3.0 sources/buildDescription.xml."""
+def build_description(identifier: str, sources: list[str], libraries=()) -> str:
+    """FMI 3.0 sources/buildDescription.xml (``libraries``: the SUNDIALS libraries a BDF
+    Co-Simulation solver links, by name)."""
     root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
     config = ET.SubElement(root, "BuildConfiguration", modelIdentifier=identifier)
     files = ET.SubElement(config, "SourceFileSet", language="C99")
     for name in sources:
         ET.SubElement(files, "SourceFile", name=name)
-    ET.SubElement(config, "Library", name="m", description="libm (the only dependency besides libc)")
+    for name in libraries:
+        ET.SubElement(config, "Library", name=name, external="true",
+                      description="SUNDIALS 7 with KLU, for the IDAS Co-Simulation solver (hf_bdf.c)")
+    ET.SubElement(config, "Library", name="m", description="libm" + ("" if libraries else
+                                                                       " (the only dependency besides libc)"))
     return _tostring(root)

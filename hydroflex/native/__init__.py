@@ -54,7 +54,7 @@ from ..integrate import scaled_dae
 from ..progress import stage
 
 __all__ = ["available", "ColumnFunction", "NativeError", "NativeLoop", "cache_dir",
-           "fallback_notice", "sundials_source"]
+           "fallback_notice", "sundials_source", "wheel_libraries"]
 
 _HERE = Path(__file__).resolve().parent
 _DRIVER = _HERE / "closed_loop.c"
@@ -95,7 +95,7 @@ def _flags():
     return cc, cflags
 
 
-def _wheel_libraries() -> list[str] | None:
+def wheel_libraries() -> list[str] | None:
     """Link flags for the SUNDIALS libraries of the pybammsolvers wheel, or None without it.
 
     The wheel's libraries carry hashed names (``libsundials_idas-cf62a44f.so.6.6.0``, as
@@ -122,7 +122,7 @@ def _candidates() -> list[tuple[str, list[str]]]:
     out = []
     if own is not None:
         out.append(("HYDROFLEX_LDFLAGS", [*shlex.split(own), *system, "-lm"]))
-    wheel = _wheel_libraries()
+    wheel = wheel_libraries()
     if wheel:
         out.append(("the pybammsolvers wheel", wheel))
     out += [("the system (SUNDIALS 7)", [*system, "-lsundials_core", "-lm"]),

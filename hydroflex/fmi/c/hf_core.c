@@ -219,6 +219,7 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
 void hf_free(HFInstance* in) {
     if (!in) return;
     reg_remove(in, OBJ_INSTANCE);
+    if (in->cs && in->m->cs_free) in->m->cs_free(in);
     void* blocks[] = {in->name, in->dyn, in->arg, in->res, in->iw, in->w, in->f, in->g, in->jac, in->jnz, in->lu,
                       in->piv, in->seed, in->sens, in->sol, in->K, in->X0, in->base, in->err, in->nom, in->rs,
                       in->xdn, in->ini, in->lz, in->rz, in->pz, in->lsp};
@@ -226,7 +227,10 @@ void hf_free(HFInstance* in) {
     free(in);
 }
 
-void hf_reset(HFInstance* in) { set_start(in); }
+void hf_reset(HFInstance* in) {
+    set_start(in);
+    in->cs_restart = 1;
+}
 
 void hf_log(HFInstance* in, int status, const char* category, const char* fmt, ...) {
     if (!in->log || (status == HF_OK && !in->logging)) return;
@@ -638,6 +642,7 @@ int hf_initialize(HFInstance* in) {
     memcpy(in->x, v, NX * sizeof(double));
     memcpy(in->z, v + NX, NZ * sizeof(double));
     VALID = 0;
+    in->cs_restart = 1;
     hf_log(in, HF_OK, "logEvents", "initialization (%s) solved at t = %g in %d iterations (max scaled residual %g)",
            m->init_mode, T, it, res);
     return HF_OK;
@@ -739,6 +744,7 @@ void hf_set_start_time(HFInstance* in, double t) {
     hf_set_time(in, t);
     in->dyn[HF_D_T0] = t;
     in->dyn[HF_D_TICKS] = 0;
+    in->cs_restart = 1;
 }
 
 int hf_set_states(HFInstance* in, const double* x, size_t n) {
@@ -966,6 +972,7 @@ static int factor_newton(HFInstance* in, double h) {
 #endif
 
 static int integrate(HFInstance* in, double t_comm, double H, double* last_time) {
+    if (in->m->cs_integrate) return in->m->cs_integrate(in, t_comm, H, last_time);
     const double t_end = t_comm + H, rtol = in->dyn[HF_D_TOL];
     const double* nom = in->m->nominal + 1;
     int steps = 0, rejected = 0, jacs = 0, factors = 0, newton = 0;
@@ -1114,6 +1121,7 @@ void* hf_state_get(HFInstance* in, void* previous) {
     s->model = in->m;
     s->n = in->ndyn;
     memcpy(s->dyn, in->dyn, in->ndyn * sizeof(double));
+    in->cs_restart = 1;  /* the doStep after a snapshot depends on it alone, so that a rollback repeats it */
     return s;
 }
 
@@ -1121,6 +1129,7 @@ int hf_state_set(HFInstance* in, const void* state) {
     if (hf_state_check(in, state, "setFMUState") != HF_OK) return HF_ERROR;
     const HFState* s = state;
     memcpy(in->dyn, s->dyn, in->ndyn * sizeof(double));
+    in->cs_restart = 1;
     return HF_OK;
 }
 

@@ -48,6 +48,8 @@ enum { HF_TIME = 1, HF_X = 2, HF_DX = 4, HF_Z = 8, HF_U = 16, HF_P = 32, HF_Y = 
 
 typedef enum { HF_ME = 0, HF_CS = 1 } HFKind;
 
+struct HFInstance;
+
 typedef struct {
     const char *identifier, *token;
     int nx, nz, nu, np, ny;
@@ -77,6 +79,13 @@ typedef struct {
     /* sparsity of d(alg)/dz (CCS, nz x nz) */
     int jacz_nnz;
     const int *jacz_colind, *jacz_row;
+    /* the Co-Simulation solver: "sdirk4" (hf_core.c, cs_integrate NULL) or "bdf" (hf_bdf.c on
+     * SUNDIALS IDAS: cs_integrate = hf_bdf_integrate, cs_free = hf_bdf_free; cs_dcj: IDA's c_j
+     * change at which it builds a new Jacobian, 0 for SUNDIALS's default) */
+    const char* cs_solver;
+    int (*cs_integrate)(struct HFInstance* inst, double t_comm, double h, double* last_time);
+    void (*cs_free)(struct HFInstance* inst);
+    double cs_dcj;
 } HFModel;
 
 typedef struct HFInstance HFInstance;
@@ -113,6 +122,8 @@ struct HFInstance {
     int* pz;
     int* lsp;         /* the nonzero pattern of the factors in lu (lu_pattern: pointers, then indices) */
     double* ini;      /* work of hf_initialize (allocated only if the model has an initialization) */
+    void* cs;         /* the Co-Simulation solver's memory (IDAS for cs_solver "bdf"; NULL for SDIRK4) */
+    int cs_restart;   /* the next doStep starts the solver afresh (reset, initialization, FMU state) */
     int modes;        /* the FMI layer's legal values of dyn[HF_D_MODE] (bit mask), for state checks */
     char msg[1024];
 };
@@ -148,6 +159,10 @@ int hf_dependencies(HFInstance* inst, unsigned vr, int initial, const int** idx,
  * which starts with the inputs of that instant).
  * On failure the instance stays at *last_time, the last accepted internal step. */
 int hf_do_step(HFInstance* inst, double t_comm, double h, double* last_time);
+
+/* the IDAS Co-Simulation solver (hf_bdf.c, in the FMUs exported with cs_solver="bdf") */
+int hf_bdf_integrate(HFInstance* inst, double t_comm, double h, double* last_time);
+void hf_bdf_free(HFInstance* inst);
 
 /* the sampled part: is a sample due at the current time, the time of the next sample (INFINITY
  * if there is no sampled part), and take the sample (tick) at the current time */
