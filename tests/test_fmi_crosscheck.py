@@ -144,6 +144,16 @@ def test_cli_export(tmp_path, capsys):
     md = read_model_description(str(out))
     assert md.fmiVersion == "3.0" and md.coSimulation is not None and md.modelExchange is None
     assert [u.variable.name for u in md.outputs] == ["x", "p"]
+    import zipfile
+    sdirk = tmp_path / "rig3s.fmu"
+    run_cli("export", "rig", "--fmi", "3", "--kind", "cs", "--out", str(sdirk), "--cs-solver", "sdirk4")
+    assert "sources/hf_bdf.c" not in zipfile.ZipFile(sdirk).namelist()
+    from hydroflex.fmi.export import bdf_libraries
+    try:
+        bdf_libraries()
+        assert "sources/hf_bdf.c" in zipfile.ZipFile(out).namelist()      # the default where SUNDIALS is
+    except RuntimeError:
+        assert "sources/hf_bdf.c" not in zipfile.ZipFile(out).namelist()
     with pytest.raises(ModelError, match="no output or variable 'nope'"):
         run_cli("export", "rig", "--out", str(tmp_path / "a.fmu"), "--output", "nope")
     with pytest.raises(ModelError, match="must end in .fmu"):
@@ -165,6 +175,9 @@ def test_cli_crosscheck_json_and_exit_code(tmp_path, capsys, monkeypatch):
     printed = json.loads(capsys.readouterr().out)
     assert printed == json.loads(report.read_text())
     assert printed["ok"] and list(printed["results"]) == ["2.0"] and "me" not in printed["results"]["2.0"]
+    run_cli("crosscheck", "rig", "--fmi", "2", "--kind", "cs", "--t-end", "2", "--cs-solver", "sdirk4")
+    sdirk = json.loads(capsys.readouterr().out)["results"]["2.0"]["cs"]
+    assert sdirk["ok"] and "SDIRK4" in sdirk["solver"]
     monkeypatch.setitem(importlib.import_module("hydroflex.fmi.crosscheck").TARGETS, "cs", 1e-12)     # an unreachable target: exit status 1
     with pytest.raises(SystemExit) as info:
         run_cli("crosscheck", "rig", "--fmi", "2", "--kind", "cs", "--t-end", "2")

@@ -170,7 +170,8 @@ def test_crosscheck_names_the_tolerance_of_a_failed_run_and_the_one_that_passes(
     hint = next(h for h in loose["hints"] if "ModelExchange" in h)
     assert "rtol = 0.01" in hint and f"tolerance={passes:g}" in hint
     cs = loose["results"]["3.0"]["cs"]
-    assert cs["tolerance"] == 1e-2 and "SDIRK4" in cs["solver"] and "communication step 0.001 s" in cs["solver"]
+    assert cs["tolerance"] == 1e-2 and ("SDIRK4" in cs["solver"] or "IDAS BDF" in cs["solver"])
+    assert "communication step 0.001 s" in cs["solver"]
     # exported with the tolerance the hint gives, fmpy's run at the FMU's DefaultExperiment passes
     rig = load_model("rig")
     rig.default_experiment.update(tolerance=passes)

@@ -164,7 +164,7 @@ Written by `python fmus/tools/measure.py` on {platform.machine()} Linux, Python 
 ## Cross-check (`hydroflex crosscheck NAME --json FILE`)
 
 Plants: max deviation of any output from the native solver at rtol 1e-8, relative to the output's range
-(ME: fmpy's CVode at the FMU's tolerance; CS: the embedded SDIRK4 at 1 ms communication steps).
+(ME: fmpy's CVode at the FMU's tolerance; CS: the FMU's solver, IDAS BDF or SDIRK4, at 1 ms communication steps).
 Controllers: max deviation of any output or recorded signal from `Controller.simulate` relative to
 max(1, max |signal|) (ME: time events; CS at Ts/2). `validate_fmu`: problems reported by
 `fmpy.validation.validate_fmu`. Export: `export_model` / `export_fmu` wall time including gcc. wall/sim:
@@ -188,7 +188,7 @@ derivative, an invalid value reference (must return fmi2Error/fmi3Error), two in
 
 Deviation from the native closed loop (max over azimuth, tilt_pA, tilt_pB, tip_acc, relative to the range):
 FMUController against the CasADi engine (the same plant solver) {loop_dev['FMUController']:.2e};
-cosimulate (the plant FMU's SDIRK4 at 1e-7) against the default engine {loop_dev['cosimulate']:.2e}.
+cosimulate (the plant FMU's CS solver at 1e-7) against the default engine {loop_dev['cosimulate']:.2e}.
 
 ## Commands
 

@@ -376,6 +376,13 @@ def case_linear_blocks(quick=False):
                 out[f"loader-digital.{mode}.fmu.{kind}_real_time_factor"] = \
                     10.0 / x[kind]["wall_time"]
                 out[f"loader-digital.{mode}.fmu.{kind}_max_deviation"] = x[kind]["max_deviation"]
+            out[f"loader-digital.{mode}.fmu.cs_solver"] = x["cs"]["solver"]
+        # the FMU's other Co-Simulation solver beside the default (IDAS BDF), in the same run
+        x = crosscheck(compiled_model("loader-digital", "eliminate"), fmi_versions=("2.0",),
+                       kinds=("cs",), cs_step=0.02, dt=0.02, t_end=10.0,
+                       cs_solver="sdirk4")["results"]["2.0"]["cs"]
+        out["loader-digital.eliminate.fmu.cs_sdirk4_s"] = x["wall_time"]
+        out["loader-digital.eliminate.fmu.cs_sdirk4_max_deviation"] = x["max_deviation"]
     ns = (10, 20) if quick else (10, 20, 40)
     for mode in modes:
         cost = {}

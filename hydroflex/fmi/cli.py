@@ -42,12 +42,13 @@ def cmd_export(args):
         if args.output or args.parameter:
             raise ModelError(f"{args.model}: --output and --parameter are for plant models; a controller FMU "
                              f"exposes all its outputs and parameters")
-        path = export_fmu(spec_from_controller(load_controller(args.model)), args.out, _fmi(args.fmi), args.kind)
+        path = export_fmu(spec_from_controller(load_controller(args.model)), args.out, _fmi(args.fmi), args.kind,
+                          args.cs_solver)
         print(f"{args.model}: wrote {path} (FMI {_fmi(args.fmi)}, {args.kind})")
         return
     try:
         path = export_model(_load(args.model), args.out, _fmi(args.fmi), args.kind, outputs=args.output,
-                            parameters=args.parameter)
+                            parameters=args.parameter, cs_solver=args.cs_solver)
     except ValueError as err:
         raise ModelError(str(err)) from None
     print(f"{args.model}: wrote {path} (FMI {_fmi(args.fmi)}, {args.kind})")
@@ -69,7 +70,7 @@ def cmd_crosscheck(args):
             _load(args.model)          # an unknown name: the error lists the models and controllers
             summary = crosscheck(args.model, fmi_versions=[_fmi(v) for v in args.fmi or ["2", "3"]],
                                  kinds=args.kind or ["me", "cs"], cs_step=args.cs_step or 1e-3,
-                                 t_end=args.t_end, dt=args.dt)
+                                 t_end=args.t_end, dt=args.dt, cs_solver=args.cs_solver)
     except ValueError as err:
         raise ModelError(str(err)) from None
     text = json.dumps(summary, indent=2)
@@ -81,6 +82,10 @@ def cmd_crosscheck(args):
         print(f"hint: {hint}", file=sys.stderr)
     if not summary["ok"]:
         raise SystemExit(1)
+
+
+CS_SOLVER_HELP = ("Co-Simulation solver in the FMU: bdf (SUNDIALS IDAS with KLU, shipped in the FMU) or sdirk4 "
+                  "(embedded, libc and libm only); default: bdf where SUNDIALS is found, else sdirk4")
 
 
 def register_cli(subparsers) -> None:
@@ -95,6 +100,7 @@ def register_cli(subparsers) -> None:
                    help="outputs or variable paths to expose (default: the declared outputs)")
     e.add_argument("--parameter", action="extend", nargs="+", metavar="PATH",
                    help="parameters to expose as tunable (default: all)")
+    e.add_argument("--cs-solver", choices=["bdf", "sdirk4"], default=None, help=CS_SOLVER_HELP)
     e.set_defaults(func=cmd_export)
     c = subparsers.add_parser("crosscheck", help="export, run the FMUs through fmpy and compare with the native solver")
     c.add_argument("model", help="shipped model name (hydroflex models) or controller (prop-controller, "
@@ -105,5 +111,6 @@ def register_cli(subparsers) -> None:
                    help="CS communication step [s] (default 1 ms; for a controller Ts/2)")
     c.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the model's)")
     c.add_argument("--dt", type=float, default=None, help="output step [s] (default: the model's)")
+    c.add_argument("--cs-solver", choices=["bdf", "sdirk4"], default=None, help=CS_SOLVER_HELP)
     c.add_argument("--json", metavar="FILE", help="also write the summary to FILE")
     c.set_defaults(func=cmd_crosscheck)

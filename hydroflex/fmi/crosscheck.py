@@ -177,18 +177,21 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
                 entry["export_time"] = _time.perf_counter() - t0
             progress.update()
             entry["fmu"] = path.name
-            tunable = {v.name for v in read_model_description(str(path)).modelVariables
+            # parsed (and validated, below) once: fmpy's runs get it instead of parsing it again
+            description = read_model_description(str(path))
+            tunable = {v.name for v in description.modelVariables
                        if v.causality == "parameter" and v.variability == "tunable"}
             if set(params) - tunable:
                 raise ModelError(f"FMU {path.name}: {sorted(set(params) - tunable)[0]!r} is not a tunable "
                                  f"parameter of it, so it cannot be set as in the native run")
             entry["validation"] = [str(p) for p in validate_fmu(str(path))]
             unzipped = extract(str(path), unzipdir=str(Path(tmp) / f"x{version[0]}"))
-            tol = float(read_model_description(str(path)).defaultExperiment.tolerance)
+            tol = float(description.defaultExperiment.tolerance)
             solvers = dict(SOLVERS, cs=CS_SOLVERS[fmu_cs_solver(unzipped)])
             for kind in kinds:
                 run = dict(fmi_type=FMI_TYPES[kind], stop_time=t_end, output_interval=dt if kind == "me"
-                           else cs_step, start_values=params, input=fmu_table, output=names)
+                           else cs_step, start_values=params, input=fmu_table, output=names,
+                           model_description=description)
                 mask = ~jumps if kind == "cs" else np.ones(grid.size, bool)
 
                 def deviation(**extra):

@@ -154,7 +154,8 @@ int hf_directional(HFInstance* inst, const unsigned* unknowns, size_t nu, const 
                    const double* seed, double* sens);
 int hf_dependencies(HFInstance* inst, unsigned vr, int initial, const int** idx, size_t* n);
 
-/* Co-Simulation: integrate from the current time over h (embedded SDIRK solver), taking the
+/* Co-Simulation: integrate from the current time over h (the embedded SDIRK4 of hf_core.c, or
+ * SUNDIALS IDAS, hf_bdf.c, where the model table's cs_integrate is set), taking the
  * samples t_k in [t_comm, t_comm + h) on the way (one at t_comm + h is left to the next step,
  * which starts with the inputs of that instant).
  * On failure the instance stays at *last_time, the last accepted internal step. */
