@@ -21,9 +21,10 @@ def input_table(inputs):
     """fmpy's table of crosscheck's piecewise-constant inputs (a repeated time at each step)."""
     times = sorted({0.0, T_END, *[x for d in inputs.values() for x in d["t"] if 0 < x < T_END]})
     rows = []
+    def at(tk, side):
+        return [d["v"][max(np.searchsorted(d["t"], tk, side=side) - 1, 0)] for d in inputs.values()]
     for k, tk in enumerate(times):
-        held = [d["v"][max(np.searchsorted(d["t"], tk, side="right") - 1, 0)] for d in inputs.values()]
-        before = [d["v"][max(np.searchsorted(d["t"], tk, side="left") - 1, 0)] for d in inputs.values()]
+        held, before = at(tk, "right"), at(tk, "left")
         if 0 < k < len(times) - 1 and held != before:
             rows.append((tk, *before))
         rows.append((tk, *held))
