@@ -111,8 +111,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
         identifier = "m_" + identifier
     rows = md.variables(spec)
     run, initial = md.dependencies(spec)
-    generated = {}
-    casadi_code = _casadi_code(spec, generated)
+    casadi_code = _casadi_code(spec)
     token = "{" + str(uuid.UUID(bytes=hashlib.sha256(
         "\n".join([*casadi_code.values(), fmi_version, kind, identifier, "bdf" if bdf else "sdirk4"]
                   + [f"{v.name} {v.unit} {v.info}" for v in rows])
@@ -128,7 +127,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     sources = {name: (C_DIR / name).read_text() for name in [functions, "hf_core.c", "hf_core.h"] + HEADERS[fmi_version]}
     sources.update(casadi_code)
     sources["model.c"] = _model_c(spec, rows, run, initial, identifier, token, kinds,
-                                  _delta_cj(generated) if bdf else None)
+                                  BDF_DELTA_CJ if bdf else None)
     if bdf:
         sources["hf_bdf.c"] = (C_DIR / "hf_bdf.c").read_text()
         sources["sundials_api.h"] = SUNDIALS_API.read_text()
@@ -216,9 +215,8 @@ def _init_jacobian(spec: ExportSpec):
     return ca.jacobian(spec.init.residual, w)
 
 
-def _casadi_code(spec: ExportSpec, functions_out: dict | None = None) -> dict[str, str]:
-    """{file name: C code} of the generated functions by :data:`UNITS` (see c/hf_core.h);
-    the CasADi functions themselves into ``functions_out`` ({name: Function}) if given."""
+def _casadi_code(spec: ExportSpec) -> dict[str, str]:
+    """{file name: C code} of the generated functions by :data:`UNITS` (see c/hf_core.h)."""
     t, x, z, u, p = spec.t, spec.x, spec.z, spec.u, spec.p
     args = [t, x, z, u, p]
     seeds = [ca.SX.sym(name, v.numel()) for name, v in (("dx", x), ("dz", z), ("du", u), ("dp", p))]
@@ -246,8 +244,6 @@ def _casadi_code(spec: ExportSpec, functions_out: dict | None = None) -> dict[st
         raise ValueError(f"ExportSpec {spec.name!r}: equations use symbols that are not t, x, z, u, p (or the "
                          f"discrete states xd): {free}")
     by_name = {f.name(): f for f in functions}
-    if functions_out is not None:
-        functions_out.update(by_name)
     code = {}
     for file, names, _ in UNITS:
         cg = ca.CodeGenerator(file, {"with_header": False})
@@ -371,6 +367,11 @@ LIBRARY_LICENSES = {
                 "libgomp-GPL-3.0-with-GCC-Runtime-Library-Exception.txt"),
 }
 LICENSE_FILES = ("LGPL-2.1.txt", "GPL-3.0.txt")   # the full texts the notices above refer to
+BDF_DELTA_CJ = 0.0
+"""IDASetDeltaCjLSetup of the BDF solver (0: SUNDIALS's 0.25). Unlike the native engine's
+closed loop (:func:`hydroflex.native.delta_cj`), 0.5 did not pay in the FMU: loader-digital
+10 s, CS at 20 ms, rtol 1e-8: 0.25 took 3221 steps, 4428 residuals, 556 Jacobians, 0.163 s CPU;
+0.5 3799 / 6529 / 243, 0.177 s; 0.9 5136 / 9335 / 79, 0.161 s (best of 3, load ~4)."""
 
 
 @dataclass(frozen=True)
@@ -445,13 +446,6 @@ def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
         notice("fmu-bdf-fallback", f"hydroflex: the FMUs' Co-Simulation uses the embedded SDIRK4 solver (several times "
                                    f"slower than IDAS's BDF): {err}")
         return None
-
-
-def _delta_cj(functions) -> float:
-    """IDA's c_j change for a new Jacobian, chosen as the native engine chooses it (a heavy
-    Jacobian, as an eliminated multibody block's, updated less often)."""
-    from ..native import delta_cj
-    return delta_cj(functions["hf_dae"], functions["hf_jac"])
 
 
 def _shipped_libraries(binary: Path, bdf: BdfLibraries) -> list[Path]:
