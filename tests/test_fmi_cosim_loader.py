@@ -1,5 +1,5 @@
-"""The sampled loop as two FMUs: the loader-prop plant (CS FMU, embedded SDIRK4) and the prop
-controller (CS FMU, damping on) in the co-simulation master, against the monolithic closed loop of
+"""The sampled loop as two FMUs: the loader-prop plant (CS FMU with its default solver, IDAS BDF
+where SUNDIALS is found, else the embedded SDIRK4) and the prop controller (CS FMU, damping on) in the co-simulation master, against the monolithic closed loop of
 hydroflex.discrete.simulate_closed_loop (the same plant equations through CVODES/IDAS, the
 controller's SX function through CasADi).
 
@@ -7,7 +7,7 @@ Why the master reproduces the sampled loop: with the controller stepped first (G
 ["Ctl", "Plant"]), at t_k the controller reads the plant's outputs at t_k, samples in its doStep and
 hands the command it computed to the plant for [t_k, t_k + h]: the zero-order hold of
 simulate_closed_loop (h = Ts), or the same held command over Ts/h steps. What remains is the
-plant's integration: the FMU's SDIRK4 at its tolerance 1e-7 against the native solver at 1e-8, the
+plant's integration: the FMU's solver at its tolerance 1e-7 against the native solver at 1e-8, the
 difference the plant cross-check measures (CS within 1e-3 of each output's range, measured 1e-4).
 So the outputs must agree within 1e-3 of their range, the spool commands within 1e-3 (of their
 range -1..1); leaving the feedback out (k_PL = 0) changes the boom vibration by more than 1e-2 of
