@@ -1,5 +1,6 @@
 """The sampled loop as two FMUs: the loader-prop plant (CS FMU with its default solver, IDAS BDF
-where SUNDIALS is found, else the embedded SDIRK4) and the prop controller (CS FMU, damping on) in the co-simulation master, against the monolithic closed loop of
+where SUNDIALS is found, else the embedded SDIRK4) and the prop controller (CS FMU, damping on)
+in the co-simulation master, against the monolithic closed loop of
 hydroflex.discrete.simulate_closed_loop (the same plant equations through CVODES/IDAS, the
 controller's SX function through CasADi).
 
