@@ -621,3 +621,21 @@ def test_embedded_lu_solves_badly_scaled_systems_that_need_row_swaps(tmp_path):
     lib.lu_solve_sparse(n, M, piv, rs, (dbl * n)(*cs), pattern,
                         ctypes.byref(pattern, (2 * n + 2) * ctypes.sizeof(ctypes.c_int)), z)
     assert np.array_equal(np.array(z), np.array(y))
+
+
+def test_without_sundials_the_default_is_sdirk4_and_bdf_is_refused(tmp_path, monkeypatch):
+    """Where no SUNDIALS passes its self-test, an export falls back to the embedded SDIRK4 (a
+    notice, libc and libm only) and asking for cs_solver="bdf" is an error naming the cause."""
+    import hydroflex.fmi.export as export
+
+    def missing():
+        raise RuntimeError("the pybammsolvers wheel (SUNDIALS with KLU) is not installed")
+    monkeypatch.setattr(export, "bdf_libraries", missing)
+    path = export_fmu(SPECS["rig"](), tmp_path / "rig.fmu", "2.0", "cs")
+    names = zipfile.ZipFile(path).namelist()
+    assert "sources/hf_bdf.c" not in names and not any("libsundials" in n for n in names)
+    with pytest.raises(RuntimeError, match="cs_solver='bdf' needs SUNDIALS IDAS with KLU: the pybammsolvers"):
+        export_fmu(SPECS["rig"](), tmp_path / "bdf.fmu", "2.0", "cs", cs_solver="bdf")
+    with pytest.raises(ValueError, match="cs_solver must be 'bdf' or 'sdirk4'"):
+        export_fmu(SPECS["rig"](), tmp_path / "x.fmu", "2.0", "cs", cs_solver="radau")
+    assert not (tmp_path / "bdf.fmu").exists() and not (tmp_path / "x.fmu").exists()
