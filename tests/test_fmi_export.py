@@ -167,7 +167,7 @@ def input_table(stop, dt):
 
 def _bdf_available():
     try:
-        bdf_libraries()
+        bdf_libraries()           # cached per process
         return True
     except RuntimeError:
         return False
@@ -180,6 +180,7 @@ def fmu(tmp_path_factory):
     root, cache = tmp_path_factory.mktemp("fmus"), {}
 
     def get(model, version="2.0", kind="both", cs_solver=None):
+        cs_solver = cs_solver or ("bdf" if _bdf_available() else "sdirk4")      # the default, one FMU
         key = (model, version, kind, cs_solver)
         if key not in cache:
             cache[key] = export_fmu(SPECS[model](), root / f"{model}{version[0]}{kind}{cs_solver}.fmu", version, kind,
