@@ -304,7 +304,8 @@ class CompiledModel:
         system = src["system"]() if src is not None else None
         if system is None:
             return self
-        if start_fingerprint(system) != src["starts"]:
+        if system.generation != src["starts"][0] or \
+                start_fingerprint(system, src["start_instances"]) != src["starts"]:
             raise ModelError(f"model {self.name!r} was compiled before its System changed "
                              "(a component or connection added, or a start value set); "
                              "simulate the System itself, or compile_model(system) again")
@@ -427,12 +428,22 @@ def steady_hints(system: Component) -> list:
     return out
 
 
-def start_fingerprint(system: Component) -> tuple:
+def start_fingerprint(system: Component, instances: list | None = None) -> tuple:
     """The start values of ``system``'s variables (and whether each was given) with its
     structure count: what a compiled model depends on besides parameter values (start values
-    steer the choice of states and pivots and the scaling)."""
+    steer the choice of states and pivots and the scaling).  ``instances``: the System's
+    non-parameter :class:`VarInstance` objects as :func:`start_instances` gave them at this
+    structure count (saves the walk; the start values are read each time)."""
+    if instances is None:
+        instances = start_instances(system)
     return (system.generation, tuple((vi.start, vi.start_given, vi.guess_given)
-                                     for vi in system.declared() if vi.kind != "parameter"))
+                                     for vi in instances))
+
+
+def start_instances(system: Component) -> list:
+    """The non-parameter :class:`VarInstance` objects of ``system`` in ``declared()`` order
+    (fixed while ``system.generation`` is: every structural change bumps it)."""
+    return [vi for vi in system.declared() if vi.kind != "parameter"]
 
 
 LINEAR_BLOCK_MODES = ("auto", "eliminate", "solver")
@@ -471,14 +482,18 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     cached = system.__dict__.get("_compiled")
     if cached is not None and cached.stats.get("key") == key:
         src = cached.cache.get("source")
-        if src is not None and src["starts"] == start_fingerprint(system):
+        if src is not None and system.generation == src["starts"][0] and \
+                src["starts"] == start_fingerprint(system, src["start_instances"]):
             return cached.take_parameters(src)      # the start values just checked
     t0 = _time.perf_counter()
     with stage(f"compiling {system.name}"):
         model = _Compiler(system, alias, max_linear_block, linear_blocks).run()
     model.stats.update(seconds=_time.perf_counter() - t0, key=key)
     params = {vi.sym.name(): vi for vi in system.declared() if vi.kind == "parameter"}
-    model.cache["source"] = {"system": weakref.ref(system), "starts": start_fingerprint(system),
+    instances = start_instances(system)
+    model.cache["source"] = {"system": weakref.ref(system),
+                             "starts": start_fingerprint(system, instances),
+                             "start_instances": instances,
                              "params": [params[fv.sym.name()] for fv in model.params]}
     system.__dict__["_compiled"] = model
     return model

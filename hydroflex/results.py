@@ -262,6 +262,25 @@ def _template(model, grid, everything, extra_attrs=None):
     return model.cache[key][0]
 
 
+def template_copy(template: xr.Dataset, data: dict) -> xr.Dataset:
+    """``template.copy(deep=False, data=data)`` (every data variable given, as 1-D numpy or
+    lazily indexed arrays over its "time"), built directly from new Variables: a third of
+    the cost. Each Variable (the coordinate's too) and its attrs are the copy's own, so
+    editing the result never reaches the template; falls back to ``copy`` where this xarray
+    lacks the constructor used."""
+    try:
+        old = template._variables
+        variables = {"time": old["time"].copy(deep=False)}
+        for name in template.data_vars:
+            v = old[name]
+            variables[name] = xr.Variable(v.dims, data[name], dict(v.attrs), fastpath=True)
+        return xr.Dataset._construct_direct(variables, set(template._coord_names),
+                                            dict(template._dims), None,
+                                            dict(template._indexes))
+    except (AttributeError, TypeError):
+        return template.copy(deep=False, data=data)
+
+
 def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None, extra=None):
     """The Dataset of a run: every variable (with ``everything``), input and output over
     ``grid``. Variables that are not outputs and have no bounds to check are evaluated when
@@ -273,7 +292,9 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None,
     plan, f_now, f_later = _value_plan(model, everything, defer=True)
     if columns is not None:
         f_now = columns(f_now.f) or f_now
-    C, = f_now(*_arguments(f_now, grid, X, Z, U, p))
+    # nothing to compute (every output a state, input, parameter or constant): no call
+    C, = f_now(*_arguments(f_now, grid, X, Z, U, p)) if f_now.f.nnz_out(0) else \
+        (np.zeros((0, nt)),)
     later = _Deferred(f_later, _arguments(f_later, grid, X, Z, U, p)) if f_later else None
     rows = {"x": X, "z": Z, "u": U, "f": C}
     nv = len(model.variables) if everything else 0
@@ -292,8 +313,8 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None,
     data.update((name, v) for (name, _, _), v in zip(model.outputs, values[nv:]))
     extra = extra or {}
     data.update((name, v) for name, (v, _) in extra.items())
-    ds = _template(model, grid, everything, {name: a for name, (_, a) in extra.items()}) \
-        .copy(deep=False, data=data)
+    ds = template_copy(_template(model, grid, everything,
+                                 {name: a for name, (_, a) in extra.items()}), data)
     ds.attrs = {"_bounds_violations": json.dumps(bounds_violations(model, grid, values, p)
                                                  if nv else []),
                 "_pivot_degradations": json.dumps(model.pivot_degradations(grid, X, Z, U, p)),

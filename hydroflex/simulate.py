@@ -149,7 +149,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
                           "every output point got through", RuntimeWarning, stacklevel=2)
             meta["solver_fallback"] = "restarted at every output point"
             break
-        X[:, a + 1:b + 1] = res["xf"].reshape(-1, b - a) * Nx[:, None]
+        np.multiply(res["xf"].reshape(-1, b - a), Nx[:, None], out=X[:, a + 1:b + 1])
         if Nz.size:
             Z[:, a + 1:b + 1] = res["zf"].reshape(-1, b - a) * Nz[:, None]
     meta["wall_time"] = _time.perf_counter() - t_wall
