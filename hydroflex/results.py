@@ -299,9 +299,10 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None,
     rows = {"x": X, "z": Z, "u": U, "f": C}
     nv = len(model.variables) if everything else 0
     values = []
+    whole = indexing.BasicIndexer((slice(None),))   # one full-row key for every deferred row
     for src, ref in plan:
         if src == "d":
-            values.append(indexing.LazilyIndexedArray(_DeferredRow(later, ref, nt)))
+            values.append(indexing.LazilyIndexedArray(_DeferredRow(later, ref, nt), whole))
         elif src == "c":
             values.append(np.full(nt, ref))
         elif src == "p":
@@ -387,7 +388,11 @@ def bounds_violations(model, grid, V, p=None):
         if lo == -np.inf and hi == np.inf:
             continue
         v = V[k]
-        viol = (v < lo - 1e-9 * max(1, abs(lo))) | (v > hi + 1e-9 * max(1, abs(hi)))
+        lo_tol, hi_tol = lo - 1e-9 * max(1, abs(lo)), hi + 1e-9 * max(1, abs(hi))
+        v_min, v_max = v.min(initial=np.inf), v.max(initial=-np.inf)
+        if v_min >= lo_tol and v_max <= hi_tol:     # inside (two reductions, no masks)
+            continue
+        viol = (v < lo_tol) | (v > hi_tol)          # also where a NaN made min/max NaN
         if viol.any():
             i = int(np.argmax(viol))
             out.append((fv.path, float(grid[i]), float(v[i]), float(lo), float(hi)))

@@ -51,3 +51,20 @@ def test_template_copy_equals_xarray_copy(everything):
     fast[next(iter(fast.data_vars))].attrs["edited"] = 1
     assert "edited" not in tmpl.time.attrs
     assert "edited" not in tmpl[next(iter(tmpl.data_vars))].attrs
+
+
+def test_bounds_violation_found_past_a_nan():
+    """The min/max shortcut of bounds_violations must not hide an excursion in a row that
+    also holds a NaN (NaN min/max falls back to the element-wise test)."""
+    model = hydroflex.compile_model(hydroflex.load_model("rig"))
+    ds = hydroflex.simulate(model, 0.2, 1e-3)
+    grid = ds.time.values
+    p = model.param_values()
+    V = [np.array(ds[fv.path].values, float) for fv in model.variables]
+    assert R.bounds_violations(model, grid, V, p) == []
+    lo, hi = R.variable_bounds(model, p)
+    k = int(np.flatnonzero((lo > -np.inf) | (hi < np.inf))[0])
+    V[k][3] = np.nan
+    V[k][7] = lo[k] - 1.0 if lo[k] > -np.inf else hi[k] + 1.0
+    found = R.bounds_violations(model, grid, V, p)
+    assert [(f[0], f[1]) for f in found] == [(model.variables[k].path, grid[7])]
