@@ -10,7 +10,9 @@ in one run).
 outputs evaluated in C on the output grid (ColumnFunction) and the rest (Python: inputs, the
 initial point, the Dataset, the metrics). ``rig``: simulate() (outputs only: x, v, p at every
 point, and every variable) against ``references.rig_casadi_run``, the hand-written call giving
-the same outputs at the same points as numpy, and against the same call through a DM."""
+the same outputs at the same points as numpy, and against the same call through a DM; for the
+simulate() rows also the CPU time of the whole call beyond its own integrator call (the Python
+around it: checks, initial point, Dataset), the part a shared machine's load disturbs least."""
 import argparse
 import time
 
@@ -66,17 +68,27 @@ def rig(repeat):
                                                         **tol),
         "simulate() all variables": lambda: hydroflex.simulate(model, 10.0, 1e-3, **tol),
         "simulate(System)": lambda: hydroflex.simulate(system, 10.0, 1e-3, **tol)}
+    from hydroflex import integrate
+    spent = {}
+    _timed(integrate, "call_dense", spent, "integrator")    # simulate's own integrator call
     times = {k: [] for k in cases}
+    beyond = {k: [] for k in cases}
     for f in cases.values():
         f()
     for _ in range(repeat):                  # interleaved: the machine's load hits all alike
         for k, f in cases.items():
+            spent.clear()
             t0 = time.process_time()
             f()
             times[k].append(time.process_time() - t0)
+            beyond[k].append(times[k][-1] - spent.get("integrator", 0.0))
     hand = min(times["hand-written (rig_casadi_run)"])
+    med = float(np.median(times["hand-written (rig_casadi_run)"]))
     for k, v in times.items():
-        print(f"{k:32s} {1e3 * min(v):6.2f} ms   {min(v) / hand:.2f}x the hand-written call")
+        extra = (f"; beyond its integrator call {1e3 * min(beyond[k]):.2f} ms (median "
+                 f"{1e3 * float(np.median(beyond[k])):.2f})" if k.startswith("simulate") else "")
+        print(f"{k:32s} {1e3 * min(v):6.2f} ms   {min(v) / hand:.2f}x the hand-written call "
+              f"(medians {float(np.median(v)) / med:.2f}x){extra}")
 
 
 if __name__ == "__main__":
