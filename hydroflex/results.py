@@ -290,11 +290,10 @@ def result_dataset(model, grid, X, Z, U, p, meta, everything=True, columns=None,
     Dataset from the cached template instead of a merge afterwards)."""
     nt = grid.size
     plan, f_now, f_later = _value_plan(model, everything, defer=True)
-    if columns is not None:
+    computed = f_now.f.nnz_out(0)           # 0: every row a state, input, parameter or constant
+    if columns is not None and computed:
         f_now = columns(f_now.f) or f_now
-    # nothing to compute (every output a state, input, parameter or constant): no call
-    C, = f_now(*_arguments(f_now, grid, X, Z, U, p)) if f_now.f.nnz_out(0) else \
-        (np.zeros((0, nt)),)
+    C, = f_now(*_arguments(f_now, grid, X, Z, U, p)) if computed else (np.zeros((0, nt)),)
     later = _Deferred(f_later, _arguments(f_later, grid, X, Z, U, p)) if f_later else None
     rows = {"x": X, "z": Z, "u": U, "f": C}
     nv = len(model.variables) if everything else 0
