@@ -728,19 +728,23 @@ class _Compiler:
             if keep:
                 res = ca.vertsplit(ca.substitute(ca.vertcat(*[e.res for e in keep]),
                                                  ca.vertcat(*[V[u].sym for u in idx]), vals))
-                out = []
-                for r, e in zip(res, keep):
-                    r = ca.simplify(r) if r.is_constant() else r
-                    if r.is_constant():
-                        if abs(float(r)) > 0:
-                            raise StructureError(f"equation reduces to {float(r):g} == 0 after "
-                                                 f"alias elimination: "
-                                                 f"{e.describe(self.name_map())}")
-                        continue
-                    out.append(Equation(r, e.origin, e.text, e.level))
-                keep = out
+                keep = self._after_aliases(keep, res)
         flat.eqs = keep
         self.log.append(f"aliases: {n_alias} variables eliminated by trivial equations")
+
+    def _after_aliases(self, keep, res):
+        """The equations ``keep`` with their residuals ``res`` after alias substitution: those
+        that became 0 == 0 dropped, one that became c == 0 (c != 0) refused by name."""
+        out = []
+        for r, e in zip(res, keep):
+            r = ca.simplify(r) if r.is_constant() else r
+            if r.is_constant():
+                if abs(float(r)) > 0:
+                    raise StructureError(f"equation reduces to {float(r):g} == 0 after alias "
+                                         f"elimination: {e.describe(self.name_map())}")
+                continue
+            out.append(Equation(r, e.origin, e.text, e.level))
+        return out
 
     def eliminate_aliases_reference(self):
         """Alias elimination one equation at a time with CasADi calls on each (the reference
@@ -784,16 +788,7 @@ class _Compiler:
             syms = ca.vertcat(*[flat.by_sym[n].sym for n in names])
             vals = ca.vertcat(*[self.aliases[n] for n in names])
             res = ca.substitute(ca.vertcat(*[e.res for e in keep]), syms, vals) if keep else ca.SX()
-            out = []
-            for k, e in enumerate(keep):
-                r = ca.simplify(res[k]) if res[k].is_constant() else res[k]
-                if r.is_constant():
-                    if abs(float(r)) > 0:
-                        raise StructureError(f"equation reduces to {float(r):g} == 0 after alias "
-                                             f"elimination: {e.describe(self.name_map())}")
-                    continue
-                out.append(Equation(r, e.origin, e.text, e.level))
-            keep = out
+            keep = self._after_aliases(keep, [res[k] for k in range(len(keep))])
         flat.eqs = keep
         self.log.append(f"aliases: {n_alias} variables eliminated by trivial equations")
 

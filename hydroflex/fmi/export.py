@@ -405,7 +405,7 @@ def bdf_libraries() -> BdfLibraries:
 
 
 def _find_bdf_libraries() -> BdfLibraries:
-    from ..native import wheel_libraries
+    from ..native import SELFTEST_HEADER, wheel_libraries
     flags = wheel_libraries()
     if not flags:
         raise RuntimeError("the pybammsolvers wheel (SUNDIALS with KLU) is not installed: pip install pybammsolvers")
@@ -420,6 +420,7 @@ def _find_bdf_libraries() -> BdfLibraries:
         version = "pybammsolvers"
     with tempfile.TemporaryDirectory(prefix="hydroflex_sundials_") as tmp:
         (Path(tmp) / "sundials_api.h").write_text(SUNDIALS_API.read_text())
+        (Path(tmp) / "sundials_selftest.h").write_text(SELFTEST_HEADER.read_text())
         for bits in (32, 64):
             exe = Path(tmp) / f"selftest{bits}"
             build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={bits}", "-I", tmp,

@@ -54,11 +54,12 @@ from ..integrate import scaled_dae
 from ..progress import stage
 
 __all__ = ["available", "ColumnFunction", "NativeError", "NativeLoop", "cache_dir",
-           "fallback_notice", "sundials_source", "wheel_libraries"]
+           "fallback_notice", "sundials_source", "wheel_libraries", "SELFTEST_HEADER"]
 
 _HERE = Path(__file__).resolve().parent
 _DRIVER = _HERE / "closed_loop.c"
 _HEADER = _HERE / "sundials_api.h"
+SELFTEST_HEADER = _HERE / "sundials_selftest.h"   # hf_selftest(), also the FMU export's probe
 _SUNDIALS = ["sundials_idas", "sundials_sunlinsolklu", "sundials_sunmatrixsparse",
              "sundials_nvecserial"]
 _LOCK = threading.Lock()
@@ -209,7 +210,8 @@ def _passes_selftest(path: Path) -> bool:
 def _load_driver(link: list[str]):
     """Build the driver against one SUNDIALS for each index size (64, then 32 bits), keep the
     one that passes the self-test, and load it."""
-    sources = {"closed_loop.c": _DRIVER.read_text(), "sundials_api.h": _HEADER.read_text()}
+    sources = {"closed_loop.c": _DRIVER.read_text(), "sundials_api.h": _HEADER.read_text(),
+               "sundials_selftest.h": SELFTEST_HEADER.read_text()}
     for bits in (64, 32):
         path = _build("closed_loop", sources, [f"-DHF_SUNDIALS_INDEX_BITS={bits}", *link], "-O2")
         if _passes_selftest(path):
