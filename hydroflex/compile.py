@@ -304,8 +304,7 @@ class CompiledModel:
         system = src["system"]() if src is not None else None
         if system is None:
             return self
-        if system.generation != src["starts"][0] or \
-                start_fingerprint(system, src["start_instances"]) != src["starts"]:
+        if not _source_is_current(system, src):
             raise ModelError(f"model {self.name!r} was compiled before its System changed "
                              "(a component or connection added, or a start value set); "
                              "simulate the System itself, or compile_model(system) again")
@@ -440,6 +439,14 @@ def start_fingerprint(system: Component, instances: list | None = None) -> tuple
                                      for vi in instances))
 
 
+def _source_is_current(system: Component, src: dict) -> bool:
+    """True while ``system`` has the structure and start values that ``src`` (a compiled
+    model's ``cache["source"]``) was compiled from; its kept instances are read only at the
+    same structure count, where they are still the System's."""
+    return system.generation == src["starts"][0] and \
+        start_fingerprint(system, src["start_instances"]) == src["starts"]
+
+
 def start_instances(system: Component) -> list:
     """The non-parameter :class:`VarInstance` objects of ``system`` in ``declared()`` order
     (fixed while ``system.generation`` is: every structural change bumps it)."""
@@ -482,8 +489,7 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     cached = system.__dict__.get("_compiled")
     if cached is not None and cached.stats.get("key") == key:
         src = cached.cache.get("source")
-        if src is not None and system.generation == src["starts"][0] and \
-                src["starts"] == start_fingerprint(system, src["start_instances"]):
+        if src is not None and _source_is_current(system, src):
             return cached.take_parameters(src)      # the start values just checked
     t0 = _time.perf_counter()
     with stage(f"compiling {system.name}"):
@@ -504,9 +510,8 @@ def compile_reference(system: Component, *, alias: bool = True, max_linear_block
     """``system`` compiled by the reference implementation of the stages that
     :func:`compile_model` batches (alias elimination and BLT one equation and one block at a
     time, with CasADi calls on each): slower, the same model; not cached (for tests)."""
-    model = _Compiler(system, alias, max_linear_block, check_linear_blocks(linear_blocks),
-                      reference=True).run()
-    return model
+    return _Compiler(system, alias, max_linear_block, check_linear_blocks(linear_blocks),
+                     reference=True).run()
 
 
 class _Compiler:
