@@ -1,6 +1,7 @@
 """FMU export of an :class:`~hydroflex.fmi.spec.ExportSpec` (FMI 2.0 / 3.0, Model Exchange and Co-Simulation).
 
-The FMU is C code, built here with gcc into a self-contained shared library (libc and libm only):
+The FMU is C code, built here with gcc into a self-contained shared library (libc and libm
+only; a ``cs_solver="bdf"`` FMU also ships the SUNDIALS libraries it links, see below):
 
 * ``model_*.c`` (:data:`UNITS`): CasADi-generated ``hf_dae`` (ode, alg, out), ``hf_jac``
   (d[ode;alg]/d[x;z]), ``hf_jac_z`` (d(alg)/dz), ``hf_alg`` (alg alone), ``hf_fwd`` (forward directional derivatives),
