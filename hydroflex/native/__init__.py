@@ -66,11 +66,6 @@ _LOCK = threading.Lock()
 _STATE: dict = {}
 
 
-DELTA_CJ = None
-"""IDA's ``IDASetDeltaCjLSetup`` for the closed loop, the relative change of the BDF
-coefficient c_j at which IDA builds a new Jacobian and LU (0: SUNDIALS's default, 0.25;
-None: :func:`delta_cj` of the plant)."""
-
 JACOBIAN_HEAVY = 4.0
 """A plant whose generated Jacobian has more than this many times the SX instructions of its
 residual (an eliminated multibody block: 8-11x on the loaders, 2.2-2.5x on their solver
@@ -489,7 +484,7 @@ class NativeLoop:
         TRAJS ((nx+nz)*m, N, Ns), the forward sensitivities of ACC and TRAJ along them;
         ``sens_errcon`` puts them in IDAS's error test (their error controlled by rtol/atol;
         more steps), otherwise the steps are those of the plain run. ``dcj``: IDA's c_j change
-        threshold for a new Jacobian (default :data:`DELTA_CJ`, else :func:`delta_cj`). ``points``:
+        threshold for a new Jacobian (IDASetDeltaCjLSetup; default :func:`delta_cj`). ``points``:
         a zeroed Fortran-ordered (nx + nz, N * m + 1) array whose columns 1: receive TRAJ (TRAJ
         is then a view of them; column 0 is left to the caller), or None."""
         nx, nz, nd, ny, nu, nt, nc, m = self.sizes_fixed
@@ -507,7 +502,7 @@ class NativeLoop:
         if flags.size != N * m:
             raise ValueError("flags: one per output interval (0 same line, 1 new line, 2 jump)")
         p_ext, pc = f64(np.r_[p, 0.0]), f64(pc)
-        dcj = dcj if dcj is not None else DELTA_CJ if DELTA_CJ is not None else self.dcj
+        dcj = dcj if dcj is not None else self.dcj
         tol = f64([rtol, atol, dt, max_steps, dcj])
         ACC = np.zeros((acc0.size, N), order="F")
         TRAJ = None
