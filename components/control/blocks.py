@@ -19,7 +19,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from hydroflex.core import ModelError
-from hydroflex.discrete import Block
+from hydroflex.controller import Block
 
 __all__ = ["Gain", "Sum", "Saturation", "RateLimiter", "UnitDelay", "LowPass", "HighPass",
            "LoadPressure", "GMA", "PID", "CommandShaper", "OnDelay", "OffDelay", "Hysteresis",

@@ -115,7 +115,7 @@ def export_model(model, path, fmi_version="2.0", kind="both", *, outputs=None, p
     ``cs_solver``: "bdf", "sdirk4" or None, its Co-Simulation solver); a discrete
     :class:`~hydroflex.discrete.Controller` goes through
     :func:`hydroflex.fmi.spec_from_controller` (keywords: params, init, name, t_end)."""
-    from ..discrete import Controller
+    from ..controller import Controller
     from .export import export_fmu
     check_output(path, "FMU path", suffixes=(".fmu",))       # before compiling
     if isinstance(model, Controller):

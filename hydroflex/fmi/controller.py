@@ -28,7 +28,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ..core import ModelError
-from ..discrete import Controller
+from ..controller import Controller
 from .spec import DiscretePart, ExportSpec, VariableInfo
 
 # the shipped controllers by name: (module, factory, keyword arguments, description)

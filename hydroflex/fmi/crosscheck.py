@@ -299,7 +299,7 @@ def crosscheck_controller(controller, fmi_versions=("2.0", "3.0"), kinds=("me", 
     from fmpy import read_model_description, simulate_fmu
     from fmpy.validation import validate_fmu
 
-    from ..discrete import Controller
+    from ..controller import Controller
     from .controller import load_controller, spec_from_controller
     from .export import export_fmu
 

@@ -89,7 +89,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     """
     check_output(path, "FMU path", suffixes=(".fmu",))       # before the work
     if not isinstance(spec, ExportSpec):
-        from ..discrete import Controller
+        from ..controller import Controller
         if not isinstance(spec, Controller):
             raise TypeError(f"export_fmu takes an ExportSpec or a discrete Controller, not {type(spec).__name__} "
                             f"(a System or CompiledModel goes through hydroflex.fmi.export_model)")

@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import ModelError
-from ..discrete import Controller
+from ..controller import Controller
 
 
 def _release(slave, unzipdir, snapshots):

@@ -36,7 +36,7 @@ import casadi as ca
 
 from hydroflex.components.control import (CommandShaper, HighPass, LoadPressure, OffDelay,
                                           Saturation)
-from hydroflex.discrete import Block, Controller
+from hydroflex.controller import Block, Controller
 
 from .loader import CYLINDERS, HYDRAULICS
 
