@@ -133,7 +133,6 @@ def _tear(res, syms):
     return {syms[k].name(): e for k, e in solved.items()}, left
 
 
-
 def _blocks_by_level(sv: Solved, options: Options, blocks, rows, var_of, succ, records,
                      solve_block):
     """The blocks in levels (a block's level is one more than the highest of the blocks

@@ -34,6 +34,7 @@ def _start_value(sv: Solved, expr):
     return np.asarray(ca.Function("v", [ca.vertcat(*syms)], [ca.densify(expr)])(vals)) \
         if syms else np.asarray(ca.DM(expr))
 
+
 def _solve_linear(sv: Solved, J, b):
     """x with J x = b, by symbolic Gaussian elimination whose row pivots are chosen by
     partial pivoting on J at the start values (a symbolic QR without pivoting loses all
@@ -64,6 +65,7 @@ def _solve_linear(sv: Solved, J, b):
                 acc = acc - A[i][j] * x[j]
         x[i] = acc / A[i][i]
     return ca.vertcat(*x)
+
 
 def _eliminate_block(sv: Solved, options: Options, J, res, v, bcols, eliminated):
     """The solution of the large linear block ``res(v) = J v + r0 = 0`` as expressions
@@ -115,6 +117,7 @@ def _eliminate_block(sv: Solved, options: Options, J, res, v, bcols, eliminated)
         sv.pivot_names.append((first, sv.V[bcols[j]].path, ratio0))
         sv.pivot_exprs.append(ratio)
     return sol
+
 
 def _block_estimate(sv: Solved, res, v, bcols, operations) -> BlockEstimate:
     """The figures of :class:`~hydroflex.eliminate.BlockEstimate` for the block ``res(v)``:

@@ -27,6 +27,7 @@ def _numeric_incidence(ir: IndexReduced):
             inc[r].add(c)
     return inc
 
+
 def select_states(ir: IndexReduced) -> StatesSelected:
     """The states (static state selection, dummy derivatives): a matroid-greedy choice,
     preferring variables with user-given start values and the model's own states."""
@@ -86,9 +87,9 @@ def select_states(ir: IndexReduced) -> StatesSelected:
                 unknowns=noncand + dummies, eq_of=mcol)           # eq_of: col -> row
     if dummies:
         ir.log.append("state selection: dummy (algebraic) states "
-                        + ir.describe_vars(j for j in dummies if ir.V[j].level == 0)
-                        + "".join("; dummy derivative " + ir.V[j].path
-                                  for j in dummies if ir.V[j].level > 0))
+                      + ir.describe_vars(j for j in dummies if ir.V[j].level == 0)
+                      + "".join("; dummy derivative " + ir.V[j].path
+                                for j in dummies if ir.V[j].level > 0))
     ir.log.append("states: " + ir.describe_vars(ss.states))
     return ss
 
