@@ -328,3 +328,50 @@ def test_batched_stages_build_the_reference_model(make, linear_blocks):
                          ["eliminate", pytest.param("solver", marks=pytest.mark.slow)])
 def test_batched_stages_build_the_reference_loader(linear_blocks):
     _assert_same_model(lambda: hydroflex.load_model("loader-digital"), linear_blocks, points=1)
+
+
+def test_the_passes_one_by_one_hand_on_balanced_structures():
+    """The compiler's passes called one by one (the four-bar needs index reduction): each
+    structure is balanced as its pass promises (as many equations as variable families;
+    after Pantelides as many equations not differentiated further as variables without a
+    derivative; a perfect matching after
+    state selection; every unknown solved explicitly or left implicit), and the model they
+    assemble is the one compile_model builds (the same passes in the same order: the same
+    numbers exactly)."""
+    from hydroflex.compile.aliases import eliminate_aliases
+    from hydroflex.compile.assemble import assemble
+    from hydroflex.compile.base import Options
+    from hydroflex.compile.blt import sort_and_solve
+    from hydroflex.compile.flatten import flatten
+    from hydroflex.compile.index import reduce_index
+    from hydroflex.compile.states import select_states
+    system = _fourbar()
+    flat = flatten(system)
+    assert len(flat.eqs) == sum(fv.level == 0 for fv in flat.vars)
+    n_flat = len(flat.eqs)
+    af = eliminate_aliases(flat)
+    assert af.aliases and len(af.flat.eqs) < n_flat
+    assert len(af.flat.eqs) == sum(fv.level == 0 and fv.sym.name() not in af.aliases
+                                   for fv in af.flat.vars)
+    ir = reduce_index(af)
+    differentiated = [e for e in ir.E if e.level > 0]
+    assert differentiated                                   # the loop's position constraints
+    assert all(ir.E[ir.B[i]].level == ir.E[i].level + 1 for i in range(len(ir.E)) if ir.B[i] >= 0)
+    # Pantelides' matching: the highest derivatives of the equations and of the variables
+    assert sum(b < 0 for b in ir.B) == sum(a < 0 for a in ir.A) == len(af.flat.eqs)
+    ss = select_states(ir)
+    assert sorted(ss.eq_of.values()) == list(range(len(ss.E)))
+    assert sorted(ss.states + ss.unknowns) == list(range(len(ss.V)))
+    sv = sort_and_solve(ss, Options())
+    assert sv.n_explicit + len(sv.z) == len(sv.unknowns)
+    model = assemble(sv, system, Options())
+    ref = compile_model(_fourbar())
+    assert [v.path for v in model.states] == [v.path for v in ref.states]
+    assert model.log == ref.log
+    rng = np.random.default_rng(5)
+    x = np.array([v.start for v in ref.states]) + 1e-3 * rng.standard_normal(ref.x.numel())
+    z = np.array([v.start for v in ref.algebraics])
+    args = (0.1, x, z, np.zeros(ref.u.numel()), ref.param_values())
+    for f in ("ode", "alg", "vars", "out"):
+        np.testing.assert_array_equal(np.asarray(model.function(f)(*args)),
+                                      np.asarray(ref.function(f)(*args)))
