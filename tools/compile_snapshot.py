@@ -4,6 +4,10 @@
     python3 tools/compile_snapshot.py OUT.npz                 # write a snapshot
     python3 tools/compile_snapshot.py OUT.npz --compare A.npz # write, then compare with A
 
+To snapshot another tree (the code before a change), export it (``git archive``) into a
+directory, link its ``components`` as ``hydroflex/components`` there, and run this script
+with that directory first on ``PYTHONPATH`` from outside the worktree.
+
 For each shipped model (``hydroflex models``) in each ``linear_blocks`` mode, and for the
 reference stages (:func:`hydroflex.compile.compile_reference`, mode "eliminate"), it records
 the compiled model's names (states, algebraics, inputs, parameters, variables, outputs, their
