@@ -186,9 +186,9 @@ HFInstance* hf_new(const HFModel* m, const char* name, HFKind kind, int logging,
     in->nom = zalloc(n, sizeof(double));
     in->rs = zalloc(n > 0 ? n : 1, sizeof(double));
     in->xdn = zalloc(m->nd, sizeof(double));
-    if (m->n_init > 0) {  /* hf_initialize: r, r trial, row scales | w, w trial, g, h, x_entry | J | A | nonzeros */
+    if (m->n_init > 0) {  /* hf_initialize: r, r trial, row scales | w, w trial, g, h, x_entry | J | M, b | nonzeros */
         size_t nr = (size_t)m->n_init, nw = (size_t)n;
-        in->ini = zalloc(3 * nr + 5 * nw + nr * nw + nw * nw + (size_t)m->init_nnz + 1, sizeof(double));
+        in->ini = zalloc(3 * nr + 5 * nw + nr * nw + (nr + nw) * (nw + 1) + (size_t)m->init_nnz + 1, sizeof(double));
     }
     if ((m->n_init > 0 && !in->ini) || !in->xdn || !in->nom || !in->rs || !in->name || !in->dyn || !in->arg || !in->res || !in->iw || !in->w || !in->f || !in->g || !in->jac || !in->jnz || !in->lz || !in->rz || !in->pz || !in->lsp ||
         !in->lu || !in->piv || !in->seed || !in->sens || !in->sol || !in->K || !in->X0 || !in->base || !in->err) {
@@ -486,10 +486,18 @@ int hf_update(HFInstance* in) {
  * non-linear least squares problems", 2004, algorithm 3.16) in the variables scaled by their
  * nominals, the rows scaled (D) by their largest entry at the start, as hydroflex.initialize does.
  * The steps lie in the row space of the Jacobian: a direction the equations leave free keeps its
- * value on entry. */
+ * value on entry.
+ *
+ * Each step solves min |[Js; sqrt(mu) I] h + [D r; 0]| by Householder QR, not the normal equations
+ * (Js' Js + mu I) h = -Js' D r: those square the condition number of Js (1e7 and more for a loader,
+ * whose soft tyres and stiff boom segments share one equilibrium), so their steps lose the weak
+ * directions and the iteration crawls along them. The stopping rule is the native solver's
+ * (hydroflex.initialize: max |D r| <= 1e-11, its polish tolerance tol * 1e-3 at tol = 1e-8), then
+ * up to INIT_POLISH further steps while each still cuts 0.5 |D r|^2 by 4x: the residual is then at
+ * the round-off floor of the equations, as the native Gauss-Newton polish leaves it. */
 
-enum { INIT_MAX_IT = 200 };
-static const double INIT_TOL = 1e-10;  /* max |D r|: consistent to 1e-10 of each row's scale */
+enum { INIT_MAX_IT = 200, INIT_POLISH = 3 };
+static const double INIT_TOL = 1e-11;  /* max |D r|: consistent to 1e-11 of each row's scale */
 
 static int eval_init(HFInstance* in, const double* v, double* r, double* J, double* jnz) {
     const HFModel* m = in->m;
@@ -507,32 +515,35 @@ static int eval_init(HFInstance* in, const double* v, double* r, double* J, doub
     return 1;
 }
 
-/* Cholesky of the symmetric positive definite n x n A (column-major, lower part) in place; 0 if not */
-static int cholesky(int n, double* A) {
+/* min |M h - b| for the mr x n column-major M (mr >= n) by Householder QR in place: h in b[0..n);
+ * 0 if M is numerically rank deficient */
+static int qr_solve(int mr, int n, double* M, double* b) {
+    double rmax = 0;
     for (int j = 0; j < n; j++) {
-        double d = A[j + j * n];
-        for (int k = 0; k < j; k++) d -= A[j + k * n] * A[j + k * n];
-        if (!(d > 0) || !isfinite(d)) return 0;
-        d = sqrt(d);
-        A[j + j * n] = d;
-        for (int i = j + 1; i < n; i++) {
-            double a = A[i + j * n];
-            for (int k = 0; k < j; k++) a -= A[i + k * n] * A[j + k * n];
-            A[i + j * n] = a / d;
+        double* c = M + (size_t)j * mr;
+        double nrm = 0;
+        for (int i = j; i < mr; i++) nrm += c[i] * c[i];
+        nrm = sqrt(nrm);
+        if (!(nrm > 0) || !isfinite(nrm)) return 0;
+        double alpha = c[j] > 0 ? -nrm : nrm, vtv = 2 * nrm * (nrm + fabs(c[j]));
+        c[j] -= alpha;      /* v = c[j..mr): H = I - 2 v v' / v'v maps the column onto alpha e_j */
+        for (int k = j + 1; k <= n; k++) {
+            double* d = k < n ? M + (size_t)k * mr : b;
+            double s = 0;
+            for (int i = j; i < mr; i++) s += c[i] * d[i];
+            s *= 2 / vtv;
+            for (int i = j; i < mr; i++) d[i] -= s * c[i];
         }
-    }
-    return 1;
-}
-
-static void cholesky_solve(int n, const double* L, double* b) {
-    for (int i = 0; i < n; i++) {
-        for (int k = 0; k < i; k++) b[i] -= L[i + k * n] * b[k];
-        b[i] /= L[i + i * n];
+        c[j] = alpha;       /* R's diagonal */
+        rmax = fmax(rmax, fabs(alpha));
     }
     for (int i = n - 1; i >= 0; i--) {
-        for (int k = i + 1; k < n; k++) b[i] -= L[k + i * n] * b[k];
-        b[i] /= L[i + i * n];
+        double d = M[i + (size_t)i * mr];
+        if (!(fabs(d) > 1e-14 * rmax)) return 0;
+        for (int k = i + 1; k < n; k++) b[i] -= M[i + (size_t)k * mr] * b[k];
+        b[i] /= d;
     }
+    return 1;
 }
 
 static double scaled_max(const double* r, const double* rs, int nr, int* worst) {
@@ -548,10 +559,10 @@ static double scaled_max(const double* r, const double* rs, int nr, int* worst) 
 
 int hf_initialize(HFInstance* in) {
     const HFModel* m = in->m;
-    const int nr = m->n_init, n = NX + NZ;
+    const int nr = m->n_init, n = NX + NZ, mr = nr + n;
     if (nr == 0 || n == 0) return HF_OK;
     double *r = in->ini, *rt = r + nr, *rs = rt + nr, *v = rs + nr, *vt = v + n, *g = vt + n, *h = g + n;
-    double *xe = h + n, *J = xe + n, *A = J + (size_t)nr * n, *jnz = A + (size_t)n * n;
+    double *xe = h + n, *J = xe + n, *M = J + (size_t)nr * n, *b = M + (size_t)mr * n, *jnz = b + mr;
     const double* nom = in->nom;
     memcpy(v, in->x, NX * sizeof(double));
     memcpy(v + NX, in->z, NZ * sizeof(double));
@@ -566,40 +577,45 @@ int hf_initialize(HFInstance* in) {
         for (int j = 0; j < n; j++) mx = fmax(mx, fabs(J[i + j * nr] * nom[j]));
         rs[i] = mx > 1e-12 && isfinite(mx) ? 1 / mx : 1e12;
     }
-    int worst, it = 0;
-    double res = scaled_max(r, rs, nr, &worst), F = 0, mu = -1, nu = 2;
+    int worst, it = 0, polish = 0;
+    double res = scaled_max(r, rs, nr, &worst), F = 0, mu = -1, nu = 2, mu_min = 0;
     for (int i = 0; i < nr; i++) F += 0.5 * (rs[i] * r[i]) * (rs[i] * r[i]);
-    for (; it < INIT_MAX_IT && res > INIT_TOL; it++) {
-        /* A = Js' Js, g = Js' D r with Js = D J diag(nom) */
+    for (; it < INIT_MAX_IT && (res > INIT_TOL || polish < INIT_POLISH) && F > 0; it++) {
+        /* g = Js' D r with Js = D J diag(nom); the largest diagonal of Js' Js for the first mu */
+        double dmax = 0;
         for (int j = 0; j < n; j++) {
-            double acc = 0;
-            for (int i = 0; i < nr; i++) acc += rs[i] * J[i + j * nr] * nom[j] * rs[i] * r[i];
-            g[j] = acc;
-            for (int k = j; k < n; k++) {
-                double a = 0;
-                for (int i = 0; i < nr; i++) a += (rs[i] * J[i + j * nr]) * (rs[i] * J[i + k * nr]);
-                A[k + j * n] = a * nom[j] * nom[k];
+            double acc = 0, diag = 0;
+            for (int i = 0; i < nr; i++) {
+                double e = rs[i] * J[i + j * nr] * nom[j];
+                acc += e * rs[i] * r[i];
+                diag += e * e;
             }
+            g[j] = acc;
+            dmax = fmax(dmax, diag);
         }
         if (mu < 0) {
-            double dmax = 0;
-            for (int j = 0; j < n; j++) dmax = fmax(dmax, A[j + j * n]);
             mu = 1e-3 * (dmax > 0 ? dmax : 1);
+            mu_min = 1e-24 * (dmax > 0 ? dmax : 1);   /* sqrt: 1e-12 of the scaled Jacobian's size */
         }
         int accepted = 0;
+        double Fold = F;
         while (!accepted) {
             if (!(mu < 1e30)) goto fail;
-            /* (A + mu I) h = -g: Cholesky of the lower part, in lu (n x n work, free outside the solvers) */
-            double* L = in->lu;
-            for (int j = 0; j < n; j++)
-                for (int k = j; k < n; k++) L[k + j * n] = A[k + j * n] + (k == j ? mu : 0);
-            if (!cholesky(n, L)) {
+            mu = fmax(mu, mu_min);
+            /* [Js; sqrt(mu) I] h = [-D r; 0] in the least-squares sense */
+            memset(M, 0, (size_t)mr * n * sizeof(double));
+            for (int j = 0; j < n; j++) {
+                for (int i = 0; i < nr; i++) M[i + (size_t)j * mr] = rs[i] * J[i + j * nr] * nom[j];
+                M[nr + j + (size_t)j * mr] = sqrt(mu);
+            }
+            for (int i = 0; i < nr; i++) b[i] = -rs[i] * r[i];
+            for (int j = 0; j < n; j++) b[nr + j] = 0;
+            if (!qr_solve(mr, n, M, b)) {
                 mu *= nu;
                 nu *= 2;
                 continue;
             }
-            for (int j = 0; j < n; j++) h[j] = -g[j];
-            cholesky_solve(n, L, h);
+            memcpy(h, b, n * sizeof(double));
             double pred = 0, hn = 0, vn = 0;
             for (int j = 0; j < n; j++) {
                 pred += 0.5 * h[j] * (mu * h[j] - g[j]);
@@ -607,7 +623,10 @@ int hf_initialize(HFInstance* in) {
                 hn += h[j] * h[j];
                 vn += (v[j] / nom[j]) * (v[j] / nom[j]);
             }
-            if (sqrt(hn) <= 1e-15 * (sqrt(vn) + 1e-15)) goto fail;  /* no progress possible */
+            if (sqrt(hn) <= 1e-15 * (sqrt(vn) + 1e-15)) {   /* no progress possible */
+                if (res <= INIT_TOL) goto done;
+                goto fail;
+            }
             double Ft = INFINITY;
             if (eval_init(in, vt, rt, NULL, NULL)) {
                 Ft = 0;
@@ -621,15 +640,23 @@ int hf_initialize(HFInstance* in) {
                 double c = 2 * rho - 1;
                 mu *= fmax(1.0 / 3, 1 - c * c * c);
                 nu = 2;
+            } else if (res <= INIT_TOL) {
+                goto done;              /* converged; a further step no longer lowers the residual */
             } else {
                 mu *= nu;
                 nu *= 2;
             }
         }
         if (!eval_init(in, v, r, J, jnz)) goto fail;
+        double before = res;
         res = scaled_max(r, rs, nr, &worst);
+        if (before <= INIT_TOL && !(F < 0.25 * Fold)) break;   /* at the round-off floor */
+        if (res <= INIT_TOL) polish++;
     }
     if (res > INIT_TOL) goto fail;
+done:
+    eval_init(in, v, r, NULL, NULL);
+    res = scaled_max(r, rs, nr, &worst);
     for (int j = 0; j < n; j++) {  /* a solution outside the declared bounds is not a physical start */
         unsigned vr = j < NX ? 1 + (unsigned)j : 1 + 2 * (unsigned)NX + (unsigned)(j - NX);
         if (v[j] < m->min[vr] || v[j] > m->max[vr]) {
