@@ -5,6 +5,9 @@ import pytest
 
 
 def pytest_configure(config):
+    # the FMUs of the tests are run on the host: Linux binaries only, unless a test asks for
+    # another platform (hydroflex.fmi.platforms; tests/test_fmi_windows.py builds Windows ones)
+    os.environ.setdefault("HYDROFLEX_FMU_PLATFORM", "linux")
     # where the compiled closed-loop engine is required (CI installs SUNDIALS), its tests must
     # run: a missing library is an error, not a quiet skip
     if os.environ.get("HYDROFLEX_REQUIRE_NATIVE"):

@@ -8,10 +8,13 @@
  * to exercise the calls), time events handled in Event Mode; CS: doStep(H). Both: an FMU state
  * snapshot halfway, restored at the end, one directional derivative, a call with an invalid value
  * reference (must fail), the instance twice in a row. Exit status 0 when every call behaved.
+ * With FMU_DRIVER_TRACE set, the first instance prints time and every value after each step, one
+ * line each, as %.17g (tests/test_fmi_windows.py compares the Windows build's with the Linux one's).
  * Build: gcc -I hydroflex/fmi/c fmus/tools/fmu_driver.c -o fmu_driver -ldl   (the FMI 2.0 and 3.0 headers)
+ * Windows (loads the DLL with LoadLibrary):
+ *        x86_64-w64-mingw32-gcc -I hydroflex/fmi/c fmus/tools/fmu_driver.c -o fmu_driver.exe -static-libgcc
  * SPDX-License-Identifier: MIT
  */
-#include <dlfcn.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,7 +22,23 @@
 #include "fmi2Functions.h"
 #include "fmi3Functions.h"
 
-#define SYM(lib, name) name##TYPE* name = (name##TYPE*)dlsym(lib, #name); if (!name) { fprintf(stderr, "no %s\n", #name); return 2; }
+#ifdef _WIN32
+#include <windows.h>
+typedef HMODULE Library;
+static Library lib_open(const char* path) { return LoadLibraryA(path); }
+static void* lib_sym(Library lib, const char* name) { return (void*)GetProcAddress(lib, name); }
+static void lib_close(Library lib) { FreeLibrary(lib); }
+static void lib_error(const char* path) { fprintf(stderr, "LoadLibrary %s failed: error %lu\n", path, GetLastError()); }
+#else
+#include <dlfcn.h>
+typedef void* Library;
+static Library lib_open(const char* path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void* lib_sym(Library lib, const char* name) { return dlsym(lib, name); }
+static void lib_close(Library lib) { dlclose(lib); }
+static void lib_error(const char* path) { (void)path; fprintf(stderr, "%s\n", dlerror()); }
+#endif
+
+#define SYM(lib, name) name##TYPE* name = (name##TYPE*)lib_sym(lib, #name); if (!name) { fprintf(stderr, "no %s\n", #name); return 2; }
 #define CHECK(call) do { if ((call) != 0) { fprintf(stderr, "%s failed (line %d)\n", #call, __LINE__); return 3; } } while (0)
 
 /* errors are expected once per instance (the invalid value reference): print with FMU_DRIVER_VERBOSE */
@@ -32,7 +51,15 @@ static void logger3(fmi3InstanceEnvironment e, fmi3Status s, fmi3String c, fmi3S
     if (s > fmi3Warning && getenv("FMU_DRIVER_VERBOSE")) fprintf(stderr, "log: %s\n", m);
 }
 
-static int run2(void* lib, int cs, const char* token, int nvr, int nx, double h, int steps) {
+/* one line of the trace: time and the values */
+static void trace(int on, double t, const double* v, int nvr) {
+    if (!on) return;
+    printf("%.17g", t);
+    for (int i = 0; i < nvr; i++) printf(" %.17g", v[i]);
+    printf("\n");
+}
+
+static int run2(Library lib, int cs, const char* token, int nvr, int nx, double h, int steps) {
     SYM(lib, fmi2Instantiate) SYM(lib, fmi2SetupExperiment) SYM(lib, fmi2EnterInitializationMode)
     SYM(lib, fmi2ExitInitializationMode) SYM(lib, fmi2DoStep) SYM(lib, fmi2GetReal) SYM(lib, fmi2GetFMUstate)
     SYM(lib, fmi2SetFMUstate) SYM(lib, fmi2FreeFMUstate) SYM(lib, fmi2FreeInstance) SYM(lib, fmi2Terminate)
@@ -82,6 +109,7 @@ static int run2(void* lib, int cs, const char* token, int nvr, int nx, double h,
                 }
             }
             CHECK(fmi2GetReal(c, vr, nvr, v));
+            trace(rep == 0 && getenv("FMU_DRIVER_TRACE") != NULL, t, v, nvr);
             if (k == steps / 2) CHECK(fmi2GetFMUstate(c, &s));
         }
         if (fmi2GetReal(c, &bad, 1, v) != fmi2Error) return 5;
@@ -101,7 +129,7 @@ static int run2(void* lib, int cs, const char* token, int nvr, int nx, double h,
     return 0;
 }
 
-static int run3(void* lib, int cs, const char* token, int nvr, int nx, double h, int steps) {
+static int run3(Library lib, int cs, const char* token, int nvr, int nx, double h, int steps) {
     SYM(lib, fmi3InstantiateCoSimulation) SYM(lib, fmi3InstantiateModelExchange) SYM(lib, fmi3EnterInitializationMode)
     SYM(lib, fmi3ExitInitializationMode) SYM(lib, fmi3DoStep) SYM(lib, fmi3GetFloat64) SYM(lib, fmi3GetFMUState)
     SYM(lib, fmi3SetFMUState) SYM(lib, fmi3FreeFMUState) SYM(lib, fmi3FreeInstance) SYM(lib, fmi3Terminate)
@@ -152,6 +180,7 @@ static int run3(void* lib, int cs, const char* token, int nvr, int nx, double h,
                 }
             }
             CHECK(fmi3GetFloat64(c, vr, nvr, v, nvr));
+            trace(rep == 0 && getenv("FMU_DRIVER_TRACE") != NULL, t, v, nvr);
             if (k == steps / 2) CHECK(fmi3GetFMUState(c, &s));
         }
         if (fmi3GetFloat64(c, &bad, 1, v, 1) != fmi3Error) return 5;
@@ -176,14 +205,14 @@ int main(int argc, char** argv) {
         fprintf(stderr, "usage: %s SO FMI(2|3) KIND(me|cs) TOKEN NVR NX H STEPS\n", argv[0]);
         return 1;
     }
-    void* lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    Library lib = lib_open(argv[1]);
     if (!lib) {
-        fprintf(stderr, "%s\n", dlerror());
+        lib_error(argv[1]);
         return 2;
     }
     int cs = !strcmp(argv[3], "cs"), nvr = atoi(argv[5]), nx = atoi(argv[6]), steps = atoi(argv[8]);
     double h = atof(argv[7]);
     int rc = argv[2][0] == '3' ? run3(lib, cs, argv[4], nvr, nx, h, steps) : run2(lib, cs, argv[4], nvr, nx, h, steps);
-    dlclose(lib);
+    lib_close(lib);
     return rc;
 }

@@ -110,9 +110,10 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
 
 
 def export_model(model, path, fmi_version="2.0", kind="both", *, outputs=None, parameters=None,
-                 cs_solver=None, **kw) -> Path:
+                 cs_solver=None, platform=None, **kw) -> Path:
     """Export a System or CompiledModel as an FMU (see :func:`hydroflex.fmi.export_fmu`;
-    ``cs_solver``: "bdf", "sdirk4" or None, its Co-Simulation solver); a discrete
+    ``cs_solver``: "bdf", "sdirk4" or None, its Co-Simulation solver; ``platform``: the
+    binaries, see :func:`hydroflex.fmi.platforms.platforms`); a discrete
     :class:`~hydroflex.discrete.Controller` goes through
     :func:`hydroflex.fmi.spec_from_controller` (keywords: params, init, name, t_end)."""
     from ..discrete import Controller
@@ -123,9 +124,9 @@ def export_model(model, path, fmi_version="2.0", kind="both", *, outputs=None, p
             raise ModelError(f"controller {model.name}: outputs= and parameters= are for plant models; a "
                              f"controller FMU exposes all its outputs and parameters")
         from .controller import spec_from_controller
-        return export_fmu(spec_from_controller(model, **kw), path, fmi_version, kind, cs_solver)
+        return export_fmu(spec_from_controller(model, **kw), path, fmi_version, kind, cs_solver, platform)
     return export_fmu(spec_from_model(model, outputs=outputs, parameters=parameters, **kw), path,
-                      fmi_version, kind, cs_solver)
+                      fmi_version, kind, cs_solver, platform)
 
 
 README_HEAD = """# fmus/: the FMUs of the shipped models and controllers

@@ -9,6 +9,7 @@ import sys
 
 from ..atomic import atomic_write, check_output
 from ..core import ModelError
+from .platforms import PLATFORM_CHOICES
 
 
 def _fmi(value: str) -> str:
@@ -43,12 +44,12 @@ def cmd_export(args):
             raise ModelError(f"{args.model}: --output and --parameter are for plant models; a controller FMU "
                              f"exposes all its outputs and parameters")
         path = export_fmu(spec_from_controller(load_controller(args.model)), args.out, _fmi(args.fmi), args.kind,
-                          args.cs_solver)
+                          args.cs_solver, args.platform)
         print(f"{args.model}: wrote {path} (FMI {_fmi(args.fmi)}, {args.kind})")
         return
     try:
         path = export_model(_load(args.model), args.out, _fmi(args.fmi), args.kind, outputs=args.output,
-                            parameters=args.parameter, cs_solver=args.cs_solver)
+                            parameters=args.parameter, cs_solver=args.cs_solver, platform=args.platform)
     except ValueError as err:
         raise ModelError(str(err)) from None
     print(f"{args.model}: wrote {path} (FMI {_fmi(args.fmi)}, {args.kind})")
@@ -101,6 +102,10 @@ def register_cli(subparsers) -> None:
     e.add_argument("--parameter", action="extend", nargs="+", metavar="PATH",
                    help="parameters to expose as tunable (default: all)")
     e.add_argument("--cs-solver", choices=["bdf", "sdirk4"], default=None, help=CS_SOLVER_HELP)
+    e.add_argument("--platform", choices=list(PLATFORM_CHOICES), default=None,
+                   help="binaries: linux (gcc), windows (mingw-w64 cross compiler x86_64-w64-mingw32-gcc), all, or "
+                        "auto: linux and every platform whose compiler is found (default; $HYDROFLEX_FMU_PLATFORM "
+                        "changes it). The BDF solver has no Windows build yet")
     e.set_defaults(func=cmd_export)
     c = subparsers.add_parser("crosscheck", help="export, run the FMUs through fmpy and compare with the native solver")
     c.add_argument("model", help="shipped model name (hydroflex models) or controller (prop-controller, "

@@ -173,7 +173,8 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
             else:
                 t0 = _time.perf_counter()
                 path = export_model(cm, root / f"{cm.name}_fmi{version[0]}.fmu", version, "both",
-                                    outputs=names, t_end=t_end, dt=dt, cs_solver=cs_solver)
+                                    outputs=names, t_end=t_end, dt=dt, cs_solver=cs_solver,
+                                    platform="linux")   # the host's binary is what is run
                 entry["export_time"] = _time.perf_counter() - t0
             progress.update()
             entry["fmu"] = path.name
@@ -337,7 +338,8 @@ def crosscheck_controller(controller, fmi_versions=("2.0", "3.0"), kinds=("me", 
                 path, entry["export_time"] = Path(fmus[version]), None
             else:
                 t0 = _time.perf_counter()
-                path = export_fmu(spec, root / f"{ctrl.name}_fmi{version[0]}.fmu", version, "both")
+                path = export_fmu(spec, root / f"{ctrl.name}_fmi{version[0]}.fmu", version, "both",
+                                  platform="linux")
                 entry["export_time"] = _time.perf_counter() - t0
             entry["fmu"] = path.name
             if {v.name for v in read_model_description(str(path)).modelVariables} < set(names):

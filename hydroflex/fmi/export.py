@@ -16,6 +16,11 @@ only; a ``cs_solver="bdf"`` FMU also ships the SUNDIALS libraries it links, see 
   sparse KLU LU of the generated Jacobian);
 * ``fmi2Functions.c`` / ``fmi3Functions.c``: the FMI API and its state machine.
 
+Binaries (``platform``, :mod:`hydroflex.fmi.platforms`): the host's Linux x86-64 with gcc and, where
+the mingw-w64 cross compiler is found, Windows x86-64 (``binaries/win64`` / ``x86_64-windows``, a
+DLL that needs no MinGW runtime). The BDF solver's Windows binary needs SUNDIALS built with that
+compiler (:func:`bdf_libraries_for`, not built yet): a BDF FMU carries Linux binaries only.
+
 The sources ship in ``sources/`` (with ``buildDescription.xml`` for FMI 3.0, ``<SourceFiles>``
 for FMI 2.0) so that the FMU can be rebuilt on another platform (a "bdf" FMU's then needs
 SUNDIALS 7 with KLU to link against).
@@ -34,7 +39,6 @@ import datetime
 import hashlib
 import math
 import os
-import platform
 import re
 import shutil
 import subprocess
@@ -50,6 +54,7 @@ import casadi as ca
 from ..atomic import atomic_write, check_output
 from ..progress import notice, stage
 from . import modeldescription as md
+from .platforms import Platform, platform_choice, platforms
 from .spec import ExportSpec
 
 C_DIR = Path(__file__).parent / "c"
@@ -58,7 +63,7 @@ CS_SOLVERS = ("bdf", "sdirk4")
 HEADERS = {"2.0": ["fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"],
            "3.0": ["fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"]}
 KINDS = {"me": ["me"], "cs": ["cs"], "both": ["me", "cs"]}
-CFLAGS = ["-fPIC", "-O2", "-std=c99", "-fvisibility=hidden", "-Wall", "-Wno-unused-function"]
+CFLAGS = ["-O2", "-std=c99", "-fvisibility=hidden", "-Wall", "-Wno-unused-function"]
 # The generated functions by file, with the optimisation each file is compiled with (gcc's time
 # on straight-line code grows steeply with the level; the measurements are in docs/bench.md): the
 # residuals that every solver step calls at -O2; the Co-Simulation solver's Jacobian, evaluated
@@ -72,7 +77,8 @@ UNITS = (("model_dae.c", ("hf_dae", "hf_alg", "hf_jac_z", "hf_sample"), "-O2"),
          ("model_init.c", ("hf_init", "hf_init_jac"), "-O0"))
 
 
-def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solver: str | None = None) -> Path:
+def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solver: str | None = None,
+               platform: str | None = None) -> Path:
     """Export ``spec`` as an FMU at ``path`` and return the path.
 
     ``spec``: an :class:`ExportSpec`, or a discrete :class:`hydroflex.discrete.Controller`
@@ -84,8 +90,13 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     (the embedded SDIRK4, libc and libm only); None: "bdf" where SUNDIALS is available
     (:func:`bdf_libraries`), else "sdirk4" with a one-line notice. A model without continuous
     states (a controller) or an FMU without Co-Simulation has no use for a solver and gets "sdirk4".
+    platform: the binaries, "auto" (None: Linux, and Windows where its cross compiler is found),
+    "linux", "windows" or "all" (:func:`hydroflex.fmi.platforms.platforms`). The BDF solver has no
+    Windows build yet: "auto" then leaves Windows out (a notice), a Windows binary asked for by name
+    makes cs_solver=None "sdirk4" and refuses cs_solver="bdf".
     Raises ValueError for a spec that cannot be exported (the message names the variable) and
-    RuntimeError if the C compiler fails or cs_solver="bdf" is asked for where SUNDIALS is not found.
+    RuntimeError if the C compiler fails or is missing for a platform asked for, or cs_solver="bdf"
+    is asked for where SUNDIALS is not found.
     """
     check_output(path, "FMU path", suffixes=(".fmu",))       # before the work
     if not isinstance(spec, ExportSpec):
@@ -106,7 +117,11 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
         raise ValueError(f"ExportSpec {spec.name!r}: DefaultExperiment needs 0 < tolerance < 1, step_size > 0 and "
                          f"stop_time > start_time")
     kinds = KINDS[kind]
+    platform = platform_choice(platform)
+    targets = platforms(platform)
+    cs_solver, targets = _solver_for_platforms(cs_solver, spec, kinds, targets, platform)
     bdf = _use_bdf(cs_solver, spec, kinds)        # SUNDIALS found and tested, or None for SDIRK4
+    libs = {t.name: bdf_libraries_for(t) for t in targets} if bdf else {}
     identifier = re.sub(r"\W", "_", spec.name, flags=re.ASCII)
     if not identifier or identifier[0].isdigit():
         identifier = "m_" + identifier
@@ -143,17 +158,24 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
         src.mkdir()
         for name, text in sources.items():
             (src / name).write_text(text)
-        binary = Path(tmp) / f"{identifier}.so"
-        with stage(f"compiling the FMI {fmi_version} FMU of {spec.name} (C)"):
-            _compile(src, compiled, binary, bdf.link if bdf else ())
-        shipped = _shipped_libraries(binary, bdf) if bdf else []
+        binaries, shipped = {}, []
+        for target in targets:
+            build = Path(tmp) / target.name
+            build.mkdir()
+            binary = build / f"{identifier}{target.suffix}"
+            with stage(f"compiling the FMI {fmi_version} FMU of {spec.name} for {target.name} (C)"):
+                _compile(src, compiled, binary, libs[target.name].link if bdf else (), target, build)
+            binaries[target.folder(fmi_version)] = [binary]
+            if bdf and target.name == "linux":
+                binaries[target.folder(fmi_version)] += _shipped_libraries(binary, libs[target.name])
+                shipped += binaries[target.folder(fmi_version)][1:]
         with atomic_write(path) as fmu, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
             for name, text in sources.items():
                 zf.writestr(f"sources/{name}", text)
-            zf.write(binary, f"binaries/{_platform(fmi_version)}/{identifier}.so")
-            for lib in shipped:
-                zf.write(lib, f"binaries/{_platform(fmi_version)}/{lib.name}")
+            for folder, files in binaries.items():
+                for file in files:
+                    zf.write(file, f"binaries/{folder}/{file.name}")
             for name, text in _licenses(shipped).items():
                 zf.writestr(f"documentation/licenses/{name}", text)
     return path
@@ -166,35 +188,30 @@ def _version() -> str:
         return "dev"
 
 
-def _platform(fmi_version: str) -> str:
-    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
-        raise RuntimeError(f"export builds the binary for the host; {platform.system()} {platform.machine()} is not "
-                           f"supported yet (only Linux x86_64). The sources/ of the FMU build elsewhere.")
-    return "linux64" if fmi_version == "2.0" else "x86_64-linux"
-
-
-def _compile(src: Path, files: list[str], binary: Path, link=()) -> None:
-    """Compile each file to an object (in parallel, the largest first; the generated files at
-    their :data:`UNITS` optimisation), then link the shared library (with ``link``: the
-    libraries of the BDF solver, found beside it through the rpath $ORIGIN)."""
+def _compile(src: Path, files: list[str], binary: Path, link, target: Platform, build: Path) -> None:
+    """Compile each file to an object in ``build`` with ``target``'s compiler (in parallel, the
+    largest first; the generated files at their :data:`UNITS` optimisation), then link the
+    shared library (with ``link``: the libraries of the BDF solver, found beside it through the
+    rpath $ORIGIN)."""
     from concurrent.futures import ThreadPoolExecutor
-    cc = os.environ.get("CC", "gcc")
+    cc = target.cc
     if not shutil.which(cc):
-        raise RuntimeError(f"C compiler {cc!r} not found (set CC)")
+        raise RuntimeError(f"platform {target.name}: the C compiler {cc!r} is not found (Debian package "
+                           f"{target.package})")
     level = {name: opt for name, _, opt in UNITS}
 
     def run(cmd):
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode:
             raise RuntimeError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{proc.stderr}")
-    objects = [src / f"{Path(f).stem}.o" for f in files]
+    objects = [build / f"{Path(f).stem}.o" for f in files]
     jobs = sorted(zip(files, objects), key=lambda fo: -(src / fo[0]).stat().st_size)
-    cmds = [[cc, *[level.get(f, flag) if flag == "-O2" else flag for flag in CFLAGS], "-I", str(src), "-c",
-             str(src / f), "-o", str(o)] for f, o in jobs]
+    cmds = [[cc, *target.cflags, *[level.get(f, flag) if flag == "-O2" else flag for flag in CFLAGS], "-I", str(src),
+             "-c", str(src / f), "-o", str(o)] for f, o in jobs]
     with ThreadPoolExecutor(max(1, min(len(cmds), os.cpu_count() or 1))) as pool:
         list(pool.map(run, cmds))
     rpath = ["-Wl,-rpath,$ORIGIN", "-Wl,--disable-new-dtags"] if link else []
-    run([cc, "-shared", *objects, "-o", str(binary), *link, *rpath, "-lm"])
+    run([cc, "-shared", *objects, "-o", str(binary), *link, *rpath, *target.ldflags, "-lm"])
 
 
 def _jacobian(spec: ExportSpec):
@@ -436,9 +453,55 @@ def _find_bdf_libraries() -> BdfLibraries:
                        f"indices")
 
 
+def bdf_libraries_for(target: Platform) -> BdfLibraries:
+    """The BDF solver's SUNDIALS for ``target``: :func:`bdf_libraries` on Linux. This is the hook
+    for a SUNDIALS built with another platform's (cross) compiler; none is built yet, so any
+    other platform raises RuntimeError naming it."""
+    if target.name == "linux":
+        return bdf_libraries()
+    raise RuntimeError(f"platform {target.name}: the BDF solver needs SUNDIALS built with {target.cc}, which "
+                       f"hydroflex does not build yet; use cs_solver='sdirk4'")
+
+
+def _needs_solver(spec, kinds) -> bool:
+    return "cs" in kinds and spec.x.numel() > 0
+
+
+def _solver_for_platforms(cs_solver, spec, kinds, targets, choice):
+    """(cs_solver, targets) once the platforms are known: where the BDF solver has no build
+    for a platform (:func:`bdf_libraries_for`), a platform asked for by name makes the default
+    solver SDIRK4 (cs_solver="bdf" is refused), "auto" leaves that platform out with a notice."""
+    if cs_solver == "sdirk4" or not _needs_solver(spec, kinds):
+        return cs_solver, targets
+    lacking = {}
+    for t in targets:
+        if t.name != "linux":
+            try:
+                bdf_libraries_for(t)
+            except RuntimeError as err:
+                lacking[t.name] = err
+    if not lacking:
+        return cs_solver, targets
+    if choice == "auto":
+        if cs_solver is None:
+            try:
+                bdf_libraries()
+            except RuntimeError:
+                return cs_solver, targets   # SDIRK4 anyway: every platform can have it
+        notice("fmu-bdf-platforms", f"hydroflex: the BDF FMU gets no {', '.join(lacking)} binary "
+                                    f"({next(iter(lacking.values()))}); export with platform='all' or cs_solver="
+                                    f"'sdirk4' for one")
+        return cs_solver, [t for t in targets if t.name not in lacking]
+    if cs_solver == "bdf":
+        raise RuntimeError(f"cs_solver='bdf': {next(iter(lacking.values()))}")
+    notice("fmu-bdf-platforms", f"hydroflex: the FMU's Co-Simulation uses the embedded SDIRK4 solver "
+                                f"({next(iter(lacking.values()))})")
+    return "sdirk4", targets
+
+
 def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
     """The libraries of the BDF solver if the FMU gets it, else None (SDIRK4)."""
-    if cs_solver == "sdirk4" or "cs" not in kinds or spec.x.numel() == 0:
+    if cs_solver == "sdirk4" or not _needs_solver(spec, kinds):
         return None
     try:
         return bdf_libraries()

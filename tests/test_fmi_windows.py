@@ -1,0 +1,187 @@
+"""Windows binaries of the FMUs (issue 30 item 3): built with the mingw-w64 cross compiler, run
+under wine64 by the Windows build of the project's C driver (fmus/tools/fmu_driver.c), compared
+with the Linux binary run by the same driver built natively.
+
+Both binaries come from the same sources and the same arithmetic; only the C runtimes' libm
+(glibc against msvcrt's exp, pow, ...) may round differently in the last bit, an error that the
+models' stable dynamics do not grow past 1e-8 of an output's range (measured: 4e-14 on the rig's
+Co-Simulation, 1e-16 in Model Exchange). So each traced value matches to 1e-8 of its range over
+the Linux run.
+
+Outside CI a missing cross compiler or wine64 skips with its reason; with CI=true (``.ci/run``
+installs gcc-mingw-w64-x86-64 and wine64) it fails.
+"""
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from hydroflex.core import ModelError
+from hydroflex.fmi import export_model, load_controller
+from hydroflex.fmi import platforms as plat
+from hydroflex.fmi.export import C_DIR, export_fmu
+from hydroflex.models import load_model
+
+ROOT = Path(__file__).resolve().parent.parent
+DRIVER = ROOT / "fmus" / "tools" / "fmu_driver.c"
+MINGW = "x86_64-w64-mingw32-gcc"
+REL = 1e-8          # of each value's range over the Linux run (see the module docstring)
+
+
+def _wine():
+    for name in ("wine64", "wine"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return "/usr/lib/wine/wine64" if os.path.exists("/usr/lib/wine/wine64") else None   # Debian's wine64 package
+
+
+def _need(tool, what, package):
+    if tool:
+        return tool
+    reason = f"{what} not found (Debian package {package})"
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI: {reason}; .ci/run installs it")
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="module")
+def tools(tmp_path_factory):
+    """(native driver, Windows driver, wine command, environment for wine)."""
+    _need(shutil.which(MINGW), "the mingw-w64 cross compiler " + MINGW, "gcc-mingw-w64-x86-64")
+    wine = _need(_wine(), "wine64", "wine64")
+    root = tmp_path_factory.mktemp("windows")
+    native, exe = root / "fmu_driver", root / "fmu_driver.exe"
+    subprocess.run(["gcc", "-O1", "-I", str(C_DIR), str(DRIVER), "-o", str(native), "-ldl"], check=True)
+    subprocess.run([MINGW, "-O1", "-I", str(C_DIR), str(DRIVER), "-o", str(exe), "-static-libgcc"], check=True)
+    env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(root / "wineprefix"), WINEDLLOVERRIDES="mscoree,mshtml=")
+    return native, exe, wine, env
+
+
+# (name, how to export it, steps, ME step [s], CS step [s]): the rig (a compiled plant with its
+# steady start solved in the FMU) and the digital controller (a sampled part: time events in ME)
+CASES = {
+    "rig": (lambda path, v: export_model(load_model("rig"), path, v, "both", cs_solver="sdirk4", platform="all"),
+            300, 1e-5, 1e-3),
+    "digital-controller": (lambda path, v: export_fmu(load_controller("digital-controller"), path, v, "both",
+                                                      platform="all"), 200, 5e-3, 5e-3),
+}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    root = tmp_path_factory.mktemp("winfmus")
+    out = {}
+    for name, (export, *_) in CASES.items():
+        for v in ("2.0", "3.0"):
+            path = export(root / f"{name}{v[0]}.fmu", v)
+            unzipped = root / f"{name}{v[0]}"
+            with zipfile.ZipFile(path) as zf:
+                zf.extractall(unzipped)
+            out[name, v] = path, unzipped
+    return out
+
+
+def _binary(unzipped, md, folder, suffix):
+    ident = (md.coSimulation or md.modelExchange).modelIdentifier
+    return unzipped / "binaries" / folder / f"{ident}{suffix}"
+
+
+def _trace(cmd, env):
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(env, FMU_DRIVER_TRACE="1"), timeout=600)
+    assert proc.returncode == 0, (cmd[0], proc.returncode, proc.stderr[-2000:])
+    rows = [line.split() for line in proc.stdout.splitlines() if line.strip() and not line.startswith("t =")]
+    return np.array(rows, float)
+
+
+@pytest.mark.slow           # four exports for two platforms and the drivers under wine: about a minute here
+@pytest.mark.parametrize("name", sorted(CASES))
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("kind", ["me", "cs"])
+def test_windows_binary_under_wine_matches_the_linux_binary(tools, fmus, name, version, kind):
+    native, exe, wine, env = tools
+    path, unzipped = fmus[name, version]
+    md = read_model_description(path)
+    _, steps, h_me, h_cs = CASES[name]
+    nvr = len(md.modelVariables)
+    assert sorted(v.valueReference for v in md.modelVariables) == list(range(nvr))
+    nx = md.numberOfContinuousStates
+    args = [str(version[0]), kind, md.guid, str(nvr), str(nx), repr(h_me if kind == "me" else h_cs), str(steps)]
+    so = _binary(unzipped, md, "linux64" if version == "2.0" else "x86_64-linux", ".so")
+    dll = _binary(unzipped, md, "win64" if version == "2.0" else "x86_64-windows", ".dll")
+    linux = _trace([str(native), str(so), *args], env)
+    windows = _trace([wine, str(exe), str(dll), *args], env)
+    assert linux.shape == windows.shape == (steps, 1 + nvr)
+    assert np.all(np.isfinite(linux))
+    moved = linux.max(0) - linux.min(0)
+    assert moved[1:].max() > 0            # the run does something (not a constant trace)
+    scale = np.where(moved > 0, moved, np.abs(linux).max(0))
+    dev = np.abs(windows - linux)
+    assert np.all(dev <= REL * scale), {md.modelVariables[k - 1].name if k else "time": dev[k] / scale[k]
+                                        for k in np.flatnonzero(dev > REL * scale)[:8]}
+
+
+OBJDUMP = "x86_64-w64-mingw32-objdump"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_dll_exports_only_the_fmi_functions_and_needs_no_mingw_runtime(fmus, version):
+    """The DLL imports only KERNEL32 and the C runtime every Windows has (no libgcc_s, no
+    libwinpthread) and exports nothing but the fmi2* / fmi3* functions of the standard."""
+    _need(shutil.which(OBJDUMP), OBJDUMP, "binutils-mingw-w64-x86-64")
+    path, unzipped = fmus["rig", version]
+    md = read_model_description(path)
+    dll = _binary(unzipped, md, "win64" if version == "2.0" else "x86_64-windows", ".dll")
+    dump = subprocess.run([OBJDUMP, "-p", str(dll)], capture_output=True, text=True, check=True).stdout
+    imports = {line.split(":", 1)[1].strip().lower() for line in dump.splitlines() if "DLL Name:" in line}
+    assert imports and imports <= {"kernel32.dll", "msvcrt.dll"}, imports
+    table = dump[dump.index("[Ordinal/Name Pointer] Table"):] if "[Ordinal/Name Pointer] Table" in dump else \
+        dump[dump.index("[Name Pointer/Ordinal] Table"):]
+    names = [line.split("]")[-1].strip() for line in table.splitlines()[1:] if line.strip().startswith("[")]
+    prefix = "fmi2" if version == "2.0" else "fmi3"
+    assert names and all(n.startswith(prefix) for n in names), [n for n in names if not n.startswith(prefix)]
+    for needed in (f"{prefix}Instantiate" if version == "2.0" else "fmi3InstantiateModelExchange",
+                   f"{prefix}DoStep", f"{prefix}GetDirectionalDerivative"):
+        assert needed in names
+
+
+# ----------------------------------------------------------------------------------- options (no compiler run)
+
+def test_a_windows_binary_without_its_compiler_is_a_one_line_error_naming_it(monkeypatch):
+    monkeypatch.setattr(plat, "WINDOWS", plat.Platform("windows", "no-such-mingw-gcc", "win64", "x86_64-windows",
+                                                        ".dll", (), (), "gcc-mingw-w64-x86-64"))
+    for choice in ("windows", "all"):
+        with pytest.raises(RuntimeError, match=r"platform windows: the C compiler 'no-such-mingw-gcc' is not found "
+                                               r"\(Debian package gcc-mingw-w64-x86-64\)"):
+            plat.platforms(choice)
+    assert [t.name for t in plat.platforms("auto")] == ["linux"]       # auto: what is found
+    with pytest.raises(ValueError, match="platform .* must be one of auto, linux, windows, all, not 'macos'"):
+        plat.platforms("macos")
+
+
+def test_the_cli_names_the_missing_compiler(monkeypatch, tmp_path, capsys):
+    from hydroflex.cli import main
+    monkeypatch.setattr(plat, "WINDOWS", plat.Platform("windows", "no-such-mingw-gcc", "win64", "x86_64-windows",
+                                                        ".dll", (), (), "gcc-mingw-w64-x86-64"))
+    assert main(["export", "prop-controller", "--platform", "windows", "--out", str(tmp_path / "c.fmu")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no-such-mingw-gcc" in err and "gcc-mingw-w64-x86-64" in err, err
+    assert not (tmp_path / "c.fmu").exists()
+
+
+def test_the_bdf_solver_asked_for_on_windows_is_refused_naming_the_platform(monkeypatch, tmp_path):
+    # a compiler that is found (gcc stands in for mingw): the refusal comes before any build
+    monkeypatch.setattr(plat, "WINDOWS", plat.Platform("windows", "gcc", "win64", "x86_64-windows", ".dll", (), (),
+                                                        "gcc-mingw-w64-x86-64"))
+    from hydroflex.compile import compile_model
+    cm = compile_model(load_model("rig"))
+    with pytest.raises(RuntimeError, match="platform windows: the BDF solver needs SUNDIALS built with gcc"):
+        export_model(cm, tmp_path / "r.fmu", "3.0", "cs", cs_solver="bdf", platform="windows")
+    assert not (tmp_path / "r.fmu").exists()
+    with pytest.raises((ModelError, ValueError)):
+        export_model(cm, tmp_path / "r.fmu", "3.0", "cs", platform="macos")
