@@ -489,8 +489,8 @@ def _solver_for_platforms(cs_solver, spec, kinds, targets, choice):
             except RuntimeError:
                 return cs_solver, targets   # SDIRK4 anyway: every platform can have it
         notice("fmu-bdf-platforms", f"hydroflex: the BDF FMU gets no {', '.join(lacking)} binary "
-                                    f"({next(iter(lacking.values()))}); export with platform='all' or cs_solver="
-                                    f"'sdirk4' for one")
+                                    f"({next(iter(lacking.values()))}); ask for it by name (--platform all) for "
+                                    f"one with the SDIRK4 solver")
         return cs_solver, [t for t in targets if t.name not in lacking]
     if cs_solver == "bdf":
         raise RuntimeError(f"cs_solver='bdf': {next(iter(lacking.values()))}")
