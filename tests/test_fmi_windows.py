@@ -24,7 +24,7 @@ from fmpy import read_model_description
 from hydroflex.core import ModelError
 from hydroflex.fmi import export_model, load_controller
 from hydroflex.fmi import platforms as plat
-from hydroflex.fmi.export import C_DIR, export_fmu
+from hydroflex.fmi.export import C_DIR, bdf_libraries_for, export_fmu
 from hydroflex.models import load_model
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -69,7 +69,19 @@ CASES = {
             300, 1e-5, 1e-3),
     "digital-controller": (lambda path, v: export_fmu(load_controller("digital-controller"), path, v, "both",
                                                       platform="all"), 200, 5e-3, 5e-3),
+    # the BDF solver on Windows needs SUNDIALS cross-built (hydroflex.fmi.export.bdf_libraries_for)
+    "rig-bdf": (lambda path, v: export_model(load_model("rig"), path, v, "both", cs_solver="bdf", platform="all"),
+                300, 1e-5, 1e-3),
 }
+
+
+def _bdf_for_windows():
+    """None if the BDF solver builds for Windows, else why not."""
+    try:
+        bdf_libraries_for(plat.WINDOWS)
+    except RuntimeError as err:
+        return str(err)
+    return None
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +89,8 @@ def fmus(tmp_path_factory):
     root = tmp_path_factory.mktemp("winfmus")
     out = {}
     for name, (export, *_) in CASES.items():
+        if name.endswith("-bdf") and _bdf_for_windows():
+            continue
         for v in ("2.0", "3.0"):
             path = export(root / f"{name}{v[0]}.fmu", v)
             unzipped = root / f"{name}{v[0]}"
@@ -98,13 +112,15 @@ def _trace(cmd, env):
     return np.array(rows, float)
 
 
-@pytest.mark.slow           # four exports for two platforms and the drivers under wine: about a minute here
+@pytest.mark.slow           # four exports for two platforms and the drivers under wine: about 90 s here
 @pytest.mark.parametrize("name", sorted(CASES))
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 @pytest.mark.parametrize("kind", ["me", "cs"])
-def test_windows_binary_under_wine_matches_the_linux_binary(tools, fmus, name, version, kind):
+def test_windows_binary_under_wine_matches_the_linux_binary(tools, request, name, version, kind):
     native, exe, wine, env = tools
-    path, unzipped = fmus[name, version]
+    if name.endswith("-bdf") and _bdf_for_windows():
+        pytest.skip(f"not built yet: {_bdf_for_windows()}")
+    path, unzipped = request.getfixturevalue("fmus")[name, version]
     md = read_model_description(path)
     _, steps, h_me, h_cs = CASES[name]
     nvr = len(md.modelVariables)
