@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_model_description
+from fmpy import read_model_description, supported_platforms
+from fmpy.validation import validate_fmu
 
 from hydroflex.core import ModelError
 from hydroflex.fmi import export_model, load_controller
@@ -164,6 +165,9 @@ def test_dll_exports_only_the_fmi_functions_and_needs_no_mingw_runtime(fmus, ver
     for needed in (f"{prefix}Instantiate" if version == "2.0" else "fmi3InstantiateModelExchange",
                    f"{prefix}DoStep", f"{prefix}GetDirectionalDerivative"):
         assert needed in names
+    # the FMU with both platforms validates clean and fmpy sees both
+    assert validate_fmu(str(path)) == []
+    assert {"linux64", "win64"} <= set(supported_platforms(str(path)))   # fmpy's names for FMI 3.0 too
 
 
 # ----------------------------------------------------------------------------------- options (no compiler run)
