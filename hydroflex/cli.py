@@ -8,6 +8,8 @@ import sys
 import numpy as np
 
 from .core import ModelError
+from .options import (nonnegative_float, nonnegative_int, positive_float, positive_int,
+                      positive_number, relative_tolerance)
 
 
 def parse_assignments(items, option="--set", many=False):
@@ -96,23 +98,29 @@ def _simulate_scenario(args):
     import json
 
     from .atomic import check_output
-    from .experiments import METRIC_UNITS, run_scenario
+    from .experiments import METRIC_UNITS, Scenario, run_scenario, scenario
     from .results import RESULT_SUFFIXES, write
     if args.input or args.t_end is not None or args.dt is not None:
         raise ModelError("--scenario sets the inputs and the horizon; drop --input/--t-end/--dt")
+    sc = load_scenario(args.scenario) if ":" in args.scenario else scenario(args.scenario)
+    if not isinstance(sc, Scenario):
+        raise ModelError(f"--scenario {args.scenario}: found a plant scenario (a mapping or "
+                         "object of t_end, dt, ...); simulate --scenario runs a closed-loop "
+                         "experiment, a hydroflex.experiments.Scenario (plant scenarios go with "
+                         "hydroflex sweep)")
     check_output(args.out, "--out", suffixes=RESULT_SUFFIXES)
-    ds = run_scenario(args.model, args.scenario, (args.damping or "on") == "on", args.shaping,
+    ds = run_scenario(args.model, sc, (args.damping or "on") == "on", args.shaping,
                       params=parse_assignments(args.set) or None,
                       linear_blocks=args.linear_blocks)
     out = write(ds, args.out)
-    print(f"{args.model} {args.scenario} (damping {args.damping or 'on'}"
+    print(f"{args.model} {sc.name} (damping {args.damping or 'on'}"
           f"{', command shaping' if args.shaping else ''}): {float(ds.time[-1]):g} s in "
           f"{ds.attrs['wall_time_total']:.2f} s; wrote {out}")
     for k, v in json.loads(ds.attrs["metrics"]).items():
         unit, f = METRIC_UNITS.get(k, ("s", 1.0))
         print(f"  {k:16s} {v * f:.4g} {unit}")
     if args.model == "loader-digital":
-        _print_pump_flow(ds, args.scenario)
+        _print_pump_flow(ds, sc)
 
 
 def _print_pump_flow(ds, name):
@@ -165,13 +173,26 @@ def cmd_bench(args):
     run(quick=args.quick, json_path=args.json, cases=args.case or None)
 
 
-def _load_scenario(spec):
+def load_scenario(spec, option="--scenario"):
+    """The scenario object a ``MODULE:NAME`` reference names: a
+    :class:`hydroflex.experiments.Scenario` (closed loop) or a mapping or object of
+    ``hydroflex.sweep.SCENARIO_KEYS`` (a plant sweep); anything else (a function, a number, a
+    module) is refused in one line saying what was found, before any work."""
     import importlib
-    mod, sep, name = spec.partition(":")
+
+    from .sweep.api import check_scenario
+    mod, _, name = spec.partition(":")
+    if not mod or not name:
+        raise ModelError(f"{option} {spec}: expected a scenario name or MODULE:NAME")
     try:
-        return getattr(importlib.import_module(mod), name) if sep else None
+        obj = getattr(importlib.import_module(mod), name)
     except (ImportError, AttributeError) as err:
-        raise ModelError(f"--scenario {spec}: {err}") from None
+        raise ModelError(f"{option} {spec}: {err}") from None
+    except Exception as err:            # the module itself fails on import
+        raise ModelError(f"{option} {spec}: importing {mod} failed: {type(err).__name__}: "
+                         f"{err}") from None
+    check_scenario(obj, f"{option} {spec}", callables=False)
+    return obj
 
 
 def cmd_sweep(args):
@@ -179,18 +200,21 @@ def cmd_sweep(args):
     import time
 
     from .atomic import check_output
+    from .experiments import Scenario
     from .experiments import scenario as named_scenario
     from .sweep import sweep
-    named = None
     if args.scenario and ":" not in args.scenario:      # a thesis experiment by name
-        named = named_scenario(args.scenario).name
-    elif args.damping or args.shaping:
-        raise ModelError("--damping and --shaping go with a named --scenario (lift-tilt, ...)")
-    scenario = named or (_load_scenario(args.scenario) if args.scenario else None)
+        scenario = named_scenario(args.scenario).name
+    else:
+        scenario = load_scenario(args.scenario) if args.scenario else None
+    closed_loop = isinstance(scenario, (str, Scenario))
+    if not closed_loop and (args.damping or args.shaping):
+        raise ModelError("--damping and --shaping go with a closed-loop --scenario (a thesis "
+                         "experiment such as lift-tilt, or MODULE:NAME of a Scenario)")
     check_output(args.out, "--out", directory=True)
     t = time.perf_counter()
-    extra = {} if named is None else dict(damping=(args.damping or "on") == "on",
-                                          shaping=args.shaping)
+    extra = {} if not closed_loop else dict(damping=(args.damping or "on") == "on",
+                                            shaping=args.shaping)
     ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True) or None,
                samples=_sampled_design(args),
                params=parse_assignments(args.set, "--set", False) or None,
@@ -210,7 +234,7 @@ def cmd_sweep(args):
         raise RuntimeError(f"sweep: every one of the {ds.sizes['run']} runs failed (run 0: "
                            f"{first[:300]}); see the error variable of the results in "
                            f"{args.out}")
-    if named is not None and "rms_azimuth" in ds:
+    if closed_loop and "rms_azimuth" in ds:
         best = int(np.nanargmin(np.where(ds["status"] == "ok", ds["rms_azimuth"], np.nan))) \
             if ok else None
         if best is not None:
@@ -248,11 +272,11 @@ def register_sweep(subparsers):
     s.add_argument("--range", action="append", metavar="PATH=lo:hi[:log]",
                    help="a sampled parameter's range (uniform, or log-uniform with :log); "
                         "repeat for each; with --samples instead of --grid")
-    s.add_argument("--samples", type=int, metavar="N",
+    s.add_argument("--samples", type=positive_int, metavar="N",
                    help="sampled runs over the --range's (saltelli: base size, N (d + 2) runs)")
     s.add_argument("--design", choices=["lhs", "sobol", "saltelli"],
                    help="sampling design (default lhs; saltelli: for sensitivity indices)")
-    s.add_argument("--seed", type=int, metavar="S",
+    s.add_argument("--seed", type=nonnegative_int, metavar="S",
                    help="seed of the design (default 0: the same command gives the same "
                         "points, so it resumes)")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
@@ -262,28 +286,30 @@ def register_sweep(subparsers):
                         "lower-tilt, added-mass, impulse, lift, lower, lower-fast; grid paths: "
                         "plant "
                         "parameters, <controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
-                        "init.boom_joint.phi_rel), or a scenario object or callable")
+                        "init.boom_joint.phi_rel), or MODULE:NAME of a scenario object: a "
+                        "hydroflex.experiments.Scenario (the same, your programme) or a "
+                        "mapping of t_end, dt, inputs, params, outputs, metrics (a plant sweep)")
     s.add_argument("--damping", choices=["on", "off"],
                    help="pressure feedback (with a named --scenario; default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
-    s.add_argument("--t-end", type=float, default=None,
+    s.add_argument("--t-end", type=positive_float, default=None,
                    help="end time [s] (default: the scenario's or the model's)")
-    s.add_argument("--dt", type=float, default=None,
+    s.add_argument("--dt", type=positive_float, default=None,
                    help="output step [s] (default: the model's; 1 ms with --scenario)")
     s.add_argument("--executor", default=None, choices=EXECUTORS,
                    help="where the runs go (default serial; dask with --scheduler)")
-    s.add_argument("--workers", type=int, default=None,
+    s.add_argument("--workers", type=positive_int, default=None,
                    help="threads, processes or Dask workers (default: the number of CPUs)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: a local "
                         "cluster of --workers processes); see docs/cluster.md")
-    s.add_argument("--chunk", type=int, default=None, metavar="N",
+    s.add_argument("--chunk", type=positive_int, default=None, metavar="N",
                    help="runs per task (default: about four tasks per worker)")
     s.add_argument("--keep", choices=KEEP, default="outputs",
                    help="what is kept of each run: the outputs over time (default), all "
                         "variables, or the metrics only (scalars per run; a plant sweep "
                         "without metrics keeps each output's final, min and max)")
-    s.add_argument("--keep-every", type=int, default=1, metavar="K",
+    s.add_argument("--keep-every", type=positive_int, default=1, metavar="K",
                    help="keep every K-th output point (time[::K]; default 1)")
     s.add_argument("--out", required=True,
                    help="result directory: sweep.json and chunks/*.nc, one compressed file per "
@@ -296,7 +322,7 @@ DRAW_SUFFIXES = (".png", ".svg", ".pdf")
 # options that take a number: "--dt -1e-3" reaches argparse as "--dt=-1e-3" (argparse would
 # take "-1e-3" for an option and say the number is missing)
 NUMBER_OPTIONS = ("--t-end", "--dt", "--rtol", "--atol", "--time", "--cs-step", "--workers",
-                  "--keep-every")
+                  "--keep-every", "--chunk", "--samples", "--seed")
 
 
 def join_negative_numbers(argv):
@@ -334,9 +360,20 @@ def first_command(argv):
     return next((a for a in argv if not a.startswith("-")), None)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with its errors as one line: a bad option value (a ``type=`` check of
+    :mod:`hydroflex.options`), a bad choice or a missing argument raises ModelError, which
+    :func:`main` prints as ``hydroflex: error: <command>: argument --dt: ...`` (exit 2)."""
+
+    def error(self, message):
+        command = self.prog.partition(" ")[2]
+        raise ModelError(f"{command + ': ' if command else ''}{message} "
+                         f"(see {self.prog} --help)")
+
+
 def build_parser(command=None):
     """The argument parser; ``command``: the subcommand asked for (None: all of them)."""
-    ap = argparse.ArgumentParser(prog="hydroflex", description=__doc__,
+    ap = OneLineParser(prog="hydroflex", description=__doc__,
                                  epilog="--quiet (anywhere on the line) silences progress and "
                                         "notices; they show only on a terminal anyway")
     ap.add_argument("--quiet", action="store_true", help="no progress bars or notices")
@@ -349,21 +386,25 @@ def build_parser(command=None):
     d.set_defaults(func=cmd_describe)
     s = sub.add_parser("simulate", help="simulate a shipped model and write CSV or netCDF")
     s.add_argument("model")
-    s.add_argument("--t-end", type=float, default=None, help="end time [s]")
-    s.add_argument("--dt", type=float, default=None, help="output step [s]")
+    s.add_argument("--t-end", type=positive_float, default=None, help="end time [s]")
+    s.add_argument("--dt", type=positive_float, default=None, help="output step [s]")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
     s.add_argument("--input", metavar="FILE.csv", help="input table (time column + input paths)")
     s.add_argument("--solver", default="auto", choices=["auto", "idas", "cvodes"])
     s.add_argument("--init", default=None, choices=["start", "steady"],
                    help="initialisation (default: the model's own; the loaders start at rest)")
-    s.add_argument("--rtol", type=float, default=1e-6)
-    s.add_argument("--atol", type=float, default=1e-6)
+    s.add_argument("--rtol", type=relative_tolerance, default=1e-6,
+                   help="relative tolerance, 0 < rtol < 1 (default 1e-6)")
+    s.add_argument("--atol", type=positive_number, default=1e-6,
+                   help="absolute tolerance, > 0 (default 1e-6)")
     s.add_argument("--out", required=True, help="result file (.csv or .nc)")
     s.add_argument("--variables", choices=["outputs", "all"], default="outputs",
                    help="what the file holds: the declared outputs (default), or every "
                         "variable of the model (a loader: about a thousand)")
-    s.add_argument("--scenario", help="a thesis experiment on a loader under its controller "
-                                      "(lift-tilt, lower-tilt, added-mass, impulse, lift, lower)")
+    s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
+                   help="a thesis experiment on a loader under its controller (lift-tilt, "
+                        "lower-tilt, added-mass, impulse, lift, lower), or MODULE:NAME of a "
+                        "hydroflex.experiments.Scenario of your own")
     s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
                                                             "default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
@@ -373,7 +414,8 @@ def build_parser(command=None):
     w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")
     w.add_argument("model")
     w.add_argument("--out", required=True, metavar="FILE.png", help="image file (.png, .svg, .pdf)")
-    w.add_argument("--time", type=float, default=0.0, help="time of the drawing [s]")
+    w.add_argument("--time", type=nonnegative_float, default=0.0,
+                   help="time of the drawing [s]")
     w.set_defaults(func=cmd_draw)
     m = sub.add_parser("demo", help="the main demonstration: simulate the default model, "
                                     "write plots, CSV and a summary")

@@ -48,10 +48,12 @@ import xarray as xr
 
 from .core import ModelError
 from .experiments.closed_loop import FEEDBACK_GAINS as GAINS  # machine -> its feedback gain
-from .experiments.closed_loop import classify_path, closed_loop_setup, gain_path, machine_of
+from .experiments.closed_loop import (BOOM_ANGLE, INIT_PREFIX, boom_angle_limits, classify_path,
+                                      closed_loop_setup, gain_path, machine_of)
+from .options import interval, nonnegative, positive, whole
 from .sweep import sweep
 
-ANGLE_PATH = "init.boom_joint.phi_rel"
+ANGLE_PATH = INIT_PREFIX + BOOM_ANGLE
 MASS_PATH = "load.m"
 # objectives to maximise (the others are minimised)
 MAXIMISE = {"zeta"}
@@ -116,10 +118,21 @@ def grid_search(machine, gains, angles_deg=(-20.0,), masses=(100.0,), *, scenari
     ``objective``: a scenario metric (minimised; ``zeta`` is maximised). Returns a
     :class:`GainSearch`; ``tolerance``: see :func:`analyse`."""
     machine = machine_of(machine)
-    gains = np.asarray(gains, float)
-    if gains.ndim != 1 or gains.size < 2 or np.any(np.diff(gains) <= 0):
+    gains = _values("gains", gains)
+    if gains.size < 2 or np.any(np.diff(gains) <= 0):
         raise ModelError(f"grid_search: gains must be at least two increasing values, got "
-                         f"{gains!r}")
+                         f"{gains.tolist()}")
+    angles_deg, masses = _values("angles_deg", angles_deg), _values("masses", masses)
+    lo, hi = np.degrees(boom_angle_limits())
+    outside = angles_deg[~((angles_deg > lo) & (angles_deg < hi))]
+    if outside.size:
+        raise ModelError(f"grid_search: angles_deg {outside[0]:g} is outside the start boom "
+                         f"angles the loader can hold, {lo:.1f}..{hi:.1f} deg (the lift "
+                         "cylinder's stroke)")
+    if np.any(masses <= 0):
+        raise ModelError(f"grid_search: masses {masses[masses <= 0][0]:g} kg: a tip load mass "
+                         "must be > 0")
+    nonnegative("grid_search: tolerance", tolerance, "")
     path = gain_path(machine)
     from .experiments import METRIC_UNITS
     if objective not in METRIC_UNITS:
@@ -131,12 +144,30 @@ def grid_search(machine, gains, angles_deg=(-20.0,), masses=(100.0,), *, scenari
                damping=damping, t_end=t_end, executor=executor, workers=workers, out=out,
                progress=progress, **sweep_options)
     wall = _time.perf_counter() - t
+    if not (ds["status"] == "ok").any():
+        first = " ".join(str(ds["error"].values[0]).split())
+        raise RuntimeError(f"grid_search: every one of the {ds.sizes['run']} runs failed (run 0: "
+                           f"{first[:300]}); see the error variable of the sweep")
     if objective not in ds.data_vars or ds[objective].dims != ("run",):
         raise ModelError(f"grid_search: objective {objective!r} is not a per-run metric; "
                          f"metrics: {[n for n, v in ds.data_vars.items() if v.dims == ('run',)]}")
     res = analyse(ds, path, objective, tolerance=tolerance)
     res.machine, res.wall_time, res.runs = machine, wall, ds.sizes["run"]
     return res
+
+
+def _values(name, values) -> np.ndarray:
+    """A 1-d array of finite numbers (at least one), or ModelError naming ``name``."""
+    try:
+        v = np.atleast_1d(np.asarray(values, float))
+    except (TypeError, ValueError):
+        raise ModelError(f"grid_search: {name} must be numbers, got {values!r}") from None
+    if v.ndim != 1 or not v.size:
+        raise ModelError(f"grid_search: {name} must be a list of numbers, got {values!r}")
+    bad = v[~np.isfinite(v)]
+    if bad.size:
+        raise ModelError(f"grid_search: {name} holds {bad[0]}; every value must be finite")
+    return v
 
 
 def analyse(ds, gain, objective="rms_azimuth", angle=ANGLE_PATH, mass=MASS_PATH,
@@ -444,6 +475,18 @@ def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bo
     that gradient is taken by central differences and listed in ``fallbacks``."""
     from scipy.optimize import minimize
     t = _time.perf_counter()
+    # every option checked before the closed loops are built (a minute or more)
+    if x0 is not None:
+        positive("tune_gradient: the start gain x0", x0, "")
+    if bounds is not None:
+        bounds = interval("tune_gradient: bounds", bounds)
+    whole("tune_gradient: maxiter", maxiter)
+    for name, v in (("gtol", gtol), ("ftol", ftol)):
+        positive(f"tune_gradient: {name}", v, "")
+    if conditions is not None and (not isinstance(conditions, (list, tuple)) or not conditions
+                                   or not all(isinstance(c, dict) for c in conditions)):
+        raise ModelError(f"tune_gradient: conditions must be a non-empty list of {{path: value}}"
+                         f" (None: one nominal condition), got {conditions!r}")
     costs = costs or [ClosedLoopCost(machine, scenario, c, damping=damping, t_end=t_end,
                                      mode=mode, engine=engine, rtol=rtol, atol=atol)
                       for c in (conditions or [{}])]
@@ -451,6 +494,9 @@ def tune_gradient(machine, scenario="lift-tilt", conditions=None, *, x0=None, bo
     if not k0 > 0:
         raise ModelError(f"tune_gradient: the start gain x0 must be positive, got {k0!r}")
     lo, hi = bounds if bounds is not None else (0.0, 10 * k0)
+    if not lo <= k0 <= hi:
+        raise ModelError(f"tune_gradient: the start gain {k0:g} lies outside bounds = "
+                         f"({lo:g}, {hi:g}); give x0 inside them")
     history = []
 
     fallbacks = []

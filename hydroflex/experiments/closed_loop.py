@@ -7,6 +7,7 @@ the controller's name or ``"controller."`` (``"digital.k_vib"``), or a value the
 initialisation holds, prefixed by ``"init."`` (``"init.boom_joint.phi_rel"``)."""
 from __future__ import annotations
 
+import functools
 import inspect
 import warnings
 from dataclasses import dataclass, field
@@ -19,9 +20,10 @@ from ..discrete import simulate_closed_loop
 from ..initialize import model_initialization
 from ..results import output_meta
 from ..integrate import check_tolerances, output_steps, whole_steps
-from . import MACHINES, controller, plant, scenario, vibration_metrics
+from . import MACHINES, Scenario, controller, plant, scenario, vibration_metrics
 
 INIT_PREFIX = "init."
+BOOM_ANGLE = "boom_joint.phi_rel"       # the start boom angle [rad] the initialisation holds
 CONTROLLER_ALIAS = "controller."
 CLOSED_LOOP_OPTIONS = ("solver", "rtol", "atol", "options", "engine")
 _CONTROLLERS: dict = {}
@@ -70,7 +72,7 @@ class ClosedLoop:
     ``"init.attachment.phi"``: the tool angle)."""
 
     machine: str
-    scenario: str
+    scenario: "str | Scenario"                       # a name of experiments.scenario or one
     damping: bool
     shaping: bool
     t_end: float
@@ -139,6 +141,14 @@ def check_closed_loop_path(model, ctrl, path):
                          "init.boom_joint.phi_rel)")
 
 
+@functools.cache
+def boom_angle_limits() -> tuple[float, float]:
+    """The start boom angles [rad] a loader can hold: those its lift cylinder's stroke reaches
+    (:func:`hydroflex.machines.loader.boom_angle_range`)."""
+    from ..machines.loader import boom_angle_range
+    return boom_angle_range()
+
+
 def check_closed_loop_row(model, cl: ClosedLoop, row):
     plant, cparams, init = cl.split(row)
     model.param_values(plant)
@@ -146,6 +156,12 @@ def check_closed_loop_row(model, cl: ClosedLoop, row):
     for key, v in init.items():
         if not np.isfinite(v):
             raise ModelError(f"init.{key}: {v!r} is not a finite number")
+        lo, hi = boom_angle_limits() if key == BOOM_ANGLE else (-np.inf, np.inf)
+        if not lo < v < hi:
+            raise ModelError(f"{INIT_PREFIX}{key} = {v:g} rad ({np.degrees(v):.4g} deg): the "
+                             f"start boom angle must lie within the lift cylinder's stroke, "
+                             f"{np.degrees(lo):.1f}..{np.degrees(hi):.1f} deg "
+                             f"({lo:.4f}..{hi:.4f} rad)")
 
 
 def _closed_loop_meta(model, ctrl, names):
@@ -190,10 +206,10 @@ def closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping,
     whole_steps(ctrl.Ts, dt, what, 1e-9 * ctrl.Ts)
     whole_steps(t_end, ctrl.Ts, what, 1e-9 * max(t_end, ctrl.Ts))
     if t_end < sc.t_stop + 1.0:
-        raise ModelError(f"scenario {scenario_name!r}: t_end = {t_end:g} s leaves no residual to "
+        raise ModelError(f"scenario {sc.name!r}: t_end = {t_end:g} s leaves no residual to "
                          f"measure; it must be at least t_stop + 1 s = {sc.t_stop + 1.0:g} s")
     if t_end < sc.t_end:
-        warnings.warn(f"scenario {scenario_name!r}: t_end = {t_end:g} s is shorter than the "
+        warnings.warn(f"scenario {sc.name!r}: t_end = {t_end:g} s is shorter than the "
                       f"scenario's {sc.t_end:g} s; the metrics are RMS values over t_stop.."
                       "t_end about the last second's mean, so they depend on t_end: compare "
                       "runs of one t_end only", UserWarning, stacklevel=3)

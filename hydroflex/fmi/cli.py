@@ -9,6 +9,7 @@ import sys
 
 from ..atomic import atomic_write, check_output
 from ..core import ModelError
+from ..options import positive_float
 
 
 def _fmi(value: str) -> str:
@@ -65,11 +66,12 @@ def cmd_crosscheck(args):
                 raise ModelError("--dt is for plant models (a controller is compared at its samples)")
             summary = crosscheck_controller(args.model, fmi_versions=[_fmi(v) for v in args.fmi or ["2", "3"]],
                                             kinds=args.kind or ["me", "cs"], cs_step=args.cs_step,
-                                            t_end=args.t_end or 2.0)
+                                            t_end=2.0 if args.t_end is None else args.t_end)
         else:
             _load(args.model)          # an unknown name: the error lists the models and controllers
             summary = crosscheck(args.model, fmi_versions=[_fmi(v) for v in args.fmi or ["2", "3"]],
-                                 kinds=args.kind or ["me", "cs"], cs_step=args.cs_step or 1e-3,
+                                 kinds=args.kind or ["me", "cs"],
+                                 cs_step=1e-3 if args.cs_step is None else args.cs_step,
                                  t_end=args.t_end, dt=args.dt, cs_solver=args.cs_solver)
     except ValueError as err:
         raise ModelError(str(err)) from None
@@ -107,10 +109,12 @@ def register_cli(subparsers) -> None:
                                  "digital-controller: compared with Controller.simulate)")
     c.add_argument("--fmi", action="extend", nargs="+", choices=["2", "3"], help="FMI versions (default: 2 3)")
     c.add_argument("--kind", action="extend", nargs="+", choices=["me", "cs"], help="kinds (default: me cs)")
-    c.add_argument("--cs-step", type=float, default=None,
+    c.add_argument("--cs-step", type=positive_float, default=None,
                    help="CS communication step [s] (default 1 ms; for a controller Ts/2)")
-    c.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the model's)")
-    c.add_argument("--dt", type=float, default=None, help="output step [s] (default: the model's)")
+    c.add_argument("--t-end", type=positive_float, default=None,
+                   help="end time [s] (default: the model's; for a controller 2 s)")
+    c.add_argument("--dt", type=positive_float, default=None,
+                   help="output step [s] (default: the model's)")
     c.add_argument("--cs-solver", choices=["bdf", "sdirk4"], default=None, help=CS_SOLVER_HELP)
     c.add_argument("--json", metavar="FILE", help="also write the summary to FILE")
     c.set_defaults(func=cmd_crosscheck)

@@ -45,6 +45,7 @@ import numpy as np
 import xarray as xr
 
 from ..core import ModelError
+from ..options import positive
 
 METHODS = ("jacobi", "gauss-seidel")
 
@@ -155,6 +156,7 @@ def cosimulate(fmus: dict, connections=(), t_end: float | None = None, step: flo
         raise ModelError(f"method must be one of {METHODS}, not {method!r}")
     if not fmus:
         raise ModelError("cosimulate needs at least one FMU")
+    positive("step", step)                   # its own message, before "a whole number of steps"
     t_end = float(t_end if t_end is not None else t_start + 1.0)
     from ..integrate import whole_steps
     n = whole_steps(t_end - t_start, step, f"t_end - t_start = {t_end - t_start:g} s must be a "

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import ModelError
+from ..options import fraction, positive
 from ..progress import bar
 
 TARGETS = {"me": 1e-4, "cs": 1e-3}
@@ -127,14 +128,20 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
     from ..simulate import simulate
     from .bridge import export_model
 
+    # the step sizes first, each by name (a zero step is no default, a negative one no multiple)
+    cs_step = positive("cs_step", cs_step)
+    for name, v in (("t_end", t_end), ("dt", dt)):
+        if v is not None:
+            positive(name, v)
+    fraction("rtol", rtol, "the native relative tolerance")
     cm = _compiled(model)
     versions = [_version(v) for v in fmi_versions]
     bad = [k for k in kinds if k not in TARGETS]
     if bad or not kinds:
         raise ModelError(f"kinds must be among {sorted(TARGETS)}, got {list(kinds)}")
     de = cm.default_experiment
-    t_end = float(t_end if t_end is not None else de.get("t_end", 10.0))
-    dt = float(dt if dt is not None else de.get("dt", 1e-3))
+    t_end = positive("t_end", t_end if t_end is not None else de.get("t_end", 10.0))
+    dt = positive("dt", dt if dt is not None else de.get("dt", 1e-3))
     if "cs" in kinds:
         whole_steps(dt, cs_step, f"dt = {dt:g} s must be a multiple of cs_step = {cs_step:g} s",
                     1e-6 * cs_step)
@@ -308,7 +315,8 @@ def crosscheck_controller(controller, fmi_versions=("2.0", "3.0"), kinds=("me", 
         raise ModelError(f"crosscheck_controller needs a Controller or a shipped controller name, not "
                          f"{type(controller).__name__}")
     Ts = ctrl.Ts
-    h = float(cs_step or Ts / 2)
+    h = Ts / 2 if cs_step is None else positive("cs_step", cs_step)
+    t_end = positive("t_end", t_end)
     n_out = int(round(t_end / h))
     if abs(n_out * h - t_end) > 1e-9 * max(1.0, t_end):
         raise ModelError(f"t_end = {t_end:g} s must be a whole number of cs_step = {h:g} s")

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..core import ModelError
 from ..discrete import Controller
+from ..options import positive, whole
 
 
 def _release(slave, unzipdir, snapshots):
@@ -109,6 +110,9 @@ class FMUController:
         from fmpy.fmi2 import FMU2Slave
         from fmpy.fmi3 import FMU3Slave
 
+        if Ts is not None:              # a given sample time is checked as itself
+            Ts = positive("FMUController: Ts", Ts)
+        whole("FMUController: checkpoint", checkpoint)
         path = Path(path)
         if not path.exists():
             raise ModelError(f"FMUController: no file {path}")
@@ -121,9 +125,15 @@ class FMUController:
         self.path, self.md = path, md
         self.v3 = md.fmiVersion.startswith("3")
         de = md.defaultExperiment
-        Ts = Ts if Ts is not None else (float(de.stepSize) if de is not None and de.stepSize else None)
-        if Ts is None or not (Ts > 0):
-            raise ModelError(f"FMUController: {path.name} declares no DefaultExperiment stepSize; give Ts")
+        if Ts is None:
+            step = de.stepSize if de is not None else None
+            if step is None:
+                raise ModelError(f"FMUController: {path.name} declares no DefaultExperiment stepSize; give Ts")
+            try:
+                Ts = positive("stepSize", float(step))
+            except (ModelError, ValueError):
+                raise ModelError(f"FMUController: {path.name} declares DefaultExperiment stepSize = {step!r}, "
+                                 f"not a sample time > 0; give Ts") from None
         self.Ts = float(Ts)
         self.name = name or re.sub(r"\W", "_", md.modelName, flags=re.ASCII)
         if not self.name.isidentifier():

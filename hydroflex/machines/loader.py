@@ -140,6 +140,19 @@ def _rot(a, u, v):
     return np.array([u * math.cos(a) - v * math.sin(a), u * math.sin(a) + v * math.cos(a)])
 
 
+def boom_angle_range(G_=GEOMETRY, CY=CYLINDERS) -> tuple[float, float]:
+    """The boom angles [rad] (``boom_joint.phi_rel``, to the chassis) the lift cylinder's
+    stroke reaches: from fully retracted (x = 0) to fully extended (x = stroke), by the
+    closed-form linkage (the pins in the chassis frame; about -52.7..+28.5 deg)."""
+    from scipy.optimize import brentq
+    P0, base = np.array(G_["boom_pivot"]), np.array(G_["lift_base"])
+    x = lambda a: float(np.linalg.norm(P0 + _rot(a, *G_["lift_eye"]) - base)) - CY["lift"]["L0"]
+    a0 = G_["boom_angle0"]          # inside the stroke; x grows with the angle over the range
+    lo = brentq(x, a0 - math.pi / 2, a0)
+    hi = brentq(lambda a: x(a) - CY["lift"]["stroke"], a0, a0 + math.pi / 2)
+    return lo, hi
+
+
 def assembly(alpha=None, beta=None, pitch=0.0, front_defl=-0.0075, G_=GEOMETRY, C=CHASSIS):
     """Closed-form positions of the linkage for boom angle alpha and tool angle beta [rad]
     (world frame): used as guesses for the initialisation and for drawing."""

@@ -3,9 +3,11 @@
 the store as one Dataset over (run, time) (lazily, Dask arrays; in memory without ``out``)."""
 from __future__ import annotations
 
+import inspect
 import itertools
 import json
 import warnings
+from collections.abc import Mapping
 
 import numpy as np
 import xarray as xr
@@ -13,7 +15,7 @@ import xarray as xr
 from ..atomic import check_output
 from ..compile import CompiledModel, check_param_map
 from ..core import ModelError
-from ..experiments import METRIC_SI
+from ..experiments import METRIC_SI, Scenario
 from ..experiments import scenario as _named
 from ..experiments.closed_loop import (check_closed_loop_path, check_closed_loop_row,
                                        check_damping_off, closed_loop_setup)
@@ -33,14 +35,73 @@ def resolve_model(model) -> CompiledModel:
     return as_compiled_model(model, "sweep").sync()
 
 
+SCENARIO_OBJECTS = ("a hydroflex.experiments.Scenario (a closed-loop experiment on a loader) "
+                    "or a mapping or object with any of " + ", ".join(SCENARIO_KEYS))
+SCENARIO_HELP = SCENARIO_OBJECTS + ", or a callable scenario(model) returning one"
+
+
+def describe_object(obj) -> str:
+    """What an object is, in a few words, for an error message."""
+    if callable(obj):
+        try:
+            sig = str(inspect.signature(obj))
+        except (TypeError, ValueError):
+            sig = "(...)"
+        return f"the {type(obj).__name__} {getattr(obj, '__name__', '?')}{sig}"
+    text = repr(obj)
+    return f"a {type(obj).__name__} ({text[:60] + '...' if len(text) > 60 else text})"
+
+
+def check_scenario(scenario, where="scenario", callables=True) -> str:
+    """The kind of a sweep's ``scenario``: "closed-loop" (a thesis experiment's name or a
+    :class:`hydroflex.experiments.Scenario`) or "plant" (None, a mapping or object with any of
+    SCENARIO_KEYS, or, with ``callables``, a callable ``scenario(model)`` returning one);
+    anything else raises ModelError naming ``where`` (the argument or ``--scenario REF``) and
+    what was found."""
+    if scenario is None:
+        return "plant"
+    if isinstance(scenario, (str, Scenario)):
+        return "closed-loop"
+    if isinstance(scenario, Mapping):
+        unknown = [k for k in scenario if k not in SCENARIO_KEYS]
+        if unknown:
+            raise ModelError(f"{where}: unknown key {unknown[0]!r}; a plant scenario has "
+                             f"{', '.join(SCENARIO_KEYS)}")
+        return "plant"
+    if callable(scenario) and not callables:
+        raise ModelError(f"{where}: found {describe_object(scenario)}, not a scenario object; "
+                         f"on the command line a scenario is named, not called: "
+                         f"{SCENARIO_OBJECTS} (a callable scenario(model) is for "
+                         "hydroflex.sweep.sweep in Python)")
+    if callable(scenario):
+        try:
+            inspect.signature(scenario).bind(object())
+        except TypeError:
+            raise ModelError(f"{where}: found {describe_object(scenario)}, which cannot be "
+                             f"called as scenario(model); a scenario is {SCENARIO_HELP}") from None
+        except ValueError:              # no signature to read (some builtins): call it
+            pass
+        return "plant"
+    if any(hasattr(scenario, k) for k in SCENARIO_KEYS):
+        return "plant"
+    raise ModelError(f"{where}: found {describe_object(scenario)}, not a scenario; a scenario "
+                     f"is {SCENARIO_HELP if callables else SCENARIO_OBJECTS}")
+
+
 def _scenario(scenario, model) -> dict:
-    """A scenario's values: a mapping or object with any of SCENARIO_KEYS, or a callable
-    ``scenario(model)`` returning one."""
+    """A plant scenario's values (:func:`check_scenario`): a mapping or object with any of
+    SCENARIO_KEYS, or a callable ``scenario(model)`` returning one."""
     if scenario is None:
         return {}
-    if callable(scenario) and not isinstance(scenario, dict):
+    if callable(scenario) and not isinstance(scenario, Mapping):
+        name = f"scenario {getattr(scenario, '__name__', 'scenario')}(model)"
         scenario = scenario(model)
-    get = scenario.get if isinstance(scenario, dict) else lambda k: getattr(scenario, k, None)
+        if scenario is None or isinstance(scenario, (str, Scenario)) or callable(scenario):
+            raise ModelError(f"{name} returned {describe_object(scenario)}, not a mapping or "
+                             "object with any of " + ", ".join(SCENARIO_KEYS))
+        check_scenario(scenario, f"{name} returned")
+    get = scenario.get if isinstance(scenario, Mapping) else \
+        lambda k: getattr(scenario, k, None)
     return {k: get(k) for k in SCENARIO_KEYS if get(k) is not None}
 
 
@@ -99,7 +160,8 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     ``dt`` [s], ``inputs``, ``params`` (fixed for every run) and further ``simulate`` options
     (solver, rtol, atol, init, start, fix, t0, options) are shared by all runs.
     ``scenario``: a mapping or object with any of t_end, dt, inputs, params, outputs, metrics
-    (or a callable ``scenario(model)`` returning one); explicit arguments take precedence.
+    (or a callable ``scenario(model)`` returning one); explicit arguments take precedence;
+    anything else is refused by :func:`check_scenario`.
     ``metrics(ds_run) -> {name: float}`` is called on each successful run's Dataset (its
     outputs over time) and adds one variable per name along ``run``.
     ``executor``: "serial", "threads", "processes", "dask" or an existing
@@ -123,7 +185,8 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     ``dt`` grid; the runs still integrate and report on the full grid).
 
     **Named closed-loop scenarios.** With ``scenario`` the name of a thesis experiment
-    (``hydroflex.experiments.SCENARIOS``: "lift-tilt", "added-mass", ...) and ``model`` a
+    (``hydroflex.experiments.SCENARIOS``: "lift-tilt", "added-mass", ...) or a
+    :class:`hydroflex.experiments.Scenario` of one's own, and ``model`` a
     loader ("loader-prop", "loader-digital" or its compiled plant), every run is that
     scenario under the machine's controller (``damping``: feedback on, default; ``shaping``:
     the command shaper, loader-prop), started at static equilibrium. Paths in ``grid``,
@@ -141,7 +204,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     The result has the outputs over (run, time), the swept parameters as coordinates along
     ``run``, ``status`` ("ok", "failed", "metrics_failed"), ``error`` and ``warning`` per run.
     """
-    if isinstance(scenario, str):
+    if check_scenario(scenario) == "closed-loop":
         if inputs is not None:
             raise ModelError("a named scenario sets the inputs; drop inputs=")
         _check_keep(keep, keep_every, outputs)
@@ -171,7 +234,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
             except ModelError as err:
                 raise ModelError(f"run {i}: {err}") from None
         fp = fingerprint(plant, s, paths, values, _kept_extra(kept, metrics))
-        attrs = dict(model=plant.name, machine=s.machine, scenario=scenario,
+        attrs = dict(model=plant.name, machine=s.machine, scenario=_named(scenario).name,
                      damping=int(s.damping), shaping=int(s.shaping),
                      t_stop=_named(scenario).t_stop, t_end=s.t_end, dt=s.dt,
                      controller=ctrl.name, controller_sample_time=ctrl.Ts)

@@ -14,7 +14,7 @@ writes into the Dataset's attrs) and :func:`design_from_attrs` (the design again
 A Sobol' sequence keeps its balance properties only for a power-of-2 number of points: a
 ``sobol`` design of another size takes the first N points of the sequence (the run budget is the
 user's) and warns once, naming the nearest powers of 2; the Saltelli design needs a power of 2
-(scipy's estimator refuses other sizes) and raises.
+(scipy's estimator refuses other sizes) of at least 4 (:data:`SALTELLI_MIN_N`) and raises.
 """
 from __future__ import annotations
 
@@ -106,6 +106,26 @@ def is_power_of_two(n) -> bool:
     return n >= 1 and n & (n - 1) == 0
 
 
+SALTELLI_MIN_N = 4
+"""The smallest base size of a Saltelli design: scipy's Sobol' indices need a power of 2; their
+bootstrap needs at least two observations, and its BCa interval recomputes the indices on
+every leave-one-out (jackknife) sample of n - 1 observations, so n - 1 >= 2: the power of 2
+from 3 on is 4 (at n = 2 scipy's bootstrap fails or gives indices far outside [0, 1])."""
+
+
+def check_saltelli_size(n):
+    """ModelError unless the base size ``n`` suits :func:`scipy.stats.sobol_indices` and its
+    bootstrap (a power of 2, >= SALTELLI_MIN_N), naming the nearest sizes that do."""
+    if n < SALTELLI_MIN_N:
+        raise ModelError(f"a Saltelli design needs a base size n >= {SALTELLI_MIN_N} (the BCa "
+                         f"bootstrap of the Sobol' indices needs n - 1 >= 2 samples, scipy a "
+                         f"power of 2), not {n}: take {SALTELLI_MIN_N} or more")
+    if not is_power_of_two(n):
+        lo = 2 ** int(math.floor(math.log2(n)))
+        raise ModelError(f"a Saltelli design needs a power-of-2 base size (scipy's Sobol' "
+                         f"indices require it), not {n}: take {lo} or {2 * lo}")
+
+
 @dataclass(frozen=True, eq=False)
 class Design:
     """A sampled design: ``kind`` ("lhs", "sobol", "saltelli"), its ranges, the base sample
@@ -189,14 +209,12 @@ def sobol_design(ranges, n, seed=None) -> Design:
 
 def saltelli_design(ranges, n, seed=None) -> Design:
     """The Saltelli (2010) design of :func:`scipy.stats.sobol_indices` for first- and
-    total-order indices: base size n (a power of 2), n (d + 2) runs in blocks A, B, AB_1..AB_d.
+    total-order indices: base size n (a power of 2, >= 4), n (d + 2) runs in blocks A, B,
+    AB_1..AB_d.
     A and B are the two halves of one scrambled Sobol' sequence in 2d dimensions, as scipy
     samples them."""
     ranges, n, seed = parse_ranges(ranges), _check_count(n, "saltelli"), _check_seed(seed)
-    if not is_power_of_two(n):
-        lo = 2 ** int(math.floor(math.log2(n)))
-        raise ModelError(f"a Saltelli design needs a power-of-2 base size (scipy's Sobol' "
-                         f"indices require it), not {n}: take {lo} or {2 * lo}")
+    check_saltelli_size(n)
     d = len(ranges)
     AB = _quiet_sobol(2 * d, seed, n)
     A, B = AB[:, :d], AB[:, d:]

@@ -19,12 +19,14 @@ then [0, 0] (BCa is undefined for a degenerate bootstrap distribution).
 """
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
 
 from ..core import ModelError
-from .designs import Design, design_from_attrs
+from ..options import fraction, whole
+from .designs import Design, check_saltelli_size, design_from_attrs
 
 
 def _metric(ds, metric, runs):
@@ -87,6 +89,17 @@ def sobol_indices(ds, metric, design: Design | None = None, *, confidence_level=
     import pandas as pd
     from scipy import stats
 
+    confidence_level = fraction("sobol_indices: confidence_level", confidence_level,
+                                "a confidence level")
+    n_resamples = whole("sobol_indices: n_resamples", n_resamples)
+    tail = n_resamples * (1 - confidence_level) / 2
+    if tail < 1:        # the interval's ends are quantiles of the resamples: each tail needs one
+        raise ModelError(f"sobol_indices: n_resamples = {n_resamples} leaves no resample in the "
+                         f"{(1 - confidence_level) / 2:.3g} tails of a {confidence_level:g} "
+                         f"interval; take n_resamples >= {math.ceil(2 / (1 - confidence_level))}")
+    seed = whole("sobol_indices: seed", seed, minimum=0)
+    if seed >= 2 ** 32:
+        raise ModelError(f"sobol_indices: seed = {seed}: must be below 2**32 (numpy's seed)")
     if design is None:
         design = design_from_attrs(ds.attrs)
         if design is None:
@@ -95,14 +108,24 @@ def sobol_indices(ds, metric, design: Design | None = None, *, confidence_level=
     if design.kind != "saltelli":
         raise ModelError(f"sobol_indices needs a saltelli design, not {design.kind!r}: "
                          "saltelli_design(ranges, n, seed) gives the A, B, AB runs it needs")
+    check_saltelli_size(design.n)
     name = metric if isinstance(metric, str) else "metric"
     y = _metric(ds, metric, design.runs)
     _check_runs(ds, design, y, name)
     n, d = design.n, len(design.ranges)
     f_A, f_B = y[design.block("A")], y[design.block("B")]
     f_AB = np.stack([y[design.block(p)] for p in design.paths])          # (d, n)
-
-    res = stats.sobol_indices(func={"f_A": f_A[None], "f_B": f_B[None], "f_AB": f_AB[:, None]},
+    base = np.concatenate([f_A, f_B])
+    # the estimators divide by the variance of the A and B runs; at rounding level it is none
+    if np.ptp(base) <= 4 * np.finfo(float).eps * np.max(np.abs(base)):
+        raise ModelError(f"sobol_indices: {name} is constant over the A and B runs of the "
+                         f"design ({base[0]:.6g}): its variance is 0, so the Sobol' indices "
+                         "(shares of that variance) are undefined; choose a metric that varies "
+                         "over the ranges, or wider ranges")
+    # scipy squeezes one parameter's indices to a scalar and then fails to index it: give it
+    # that parameter's AB block twice (each index reads only its own block) and keep one
+    f_ABs = np.repeat(f_AB, 2, axis=0) if d == 1 else f_AB
+    res = stats.sobol_indices(func={"f_A": f_A[None], "f_B": f_B[None], "f_AB": f_ABs[:, None]},
                               n=n)
     state = np.random.get_state()       # SobolResult.bootstrap draws from numpy's global
     try:                                # generator: seed it for a reproducible table
@@ -112,12 +135,13 @@ def sobol_indices(ds, metric, design: Design | None = None, *, confidence_level=
             boot = res.bootstrap(confidence_level=confidence_level, n_resamples=n_resamples)
     finally:
         np.random.set_state(state)
-    est = np.concatenate([np.ravel(res.first_order), np.ravel(res.total_order)])
+    one = lambda a: np.ravel(a)[:d]             # the first of the duplicated blocks, d = 1
+    est = np.concatenate([one(res.first_order), one(res.total_order)])
     parts = (boot.first_order, boot.total_order)
-    low = np.concatenate([np.ravel(b.confidence_interval.low) for b in parts]).astype(float)
-    high = np.concatenate([np.ravel(b.confidence_interval.high) for b in parts]).astype(float)
-    spread = np.concatenate([np.ravel(np.ptp(np.reshape(b.bootstrap_distribution, (d, -1)),
-                                             axis=-1)) for b in parts])
+    low = np.concatenate([one(b.confidence_interval.low) for b in parts]).astype(float)
+    high = np.concatenate([one(b.confidence_interval.high) for b in parts]).astype(float)
+    spread = np.concatenate([np.ptp(np.reshape(b.bootstrap_distribution,
+                                               (len(f_ABs), -1)), axis=-1)[:d] for b in parts])
     flat = spread == 0
     low[flat], high[flat] = est[flat], est[flat]
     if not np.all(np.isfinite(low) & np.isfinite(high)):
