@@ -93,14 +93,14 @@ def interval(name, bounds, unit="") -> tuple[float, float]:
 
 
 # ----------------------------------------------------------------------------- argparse types
-def arg(check, parse=float, what="a number", **kw):
+def arg(check, parse=float, expect="a number", **kw):
     """An argparse ``type=`` from a check above: parses the text with ``parse`` and checks it;
     argparse names the option in its message ("argument --dt: ...")."""
     def convert(text):
         try:
             value = parse(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+            raise argparse.ArgumentTypeError(f"{text!r} is not {expect}") from None
         try:
             return check("value", value, **kw)
         except ModelError as err:
@@ -117,9 +117,9 @@ positive_number = arg(positive, unit="")
 nonnegative_float = arg(nonnegative)
 """--time: a finite number of seconds >= 0."""
 finite_float = arg(finite)
-positive_int = arg(whole, int, "a whole number")
+positive_int = arg(whole, int, expect="a whole number")
 """--workers, --chunk, --samples, --keep-every: a whole number >= 1."""
-nonnegative_int = arg(whole, int, "a whole number", minimum=0)
+nonnegative_int = arg(whole, int, expect="a whole number", minimum=0)
 """--seed: a whole number >= 0."""
 relative_tolerance = arg(fraction, what="the relative tolerance")
 """--rtol: strictly between 0 and 1."""

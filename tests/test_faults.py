@@ -397,13 +397,13 @@ def test_the_api_checks_output_paths_before_the_work(rig, tmp_path, monkeypatch)
 
 # ----------------------------------------------------------------------------- 9. sizes up front
 @pytest.mark.parametrize("args, names", [
-    (["simulate", "rig", "--t-end", "inf"], ["t_end = inf", "finite"]),
-    (["simulate", "rig", "--t-end", "1", "--dt", "nan"], ["dt = nan"]),
+    (["simulate", "rig", "--t-end", "inf"], ["--t-end", "inf", "finite"]),
+    (["simulate", "rig", "--t-end", "1", "--dt", "nan"], ["--dt", "nan", "finite"]),
     (["simulate", "rig", "--t-end", "1e9"], ["1e+12 output points", "TiB of memory"]),
     (["sweep", "rig", "--grid", "orifice.A=1e-5", "--t-end", "1e9"], ["TiB of memory"]),
-    (["sweep", "rig", "--grid", "orifice.A=1e-5", "--t-end", "inf"], ["t_end = inf"]),
+    (["sweep", "rig", "--grid", "orifice.A=1e-5", "--t-end", "inf"], ["--t-end", "inf"]),
     (["draw", "loader-prop", "--time", "1e9"], ["TiB of memory"]),
-    (["draw", "loader-prop", "--time", "inf"], ["time = inf"])])
+    (["draw", "loader-prop", "--time", "inf"], ["--time", "inf"])])
 def test_a_run_that_cannot_fit_is_refused_up_front(tmp_path, capsys, args, names):
     out = tmp_path / ("x.png" if args[0] == "draw" else "s" if args[0] == "sweep" else "o.csv")
     rc, _, err = cli(capsys, *args, "--out", out)
@@ -456,14 +456,14 @@ def test_params_must_be_a_mapping(rig):
 
 
 @pytest.mark.parametrize("args, names", [
-    (["--rtol", "-1"], ["rtol = -1", "relative tolerance"]),
-    (["--rtol", "nan"], ["rtol = nan"]),
-    (["--rtol", "2"], ["rtol = 2"]),
-    (["--atol", "nan"], ["atol = nan", "absolute tolerance"]),
-    (["--atol", "0"], ["atol = 0"]),
-    (["--dt", "-1e-3"], ["dt > 0", "dt=-0.001"]),
-    (["--dt=-1e-3"], ["dt=-0.001"]),
-    (["--t-end", "-1"], ["t_end > t0", "t_end=-1"])])
+    (["--rtol", "-1"], ["--rtol", "-1", "relative tolerance", "between 0 and 1"]),
+    (["--rtol", "nan"], ["--rtol", "nan"]),
+    (["--rtol", "2"], ["--rtol", "2"]),
+    (["--atol", "nan"], ["--atol", "nan", "finite number > 0"]),
+    (["--atol", "0"], ["--atol", "0", "> 0"]),
+    (["--dt", "-1e-3"], ["--dt", "-0.001", "> 0"]),
+    (["--dt=-1e-3"], ["--dt", "-0.001"]),
+    (["--t-end", "-1"], ["--t-end", "-1", "> 0"])])
 def test_bad_solver_options_are_named(tmp_path, capsys, args, names):
     base = {"--t-end": "1", "--dt": "0.01"}
     given = {a.split("=")[0] for a in args if a.startswith("--")}

@@ -48,8 +48,9 @@ def describe_object(obj) -> str:
         except (TypeError, ValueError):
             sig = "(...)"
         return f"the {type(obj).__name__} {getattr(obj, '__name__', '?')}{sig}"
-    text = repr(obj)
-    return f"a {type(obj).__name__} ({text[:60] + '...' if len(text) > 60 else text})"
+    text, kind = repr(obj), type(obj).__name__
+    return f"{'an' if kind[0] in 'aeiou' else 'a'} {kind} " \
+           f"({text[:60] + '...' if len(text) > 60 else text})"
 
 
 def check_scenario(scenario, where="scenario", callables=True) -> str:
@@ -96,10 +97,12 @@ def _scenario(scenario, model) -> dict:
     if callable(scenario) and not isinstance(scenario, Mapping):
         name = f"scenario {getattr(scenario, '__name__', 'scenario')}(model)"
         scenario = scenario(model)
-        if scenario is None or isinstance(scenario, (str, Scenario)) or callable(scenario):
+        if not isinstance(scenario, Mapping) and (
+                isinstance(scenario, (str, Scenario)) or callable(scenario)
+                or not any(hasattr(scenario, k) for k in SCENARIO_KEYS)):
             raise ModelError(f"{name} returned {describe_object(scenario)}, not a mapping or "
                              "object with any of " + ", ".join(SCENARIO_KEYS))
-        check_scenario(scenario, f"{name} returned")
+        check_scenario(scenario, f"{name} returned")        # a mapping's keys
     get = scenario.get if isinstance(scenario, Mapping) else \
         lambda k: getattr(scenario, k, None)
     return {k: get(k) for k in SCENARIO_KEYS if get(k) is not None}
