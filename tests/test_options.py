@@ -3,6 +3,7 @@ tolerances and confidence levels are checked before any work (hydroflex.options,
 argparse types); --scenario references resolve to a scenario object or are refused saying what
 was found; Saltelli sizes, confidence levels, constant metrics, start angles and tuning bounds
 are refused up front, and the values that pass are honoured."""
+import json
 import math
 import os
 import subprocess
@@ -137,7 +138,6 @@ def test_a_scenario_reference_is_honoured(tmp_path, user_module):
     refused(rc, err, "my_scenarios:PLANT", "plant scenario", "hydroflex.experiments.Scenario")
 
 
-@pytest.mark.slow
 def test_a_scenario_object_runs_on_the_command_line(tmp_path, user_module):
     """simulate loader-prop --scenario MODULE:NAME runs the user's Scenario (its name, horizon
     and programme), not a table entry."""
@@ -151,6 +151,27 @@ def test_a_scenario_object_runs_on_the_command_line(tmp_path, user_module):
 
 
 # ----------------------------------------------------------------------------- 7. the API
+def test_a_scenario_object_sweeps_as_its_closed_loop_run():
+    """sweep(loader, Scenario) runs the Scenario under the machine's controller (it used to run
+    the plant open loop with the Scenario's t_end and without its programme): the run equals
+    run_scenario of the same object, its metrics those of that run."""
+    from hydroflex import experiments as E
+    from hydroflex.sweep import sweep
+    sc = E.Scenario("probe", "a tilt pulse of my own", 3.0, 1.0,
+                    {"j_tilt": ([0.0, 0.5, 0.5, 0.7, 0.7, 100.0], [0, 0, 0.1, 0.1, 0, 0])})
+    ds = sweep("loader-prop", sc, grid={"prop.k_PL": [1.2e-7]}, outputs=["azimuth"],
+               progress=False)
+    ref = E.run_scenario("loader-prop", sc, controller_params={"k_PL": 1.2e-7})
+    assert ds.attrs["scenario"] == "probe" and ds["status"].values[0] == "ok"
+    np.testing.assert_array_equal(ds.time.values, ref.time.values)
+    # the same compiled loop, inputs and start: bit for bit on the machine it was written on;
+    # 1e-9 of the swing (far below the rtol 1e-6 of the runs) leaves room for another CPU/BLAS
+    swing = float(np.ptp(ref["azimuth"].values))
+    assert np.max(np.abs(ds["azimuth"].values[0] - ref["azimuth"].values)) <= 1e-9 * swing
+    metrics = json.loads(ref.attrs["metrics"])
+    assert float(ds["rms_azimuth"].values[0]) == pytest.approx(metrics["rms_azimuth"], rel=1e-6)
+
+
 def test_the_sweep_api_checks_its_scenario_before_compiling(monkeypatch):
     from hydroflex.experiments import Scenario
     from hydroflex.sweep import api, sweep
