@@ -57,6 +57,7 @@ from .loop import CasadiEngine, Loop, NativeEngine, line_flags, native_columns, 
 from .integrate import (call_dense, choose_solver, failure, inputs_reach_algebraics,
                         scaled_dae, whole_steps)
 from .results import check_bounds, diagnose, result_dataset
+from .options import finite, positive
 
 __all__ = ["Block", "Controller", "simulate_closed_loop"]
 
@@ -446,7 +447,8 @@ def simulate_closed_loop(plant, controller: Controller, t_end: float, dt: float 
 def _sampling(Ts, t_end, dt, t0):
     """(dt, m, N): the output step (default 1 ms or Ts), output points per sample and samples;
     ModelError unless Ts is a whole number of dt and t_end - t0 of Ts."""
-    dt = float(dt) if dt is not None else (Ts / round(Ts / 1e-3) if Ts > 1e-3 else Ts)
+    dt = positive("dt", dt) if dt is not None else (Ts / round(Ts / 1e-3) if Ts > 1e-3 else Ts)
+    finite("t_end", t_end, "s")             # before "a whole number of Ts" (and round(inf))
     m = whole_steps(Ts, dt, f"the sample time Ts = {Ts:g} s is not a whole number of "
                     f"dt = {dt:g} s", 1e-9 * Ts)
     N = whole_steps(t_end - t0, Ts, f"t_end - t0 = {t_end - t0:g} s is not a whole number of "

@@ -222,6 +222,21 @@ def test_crosscheck_refuses_step_sizes_by_name_before_the_export(monkeypatch):
             X.crosscheck_controller("prop-controller", **kw)
 
 
+def test_a_closed_loop_run_refuses_its_output_step_by_name():
+    """dt = 0 was "Ts = 0.02 s is not a whole number of dt = 0 s"; t_end = inf an overflow."""
+    from hydroflex import experiments as E
+    from hydroflex.discrete import simulate_closed_loop
+    for dt in (0.0, -1e-3, math.nan):
+        with pytest.raises(ModelError, match=r"^dt = .* s: must be a finite number > 0"):
+            E.run_scenario("loader-prop", "lift-tilt", dt=dt)
+    ctrl, connect, measure = E.controller("loader-prop")
+    with pytest.raises(ModelError, match=r"^t_end = inf s: must be a finite number"):
+        simulate_closed_loop(E.plant("loader-prop"), ctrl, math.inf, connect=connect,
+                             measure=measure)
+    with pytest.raises(ModelError, match=r"band = 0 rad"):
+        E.vibration_metrics(xr.Dataset(), 1.0, band=0.0)
+
+
 def test_cosimulate_refuses_a_step_that_is_not_positive():
     from hydroflex.fmi.cosim import cosimulate
     for step in (0.0, -1e-3, math.nan):

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import ModelError
+from ..options import positive
 
 MACHINES = ("loader-prop", "loader-digital")
 
@@ -275,7 +276,10 @@ def residual(t, y, t_stop):
 
 
 def vibration_metrics(ds, t_stop, band=5e-5, first=0.3):
-    """The metrics of the module docstring from a dataset with the loader outputs."""
+    """The metrics of the module docstring from a dataset with the loader outputs
+    (``band`` [rad] and ``first`` [s] > 0)."""
+    positive("vibration_metrics: band", band, "rad")
+    positive("vibration_metrics: first", first)
     values = lambda name: ds.variables[name].values     # without building a DataArray each
     t = values("time")
     after = t >= t_stop
