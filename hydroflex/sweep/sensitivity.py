@@ -83,9 +83,10 @@ def sobol_indices(ds, metric, design: Design | None = None, *, confidence_level=
     name of a per-run variable (e.g. "rms_azimuth") or an array of one value per run;
     ``design``: the design (default: rebuilt from ``ds.attrs``, and checked against the runs'
     values either way). Returns a pandas DataFrame indexed by parameter with columns S1,
-    S1_low, S1_high, ST, ST_low, ST_high (``confidence_level`` BCa bootstrap interval,
-    ``n_resamples`` resamples, generator seeded with ``seed``); ``attrs``: metric, n, runs,
-    mean and variance of the metric, confidence_level."""
+    S1_low, S1_high, ST, ST_low, ST_high (``confidence_level`` BCa bootstrap interval, in
+    (0, 1); ``n_resamples`` resamples, at least one in each tail; generator seeded with
+    ``seed``); ``attrs``: metric, n, runs, mean and variance of the metric, confidence_level.
+    A metric constant over the A and B runs is refused (its indices are undefined)."""
     import pandas as pd
     from scipy import stats
 
