@@ -103,9 +103,13 @@ def arg(check, parse=float, expect="a number", **kw):
             raise argparse.ArgumentTypeError(f"{text!r} is not {expect}") from None
         try:
             return check("value", value, **kw)
-        except ModelError as err:
-            raise argparse.ArgumentTypeError(str(err).replace("value = ", "", 1)
-                                             .replace("value ", "", 1)) from None
+        except ModelError as err:          # "value = 0 s: must be ..." -> "0 s: must be ..."
+            text = str(err)
+            for prefix in ("value = ", "value "):
+                if text.startswith(prefix):
+                    text = text[len(prefix):]
+                    break
+            raise argparse.ArgumentTypeError(text) from None
     convert.__name__ = check.__name__
     return convert
 
