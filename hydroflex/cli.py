@@ -160,9 +160,14 @@ def cmd_demo(args):
 def cmd_bench(args):
     from .atomic import check_output
     from .bench.suite import run
-    if args.json:
-        check_output(args.json, "--json")
-    run(quick=args.quick, json_path=args.json, cases=args.case or None)
+    for path, option in ((args.json, "--json"), (args.markdown, "--markdown")):
+        if path:
+            check_output(path, option)
+    command = " ".join(["hydroflex bench"] + (["--quick"] if args.quick else [])
+                       + [f"--case {c}" for c in args.case or []]
+                       + ([f"--markdown {args.markdown}"] if args.markdown else []))
+    run(quick=args.quick, json_path=args.json, cases=args.case or None,
+        markdown_path=args.markdown, command=command)
 
 
 def _load_scenario(spec):
@@ -237,6 +242,12 @@ def _sampled_design(args):
                        0 if args.seed is None else args.seed)
 
 
+def scenario_list():
+    """The scenarios' names for a help text, from the registry (hydroflex.experiments)."""
+    from .experiments import scenario_names
+    return ", ".join(scenario_names())
+
+
 def register_sweep(subparsers):
     """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
     from .sweep.settings import EXECUTORS, KEEP
@@ -258,11 +269,10 @@ def register_sweep(subparsers):
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
     s.add_argument("--output", action="append", help="result variable (default: the outputs)")
     s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
-                   help="a thesis experiment on a loader under its controller (lift-tilt, "
-                        "lower-tilt, added-mass, impulse, lift, lower, lower-fast; grid paths: "
-                        "plant "
-                        "parameters, <controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
-                        "init.boom_joint.phi_rel), or a scenario object or callable")
+                   help=f"a thesis experiment on a loader under its controller "
+                        f"({scenario_list()}; grid paths: plant parameters, "
+                        f"<controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
+                        f"init.boom_joint.phi_rel), or a scenario object or callable")
     s.add_argument("--damping", choices=["on", "off"],
                    help="pressure feedback (with a named --scenario; default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
@@ -362,8 +372,8 @@ def build_parser(command=None):
     s.add_argument("--variables", choices=["outputs", "all"], default="outputs",
                    help="what the file holds: the declared outputs (default), or every "
                         "variable of the model (a loader: about a thousand)")
-    s.add_argument("--scenario", help="a thesis experiment on a loader under its controller "
-                                      "(lift-tilt, lower-tilt, added-mass, impulse, lift, lower)")
+    s.add_argument("--scenario", help=f"a thesis experiment on a loader under its controller "
+                                      f"({scenario_list()})")
     s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
                                                             "default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
@@ -382,6 +392,8 @@ def build_parser(command=None):
     b = sub.add_parser("bench", help="benchmark hydroflex against hand-written and scipy solvers")
     b.add_argument("--quick", action="store_true", help="fewer repetitions")
     b.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    b.add_argument("--markdown", metavar="FILE",
+                   help="also write the report as Markdown (docs/bench.md is made so)")
     b.add_argument("--case", action="append", help="run only this case (repeatable)")
     b.set_defaults(func=cmd_bench)
     if command not in CORE_COMMANDS:     # their modules take a while to import

@@ -19,10 +19,10 @@ SIGNALS = [("azimuth", 1e3, "mrad", "boom bending (azimuth)"),
            ("tyre_front", 1e3, "mm", "front tyre deflection")]
 
 
-def plot_overlay(runs, path, title):
-    """Open loop vs damped, one panel per signal of SIGNALS, saved as PNG."""
-    import matplotlib
-    matplotlib.use("Agg")
+def overlay_figure(runs, title):
+    """Open loop vs damped (``runs[False]``, ``runs[True]``), one panel per signal of SIGNALS;
+    the title wrapped to the figure's width."""
+    import textwrap
     from matplotlib.figure import Figure
     fig = Figure(figsize=(8, 9))
     axes = fig.subplots(len(SIGNALS), 1, sharex=True)
@@ -35,8 +35,15 @@ def plot_overlay(runs, path, title):
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title, fontsize=10)
+    # about 100 characters of 10 pt text fit the 8 inch width; wrap at 90 for the margins
+    fig.suptitle(textwrap.fill(title, 90), fontsize=10)
     fig.tight_layout()
+    return fig
+
+
+def plot_overlay(runs, path, title):
+    """:func:`overlay_figure` saved as PNG at ``path`` (through a temporary file)."""
+    fig = overlay_figure(runs, title)
     with atomic_write(path) as tmp:
         fig.savefig(tmp, dpi=110)
     return path

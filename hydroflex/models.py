@@ -5,7 +5,8 @@ from .core import ModelError
 
 
 def rig():
-    """Supply -> orifice -> chamber A of a cylinder lifting 500 kg on a spring (issue spec)."""
+    """Supply -> orifice -> chamber A of a cylinder lifting 500 kg on a spring (the test rig of
+    the README's example)."""
     from hydroflex.components import (Cylinder, Damper, Fixed, Mass, Orifice, PressureSource,
                                        Spring, Tank)
     from .core import System

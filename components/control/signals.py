@@ -1,4 +1,4 @@
-"""Continuous signal sources and a gain (the connectors: :mod:`.interfaces`)."""
+"""Continuous signal sources and a gain (the connectors: :mod:`hydroflex.components.control.interfaces`)."""
 from __future__ import annotations
 
 from hydroflex.core import Component, Param, time

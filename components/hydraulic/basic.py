@@ -2,7 +2,7 @@
 pressure valves, the cylinder, pumps and sensors.
 
 The port, the two-port partial, the oil and its low-pressure bulk modulus (sign convention,
-refilling): :mod:`.interfaces`.
+refilling): :mod:`hydroflex.components.hydraulic.interfaces`.
 """
 from __future__ import annotations
 

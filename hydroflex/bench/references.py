@@ -55,8 +55,8 @@ def rig_casadi_integrator(t_end=10.0, dt=1e-3, rtol=1e-6, atol=1e-6, prm=RIG):
 
     States are scaled as hydroflex scales them (x/0.1 m, v/0.1 m/s, p/1e6 Pa: the nominal
     values of lengths, speeds and pressures) so the same rtol/atol mean the same error test
-    on the physical states; call the result with x0 = RIG_START / scale.  (Until issue 15's
-    rig work the pressure was scaled by 3e6 here while hydroflex's cylinder pressure has
+    on the physical states; call the result with x0 = RIG_START / scale.  (Until the
+    rig's overhead work the pressure was scaled by 3e6 here while hydroflex's cylinder pressure has
     nominal 1e6: the hand-written call ran a 3x looser absolute tolerance on p, 244 steps
     and 54 linear-solver setups against 258 and 59 at the same tolerance.)
     """

@@ -257,7 +257,7 @@ def case_sweep(quick=False):
     out = {"case": "sweep", "machine_parallel_cap": cap,
            "machine_parallel_cap_range": [min(cap_before, cap), max(cap_before, cap)], **rig,
            **{f"loader_digital.{k}": v for k, v in loader.items()}}
-    from .sweeps import store_rows      # caller RSS, disk per run, metrics only (issue 18)
+    from .sweeps import store_rows      # caller RSS, disk per run, metrics only
     out.update(store_rows(quick))
     warm = ("processes_warm", "dask_warm", "dask_scheduler_warm")
     best = lambda r: max(r["speedup"][k] for k in warm)
@@ -303,7 +303,7 @@ def case_tuning(quick=False):
 
 
 def case_linear_blocks(quick=False):
-    """The two compile paths side by side (issue 15): ``linear_blocks="eliminate"`` (the large
+    """The two compile paths side by side: ``linear_blocks="eliminate"`` (the large
     linear blocks solved in generated code) against ``"solver"`` (left to IDAS). Per path:
     compile time and the algebraic unknowns the solver sees (both loaders); the loaders under
     their controllers, lift-tilt 10 s, whole call warm (best of 3; wall and CPU time), with the
@@ -443,23 +443,34 @@ def format_table(results):
     return "\n".join(lines)
 
 
-def run(quick=False, json_path=None, cases=None):
+def run(quick=False, json_path=None, cases=None, markdown_path=None, command=None):
+    """Run the cases (all by default), print every figure; ``json_path``: also the raw report;
+    ``markdown_path``: also the Markdown report (:mod:`hydroflex.bench.report`)."""
+    import datetime
+    import hydroflex
     from hydroflex.progress import bar
+    from . import report as md
     names = list(cases or CASES)
     unknown = [n for n in names if n not in CASES]
     if unknown:
         raise ValueError(f"bench: no case {unknown[0]!r}; cases: {', '.join(CASES)}")
-    results = []
+    results, t_start = [], time.perf_counter()
     with bar(len(names), "bench", unit="case") as progress:
         for name in names:
             progress.set_postfix_str(name)
             results.append(CASES[name](quick=quick))
             progress.update()
-    report = {"machine": machine(), "quick": quick, "results": results}
-    print(format_table(results))
+    report = {"machine": machine(), "quick": quick, "results": results,
+              "version": hydroflex.__version__, "revision": md.source_revision(),
+              "date": datetime.date.today().isoformat()}
+    table = format_table(results)
+    print(table)
     print(f"machine: {json.dumps(report['machine'])}")
     if json_path:
         from ..atomic import atomic_write
         with atomic_write(json_path) as tmp, open(tmp, "w") as f:
             json.dump(report, f, indent=2)
+    if markdown_path:
+        md.write_markdown(markdown_path, report, command or "hydroflex bench --markdown FILE",
+                          time.perf_counter() - t_start, table)
     return report

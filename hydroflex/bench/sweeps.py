@@ -165,7 +165,7 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
                          for k, ds in results.items()}}
 
 
-# ------------------------------------------------------------------ memory and disk (issue 18)
+# ------------------------------------------------------------------ memory and disk
 def _cli_sweep_in_child(out, n_runs, t_end, dt, extra=()) -> dict:
     """``hydroflex sweep rig --grid orifice.A=5e-6:2e-5:N --t-end T --dt DT --out OUT`` in a
     child process: its wall time [s] and peak RSS [MB] (``ru_maxrss`` of the child alone, so
@@ -195,7 +195,7 @@ def _disk(path) -> int:
 
 
 def benchmark_sweep_memory(n_small=1000, n_large=10000, t_end=10.0, dt=1e-3) -> dict:
-    """Caller peak RSS of the issue's rig sweep (outputs kept, serial, into a store) at
+    """Caller peak RSS of the benchmark's rig sweep (outputs kept, serial, into a store) at
     ``n_small`` and ``n_large`` runs, each in a child process, and their ratio (flat: 1.0);
     the disk per run with the outputs kept (one compressed copy) against the raw outputs."""
     import tempfile
@@ -213,7 +213,7 @@ def benchmark_sweep_memory(n_small=1000, n_large=10000, t_end=10.0, dt=1e-3) -> 
 
 
 def benchmark_sweep_metrics_only(n_runs=10000, t_end=10.0, dt=1e-3, workers=2) -> dict:
-    """The rig sweep with ``--keep metrics`` on ``workers`` processes (the issue's 10^5 runs
+    """The rig sweep with ``--keep metrics`` on ``workers`` processes (the target's 10^5 runs
     with ``n_runs=100000``): runs per second, the caller's peak RSS, the disk it takes."""
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
@@ -227,9 +227,9 @@ def benchmark_sweep_metrics_only(n_runs=10000, t_end=10.0, dt=1e-3, workers=2) -
 
 
 def store_rows(quick=False) -> dict:
-    """The memory and disk rows of ``hydroflex bench --case sweep`` (issue 18): caller peak
+    """The memory and disk rows of ``hydroflex bench --case sweep``: caller peak
     RSS at 10^3 and 10^4 rig runs (quick: 10^2, 10^3), disk per run with the outputs kept,
-    and a metrics-only sweep on 2 processes of 10^4 runs (quick: 10^3; the issue's 10^5 with
+    and a metrics-only sweep on 2 processes of 10^4 runs (quick: 10^3; the target's 10^5 with
     the environment variable HYDROFLEX_BENCH_METRICS_RUNS=100000)."""
     import os
     small, large = (100, 1000) if quick else (1000, 10000)

@@ -165,6 +165,11 @@ EXTRA_SCENARIOS = {s.name: s for s in [
 ALIASES = {"lift": "lift-boom", "lower": "lower-boom", "lower-fast": "lower-boom-fast"}
 
 
+def scenario_names():
+    """Every scenario's name, the thesis table's first (for help texts and messages)."""
+    return list(SCENARIOS) + list(EXTRA_SCENARIOS)
+
+
 def scenario(name) -> Scenario:
     """The scenario called ``name`` (SCENARIOS, then EXTRA_SCENARIOS, then the former names
     of ALIASES); a Scenario passes."""
@@ -174,8 +179,8 @@ def scenario(name) -> Scenario:
     try:
         return SCENARIOS[name] if name in SCENARIOS else EXTRA_SCENARIOS[name]
     except KeyError:
-        raise ModelError(f"no scenario {name!r}; scenarios: "
-                         f"{sorted(SCENARIOS) + sorted(EXTRA_SCENARIOS)}") from None
+        raise ModelError(f"no scenario {name!r}; scenarios: {', '.join(scenario_names())}") \
+            from None
 
 
 def plant(machine, linear_blocks="auto"):

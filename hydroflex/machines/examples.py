@@ -1,4 +1,4 @@
-"""Three small machines composed from the library, each with its hand calculation (issue 19):
+"""Three small machines composed from the library, each with its hand calculation:
 
 ``motor_drive()``       fixed pump at 1500 rpm, relief valve, 4/3 valve, hydraulic motor
                         turning an inertia against a damper

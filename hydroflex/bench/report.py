@@ -1,0 +1,191 @@
+"""The benchmark report as Markdown (``hydroflex bench --markdown docs/bench.md``): a summary
+table of the headline figures, then every figure of the run, all from one run of the suite on
+the code it names (version, git commit, date, machine), so nothing in it is older than the code.
+
+The dated history of earlier runs, with their analyses, is kept in ``docs/bench_history.md``.
+"""
+import datetime
+import json
+import subprocess
+from pathlib import Path
+
+
+def _ms(v):
+    return f"{v * 1e3:.3g} ms" if v < 1 else f"{v:.3g} s"
+
+
+def _x(v):
+    return f"{v:.3g}x"
+
+
+def _g(v):
+    return f"{v:.3g}"
+
+
+def _engine(r, machine):
+    return r.get(f"{machine}.lift-tilt.engine", "?")
+
+
+def _scenario_rtf(r, machine):
+    rtf = [v for k, v in r.items()
+           if k.startswith(f"{machine}.") and k.endswith(".real_time_factor")
+           and ".casadi." not in k]
+    return f"RTF {min(rtf):.0f}-{max(rtf):.0f}" if rtf else None
+
+
+def _dict_row(d, fmt):
+    return ", ".join(f"{k} {fmt(v)}" for k, v in d.items()) if isinstance(d, dict) else None
+
+
+WARM = ("processes_warm", "dask_warm", "dask_scheduler_warm")     # a pool started before
+
+# (case, what is measured, how the value is written from the case's result dict r); a row whose
+# figures the run did not produce (a case not run, --quick) is left out
+ROWS = [
+    ("rig", "rig 10 s at 1 ms: `simulate()`, all variables / outputs only",
+     lambda r: f"{_ms(r['hydroflex_simulate_s'])} / {_ms(r['hydroflex_simulate_outputs_only_s'])}"),
+    ("rig", "rig: against the hand-written CasADi CVODES call (outputs only)",
+     lambda r: f"{_x(r['ratio_outputs_only_vs_casadi_hand'])} its time "
+               f"({_ms(r['casadi_hand_s'])})"),
+    ("rig", "rig: against scipy `solve_ivp` BDF / LSODA",
+     lambda r: f"{_x(r['speedup_vs_scipy_BDF'])} / {_x(r['speedup_vs_scipy_LSODA'])} faster"),
+    ("rig", "rig: largest deviation between the integrators (of range)",
+     lambda r: _g(max(r["max_deviation_vs"].values()))),
+    ("loader-prop", "loader-prop: compile / 10 s open loop `simulate()`",
+     lambda r: f"{_ms(r['compile_s'])} / {_ms(r['simulate_10s_s'])}, "
+               f"RTF {r['real_time_factor_simulate']:.0f}"),
+    ("loader-digital", "loader-digital: compile / 10 s open loop `simulate()`",
+     lambda r: f"{_ms(r['compile_s'])} / {_ms(r['simulate_10s_s'])}, "
+               f"RTF {r['real_time_factor_simulate']:.0f}"),
+    ("closed_loop", "loader-prop + controller, lift-tilt 10 s, whole call",
+     lambda r: f"{_ms(r['loader-prop.lift-tilt.wall_s'])}, "
+               f"RTF {r['loader-prop.lift-tilt.real_time_factor']:.0f} "
+               f"({_engine(r, 'loader-prop')})"),
+    ("closed_loop", "loader-digital + controller, lift-tilt 10 s, whole call",
+     lambda r: f"{_ms(r['loader-digital.lift-tilt.wall_s'])}, "
+               f"RTF {r['loader-digital.lift-tilt.real_time_factor']:.0f} "
+               f"({_engine(r, 'loader-digital')})"),
+    ("closed_loop", "native engine against the CasADi engine (lift-tilt), prop / digital",
+     lambda r: f"{_x(r['loader-prop.lift-tilt.native_speedup'])} / "
+               f"{_x(r['loader-digital.lift-tilt.native_speedup'])} faster"),
+    ("closed_loop", "every scenario, loader-prop", lambda r: _scenario_rtf(r, "loader-prop")),
+    ("closed_loop", "every scenario, loader-digital",
+     lambda r: _scenario_rtf(r, "loader-digital")),
+    ("closed_loop", "first C build of a closed loop (empty cache), prop / digital",
+     lambda r: f"{_ms(r['loader-prop.native_build_s'])} / "
+               f"{_ms(r['loader-digital.native_build_s'])}"),
+    ("gbe_scaling", "GBE cantilever n = 5 / 10 / 20 / 40, 2 s",
+     lambda r: " / ".join(_ms(r[f"n{n}.simulate_2s_s"]) for n in (5, 10, 20, 40)
+                          if f"n{n}.simulate_2s_s" in r)),
+    ("fmu", "rig FMU 10 s under fmpy: ME / CS (native run)",
+     lambda r: f"{_ms(r['rig.me.fmpy_wall_s'])} / {_ms(r['rig.cs.fmpy_wall_s'])} "
+               f"({_ms(r['rig.native_wall_s'])})"),
+    ("fmu", "loader-digital FMU: export; 10 s under fmpy ME / CS (native run)",
+     lambda r: f"{_ms(r['loader-digital.export_s'])}; {_ms(r['loader-digital.me.fmpy_wall_s'])}"
+               f" / {_ms(r['loader-digital.cs.fmpy_wall_s'])} "
+               f"({_ms(r['loader-digital.native_wall_s'])})"),
+    ("fmu", "loader-digital FMU: largest deviation from native, ME / CS (of range)",
+     lambda r: f"{_g(r['loader-digital.me.max_deviation'])} / "
+               f"{_g(r['loader-digital.cs.max_deviation'])}"),
+    ("sweep", "sweep of rig runs: runs per second",
+     lambda r: _dict_row(r["runs_per_s"], lambda v: f"{v:.0f}")),
+    ("sweep", "sweep of loader-digital closed loops: runs per second",
+     lambda r: _dict_row(r["loader_digital.runs_per_s"], lambda v: f"{v:.2f}")),
+    ("sweep", "2 workers: best speed-up (rig / loader-digital) and the machine's own cap",
+     lambda r: f"{_x(max(r['speedup'][k] for k in WARM if k in r['speedup']))} / "
+               f"{_x(r['loader_digital.best_2_worker_speedup'])}; cap "
+               f"{_x(r['machine_parallel_cap'])}"),
+    ("tuning", "gain tuning: one gradient over one cost evaluation, prop / digital",
+     lambda r: f"{_x(r['loader-prop.gradient_over_cost'])} / "
+               f"{_x(r['loader-digital.gradient_over_cost'])}"),
+    ("linear_blocks", "loader-digital closed loop by linear-block path: solver / eliminate / auto",
+     lambda r: " / ".join(f"RTF {r[f'loader-digital.{m}.lift-tilt.real_time_factor']:.0f}"
+                          for m in ("solver", "eliminate", "auto"))),
+]
+
+
+def source_revision(root=None):
+    """The git commit of the tree the bench ran on (``+changes`` when it had uncommitted edits),
+    or None outside a git checkout."""
+    root = Path(root or Path(__file__).resolve().parents[2])
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+                             capture_output=True, text=True, timeout=10, check=True).stdout
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
+                                "hydroflex", "components"], capture_output=True, text=True,
+                               timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return rev.strip() + ("+changes" if dirty else "")
+
+
+def summary_rows(results):
+    """``[(case, measure, value)]`` of the headline figures a run produced."""
+    by_case = {r["case"]: r for r in results}
+    rows = []
+    for case, label, value in ROWS:
+        if case not in by_case:
+            continue
+        try:
+            text = value(by_case[case])
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            continue
+        if text:
+            rows.append((case, label, text))
+    return rows
+
+
+def goals(results):
+    """``[(case, goal, met)]`` of every goal a case checked."""
+    return [(r["case"], goal, met) for r in results
+            for goal, met in (r.get("goals") or {}).items()]
+
+
+def markdown(report, command, seconds, full_table):
+    """The report of one run as Markdown: header, summary, goals, every figure."""
+    m = report["machine"]
+    rev = report.get("revision") or "unknown (not a git checkout)"
+    date = report.get("date") or datetime.date.today().isoformat()
+    lines = [
+        "# Benchmarks: hydroflex against what users would pick instead",
+        "",
+        "Generated by the bench itself from one run; do not edit by hand. Regenerate with",
+        "",
+        "```",
+        command,
+        "```",
+        "",
+        f"Run on {date}, source `{rev}`, hydroflex {report.get('version', '?')}, "
+        f"Python {m['python']}, CasADi {m['casadi']}, {m['cores']} cores "
+        f"({m['processor']}), in {seconds / 60:.1f} min"
+        + (" (`--quick`: each case once)" if report.get("quick") else "") + ".",
+        "Each case runs its competitors side by side in one process (medians or best of "
+        "repeated runs after a warm-up), so ratios are within one run; absolute times move "
+        "with the machine's load. Speed is reported here, never asserted in the tests. "
+        "Earlier runs and their analyses: [bench_history.md](bench_history.md).",
+        "",
+        "## Summary",
+        "",
+        "| case | measure | this run |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {c} | {label} | {text} |" for c, label, text in summary_rows(report["results"])]
+    g = goals(report["results"])
+    if g:
+        lines += ["", "## Goals the cases check", "", "| case | goal | met |", "|---|---|---|"]
+        lines += [f"| {c} | {goal} | {'yes' if met else 'no'} |" for c, goal, met in g]
+    lines += ["", "## Every figure of the run", "", "```", full_table, "```", ""]
+    return "\n".join(lines)
+
+
+def write_markdown(path, report, command, seconds, full_table):
+    """Write the report to ``path`` through a temporary file (an earlier report survives a
+    failure)."""
+    from ..atomic import atomic_write
+    with atomic_write(path) as tmp, open(tmp, "w") as f:
+        f.write(markdown(report, command, seconds, full_table))
+
+
+def load_json(path):
+    """A report written by ``hydroflex bench --json``."""
+    return json.loads(Path(path).read_text())
