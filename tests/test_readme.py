@@ -34,3 +34,13 @@ def test_quick_start_has_two_commands_and_ci_runs_the_test_one():
     commands = [line for line in block.splitlines() if line.strip()]
     assert len(commands) == 2
     assert commands[1] in (ROOT / ".ci" / "run").read_text()
+
+
+def test_documentation_command_is_the_one_ci_builds():
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"## Documentation\s+```\n(.*?)```", text, re.S).group(1)
+    commands = [line for line in block.splitlines() if line.strip()]
+    assert len(commands) == 1
+    assert commands[0] in (ROOT / ".ci" / "run").read_text()
+    # the browse test reads the site where this command writes it
+    assert commands[0].endswith("docs/_build/html")
