@@ -13,14 +13,17 @@ from .core import ModelError
 
 
 class InputWarning(UserWarning):
-    """A model input (a signal input left unconnected) was not given and keeps its start value."""
+    """A model input (a signal input left unconnected) was not given and keeps its start value
+    (an input whose start value the model gives is held there without this warning)."""
 
 
 def warn_missing_inputs(model, inputs, stacklevel=3):
     """Warn once per model and input about the inputs that ``inputs`` does not give: an
     unconnected signal input (a Pump's V_cmd) otherwise silently stays at its start value."""
     warned = model.cache.setdefault("warned_inputs", set())
-    missing = [fv for fv in model.inputs if fv.path not in (inputs or {}) and fv.path not in warned]
+    # an input whose start value the model gives (start_given) is held there on purpose
+    missing = [fv for fv in model.inputs if fv.path not in (inputs or {})
+               and fv.path not in warned and not fv.start_given]
     if missing:
         warned.update(fv.path for fv in missing)
         warnings.warn(f"model {model.name!r}: no value given for the input(s) "
@@ -29,7 +32,8 @@ def warn_missing_inputs(model, inputs, stacklevel=3):
                                   for fv in missing[:8])
                       + (f" and {len(missing) - 8} more" if len(missing) > 8 else "")
                       + "; these are signal inputs left unconnected: connect them to a source "
-                      "(e.g. Constant) or pass inputs={path: value or table}", InputWarning,
+                      "(e.g. Constant), pass inputs={path: value or table}, or give their "
+                      "start value in the model to hold them there", InputWarning,
                       stacklevel=stacklevel)
 
 

@@ -5,8 +5,9 @@ from .core import ModelError
 
 
 def rig():
-    """Supply -> orifice -> chamber A of a cylinder lifting 500 kg on a spring (the test rig of
-    the README's example)."""
+    """Supply -> orifice -> chamber A of a cylinder lifting 500 kg on a spring.
+
+    The test rig of the README's example."""
     from hydroflex.components import (Cylinder, Damper, Fixed, Mass, Orifice, PressureSource,
                                        Spring, Tank)
     from .core import System

@@ -303,6 +303,32 @@ def test_unconnected_signal_input_warns_once_with_its_path():
         simulate(s, t_end=0.01, dt=1e-3, inputs={"pump.V_cmd.u": 5e-6})
 
 
+def test_an_input_with_its_start_given_is_held_quietly_at_it():
+    from hydroflex.components import Pump
+    s = System("pump")
+    s.add(tank=Tank(), pump=Pump(V_max=10e-6, start={"V_cmd.u": 5e-6}),
+          pump2=Pump(V_max=10e-6), load=PressureSource(p=50e5))
+    s.connect(s.tank.port, s.pump.a, s.pump2.a)
+    s.connect(s.pump.b, s.pump2.b, s.load.port)
+    with pytest.warns(hf.InputWarning) as caught:
+        res = simulate(s, t_end=0.01, dt=1e-3, variables="all")
+    messages = " ".join(str(w.message) for w in caught)
+    assert "pump2.V_cmd.u" in messages and "pump.V_cmd.u" not in messages
+    assert np.all(res["pump.V_cmd.u"].values == 5e-6)        # held at its declared start
+
+
+@pytest.mark.parametrize("name", ["rig", "loader-prop", "loader-digital"])
+def test_a_plain_simulate_of_a_shipped_model_is_quiet(name):
+    """The shipped models declare the values their inputs rest at (valves closed, no load)."""
+    import warnings
+    model = hf.compile_model(hf.load_model(name))
+    assert all(fv.start_given for fv in model.inputs), \
+        [fv.path for fv in model.inputs if not fv.start_given]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", hf.InputWarning)
+        simulate(model, t_end=0.01, dt=1e-3)
+
+
 # ----------------------------------------------------------------------------- angles shown
 def test_wrap_angle_into_the_half_open_turn():
     from hydroflex.units import wrap_angle

@@ -365,11 +365,21 @@ def _mechanical_outputs(s, tip):
     from hydroflex.components import planar as pl
     s.add(imu=pl.AccelerationSensor(), tip_load=pl.ExternalLoad())
     s.connect(tip, s.imu.frame, s.tip_load.frame)     # scenarios add mass or force at the tip
+    # no added mass or force unless a scenario gives one: declared, so a plain run is quiet
+    hold_inputs(s, ["tip_load.m_add.u", "tip_load.f_x.u", "tip_load.f_y.u"])
     s.output("azimuth", tip.phi - s.attachment.phi, "rad",
              "boom bending: tip frame angle relative to the tool frame")
     s.output("tip_acc", s.imu.ay.u, "m/s^2", "boom tip vertical acceleration (IMU)")
     s.output("boom_angle", s.boom_joint.phi_rel, "rad", "boom angle to the chassis")
     s.output("tool_angle", s.attachment.phi, "rad", "tool frame angle (0 = level)")
+
+
+def hold_inputs(s: System, paths, value=0.0):
+    """Declare the start value of the model inputs ``paths``: a run that does not give them
+    holds them there without the missing-input warning (joysticks and valves at rest, no
+    external load)."""
+    for path in paths:
+        s.find(path).set(value)
 
 
 def loader_prop():
@@ -397,6 +407,7 @@ def loader_prop():
     _mechanical_outputs(s, tip)
     _hydraulic_outputs(s)
     s.output("p_supply", s.supply.p, "Pa", "supply pressure")
+    hold_inputs(s, ["lift_valve.cmd.u", "tilt_valve.cmd.u"])        # spools centred
     # tolerance: the FMUs' DefaultExperiment tolerance; fmpy's CVode missed the 1e-4 cross-
     # check target on the nearly still lift velocity at 1e-6, and at 1e-7 once the pairs
     # carried twice one cylinder's friction (1.12e-4; 1.8e-5 at 1e-8, crosscheck's hint)
@@ -427,6 +438,9 @@ def loader_digital():
     s.output("p_supply", s.supply.p, "Pa", "supply pressure")
     s.output("Q_pump", s.pump.Q, "m^3/s", "pump-motor flow into the supply (< 0 motoring)")
     s.output("Q_meas", s.pump.Q_out.u, "m^3/s", "supply flow meter (gear meter on the pump)")
+    # every on/off valve closed, the pump-motor at zero displacement
+    hold_inputs(s, [p for motion in ("lift", "tilt") for path in ("PA", "AT", "PB", "BT")
+                    for p in valve_inputs(motion, path, 0.0)] + ["pump.eps_cmd.u"])
     # tolerance: the FMUs' DefaultExperiment tolerance; at 1e-7 fmpy's CVode missed the 1e-4
     # cross-check target on the nearly still lift velocity (1.4e-4 of its range)
     s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init(), tolerance=1e-8,
