@@ -101,7 +101,7 @@ def test_load_sensing_pump_tracks_load_pressure_plus_margin():
     assert float(ds["pump.Q"][-1]) == pytest.approx(float(ds["o.q"][-1]), rel=1e-4)
 
 
-def test_pressure_sensor_draws_no_flow_and_hose_delays():
+def test_pressure_sensor_draws_no_flow_through_a_hose():
     s = System("hose")
     s.add(src=PressureSource(p=100e5), hose=Hose(V=2e-4, A=5e-6),
           vol=Volume(V=1e-4, start={"p": 10e5}), ps=PressureSensor())
@@ -111,6 +111,34 @@ def test_pressure_sensor_draws_no_flow_and_hose_delays():
     np.testing.assert_allclose(ds["ps.p.u"], ds["vol.p"])
     assert float(ds["ps.port.q"].max()) == 0.0
     assert float(ds["vol.p"][-1]) == pytest.approx(100e5, rel=1e-3)
+
+
+def test_hose_fills_with_the_analytic_time_constant():
+    """The hose as a compliant volume fed through its own loss orifice (source at b, a closed
+    by a pressure sensor): V/B dp/dt = -loss.q, B = B_o*B_h/(B_o + B_h) (eq. 4.4, V_h = V).
+
+    With dp_t >> dp the regularised root is laminar, q = k*(p - p_s), k = Cd*A*sqrt(2/rho)/
+    sqrt(dp_t), to a relative (dp/dp_t)^2/4 <= 2.5e-7 here; the air term is negligible at
+    alpha_air = 1e-12 (1e-12*P_ATM*B/p^2 ~ 4e-14).  So p = p_s - (p_s - p0)*exp(-t/tau) with
+    tau = V/(B*k) = 0.137 s.  A hose of half (or no) volume fills in half (or no) time."""
+    V, A, B_h, B_o, Cd, rho, dp_t = 2e-4, 1e-6, 5e8, 1.5e9, 0.8, 850.0, 1e8
+    p0, p_s = 10e5, 11e5
+    s = System("hose")
+    s.add(src=PressureSource(p=p_s), hose=Hose(V=V, A=A, B_h=B_h), ps=PressureSensor())
+    s.connect(s.src.port, s.hose.b)
+    s.connect(s.hose.a, s.ps.port)
+    ds = simulate(s, t_end=0.5, dt=1e-3, rtol=1e-10, atol=1e-10, start={"hose.volume.p": p0},
+                  params={"hose.loss.dp_t": dp_t, "hose.volume.alpha_air": 1e-12})
+    B = B_o * B_h / (B_o + B_h)
+    tau = V / (B * Cd * A * math.sqrt(2 / rho) / math.sqrt(dp_t))
+    t = ds.time.values
+    assert t[-1] > 3 * tau                      # the whole rise, not its first instant
+    decay = np.exp(-t / tau)
+    # measured 5e-8 of the step (the laminar approximation; rtol 1e-10); bound 2.5e-7, x4
+    np.testing.assert_allclose(ds["ps.p.u"], p_s - (p_s - p0) * decay, rtol=0,
+                               atol=1e-6 * (p_s - p0))
+    q_max = V / B * (p_s - p0) / tau            # into the hose through b: loss.q (a -> b) < 0
+    np.testing.assert_allclose(ds["hose.loss.q"], -q_max * decay, rtol=0, atol=1e-6 * q_max)
 
 
 def test_mechanical_sensors_and_force():
