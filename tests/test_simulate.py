@@ -18,8 +18,10 @@ def test_rig_agrees_with_independent_scipy_implementation():
     t, Y = rig_scipy(t_end=10.0, dt=1e-3, method="BDF", rtol=1e-8)
     for k, name in enumerate(["x", "v", "p"]):
         scale = np.ptp(Y[k])
-        assert abs(float(ds[name][-1]) - Y[k][-1]) < 1e-4 * scale, name
-        assert np.max(np.abs(ds[name].values - Y[k])) < 1e-4 * scale, name
+        # measured 1.2e-7 of the range (x; v and p 1e-7) on x86-64: both integrators at rtol
+        # 1e-8 (at rtol 1e-10 both they agree to 7e-9, so this is their global error); x8
+        # margin.  The air term from B_o instead of the effective B is 8e-6 (x), 9e-4 (p).
+        assert np.max(np.abs(ds[name].values - Y[k])) < 1e-6 * scale, name
 
 
 def test_rig_idas_and_cvodes_agree():
@@ -27,7 +29,8 @@ def test_rig_idas_and_cvodes_agree():
     a = simulate(rig, t_end=2.0, dt=1e-3, solver="cvodes", rtol=1e-8, atol=1e-8)
     b = simulate(rig, t_end=2.0, dt=1e-3, solver="idas", rtol=1e-8, atol=1e-8)
     for name in ("x", "v", "p"):
-        assert np.max(np.abs(a[name].values - b[name].values)) < 1e-5 * np.ptp(a[name].values)
+        # measured 1.5e-7 of the range (p; x 3e-8) on x86-64, both at rtol 1e-8; x13 margin
+        assert np.max(np.abs(a[name].values - b[name].values)) < 2e-6 * np.ptp(a[name].values)
 
 
 def test_parameters_change_without_rebuilding():
@@ -83,15 +86,17 @@ def test_inputs_as_linear_tables_and_steps():
                   inputs={"src.Q_set.u": ([0, 1, 1, 2], [0, 1e-5, 0, 0])})
     t = ds.time.values
     vol = np.where(t <= 1, 0.5e-5 * t ** 2, 0.5e-5)
-    np.testing.assert_allclose(ds["vol.p"], 10e5 + 1e9 / 1e-3 * vol, rtol=1e-7)
+    # measured 4e-10 on x86-64 at rtol 1e-10 (the integrator's error); x25 margin
+    np.testing.assert_allclose(ds["vol.p"], 10e5 + 1e9 / 1e-3 * vol, rtol=1e-8)
     np.testing.assert_allclose(ds["src.Q_set.u"].sel(time=0.5), 0.5e-5)
     # piecewise-constant hold
     ds = simulate(s, t_end=2.0, dt=0.01, inputs={"src.Q_set.u": {"t": [0, 1], "v": [1e-5, 2e-5],
                                                                   "hold": True}})
-    assert float(ds["vol.p"][-1]) == pytest.approx(10e5 + 1e12 * 3e-5, rel=1e-6)
+    # a constant rate is integrated exactly: measured 1.5e-12 (rounding), x700 margin
+    assert float(ds["vol.p"][-1]) == pytest.approx(10e5 + 1e12 * 3e-5, rel=1e-9)
     # callables
     ds = simulate(s, t_end=1.0, dt=0.01, inputs={"src.Q_set.u": lambda t: 1e-5})
-    assert float(ds["vol.p"][-1]) == pytest.approx(10e5 + 1e12 * 1e-5, rel=1e-6)
+    assert float(ds["vol.p"][-1]) == pytest.approx(10e5 + 1e12 * 1e-5, rel=1e-9)  # 4e-12
     with pytest.raises(hydroflex.ModelError, match="no input 'src.Q'"):
         simulate(s, 1.0, 0.1, inputs={"src.Q": 1.0})
 
@@ -119,7 +124,8 @@ def test_implicit_algebraic_loop_runs_on_idas():
         pm = brentq(lambda pm: q(1e-6, 100e5 - pm) - q(2e-6, pm - y[0]), y[0], 100e5, xtol=1e-6)
         return [1e9 / 1e-4 * q(2e-6, pm - y[0])]
     ref = solve_ivp(rhs, (0, 1), [10e5], t_eval=ds.time.values, rtol=1e-10, atol=1e-3)
-    np.testing.assert_allclose(ds["vol.p"], ref.y[0], rtol=1e-6)
+    # measured 5e-9 on x86-64 (IDAS at rtol 1e-9, scipy at 1e-10); x20 margin
+    np.testing.assert_allclose(ds["vol.p"], ref.y[0], rtol=1e-7)
 
 
 class Blowup(Component):
