@@ -2,6 +2,7 @@
 import os
 
 import pytest
+from thirdparty import check_thirdparty
 
 
 def pytest_configure(config):
@@ -41,3 +42,9 @@ class ChunkCounter:
 @pytest.fixture
 def chunk_counter(monkeypatch):
     return ChunkCounter(monkeypatch)
+
+
+@pytest.fixture(scope="session")
+def thirdparty_fmus():
+    """The third-party FMU folder; skips outside CI, fails with CI=true where it is missing."""
+    return check_thirdparty()

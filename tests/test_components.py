@@ -160,8 +160,12 @@ def test_force_sensor_in_line():
     s.connect(s.spring.flange_b, s.fsens.flange_a)
     s.connect(s.fsens.flange_b, s.m.flange)
     ds = simulate(s, t_end=0.1, dt=0.01, init="steady")
-    # the spring holds the weight: the sensor reads the tension of the line, m*g
-    assert abs(float(ds["fsens.f.u"][0])) == pytest.approx(9.81, rel=1e-9)
+    # the spring below the mass holds its weight (gravity toward -s): compressed by m*g/c, it
+    # pushes the sensor's flange_a, which passes +m*g toward +s on to the mass (the force
+    # transmitted a -> b, positive in +s).  A sign error in the sensor reads -m*g.
+    assert float(ds["fsens.f.u"][0]) == pytest.approx(9.81, rel=1e-9)
+    assert float(ds["spring.f"][0]) == pytest.approx(-9.81, rel=1e-9)
+    assert float(ds["m.s"][0]) == pytest.approx(-9.81 / 1e3, rel=1e-9)
 
 
 def test_rotational_inertia_on_torsion_spring():
@@ -213,4 +217,6 @@ def test_rotational_sensors_and_inertia_torque():
     s.connect(s.ts.flange_b, s.j.flange, s.w.flange)
     ds = simulate(s, t_end=1.0, dt=0.01, inputs={"tau.tau.u": 2.0}, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(ds["w.w.u"], 4.0 * ds.time.values, atol=1e-8)
-    np.testing.assert_allclose(np.abs(ds["ts.tau.u"]), 2.0, rtol=1e-12)
+    # the source drives +2 N m through the sensor into the inertia (which speeds up toward
+    # +w): the sensor reads +2, the torque flange_a passes on to flange_b
+    np.testing.assert_allclose(ds["ts.tau.u"], 2.0, rtol=1e-12)

@@ -1,6 +1,5 @@
 """Co-simulation master (hydroflex.fmi.cosim): third-party Dymola FMUs against an independent
 reference, a hydroflex plant/controller split against the monolithic simulation, clean errors."""
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,10 +11,8 @@ from hydroflex.components import Damper, Fixed, Gain, Mass, Spring
 from hydroflex.components.translational import Force, SpeedSensor
 from hydroflex.core import ModelError
 from hydroflex.fmi import cosimulate, export_model, read_table
+from thirdparty import THIRDPARTY, needs_thirdparty
 
-THIRDPARTY = Path(__file__).resolve().parents[1] / ".." / "shared" / "thirdparty-fmus"
-needs_thirdparty = pytest.mark.skipif(not (THIRDPARTY / "Controller.fmu").exists(),
-                                      reason="../shared/thirdparty-fmus is not beside the repository")
 LOOP = [("Controller.y", "Drivetrain.tau"), ("Drivetrain.w", "Controller.u_m")]
 
 # ------------------------------------------------------------------ third-party (Dymola) FMUs
@@ -59,7 +56,7 @@ def drivetrain_reference(t_ref, w_ref, grid):
 
 
 @pytest.fixture(scope="module")
-def drivetrain():
+def drivetrain(thirdparty_fmus):
     table = read_table(THIRDPARTY / "ControlledDrivetrain_in.csv")
     grid = np.round(np.arange(0, 6.0 + 5e-4, 1e-3), 9)
     return table, grid, drivetrain_reference(*table["w_ref"], grid)

@@ -5,7 +5,6 @@ References: the monolithic closed loop with the hydroflex Controller itself (the
 the same arithmetic, compiled C against CasADi's VM), and, for the Dymola Controller.fmu (a Modelica
 LimPID, continuous time), the loop written again in numpy and integrated by scipy's LSODA.
 """
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,10 +19,8 @@ from hydroflex.discrete import simulate_closed_loop
 from hydroflex.experiments import plant
 from hydroflex.fmi import FMUController, export_fmu, read_table
 from hydroflex.machines.controllers import PROP_CONNECT, PROP_MEASURE, prop_controller
+from thirdparty import THIRDPARTY, needs_thirdparty
 
-THIRDPARTY = Path(__file__).resolve().parents[1] / ".." / "shared" / "thirdparty-fmus"
-needs_thirdparty = pytest.mark.skipif(not (THIRDPARTY / "Controller.fmu").exists(),
-                                      reason="../shared/thirdparty-fmus is not beside the repository")
 JT = ([0.0, 0.5, 0.5, 2.0, 2.0, 100.0], [0.0, 0.0, 0.2, 0.2, 0.0, 0.0])   # tilt joystick
 LOOP = dict(connect=PROP_CONNECT, measure=PROP_MEASURE, inputs={"j_tilt": JT}, variables="outputs")
 # a Python callback cannot go into simulate_closed_loop's compiled C loop (engine="native"):
@@ -159,3 +156,16 @@ def test_dymola_controller_fmu_drives_a_hydroflex_plant():
     sat = (grid >= 2.2) & (grid <= 3.3)                                 # the saturated ramp-down
     assert np.all(ds["Controller.y"].values[sat] == -y_max)
     ctrl.close()
+
+
+def test_a_missing_thirdparty_folder_skips_outside_ci_and_fails_in_ci(tmp_path):
+    """An empty folder stands for a checkout without ../shared/thirdparty-fmus."""
+    from thirdparty import check_thirdparty
+    with pytest.raises(pytest.skip.Exception, match="third-party FMUs"):
+        check_thirdparty(tmp_path, {})
+    with pytest.raises(pytest.skip.Exception):
+        check_thirdparty(tmp_path, {"CI": "false"})
+    with pytest.raises(pytest.fail.Exception, match="CI=true"):
+        check_thirdparty(tmp_path, {"CI": "true"})
+    (tmp_path / "Controller.fmu").write_bytes(b"PK")
+    assert check_thirdparty(tmp_path, {"CI": "true"}) == tmp_path

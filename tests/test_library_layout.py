@@ -5,10 +5,11 @@ import importlib
 import inspect
 import warnings
 
+import numpy as np
 import pytest
 
 import hydroflex.components as C
-from hydroflex import Component, Param, System, compile_model
+from hydroflex import Component, Param, System, compile_model, simulate
 from hydroflex.components import OIL, hydraulic, rotational
 from hydroflex.core import Declaration, parameters_section
 
@@ -33,7 +34,18 @@ def test_from_import_of_an_old_name_warns_and_builds_the_same_model():
     with warnings.catch_warnings():
         warnings.simplefilter("error", DeprecationWarning)
         new = rotational.Spring(c=400.0)                # the new name: silent
-    assert isinstance(RotSpring(c=1.0), rotational.Spring) and new.c is not None
+    assert isinstance(RotSpring(c=1.0), rotational.Spring)
+    runs = []
+    for spring in (RotSpring(c=400.0), new):            # the same oscillator from either name
+        s = System("osc")
+        s.add(fix=rotational.Fixed(), spring=spring, j=C.Inertia(J=0.25, start={"phi": 0.1}))
+        s.connect(s.fix.flange, s.spring.flange_a)
+        s.connect(s.spring.flange_b, s.j.flange)
+        model = compile_model(s)
+        assert model.param_values(None)[model.param_index("spring.c")] == 400.0
+        runs.append(simulate(s, t_end=0.2, dt=0.01)["j.phi"].values)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert runs[0].min() < 0 < runs[0].max()            # it swings (period 2*pi*sqrt(J/c) = 0.16 s)
     with pytest.raises(AttributeError):
         C.RotNothing                                    # noqa: B018
 

@@ -376,8 +376,15 @@ def test_on_off_valve_switching_ramp():
         assert t_sim == pytest.approx(t_ref, rel=1e-3, abs=2e-7), level
         t_sim = np.interp(-(1 - level), -y[t >= 0.05], t[t >= 0.05]) - 0.05   # closing
         assert t_sim == pytest.approx(t_ref, rel=1e-3, abs=2e-7), level
-    assert _switch_time(1.0, 0.05, T_sw) == pytest.approx(0.972 * T_sw, rel=1e-3)
-    assert _switch_time(1.0, 0.01, T_sw) == pytest.approx(1.063 * T_sw, rel=1e-3)
+    # the docstring's figures from the simulated opening itself, not from the helper
+    opening = y[t < 0.05]
+    for level, t_doc in ((0.95, 0.972 * T_sw), (0.99, 1.063 * T_sw)):
+        assert np.interp(level, opening, t[t < 0.05]) == pytest.approx(t_doc, rel=1e-3), level
+    # and the helper's closed form against a quadrature of dt = T_sw*sqrt(e^2 + d^2)/e de
+    from scipy.integrate import quad
+    integral = quad(lambda e: T_sw * math.sqrt(e * e + 0.05 ** 2) / e, 0.01, 1.0,
+                    epsabs=1e-14)[0]
+    assert _switch_time(1.0, 0.01, T_sw) == pytest.approx(integral, rel=1e-10)
     assert y.min() >= -1e-9 and y.max() <= 1 + 1e-9
     np.testing.assert_allclose(ds["valve.q"].values,
                                orifice_ref(50e5, P_ATM, 1e-6 * np.maximum(y, 0)), rtol=1e-9,
