@@ -151,3 +151,51 @@ def test_supply_through_orifice_reaches_supply_pressure():
     s.connect(s.o.b, s.vol.port)
     ds = simulate(s, t_end=3.0, dt=1e-3)
     assert float(ds["vol.p"][-1]) == pytest.approx(80e5, rel=1e-4)
+
+
+def _piston_on_tanks(m, g_s, x0, v0=0.0, **cyl):
+    """A frictionless cylinder with both chambers on tanks (no pressure force: p = P_ATM on
+    both sides) carrying a mass m pulled along +s by m*g_s: only the end stops act."""
+    s = System("stops")
+    s.add(cyl=Cylinder(A_a=2e-3, A_b=1e-3, stroke=0.5, **NO_FRICTION, **cyl,
+                       start={"x": x0, "p_a": P_ATM, "p_b": P_ATM}),
+          load=Mass(m=m, g_s=g_s, start={"s": x0, "v": v0}), ground=Fixed(),
+          ta=Tank(), tb=Tank())
+    s.connect(s.cyl.a, s.ta.port)
+    s.connect(s.cyl.b, s.tb.port)
+    s.connect(s.ground.flange, s.cyl.flange_a)
+    s.connect(s.cyl.flange_b, s.load.flange)
+    return s
+
+
+@pytest.mark.filterwarnings("ignore::hydroflex.BoundsWarning")      # x past the stroke: meant
+def test_end_stops_hold_a_load_at_the_contact_law_depth_at_either_end():
+    """The end stop's static force is k_stop*contact(pen, w): pen^2/(pen + w) = F/k_stop,
+    pen = (c + sqrt(c^2 + 4*c*w))/2 with c = F/k_stop (hydroflex.smooth.contact).  981 N
+    on the default stops (1e8 N/m, w = 1 mm): 99 um past the end, either end."""
+    m, k, w = 100.0, 1e8, 1e-3
+    c = m * 9.81 / k
+    pen = (c + math.sqrt(c * c + 4 * c * w)) / 2
+    for g_s, x0, x_ref in ((9.81, 0.5, 0.5 + pen), (-9.81, 0.0, -pen)):
+        ds = simulate(_piston_on_tanks(m, g_s, x0), t_end=4.0, dt=1e-2, rtol=1e-10,
+                      atol=1e-10)
+        # settled: the stop's damping d_stop*high/(high + w) ~ 1e3 N s/m at 450 rad/s, zeta
+        # ~ 0.01, leaves e^-18 of the start's 1e-4 m transient at 4 s
+        assert float(ds["cyl.x"][-1]) == pytest.approx(x_ref, abs=1e-9), g_s
+        assert float(ds["cyl.F"][-1]) == pytest.approx(-m * g_s, rel=1e-6)
+
+
+@pytest.mark.filterwarnings("ignore::hydroflex.BoundsWarning")
+def test_end_stop_rebounds_elastically_without_damping_and_slower_with_it():
+    """A mass at 0.1 m/s runs into the upper stop and comes back: with d_stop = 0 the contact
+    is conservative (rebound speed = impact speed: measured 7e-9 at rtol 1e-10; a 6e-7
+    bound, x85), with the default damping slower (measured 0.94 of the impact speed)."""
+    v0 = 0.1
+    s = _piston_on_tanks(100.0, 0.0, 0.45, v0)
+    elastic = simulate(s, t_end=1.5, dt=1e-3, rtol=1e-10, atol=1e-10, params={"cyl.d_stop": 0})
+    damped = simulate(s, t_end=1.5, dt=1e-3, rtol=1e-10, atol=1e-10)
+    for ds in (elastic, damped):
+        assert float(ds["cyl.x"].max()) > 0.5 and float(ds["cyl.x"].max()) < 0.5 + 1e-3
+        assert float(ds["cyl.x"][-1]) < 0.45           # it came back
+    assert float(elastic["cyl.v"][-1]) == pytest.approx(-v0, rel=6e-7)
+    assert -0.97 * v0 < float(damped["cyl.v"][-1]) < 0

@@ -1,4 +1,6 @@
 """Planar multibody: closed kinematic loops against independent minimal-coordinate solutions."""
+import math
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -150,3 +152,27 @@ def test_pendulum_on_revolute_spring_frequency_and_line_force():
     # the line passes the weight to the support above it (and nothing to the guide)
     assert float(ds["top.frame.fy"][0]) == pytest.approx(-5.0 * G, rel=1e-9)
     assert abs(float(ds["ground.frame.fy"][0])) < 1e-9
+
+
+def test_tyre_is_a_spring_damper_under_its_wheel_mass():
+    """A Tyre standing on the ground with nothing on its hub: a vertical mass-spring-damper,
+    m y'' = -k (s - r) - c s' - m g.  Static deflection -m g/k (negative: compressed, as the
+    thesis plots it); from 5 mm above it the free response is the damped oscillator
+    d(t) = d_s + 5 mm exp(-zeta w t) (cos w_d t + zeta w/w_d sin w_d t)."""
+    from hydroflex.components import Tyre
+    k, c, m, r = 1.5e6, 2e3, 100.0, 0.5
+    s = hf.System("wheel")
+    s.add(ground=pl.Fixed(), tyre=Tyre(k=k, c=c, m=m, r=r, guess_deflection=-m * G / k))
+    s.connect(s.ground.frame, s.tyre.frame_a)
+    d_s = -m * G / k
+    eq = hf.simulate(s, t_end=0.01, dt=1e-3, init="steady")
+    assert float(eq["tyre.deflection"][0]) == pytest.approx(d_s, rel=1e-9)
+    ds = hf.simulate(s, t_end=0.2, dt=1e-4, rtol=1e-10, atol=1e-10,
+                     start={"tyre.spring.s": r + d_s + 5e-3, "tyre.spring.v": 0.0})
+    w = math.sqrt(k / m)
+    zeta = c / (2 * math.sqrt(k * m))
+    wd = w * math.sqrt(1 - zeta ** 2)
+    t = ds.time.values
+    ref = d_s + 5e-3 * np.exp(-zeta * w * t) * (np.cos(wd * t) + zeta * w / wd * np.sin(wd * t))
+    # measured 1.3e-10 m on x86-64 (rtol 1e-10); 1e-8 m bound (x75), 2e-6 of the amplitude
+    np.testing.assert_allclose(ds["tyre.deflection"], ref, rtol=0, atol=1e-8)
