@@ -29,7 +29,8 @@ def test_pump_flow_eq_4_1_leakage_and_motoring():
     Vk = np.where(t <= 0.5, 30e-6 * (1 - np.exp(-t / 0.02)), 0.0)
     V05 = 30e-6 * (1 - math.exp(-0.5 / 0.02))
     Vk = np.where(t > 0.5, -20e-6 + (V05 + 20e-6) * np.exp(-(t - 0.5) / 0.02), Vk)
-    np.testing.assert_allclose(ds["pump.V_k"], Vk, atol=1e-10)
+    # measured 2e-13 m^3/rev on x86-64 (rtol 1e-9), 1e-8 of V_k; x45
+    np.testing.assert_allclose(ds["pump.V_k"], Vk, atol=1e-11)
     leak = 1e-12 * (100e5 - P_ATM)
     np.testing.assert_allclose(ds["pump.Q"], 0.9 * 25.0 * Vk - leak, atol=1e-10)
     assert float(ds["pump.Q"][-1]) < 0          # motoring: flow from the load back to tank
@@ -70,8 +71,10 @@ def test_check_valve_passes_forward_and_blocks_reverse():
     ds = simulate(s, t_end=1.0, dt=1.0, inputs={"src.p_set.u": ([0, 1], [60e5, 40e5])})
     q_fwd, q_rev = ds["cv.q"].values
     orifice_fwd = 0.7 * 1e-5 * math.sqrt(2 / 850) * 10e5 / (1e12 + 1e10) ** 0.25
-    assert q_fwd == pytest.approx(orifice_fwd, rel=1e-3)         # fully open at 10 bar
-    assert -1e-4 * orifice_fwd < q_rev < 0                       # only the leakage back
+    # fully open at 10 bar: the opening 1 - 1e-26, the orifice law exactly (measured 1e-16)
+    assert q_fwd == pytest.approx(orifice_fwd, rel=1e-9)
+    # closed backwards: only the leakage fraction 1e-6 of the same orifice at -10 bar
+    assert q_rev == pytest.approx(-1e-6 * orifice_fwd, rel=1e-6)
 
 
 def test_variable_orifice_and_flow_sensor():
@@ -179,7 +182,7 @@ def test_rotational_inertia_on_torsion_spring():
     s.connect(s.spring.flange_b, s.damper.flange_b, s.j.flange, s.tau.flange, s.angle.flange)
     ds = simulate(s, t_end=20.0, dt=1e-3, inputs={"tau.tau.u": 8.0}, rtol=1e-9, atol=1e-9)
     y = ds["angle.phi.u"].values
-    assert y[-1] == pytest.approx(8.0 / 400.0, rel=1e-3)
+    assert y[-1] == pytest.approx(8.0 / 400.0, rel=1e-6)     # e^-16 of the swing left: 5e-8
     early = y[:2000] - 8.0 / 400.0
     idx = np.where((early[:-1] < 0) & (early[1:] >= 0))[0]
     f = (len(idx) - 1) / (ds.time.values[idx[-1]] - ds.time.values[idx[0]])

@@ -449,13 +449,14 @@ def test_pump_motor_flow_leakage_torque():
     e06 = e03 * math.exp(-0.3 / T)
     e3 = -1 + (e06 + 1) * np.exp(-(t - 0.6) / T)               # command clipped to -1
     eps = np.where(t <= 0.3, e1, np.where(t <= 0.6, e2, e3))
-    np.testing.assert_allclose(ds["pm.eps"].values, eps, atol=1e-6)
+    np.testing.assert_allclose(ds["pm.eps"].values, eps, atol=3e-7)    # measured 1.5e-8, x20
     dp = 150e5 - P_ATM
     np.testing.assert_allclose(ds["pm.Q"].values, n * Vmax * eps - C * dp, atol=1e-9)
-    assert float(ds["pm.Q"].sel(time=0.6)) == pytest.approx(-C * dp, rel=1e-3, abs=1e-9)
+    # the displacement's residue e^-15 after 0.3 s (6e-6 of the leakage) is the difference
+    assert float(ds["pm.Q"].sel(time=0.6)) == pytest.approx(-C * dp, rel=2e-5)
     tau_i = dp * Vmax * eps / (2 * math.pi)
     np.testing.assert_allclose(ds["pm.tau.u"].values,
-                               np.where(tau_i > 0, tau_i / eta, tau_i * eta), atol=1e-3)
+                               np.where(tau_i > 0, tau_i / eta, tau_i * eta), atol=3e-5)  # 1.2e-6
     assert float(ds["pm.tau.u"][-1]) < 0 and float(ds["pm.Q"][-1]) < 0       # motoring
     np.testing.assert_allclose(ds["pm.P_hyd.u"], dp * ds["pm.Q"], rtol=1e-12)
 
