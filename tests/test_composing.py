@@ -240,24 +240,28 @@ def test_drained_cylinder_chamber_refills():
     assert 2 * V / q(0.0) < t50 < 2 * V / q(4e5) + V * 50e5 / (B_o * q(50e5))
 
 
-def _isolated_stroke(x0, v0, p0, alpha=1e-3, B_o=1.5e9):
-    """Chamber A closed (no port flow), chamber B on a tank, the rod on a 100 t mass moving at
-    v0: the piston strokes chamber A at a nearly constant speed (the atmosphere's 100 N changes
-    it by 0.4 % in 0.4 s; the reference takes the simulated stroke, not v0)."""
+def _isolated_stroke(x0, v0, p0, alpha=1e-3, B_o=1.5e9, closed="a"):
+    """One chamber closed (no port flow; ``closed``), the other on a tank, the rod on a 100 t
+    mass moving at v0: the piston strokes the closed chamber at a nearly constant speed (the
+    atmosphere's 100 N changes it by 0.4 % in 0.4 s; the reference takes the simulated
+    stroke, not v0)."""
     from hydroflex.components import Cylinder, Fixed, Mass
+    open_ = "b" if closed == "a" else "a"
     s = System("stroke")
-    s.add(cyl=Cylinder(A_a=1e-3, A_b=5e-4, V0_a=1e-5, V_min=1e-9, B_o=B_o, B_h=1e15,
-                       alpha_air=alpha, start={"p_a": p0, "p_b": P_ATM, "x": x0}),
+    s.add(cyl=Cylinder(A_a=1e-3, A_b=5e-4, V0_a=1e-5, V0_b=1e-5, V_min=1e-9, B_o=B_o,
+                       B_h=1e15, alpha_air=alpha, stroke=0.5,
+                       start={f"p_{closed}": p0, f"p_{open_}": P_ATM, "x": x0}),
           ground=Fixed(), m=Mass(m=1e5, start={"s": x0, "v": v0}), tank=Tank())
-    s.connect(s.cyl.b, s.tank.port)
+    s.connect(getattr(s.cyl, open_), s.tank.port)
     s.connect(s.ground.flange, s.cyl.flange_a)
     s.connect(s.cyl.flange_b, s.m.flange)
     return simulate(s, t_end=0.4, dt=1e-3, rtol=1e-10, atol=1e-12)
 
 
-def test_chamber_a_refills_only_while_the_piston_does_not_enlarge_it():
-    """Chamber A closed, the piston moving both ways (components/hydraulic/interfaces.py,
-    Refilling).  With no port flow dp/B_eff(p) = -dV/V, and 1/B_eff = 1/B_o + p_f/p^2
+def test_a_chamber_refills_only_while_the_piston_does_not_enlarge_it():
+    """Chamber A closed, the piston moving both ways, then chamber B the same
+    (components/hydraulic/interfaces.py, Refilling).  With no port flow dp/B_eff(p) = -dV/V,
+    and 1/B_eff = 1/B_o + p_f/p^2
     (p_f = alpha*P_ATM), so from (V1, p1) in the plain law, exactly:
         (p - p1)/B_o - p_f/p + p_f/p1 = ln(V1/V)        (a quadratic in p);
     in the refill law below p_f the modulus is the floor's, B_f = B_o*p_f/(p_f + B_o), so
@@ -275,12 +279,16 @@ def test_chamber_a_refills_only_while_the_piston_does_not_enlarge_it():
         d = np.sqrt(c1 * c1 + 4 * p_f / B_o)
         return np.where(c1 > 0, 2 * p_f / (c1 + np.abs(d)), (d - c1) * B_o / 2)
 
-    for x0, v0, p0 in [(0.05, -0.1, 0.0), (0.02, 0.2, 1000.0)]:
-        ds = _isolated_stroke(x0, v0, p0, alpha, B_o)
-        p = ds["cyl.p_a"].values
-        V = 1e-3 * ds["cyl.x"].values + 1e-5
+    # (closed chamber, x0, v0, p0): A shrinking from 0 Pa, A growing from 1000 Pa; B the same
+    # (B = 5e-4*(0.5 - x) + 1e-5 m^3: shrinking while the piston extends)
+    for closed, x0, v0, p0 in [("a", 0.05, -0.1, 0.0), ("a", 0.02, 0.2, 1000.0),
+                               ("b", 0.42, 0.18, 0.0), ("b", 0.40, -0.5, 1000.0)]:
+        ds = _isolated_stroke(x0, v0, p0, alpha, B_o, closed)
+        p = ds[f"cyl.p_{closed}"].values
+        x = ds["cyl.x"].values
+        V = 1e-3 * x + 1e-5 if closed == "a" else 5e-4 * (0.5 - x) + 1e-5
         assert abs(V[-1] / V[0] - 1) > 0.6          # a long stroke, both ways
-        if v0 < 0:
+        if V[-1] < V[0]:
             V_f = V[0] * math.exp(-p_f / B_f)
             assert V[-1] < V_f                      # crosses p_f: both laws are used
             ref = np.where(V > V_f, B_f * np.log(V[0] / V), plain(V, V_f, p_f))

@@ -71,6 +71,25 @@ def test_pump_at_speed_delivers_D_n_and_draws_dp_D_over_2pi(kind):
                                rtol=1e-7, atol=1e-9)
 
 
+def test_pump_at_speed_leaks_back_and_a_variable_pump_motors_at_negative_command():
+    """Q = D*n*eps - C_leak*(b.p - a.p): the leakage flows back from the delivery side
+    (100 bar: 1e-11*99 bar = 9.9e-5 m^3/s of the 7.5e-4 delivered); a VariablePump
+    commanded to -0.5 motors, Q = -0.5*D*n after its lag (the load drives it backwards)."""
+    n, D, C, p_out, T = 25.0, 30e-6, 1e-11, 100e5, 0.02
+    dp = p_out - P_ATM
+    for pump, cmd, frac in ((FixedPump(D=D, speed=n, C_leak=C), None, 1.0),
+                            (VariablePump(D_max=D, T=T, speed=n, C_leak=C, start={"eps": 0.0}),
+                             -0.5, -0.5)):
+        s = System("pump")
+        s.add(tank=Tank(), pump=pump, load=PressureSource(p=p_out))
+        s.connect(s.tank.port, s.pump.a)
+        s.connect(s.pump.b, s.load.port)
+        ds = simulate(s, t_end=0.4, dt=1e-2, inputs=cmd and {"pump.eps_cmd.u": cmd}, **TOL)
+        # settled: e^-20 of the lag left at 0.4 s
+        assert float(ds["pump.Q"][-1]) == pytest.approx(D * n * frac - C * dp, rel=1e-7)
+        assert float(ds["pump.b.q"][-1]) == -float(ds["pump.Q"][-1])
+
+
 def test_shaft_driven_pump_hydrostatic_transformer():
     """A motor (D_m, dp_m) drives a pump (D_p, dp_p) on one shaft with a damper d:
     steady w = (dp_m D_m - dp_p D_p) / (2 pi d); the pump delivers D_p w / (2 pi)."""

@@ -199,3 +199,18 @@ def test_end_stop_rebounds_elastically_without_damping_and_slower_with_it():
         assert float(ds["cyl.x"][-1]) < 0.45           # it came back
     assert float(elastic["cyl.v"][-1]) == pytest.approx(-v0, rel=6e-7)
     assert -0.97 * v0 < float(damped["cyl.v"][-1]) < 0
+
+
+def test_bulk_modulus_changes_sign_below_zero_absolute():
+    """B_eff = B*p|p|/(p^2 + alpha*P_ATM*B) (eq. 4.4's oil and hose in series, then isothermal
+    air): positive above 0 Pa and the mirror image below, so a chamber an integrator step
+    pushed below 0 Pa while draining (dp/dt = B_eff/V*q, q < 0) is pushed back up, never on
+    down (components/hydraulic/interfaces.py, Low pressure)."""
+    from hydroflex.components import bulk_modulus
+    B_o, B_h, alpha, V, V_h = 1.5e9, 5e8, 1e-3, 1e-4, 2e-5
+    B = 1 / (1 / B_o + V_h / (V * B_h))                  # oil and hose compliances add
+    for p in (10.0, 1e3, 1e5, 1e7):
+        up = float(bulk_modulus(V, V_h, B_o, B_h, p, alpha))
+        down = float(bulk_modulus(V, V_h, B_o, B_h, -p, alpha))
+        assert up == pytest.approx(1 / (1 / B + alpha * P_ATM / p ** 2), rel=1e-12)
+        assert up > 0 and down == -up

@@ -429,6 +429,34 @@ def test_digital_valve_system_lifts_with_pump_motor():
     assert np.all(ds["cyl.p_b"].values > 0)
 
 
+def test_digital_valve_system_connects_each_unit_from_its_first_port_to_its_second():
+    """The four ports held by pressure sources (P 150, A 80, B 30, T 2 bar): each unit opened
+    alone (code 31: 31*A1) passes the orifice flow from its first letter's port to its
+    second's (the unit's flow output positive), and the system's port flows say where it
+    went: out of the first port's source, into the second's."""
+    A1 = 6.5e-7
+    s = System("dvs")
+    s.add(dvs=DigitalValveSystem4(A1=A1, A_leak=0.0),
+          **{f"src{k}": SignalPressureSource() for k in "PABT"})
+    for k in "PABT":
+        s.connect(getattr(s, f"src{k}").port, getattr(s.dvs, k))
+    p = {"P": 150e5, "A": 80e5, "B": 30e5, "T": 2e5}
+    for unit, up, down in (("PA", "P", "A"), ("AT", "A", "T"), ("PB", "P", "B"),
+                           ("BT", "B", "T")):
+        inputs = {f"src{k}.p_set.u": v for k, v in p.items()}
+        for other in ("PA", "AT", "PB", "BT"):
+            for i in range(5):
+                inputs[f"dvs.{other}.v{i}.cmd.u"] = float(other == unit)
+        r = steady(s, **inputs)
+        q = orifice_ref(p[up], p[down], 31 * A1)
+        assert q > 0
+        assert float(r[f"dvs.{unit}.meter.q_meas.u"]) == pytest.approx(q, rel=1e-9), unit
+        # the source at the first port delivers q (its port flow, into it, is -q), the second
+        # takes it
+        assert float(r[f"src{up}.port.q"]) == pytest.approx(-q, rel=1e-9), unit
+        assert float(r[f"src{down}.port.q"]) == pytest.approx(q, rel=1e-9), unit
+
+
 # ----------------------------------------------------------------------------- pump-motor
 def test_pump_motor_flow_leakage_torque():
     """Q = n*V_max*eps - C_leak*dp after the first-order lag; at zero displacement only the
