@@ -249,6 +249,26 @@ def test_model_description_content(fmu):
     assert dep == {"sensor.x": ["mass.x"], "force.power": ["force.f", "mass.v"]}
 
 
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_start_values_and_derivatives_are_the_spec_s_in_the_description_and_the_binary(fmu, version):
+    """Every parameter's and state's start in modelDescription.xml is the spec's (RIG, P0, 0.1,
+    0), the binary holds the same values after initialisation (parameters exact, states
+    exact starts: nothing moves them), and each der(...) refers to its own state."""
+    path = fmu("rig", version)
+    md = read_model_description(path)
+    var = {v.name: v for v in md.modelVariables}
+    expect = {name: RIG[key] for key, (name, _, _) in RIG_PARAMS.items()}
+    expect.update({"cylinder.p": P0, "load.x": 0.1, "load.v": 0.0})
+    for name, value in expect.items():
+        assert float(var[name].start) == value, name
+    ders = [v for v in md.modelVariables if v.name.startswith("der(")]
+    assert len(ders) == 3 and all(v.derivative.name == v.name[4:-1] for v in ders), \
+        [(v.name, v.derivative.name) for v in ders]
+    inst = Logged(path, version, "me")
+    assert list(inst.get(*expect)) == list(expect.values())
+    inst.free()
+
+
 def test_bad_spec_names_the_variable(tmp_path):
     spec = rig_spec()
     spec.states[1].name = "load x"

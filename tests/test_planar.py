@@ -176,3 +176,54 @@ def test_tyre_is_a_spring_damper_under_its_wheel_mass():
     ref = d_s + 5e-3 * np.exp(-zeta * w * t) * (np.cos(wd * t) + zeta * w / wd * np.sin(wd * t))
     # measured 1.3e-10 m on x86-64 (rtol 1e-10); 1e-8 m bound (x75), 2e-6 of the amplitude
     np.testing.assert_allclose(ds["tyre.deflection"], ref, rtol=0, atol=1e-8)
+
+
+def test_bead_on_a_spinning_rod_conserves_angular_momentum_and_stays_on_the_axis():
+    """A free rod (inertia I about its pivot, a Body on a Revolute to the ground) carries a bead
+    (point mass m) on a frictionless Prismatic along the axis (0.6, 0.8) of the rod's frame,
+    no gravity.  The bead flies outward; no external torque and no friction, so the angular
+    momentum about the pivot L = I w + m (x vy - y vx) and the kinetic energy stay constant,
+    and the bead stays on the rotated axis, (x, y) = s R(phi) (0.6, 0.8)."""
+    I, m, ex, ey = 0.05, 0.2, 0.6, 0.8
+    s = hf.System("bead")
+    s.add(ground=pl.Fixed(), pivot=pl.Revolute(start={"phi_rel": 0.3, "w_rel": 2.0}),
+          rod=pl.Body(m=1.0, I=I, g_y=0.0), slide=pl.Prismatic(ex=ex, ey=ey,
+                                                               start={"s": 0.1, "v": 0.0}),
+          bead=pl.PointMass(m=m, g_y=0.0))
+    _connect_chain(s, (s.ground.frame, s.pivot.frame_a), (s.pivot.frame_b, s.rod.frame),
+                   (s.rod.frame, s.slide.frame_a), (s.slide.frame_b, s.bead.frame))
+    ds = hf.simulate(s, t_end=1.0, dt=1e-3, rtol=1e-10, atol=1e-10)
+    phi, w, r = ds["rod.phi"].values, ds["rod.w"].values, ds["slide.s"].values
+    x, y, vx, vy = (ds[f"bead.{n}"].values for n in ("x", "y", "vx", "vy"))
+    assert r[-1] > 3 * r[0] and np.ptp(phi) > 0.5       # it flew out and the rod turned
+    np.testing.assert_allclose(x, r * (np.cos(phi) * ex - np.sin(phi) * ey), atol=1e-9)
+    np.testing.assert_allclose(y, r * (np.sin(phi) * ex + np.cos(phi) * ey), atol=1e-9)
+    L = I * w + m * (x * vy - y * vx)
+    E = 0.5 * I * w ** 2 + 0.5 * m * (vx ** 2 + vy ** 2)
+    # measured 5e-9 and 1e-8 relative (rtol 1e-10); x20 and x10
+    np.testing.assert_allclose(L, L[0], rtol=1e-7)
+    np.testing.assert_allclose(E, E[0], rtol=1e-7)
+
+
+def test_line_force_spring_between_two_free_masses_oscillates_at_the_reduced_mass_frequency():
+    """Two bodies (1 and 2 kg, no gravity) joined by a translational spring acting along
+    the line between them (LineForce): from rest, 0.2 m stretched along (0.6, 0.8), the
+    distance is 1 + 0.2 cos(w t) with w = sqrt(c/mu), mu = m1 m2/(m1 + m2), and the momentum
+    stays 0 in x and y (equal and opposite forces on the two frames)."""
+    from hydroflex.components import Spring
+    m1, m2, c = 1.0, 2.0, 100.0
+    s = hf.System("pair")
+    rest = {"vx": 0.0, "vy": 0.0, "phi": 0.0, "w": 0.0}
+    s.add(p1=pl.Body(m=m1, g_y=0.0, start={"x": 0.0, "y": 0.0, **rest}),
+          p2=pl.Body(m=m2, g_y=0.0, start={"x": 0.72, "y": 0.96, **rest}),
+          line=pl.LineForce(), spring=Spring(c=c, s_rel0=1.0))
+    _connect_chain(s, (s.p1.frame, s.line.frame_a), (s.p2.frame, s.line.frame_b),
+                   (s.line.flange_a, s.spring.flange_a), (s.line.flange_b, s.spring.flange_b))
+    ds = hf.simulate(s, t_end=2.0, dt=1e-3, rtol=1e-10, atol=1e-10)
+    t = ds.time.values
+    w = math.sqrt(c * (m1 + m2) / (m1 * m2))
+    # measured 1.9e-8 m (rtol 1e-10); x16
+    np.testing.assert_allclose(ds["line.length"], 1 + 0.2 * np.cos(w * t), atol=3e-7)
+    for axis in ("x", "y"):
+        p = m1 * ds[f"p1.v{axis}"].values + m2 * ds[f"p2.v{axis}"].values
+        assert np.max(np.abs(p)) < 1e-9 * m2 * 0.2 * w, axis     # measured 1e-15: rounding

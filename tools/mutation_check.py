@@ -50,6 +50,8 @@ T_COMP, T_HYD, T_VAL = "tests/test_components.py", "tests/test_hydraulics.py", \
     "tests/test_valves.py"
 REFILL = ("tests/test_composing.py", "-k", "refill")
 RIG = ("tests/test_simulate.py", "-k", "scipy")
+FMU_MD = ("tests/test_fmi_export.py", "-k", "model_description_content or parameter_change "
+          "or start_values_and_derivatives")
 
 MUTATIONS = [
     # ------------------------------------------------------------------ orifice
@@ -222,16 +224,16 @@ MUTATIONS = [
     Mutation("hydroflex/fmi/modeldescription.py",
              'var = {"name": v.name, "valueReference": str(v.vr)}',
              'var = {"name": v.name, "valueReference": str(v.vr + (v.cls == "p"))}',
-             ("tests/test_fmi_export.py", "-k", "model_description_content or parameter_change"),
+             FMU_MD,
              "modelDescription: parameters' value references off by one"),
     Mutation("hydroflex/fmi/modeldescription.py", 'typ["start"] = _fmt(v.info.start)',
              'typ["start"] = _fmt(v.info.start if v.cls != "p" else 0.5 * v.info.start)',
-             ("tests/test_fmi_export.py", "-k", "model_description_content or parameter_change"),
+             FMU_MD,
              "modelDescription: parameters' start values wrong"),
     Mutation("hydroflex/fmi/modeldescription.py",
              'typ["derivative"] = str(v.state if fmi3 else v.state + 1)',
              'typ["derivative"] = str(v.state + 1)',
-             ("tests/test_fmi_export.py", "-k", "validate_fmu or model_description_content"),
+             FMU_MD,
              "modelDescription: FMI 3 derivative references 1-based"),
     Mutation("hydroflex/fmi/c/hf_core.c", "memcpy(in->x, m->start + 1, NX * sizeof(double));",
              "memcpy(in->x, m->start + 1 + NX, NX * sizeof(double));",
