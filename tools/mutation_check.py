@@ -74,7 +74,7 @@ MUTATIONS = [
              "bulk modulus eq. 4.4: B_o and B_h swapped in the denominator"),
     Mutation(IFACE, "return B * p * ca.fabs(p) /", "return B * p * p /",
              (T_HYD, "-k", "drained or bulk_modulus_changes"),
-             "bulk modulus: p*p instead of p*|p| (negative pressure)"),
+             "bulk modulus: p*p instead of p*abs(p) (no sign change below 0 Pa)"),
     Mutation(IFACE, "    return alpha_air * P_ATM\n", "    return 10 * alpha_air * P_ATM\n",
              REFILL, "refill floor 10x too high"),
     Mutation(BASIC, "refill=self.port.q > 0)", "refill=self.port.q < 0)", REFILL,
@@ -317,7 +317,8 @@ def main(argv=None):
         caught = rc != 0
         survived += not caught
         by = failed or (f"(pytest exit {rc})" if caught else "")
-        print(f"| {k} | `{m.file}` | {m.what} | {'caught' if caught else '**survived**'} | "
+        what = m.what.replace("|", "/")
+        print(f"| {k} | `{m.file}` | {what} | {'caught' if caught else '**survived**'} | "
               f"{by.replace('|', '/')} |", flush=True)
         print(f"  [{sec:.0f} s]", file=sys.stderr, flush=True)
     print(f"\n{len(chosen) - survived} of {len(chosen)} caught, {survived} survived",
