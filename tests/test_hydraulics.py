@@ -67,8 +67,9 @@ def test_hydraulic_natural_frequency(two_chambers):
     k = B * A_a ** 2 / V_a + (B * A_b ** 2 / V_b if two_chambers else 0.0)
     f_expected = math.sqrt(k / m) / (2 * math.pi)
     f_sim = _frequency(ds.time.values, ds["cyl.v"].values)
-    assert f_sim == pytest.approx(f_expected, rel=0.02)
-    assert abs(f_sim / f_expected - 1) < 0.005      # in fact much closer than the 2 % asked
+    # measured 1.3e-9 (one chamber) and 8.8e-9 (two) on x86-64: the small swing's nonlinearity
+    # and the zero crossings' interpolation; x100 margin
+    assert f_sim == pytest.approx(f_expected, rel=1e-6)
 
 
 @pytest.mark.parametrize("v0", [-0.2, -0.03, -0.005, 0.0, 0.001, 0.015, 0.05, 0.3])
