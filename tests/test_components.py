@@ -29,7 +29,8 @@ def test_pump_flow_eq_4_1_leakage_and_motoring():
     Vk = np.where(t <= 0.5, 30e-6 * (1 - np.exp(-t / 0.02)), 0.0)
     V05 = 30e-6 * (1 - math.exp(-0.5 / 0.02))
     Vk = np.where(t > 0.5, -20e-6 + (V05 + 20e-6) * np.exp(-(t - 0.5) / 0.02), Vk)
-    np.testing.assert_allclose(ds["pump.V_k"], Vk, atol=1e-10)
+    # measured 2e-13 m^3/rev on x86-64 (rtol 1e-9), 1e-8 of V_k; x45
+    np.testing.assert_allclose(ds["pump.V_k"], Vk, atol=1e-11)
     leak = 1e-12 * (100e5 - P_ATM)
     np.testing.assert_allclose(ds["pump.Q"], 0.9 * 25.0 * Vk - leak, atol=1e-10)
     assert float(ds["pump.Q"][-1]) < 0          # motoring: flow from the load back to tank
@@ -70,8 +71,10 @@ def test_check_valve_passes_forward_and_blocks_reverse():
     ds = simulate(s, t_end=1.0, dt=1.0, inputs={"src.p_set.u": ([0, 1], [60e5, 40e5])})
     q_fwd, q_rev = ds["cv.q"].values
     orifice_fwd = 0.7 * 1e-5 * math.sqrt(2 / 850) * 10e5 / (1e12 + 1e10) ** 0.25
-    assert q_fwd == pytest.approx(orifice_fwd, rel=1e-3)         # fully open at 10 bar
-    assert -1e-4 * orifice_fwd < q_rev < 0                       # only the leakage back
+    # fully open at 10 bar: the opening 1 - 1e-26, the orifice law exactly (measured 1e-16)
+    assert q_fwd == pytest.approx(orifice_fwd, rel=1e-9)
+    # closed backwards: only the leakage fraction 1e-6 of the same orifice at -10 bar
+    assert q_rev == pytest.approx(-1e-6 * orifice_fwd, rel=1e-6)
 
 
 def test_variable_orifice_and_flow_sensor():
@@ -101,7 +104,7 @@ def test_load_sensing_pump_tracks_load_pressure_plus_margin():
     assert float(ds["pump.Q"][-1]) == pytest.approx(float(ds["o.q"][-1]), rel=1e-4)
 
 
-def test_pressure_sensor_draws_no_flow_and_hose_delays():
+def test_pressure_sensor_draws_no_flow_through_a_hose():
     s = System("hose")
     s.add(src=PressureSource(p=100e5), hose=Hose(V=2e-4, A=5e-6),
           vol=Volume(V=1e-4, start={"p": 10e5}), ps=PressureSensor())
@@ -111,6 +114,34 @@ def test_pressure_sensor_draws_no_flow_and_hose_delays():
     np.testing.assert_allclose(ds["ps.p.u"], ds["vol.p"])
     assert float(ds["ps.port.q"].max()) == 0.0
     assert float(ds["vol.p"][-1]) == pytest.approx(100e5, rel=1e-3)
+
+
+def test_hose_fills_with_the_analytic_time_constant():
+    """The hose as a compliant volume fed through its own loss orifice (source at b, a closed
+    by a pressure sensor): V/B dp/dt = -loss.q, B = B_o*B_h/(B_o + B_h) (eq. 4.4, V_h = V).
+
+    With dp_t >> dp the regularised root is laminar, q = k*(p - p_s), k = Cd*A*sqrt(2/rho)/
+    sqrt(dp_t), to a relative (dp/dp_t)^2/4 <= 2.5e-7 here; the air term is negligible at
+    alpha_air = 1e-12 (1e-12*P_ATM*B/p^2 ~ 4e-14).  So p = p_s - (p_s - p0)*exp(-t/tau) with
+    tau = V/(B*k) = 0.137 s.  A hose of half (or no) volume fills in half (or no) time."""
+    V, A, B_h, B_o, Cd, rho, dp_t = 2e-4, 1e-6, 5e8, 1.5e9, 0.8, 850.0, 1e8
+    p0, p_s = 10e5, 11e5
+    s = System("hose")
+    s.add(src=PressureSource(p=p_s), hose=Hose(V=V, A=A, B_h=B_h), ps=PressureSensor())
+    s.connect(s.src.port, s.hose.b)
+    s.connect(s.hose.a, s.ps.port)
+    ds = simulate(s, t_end=0.5, dt=1e-3, rtol=1e-10, atol=1e-10, start={"hose.volume.p": p0},
+                  params={"hose.loss.dp_t": dp_t, "hose.volume.alpha_air": 1e-12})
+    B = B_o * B_h / (B_o + B_h)
+    tau = V / (B * Cd * A * math.sqrt(2 / rho) / math.sqrt(dp_t))
+    t = ds.time.values
+    assert t[-1] > 3 * tau                      # the whole rise, not its first instant
+    decay = np.exp(-t / tau)
+    # measured 5e-8 of the step (the laminar approximation; rtol 1e-10); bound 2.5e-7, x4
+    np.testing.assert_allclose(ds["ps.p.u"], p_s - (p_s - p0) * decay, rtol=0,
+                               atol=1e-6 * (p_s - p0))
+    q_max = V / B * (p_s - p0) / tau            # into the hose through b: loss.q (a -> b) < 0
+    np.testing.assert_allclose(ds["hose.loss.q"], -q_max * decay, rtol=0, atol=1e-6 * q_max)
 
 
 def test_mechanical_sensors_and_force():
@@ -132,8 +163,12 @@ def test_force_sensor_in_line():
     s.connect(s.spring.flange_b, s.fsens.flange_a)
     s.connect(s.fsens.flange_b, s.m.flange)
     ds = simulate(s, t_end=0.1, dt=0.01, init="steady")
-    # the spring holds the weight: the sensor reads the tension of the line, m*g
-    assert abs(float(ds["fsens.f.u"][0])) == pytest.approx(9.81, rel=1e-9)
+    # the spring below the mass holds its weight (gravity toward -s): compressed by m*g/c, it
+    # pushes the sensor's flange_a, which passes +m*g toward +s on to the mass (the force
+    # transmitted a -> b, positive in +s).  A sign error in the sensor reads -m*g.
+    assert float(ds["fsens.f.u"][0]) == pytest.approx(9.81, rel=1e-9)
+    assert float(ds["spring.f"][0]) == pytest.approx(-9.81, rel=1e-9)
+    assert float(ds["m.s"][0]) == pytest.approx(-9.81 / 1e3, rel=1e-9)
 
 
 def test_rotational_inertia_on_torsion_spring():
@@ -147,7 +182,7 @@ def test_rotational_inertia_on_torsion_spring():
     s.connect(s.spring.flange_b, s.damper.flange_b, s.j.flange, s.tau.flange, s.angle.flange)
     ds = simulate(s, t_end=20.0, dt=1e-3, inputs={"tau.tau.u": 8.0}, rtol=1e-9, atol=1e-9)
     y = ds["angle.phi.u"].values
-    assert y[-1] == pytest.approx(8.0 / 400.0, rel=1e-3)
+    assert y[-1] == pytest.approx(8.0 / 400.0, rel=1e-6)     # e^-16 of the swing left: 5e-8
     early = y[:2000] - 8.0 / 400.0
     idx = np.where((early[:-1] < 0) & (early[1:] >= 0))[0]
     f = (len(idx) - 1) / (ds.time.values[idx[-1]] - ds.time.values[idx[0]])
@@ -185,4 +220,6 @@ def test_rotational_sensors_and_inertia_torque():
     s.connect(s.ts.flange_b, s.j.flange, s.w.flange)
     ds = simulate(s, t_end=1.0, dt=0.01, inputs={"tau.tau.u": 2.0}, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(ds["w.w.u"], 4.0 * ds.time.values, atol=1e-8)
-    np.testing.assert_allclose(np.abs(ds["ts.tau.u"]), 2.0, rtol=1e-12)
+    # the source drives +2 N m through the sensor into the inertia (which speeds up toward
+    # +w): the sensor reads +2, the torque flange_a passes on to flange_b
+    np.testing.assert_allclose(ds["ts.tau.u"], 2.0, rtol=1e-12)

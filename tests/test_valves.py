@@ -376,8 +376,15 @@ def test_on_off_valve_switching_ramp():
         assert t_sim == pytest.approx(t_ref, rel=1e-3, abs=2e-7), level
         t_sim = np.interp(-(1 - level), -y[t >= 0.05], t[t >= 0.05]) - 0.05   # closing
         assert t_sim == pytest.approx(t_ref, rel=1e-3, abs=2e-7), level
-    assert _switch_time(1.0, 0.05, T_sw) == pytest.approx(0.972 * T_sw, rel=1e-3)
-    assert _switch_time(1.0, 0.01, T_sw) == pytest.approx(1.063 * T_sw, rel=1e-3)
+    # the docstring's figures from the simulated opening itself, not from the helper
+    opening = y[t < 0.05]
+    for level, t_doc in ((0.95, 0.972 * T_sw), (0.99, 1.063 * T_sw)):
+        assert np.interp(level, opening, t[t < 0.05]) == pytest.approx(t_doc, rel=1e-3), level
+    # and the helper's closed form against a quadrature of dt = T_sw*sqrt(e^2 + d^2)/e de
+    from scipy.integrate import quad
+    integral = quad(lambda e: T_sw * math.sqrt(e * e + 0.05 ** 2) / e, 0.01, 1.0,
+                    epsabs=1e-14)[0]
+    assert _switch_time(1.0, 0.01, T_sw) == pytest.approx(integral, rel=1e-10)
     assert y.min() >= -1e-9 and y.max() <= 1 + 1e-9
     np.testing.assert_allclose(ds["valve.q"].values,
                                orifice_ref(50e5, P_ATM, 1e-6 * np.maximum(y, 0)), rtol=1e-9,
@@ -422,6 +429,34 @@ def test_digital_valve_system_lifts_with_pump_motor():
     assert np.all(ds["cyl.p_b"].values > 0)
 
 
+def test_digital_valve_system_connects_each_unit_from_its_first_port_to_its_second():
+    """The four ports held by pressure sources (P 150, A 80, B 30, T 2 bar): each unit opened
+    alone (code 31: 31*A1) passes the orifice flow from its first letter's port to its
+    second's (the unit's flow output positive), and the system's port flows say where it
+    went: out of the first port's source, into the second's."""
+    A1 = 6.5e-7
+    s = System("dvs")
+    s.add(dvs=DigitalValveSystem4(A1=A1, A_leak=0.0),
+          **{f"src{k}": SignalPressureSource() for k in "PABT"})
+    for k in "PABT":
+        s.connect(getattr(s, f"src{k}").port, getattr(s.dvs, k))
+    p = {"P": 150e5, "A": 80e5, "B": 30e5, "T": 2e5}
+    for unit, up, down in (("PA", "P", "A"), ("AT", "A", "T"), ("PB", "P", "B"),
+                           ("BT", "B", "T")):
+        inputs = {f"src{k}.p_set.u": v for k, v in p.items()}
+        for other in ("PA", "AT", "PB", "BT"):
+            for i in range(5):
+                inputs[f"dvs.{other}.v{i}.cmd.u"] = float(other == unit)
+        r = steady(s, **inputs)
+        q = orifice_ref(p[up], p[down], 31 * A1)
+        assert q > 0
+        assert float(r[f"dvs.{unit}.meter.q_meas.u"]) == pytest.approx(q, rel=1e-9), unit
+        # the source at the first port delivers q (its port flow, into it, is -q), the second
+        # takes it
+        assert float(r[f"src{up}.port.q"]) == pytest.approx(-q, rel=1e-9), unit
+        assert float(r[f"src{down}.port.q"]) == pytest.approx(q, rel=1e-9), unit
+
+
 # ----------------------------------------------------------------------------- pump-motor
 def test_pump_motor_flow_leakage_torque():
     """Q = n*V_max*eps - C_leak*dp after the first-order lag; at zero displacement only the
@@ -442,13 +477,14 @@ def test_pump_motor_flow_leakage_torque():
     e06 = e03 * math.exp(-0.3 / T)
     e3 = -1 + (e06 + 1) * np.exp(-(t - 0.6) / T)               # command clipped to -1
     eps = np.where(t <= 0.3, e1, np.where(t <= 0.6, e2, e3))
-    np.testing.assert_allclose(ds["pm.eps"].values, eps, atol=1e-6)
+    np.testing.assert_allclose(ds["pm.eps"].values, eps, atol=3e-7)    # measured 1.5e-8, x20
     dp = 150e5 - P_ATM
     np.testing.assert_allclose(ds["pm.Q"].values, n * Vmax * eps - C * dp, atol=1e-9)
-    assert float(ds["pm.Q"].sel(time=0.6)) == pytest.approx(-C * dp, rel=1e-3, abs=1e-9)
+    # the displacement's residue e^-15 after 0.3 s (6e-6 of the leakage) is the difference
+    assert float(ds["pm.Q"].sel(time=0.6)) == pytest.approx(-C * dp, rel=2e-5)
     tau_i = dp * Vmax * eps / (2 * math.pi)
     np.testing.assert_allclose(ds["pm.tau.u"].values,
-                               np.where(tau_i > 0, tau_i / eta, tau_i * eta), atol=1e-3)
+                               np.where(tau_i > 0, tau_i / eta, tau_i * eta), atol=3e-5)  # 1.2e-6
     assert float(ds["pm.tau.u"][-1]) < 0 and float(ds["pm.Q"][-1]) < 0       # motoring
     np.testing.assert_allclose(ds["pm.P_hyd.u"], dp * ds["pm.Q"], rtol=1e-12)
 
