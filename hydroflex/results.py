@@ -57,12 +57,15 @@ def display(ds: xr.Dataset, breaks: bool = True) -> xr.Dataset:
 
 
 def to_csv(ds: xr.Dataset, path, variables=None) -> Path:
-    """CSV with a ``time`` column and one column per output (or per listed variable)."""
+    """CSV with a ``time`` column and one column per output (or per listed variable).
+
+    Every float is written exactly: numpy's shortest repr that reads back to the same double
+    (pandas' default float format), so ``t0 = 1e6, dt = 1e-4`` keeps distinct time stamps."""
     path = Path(path)
     cols = list(variables) if variables else output_names(ds)
     frame = ds[cols].to_dataframe()
     with atomic_write(path) as tmp:
-        frame.to_csv(tmp, float_format="%.10g")
+        frame.to_csv(tmp)
     return path
 
 
