@@ -257,6 +257,10 @@ def check_param_map(params):
     if params is not None and not hasattr(params, "items"):
         raise TypeError(f"params must be a mapping {{path: value}}, not {type(params).__name__} "
                         f"({str(params)[:80]}); e.g. params={{'orifice.A': 2e-5}}")
+    for key in params or ():
+        if not isinstance(key, str):
+            raise TypeError(f"params: key {key!r} ({type(key).__name__}) is not a parameter "
+                            "path; keys are dotted strings, e.g. params={'orifice.A': 2e-5}")
 
 
 @dataclass
@@ -290,6 +294,8 @@ class CompiledModel:
     # (see pivot_degradations)
     pivot_names: list = field(default_factory=list)
     pivot_exprs: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    # (residuals, their unknowns, the unknowns' values, equations, paths): see blt_and_tear
+    algebraic_part: tuple = field(default=(), repr=False)
     cache: dict = field(default_factory=dict, repr=False)
 
     def sync(self) -> "CompiledModel":
@@ -485,6 +491,11 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     value changed on the System (``s.o.set(A=...)``, ``s.o.A = ...``) needs no recompilation
     (parameters are CasADi symbols): the cached model takes the new value.
     """
+    if not isinstance(system, Component):
+        raise TypeError(f"compile_model(system): expected a System, not {type(system).__name__} "
+                        f"{str(system)[:60]!r}" + ("; a shipped model by name: "
+                                                   "hydroflex.load_model(name)"
+                                                   if isinstance(system, str) else ""))
     key = (alias, max_linear_block, check_linear_blocks(linear_blocks))
     cached = system.__dict__.get("_compiled")
     if cached is not None and cached.stats.get("key") == key:
@@ -1015,6 +1026,8 @@ class _Compiler:
     def numeric_incidence(self):
         """The incidence without the entries that vanish at the start values (with the
         parameter values): states and pivots are chosen where they are nonzero there."""
+        if not self.E:          # nothing left (every equation a constant or an alias)
+            return []
         res = ca.vertcat(*[e.res for e in self.E])
         syms = [fv.sym for fv in self.V] + [fv.sym for fv in self.flat.params + self.flat.inputs]
         vals = [fv.start for fv in self.V] + [fv.start for fv in self.flat.params + self.flat.inputs]
@@ -1449,6 +1462,13 @@ class _Compiler:
                              + "".join(f"\n    {e}" for e in eliminated))
         self.log.append(self.block_report)
         vec = lambda xs: ca.vertcat(*xs) if xs else ca.SX(0, 1)
+        # the algebraic part, for the rank check at initialisation
+        # (hydroflex.initialize.check_algebraic_part): every matched equation, its unknowns
+        # (all but the states) and their values as expressions of (t, x, z, u, p)
+        w = [self.V[var_of[r]] for r in rows]
+        algebraic_part = (vec([self.E[r].res for r in rows]), vec([fv.sym for fv in w]),
+                          vec([defs.get(fv.sym.name(), fv.sym) for fv in w]),
+                          [self.E[r] for r in rows], [fv.path for fv in w])
         # common subexpressions (sin(phi) built by several components, the same product in
         # two equations) shared once over everything: exact, and 13-19 % fewer instructions
         # in every generated function (measured on the loaders)
@@ -1464,7 +1484,7 @@ class _Compiler:
             algebraics=z_info, inputs=list(flat.inputs), params=list(flat.params),
             variables=results, var_exprs=var_e,
             outputs=[(n, u, d) for n, _, u, d in flat.outputs], out_exprs=out_e,
-            residual_eqs=alg_eqs, log=self.log,
+            residual_eqs=alg_eqs, log=self.log, algebraic_part=algebraic_part,
             description=getattr(self.system, "description", ""),
             default_experiment=dict(getattr(self.system, "default_experiment", {})),
             steady_hints=steady_hints(self.system), pivot_names=list(self.pivot_names),

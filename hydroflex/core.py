@@ -26,7 +26,7 @@ import weakref
 import casadi as ca
 
 __all__ = ["Var", "Param", "Across", "Through", "Signal", "Connector", "Component", "System",
-           "der", "time", "ModelError", "parameters_section"]
+           "der", "time", "ModelError", "parameters_section", "RESERVED_NAMES"]
 
 time = ca.SX.sym("time")
 """Model time [s], shared by every component."""
@@ -35,17 +35,26 @@ _counter = itertools.count()
 _REGISTRY: "weakref.WeakValueDictionary[str, VarInstance]" = weakref.WeakValueDictionary()
 
 
+RESERVED_NAMES = ("time", "run", "status", "error", "warning")
+"""Names a result uses itself (the time coordinate; a sweep's run dimension and its status,
+error and warning variables): no output may take them."""
+
+
 class ModelError(ValueError):
     """An error in the model as the user wrote it (names the component, port or parameter)."""
 
 
-def check_number(owner: str, value, lo, hi) -> float:
+def check_number(owner: str, value, lo, hi, infinite: bool = False) -> float:
+    """``value`` as a float within [lo, hi]; ModelError naming ``owner`` for anything else,
+    NaN, or (unless ``infinite``: a controller's output limit) an infinite value."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ModelError(f"{owner}: expected a number, got {value!r}") from None
     if math.isnan(v):
         raise ModelError(f"{owner}: value is NaN")
+    if math.isinf(v) and not infinite:
+        raise ModelError(f"{owner} = {v:g} is not finite; give a finite number")
     if lo is not None and v < lo:
         raise ModelError(f"{owner} = {v:g} is below its minimum {lo:g}")
     if hi is not None and v > hi:
@@ -394,7 +403,14 @@ class Component:
         return port
 
     def output(self, name: str, expr, unit: str = "1", doc: str = ""):
-        """Declare a named output: a signal the user cares about (and the FMU exposes)."""
+        """Declare a named output: a signal the user cares about (and the FMU exposes).
+        The names the results use themselves (:data:`RESERVED_NAMES`) are refused."""
+        where = self.path or self.name
+        if not isinstance(name, str) or not name:
+            raise ModelError(f"{where}: an output name must be a non-empty string, not {name!r}")
+        if name in RESERVED_NAMES:
+            raise ModelError(f"{where}: output {name!r} would clash with the results' own "
+                             f"{name!r}; reserved names: {', '.join(RESERVED_NAMES)}")
         if name in self._outputs:
             raise ModelError(f"{self.path or self.name}: output {name!r} declared twice")
         self._outputs[name] = (ca.SX(expr), unit, doc)

@@ -172,7 +172,8 @@ class Controller:
 
     def _new_param(self, path, value, unit, doc, lo, hi):
         self._claim("parameter", path)
-        value = check_number(f"controller {self.name}: parameter {path}", value, lo, hi)
+        value = check_number(f"controller {self.name}: parameter {path}", value, lo, hi,
+                             infinite=True)     # an output limit may be +-inf (no limit)
         sym = ca.SX.sym(path)
         self.params.append(dict(path=path, sym=sym, value=value, unit=unit, doc=doc,
                                 min=lo, max=hi))
@@ -275,7 +276,7 @@ class Controller:
                                  f"parameters are {close or list(index)[:12]}")
             q = self.params[index[path]]
             vals[index[path]] = check_number(f"controller {self.name}: {path}", v, q["min"],
-                                             q["max"])
+                                             q["max"], infinite=True)
         return vals
 
     def state_values(self, overrides=None) -> np.ndarray:

@@ -15,6 +15,7 @@ so a residual below ``tol`` means "consistent to ``tol`` of each variable's scal
 from __future__ import annotations
 
 import fnmatch
+import re
 import warnings
 
 import casadi as ca
@@ -234,6 +235,7 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
             _warn_unphysical(model, found)
     elif error is not None:
         raise error
+    check_algebraic_part(model, out[0], out[1], u0, p, t0)
     out = out[:3]
     if len(memo) >= 64:
         memo.pop(next(iter(memo)))
@@ -334,6 +336,93 @@ def _solve(model, mode, held, free_paths, guesses, p, u0, t0, tol):
     return (sol_x[:nx] * sx, sol_x[nx:] * sz,
             {"residual": float(np.max(np.abs(res))) if res.size else 0.0, "nfev": nfev,
              "mode": mode}, row_scale[:, None] * np.asarray(jac(sol_x, *extra)))
+
+
+# an exactly dependent set of rows leaves a singular value at the rounding noise of the SVD,
+# about n * eps * s_max (numpy.linalg.matrix_rank's bound); 1000 times that is the
+# threshold.  Measured on the loaders' start: their worst block (closed relief valves, 4 x 4)
+# sits at 7.5e-9, six orders above it
+RANK_MARGIN = 1e3
+
+
+def _equilibrated(A, sweeps=10):
+    """``A`` with rows and columns scaled to unit max norm (Ruiz's iteration): a rank test
+    that does not depend on the units of the equations and unknowns."""
+    for _ in range(sweeps):
+        A = A / np.sqrt(np.maximum(np.abs(A).max(axis=1, keepdims=True), 1e-300))
+        A = A / np.sqrt(np.maximum(np.abs(A).max(axis=0, keepdims=True), 1e-300))
+    return A
+
+
+def _algebraic_blocks(model):
+    """(Jacobian function of (t, x, z, u, p), the BLT blocks as index arrays) of the
+    algebraic part, made once per model."""
+    memo = model.cache.get("algebraic_blocks")
+    if memo is None:
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import connected_components
+        G, w, values = model.algebraic_part[:3]
+        J = ca.jacobian(G, w)
+        rows, cols = J.sparsity().get_triplet()
+        # rows and unknowns are in matching order (blt_and_tear): the strongly connected
+        # components of the incidence graph are the blocks solved one after the other
+        graph_ = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=J.shape)
+        n, label = connected_components(graph_, directed=True, connection="strong")
+        order = np.argsort(label, kind="stable")
+        blocks = np.split(order, np.flatnonzero(np.diff(label[order])) + 1) if n else []
+        fun = ca.Function("algebraic_jacobian", [model.t, model.x, model.z, model.u, model.p],
+                          [ca.densify(ca.substitute(J, w, values))])
+        memo = model.cache["algebraic_blocks"] = (fun, blocks)
+    return memo
+
+
+def check_algebraic_part(model, x0, z0, u0, p, t0=0.0):
+    """InitializationError unless the algebraic part of ``model`` (every equation in its
+    unknowns other than the states: derivatives and algebraic variables) is regular at the
+    initial point: each block of its block-triangular form (the equations solved together)
+    gets a rank check by SVD of its equilibrated Jacobian, singular values below
+    ``RANK_MARGIN * n * eps`` of the largest counted as zero.  The error names the dependent
+    equations of the first singular block (those in a left null vector) with their
+    components, and the unknowns they leave undetermined."""
+    part = getattr(model, "algebraic_part", ())
+    if not part or part[0].numel() == 0:
+        return
+    fun, blocks = _algebraic_blocks(model)
+    A = np.asarray(fun(float(t0), np.asarray(x0, float), np.asarray(z0, float),
+                       np.asarray(u0, float), np.asarray(p, float)))
+    eqs, paths = part[3], part[4]
+    for idx in blocks:
+        B = A[np.ix_(idx, idx)]
+        if not np.all(np.isfinite(B)):
+            continue        # not judged here: the run reports its non-finite values
+        with one_blas_thread():
+            u, sv, vt = np.linalg.svd(_equilibrated(B))
+        tol = RANK_MARGIN * idx.size * np.finfo(float).eps * max(sv.max(initial=0.0), 1e-300)
+        rank = int(np.sum(sv > tol))
+        if rank == idx.size:
+            continue
+        names = _names(model)
+        dependent = [describe_equation(model, eqs[idx[k]], eqs[idx[k]].res, names)
+                     for k in np.flatnonzero(np.linalg.norm(u[:, rank:], axis=1) > 1e-3)]
+        loose = [paths[idx[k]] for k in np.flatnonzero(np.linalg.norm(vt[rank:], axis=0)
+                                                        > 1e-3)]
+        # the variables of these equations that a trivial equation eliminated (an alias of
+        # the others): that equation is part of the dependent set too
+        solved = set(paths) | {fv.path for fv in (*model.states, *model.params, *model.inputs)}
+        texts = " ".join(eqs[idx[k]].text for k in range(idx.size))
+        aliased = sorted({path for sym, path in names.items() if path not in solved
+                          and re.search(rf"(?<![\w#.]){re.escape(sym)}(?!\d)", texts)})
+        raise InitializationError(
+            f"model {model.name!r}: the algebraic equations are singular at the initial "
+            f"point: {len(dependent)} equations solved together for "
+            + ", ".join(loose[:8]) + (f" and {len(loose) - 8} more" if len(loose) > 8 else "")
+            + f" have rank {rank} of {idx.size} (they depend on each other: they leave "
+            "these undetermined, or contradict each other). The dependent equations:\n"
+            + "\n".join(f"    {d}" for d in dependent[:12])
+            + (f"\n    and {len(dependent) - 12} more" if len(dependent) > 12 else "")
+            + (f"\nwith {', '.join(aliased[:8])} eliminated through the trivial equation(s) "
+               "that relate them to the others (part of the dependent set)" if aliased else "")
+            + "\nRemove the redundant one, or replace it by the equation that was meant.")
 
 
 def free_directions(model, J, rtol=1e-9) -> set:
