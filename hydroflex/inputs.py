@@ -1,7 +1,9 @@
 """Model inputs over a time grid: a constant, a table ``(times, values)`` interpolated linearly
 (repeat a time for a step), ``{"t": ..., "v": ..., "hold": True}`` for a piecewise-constant
-table, or a callable ``f(t)``; between grid points the integrator sees each input as the
-straight line between its values there (:class:`InputProfile`)."""
+table, or a callable ``f(t)``.  A table must cover the run's start (a table that starts later
+is refused, naming the input); after its last row it holds its last value.  Between grid
+points the integrator sees each input as the straight line between its values there
+(:class:`InputProfile`)."""
 from __future__ import annotations
 
 import warnings
@@ -70,6 +72,12 @@ def input_table(path, spec, grid):
                              f"{a[bad[0]]}; times and values must be finite")
     if np.any(np.diff(t) < 0):
         raise ModelError(f"input {path}: expected equally long increasing time and value arrays")
+    if grid.size and t[0] > grid[0]:
+        # refused rather than held silently: a table that starts late would give the start
+        # (a steady start of a loader, say) a value the user never wrote down
+        raise ModelError(f"input {path}: its table starts at t = {t[0]:g} s, after the run's "
+                         f"start {grid[0]:g} s; add a row at {grid[0]:g} s with the value it "
+                         "should have there")
     if hold:
         idx = np.searchsorted(t, grid, side="right") - 1
         right = v[np.clip(idx, 0, None)]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -13,6 +14,20 @@ import numpy as np
 from .compile import CompiledModel
 from .core import ModelError
 from .eliminate import pivot_messages
+from .solver_output import captured, relevant
+
+
+class SolverFailure(RuntimeError):
+    """A solver call that raised; ``output``: the lines SUNDIALS and CasADi printed during
+    it (:func:`hydroflex.solver_output.relevant`), which :func:`failure` attaches."""
+
+    def __init__(self, message, output=()):
+        super().__init__(message)
+        self.output = list(output)
+
+
+class SolverOutputWarning(RuntimeWarning):
+    """A solver call that succeeded but printed diagnostics (kept as this warning's text)."""
 
 
 class SimulationError(RuntimeError):
@@ -110,7 +125,18 @@ def call_dense(f: ca.Function, *args, stats: dict | None = None):
     outs = [np.empty((f.size1_out(k), f.size2_out(k)), order="F") for k in range(f.n_out())]
     for k, o in enumerate(outs):
         buf.set_res(k, memoryview(o.ravel(order="K")))
-    run()
+    failed = None
+    with captured() as printed:     # SUNDIALS's and CasADi's lines: into the error
+        try:
+            run()
+        except RuntimeError as err:
+            failed = err
+    lines = relevant(printed.text)
+    if failed is not None:
+        raise SolverFailure(str(failed), lines) from None
+    if lines:
+        warnings.warn(f"{f.name()}: the solver printed: {' | '.join(lines)}",
+                      SolverOutputWarning, stacklevel=2)
     if stats is not None:
         stats.update(buf.stats())
     return outs
@@ -230,7 +256,9 @@ def failure(head, err, partial, t_reached, bad, out, fast) -> SimulationError:
         msg += f"; out of bounds: {', '.join(out[:10])}"
     if fast:
         msg += f"; fastest-changing states: {', '.join(fast)}"
-    msg += f". Solver said: {str(err).strip().splitlines()[-1][:300]}"
+    msg += f". Solver said: {str(err).strip().splitlines()[-1][:300].rstrip('.')}"
+    if getattr(err, "output", None):
+        msg += f". It printed: {' | '.join(err.output)}"
     pivots = pivot_messages(partial.attrs.get("model", "model"),
                             partial.attrs.pop("_pivot_degradations", "[]"))
     if pivots:

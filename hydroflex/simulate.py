@@ -6,7 +6,8 @@ its integrator are cached, so repeated calls with other parameter values rebuild
 
 Inputs are given per input path as a constant, a table ``(times, values)`` interpolated
 linearly (repeat a time for a step), ``{"t": ..., "v": ..., "hold": True}`` for a
-piecewise-constant table, or a callable ``f(t)``.  Between output points the integrator sees
+piecewise-constant table, or a callable ``f(t)``; a table must cover the run's start (one
+that starts later is refused, naming the input).  Between output points the integrator sees
 each input as the straight line between its values there, so put table breakpoints on the
 output grid to have them exactly.
 """
@@ -23,11 +24,12 @@ from .compile import check_param_map
 from .core import Component, ModelError
 from .initialize import initial_point
 from .inputs import InputProfile, warn_missing_inputs
-from .integrate import (SimulationError, check_result_size, check_tolerances, choose_solver,
-                        failure, inputs_reach_algebraics, integrator_for, output_steps,
-                        result_bytes, run_segment, scaled_dae)
+from .integrate import (SimulationError, SolverOutputWarning, check_result_size,
+                        check_tolerances, choose_solver, failure, inputs_reach_algebraics,
+                        integrator_for, output_steps, result_bytes, run_segment, scaled_dae)
 from .model_cache import as_compiled_model
 from .results import check_bounds, diagnose, result_dataset
+from .solver_output import captured, relevant
 # the names simulate's users have imported from here (their homes: inputs, integrate, results)
 from .inputs import InputWarning, input_jumps, input_profile  # noqa: F401,E402
 from .integrate import available_memory, call_dense  # noqa: F401,E402
@@ -179,6 +181,28 @@ def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, op
     xs = [X[:, k] for k in range(start)] + [x0] if X is not None else [x0]
     zs = [Z[:, k] for k in range(start)] + [z0] if Z is not None else [z0]
     x, z = x0, z0
+    with captured() as printed:     # the solver's lines: the whole run's error has its own
+        x, z, t_fail = _steps(model, step, grid, start, x, z, xs, zs, u0, slope, p, Nx, Nz)
+    m = len(xs)
+    X = np.array(xs).T
+    Z = np.array(zs).T if Nz.size else np.zeros((0, m))
+    if m == grid.size:      # restarting at every output point got through: not a failure
+        lines = relevant(printed.text)
+        if lines:
+            warnings.warn(f"{model.name}: restarting the solver at every output point, it "
+                          f"printed: {' | '.join(lines)}", SolverOutputWarning, stacklevel=3)
+        return X, Z
+    partial = result_dataset(model, grid[:m], X, Z, U[:, :m], p, dict(meta, failed=1))
+    partial.attrs.pop("_bounds_violations", None)
+    bad, out, fast = diagnose(model, grid[m - 1], xs[-1], zs[-1], U[:, m - 1], p)
+    head = (f"{model.name}: the {solver.upper()} solver failed after t = {grid[m - 1]:.6g} s "
+            f"(before t = {min(t_fail + dt, grid[-1]):.6g} s)")
+    return failure(head, err, partial, float(grid[m - 1]), bad, out, fast)
+
+
+def _steps(model, step, grid, start, x, z, xs, zs, u0, slope, p, Nx, Nz):
+    """One solver call per output step from grid index ``start``, appending to ``xs``, ``zs``
+    until a call fails or comes out non-finite: (x, z, the time it failed after)."""
     t_fail = grid[-1]
     for k in range(start, grid.size - 1):
         a = {"x0": x / Nx, "p": np.r_[p, grid[k]]}
@@ -198,15 +222,5 @@ def _locate_failure(model, solver, p, grid, x0, z0, U, u0, slope, rtol, atol, op
             break
         xs.append(x)
         zs.append(z)
-    m = len(xs)
-    X = np.array(xs).T
-    Z = np.array(zs).T if Nz.size else np.zeros((0, m))
-    if m == grid.size:      # restarting at every output point got through: not a failure
-        return X, Z
-    partial = result_dataset(model, grid[:m], X, Z, U[:, :m], p, dict(meta, failed=1))
-    partial.attrs.pop("_bounds_violations", None)
-    bad, out, fast = diagnose(model, grid[m - 1], xs[-1], zs[-1], U[:, m - 1], p)
-    head = (f"{model.name}: the {solver.upper()} solver failed after t = {grid[m - 1]:.6g} s "
-            f"(before t = {min(t_fail + dt, grid[-1]):.6g} s)")
-    return failure(head, err, partial, float(grid[m - 1]), bad, out, fast)
+    return x, z, t_fail
 

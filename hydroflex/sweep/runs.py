@@ -12,8 +12,10 @@ from ..experiments.closed_loop import ClosedLoop
 from ..core import ModelError
 from ..initialize import InitializationError, initial_point
 from ..inputs import InputProfile
-from ..integrate import SimulationError, choose_solver, integrator_for, scaled_dae
+from ..integrate import (SimulationError, SolverOutputWarning, choose_solver, integrator_for,
+                         scaled_dae)
 from ..results import bounds_violations, result_values, warn_bounds, warn_pivots
+from ..solver_output import captured, relevant
 from .settings import RunResult, Settings
 
 
@@ -132,11 +134,19 @@ def _call_nan(f, args):
     outs = [np.full((f.size1_out(k), f.size2_out(k)), np.nan, order="F") for k in range(f.n_out())]
     for k, o in enumerate(outs):
         buf.set_res(k, memoryview(o.ravel(order="K")))
-    try:
-        run()
-    except RuntimeError:        # a failed evaluation raised after all: every run is re-checked
-        for o in outs:
-            o[...] = np.nan
+    # what the solvers print (CasADi's whole "Function ... Input 0 ..." block for a failed
+    # evaluation) stays off the terminal: a run that did not come out finite is run again
+    # alone through simulate, whose error carries its own lines
+    with captured() as printed:
+        try:
+            run()
+        except RuntimeError:    # a failed evaluation raised after all: every run is re-checked
+            for o in outs:
+                o[...] = np.nan
+    lines = relevant(printed.text)
+    if lines and all(np.isfinite(o).all() for o in outs):
+        warnings.warn(f"{f.name()}: the solver printed: {' | '.join(lines)}",
+                      SolverOutputWarning, stacklevel=2)
     return outs
 
 
