@@ -1,4 +1,9 @@
 """Issue 25 items 5, 6 and 9: singular and odd models, exact CSV, inputs and parameters."""
+import contextlib
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -93,3 +98,111 @@ def test_wrong_argument_types_are_named():
         compile_model("rig")
     with pytest.raises(TypeError, match="params: key 5 \\(int\\) is not a parameter path"):
         simulate(hydroflex.load_model("rig"), t_end=0.01, dt=1e-3, params={5: 1.0})
+
+
+# ----------------------------------------------------------------------------- item 9
+def _cli(*args, env=None):
+    """A real second process: ``hydroflex ARGS`` -> (exit code, stdout, stderr)."""
+    run = subprocess.run([sys.executable, "-m", "hydroflex.cli", *args], capture_output=True,
+                         text=True, env={**os.environ, **(env or {})}, timeout=600)
+    return run.returncode, run.stdout, run.stderr
+
+
+@pytest.mark.parametrize("value", [np.inf, -np.inf, np.nan])
+def test_non_finite_parameters_are_refused_by_name(value):
+    with pytest.raises(ModelError, match="parameter load.m"):
+        simulate(hydroflex.load_model("rig"), t_end=0.01, dt=1e-3, params={"load.m": value})
+    with pytest.raises(ModelError, match="load.m"):
+        hydroflex.load_model("rig").load.set(m=value)
+
+
+def test_cli_refuses_inf_like_minus_inf(tmp_path):
+    code, _, err = _cli("--quiet", "simulate", "rig", "--t-end", "0.01", "--set", "load.m=inf",
+                        "--out", str(tmp_path / "r.csv"))
+    assert code == 2 and err.strip() == ("hydroflex: error: parameter load.m = inf is not "
+                                         "finite; give a finite number")
+    assert not (tmp_path / "r.csv").exists()
+
+
+def test_input_table_that_starts_after_the_run_is_refused_by_name():
+    from hydroflex.components import SignalFlowSource, Volume
+    s = System("fill")
+    s.add(src=SignalFlowSource(), vol=Volume(V=1e-3, start={"p": 10e5}))
+    s.connect(s.src.port, s.vol.port)
+    with pytest.raises(ModelError, match=r"input src.Q_set.u: its table starts at t = 0.5 s, "
+                                         r"after the run's start 0 s"):
+        simulate(s, t_end=1.0, dt=0.01, inputs={"src.Q_set.u": ([0.5, 1.0], [1e-5, 1e-5])})
+    # covering the start is accepted (and a later start t0 is judged against t0)
+    simulate(s, t_end=1.0, dt=0.01, inputs={"src.Q_set.u": ([0.0, 1.0], [1e-5, 1e-5])})
+    simulate(s, t0=0.5, t_end=1.0, dt=0.01, inputs={"src.Q_set.u": ([0.5, 1.0], [1e-5, 1e-5])})
+
+
+def test_solver_lines_go_into_the_error_not_onto_the_terminal(tmp_path):
+    """spring.c = 1e300: CVODES fails at t = 0 and SUNDIALS prints "At t = 0 repeated
+    recoverable right-hand side function errors." on fd 2; with --quiet stderr must hold the
+    one error line only, and that line carries SUNDIALS's words."""
+    code, _, err = _cli("--quiet", "simulate", "rig", "--t-end", "0.05", "--set",
+                        "spring.c=1e300", "--out", str(tmp_path / "r.csv"))
+    assert code == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hydroflex: error: rig: the CVODES solver "
+                                                   "failed")
+    assert "It printed: At t = 0 repeated recoverable right-hand side function errors" in err
+
+
+def test_failing_sweep_runs_keep_the_solver_lines_in_their_recorded_error(tmp_path):
+    from hydroflex.sweep import open_sweep
+    out = tmp_path / "sw"
+    code, stdout, err = _cli("--quiet", "sweep", "rig", "--grid", "spring.c=1e300,1e5",
+                             "--t-end", "0.05", "--executor", "serial", "--out", str(out))
+    assert code == 0 and "1 ok, 1 failed" in stdout
+    assert "Function rig_cvodes" not in err and "right-hand side" not in err
+    ds = open_sweep(out)
+    assert list(ds["status"].values) == ["failed", "ok"]
+    assert "It printed: At t = 0 repeated recoverable" in str(ds["error"].values[0])
+
+
+@pytest.fixture
+def full_tmpfs(tmp_path):
+    """A real full file system: a 256 KiB tmpfs filled to the last block (root only)."""
+    where = tmp_path / "full"
+    where.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    run = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(where)],
+                         capture_output=True, text=True)
+    if run.returncode:
+        pytest.skip(f"cannot mount a tmpfs here: {run.stderr.strip()}")
+    try:
+        fd = os.open(where / "fill", os.O_WRONLY | os.O_CREAT)
+        with contextlib.suppress(OSError):      # until ENOSPC
+            while True:
+                os.write(fd, b"\0" * 4096)
+        os.close(fd)
+        yield where
+    finally:
+        subprocess.run(["umount", str(where)], check=True)
+
+
+def test_native_build_on_a_full_tmpdir_gives_gccs_reason(full_tmpfs):
+    """gcc's own output on a full TMPDIR -> compiler_reason: the fatal error with the path
+    it could not write, never the source excerpt or an empty reason."""
+    from hydroflex.native import compiler_reason
+    src = full_tmpfs.parent / "x.c"
+    src.write_text("double f(double x) { return x * x; }\n" * 1 + "".join(
+        f"double g{k}(double x) {{ return x + {k}; }}\n" for k in range(3000)))
+    run = subprocess.run(["gcc", "-shared", "-fPIC", str(src), "-o", str(src.with_suffix(".so"))],
+                         capture_output=True, text=True, env={**os.environ,
+                                                              "TMPDIR": str(full_tmpfs)})
+    assert run.returncode != 0
+    reason = compiler_reason(run.stderr)
+    assert "No space left on device" in reason and str(full_tmpfs) in reason
+    assert not reason.startswith("|") and "| }" not in reason
+
+
+def test_export_on_a_full_tmpdir_names_the_path(full_tmpfs, tmp_path):
+    code, _, err = _cli("--quiet", "export", "rig", "--out", str(tmp_path / "rig.fmu"),
+                        env={"TMPDIR": str(full_tmpfs)})
+    assert code == 1 and len(err.strip().splitlines()) == 1
+    assert "No space left on device" in err and str(full_tmpfs) in err
+    assert not (tmp_path / "rig.fmu").exists()

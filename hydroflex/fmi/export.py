@@ -48,6 +48,7 @@ from pathlib import Path
 import casadi as ca
 
 from ..atomic import atomic_write, check_output
+from ..native import compiler_reason
 from ..progress import notice, stage
 from . import modeldescription as md
 from .spec import ExportSpec
@@ -138,6 +139,18 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
         sources["buildDescription.xml"] = md.build_description(identifier, compiled,
                                                                bdf.link_names if bdf else ())
     path = Path(path)
+    tmp = os.environ.get("TMPDIR") or tempfile.gettempdir()
+    try:
+        return _write_fmu(path, sources, xml, compiled, identifier, spec, fmi_version, bdf)
+    except OSError as err:      # a write error names no file: say where it was writing
+        if err.filename is not None or err.errno is None:
+            raise
+        raise OSError(err.errno, f"{err.strerror}: writing the FMU's build files in {tmp} "
+                                 f"(TMPDIR) or the FMU {path}") from None
+
+
+def _write_fmu(path, sources, xml, compiled, identifier, spec, fmi_version, bdf):
+    """Build the binary in a temporary directory and write the FMU archive to ``path``."""
     with tempfile.TemporaryDirectory(prefix="hydroflex_fmu_") as tmp:
         src = Path(tmp) / "sources"
         src.mkdir()
@@ -186,7 +199,9 @@ def _compile(src: Path, files: list[str], binary: Path, link=()) -> None:
     def run(cmd):
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode:
-            raise RuntimeError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{proc.stderr}")
+            raise RuntimeError(f"compiling the FMU failed ({cmd[0]} exit {proc.returncode} on "
+                               f"{cmd[-3] if '-c' in cmd else cmd[-1]}): "
+                               + compiler_reason(proc.stderr or proc.stdout))
     objects = [src / f"{Path(f).stem}.o" for f in files]
     jobs = sorted(zip(files, objects), key=lambda fo: -(src / fo[0]).stat().st_size)
     cmds = [[cc, *[level.get(f, flag) if flag == "-O2" else flag for flag in CFLAGS], "-I", str(src), "-c",

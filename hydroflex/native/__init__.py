@@ -39,6 +39,7 @@ import ctypes
 import hashlib
 import importlib.metadata
 import os
+import re
 import shlex
 import subprocess
 import sys
@@ -147,6 +148,23 @@ def _candidates() -> list[tuple[str, list[str]]]:
     return out
 
 
+def compiler_reason(text: str, limit: int = 3) -> str:
+    """The reason in a C compiler's output: its error lines (``fatal error: error writing to
+    /tmp/ccX.s: No space left on device``), else its last lines; never the source excerpts
+    (``  674 | }``) or carets it prints beside them.  A full disk names TMPDIR, where the
+    compiler writes its temporary files."""
+    lines = [" ".join(ln.split()) for ln in text.splitlines()]
+    lines = [ln for ln in lines if ln and not re.match(r"^(\d+\s*)?\|", ln)]
+    errors = [ln for ln in lines if re.search(r"error|Error|No space", ln)]
+    reason = " | ".join((errors or lines)[:limit] if errors else lines[-limit:]) or \
+        "(it printed nothing)"
+    if "No space left" in text:
+        where = os.environ.get("TMPDIR") or tempfile.gettempdir()
+        reason += (f" (the compiler writes its temporary files to TMPDIR = {where}: free "
+                   "space there or point TMPDIR elsewhere)")
+    return reason
+
+
 def _build(name: str, sources: dict[str, str], link: list[str], opt: str) -> Path:
     """Compile ``sources`` ({file name: text}) into a shared library in the cache, once,
     linked with ``link``."""
@@ -173,9 +191,8 @@ def _build(name: str, sources: dict[str, str], link: list[str], opt: str) -> Pat
         except OSError as err:
             raise NativeError(f"cannot run the C compiler {cc!r}: {err}") from None
         if run.returncode:
-            msg = (run.stderr or run.stdout).strip().splitlines()
             raise NativeError(f"compiling {name} failed ({cc} exit {run.returncode}): "
-                              + " | ".join(msg[-4:]))
+                              + compiler_reason(run.stderr or run.stdout))
         os.replace(out, lib)             # atomic: another process may build the same library
     return lib
 
