@@ -326,7 +326,7 @@ def test_the_cli_prints_the_bounds_warning_as_one_line(tmp_path):
 
 # ----------------------------------------------------------------------------- 7. all runs fail
 def test_a_sweep_in_which_every_run_fails_exits_non_zero(tmp_path, capsys):
-    rc, stdout, err = cli(capsys, "sweep", "rig", "--grid", "supply.p=inf", *SHORT,
+    rc, stdout, err = cli(capsys, "sweep", "rig", "--grid", "spring.c=1e300", *SHORT,
                           "--out", tmp_path / "s")
     assert rc == 1 and "1 runs (0 ok, 1 failed)" in stdout
     errors = [line for line in err if line.startswith("hydroflex: error:")]
