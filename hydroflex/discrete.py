@@ -54,7 +54,7 @@ from .initialize import initial_point
 from .vectorized import VectorFunction
 from .inputs import InputProfile
 from .loop import CasadiEngine, Loop, NativeEngine, line_flags, native_columns, native_loop
-from .integrate import (call_dense, choose_solver, failure, inputs_reach_algebraics,
+from .integrate import (SolverFailure, call_dense, choose_solver, failure, inputs_reach_algebraics,
                         scaled_dae, whole_steps)
 from .results import check_bounds, diagnose, result_dataset
 
@@ -686,7 +686,8 @@ def _failure(model, ctrl, L, grid, Xall, U, Sg, p, meta, fail, ACC, S, D, pc, ac
         detail = "non-finite values"
     else:
         k, err = fail
-        detail = str(err).strip().splitlines()[-1][:300]
+        detail = SolverFailure(str(err).strip().splitlines()[-1][:300],    # with its lines
+                               getattr(err, "output", ()))
         a = acc0 if k == 0 else ACC[:, k - 1]
         j = k * m
         x, z = a[lay.x], a[lay.z]

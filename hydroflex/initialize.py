@@ -414,10 +414,10 @@ def check_algebraic_part(model, x0, z0, u0, p, t0=0.0):
                           and re.search(rf"(?<![\w#.]){re.escape(sym)}(?!\d)", texts)})
         raise InitializationError(
             f"model {model.name!r}: the algebraic equations are singular at the initial "
-            f"point: {len(dependent)} equations solved together for "
+            f"point: the {idx.size} equation(s) solved together for "
             + ", ".join(loose[:8]) + (f" and {len(loose) - 8} more" if len(loose) > 8 else "")
-            + f" have rank {rank} of {idx.size} (they depend on each other: they leave "
-            "these undetermined, or contradict each other). The dependent equations:\n"
+            + f" have rank {rank} of {idx.size}, so they leave those undetermined or "
+            "contradict each other. The dependent equations:\n"
             + "\n".join(f"    {d}" for d in dependent[:12])
             + (f"\n    and {len(dependent) - 12} more" if len(dependent) > 12 else "")
             + (f"\nwith {', '.join(aliased[:8])} eliminated through the trivial equation(s) "

@@ -7,6 +7,7 @@ cached on the plant) and the engines that run its samples, over one interface
 from __future__ import annotations
 
 import time as _time
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
@@ -14,7 +15,8 @@ import numpy as np
 
 from .compile import CompiledModel
 from .core import ModelError
-from .integrate import call_dense, integrator_for, scaled_dae
+from .integrate import (SolverFailure, SolverOutputWarning, call_dense, integrator_for,
+                        scaled_dae)
 from .progress import notice
 
 
@@ -294,9 +296,14 @@ class NativeEngine(LoopEngine):
         sens = got[4:] or None
         done_k, flag = int(status[0]), int(status[1])
         fail = None
+        printed = getattr(self.native, "printed", [])
         if flag:
-            fail = (done_k, RuntimeError(f"IDA returned flag {flag} at t = {status[2]:.6g} s "
-                                         "(-3: error test failures, -4: no Newton convergence)"))
+            fail = (done_k, SolverFailure(f"IDA returned flag {flag} at t = {status[2]:.6g} s "
+                                          "(-3: error test failures, -4: no Newton "
+                                          "convergence)", printed))
+        elif printed:
+            warnings.warn(f"the native engine's solver printed: {' | '.join(printed)}",
+                          SolverOutputWarning, stacklevel=2)
         N = D.shape[1]
         stats = {"nsteps": int(status[3]), "nfevals": int(status[4]), "njevals": int(status[5]),
                  "netfails": int(status[6]), "nncfails": int(status[7]),

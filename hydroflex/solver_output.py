@@ -40,49 +40,54 @@ def _flush():
             pass
 
 
+def _file():
+    """The process's capture file and a text stream on it, made once (None where no
+    temporary file can be made, e.g. a full disk: then nothing is captured)."""
+    if "file" not in _STATE:
+        try:
+            tmp = tempfile.TemporaryFile(mode="w+b")
+            stream = open(os.dup(tmp.fileno()), "w", encoding="utf-8", errors="replace",
+                          buffering=1, closefd=True)
+        except OSError:
+            tmp = stream = None
+        _STATE.update(file=tmp, stream=stream)
+    return _STATE["file"]
+
+
 @contextlib.contextmanager
 def captured():
-    """``with captured() as out:`` run a solver; ``out.text`` is what it printed to stderr.
-    Where no temporary file can be made (a full disk), nothing is captured."""
+    """``with captured() as out:`` run a solver; ``out.text`` is what it printed to stderr."""
     out = Captured()
     with _LOCK:
-        if _STATE["depth"] == 0:
-            try:
-                tmp = tempfile.TemporaryFile(mode="w+b")
+        tmp = _file()
+        if tmp is not None:
+            fd = tmp.fileno()
+            if _STATE["depth"] == 0:
                 _flush()
-                saved = os.dup(2)
-            except OSError:
-                tmp = None
-            if tmp is not None:
-                os.dup2(tmp.fileno(), 2)
-                stream = open(os.dup(tmp.fileno()), "w", encoding="utf-8", errors="replace",
-                              buffering=1, closefd=True)
-                _STATE.update(tmp=tmp, saved=saved, stream=stream, sys_stderr=sys.stderr)
-                sys.stderr = stream
-        if "tmp" in _STATE:
+                _STATE.update(saved=os.dup(2), sys_stderr=sys.stderr)
+                os.dup2(fd, 2)
+                sys.stderr = _STATE["stream"]
             _STATE["depth"] += 1
-            _flush()
-            out.start = os.lseek(_STATE["tmp"].fileno(), 0, os.SEEK_END)
-        else:
-            out = None
+            out.start = os.fstat(fd).st_size      # (fstat: a tenth of an lseek's cost)
     try:
-        yield out if out is not None else Captured()
+        yield out
     finally:
-        if out is not None:
+        if tmp is not None:
             with _LOCK:
                 _flush()
-                tmp = _STATE["tmp"]
-                end = os.lseek(tmp.fileno(), 0, os.SEEK_END)
-                out.text = os.pread(tmp.fileno(), end - out.start, out.start).decode(
-                    "utf-8", "replace")
+                end = os.fstat(fd).st_size
+                if end > out.start:
+                    out.text = os.pread(fd, end - out.start, out.start).decode("utf-8",
+                                                                               "replace")
                 _STATE["depth"] -= 1
                 if _STATE["depth"] == 0:
                     sys.stderr = _STATE.pop("sys_stderr")
-                    _STATE.pop("stream").close()
                     saved = _STATE.pop("saved")
                     os.dup2(saved, 2)
                     os.close(saved)
-                    _STATE.pop("tmp").close()
+                    if end:                     # the file never grows past one capture
+                        os.ftruncate(fd, 0)
+                        os.lseek(fd, 0, os.SEEK_SET)
 
 
 def relevant(text: str, limit: int = 12, width: int = 200) -> list[str]:

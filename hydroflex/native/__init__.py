@@ -53,6 +53,7 @@ import numpy as np
 from ..cachedir import cache_dir
 from ..integrate import scaled_dae
 from ..progress import stage
+from ..solver_output import captured, relevant
 
 __all__ = ["available", "ColumnFunction", "NativeError", "NativeLoop", "cache_dir",
            "fallback_notice", "sundials_source", "wheel_libraries", "SELFTEST_HEADER"]
@@ -540,9 +541,11 @@ class NativeLoop:
         else:                               # not touched by the driver
             ACCS = TRAJS = dirs = np.zeros((1, 1, 1), order="F")
         ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)
-        self.run_c(funs, ptr(sizes), ptr(acc0), ptr(D), ptr(flags), ptr(self.scale),
-                   ptr(p_ext), ptr(pc), ptr(tol), ptr(ACC), ptr(TRAJ), ptr(S), ptr(status),
-                   ptr(dirs), ptr(ACCS), ptr(TRAJS))
+        with captured() as out:     # SUNDIALS's messages: kept for the run's error
+            self.run_c(funs, ptr(sizes), ptr(acc0), ptr(D), ptr(flags), ptr(self.scale),
+                       ptr(p_ext), ptr(pc), ptr(tol), ptr(ACC), ptr(TRAJ), ptr(S), ptr(status),
+                       ptr(dirs), ptr(ACCS), ptr(TRAJS))
+        self.printed = relevant(out.text)
         if Ns:
             return ACC, TRAJ, S, status, ACCS, TRAJS
         return ACC, TRAJ, S, status
