@@ -206,3 +206,30 @@ def test_export_on_a_full_tmpdir_names_the_path(full_tmpfs, tmp_path):
     assert code == 1 and len(err.strip().splitlines()) == 1
     assert "No space left on device" in err and str(full_tmpfs) in err
     assert not (tmp_path / "rig.fmu").exists()
+
+
+def test_capture_takes_c_level_and_python_writes_and_restores_fd_2():
+    """In a second process: writes to fd 2 from C (libc's dprintf) and from Python inside
+    ``captured()`` land in its text, nested captures see their own part, and after it fd 2
+    is the terminal's again (the parent reads the child's real stderr)."""
+    child = """
+import ctypes, sys
+from hydroflex.solver_output import captured, relevant
+libc = ctypes.CDLL(None)
+with captured() as outer:
+    libc.dprintf(2, b"[IDAS ERROR] from C\\n")
+    print("from python", file=sys.stderr)
+    with captured() as inner:
+        libc.dprintf(2, b"inner line\\n")
+        libc.dprintf(2, b"inner line\\n")
+libc.dprintf(2, b"after the capture\\n")
+print(repr(outer.text))
+print(repr(relevant(inner.text)))
+"""
+    run = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr
+    outer, inner = run.stdout.splitlines()
+    assert outer == repr("[IDAS ERROR] from C\nfrom python\ninner line\ninner line\n")
+    assert inner == repr(["inner line (x2)"])
+    assert run.stderr == "after the capture\n"
