@@ -355,24 +355,38 @@ def _equilibrated(A, sweeps=10):
 
 
 def _algebraic_blocks(model):
-    """(Jacobian function of (t, x, z, u, p), the BLT blocks as index arrays) of the
-    algebraic part, made once per model."""
+    """(values of the unknowns, the Jacobian's entries inside the blocks, the blocks) of the
+    algebraic part, made once per model: the unknowns' values as a function of (t, x, z, u,
+    p), the entries as a function of (t, x, unknowns, u, p) (the raw equations: small
+    expressions), and per block its index array with its entries' (position, row, column)."""
     memo = model.cache.get("algebraic_blocks")
     if memo is None:
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import connected_components
         G, w, values = model.algebraic_part[:3]
         J = ca.jacobian(G, w)
-        rows, cols = J.sparsity().get_triplet()
+        rows, cols = (np.asarray(a) for a in J.sparsity().get_triplet())
         # rows and unknowns are in matching order (blt_and_tear): the strongly connected
         # components of the incidence graph are the blocks solved one after the other
-        graph_ = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=J.shape)
-        n, label = connected_components(graph_, directed=True, connection="strong")
+        incidence = csr_matrix((np.ones(rows.size), (rows, cols)), shape=J.shape)
+        _, label = connected_components(incidence, directed=True, connection="strong")
+        inside = np.flatnonzero(label[rows] == label[cols])   # entries within a block
         order = np.argsort(label, kind="stable")
-        blocks = np.split(order, np.flatnonzero(np.diff(label[order])) + 1) if n else []
-        fun = ca.Function("algebraic_jacobian", [model.t, model.x, model.z, model.u, model.p],
-                          [ca.densify(ca.substitute(J, w, values))])
-        memo = model.cache["algebraic_blocks"] = (fun, blocks)
+        groups = np.split(order, np.flatnonzero(np.diff(label[order])) + 1) if label.size \
+            else []
+        local = np.empty(label.size, int)          # each unknown's place in its block
+        for idx in groups:
+            local[idx] = np.arange(idx.size)
+        of_entry = label[rows[inside]]
+        blocks = []
+        for idx in groups:
+            sel = np.flatnonzero(of_entry == label[idx[0]])
+            blocks.append((idx, sel, local[rows[inside[sel]]], local[cols[inside[sel]]]))
+        args = [model.t, model.x, model.z, model.u, model.p]
+        fun_w = ca.Function("algebraic_unknowns", args, [values])
+        fun_j = ca.Function("algebraic_blocks", [model.t, model.x, w, model.u, model.p],
+                            [J.nz[inside.tolist()] if inside.size else ca.SX(0, 1)])
+        memo = model.cache["algebraic_blocks"] = (fun_w, fun_j, blocks)
     return memo
 
 
@@ -387,20 +401,28 @@ def check_algebraic_part(model, x0, z0, u0, p, t0=0.0):
     part = getattr(model, "algebraic_part", ())
     if not part or part[0].numel() == 0:
         return
-    fun, blocks = _algebraic_blocks(model)
-    A = np.asarray(fun(float(t0), np.asarray(x0, float), np.asarray(z0, float),
-                       np.asarray(u0, float), np.asarray(p, float)))
+    fun_w, fun_j, blocks = _algebraic_blocks(model)
+    x0, u0, p = (np.asarray(a, float) for a in (x0, u0, p))
+    w = np.asarray(fun_w(float(t0), x0, np.asarray(z0, float), u0, p)).ravel()
+    entries = np.asarray(fun_j(float(t0), x0, w, u0, p)).ravel()
     eqs, paths = part[3], part[4]
-    for idx in blocks:
-        B = A[np.ix_(idx, idx)]
+    for idx, ks, r, c in blocks:
+        B = np.zeros((idx.size, idx.size))
+        B[r, c] = entries[ks]
         if not np.all(np.isfinite(B)):
             continue        # not judged here: the run reports its non-finite values
-        with one_blas_thread():
-            u, sv, vt = np.linalg.svd(_equilibrated(B))
-        tol = RANK_MARGIN * idx.size * np.finfo(float).eps * max(sv.max(initial=0.0), 1e-300)
-        rank = int(np.sum(sv > tol))
-        if rank == idx.size:
-            continue
+        if idx.size == 1:
+            if B[0, 0] != 0:
+                continue
+            u, sv, vt, rank = np.ones((1, 1)), np.zeros(1), np.ones((1, 1)), 0
+        else:
+            with one_blas_thread():
+                u, sv, vt = np.linalg.svd(_equilibrated(B))
+            tol = RANK_MARGIN * idx.size * np.finfo(float).eps * max(sv.max(initial=0.0),
+                                                                     1e-300)
+            rank = int(np.sum(sv > tol))
+            if rank == idx.size:
+                continue
         names = _names(model)
         dependent = [describe_equation(model, eqs[idx[k]], eqs[idx[k]].res, names)
                      for k in np.flatnonzero(np.linalg.norm(u[:, rank:], axis=1) > 1e-3)]
