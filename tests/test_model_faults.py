@@ -233,3 +233,14 @@ print(repr(relevant(inner.text)))
     assert outer == repr("[IDAS ERROR] from C\nfrom python\ninner line\ninner line\n")
     assert inner == repr(["inner line (x2)"])
     assert run.stderr == "after the capture\n"
+
+
+def test_solver_lines_of_a_run_that_gets_through_become_one_warning():
+    """load.m = 1e-300: CVODES stalls ("t + h = t") but restarting at every output point gets
+    through; SUNDIALS's lines then travel as a SolverOutputWarning (a sweep records it in its
+    warning variable) instead of being printed or lost."""
+    from hydroflex.integrate import SolverOutputWarning
+    with pytest.warns(SolverOutputWarning, match=r"t \+ h = t on the next step.*\(x\d+\)"):
+        ds = simulate(hydroflex.load_model("rig"), t_end=0.05, dt=1e-3,
+                      params={"load.m": 1e-300})
+    assert ds.sizes["time"] == 51
