@@ -52,6 +52,13 @@ def assemble(sv: Solved, system: Component, options: Options,
                        + "".join(f"\n    {e}" for e in sv.eliminated))
     sv.log.append(sv.block_report)
     vec = lambda xs: ca.vertcat(*xs) if xs else ca.SX(0, 1)
+    # the algebraic part, for the rank check at initialisation
+    # (hydroflex.initialize.check_algebraic_part): every matched equation, its unknowns
+    # (all but the states) and their values as expressions of (t, x, z, u, p)
+    w = [sv.V[j] for _, j in sv.matched]
+    algebraic_part = (vec([sv.E[r].res for r, _ in sv.matched]), vec([fv.sym for fv in w]),
+                      vec([defs.get(fv.sym.name(), fv.sym) for fv in w]),
+                      [sv.E[r] for r, _ in sv.matched], [fv.path for fv in w])
     # common subexpressions (sin(phi) built by several components, the same product in
     # two equations) shared once over everything: exact, and 13-19 % fewer instructions
     # in every generated function (measured on the loaders)
@@ -67,7 +74,7 @@ def assemble(sv: Solved, system: Component, options: Options,
         algebraics=list(sv.z), inputs=list(flat.inputs), params=list(flat.params),
         variables=results, var_exprs=var_e,
         outputs=[(n, u, d) for n, _, u, d in flat.outputs], out_exprs=out_e,
-        residual_eqs=sv.alg_eqs, log=sv.log,
+        residual_eqs=sv.alg_eqs, log=sv.log, algebraic_part=algebraic_part,
         description=getattr(system, "description", ""),
         default_experiment=dict(getattr(system, "default_experiment", {})),
         steady_hints=steady_hints(system), pivot_names=list(sv.pivot_names),

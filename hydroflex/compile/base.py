@@ -199,4 +199,7 @@ class Solved(StatesSelected):
     block_choices: list[dict] = field(default_factory=list)
     resolved: str = "none"
     block_report: str = ""
+    # (row, column) of every equation the BLT solved and its unknown, in row order: the
+    # algebraic part the initialisation checks for rank (CompiledModel.algebraic_part)
+    matched: list[tuple[int, int]] = field(default_factory=list)
     readers: dict | None = field(default=None, repr=False)   # unknown -> the unknowns reading it

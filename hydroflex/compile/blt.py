@@ -23,6 +23,7 @@ def sort_and_solve(ss: StatesSelected, options: Options, solve_blocks=None) -> S
     unk = sv.unknowns
     var_of = {sv.eq_of[j]: j for j in unk}          # row -> col
     rows = sorted(var_of)
+    sv.matched = [(r, var_of[r]) for r in rows]
     pos = {r: k for k, r in enumerate(rows)}
     succ = [[pos[sv.eq_of[j]] for j in sv.inc[r] if j in sv.eq_of and
              sv.eq_of[j] != r] for r in rows]

@@ -34,6 +34,10 @@ def check_param_map(params):
     if params is not None and not hasattr(params, "items"):
         raise TypeError(f"params must be a mapping {{path: value}}, not {type(params).__name__} "
                         f"({str(params)[:80]}); e.g. params={{'orifice.A': 2e-5}}")
+    for key in params or ():
+        if not isinstance(key, str):
+            raise TypeError(f"params: key {key!r} ({type(key).__name__}) is not a parameter "
+                            "path; keys are dotted strings, e.g. params={'orifice.A': 2e-5}")
 
 
 @dataclass
@@ -67,6 +71,9 @@ class CompiledModel:
     # (see pivot_degradations)
     pivot_names: list = field(default_factory=list)
     pivot_exprs: ca.SX = field(default_factory=lambda: ca.SX(0, 1))
+    # (residuals, their unknowns, the unknowns' values, equations, paths): see
+    # hydroflex.compile.assemble
+    algebraic_part: tuple = field(default=(), repr=False)
     cache: dict = field(default_factory=dict, repr=False)
 
     def sync(self) -> "CompiledModel":

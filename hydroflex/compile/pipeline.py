@@ -60,6 +60,11 @@ def compile_model(system: Component, *, alias: bool = True, max_linear_block: in
     value changed on the System (``s.o.set(A=...)``, ``s.o.A = ...``) needs no recompilation
     (parameters are CasADi symbols): the cached model takes the new value.
     """
+    if not isinstance(system, Component):
+        raise TypeError(f"compile_model(system): expected a System, not {type(system).__name__} "
+                        f"{str(system)[:60]!r}" + ("; a shipped model by name: "
+                                                   "hydroflex.load_model(name)"
+                                                   if isinstance(system, str) else ""))
     key = (alias, max_linear_block, check_linear_blocks(linear_blocks))
     cached = system.__dict__.get("_compiled")
     if cached is not None and cached.stats.get("key") == key:

@@ -14,6 +14,8 @@ from .base import IndexReduced, StatesSelected, StructureError, extend
 def _numeric_incidence(ir: IndexReduced):
     """The incidence without the entries that vanish at the start values (with the
     parameter values): states and pivots are chosen where they are nonzero there."""
+    if not ir.E:          # nothing left (every equation a constant or an alias)
+        return []
     res = ca.vertcat(*[e.res for e in ir.E])
     syms = [fv.sym for fv in ir.V] + [fv.sym for fv in ir.flat.params + ir.flat.inputs]
     vals = [fv.start for fv in ir.V] + [fv.start for fv in ir.flat.params + ir.flat.inputs]
