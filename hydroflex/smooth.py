@@ -37,6 +37,13 @@ def smooth_step(x, width):
     return 0.5 * (1 + ca.tanh(x / width))
 
 
+def cubic_step(x):
+    """0 -> 1 over x in [0, 1], C1: 3u^2 - 2u^3 with u = x clipped to [0, 1] (exactly 0 for
+    x <= 0 and 1 for x >= 1, slope 0 at both ends, 1/2 at x = 1/2)."""
+    u = ca.fmin(ca.fmax(x, 0), 1)
+    return u * u * (3 - 2 * u)
+
+
 def smooth_clip(x, lo, hi, eps):
     """x limited to [lo, hi], smoothed over eps at both ends."""
     return smooth_min(smooth_max(x, lo, eps), hi, eps)

@@ -186,3 +186,46 @@ def test_rotational_sensors_and_inertia_torque():
     ds = simulate(s, t_end=1.0, dt=0.01, inputs={"tau.tau.u": 2.0}, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(ds["w.w.u"], 4.0 * ds.time.values, atol=1e-8)
     np.testing.assert_allclose(np.abs(ds["ts.tau.u"]), 2.0, rtol=1e-12)
+
+
+def test_relief_opening_is_zero_at_crack_half_mid_band_full_at_end():
+    """Cracking is where opening starts (Simscape, Hopsan): a relief between a pressure
+    source (dp over the valve set by the input) and a tank passes only its leakage at
+    p_crack, half its full flow at p_crack + p_band/2 and its full flow from p_crack +
+    p_band on.  Hand law: s = 3u^2 - 2u^3, u = (dp - p_crack)/p_band clipped to [0, 1];
+    q = Cd*A*(leak + (1 - leak)*s)*sqrt(2/rho)*dp/(dp^2 + dp_t^2)^(1/4)."""
+    crack, band, A, leak = 150e5, 10e5, 1e-4, 1e-6
+    s = System("relief_law")
+    s.add(src=SignalPressureSource(), rv=ReliefValve(p_crack=crack, p_band=band, A=A,
+                                                     leak=leak), tank=Tank())
+    s.connect(s.src.port, s.rv.a)
+    s.connect(s.rv.b, s.tank.port)
+    dps = [crack - 5e5, crack, crack + 0.25 * band, crack + 0.5 * band, crack + band,
+           crack + 2 * band]
+    ds = simulate(s, t_end=float(len(dps) - 1), dt=1.0,
+                  inputs={"src.p_set.u": (list(range(len(dps))), [P_ATM + d for d in dps])})
+
+    def hand(dp):
+        u = min(max((dp - crack) / band, 0.0), 1.0)
+        opening = leak + (1 - leak) * (3 * u * u - 2 * u ** 3)
+        return 0.7 * A * opening * math.sqrt(2 / 850) * dp / (dp * dp + 1e10) ** 0.25
+
+    # the law is evaluated exactly at each sample: agreement to rounding (1e-9 margin)
+    np.testing.assert_allclose(ds["rv.q"].values, [hand(d) for d in dps], rtol=1e-9)
+    # the openings themselves, against the full flow scaled by sqrt(dp) (dp_t^2/dp^2 < 1e-5
+    # of the regularised root is the bound of that approximation)
+    full, q = hand(crack + band), ds["rv.q"].values
+    assert q[1] == pytest.approx(leak * full * (crack / (crack + band)) ** 0.5, rel=1e-5)
+    assert q[3] / full == pytest.approx(0.5 * ((crack + 0.5 * band) / (crack + band)) ** 0.5,
+                                        rel=1e-5)
+    assert q[5] / full == pytest.approx(((crack + 2 * band) / (crack + band)) ** 0.5, rel=1e-5)
+
+
+def test_variable_pump_has_no_idle_displacement_parameter():
+    """VariablePump's displacement is D_max*eps: it declares no D that would do nothing."""
+    from hydroflex.components import VariablePump
+    from hydroflex.core import ModelError
+    with pytest.raises(ModelError, match="no parameter 'D'.*D_max"):
+        VariablePump(D=1e-3)
+    with pytest.raises(ModelError, match="no parameter 'D'"):
+        VariablePump().D = 1e-3

@@ -9,7 +9,7 @@ from __future__ import annotations
 import casadi as ca
 
 from hydroflex.core import Component, Param, Var, der
-from hydroflex.smooth import contact, reg_root, smooth_max, smooth_step
+from hydroflex.smooth import contact, cubic_step, reg_root, smooth_max
 
 from ..control.interfaces import RealInput, RealOutput
 from ..mechanical.interfaces import Flange
@@ -142,9 +142,21 @@ class VariableOrifice(Orifice):
 
 
 class PressureValve(Orifice):
-    """Partial: an orifice that opens as a pressure passes p_crack over the band p_band."""
+    """Partial: an orifice that opens as a pressure passes p_crack, fully open at
+    p_crack + p_band (cracking is where opening starts, as in Simscape and Hopsan).
 
-    p_crack = Param(200e5, unit="Pa", min=0, doc="cracking pressure difference")
+    x = (p_open - p_crack) / p_band,  s = 3u^2 - 2u^3 with u = clip(x, 0, 1)  (C1)
+    A_open = A * (leak + (1 - leak) * s)
+    q = Cd * A_open * sqrt(2/rho) * dp / (dp^2 + dp_t^2)^(1/4)   (the orifice law)
+
+    p_open is the pressure that opens it (:meth:`opening_pressure`, here dp = a.p - b.p).
+    So s = 0 at p_crack (only the leakage area leak*A), 1/2 at p_crack + p_band/2, 1 from
+    p_crack + p_band on.  Parameters: p_crack [Pa] cracking pressure difference (opening
+    starts); p_band [Pa] rise from cracked to fully open; leak [-] area fraction when
+    closed; A [m^2] area fully open; Cd, dp_t as Orifice.  Connectors: a, b (hydraulic).
+    """
+
+    p_crack = Param(200e5, unit="Pa", min=0, doc="cracking pressure difference (opening starts)")
     p_band = Param(10e5, unit="Pa", min=1, doc="pressure rise from cracked to fully open")
     leak = Param(1e-6, unit="1", min=0, max=1, doc="opening fraction when closed (leakage)")
 
@@ -152,20 +164,25 @@ class PressureValve(Orifice):
         return self.dp
 
     def area(self):
-        x = (self.opening_pressure() - self.p_crack) / self.p_band
-        s = smooth_step(x - 0.5, 0.15)          # 0 at p_crack, 1 at p_crack + p_band
+        s = cubic_step((self.opening_pressure() - self.p_crack) / self.p_band)
         return self.A * (self.leak + (1 - self.leak) * s)
 
 
 class CheckValve(PressureValve):
-    """Check valve: opens for a.p - b.p above p_crack (default 0.5 bar), closed backwards."""
+    """Check valve a -> b: the PressureValve law on dp = a.p - b.p, opening starts at
+    p_crack (default 0.5 bar), full at p_crack + p_band; backwards (dp < p_crack) only the
+    leakage area leak*A.  Parameters as PressureValve.  Connectors: a (inlet), b (outlet).
+    """
 
-    p_crack = Param(0.5e5, unit="Pa", min=0, doc="cracking pressure")
+    p_crack = Param(0.5e5, unit="Pa", min=0, doc="cracking pressure (opening starts)")
     p_band = Param(1e5, unit="Pa", min=1, doc="pressure rise to full opening")
 
 
 class ReliefValve(PressureValve):
-    """Pressure relief valve from a (pressure side) to b (tank), opens above p_crack."""
+    """Pressure relief valve from a (pressure side) to b (tank): the PressureValve law on
+    dp = a.p - b.p, closed (leakage leak*A) below p_crack, opening starts at p_crack, fully
+    open (area A) at p_crack + p_band.  Parameters as PressureValve.  Connectors: a, b.
+    """
 
     A = Param(1e-4, unit="m^2", min=0, doc="area when fully open")
 

@@ -62,8 +62,10 @@ class HydraulicMotor(Component):
         yield self.shaft.tau == -self.tau          # a massless rotor: the load takes tau
 
 
-class FixedPump(Component):
-    """Fixed-displacement pump driven by its shaft (or at ``speed=n`` rev/s).
+class DisplacementPump(Component):
+    """Partial: a displacement pump driven by its shaft (or at ``speed=n`` rev/s) whose
+    displacement per revolution is :meth:`displacement` (``FixedPump``: the parameter D;
+    ``VariablePump``: D_max * eps).
 
     Q = D*w/(2*pi) - C_leak*(b.p - a.p)    (delivered from a into b)
     tau = (b.p - a.p) * D/(2*pi) / eta_hm    (the torque the drive supplies)
@@ -75,7 +77,6 @@ class FixedPump(Component):
     a = HydraulicPort(doc="suction")
     b = HydraulicPort(doc="delivery")
     shaft = RotationalFlange(doc="drive shaft")
-    D = Param(30e-6, unit="m^3/rev", min=0, doc="displacement per revolution")
     n = Param(2000 / 60, unit="rev/s", min=0, doc="shaft speed when driven at speed= (rev/s)")
     eta_hm = Param(1.0, unit="1", min=0.1, max=1, doc="hydro-mechanical efficiency")
     C_leak = Param(0.0, unit="m^3/s.Pa", min=0, doc="internal leakage coefficient b -> a")
@@ -91,7 +92,7 @@ class FixedPump(Component):
 
     def displacement(self):
         """The displacement per revolution [m^3/rev] now."""
-        return self.D
+        raise NotImplementedError(f"{type(self).__name__} does not define displacement()")
 
     def equations(self):
         dp = self.b.p - self.a.p
@@ -108,9 +109,28 @@ class FixedPump(Component):
         yield self.tau == dp * D / TWO_PI / self.eta_hm
 
 
-class VariablePump(FixedPump):
+class FixedPump(DisplacementPump):
+    """Fixed-displacement pump driven by its shaft (or at ``speed=n`` rev/s).
+
+    Q = D*w/(2*pi) - C_leak*(b.p - a.p)    (delivered from a into b)
+    tau = (b.p - a.p) * D/(2*pi) / eta_hm    (the torque the drive supplies)
+
+    Variables: w [rad/s], Q [m^3/s], tau [N.m].  Connectors: a (suction),
+    b (delivery), shaft (rotational).
+    """
+
+    D = Param(30e-6, unit="m^3/rev", min=0, doc="displacement per revolution")
+
+    def displacement(self):
+        """The displacement per revolution [m^3/rev]: the parameter D."""
+        return self.D
+
+
+class VariablePump(DisplacementPump):
     """Variable-displacement pump: D = D_max * eps, the fraction eps following its command
     ``eps_cmd`` (clipped to -1..1; negative: the unit motors) with a first-order lag T.
+    It has no parameter D (its displacement is D_max * eps): ``VariablePump(D=...)`` is an
+    error naming D_max.
 
     States: eps [-].  Connectors: a, b, shaft, eps_cmd (input, -1..1).
     """
