@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from hydroflex.core import Across, Component, Connector, Param, Through, Var
+from hydroflex.core import Across, Component, Connector, ModelError, Param, Through, Var
 
 __all__ = ["P_ATM", "HydraulicPort", "HydraulicTwoPort", "Fluid", "FluidProperty", "OIL",
            "OilParams", "bulk_modulus", "pressure_floor"]
@@ -118,7 +118,12 @@ class OilParams:
 
 
 class HydraulicTwoPort(Component):
-    """Partial: flow q from port a to port b through the element, dp = a.p - b.p (no storage)."""
+    """Partial: flow q from port a to port b through the element, dp = a.p - b.p (no storage).
+
+    The partial yields dp = a.p - b.p, a.q = q, a.q + b.q = 0; a subclass writes its law in
+    ``flow()`` (one equation for q, e.g. ``yield self.q == k * self.dp``).  A subclass without
+    a ``flow()`` equation is an error naming it (not the tank it connects to).
+    """
 
     a = HydraulicPort(doc="inlet (flow a -> b is positive)")
     b = HydraulicPort(doc="outlet")
@@ -129,7 +134,12 @@ class HydraulicTwoPort(Component):
         yield self.dp == self.a.p - self.b.p
         yield self.a.q == self.q
         yield self.a.q + self.b.q == 0
-        yield from self.flow()
+        law = list(self.flow())
+        if not law:
+            raise ModelError(f"{type(self).__name__} {self.path or self.name!r}: a "
+                             "HydraulicTwoPort needs its law in flow() (yield self.q == ...); "
+                             f"{type(self).__name__}.flow() yields no equation")
+        yield from law
 
     def flow(self):
         """Yield the equation for q (the element's law)."""

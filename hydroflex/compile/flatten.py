@@ -11,6 +11,7 @@ import numpy as np
 from ..core import Component, ModelError, PortInstance, VarInstance, derivative_name
 from ..units import derivative_unit
 from .base import Equation, FlatSystem, FlatVar
+from .symbolic import component_equations
 
 
 def _equation_sides(value, origin: str) -> list[tuple[ca.SX, ca.SX]]:
@@ -59,7 +60,7 @@ def flatten(system: Component) -> FlatSystem:
     sides: list[tuple[ca.SX, ca.SX]] = []
     for comp in comps:
         where = f"{comp.path or system.name} ({type(comp).__name__})"
-        for i, eq in enumerate(comp.equations()):
+        for eq in component_equations(comp, where):
             for lhs, rhs in _equation_sides(eq, where):
                 sides.append((lhs, rhs))
                 flat.eqs.append(Equation(None, where, str(eq)))
