@@ -317,6 +317,15 @@ HYDRAULICS = {
 }
 
 
+def same_opening(p_crack, p_band):
+    """{p_crack, p_band} [Pa] of today's pressure valves (cracking = where opening starts,
+    a C1 cubic step to full at p_crack + p_band) that open as the loaders' valves did before
+    (an opening 0.5*(1 + tanh((x - 0.5)/0.15)) of x = (dp - p_crack)/p_band): the same
+    half-open pressure and the same slope there (cubic 1.5/band = tanh 1/(0.3*band), so the
+    band is 0.45 of the old one and cracking 0.275 of the old band later)."""
+    return {"p_crack": p_crack + 0.275 * p_band, "p_band": 0.45 * p_band}
+
+
 def _tilt_port_valves(s, H):
     """Hydraulic levelling: the stabilizer's chambers are joined to the tilt's (A to A, B to
     B: master and slave), so the tool keeps its angle while the boom moves.  The two rod
@@ -325,8 +334,9 @@ def _tilt_port_valves(s, H):
     loader's tilt section has.  Returns the tank-side ports."""
     from hydroflex.components import CheckValve, ReliefValve
     for port in "AB":
-        s.add(f"tilt_{port}_relief", ReliefValve(p_crack=H["port_relief_p"], A=2e-5))
-        s.add(f"tilt_{port}_refill", CheckValve(p_crack=0.3e5, A=5e-5))
+        s.add(f"tilt_{port}_relief", ReliefValve(**same_opening(H["port_relief_p"], 10e5),
+                                                 A=2e-5))
+        s.add(f"tilt_{port}_refill", CheckValve(**same_opening(0.3e5, 1e5), A=5e-5))
     return [getattr(s, f"tilt_{port}_{k}").b if k == "relief" else
             getattr(s, f"tilt_{port}_{k}").a for port in "AB" for k in ("relief", "refill")]
 
@@ -386,7 +396,7 @@ def loader_prop():
           pump=LoadSensingPump(V_max=H["ls_V_max"], margin=H["ls_margin"],
                                eta_vol=H["ls_eta_vol"], guess={"eps": 0.02}),
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"] + H["ls_margin"] + 2.5e5}),
-          relief=ReliefValve(p_crack=H["relief_p"]),
+          relief=ReliefValve(**same_opening(H["relief_p"], 10e5)),
           lift_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
           tilt_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
           ls=MaxSelect(n=2))
@@ -419,7 +429,7 @@ def loader_digital():
           pump=PumpMotor(V_max=H["pm_V_max"], C_leak=H["pm_C_leak"], eps_min=H["pm_eps_min"],
                          eps_max=H["pm_eps_max"], p_fill=H["pm_p_fill"], p_cav=H["pm_p_cav"]),
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"]}),
-          relief=ReliefValve(p_crack=H["relief_p"]),
+          relief=ReliefValve(**same_opening(H["relief_p"], 10e5)),
           lift_valves=DigitalValveSystem4(**dfcu), tilt_valves=DigitalValveSystem4(**dfcu))
     _work_lines(s, s.lift_valves, s.tilt_valves, H)
     _mechanical_outputs(s, tip)
