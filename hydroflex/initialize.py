@@ -7,7 +7,14 @@ Two modes:
 ``"steady"``  static equilibrium: all state derivatives are zero (velocities zero, pressures
               that hold the load, springs preloaded); only the variables in ``fix`` are held.
               Where the equilibrium leaves a direction free (a closed chamber, say), the
-              solution nearest to the start values is taken.
+              solution nearest to the start values is taken.  A *cyclic* state (one that
+              appears in no equation but its own derivative's: a shaft angle) is left out of
+              the steady conditions and kept at its start value, so "steady" for a machine
+              in steady motion means constant speed (:func:`cyclic_states`; ``cyclic=False``
+              turns this off, ``cyclic=[paths]`` names them).
+
+Guesses (``guess=`` on a component, ``start=`` in "steady") are one more starting point, not
+the only one: when the start from them fails, the start from the declared values is tried.
 
 The unknowns are scaled by their nominal values and every equation by its Jacobian row norm,
 so a residual below ``tol`` means "consistent to ``tol`` of each variable's scale".
@@ -80,12 +87,28 @@ def _free_states(model, patterns):
     return memo[key]
 
 
-def _problem(model, mode, held_paths, free=()):
+def cyclic_states(model) -> tuple:
+    """The paths of the states that appear in no equation but their own derivative's (in
+    no right-hand side of the ODEs, no algebraic equation): a shaft's angle turning at a
+    steady speed.  Their value never matters to the rest, so a steady start leaves their
+    derivative free and keeps their start value (kept on the model)."""
+    if "cyclic_states" not in model.cache:
+        nx = model.x.numel()
+        used = set()
+        if nx:
+            rhs = ca.vertcat(model.ode, model.alg) if model.z.numel() else model.ode
+            used = set(ca.jacobian(rhs, model.x).sparsity().get_triplet()[1])
+        model.cache["cyclic_states"] = tuple(fv.path for k, fv in enumerate(model.states)
+                                             if k not in used)
+    return model.cache["cyclic_states"]
+
+
+def _problem(model, mode, held_paths, free=(), cyclic=()):
     """Cached residual and Jacobian of the initial equations in the scaled unknowns w.
 
     Function (w, p, u, t, held values, state guesses) -> residuals; plus their labels.
     """
-    key = ("init", mode, held_paths, free)
+    key = ("init", mode, held_paths, free, cyclic)
     if key in model.cache:
         return model.cache[key]
     index = _var_index(model)
@@ -109,10 +132,15 @@ def _problem(model, mode, held_paths, free=()):
         rows.append((values[index[path]] - held[k]) / model.variables[index[path]].scale)
         labels.append(f"start value {path}")
     if mode == "steady":
-        keep = [k for k, fv in enumerate(model.states) if fv.path not in free]
+        keep = [k for k, fv in enumerate(model.states)
+                if fv.path not in free and fv.path not in cyclic]
         if keep:
             rows.append(ca.vertcat(*[subst(model.ode[k]) / sx[k] for k in keep]))
         labels += [f"der({model.states[k].path}) = 0" for k in keep]
+        for k, fv in enumerate(model.states):
+            if fv.path in cyclic and fv.path not in held_paths:
+                rows.append((x[k] - guess[k]) / sx[k])
+                labels.append(f"cyclic state {fv.path} held at its start")
     else:
         # hold every state that the given start values leave undetermined at its guess.
         # The algebraic equations determine z from x (index 1), so a held value determines a
@@ -162,7 +190,7 @@ def one_blas_thread():
 
 
 def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free=(),
-                  tol=1e-8, hints=True):
+                  tol=1e-8, hints=True, cyclic=None):
     """Return (x0, z0, info) consistent with ``model``'s equations at time t0.
 
     ``mode=None`` (and no ``fix``/``free``) takes the model's own initialisation
@@ -172,6 +200,14 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     ``fix``: {path: value} values held in mode "steady"; ``free``: state paths or glob
     patterns whose derivative is not forced to zero in "steady" (e.g. the pressures of
     chambers closed by leaking valves, which the load then determines).
+
+    ``cyclic``: in "steady", the states left out of the steady conditions and kept at their
+    start (their derivative is free): None (default) those of :func:`cyclic_states` (a
+    shaft angle turning at constant speed), False none, or a list of state paths.
+
+    Guesses are one more starting point: when the start from the user's guesses (``guess=``
+    on components, ``start`` in "steady") fails, it is solved again from the declared start
+    values, and the first that succeeds is taken.
 
     ``hints``: in "steady", when the plain solve fails or looks unphysical
     (:func:`suspicious_start`), try again through the components' hints
@@ -201,23 +237,68 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     free_paths = _free_states(model, patterns)
     if patterns and not free_paths:
         raise ModelError(f"model {model.name!r}: no state matches free={patterns}")
+    cyclic_paths = _cyclic(model, cyclic, mode)
     # the same question has the same answer: a repeated run (open loop vs damped, a sweep
     # over controller gains) does not solve the static equilibrium again
     memo = model.cache.setdefault("initial_points", {})
     key = (mode, held_paths, tuple(float(held[k]) for k in held_paths), free_paths,
            tuple(sorted((k, float(v)) for k, v in start.items())),
-           np.asarray(p, float).tobytes(), np.asarray(u0, float).tobytes(), float(t0), tol, hints)
+           np.asarray(p, float).tobytes(), np.asarray(u0, float).tobytes(), float(t0), tol, hints,
+           cyclic_paths)
     if key in memo:
         x0, z0, info = memo[key]
         return x0.copy(), z0.copy(), dict(info)
     guesses = {fv.path: fv.start for fv in (*model.states, *model.algebraics)}
     guesses.update(start)
     solve = lambda held_now, guess: _solve(model, mode, held_now, free_paths, guess, p, u0, t0,
-                                           tol)
+                                           tol, cyclic_paths)
+    out, found, error = _attempt(model, mode, solve, held, guesses, start, free_paths, hints)
+    # a guess is one more starting point: where the start from it fails, try without it
+    unguessed = {fv.path: fv.unguessed for fv in (*model.states, *model.algebraics)
+                 if fv.unguessed is not None}
+    if mode == "steady":
+        unguessed.update({fv.path: fv.start for fv in (*model.states, *model.algebraics)
+                          if fv.path in start and fv.path not in unguessed})
+    if error is not None and unguessed:
+        plain = {**guesses, **unguessed}
+        again = _attempt(model, mode, solve, held, plain, {}, free_paths, hints)
+        if again[2] is None:
+            out, found, error = again
+            out[2]["guesses_dropped"] = sorted(unguessed)
+    if error is not None:
+        raise error
+    if found:
+        _warn_unphysical(model, found)
+    out = out[:3]
+    if len(memo) >= 64:
+        memo.pop(next(iter(memo)))
+    memo[key] = out
+    return out[0].copy(), out[1].copy(), dict(out[2])
+
+
+def _cyclic(model, cyclic, mode) -> tuple:
+    """The cyclic state paths a steady start leaves free (see :func:`initial_point`)."""
+    if mode != "steady" or cyclic is False:
+        return ()
+    if cyclic is None or cyclic is True:
+        return cyclic_states(model)
+    paths = [cyclic] if isinstance(cyclic, str) else list(cyclic)
+    states = {fv.path for fv in model.states}
+    for path in paths:
+        if path not in states:
+            raise ModelError(f"model {model.name!r}: cyclic={paths}: {path!r} is not a state "
+                             f"(cyclic states found: {list(cyclic_states(model)) or 'none'})")
+    return tuple(sorted(paths))
+
+
+def _attempt(model, mode, solve, held, guesses, start, free_paths, hints):
+    """One start from ``guesses``, through the components' hints in "steady": (the point or
+    None, what looks unphysical there, the error or None)."""
     try:
         out, error = solve(held, guesses), None
     except InitializationError as err:
         out, error = None, err
+    found = []
     if mode == "steady":
         found = None if out is None else suspicious_start(model, out[0], out[1], start,
                                                           set(held), jacobian=out[3])
@@ -228,17 +309,7 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
                                          jacobian=hinted[3])
                 if out is None or len(again) < len(found):
                     out, found, error = hinted, again, None
-        if error is not None:
-            raise error
-        if found:
-            _warn_unphysical(model, found)
-    elif error is not None:
-        raise error
-    out = out[:3]
-    if len(memo) >= 64:
-        memo.pop(next(iter(memo)))
-    memo[key] = out
-    return out[0].copy(), out[1].copy(), dict(out[2])
+    return out, found or [], error
 
 
 def _hinted(model, solve, held, guesses, start, free_paths):
@@ -266,12 +337,28 @@ def _hinted(model, solve, held, guesses, start, free_paths):
     return out
 
 
-def _solve(model, mode, held, free_paths, guesses, p, u0, t0, tol):
+def _likely_cause(model, labels, cyclic):
+    """A line naming the likely cause of violated steady conditions and the option to use."""
+    ders = [lab[4:-5] for lab in labels if lab.startswith("der(") and lab.endswith(") = 0")]
+    cyc = [d for d in cyclic_states(model) if d not in cyclic]
+    if cyc:
+        return (f"Likely cause: {', '.join(cyc[:3])} appears in no equation but its own "
+                "derivative (a cyclic state: a shaft turning at constant speed) and is held "
+                "at rest; leave it out of the steady conditions with "
+                f"cyclic={cyc[:3]} (or the default cyclic=None).\n")
+    if not ders:
+        return ""
+    return (f"Likely cause: {', '.join(ders[:3])} cannot come to rest at this operating point "
+            "(a machine in steady motion, a chamber filled or drained); let it move with "
+            f"free={ders[:3]}, or hold a value with fix={{...}}.\n")
+
+
+def _solve(model, mode, held, free_paths, guesses, p, u0, t0, tol, cyclic=()):
     """One damped Gauss-Newton solve of the initial equations from ``guesses`` ({path:
     value} for the states and algebraic variables) with ``held`` values held: (x0, z0, info,
     the scaled Jacobian of the initial equations at the solution)."""
     held_paths = tuple(sorted(held))
-    fun, jac, labels, sx, sz = _problem(model, mode, held_paths, free_paths)
+    fun, jac, labels, sx, sz = _problem(model, mode, held_paths, free_paths, cyclic)
     nx, nz = sx.size, sz.size
     if nx + nz == 0:
         return np.zeros(0), np.zeros(0), {"residual": 0.0, "nfev": 0, "mode": mode}, \
@@ -322,6 +409,8 @@ def _solve(model, mode, held, free_paths, guesses, p, u0, t0, tol):
         worst = np.argsort(-np.abs(res))[:6]
         lines = [f"    {labels[k]}  (scaled residual {res[k]:.3g})" for k in worst
                  if not abs(res[k]) <= tol]
+        cause = _likely_cause(model, [labels[k] for k in worst if not abs(res[k]) <= tol],
+                              cyclic) if mode == "steady" else ""
         unknowns = [fv.path for fv in (*model.states, *model.algebraics)]
         raise InitializationError(f"model {model.name!r}: no consistent initial point "
                                   f"({mode!r} mode); these equations stay violated:\n"
@@ -330,7 +419,7 @@ def _solve(model, mode, held, free_paths, guesses, p, u0, t0, tol):
                                   + (f" and {len(unknowns) - 12} more" if len(unknowns) > 12
                                      else "")
                                   + (f"; held: {', '.join(held_paths[:12])}" if held_paths
-                                     else "") + ".\n" + HINT)
+                                     else "") + ".\n" + cause + HINT)
     return (sol_x[:nx] * sx, sol_x[nx:] * sz,
             {"residual": float(np.max(np.abs(res))) if res.size else 0.0, "nfev": nfev,
              "mode": mode}, row_scale[:, None] * np.asarray(jac(sol_x, *extra)))

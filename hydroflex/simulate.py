@@ -38,7 +38,7 @@ from .results import BoundsWarning, variable_bounds  # noqa: F401,E402
 def simulate(model, t_end: float | None = None, dt: float | None = None, *, solver="auto",
              rtol=1e-6, atol=1e-6, params=None, inputs=None, start=None, init=None,
              fix=None, free=(), t0=0.0, options=None, variables="all",
-             linear_blocks="auto") -> xr.Dataset:
+             linear_blocks="auto", cyclic=None) -> xr.Dataset:
     """Simulate ``model`` (a System, CompiledModel or shipped model name) from t0 to t_end, step dt.
 
     ``linear_blocks`` is passed to :func:`~hydroflex.compile.compile_model` when ``model`` is
@@ -62,6 +62,12 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
       steady start, e.g. a joint angle (``free=["joint1.phi_rel"]``) or the pressure of a
       chamber closed by a leaking valve that the load decides.  Use it when fixing a value
       leaves a mechanism over-determined ("no consistent initial point").
+    - ``cyclic``: states that appear in no equation but their own derivative's (a shaft
+      angle) are left out of the steady conditions and keep their start, so a machine in
+      steady motion starts at constant speed; None (default) finds them, False turns this
+      off, a list of state paths names them (:func:`hydroflex.initialize.cyclic_states`).
+    - Guesses are one more starting point: a start that fails from them is tried again from
+      the declared start values.
     - Where the plain steady solve fails or lands on a chamber at its floor, the components'
       hints are tried (a cylinder holds its stroke, which gives the pressures that hold the
       load).  A steady start still on a chamber at its floor (0 Pa), or far from a guess
@@ -98,7 +104,7 @@ def simulate(model, t_end: float | None = None, dt: float | None = None, *, solv
     U, u0, slope = prof.U, prof.u0, prof.slope
     warn_missing_inputs(model, inputs)
     x0, z0, init_info = initial_point(model, p, U[:, 0], t0, mode=init, start=start, fix=fix,
-                                      free=free)
+                                      free=free, cyclic=cyclic)
     meta = {"solver": solver, "rtol": rtol, "atol": atol, "init": init_info["mode"],
             "init_residual": init_info.get("residual", 0.0)}
     if model.x.numel() == 0:            # purely algebraic: evaluate on the grid

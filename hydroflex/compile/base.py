@@ -81,6 +81,7 @@ class FlatVar:
     guess_given: bool = False       # the user gave a guess (a start value not held)
     min_param: str | None = None    # a bound that is a parameter: its path (min, max: its
     max_param: str | None = None    # value at compile time, for the FMU and the checks)
+    unguessed: float | None = None  # the declared start where the user gave a guess
 
     @property
     def scale(self) -> float:

@@ -35,7 +35,9 @@ def _register(flat: FlatSystem, vi: VarInstance, kind=None):
     fv = FlatVar(vi.path, vi.sym, vi.unit, vi.doc, float(vi.start), vi.start_given,
                  vi.min, vi.max, vi.decl.nominal, kind or vi.kind, vi.decl.state_priority,
                  guess_given=getattr(vi, "guess_given", False),
-                 min_param=vi.min_param, max_param=vi.max_param)
+                 min_param=vi.min_param, max_param=vi.max_param,
+                 unguessed=float(vi.decl.start) if getattr(vi, "guess_given", False) and
+                 not vi.start_given else None)
     {"parameter": flat.params, "input": flat.inputs}.get(fv.kind, flat.vars).append(fv)
     flat.by_sym[vi.sym.name()] = fv
     if vi.der_sym is not None:
