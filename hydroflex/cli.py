@@ -68,6 +68,10 @@ def cmd_models(args):
 
 def cmd_describe(args):
     from .model_cache import compiled_model
+    if args.connections:
+        from .models import load_model
+        print(load_model(args.model).wiring())
+        return
     print(compiled_model(args.model, args.linear_blocks).summary())
 
 
@@ -142,6 +146,18 @@ def cmd_draw(args):
     from .atomic import check_output
     from .draw import NoFramesError, draw
     from .models import load_model
+    if args.schematic:
+        from .schematic import SchematicError, write_schematic
+        check_output(args.schematic, "--schematic", suffixes=(".svg", ".png", ".pdf"))
+        try:
+            out = write_schematic(load_model(args.model), args.schematic)
+        except SchematicError as err:
+            raise ModelError(str(err)) from None
+        print(f"{args.model}: drew the schematic; wrote {out}")
+        if not args.out:
+            return
+    if not args.out:
+        raise ModelError("draw needs --out FILE (the side view) or --schematic FILE")
     check_output(args.out, "--out", suffixes=DRAW_SUFFIXES)
     model = load_model(args.model)
     try:
@@ -346,6 +362,9 @@ def build_parser(command=None):
     d.add_argument("model")
     d.add_argument("--linear-blocks", default="auto", choices=["auto", "eliminate", "solver"],
                    help=LINEAR_BLOCKS_HELP)
+    d.add_argument("--connections", action="store_true",
+                   help="list the ports (domain, variables, what each connects to) and the "
+                        "connections instead of the compiled structure")
     d.set_defaults(func=cmd_describe)
     s = sub.add_parser("simulate", help="simulate a shipped model and write CSV or netCDF")
     s.add_argument("model")
@@ -372,7 +391,9 @@ def build_parser(command=None):
     s.set_defaults(func=cmd_simulate)
     w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")
     w.add_argument("model")
-    w.add_argument("--out", required=True, metavar="FILE.png", help="image file (.png, .svg, .pdf)")
+    w.add_argument("--out", metavar="FILE.png", help="side view image file (.png, .svg, .pdf)")
+    w.add_argument("--schematic", metavar="FILE.svg",
+                   help="schematic of the System (Graphviz: .svg, .png, .pdf)")
     w.add_argument("--time", type=float, default=0.0, help="time of the drawing [s]")
     w.set_defaults(func=cmd_draw)
     m = sub.add_parser("demo", help="the main demonstration: simulate the default model, "
