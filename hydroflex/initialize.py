@@ -14,7 +14,9 @@ Two modes:
               turns this off, ``cyclic=[paths]`` names them).
 
 Guesses (``guess=`` on a component, ``start=`` in "steady") are one more starting point, not
-the only one: when the start from them fails, the start from the declared values is tried.
+the only one: when the start from them fails, it is tried again with one component's guesses
+replaced by its declared start values at a time (the component added last first), then with
+none of them; the first start found is taken (``info["guesses_dropped"]`` names the dropped).
 
 The unknowns are scaled by their nominal values and every equation by its Jacobian row norm,
 so a residual below ``tol`` means "consistent to ``tol`` of each variable's scale".
@@ -206,8 +208,8 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     shaft angle turning at constant speed), False none, or a list of state paths.
 
     Guesses are one more starting point: when the start from the user's guesses (``guess=``
-    on components, ``start`` in "steady") fails, it is solved again from the declared start
-    values, and the first that succeeds is taken.
+    on components, ``start`` in "steady") fails, it is solved again with one component's
+    guesses dropped at a time (the last added first), then all (:func:`_guess_groups`).
 
     ``hints``: in "steady", when the plain solve fails or looks unphysical
     (:func:`suspicious_start`), try again through the components' hints
@@ -259,12 +261,13 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     if mode == "steady":
         unguessed.update({fv.path: fv.start for fv in (*model.states, *model.algebraics)
                           if fv.path in start and fv.path not in unguessed})
-    if error is not None and unguessed:
-        plain = {**guesses, **unguessed}
-        again = _attempt(model, mode, solve, held, plain, {}, free_paths, hints)
+    for drop in _guess_groups(unguessed) if error is not None else ():
+        again = _attempt(model, mode, solve, held, {**guesses, **{k: unguessed[k] for k in drop}},
+                         {k: v for k, v in start.items() if k not in drop}, free_paths, hints)
         if again[2] is None:
             out, found, error = again
-            out[2]["guesses_dropped"] = sorted(unguessed)
+            out[2]["guesses_dropped"] = sorted(drop)
+            break
     if error is not None:
         raise error
     if found:
@@ -274,6 +277,17 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
         memo.pop(next(iter(memo)))
     memo[key] = out
     return out[0].copy(), out[1].copy(), dict(out[2])
+
+
+def _guess_groups(unguessed):
+    """The sets of guessed paths a failed start drops in turn, one component's at a time
+    (the component added last first: the usual change to a machine that started before),
+    then all of them."""
+    groups: dict[str, list] = {}
+    for path in unguessed:
+        groups.setdefault(path.rpartition(".")[0], []).append(path)
+    out = [tuple(g) for g in reversed(groups.values())]
+    return out + [tuple(unguessed)] if len(out) > 1 else out
 
 
 def _cyclic(model, cyclic, mode) -> tuple:

@@ -89,3 +89,33 @@ def test_cyclic_off_fails_naming_the_cause_and_the_option():
 def test_cyclic_names_a_state():
     with pytest.raises(ModelError, match="'shaft.w' is not a state|cyclic="):
         simulate(hst(), t_end=0.1, dt=0.05, init="steady", cyclic=["shaft.nope"])
+
+
+def ride_control(guess=None):
+    """loader-prop with ride control: a gas accumulator (1 l, pre-charge 39.5 bar abs)
+    through an orifice on the lift cylinder's piston side."""
+    from hydroflex.components import Accumulator
+    from hydroflex.models import load_model
+    m = load_model("loader-prop")
+    m.add(ride_acc=Accumulator(V0=1e-3, p0=39.5e5, guess=guess or {}),
+          ride_orifice=Orifice(A=2e-5))
+    m.connect(m.lift.cyl.a, m.ride_orifice.a)
+    m.connect(m.ride_orifice.b, m.ride_acc.port)
+    return m
+
+
+@pytest.mark.filterwarnings("ignore::hydroflex.inputs.InputWarning")
+def test_ride_control_start_with_a_correct_guess_equals_the_start_without():
+    keys = ["lift.cyl.p_a", "ride_acc.p", "ride_acc.V_oil", "boom_joint.phi_rel"]
+    plain = simulate(ride_control(), t_end=0.01, dt=0.01, variables="all").isel(time=0)
+    # the accumulator's gas law at the pressure that holds the boom (no flow at rest, so the
+    # accumulator sits at the chamber's pressure): V_oil = V0 * (1 - p0/p), isothermal
+    p = float(plain["lift.cyl.p_a"])
+    v_hand = 1e-3 * (1 - 39.5e5 / p)
+    assert float(plain["ride_acc.V_oil"]) == pytest.approx(v_hand, rel=1e-6)
+    guessed = simulate(ride_control({"V_oil": 2.2e-4}), t_end=0.01, dt=0.01,
+                       variables="all").isel(time=0)
+    # the same equilibrium: each unknown consistent to 1e-8 of its scale (the solver's
+    # tolerance), so 1e-6 relative is a bound with a wide margin
+    for k in keys:
+        assert float(guessed[k]) == pytest.approx(float(plain[k]), rel=1e-6, abs=1e-9), k
