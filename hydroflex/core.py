@@ -327,7 +327,9 @@ class Component:
 
     def __repr__(self):
         ports = ", ".join(f"{k} ({p.type.domain})" for k, p in self._ports.items())
-        parts = f"; parts {', '.join(self._children)}" if self._children else ""
+        names = list(self._children)
+        parts = (f"; parts {', '.join(names)}" if len(names) <= 6 else
+                 f"; {len(names)} parts {', '.join(names[:4])}, ...") if names else ""
         return (f"<{type(self).__name__} {self.path or self.name}"
                 + (f": ports {ports}" if ports else "") + parts + ">")
 
