@@ -151,9 +151,8 @@ class PressureValve(Orifice):
 
     p_open is the pressure that opens it (:meth:`opening_pressure`, here dp = a.p - b.p).
     So s = 0 at p_crack (only the leakage area leak*A), 1/2 at p_crack + p_band/2, 1 from
-    p_crack + p_band on.  Parameters: p_crack [Pa] cracking pressure difference (opening
-    starts); p_band [Pa] rise from cracked to fully open; leak [-] area fraction when
-    closed; A [m^2] area fully open; Cd, dp_t as Orifice.  Connectors: a, b (hydraulic).
+    p_crack + p_band on (p_crack: where opening starts; p_band: the rise to full opening;
+    leak: the area fraction when closed; A: the area fully open).  Connectors: a, b.
     """
 
     p_crack = Param(200e5, unit="Pa", min=0, doc="cracking pressure difference (opening starts)")
