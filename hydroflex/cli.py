@@ -389,7 +389,8 @@ def build_parser(command=None):
     s.add_argument("--linear-blocks", default="auto", choices=["auto", "eliminate", "solver"],
                    help=LINEAR_BLOCKS_HELP)
     s.set_defaults(func=cmd_simulate)
-    w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")
+    w = sub.add_parser("draw", help="draw a planar model's side view (--out) or a System's "
+                                   "schematic (--schematic)")
     w.add_argument("model")
     w.add_argument("--out", metavar="FILE.png", help="side view image file (.png, .svg, .pdf)")
     w.add_argument("--schematic", metavar="FILE.svg",
