@@ -65,8 +65,10 @@ def test_shaft_angle_is_cyclic():
     assert cyclic_states(compile_model(hst())) == ("shaft.phi",)
 
 
-def test_transmission_steady_speed_at_its_hand_value():
-    ds = simulate(hst(), t_end=0.5, dt=0.05, init="steady")
+@pytest.mark.parametrize("how", [{}, {"cyclic": ["shaft.phi"]}, {"free": ["shaft.phi"]}],
+                         ids=["auto", "cyclic-named", "free"])
+def test_transmission_steady_speed_at_its_hand_value(how):
+    ds = simulate(hst(), t_end=0.5, dt=0.05, init="steady", **how)
     w = ds["shaft.w"].values
     # from init="steady" alone: the start is at the hand speed (the solve's tolerance 1e-8
     # scaled, the hand bisection 1e-14: 1e-6 relative is a wide bound) and stays there
@@ -87,7 +89,7 @@ def test_cyclic_off_fails_naming_the_cause_and_the_option():
 
 
 def test_cyclic_names_a_state():
-    with pytest.raises(ModelError, match="'shaft.w' is not a state|cyclic="):
+    with pytest.raises(ModelError, match=r"cyclic=\['shaft.nope'\]: 'shaft.nope' is not a state"):
         simulate(hst(), t_end=0.1, dt=0.05, init="steady", cyclic=["shaft.nope"])
 
 
