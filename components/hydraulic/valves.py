@@ -288,7 +288,8 @@ class DigitalFlowControlUnit(Component):
 
     Valve i (child ``v{i}``) has area ``areas[i]``, or binary-coded A_i = A1*2^i when no list
     is given (n = 5 as on the IHA-machine: 2^5 = 32 equally spaced area levels 0..31*A1).
-    q_total = sum_i q_i, measured by an in-line flow sensor (output ``flow``).
+    q_total = sum_i q_i, q_i = choked_orifice_flow(a.p, b.p, A_i*max(y_i, 0) + A_leak) (the
+    :class:`OnOffValve` law), measured by an in-line flow sensor (output ``flow``).
 
     Constructor: n (5), A1 [m^2] (6.5e-7: 31*A1 = 20 mm^2, the same 41-58 l/min at 10-20 bar
     as a proportional edge), areas (list, overrides n and A1), T_sw [s] (0.01), A_leak [m^2]
@@ -332,6 +333,11 @@ class DigitalValveSystem4(Component):
     the first letter's port to the second's), sensors ``sP``, ``sA``, ``sB``, ``sT``.
     Lifting opens PA and BT; lowering with the pump-motor too (gravity drives); pressing mode
     PB and AT (thesis ch. 6).
+
+    Law: each edge's flow q_XY = sum_i choked_orifice_flow(p_X, p_Y, A_i*max(y_i, 0) +
+    A_leak) over its DFCU's valves (:class:`OnOffValve`, openings y_i following the 0/1
+    commands within T_sw), so P.q = q_PA + q_PB, A.q = q_AT - q_PA, B.q = q_BT - q_PB,
+    T.q = -q_AT - q_BT (into the component); the sensors read p_P, p_A, p_B, p_T.
 
     Constructor: n, A1, areas, T_sw, A_leak as DigitalFlowControlUnit (same for all four), or
     ``units={"AT": dict(A1=...), ...}`` to size one unit differently.
