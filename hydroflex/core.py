@@ -22,12 +22,13 @@ import inspect
 import itertools
 import math
 import weakref
-from dataclasses import dataclass
 
 import casadi as ca
 
+from . import schematic, wiring
+
 __all__ = ["Var", "Param", "Across", "Through", "Signal", "Connector", "Component", "System",
-           "der", "time", "ModelError", "parameters_section", "PortInfo", "Connection"]
+           "der", "time", "ModelError", "parameters_section"]
 
 time = ca.SX.sym("time")
 """Model time [s], shared by every component."""
@@ -491,35 +492,6 @@ class Component:
         return var
 
 
-@dataclass(frozen=True)
-class PortInfo:
-    """One port of a component below a system: its dotted path, connector type, domain
-    (hydraulic, translational, rotational, planar, signal), variables ``{name: unit}``, the
-    ports it is connected to (its connection set, itself excluded) and whether it is
-    connected at all (an unconnected port's through variables are 0, a signal input's
-    value becomes a model input)."""
-
-    path: str
-    connector: str
-    domain: str
-    variables: dict
-    connected_to: tuple
-    causality: str | None = None
-
-    @property
-    def connected(self) -> bool:
-        return bool(self.connected_to)
-
-
-@dataclass(frozen=True)
-class Connection:
-    """One ``connect()`` as written: the system that made it, the domain, the port paths."""
-
-    system: str
-    domain: str
-    ports: tuple
-
-
 class System(Component):
     """A composition of components: ``add`` parts, ``connect`` their ports, declare ``output``s."""
 
@@ -528,52 +500,24 @@ class System(Component):
         self.__dict__["description"] = description
         self.__dict__["default_experiment"] = {"t_end": 10.0, "dt": 1e-3}
 
-    def connections(self) -> list[Connection]:
-        """Every ``connect()`` below this system, once each, in the order written."""
-        return [Connection(comp.path or self.name, conn[0].type.domain,
-                           tuple(p.path for p in conn))
-                for comp in self.walk() for conn in comp._connections]
+    def connections(self):
+        """Every ``connect()`` below this system, once each, in the order written
+        (:class:`hydroflex.wiring.Connection`: system, domain, port paths)."""
+        return wiring.connections(self)
 
-    def ports(self) -> list[PortInfo]:
-        """Every port of every component below this system (its own ports, not the exposed
-        aliases), with what each is connected to; ``connected`` False flags the open ones."""
-        sets: dict[int, set] = {}
-        for comp in self.walk():
-            for conn in comp._connections:
-                merged = set().union(*(sets.get(id(p), {id(p)}) for p in conn), map(id, conn))
-                for k in merged:
-                    sets[k] = merged
-        out, by_id = [], {}
-        for comp in self.walk():
-            for port in comp._ports.values():
-                if port.owner is comp:
-                    by_id[id(port)] = port
-        for k, port in by_id.items():
-            others = tuple(sorted(by_id[j].path for j in sets.get(k, ()) if j != k
-                                  and j in by_id))
-            out.append(PortInfo(port.path, port.type.__name__, port.type.domain,
-                                {n: v.unit for n, v in port.vars.items()}, others,
-                                port.type.causality))
-        return out
+    def ports(self):
+        """Every port of every component below this system with its domain, variables and
+        what it is connected to; ``connected`` False flags the open ones
+        (:class:`hydroflex.wiring.PortInfo`)."""
+        return wiring.ports(self)
 
     def _repr_svg_(self):
         """The schematic in a notebook (:mod:`hydroflex.schematic`; None without Graphviz)."""
-        from .schematic import SchematicError, svg
         try:
-            return svg(self)
-        except SchematicError:
+            return schematic.svg(self)
+        except schematic.SchematicError:
             return None
 
     def wiring(self) -> str:
         """The ports and connections as text (``hydroflex describe MODEL --connections``)."""
-        conns = self.connections()
-        lines = [f"{self.name}: {len(conns)} connections"]
-        for c in conns:
-            lines.append(f"  [{c.domain}] " + " -- ".join(c.ports))
-        ports = self.ports()
-        lines.append(f"ports ({sum(not p.connected for p in ports)} unconnected):")
-        for p in ports:
-            var = ", ".join(f"{n} [{u}]" for n, u in p.variables.items())
-            to = ", ".join(p.connected_to) if p.connected else "UNCONNECTED"
-            lines.append(f"  {p.path:32s} {p.domain:13s} {var:24s} -> {to}")
-        return "\n".join(lines)
+        return wiring.wiring_text(self)
