@@ -320,10 +320,11 @@ HYDRAULICS = {
 def same_opening(p_crack, p_band):
     """{p_crack, p_band} [Pa] of today's pressure valves (cracking = where opening starts,
     a C1 cubic step to full at p_crack + p_band) that open as the loaders' valves did before
-    (an opening 0.5*(1 + tanh((x - 0.5)/0.15)) of x = (dp - p_crack)/p_band): the same
-    half-open pressure and the same slope there (cubic 1.5/band = tanh 1/(0.3*band), so the
-    band is 0.45 of the old one and cracking 0.275 of the old band later)."""
-    return {"p_crack": p_crack + 0.275 * p_band, "p_band": 0.45 * p_band}
+    (an opening 0.5*(1 + tanh((x - 0.5)/0.15)) of x = (dp - p_crack)/p_band, already 0.13 %
+    open at p_crack): the cubic step closest to that curve in the largest difference of the
+    opening (a minimax fit over x, within 3.0 % of the full opening everywhere): cracking
+    0.228 of the old band later, a band 0.544 of the old one."""
+    return {"p_crack": p_crack + 0.228 * p_band, "p_band": 0.544 * p_band}
 
 
 def _tilt_port_valves(s, H):
