@@ -229,3 +229,17 @@ def test_variable_pump_has_no_idle_displacement_parameter():
         VariablePump(D=1e-3)
     with pytest.raises(ModelError, match="no parameter 'D'"):
         VariablePump().D = 1e-3
+
+
+def test_loaders_keep_their_valve_openings_within_three_percent():
+    """The loaders' pressure valves (hydroflex.machines.loader.same_opening) open as before
+    the cracking convention changed: the old law 0.5*(1 + tanh((x - 0.5)/0.15)) of
+    x = (dp - p_crack)/p_band against the cubic step with the converted parameters, on a
+    fine grid of dp, differ by at most 3 % of the full opening (the fit's stated bound)."""
+    from hydroflex.machines.loader import same_opening
+    for crack, band in [(0.3e5, 1e5), (200e5, 10e5), (250e5, 10e5)]:
+        new = same_opening(crack, band)
+        dp = np.linspace(crack - band, crack + 2 * band, 20001)
+        old = 0.5 * (1 + np.tanh(((dp - crack) / band - 0.5) / 0.15))
+        u = np.clip((dp - new["p_crack"]) / new["p_band"], 0, 1)
+        assert np.max(np.abs(u * u * (3 - 2 * u) - old)) < 0.030
