@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 import traceback
 import warnings
 
@@ -46,27 +47,34 @@ class _SymbolUsedAsNumber(TypeError):
     """float() of a CasADi symbol (math.* functions call it)."""
 
 
-def _strict_float(original):
-    def __float__(self):
-        if self.is_constant():
-            return original(self)
-        raise _SymbolUsedAsNumber("float() of a CasADi symbol")
-    return __float__
+_ORIGINAL_FLOAT = ca.SX.__float__
+_LOCK = threading.Lock()
+_DEPTH = [0]          # compiles under way (threads of a sweep may compile at once)
+
+
+def _strict_float(self):
+    if self.is_constant():
+        return _ORIGINAL_FLOAT(self)
+    raise _SymbolUsedAsNumber("float() of a CasADi symbol")
 
 
 @contextlib.contextmanager
 def _strict_symbols():
-    """float() of a non-constant SX raises instead of giving NaN; CasADi's numpy
-    FutureWarning raises."""
-    original = ca.SX.__float__
-    ca.SX.__float__ = _strict_float(original)
+    """float() of a non-constant SX raises instead of giving NaN (while any compile is under
+    way); CasADi's numpy FutureWarning raises."""
+    with _LOCK:
+        _DEPTH[0] += 1
+        ca.SX.__float__ = _strict_float
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("error", message=r"(?s).*numpy function was called on a "
                                     r"casadi value", category=FutureWarning)
             yield
     finally:
-        ca.SX.__float__ = original
+        with _LOCK:
+            _DEPTH[0] -= 1
+            if _DEPTH[0] == 0:
+                ca.SX.__float__ = _ORIGINAL_FLOAT
 
 
 def _user_frame(exc):
