@@ -15,8 +15,8 @@ Two modes:
 
 Guesses (``guess=`` on a component, ``start=`` in "steady") are one more starting point, not
 the only one: when the start from them fails, it is tried again with one component's guesses
-replaced by its declared start values at a time (the component added last first), then with
-none of them; the first start found is taken (``info["guesses_dropped"]`` names the dropped).
+replaced by its declared start values at a time (the last added first, at most three), then
+with none of them; the first start found is taken (``info["guesses_dropped"]`` names the dropped).
 
 The unknowns are scaled by their nominal values and every equation by its Jacobian row norm,
 so a residual below ``tol`` means "consistent to ``tol`` of each variable's scale".
@@ -209,7 +209,8 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
 
     Guesses are one more starting point: when the start from the user's guesses (``guess=``
     on components, ``start`` in "steady") fails, it is solved again with one component's
-    guesses dropped at a time (the last added first), then all (:func:`_guess_groups`).
+    guesses dropped at a time (the last added first, at most :data:`GUESS_RETRIES`), then
+    all.
 
     ``hints``: in "steady", when the plain solve fails or looks unphysical
     (:func:`suspicious_start`), try again through the components' hints
@@ -279,15 +280,20 @@ def initial_point(model, p, u0, t0=0.0, *, mode=None, start=None, fix=None, free
     return out[0].copy(), out[1].copy(), dict(out[2])
 
 
+GUESS_RETRIES = 3
+"""Components whose guesses a failed start drops one at a time before dropping all."""
+
+
 def _guess_groups(unguessed):
-    """The sets of guessed paths a failed start drops in turn, one component's at a time
-    (the component added last first: the usual change to a machine that started before),
-    then all of them."""
+    """The sets of guessed paths a failed start drops in turn: one component's at a time,
+    the last added first (the usual change to a machine that started before), at most
+    :data:`GUESS_RETRIES` of them, then all (a start that fails from every one of them
+    costs at most GUESS_RETRIES + 2 solves)."""
     groups: dict[str, list] = {}
     for path in unguessed:
         groups.setdefault(path.rpartition(".")[0], []).append(path)
-    out = [tuple(g) for g in reversed(groups.values())]
-    return out + [tuple(unguessed)] if len(out) > 1 else out
+    out = [tuple(g) for g in reversed(groups.values())][:GUESS_RETRIES]
+    return out + [tuple(unguessed)] if len(groups) > 1 else out
 
 
 def _cyclic(model, cyclic, mode) -> tuple:
