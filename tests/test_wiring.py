@@ -96,6 +96,8 @@ def test_schematic_one_node_per_component_one_edge_per_connection_coloured_by_do
         strokes = {p.get("stroke") for p in e.iter(f"{SVG}path")}
         assert strokes == {DOMAIN_COLOURS[domain]}
     assert sorted(e.get("class").split()[1] for e in edges).count("translational") == 1
+    # a notebook shows the same picture (rich display)
+    assert _svg_counts(small()._repr_svg_())[0] == nodes
 
 
 def test_schematic_without_dot_names_the_debian_package(monkeypatch):
