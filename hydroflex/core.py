@@ -25,6 +25,8 @@ import weakref
 
 import casadi as ca
 
+from . import schematic, wiring
+
 __all__ = ["Var", "Param", "Across", "Through", "Signal", "Connector", "Component", "System",
            "der", "time", "ModelError", "parameters_section", "RESERVED_NAMES"]
 
@@ -334,7 +336,18 @@ class Component:
         return self._name or type(self).__name__
 
     def __repr__(self):
-        return f"<{type(self).__name__} {self.path or self.name}>"
+        ports = ", ".join(f"{k} ({p.type.domain})" for k, p in self._ports.items())
+        names = list(self._children)
+        parts = (f"; parts {', '.join(names)}" if len(names) <= 6 else
+                 f"; {len(names)} parts {', '.join(names[:4])}, ...") if names else ""
+        return (f"<{type(self).__name__} {self.path or self.name}"
+                + (f": ports {ports}" if ports else "") + parts + ">")
+
+    def __dir__(self):
+        """The attributes plus the ports, parts and declared names (``dir(m.lift)`` shows
+        the cylinder's ports)."""
+        return sorted(set(super().__dir__()) | set(self._ports) | set(self._children)
+                      | set(self._decls))
 
     def _lookup(self, local: str, kind: str) -> VarInstance:
         head, _, rest = local.partition(".")
@@ -502,3 +515,25 @@ class System(Component):
         super().__init__(name, **kw)
         self.__dict__["description"] = description
         self.__dict__["default_experiment"] = {"t_end": 10.0, "dt": 1e-3}
+
+    def connections(self):
+        """Every ``connect()`` below this system, once each, in the order written
+        (:class:`hydroflex.wiring.Connection`: system, domain, port paths)."""
+        return wiring.connections(self)
+
+    def ports(self):
+        """Every port of every component below this system with its domain, variables and
+        what it is connected to; ``connected`` False flags the open ones
+        (:class:`hydroflex.wiring.PortInfo`)."""
+        return wiring.ports(self)
+
+    def _repr_svg_(self):
+        """The schematic in a notebook (:mod:`hydroflex.schematic`; None without Graphviz)."""
+        try:
+            return schematic.svg(self)
+        except schematic.SchematicError:
+            return None
+
+    def wiring(self) -> str:
+        """The ports and connections as text (``hydroflex describe MODEL --connections``)."""
+        return wiring.wiring_text(self)

@@ -11,6 +11,7 @@ import numpy as np
 from ..core import Component, ModelError, PortInstance, VarInstance, derivative_name
 from ..units import derivative_unit
 from .base import Equation, FlatSystem, FlatVar
+from .symbolic import component_equations
 
 
 def _equation_sides(value, origin: str) -> list[tuple[ca.SX, ca.SX]]:
@@ -34,7 +35,9 @@ def _register(flat: FlatSystem, vi: VarInstance, kind=None):
     fv = FlatVar(vi.path, vi.sym, vi.unit, vi.doc, float(vi.start), vi.start_given,
                  vi.min, vi.max, vi.decl.nominal, kind or vi.kind, vi.decl.state_priority,
                  guess_given=getattr(vi, "guess_given", False),
-                 min_param=vi.min_param, max_param=vi.max_param)
+                 min_param=vi.min_param, max_param=vi.max_param,
+                 unguessed=float(vi.decl.start) if getattr(vi, "guess_given", False) and
+                 not vi.start_given else None)
     {"parameter": flat.params, "input": flat.inputs}.get(fv.kind, flat.vars).append(fv)
     flat.by_sym[vi.sym.name()] = fv
     if vi.der_sym is not None:
@@ -59,7 +62,7 @@ def flatten(system: Component) -> FlatSystem:
     sides: list[tuple[ca.SX, ca.SX]] = []
     for comp in comps:
         where = f"{comp.path or system.name} ({type(comp).__name__})"
-        for i, eq in enumerate(comp.equations()):
+        for eq in component_equations(comp, where):
             for lhs, rhs in _equation_sides(eq, where):
                 sides.append((lhs, rhs))
                 flat.eqs.append(Equation(None, where, str(eq)))

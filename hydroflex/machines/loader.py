@@ -330,6 +330,16 @@ HYDRAULICS = {
 }
 
 
+def same_opening(p_crack, p_band):
+    """{p_crack, p_band} [Pa] of today's pressure valves (cracking = where opening starts,
+    a C1 cubic step to full at p_crack + p_band) that open as the loaders' valves did before
+    (an opening 0.5*(1 + tanh((x - 0.5)/0.15)) of x = (dp - p_crack)/p_band, already 0.13 %
+    open at p_crack): the cubic step closest to that curve in the largest difference of the
+    opening (a minimax fit over x, within 3.0 % of the full opening everywhere): cracking
+    0.228 of the old band later, a band 0.544 of the old one."""
+    return {"p_crack": p_crack + 0.228 * p_band, "p_band": 0.544 * p_band}
+
+
 def _tilt_port_valves(s, H):
     """Hydraulic levelling: the stabilizer's chambers are joined to the tilt's (A to A, B to
     B: master and slave), so the tool keeps its angle while the boom moves.  The two rod
@@ -338,8 +348,9 @@ def _tilt_port_valves(s, H):
     loader's tilt section has.  Returns the tank-side ports."""
     from hydroflex.components import CheckValve, ReliefValve
     for port in "AB":
-        s.add(f"tilt_{port}_relief", ReliefValve(p_crack=H["port_relief_p"], A=2e-5))
-        s.add(f"tilt_{port}_refill", CheckValve(p_crack=0.3e5, A=5e-5))
+        s.add(f"tilt_{port}_relief", ReliefValve(**same_opening(H["port_relief_p"], 10e5),
+                                                 A=2e-5))
+        s.add(f"tilt_{port}_refill", CheckValve(**same_opening(0.3e5, 1e5), A=5e-5))
     return [getattr(s, f"tilt_{port}_{k}").b if k == "relief" else
             getattr(s, f"tilt_{port}_{k}").a for port in "AB" for k in ("relief", "refill")]
 
@@ -409,7 +420,7 @@ def loader_prop():
           pump=LoadSensingPump(V_max=H["ls_V_max"], margin=H["ls_margin"],
                                eta_vol=H["ls_eta_vol"], guess={"eps": 0.02}),
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"] + H["ls_margin"] + 2.5e5}),
-          relief=ReliefValve(p_crack=H["relief_p"]),
+          relief=ReliefValve(**same_opening(H["relief_p"], 10e5)),
           lift_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
           tilt_valve=ProportionalValve43(x_lap=H["valve_x_lap"]),
           ls=MaxSelect(n=2))
@@ -443,7 +454,7 @@ def loader_digital():
           pump=PumpMotor(V_max=H["pm_V_max"], C_leak=H["pm_C_leak"], eps_min=H["pm_eps_min"],
                          eps_max=H["pm_eps_max"], p_fill=H["pm_p_fill"], p_cav=H["pm_p_cav"]),
           supply=Volume(V=H["supply_V"], guess={"p": H["tank_p"]}),
-          relief=ReliefValve(p_crack=H["relief_p"]),
+          relief=ReliefValve(**same_opening(H["relief_p"], 10e5)),
           lift_valves=DigitalValveSystem4(**dfcu), tilt_valves=DigitalValveSystem4(**dfcu))
     _work_lines(s, s.lift_valves, s.tilt_valves, H)
     _mechanical_outputs(s, tip)
