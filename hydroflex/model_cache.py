@@ -22,6 +22,12 @@ fails is not stored, so such a run solves and warns as ever.
 A model's parameters stay CasADi parameters, so one compiled model serves every parameter
 set (``simulate("loader-prop", params={...})``).  To change its structure or start values,
 build the System (``load_model(name)``) and compile that.
+
+A model reference (``"path/machine.py:build"``, ``"package.module:build"``,
+:mod:`hydroflex.models`) is cached the same way under a key that adds the referenced file's
+content and the function name (:func:`hydroflex.models.reference_digest`): editing the file
+compiles it again (the key covers that one file, not other files of yours it imports).
+``model.stats["reference"]`` holds the reference and its digest.
 """
 from __future__ import annotations
 
@@ -43,7 +49,7 @@ from .cachedir import cache_dir
 from .compile import CompiledModel, check_linear_blocks, compile_model
 from .core import Component, ModelError
 from .initialize import initial_point
-from .models import MODELS, load_model
+from .models import MODELS, load_model, parse_reference, reference_digest
 
 __all__ = ["compiled_model", "source_hash", "cache_path", "clear_memory", "prune", "KEEP",
            "MAX_AGE_DAYS"]
@@ -53,7 +59,8 @@ KEEP = 3
 MAX_AGE_DAYS = 30.0
 """Entries of other versions older than this are deleted."""
 
-_MEMORY: dict[str, CompiledModel] = {}
+_MEMORY: dict[tuple, CompiledModel] = {}
+_IN_USE: set[tuple[str, str]] = set()
 _SOURCE_HASH: list[str] = []
 
 
@@ -79,10 +86,26 @@ def source_hash() -> str:
     return _SOURCE_HASH[0]
 
 
+def entry_key(name: str) -> str:
+    """What an entry of ``name`` must carry: :func:`source_hash`, and for a model reference
+    also its :func:`~hydroflex.models.reference_digest` (the file's content)."""
+    if parse_reference(name) is None:
+        return source_hash()
+    return hashlib.sha256(f"{source_hash()} {reference_digest(name)}".encode()).hexdigest()
+
+
+def _entry_name(name: str) -> str:
+    """A file-name-safe stem for ``name`` (a reference: ``ref`` and a hash of its text)."""
+    ref = parse_reference(name)
+    return name if ref is None else "ref" + hashlib.sha256(ref.text.encode()).hexdigest()[:16]
+
+
 def cache_path(name: str, linear_blocks: str = "auto") -> Path:
-    """The disk cache entry of the shipped model ``name`` compiled with ``linear_blocks`` (an
-    "auto" entry is its own: what auto resolves to is decided by the sources the key hashes)."""
-    return cache_dir() / "models" / f"{name}-{linear_blocks}-{source_hash()[:24]}.pkl"
+    """The disk cache entry of the shipped model or model reference ``name`` compiled with
+    ``linear_blocks`` (an "auto" entry is its own: what auto resolves to is decided by the
+    sources the key hashes)."""
+    stem = f"{_entry_name(name)}-{linear_blocks}-{entry_key(name)[:24]}"
+    return cache_dir() / "models" / f"{stem}.pkl"
 
 
 def _disk_enabled() -> bool:
@@ -93,7 +116,7 @@ def _read(path: Path, name: str, linear_blocks: str) -> CompiledModel | None:
     try:
         with open(path, "rb") as f, ca.global_unpickle_context():
             entry = pickle.load(f)
-        if entry.get("key") != source_hash() or entry.get("name") != name or \
+        if entry.get("key") != entry_key(name) or entry.get("name") != name or \
                 entry.get("linear_blocks") != linear_blocks:
             return None
         model = entry["model"]
@@ -127,7 +150,7 @@ def own_start(model: CompiledModel) -> dict:
 def _write(path: Path, name: str, linear_blocks: str, model: CompiledModel):
     try:
         with ca.global_pickle_context():
-            blob = pickle.dumps({"key": source_hash(), "name": name,
+            blob = pickle.dumps({"key": entry_key(name), "name": name,
                                  "linear_blocks": linear_blocks,
                                  "model": replace(model, cache=own_start(model))},
                                 protocol=pickle.HIGHEST_PROTOCOL)
@@ -160,6 +183,13 @@ def prune(keep: int | None = None, max_age_days: float = MAX_AGE_DAYS,
     folder = cache_dir() / "models"
     now = _time.time() if now is None else now
     current = source_hash()[:24]
+    # the entries this process uses (a model reference's key is not the source hash alone)
+    in_use = set()
+    for name, lb in _IN_USE:
+        try:
+            in_use.add(cache_path(name, lb))
+        except ModelError:                  # a referenced file removed since: nothing to keep
+            pass
     groups: dict[str, list[tuple[float, Path]]] = {}
     try:
         entries = list(folder.glob("*-*.pkl"))
@@ -167,7 +197,7 @@ def prune(keep: int | None = None, max_age_days: float = MAX_AGE_DAYS,
         return []
     for path in entries:
         name, _, digest = path.stem.rpartition("-")
-        if len(digest) != 24 or digest == current:
+        if len(digest) != 24 or digest == current or path in in_use:
             continue
         try:
             groups.setdefault(name, []).append((path.stat().st_mtime, path))
@@ -189,16 +219,21 @@ def prune(keep: int | None = None, max_age_days: float = MAX_AGE_DAYS,
 
 
 def compiled_model(name: str, linear_blocks: str = "auto") -> CompiledModel:
-    """The compiled shipped model ``name`` (``linear_blocks`` as in
+    """The compiled shipped model or model reference ``name`` (``linear_blocks`` as in
     :func:`~hydroflex.compile.compile_model`): from this process, from the disk cache, or
     compiled now (and stored in both).  ``model.stats["origin"]`` says which."""
     check_linear_blocks(linear_blocks)
-    if (name, linear_blocks) in _MEMORY:
-        return _MEMORY[name, linear_blocks]
-    if name not in MODELS:
+    ref = parse_reference(name)
+    if ref is not None:
+        name = ref.text                     # one entry however the path is written
+    key = (name, linear_blocks) if ref is None else (name, linear_blocks, entry_key(name))
+    if key in _MEMORY:
+        return _MEMORY[key]
+    if ref is None and name not in MODELS:
         load_model(name)                    # the error naming the shipped models
     t0 = _time.perf_counter()
     path = cache_path(name, linear_blocks)
+    _IN_USE.add((name, linear_blocks))
     model = _read(path, name, linear_blocks) if _disk_enabled() else None
     if model is not None:
         model.stats.update(origin="disk cache", load_seconds=_time.perf_counter() - t0)
@@ -209,13 +244,16 @@ def compiled_model(name: str, linear_blocks: str = "auto") -> CompiledModel:
             _write(path, name, linear_blocks, model)
             prune()
         model.stats["origin"] = "compiled"
-    _MEMORY[name, linear_blocks] = model
+    if ref is not None:
+        model.stats["reference"] = {"reference": name, "digest": reference_digest(name)}
+    _MEMORY[key] = model
     return model
 
 
 def as_compiled_model(model, who: str, linear_blocks: str = "auto") -> CompiledModel:
-    """The compiled model of a shipped model name (:func:`compiled_model`: compiled once), a
-    System (compiled now, ``linear_blocks`` as in :func:`~hydroflex.compile.compile_model`) or
+    """The compiled model of a shipped model name or a model reference (``FILE.py:FUNCTION``,
+    ``package.module:FUNCTION``; :func:`compiled_model`: compiled once), a System (compiled
+    now, ``linear_blocks`` as in :func:`~hydroflex.compile.compile_model`) or
     a CompiledModel (as it is); ModelError naming ``who`` (the function that needs it) for
     anything else."""
     check_linear_blocks(linear_blocks)         # also where a CompiledModel makes it moot
@@ -224,7 +262,8 @@ def as_compiled_model(model, who: str, linear_blocks: str = "auto") -> CompiledM
     if isinstance(model, Component):
         model = compile_model(model, linear_blocks=linear_blocks)
     if not isinstance(model, CompiledModel):
-        raise ModelError(f"{who} needs a System, a CompiledModel or a shipped model name, not "
+        raise ModelError(f"{who} needs a System, a CompiledModel, a shipped model name or a "
+                         "model reference FILE.py:FUNCTION, not "
                          f"{type(model).__name__}")
     return model
 

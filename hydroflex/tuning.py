@@ -48,7 +48,7 @@ import xarray as xr
 
 from .core import ModelError
 from .experiments.closed_loop import FEEDBACK_GAINS as GAINS  # machine -> its feedback gain
-from .experiments.closed_loop import classify_path, closed_loop_setup, gain_path, machine_of
+from .experiments.closed_loop import classify_path, closed_loop_setup, gain_path, loader_of
 from .sweep import sweep
 
 ANGLE_PATH = "init.boom_joint.phi_rel"
@@ -115,7 +115,7 @@ def grid_search(machine, gains, angles_deg=(-20.0,), masses=(100.0,), *, scenari
     sweep (``executor``, ``workers``, ``out`` as in :func:`hydroflex.sweep.sweep`).
     ``objective``: a scenario metric (minimised; ``zeta`` is maximised). Returns a
     :class:`GainSearch`; ``tolerance``: see :func:`analyse`."""
-    machine = machine_of(machine)
+    machine = loader_of(machine)
     gains = np.asarray(gains, float)
     if gains.ndim != 1 or gains.size < 2 or np.any(np.diff(gains) <= 0):
         raise ModelError(f"grid_search: gains must be at least two increasing values, got "

@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import ModelError
+from ..models import last_frame, parse_reference, resolve_object
 
 MACHINES = ("loader-prop", "loader-digital")
 
@@ -57,12 +58,30 @@ def _pulse(t_on, width, level, edge=0.005, t_end=100.0):
             [0.0, 0.0, level, level, 0.0, 0.0])
 
 
-@dataclass(frozen=True)
+def _callable_name(f) -> str:
+    """``module:qualname`` of a function (stable across processes, unlike its repr)."""
+    return f"{getattr(f, '__module__', '')}:{getattr(f, '__qualname__', type(f).__name__)}"
+
+
+@dataclass(frozen=True, repr=False)
 class Scenario:
-    """A named experiment: joystick tables, plant inputs (the tip load), horizon [s], the
-    time ``t_stop`` [s] after which the residual vibration is measured, and plant parameter
-    values by dotted path that the scenario changes (``params``; a run's own ``params``
-    override them)."""
+    """An experiment on a machine, shipped or your own (define it in a file and pass it by
+    reference, ``FILE.py:NAME``).
+
+    ``t_end`` [s] the horizon; ``t_stop`` [s] the time the metrics measure from (after the
+    command stops or the load arrives); ``joystick``: tables of the controller's inputs
+    {name: (times, values)}; ``plant_inputs``: tables of the plant's inputs by dotted path;
+    ``params``: plant parameter values by dotted path (a run's own ``params`` override them).
+
+    ``controller``: None, the machine's own (on a machine with a loader's valves and
+    pressure sensors, found by structure: :func:`machine_of`, its thesis controller; on any
+    other machine none, the scenario runs open loop with ``simulate``), or a factory
+    ``controller(damping, shaping) -> (Controller, connect, measure)`` (``connect``:
+    {controller output: plant input path}, ``measure``: {controller input: plant output or
+    variable}), as :func:`controller` returns for the loaders.  ``metrics``: None (a loader's
+    :func:`vibration_metrics`; on other machines none) or ``metrics(ds, t_stop) -> {name:
+    float}``.  ``dt`` [s]: the output step (None: 1 ms).  Functions given here must be
+    module-level (a sweep on worker processes gets the scenario by its reference)."""
 
     name: str
     description: str
@@ -71,6 +90,26 @@ class Scenario:
     joystick: dict = field(default_factory=dict)
     plant_inputs: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
+    controller: object = None
+    metrics: object = None
+    dt: float | None = None
+
+    def __repr__(self):
+        # the first seven fields as the dataclass repr had them (a sweep store's fingerprint
+        # holds it), the others only when given, functions by name
+        text = (f"Scenario(name={self.name!r}, description={self.description!r}, "
+                f"t_end={self.t_end!r}, t_stop={self.t_stop!r}, joystick={self.joystick!r}, "
+                f"plant_inputs={self.plant_inputs!r}, params={self.params!r}")
+        for key in ("controller", "metrics", "dt"):
+            v = getattr(self, key)
+            if v is not None:
+                text += f", {key}={_callable_name(v) if callable(v) else repr(v)}"
+        return text + ")"
+
+    @property
+    def inputs(self) -> dict:
+        """Every input table: the controller's (``joystick``) and the plant's."""
+        return {**self.joystick, **self.plant_inputs}
 
 
 def scaled_dfcu(motion, factor):
@@ -167,9 +206,22 @@ ALIASES = {"lift": "lift-boom", "lower": "lower-boom", "lower-fast": "lower-boom
 
 def scenario(name) -> Scenario:
     """The scenario called ``name`` (SCENARIOS, then EXTRA_SCENARIOS, then the former names
-    of ALIASES); a Scenario passes."""
+    of ALIASES), or of a reference ``FILE.py:NAME`` / ``package.module:NAME`` (a Scenario,
+    or a function of no arguments returning one); a Scenario passes."""
     if isinstance(name, Scenario):
         return name
+    if parse_reference(name) is not None:
+        got = resolve_object(name, "scenario")
+        if callable(got) and not isinstance(got, Scenario):
+            try:
+                got = got()
+            except Exception as err:
+                raise ModelError(f"{name}: building the scenario raised "
+                                 f"{type(err).__name__}: {err}{last_frame(err)}") from None
+        if not isinstance(got, Scenario):
+            raise ModelError(f"{name}: {type(got).__name__} is not a "
+                             "hydroflex.experiments.Scenario")
+        return got
     name = ALIASES.get(name, name)
     try:
         return SCENARIOS[name] if name in SCENARIOS else EXTRA_SCENARIOS[name]
@@ -188,6 +240,33 @@ def plant(machine, linear_blocks="auto"):
     return compiled_model(machine, linear_blocks)
 
 
+def wiring(machine) -> tuple[dict, dict]:
+    """(connect, measure) of a loader variant's thesis controller: the plant inputs it drives
+    and the plant outputs it reads."""
+    from ..machines import controllers as C
+    if machine == "loader-prop":
+        return C.PROP_CONNECT, C.PROP_MEASURE
+    if machine == "loader-digital":
+        return C.digital_connect(), C.DIGITAL_MEASURE
+    raise ModelError(f"no loader {machine!r}; the machines are {list(MACHINES)}")
+
+
+def machine_of(model) -> str | None:
+    """The loader variant whose thesis controller ``model`` takes: a shipped loader's name,
+    or a compiled model that has every plant input the controller drives and every output it
+    measures (a loader with components added, e.g. ride control); None for other machines."""
+    if isinstance(model, str):
+        return model if model in MACHINES else None
+    inputs = {fv.path for fv in model.inputs}
+    readable = {o[0] for o in model.outputs} | {fv.path for fv in model.variables}
+    for machine in MACHINES:
+        connect, measure = wiring(machine)
+        driven = {p for v in connect.values() for p in ([v] if isinstance(v, str) else v)}
+        if driven <= inputs and set(measure.values()) <= readable:
+            return machine
+    return None
+
+
 _CONTROLLERS: dict = {}
 
 
@@ -195,12 +274,21 @@ def controller(machine, damping=True, shaping=False, **gains):
     """The thesis's controller of ``machine`` with the plant wiring: (controller, connect,
     measure). Built once per (machine, damping, shaping, gains) and process, so repeated runs
     reuse its compiled closed loop (do not modify the returned controller; build your own with
-    ``hydroflex.machines.controllers``)."""
+    ``hydroflex.machines.controllers``).  ``machine`` may also be a scenario's controller
+    factory ``factory(damping, shaping) -> (controller, connect, measure)`` (no gains)."""
     from ..machines import controllers as C
     key = (machine, bool(damping), bool(shaping), tuple(sorted(gains.items())))
     if key in _CONTROLLERS:
         return _CONTROLLERS[key]
-    if machine == "loader-prop":
+    if callable(machine):
+        if gains:
+            raise ModelError("gains= are for the loaders' thesis controllers; a scenario's own "
+                             "controller takes its parameters as controller_params=")
+        got = tuple(machine(bool(damping), bool(shaping)))
+        if len(got) != 3:
+            raise ModelError(f"scenario controller {_callable_name(machine)} must return "
+                             "(controller, connect, measure)")
+    elif machine == "loader-prop":
         got = C.prop_controller(damping=damping, shaping=shaping, **gains), C.PROP_CONNECT, \
             C.PROP_MEASURE
     elif machine == "loader-digital":
@@ -214,33 +302,77 @@ def controller(machine, damping=True, shaping=False, **gains):
     return got
 
 
-def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
-                 controller_params=None, gains=None, dt=1e-3, variables="outputs", loop="mapaccum",
-                 engine="auto", linear_blocks="auto"):
-    """Run scenario ``name`` (a name of :func:`scenario`, or a :class:`Scenario`) on
-    ``machine`` under its controller, damping on or off (``loop``, ``engine``: as in
-    :func:`hydroflex.simulate_closed_loop`; ``linear_blocks``: how its plant is compiled,
-    :func:`hydroflex.compile.compile_model`).
+def scenario_plant(model, linear_blocks="auto"):
+    """(compiled model, loader variant or None) of what a scenario runs on: a shipped loader's
+    name (its cached plant), any other model name or reference, System or CompiledModel."""
+    from ..model_cache import as_compiled_model
+    if isinstance(model, str) and model in MACHINES:
+        return plant(model, linear_blocks), model
+    compiled = as_compiled_model(model, "run_scenario", linear_blocks).sync()
+    return compiled, machine_of(compiled)
 
-    Returns the closed-loop dataset (plant outputs, controller signals) with ``attrs``:
-    ``scenario``, ``machine``, ``damping``, ``shaping``, ``t_end``, ``t_stop``, ``metrics``
-    (JSON) and ``wall_time_total`` [s] (the whole call, the plant compiled beforehand; a
-    first run of a controller also generates and compiles its C loop, ``native_build_time``).
+
+def scenario_controller(sc: Scenario, machine, damping=True, shaping=False, gains=None):
+    """(controller, connect, measure) a scenario runs under: its own factory, else the
+    loader's (``machine``), else None (open loop)."""
+    if sc.controller is not None:
+        return controller(sc.controller, damping, shaping, **(gains or {}))
+    if machine is not None:
+        return controller(machine, damping, shaping, **(gains or {}))
+    return None
+
+
+def scenario_metrics(sc: Scenario, machine, ds) -> dict:
+    """The scenario's metrics of a run: its own function, a loader's vibration metrics, or
+    none."""
+    if sc.metrics is not None:
+        return {k: float(v) for k, v in sc.metrics(ds, sc.t_stop).items()}
+    return vibration_metrics(ds, sc.t_stop) if machine is not None else {}
+
+
+def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
+                 controller_params=None, gains=None, dt=None, variables="outputs",
+                 loop="mapaccum", engine="auto", linear_blocks="auto"):
+    """Run scenario ``name`` (a name of :func:`scenario`, a reference ``FILE.py:NAME`` or a
+    :class:`Scenario`) on ``machine``: a shipped loader, any model name or reference
+    (``FILE.py:FUNCTION``), System or CompiledModel, under the scenario's controller (its own,
+    or a loader's thesis controller where the machine has its wiring: :func:`machine_of`),
+    damping on or off; open loop (:func:`hydroflex.simulate`) for a machine without one
+    (``loop``, ``engine``: as in :func:`hydroflex.simulate_closed_loop`; ``linear_blocks``:
+    how its plant is compiled, :func:`hydroflex.compile.compile_model`; ``dt`` [s]: the
+    output step, default the scenario's or 1 ms).
+
+    Returns the dataset (plant outputs, controller signals) with ``attrs``: ``scenario``,
+    ``machine``, ``damping``, ``shaping``, ``t_end``, ``t_stop``, ``metrics`` (JSON) and
+    ``wall_time_total`` [s] (the whole call, the plant compiled beforehand; a first run of a
+    controller also generates and compiles its C loop, ``native_build_time``).
     """
     from ..discrete import simulate_closed_loop
     sc = scenario(name)
-    model = plant(machine, linear_blocks)
-    ctrl, connect, measure = controller(machine, damping, shaping, **(gains or {}))
-    inputs = {**sc.joystick, **sc.plant_inputs}
+    model, kind = scenario_plant(machine, linear_blocks)
+    loop_of = scenario_controller(sc, kind, damping, shaping, gains)
     params = {**sc.params, **(params or {})} or None
+    dt = float(dt if dt is not None else sc.dt if sc.dt is not None else 1e-3)
     t0 = _time.perf_counter()
-    ds = simulate_closed_loop(model, ctrl, sc.t_end, dt, connect=connect, measure=measure,
-                              params=params, controller_params=controller_params, inputs=inputs,
-                              variables=variables, loop=loop, engine=engine)
-    ds.attrs.update(scenario=sc.name, machine=machine, damping=int(bool(damping)),
+    if loop_of is None:
+        from ..simulate import simulate
+        if controller_params or sc.joystick:
+            raise ModelError(f"scenario {sc.name!r} on {model.name!r}: no controller takes "
+                             f"{'controller_params' if controller_params else 'its joystick'}"
+                             "; give the scenario a controller factory")
+        ds = simulate(model, sc.t_end, dt, params=params, inputs=sc.plant_inputs or None,
+                      variables=variables)
+    else:
+        ctrl, connect, measure = loop_of
+        ds = simulate_closed_loop(model, ctrl, sc.t_end, dt, connect=connect, measure=measure,
+                                  params=params, controller_params=controller_params,
+                                  inputs=sc.inputs, variables=variables, loop=loop,
+                                  engine=engine)
+    ds.attrs.update(scenario=sc.name, machine=machine if isinstance(machine, str) and kind
+                    else kind or model.name, damping=int(bool(damping)),
                     shaping=int(bool(shaping)), t_end=sc.t_end, t_stop=sc.t_stop,
                     wall_time_total=_time.perf_counter() - t0)
-    ds.attrs["metrics"] = json.dumps(vibration_metrics(ds, sc.t_stop))
+    ds.attrs["metrics"] = json.dumps(scenario_metrics(sc, kind, ds))
     return ds
 
 

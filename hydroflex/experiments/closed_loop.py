@@ -14,12 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..compile import check_param_map
-from ..core import Component, ModelError
+from ..core import ModelError
 from ..discrete import simulate_closed_loop
 from ..initialize import model_initialization
 from ..results import output_meta
 from ..integrate import check_tolerances, output_steps, whole_steps
-from . import MACHINES, controller, plant, scenario, vibration_metrics
+from ..models import parse_reference
+from . import (MACHINES, controller, machine_of, scenario, scenario_metrics, scenario_plant)
 
 INIT_PREFIX = "init."
 CONTROLLER_ALIAS = "controller."
@@ -29,21 +30,21 @@ _CONTROLLERS: dict = {}
 FEEDBACK_GAINS = {"loader-prop": "k_PL", "loader-digital": "k_vib"}
 
 
-def machine_of(model) -> str:
-    """The loader variant ("loader-prop", "loader-digital") of a machine name or its compiled
-    plant; ModelError for anything else."""
-    # getattr with a default would build repr(model) every time: of a compiled loader, 0.1 s
-    name = model if isinstance(model, str) else getattr(model, "name", None) or repr(model)
-    machine = name.replace("_", "-")
-    if machine not in MACHINES:
-        raise ModelError(f"a named scenario runs a loader under its controller; {name!r} is none "
-                         f"of {list(MACHINES)} (for other models give a scenario of your own: a "
-                         "mapping or object in Python, MODULE:NAME on the command line)")
+def loader_of(model) -> str:
+    """The loader variant of a machine name or compiled plant (by structure,
+    :func:`~hydroflex.experiments.machine_of`); ModelError for anything else."""
+    machine = machine_of(model)
+    if machine is None:
+        name = model if isinstance(model, str) else getattr(model, "name", "model")
+        raise ModelError(f"a named scenario runs a loader under its controller; {name!r} has "
+                         f"not the wiring of any of {list(MACHINES)} (give the scenario a "
+                         "controller factory, Scenario(controller=...))")
     return machine
 
 
 def closed_loop_controller(machine, damping=True, shaping=False):
-    """(controller, connect, measure) of ``machine``, built once per process: the compiled
+    """(controller, connect, measure) of ``machine`` (a loader variant or a scenario's
+    controller factory), built once per process: the compiled
     closed loop is cached on the plant per controller object (``model.cache``), so reusing
     the object is what makes every later run of a sweep skip the loop's construction."""
     key = (machine, bool(damping), bool(shaping))
@@ -55,7 +56,7 @@ def closed_loop_controller(machine, damping=True, shaping=False):
 
 def gain_path(machine) -> str:
     """The swept path of ``machine``'s feedback gain: ``"prop.k_PL"``, ``"digital.k_vib"``."""
-    machine = machine_of(machine)
+    machine = loader_of(machine)
     return f"{closed_loop_controller(machine)[0].name}.{FEEDBACK_GAINS[machine]}"
 
 
@@ -69,8 +70,8 @@ class ClosedLoop:
     prefixed by ``"init."`` (``"init.boom_joint.phi_rel"``: the start boom angle [rad],
     ``"init.attachment.phi"``: the tool angle)."""
 
-    machine: str
-    scenario: str
+    machine: str | None            # the loader variant (None: the scenario has its controller)
+    scenario: object               # a scenario name, a reference FILE.py:NAME or a Scenario
     damping: bool
     shaping: bool
     t_end: float
@@ -85,7 +86,9 @@ class ClosedLoop:
         return self.dt * np.arange(output_steps(self.t_end, self.dt) + 1)
 
     def controller(self):
-        return closed_loop_controller(self.machine, self.damping, self.shaping)
+        own = scenario(self.scenario).controller
+        return closed_loop_controller(own if own is not None else self.machine, self.damping,
+                                      self.shaping)
 
     def split(self, row):
         """{path: value} -> (plant parameters, controller parameters, init values)."""
@@ -108,12 +111,12 @@ class ClosedLoop:
         plant = {**sc.params, **(plant or {})} or None           # the scenario's own values
         return simulate_closed_loop(model, ctrl, self.t_end, self.dt, connect=connect,
                                     measure=measure, params=plant, controller_params=cparams,
-                                    inputs={**sc.joystick, **sc.plant_inputs},
+                                    inputs=sc.inputs,
                                     variables=self.variables, sensitivities=sensitivities,
                                     **kw, **self.sim)
 
     def metrics(self, ds):
-        return vibration_metrics(ds, scenario(self.scenario).t_stop)
+        return scenario_metrics(scenario(self.scenario), self.machine, ds)
 
 
 def classify_path(ctrl, path):
@@ -175,10 +178,14 @@ def closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping,
         raise ModelError(f"a closed-loop scenario sweep got unexpected option "
                          f"{sorted(unknown)[0]!r}; its options are {sorted(known)} "
                          "(the start is the static equilibrium; hold values with init.<path>)")
-    machine = machine_of(model)
-    model = plant(machine) if isinstance(model, (str, Component)) else model
     sc = scenario(scenario_name)
-    ctrl = closed_loop_controller(machine, True if damping is None else damping, shaping)[0]
+    model, machine = scenario_plant(model)
+    if sc.controller is None:
+        machine = loader_of(model if machine is None else machine)
+    if isinstance(scenario_name, str) and parse_reference(scenario_name) is not None:
+        scenario_name = parse_reference(scenario_name).text    # workers resolve it anew
+    ctrl = closed_loop_controller(sc.controller if sc.controller is not None else machine,
+                                  True if damping is None else damping, shaping)[0]
     t_end = float(sc.t_end if t_end is None else t_end)
     dt = float(1e-3 if dt is None else dt)
     output_steps(t_end, dt)                 # finite, positive, a whole number of dt
@@ -190,10 +197,10 @@ def closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping,
     whole_steps(ctrl.Ts, dt, what, 1e-9 * ctrl.Ts)
     whole_steps(t_end, ctrl.Ts, what, 1e-9 * max(t_end, ctrl.Ts))
     if t_end < sc.t_stop + 1.0:
-        raise ModelError(f"scenario {scenario_name!r}: t_end = {t_end:g} s leaves no residual to "
+        raise ModelError(f"scenario {sc.name!r}: t_end = {t_end:g} s leaves no residual to "
                          f"measure; it must be at least t_stop + 1 s = {sc.t_stop + 1.0:g} s")
     if t_end < sc.t_end:
-        warnings.warn(f"scenario {scenario_name!r}: t_end = {t_end:g} s is shorter than the "
+        warnings.warn(f"scenario {sc.name!r}: t_end = {t_end:g} s is shorter than the "
                       f"scenario's {sc.t_end:g} s; the metrics are RMS values over t_stop.."
                       "t_end about the last second's mean, so they depend on t_end: compare "
                       "runs of one t_end only", UserWarning, stacklevel=3)
