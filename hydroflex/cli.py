@@ -1,5 +1,5 @@
 """The ``hydroflex`` command line: list, describe, simulate, sweep and demonstrate the shipped
-models."""
+models, or a model of yours by reference (``FILE.py:FUNCTION``, ``package.module:FUNCTION``)."""
 from __future__ import annotations
 
 import argparse
@@ -109,7 +109,7 @@ def _simulate_scenario(args):
           f"{', command shaping' if args.shaping else ''}): {float(ds.time[-1]):g} s in "
           f"{ds.attrs['wall_time_total']:.2f} s; wrote {out}")
     for k, v in json.loads(ds.attrs["metrics"]).items():
-        unit, f = METRIC_UNITS.get(k, ("s", 1.0))
+        unit, f = METRIC_UNITS.get(k, ("", 1.0))    # a scenario's own metric: in SI
         print(f"  {k:16s} {v * f:.4g} {unit}")
     if args.model == "loader-digital":
         _print_pump_flow(ds, args.scenario)
@@ -174,6 +174,20 @@ def _load_scenario(spec):
         raise ModelError(f"--scenario {spec}: {err}") from None
 
 
+def _is_scenario(spec) -> bool:
+    """Whether ``FILE.py:NAME`` / ``MODULE:NAME`` names a hydroflex Scenario (a file always
+    goes through :func:`hydroflex.experiments.scenario`, whose errors name the file)."""
+    from .experiments import scenario
+    from .models import parse_reference
+    if parse_reference(spec).kind == "file":
+        return scenario(spec) is not None
+    try:
+        scenario(spec)
+    except ModelError:
+        return False                    # a mapping or callable: _load_scenario's
+    return True
+
+
 def cmd_sweep(args):
     import json
     import time
@@ -181,16 +195,19 @@ def cmd_sweep(args):
     from .atomic import check_output
     from .experiments import scenario as named_scenario
     from .sweep import sweep
+    from .models import parse_reference
     named = None
     if args.scenario and ":" not in args.scenario:      # a thesis experiment by name
         named = named_scenario(args.scenario).name
+    elif args.scenario and _is_scenario(args.scenario):  # a Scenario of a file, by reference
+        named = parse_reference(args.scenario).text     # workers resolve it again
     elif args.damping or args.shaping:
         raise ModelError("--damping and --shaping go with a named --scenario (lift-tilt, ...)")
     scenario = named or (_load_scenario(args.scenario) if args.scenario else None)
     check_output(args.out, "--out", directory=True)
     t = time.perf_counter()
-    extra = {} if named is None else dict(damping=(args.damping or "on") == "on",
-                                          shaping=args.shaping)
+    extra = {} if named is None else dict(damping=None if args.damping is None
+                                          else args.damping == "on", shaping=args.shaping)
     ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True) or None,
                samples=_sampled_design(args),
                params=parse_assignments(args.set, "--set", False) or None,
@@ -242,7 +259,7 @@ def register_sweep(subparsers):
     from .sweep.settings import EXECUTORS, KEEP
     s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; results "
                                             "stream into DIR (resumable)")
-    s.add_argument("model", help="a shipped model (hydroflex models), e.g. rig, loader-prop")
+    s.add_argument("model", help=MODEL_HELP)
     s.add_argument("--grid", action="append", metavar="PATH=v1,v2,...",
                    help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
     s.add_argument("--range", action="append", metavar="PATH=lo:hi[:log]",
@@ -257,8 +274,9 @@ def register_sweep(subparsers):
                         "points, so it resumes)")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
     s.add_argument("--output", action="append", help="result variable (default: the outputs)")
-    s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
-                   help="a thesis experiment on a loader under its controller (lift-tilt, "
+    s.add_argument("--scenario", metavar="NAME|FILE.py:NAME|MODULE:NAME",
+                   help="a Scenario of yours by reference (FILE.py:NAME), or "
+                        "a thesis experiment on a loader under its controller (lift-tilt, "
                         "lower-tilt, added-mass, impulse, lift, lower, lower-fast; grid paths: "
                         "plant "
                         "parameters, <controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
@@ -292,6 +310,9 @@ def register_sweep(subparsers):
     return s
 
 
+MODEL_HELP = ("a shipped model (hydroflex models: rig, loader-prop, ...) or a model of yours by "
+              "reference: FILE.py:FUNCTION or package.module:FUNCTION (a function returning a "
+              "System, or a System)")
 DRAW_SUFFIXES = (".png", ".svg", ".pdf")
 # options that take a number: "--dt -1e-3" reaches argparse as "--dt=-1e-3" (argparse would
 # take "-1e-3" for an option and say the number is missing)
@@ -343,12 +364,12 @@ def build_parser(command=None):
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("models", help="list the shipped models").set_defaults(func=cmd_models)
     d = sub.add_parser("describe", help="compile a model and print its structure")
-    d.add_argument("model")
+    d.add_argument("model", help=MODEL_HELP)
     d.add_argument("--linear-blocks", default="auto", choices=["auto", "eliminate", "solver"],
                    help=LINEAR_BLOCKS_HELP)
     d.set_defaults(func=cmd_describe)
     s = sub.add_parser("simulate", help="simulate a shipped model and write CSV or netCDF")
-    s.add_argument("model")
+    s.add_argument("model", help=MODEL_HELP)
     s.add_argument("--t-end", type=float, default=None, help="end time [s]")
     s.add_argument("--dt", type=float, default=None, help="output step [s]")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
@@ -363,7 +384,8 @@ def build_parser(command=None):
                    help="what the file holds: the declared outputs (default), or every "
                         "variable of the model (a loader: about a thousand)")
     s.add_argument("--scenario", help="a thesis experiment on a loader under its controller "
-                                      "(lift-tilt, lower-tilt, added-mass, impulse, lift, lower)")
+                                      "(lift-tilt, lower-tilt, added-mass, impulse, lift, lower)"
+                                      ", or a Scenario of yours, FILE.py:NAME")
     s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
                                                             "default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
@@ -371,7 +393,7 @@ def build_parser(command=None):
                    help=LINEAR_BLOCKS_HELP)
     s.set_defaults(func=cmd_simulate)
     w = sub.add_parser("draw", help="draw a planar model's side view from its frame positions")
-    w.add_argument("model")
+    w.add_argument("model", help=MODEL_HELP)
     w.add_argument("--out", required=True, metavar="FILE.png", help="image file (.png, .svg, .pdf)")
     w.add_argument("--time", type=float, default=0.0, help="time of the drawing [s]")
     w.set_defaults(func=cmd_draw)

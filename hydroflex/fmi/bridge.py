@@ -46,7 +46,8 @@ def _initial_values(model: CompiledModel):
 
 def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None,
                     tolerance=None) -> ExportSpec:
-    """An ExportSpec of a System or CompiledModel.
+    """An ExportSpec of a System, CompiledModel, shipped model name or model reference
+    (``FILE.py:FUNCTION``).
 
     ``outputs``: names of declared outputs and/or variable paths to expose (default: the
     declared outputs, or every state if none are declared); ``parameters``: parameter paths
@@ -55,6 +56,9 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
     values) in initialization mode for the parameters and inputs set then
     (:mod:`hydroflex.fmi.initialization`).
     """
+    if isinstance(model, str):
+        from ..model_cache import as_compiled_model
+        model = as_compiled_model(model, "export")
     if isinstance(model, Component):
         de = dict(model.__dict__.get("default_experiment", {}))
         model = compile_model(model)

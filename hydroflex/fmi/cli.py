@@ -1,7 +1,7 @@
 """``hydroflex export`` and ``hydroflex crosscheck``: register them with :func:`register_cli`.
 
-Both take a shipped model (``hydroflex models``: rig, loader-prop, loader-digital) or a shipped
-discrete controller (``hydroflex.fmi.SHIPPED_CONTROLLERS``: prop-controller, digital-controller)."""
+Both take a shipped model (``hydroflex models``: rig, loader-prop, loader-digital), a model
+reference (``FILE.py:FUNCTION``, ``package.module:FUNCTION``) or a shipped discrete controller (``hydroflex.fmi.SHIPPED_CONTROLLERS``: prop-controller, digital-controller)."""
 from __future__ import annotations
 
 import json
@@ -91,7 +91,8 @@ CS_SOLVER_HELP = ("Co-Simulation solver in the FMU: bdf (SUNDIALS IDAS with KLU,
 def register_cli(subparsers) -> None:
     """Add the ``export`` and ``crosscheck`` commands to an argparse subparsers object."""
     e = subparsers.add_parser("export", help="export a shipped model or controller as an FMU")
-    e.add_argument("model", help="shipped model name (hydroflex models) or controller (prop-controller, "
+    e.add_argument("model", help="shipped model name (hydroflex models), model reference FILE.py:FUNCTION "
+                                 "or controller (prop-controller, "
                                  "digital-controller)")
     e.add_argument("--fmi", default="2", choices=["2", "3"], help="FMI version")
     e.add_argument("--kind", default="both", choices=["me", "cs", "both"], help="Model Exchange, Co-Simulation or both")
@@ -103,7 +104,8 @@ def register_cli(subparsers) -> None:
     e.add_argument("--cs-solver", choices=["bdf", "sdirk4"], default=None, help=CS_SOLVER_HELP)
     e.set_defaults(func=cmd_export)
     c = subparsers.add_parser("crosscheck", help="export, run the FMUs through fmpy and compare with the native solver")
-    c.add_argument("model", help="shipped model name (hydroflex models) or controller (prop-controller, "
+    c.add_argument("model", help="shipped model name (hydroflex models), model reference FILE.py:FUNCTION "
+                                 "or controller (prop-controller, "
                                  "digital-controller: compared with Controller.simulate)")
     c.add_argument("--fmi", action="extend", nargs="+", choices=["2", "3"], help="FMI versions (default: 2 3)")
     c.add_argument("--kind", action="extend", nargs="+", choices=["me", "cs"], help="kinds (default: me cs)")

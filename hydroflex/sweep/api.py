@@ -13,11 +13,12 @@ import xarray as xr
 from ..atomic import check_output
 from ..compile import CompiledModel, check_param_map
 from ..core import ModelError
-from ..experiments import METRIC_SI
+from ..experiments import METRIC_SI, Scenario, machine_of
 from ..experiments import scenario as _named
 from ..experiments.closed_loop import (check_closed_loop_path, check_closed_loop_row,
                                        check_damping_off, closed_loop_setup)
 from ..model_cache import as_compiled_model
+from ..models import parse_reference, reference_digest
 from ..progress import bar as progress_bar
 from ..results import output_meta
 from ..integrate import check_result_size, check_tolerances, output_steps, result_bytes
@@ -42,6 +43,35 @@ def _scenario(scenario, model) -> dict:
         scenario = scenario(model)
     get = scenario.get if isinstance(scenario, dict) else lambda k: getattr(scenario, k, None)
     return {k: get(k) for k in SCENARIO_KEYS if get(k) is not None}
+
+
+def _scenario_object(model, scenario):
+    """A scenario by name, reference (``FILE.py:NAME``) or :class:`Scenario` as the sweep runs
+    it: as it is where it runs under a controller (its own, or a loader's where ``model`` has
+    the wiring), else (an open-loop scenario on another machine) as a mapping of its horizon,
+    inputs, parameters and metrics."""
+    if not isinstance(scenario, (str, Scenario)):
+        return scenario
+    sc = _named(scenario)
+    if sc.controller is not None or isinstance(model, str) and machine_of(model):
+        return scenario
+    if machine_of(resolve_model(model)) is not None:
+        return scenario
+    if sc.joystick:
+        raise ModelError(f"scenario {sc.name!r} has joystick tables but no controller takes "
+                         "them on this model; give the scenario a controller factory")
+    out = {"t_end": sc.t_end, "dt": sc.dt, "inputs": sc.plant_inputs or None,
+           "params": sc.params or None}
+    if sc.metrics is not None:
+        def metrics(ds):
+            return sc.metrics(ds, sc.t_stop)
+        # what a store's fingerprint holds of the metrics (hydroflex.sweep.store): the
+        # scenario with its functions by name, and a referenced file's content
+        digest = reference_digest(scenario) if isinstance(scenario, str) and \
+            parse_reference(scenario) else ""
+        metrics.__qualname__ = f"scenario {sc!r} {digest}"
+        out["metrics"] = metrics
+    return {k: v for k, v in out.items() if v is not None}
 
 
 def _table(model, grid, samples, check=None):
@@ -100,6 +130,10 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     (solver, rtol, atol, init, start, fix, t0, options) are shared by all runs.
     ``scenario``: a mapping or object with any of t_end, dt, inputs, params, outputs, metrics
     (or a callable ``scenario(model)`` returning one); explicit arguments take precedence.
+    A :class:`hydroflex.experiments.Scenario` (or its reference ``FILE.py:NAME``) without a
+    controller, on a machine that is not a loader, runs open loop that way (its plant inputs,
+    parameters, horizon, ``dt`` and ``metrics(ds, t_stop)``); with a controller factory, or
+    on a loader (found by its structure), as the closed-loop scenarios below.
     ``metrics(ds_run) -> {name: float}`` is called on each successful run's Dataset (its
     outputs over time) and adds one variable per name along ``run``.
     ``executor``: "serial", "threads", "processes", "dask" or an existing
@@ -141,7 +175,8 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     The result has the outputs over (run, time), the swept parameters as coordinates along
     ``run``, ``status`` ("ok", "failed", "metrics_failed"), ``error`` and ``warning`` per run.
     """
-    if isinstance(scenario, str):
+    scenario = _scenario_object(model, scenario)
+    if isinstance(scenario, (str, Scenario)):
         if inputs is not None:
             raise ModelError("a named scenario sets the inputs; drop inputs=")
         _check_keep(keep, keep_every, outputs)
@@ -171,7 +206,7 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
             except ModelError as err:
                 raise ModelError(f"run {i}: {err}") from None
         fp = fingerprint(plant, s, paths, values, _kept_extra(kept, metrics))
-        attrs = dict(model=plant.name, machine=s.machine, scenario=scenario,
+        attrs = dict(model=plant.name, machine=s.machine or "", scenario=_named(scenario).name,
                      damping=int(s.damping), shaping=int(s.shaping),
                      t_stop=_named(scenario).t_stop, t_end=s.t_end, dt=s.dt,
                      controller=ctrl.name, controller_sample_time=ctrl.Ts)

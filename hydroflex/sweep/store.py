@@ -33,6 +33,7 @@ from ..core import ModelError
 from ..experiments import METRIC_SI, scenario
 from ..experiments.closed_loop import ClosedLoop
 from ..inputs import input_profile
+from ..models import parse_reference, reference_digest
 from .settings import SUMMARIES, RunResult
 
 
@@ -40,8 +41,14 @@ def fingerprint(model, s, paths, values, extra=None) -> str:
     """What must match for ``out/`` to be resumed: model structure, the settings (an open-loop
     :class:`Settings` with its inputs, or a closed-loop :class:`ClosedLoop` with its controller
     and scenario), the parameter table and ``extra`` (what is kept and the user's metrics, when
-    not the defaults)."""
+    not the defaults); a model or scenario by reference adds its file's content
+    (:func:`hydroflex.models.reference_digest`): an edited file is not resumed."""
+    extra = dict(extra or {})
+    if "reference" in model.stats:          # a model of a file of yours: its content
+        extra["reference"] = model.stats["reference"]["digest"]
     if isinstance(s, ClosedLoop):
+        if isinstance(s.scenario, str) and parse_reference(s.scenario) is not None:
+            extra["scenario_reference"] = reference_digest(s.scenario)
         ctrl = s.controller()[0]
         cl = s
         desc = {"model": [model.name, [(fv.path, fv.start) for fv in model.params],

@@ -1,12 +1,13 @@
 """A machine of a user's own, not a shipped one: a jib on a pivot held up by a cylinder whose
-piston side is sealed through an orifice into a hose, a mass at the tip and a tip force as
-the input.  ``build()`` returns it; ``tip_push`` is a scenario for it (tests/test_own_model.py
-runs both through every command that takes a model)."""
+piston side is sealed through an orifice into a hose, a mass at the tip, a horizontal pull at
+the tip ramped to 200 N from 0.2 s to 0.5 s (so its default experiment moves) and a vertical
+tip force as the input.  ``build()`` returns it; ``tip_push`` is a scenario for it
+(tests/test_own_model.py runs both through every command that takes a model)."""
 from __future__ import annotations
 
 import math
 
-from hydroflex.components import Orifice, PlanarCylinder, Tank, Volume, planar
+from hydroflex.components import Constant, Orifice, Ramp, PlanarCylinder, Tank, Volume, planar
 from hydroflex.core import System
 from hydroflex.experiments import Scenario
 
@@ -30,7 +31,10 @@ def build(m_tip=JIB["m_tip"]):
           to_eye=planar.FixedTranslation(rx=P["eye"], ry=0.0),
           cyl=PlanarCylinder(L0=P["L0"], A_a=P["A_a"], A_b=P["A_b"], stroke=P["stroke"],
                              kv=2e4, guess={"x": x_cyl}),
-          throttle=Orifice(A=2e-6), hose=Volume(V=P["V_hose"]), vent=Tank())
+          throttle=Orifice(A=2e-6), hose=Volume(V=P["V_hose"]), vent=Tank(),
+          no_mass=Constant(k=0.0), pull=Ramp(height=-200.0, t_start=0.2, duration=0.3))
+    s.connect(s.no_mass.y, s.tip_load.m_add)
+    s.connect(s.pull.y, s.tip_load.f_x)
     s.connect(s.ground.frame, s.pivot.frame_a)
     s.connect(s.pivot.frame_b, s.jib.frame_a, s.to_eye.frame_a)
     s.connect(s.jib.frame_b, s.tip.frame, s.tip_load.frame)
