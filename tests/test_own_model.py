@@ -274,18 +274,21 @@ def ride_control(A):
 @pytest.mark.parametrize("damping", [False, True])
 def test_shipped_scenario_on_a_modified_loader(damping):
     """lift-tilt on loader-prop with ride control, open loop and under the thesis controller
-    (found by the machine's structure); with the orifice nearly closed (1e-12 m^2: at the
-    run's pressure differences under 1e-10 m^3/s, 1e-6 of the lift's flows) the outputs are
-    the unmodified loader's within the solver's tolerance."""
-    modified = hf.compile_model(ride_control(1e-12))
+    (found by the machine's structure); with the orifice all but closed (1e-16 m^2: under
+    1e-14 m^3/s at the run's pressure differences, a pressure change of well under 1 Pa in
+    the lift chamber over the run) the outputs are the unmodified loader's within the
+    solver's noise."""
+    modified = hf.compile_model(ride_control(1e-16))
     assert machine_of(modified) == "loader-prop"
     got = run_scenario(modified, "lift-tilt", damping)
     ref = run_scenario("loader-prop", "lift-tilt", damping)
-    for name in ("azimuth", "tilt_pA", "lift_pA", "tilt_x"):
+    for name in ("azimuth", "tilt_pA", "lift_pA", "tilt_x", "tyre_front"):
         a, b = got[name].values, ref[name].values
-        # rtol = 1e-6 of the solver, integrated over the run on another state vector (two
-        # more states change the step sequence): 1e-4 of the signal's range covers it
-        assert np.max(np.abs(a - b)) <= 1e-4 * np.ptp(b) + 1e-6 * np.abs(b).max(), name
+        # measured noise floor: the two more states change the solver's step sequence (rtol
+        # 1e-6), which moves these outputs by up to 1.3e-4 of their range (orifice 1e-16 or
+        # 1e-20 m^2 alike, so not the leak); x4 margin. An orifice of 2e-7 m^2 moves them by
+        # 1e-2 (azimuth) to 0.9 (lift_pA) of their range
+        assert np.max(np.abs(a - b)) <= 5e-4 * np.ptp(b), name
     # with the accumulator open (ride control), the boom rides softer: the piston-side
     # pressure swings less after the command stops
     soft = run_scenario(ride_control(2e-5), "lift-tilt", damping)
@@ -294,18 +297,35 @@ def test_shipped_scenario_on_a_modified_loader(damping):
 
 
 @pytest.mark.slow
-def test_scenario_with_its_own_controller_on_a_modified_loader():
+def test_scenario_with_its_own_controller_on_a_modified_loader(tmp_path):
     """A user's scenario carrying its controller factory (the thesis controller with a
-    halved gain) runs on the modified loader, and by reference through a sweep."""
+    halved gain) runs on the modified loader, and by reference through a sweep on a worker
+    process (which loads the scenario's file itself)."""
     from hydroflex.experiments import SCENARIOS
     base = SCENARIOS["lift-tilt"]
     sc = Scenario("lift-tilt-own", "lift-tilt under a controller of mine", base.t_end,
                   base.t_stop, base.joystick, controller=_half_gain)
-    modified = hf.compile_model(ride_control(1e-12))
+    modified = hf.compile_model(ride_control(1e-16))
     got = run_scenario(modified, sc, True)
     ref = run_scenario("loader-prop", "lift-tilt", True, gains={"k_PL": 0.6e-7})
     a, b = got["azimuth"].values, ref["azimuth"].values
-    assert np.max(np.abs(a - b)) <= 1e-4 * np.ptp(b)      # as above: the solver's tolerance
+    assert np.max(np.abs(a - b)) <= 5e-4 * np.ptp(b)      # the noise floor above, x4
+    path = tmp_path / "mine.py"
+    path.write_text(
+        "from hydroflex.experiments import SCENARIOS, Scenario\n"
+        "from hydroflex.machines import controllers as C\n\n\n"
+        "def half_gain(damping, shaping):\n"
+        "    return (C.prop_controller(damping=damping, shaping=shaping, k_PL=0.6e-7),\n"
+        "            C.PROP_CONNECT, C.PROP_MEASURE)\n\n\n"
+        "base = SCENARIOS['lift-tilt']\n"
+        "mine = Scenario('lift-tilt-own', 'mine', base.t_end, base.t_stop, base.joystick,\n"
+        "                controller=half_gain)\n")
+    sw = sweep(modified, f"{path}:mine", grid={"prop.k_PL": [0.6e-7]}, keep="metrics",
+               executor="processes", workers=1)
+    own = json.loads(got.attrs["metrics"])
+    assert sw["status"].values[0] == "ok", sw["error"].values[0]
+    # the same closed loop in another process (1e-9 relative: far below the solver's rtol)
+    assert float(sw["rms_azimuth"][0]) == pytest.approx(own["rms_azimuth"], rel=1e-9)
 
 
 def _half_gain(damping, shaping):
