@@ -105,8 +105,9 @@ def _simulate_scenario(args):
                       params=parse_assignments(args.set) or None,
                       linear_blocks=args.linear_blocks)
     out = write(ds, args.out)
-    print(f"{args.model} {args.scenario} (damping {args.damping or 'on'}"
-          f"{', command shaping' if args.shaping else ''}): {float(ds.time[-1]):g} s in "
+    loop = (f"damping {args.damping or 'on'}{', command shaping' if args.shaping else ''}"
+            if ds.attrs.get("controller", "?") else "open loop, no controller")
+    print(f"{args.model} {args.scenario} ({loop}): {float(ds.time[-1]):g} s in "
           f"{ds.attrs['wall_time_total']:.2f} s; wrote {out}")
     for k, v in json.loads(ds.attrs["metrics"]).items():
         unit, f = METRIC_UNITS.get(k, ("", 1.0))    # a scenario's own metric: in SI

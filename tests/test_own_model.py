@@ -111,6 +111,14 @@ def test_cli_export_writes_an_fmu_fmpy_runs(tmp_path, native):
     assert np.ptp(res["phi"]) > 1e-5                    # and it moved as the native run
 
 
+def test_export_spec_of_a_reference():
+    from hydroflex.fmi import spec_from_model
+    spec = spec_from_model(REF)
+    assert spec.name == "own_jib"
+    assert [o.name for o in spec.outputs] == ["phi", "p_a", "p_hose"]
+    assert spec.stop_time == 1.0                        # the file's default experiment
+
+
 def test_cli_crosscheck_passes(tmp_path):
     pytest.importorskip("fmpy")
     summary = tmp_path / "x.json"

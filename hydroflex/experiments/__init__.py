@@ -362,6 +362,7 @@ def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
                              "; give the scenario a controller factory")
         ds = simulate(model, sc.t_end, dt, params=params, inputs=sc.plant_inputs or None,
                       variables=variables)
+        ds.attrs["controller"] = ""             # open loop: no controller, no damping
     else:
         ctrl, connect, measure = loop_of
         ds = simulate_closed_loop(model, ctrl, sc.t_end, dt, connect=connect, measure=measure,

@@ -115,7 +115,8 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
 
 def export_model(model, path, fmi_version="2.0", kind="both", *, outputs=None, parameters=None,
                  cs_solver=None, **kw) -> Path:
-    """Export a System or CompiledModel as an FMU (see :func:`hydroflex.fmi.export_fmu`;
+    """Export a System, CompiledModel, shipped model name or model reference
+    (``FILE.py:FUNCTION``) as an FMU (see :func:`hydroflex.fmi.export_fmu`;
     ``cs_solver``: "bdf", "sdirk4" or None, its Co-Simulation solver); a discrete
     :class:`~hydroflex.discrete.Controller` goes through
     :func:`hydroflex.fmi.spec_from_controller` (keywords: params, init, name, t_end)."""

@@ -92,7 +92,8 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
         from ..controller import Controller
         if not isinstance(spec, Controller):
             raise TypeError(f"export_fmu takes an ExportSpec or a discrete Controller, not {type(spec).__name__} "
-                            f"(a System or CompiledModel goes through hydroflex.fmi.export_model)")
+                            f"(a System, CompiledModel or model reference FILE.py:FUNCTION goes through "
+                            f"hydroflex.fmi.export_model)")
         from .controller import spec_from_controller
         spec = spec_from_controller(spec)
     fmi_version = {"2": "2.0", "3": "3.0"}.get(str(fmi_version), str(fmi_version))
