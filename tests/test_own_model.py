@@ -261,8 +261,8 @@ def test_scenario_repr_keeps_the_shipped_fingerprint():
 
 def test_own_machine_is_no_loader():
     assert machine_of(compiled_model(REF)) is None
-    with pytest.raises(ModelError, match="'lift-tilt' has joystick tables but no controller "
-                                         "takes them"):
+    with pytest.raises(ModelError, match="'lift-tilt' has joystick tables for a controller, "
+                                         "but model 'own_jib' has the wiring of none of"):
         sweep(REF, "lift-tilt", grid={"throttle.A": [1e-6]})
 
 

@@ -13,7 +13,7 @@ import xarray as xr
 from ..atomic import check_output
 from ..compile import CompiledModel, check_param_map
 from ..core import ModelError
-from ..experiments import METRIC_SI, Scenario, machine_of
+from ..experiments import MACHINES, METRIC_SI, Scenario, machine_of
 from ..experiments import scenario as _named
 from ..experiments.closed_loop import (check_closed_loop_path, check_closed_loop_row,
                                        check_damping_off, closed_loop_setup)
@@ -55,11 +55,13 @@ def _scenario_object(model, scenario):
     sc = _named(scenario)
     if sc.controller is not None or isinstance(model, str) and machine_of(model):
         return scenario
-    if machine_of(resolve_model(model)) is not None:
+    compiled = resolve_model(model)
+    if machine_of(compiled) is not None:
         return scenario
     if sc.joystick:
-        raise ModelError(f"scenario {sc.name!r} has joystick tables but no controller takes "
-                         "them on this model; give the scenario a controller factory")
+        raise ModelError(f"scenario {sc.name!r} has joystick tables for a controller, but "
+                         f"model {compiled.name!r} has the wiring of none of {list(MACHINES)} "
+                         "and the scenario no controller factory (Scenario(controller=...))")
     out = {"t_end": sc.t_end, "dt": sc.dt, "inputs": sc.plant_inputs or None,
            "params": sc.params or None}
     if sc.metrics is not None:
