@@ -264,6 +264,13 @@ def test_own_machine_is_no_loader():
     with pytest.raises(ModelError, match="'lift-tilt' has joystick tables for a controller, "
                                          "but model 'own_jib' has the wiring of none of"):
         sweep(REF, "lift-tilt", grid={"throttle.A": [1e-6]})
+    with pytest.raises(ModelError, match="'lift-tilt' has joystick tables for a controller, "
+                                         "but model 'rig' has the wiring of none of"):
+        run_scenario("rig", "lift-tilt")
+    # a scenario without joystick tables runs open loop on any machine with its inputs
+    ds = run_scenario(REF, Scenario("still", "nothing happens", 0.5, 0.1, dt=0.05))
+    assert ds.attrs["controller"] == "" and json.loads(ds.attrs["metrics"]) == {}
+    assert np.ptp(ds["p_hose"].values) > 0              # the model's own pull still acts
 
 
 def ride_control(A):

@@ -357,9 +357,11 @@ def run_scenario(machine, name, damping=True, shaping=False, *, params=None,
     if loop_of is None:
         from ..simulate import simulate
         if controller_params or sc.joystick:
-            raise ModelError(f"scenario {sc.name!r} on {model.name!r}: no controller takes "
-                             f"{'controller_params' if controller_params else 'its joystick'}"
-                             "; give the scenario a controller factory")
+            raise ModelError(f"scenario {sc.name!r} has "
+                             f"{'controller_params' if controller_params else 'joystick tables'}"
+                             f" for a controller, but model {model.name!r} has the wiring of "
+                             f"none of {list(MACHINES)} and the scenario no controller factory "
+                             "(Scenario(controller=...))")
         ds = simulate(model, sc.t_end, dt, params=params, inputs=sc.plant_inputs or None,
                       variables=variables)
         ds.attrs["controller"] = ""             # open loop: no controller, no damping
