@@ -20,7 +20,7 @@ from ..initialize import model_initialization
 from ..results import output_meta
 from ..integrate import check_tolerances, output_steps, whole_steps
 from ..models import parse_reference
-from . import (MACHINES, controller, machine_of, scenario, scenario_metrics, scenario_plant)
+from . import MACHINES, controller, machine_of, scenario, scenario_metrics, scenario_plant
 
 INIT_PREFIX = "init."
 CONTROLLER_ALIAS = "controller."
@@ -187,7 +187,7 @@ def closed_loop_setup(model, scenario_name, outputs, t_end, dt, params, damping,
     ctrl = closed_loop_controller(sc.controller if sc.controller is not None else machine,
                                   True if damping is None else damping, shaping)[0]
     t_end = float(sc.t_end if t_end is None else t_end)
-    dt = float(1e-3 if dt is None else dt)
+    dt = float(dt if dt is not None else sc.dt if sc.dt is not None else 1e-3)
     output_steps(t_end, dt)                 # finite, positive, a whole number of dt
     for name in ("rtol", "atol"):
         if name in options:
