@@ -268,7 +268,8 @@ def test_own_machine_is_no_loader():
                                          "but model 'rig' has the wiring of none of"):
         run_scenario("rig", "lift-tilt")
     # a scenario without joystick tables runs open loop on any machine with its inputs
-    ds = run_scenario(REF, Scenario("still", "nothing happens", 0.5, 0.1, dt=0.05))
+    ds = run_scenario(REF, Scenario("still", "no tip force", 0.5, 0.1, dt=0.05,
+                                    plant_inputs={"tip_load.f_y.u": ([0.0, 1.0], [0.0, 0.0])}))
     assert ds.attrs["controller"] == "" and json.loads(ds.attrs["metrics"]) == {}
     assert np.ptp(ds["p_hose"].values) > 0              # the model's own pull still acts
 
