@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from ..experiments import plant
-from ..experiments.closed_loop import closed_loop_setup, gain_path, machine_of
+from ..experiments.closed_loop import closed_loop_setup, gain_path, loader_of
 from ..simulate import simulate
 from ..sweep import resolve_model, sweep
 
@@ -129,7 +129,7 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
     building the closed loop in each worker), "warm" reuses one that has run it. Also one
     closed-loop ``simulate_closed_loop`` call [s] (the loop built before) and the serial
     overhead per run over it."""
-    model = plant(machine_of(machine))
+    model = plant(loader_of(machine))
     path = path or gain_path(machine)
     if values is None:
         values = (0.5e-10, 2e-10) if "k_vib" in path else (0.5e-7, 3e-7)
@@ -148,7 +148,7 @@ def benchmark_closed_loop_sweep(n_runs=16, machine="loader-digital", scenario="l
         lambda k: sweep(model, scenario, **dict(kw, grid={path: grid[path][:k]})), n_runs,
         max(repeat, 2))
     ref = results["serial"]
-    return {"n_runs": n_runs, "machine": machine_of(machine), "scenario": scenario,
+    return {"n_runs": n_runs, "machine": loader_of(machine), "scenario": scenario,
             "swept": path, "t_end": cl.t_end, "workers": workers, "simulate_s": t_sim,
             "overhead_per_run_s": timing["serial"] / n_runs - t_sim,
             "simulate_cpu_s": cpu_run, "overhead_per_run_cpu_s": cpu_over,
