@@ -7,6 +7,13 @@ start at static equilibrium (their own initialisation), so no settling time is n
     ds.attrs["metrics"]                          # JSON: the vibration metrics below
     table = metrics_table(["loader-prop", "loader-digital"], ["lift-tilt", "added-mass"])
 
+A scenario is a :class:`Scenario` anyone can write: input tables, parameter changes, an
+optional controller factory and metrics.  Define it in a file and pass it by reference
+(``run_scenario("my_machine.py:build", "my_machine.py:push")``, ``--scenario FILE.py:NAME``,
+``sweep(model, scenario)``).  The shipped scenarios run on any machine with a loader's valve
+inputs and pressure outputs (a loader with ride control added: :func:`machine_of` finds its
+controller by structure); a scenario without a controller on another machine runs open loop.
+
 Metrics (:func:`vibration_metrics`), all after the command stops (or the load arrives) at
 ``t_stop``, on the residual r(t) = azimuth(t) - (its mean over the last second):
 
