@@ -1,5 +1,5 @@
 """The ``hydroflex`` command line: list, describe, simulate, sweep and demonstrate the shipped
-models."""
+models, or a model of yours by reference (``FILE.py:FUNCTION``, ``package.module:FUNCTION``)."""
 from __future__ import annotations
 
 import argparse
@@ -117,11 +117,12 @@ def _simulate_scenario(args):
                       params=parse_assignments(args.set) or None,
                       linear_blocks=args.linear_blocks)
     out = write(ds, args.out)
-    print(f"{args.model} {sc.name} (damping {args.damping or 'on'}"
-          f"{', command shaping' if args.shaping else ''}): {float(ds.time[-1]):g} s in "
+    loop = (f"damping {args.damping or 'on'}{', command shaping' if args.shaping else ''}"
+            if ds.attrs.get("controller", "?") else "open loop, no controller")
+    print(f"{args.model} {sc.name} ({loop}): {float(ds.time[-1]):g} s in "
           f"{ds.attrs['wall_time_total']:.2f} s; wrote {out}")
     for k, v in json.loads(ds.attrs["metrics"]).items():
-        unit, f = METRIC_UNITS.get(k, ("s", 1.0))
+        unit, f = METRIC_UNITS.get(k, ("", 1.0))    # a scenario's own metric: in SI
         print(f"  {k:16s} {v * f:.4g} {unit}")
     if args.model == "loader-digital":
         _print_pump_flow(ds, sc)
@@ -195,18 +196,21 @@ def cmd_bench(args):
 
 
 def load_scenario(spec, option="--scenario"):
-    """The scenario object a ``MODULE:NAME`` reference names: a
+    """The scenario object a ``FILE.py:NAME`` or ``MODULE:NAME`` reference names: a
     :class:`hydroflex.experiments.Scenario` (closed loop) or a mapping or object of
     ``hydroflex.sweep.SCENARIO_KEYS`` (a plant sweep); anything else (a function, a number, a
     module) is refused in one line saying what was found, before any work."""
     import importlib
 
+    from .models import parse_reference, resolve_object
     from .sweep.api import check_scenario
     mod, _, name = spec.partition(":")
     if not mod or not name:
-        raise ModelError(f"{option} {spec}: expected a scenario name or MODULE:NAME")
+        raise ModelError(f"{option} {spec}: expected a scenario name, FILE.py:NAME or "
+                         "MODULE:NAME")
     try:
-        obj = getattr(importlib.import_module(mod), name)
+        obj = resolve_object(spec, "scenario") if parse_reference(spec).kind == "file" else \
+            getattr(importlib.import_module(mod), name)
     except (ImportError, AttributeError) as err:
         raise ModelError(f"{option} {spec}: {err}") from None
     except Exception as err:            # the module itself fails on import
@@ -214,6 +218,20 @@ def load_scenario(spec, option="--scenario"):
                          f"{err}") from None
     check_scenario(obj, f"{option} {spec}", callables=False)
     return obj
+
+
+def _is_scenario(spec) -> bool:
+    """Whether ``FILE.py:NAME`` / ``MODULE:NAME`` names a hydroflex Scenario (a file always
+    goes through :func:`hydroflex.experiments.scenario`, whose errors name the file)."""
+    from .experiments import scenario
+    from .models import parse_reference
+    if parse_reference(spec).kind == "file":
+        return scenario(spec) is not None
+    try:
+        scenario(spec)
+    except ModelError:
+        return False                    # a mapping or callable: load_scenario's
+    return True
 
 
 def cmd_sweep(args):
@@ -224,18 +242,22 @@ def cmd_sweep(args):
     from .experiments import Scenario
     from .experiments import scenario as named_scenario
     from .sweep import sweep
+    from .models import parse_reference
     if args.scenario and ":" not in args.scenario:      # a thesis experiment by name
         scenario = named_scenario(args.scenario).name
+    elif args.scenario and _is_scenario(args.scenario):  # a Scenario of a file, by reference
+        scenario = parse_reference(args.scenario).text   # workers resolve it again
     else:
         scenario = load_scenario(args.scenario) if args.scenario else None
     closed_loop = isinstance(scenario, (str, Scenario))
     if not closed_loop and (args.damping or args.shaping):
         raise ModelError("--damping and --shaping go with a closed-loop --scenario (a thesis "
-                         "experiment such as lift-tilt, or MODULE:NAME of a Scenario)")
+                         "experiment such as lift-tilt, or FILE.py:NAME / MODULE:NAME of a "
+                         "Scenario)")
     check_output(args.out, "--out", directory=True)
     t = time.perf_counter()
-    extra = {} if not closed_loop else dict(damping=(args.damping or "on") == "on",
-                                            shaping=args.shaping)
+    extra = {} if not closed_loop else dict(damping=None if args.damping is None
+                                            else args.damping == "on", shaping=args.shaping)
     ds = sweep(args.model, scenario, grid=parse_assignments(args.grid, "--grid", True) or None,
                samples=_sampled_design(args),
                params=parse_assignments(args.set, "--set", False) or None,
@@ -293,7 +315,7 @@ def register_sweep(subparsers):
     from .sweep.settings import EXECUTORS, KEEP
     s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; results "
                                             "stream into DIR (resumable)")
-    s.add_argument("model", help="a shipped model (hydroflex models), e.g. rig, loader-prop")
+    s.add_argument("model", help=MODEL_HELP)
     s.add_argument("--grid", action="append", metavar="PATH=v1,v2,...",
                    help="swept parameter values, or PATH=lo:hi:n; repeat for a product grid")
     s.add_argument("--range", action="append", metavar="PATH=lo:hi[:log]",
@@ -308,13 +330,14 @@ def register_sweep(subparsers):
                         "points, so it resumes)")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="fixed parameter value")
     s.add_argument("--output", action="append", help="result variable (default: the outputs)")
-    s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
+    s.add_argument("--scenario", metavar="NAME|FILE.py:NAME|MODULE:NAME",
                    help=f"a thesis experiment on a loader under its controller "
                         f"({scenario_list()}; grid paths: plant parameters, "
                         f"<controller>.<param> e.g. prop.k_PL, init.<variable> e.g. "
-                        f"init.boom_joint.phi_rel), or MODULE:NAME of a scenario object: a "
-                        f"hydroflex.experiments.Scenario (the same, your programme) or a "
-                        f"mapping of t_end, dt, inputs, params, outputs, metrics (a plant sweep)")
+                        f"init.boom_joint.phi_rel), or FILE.py:NAME / MODULE:NAME of a scenario "
+                        f"object: a hydroflex.experiments.Scenario of yours (with its own "
+                        f"controller, or on a loader) or a mapping of t_end, dt, inputs, params, "
+                        f"outputs, metrics (a plant sweep)")
     s.add_argument("--damping", choices=["on", "off"],
                    help="pressure feedback (with a named --scenario; default on)")
     s.add_argument("--shaping", action="store_true", help="command shaping (loader-prop)")
@@ -344,6 +367,9 @@ def register_sweep(subparsers):
     return s
 
 
+MODEL_HELP = ("a shipped model (hydroflex models: rig, loader-prop, ...) or a model of yours by "
+              "reference: FILE.py:FUNCTION or package.module:FUNCTION (a function returning a "
+              "System, or a System)")
 DRAW_SUFFIXES = (".png", ".svg", ".pdf")
 # options that take a number: "--dt -1e-3" reaches argparse as "--dt=-1e-3" (argparse would
 # take "-1e-3" for an option and say the number is missing)
@@ -406,7 +432,7 @@ def build_parser(command=None):
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("models", help="list the shipped models").set_defaults(func=cmd_models)
     d = sub.add_parser("describe", help="compile a model and print its structure")
-    d.add_argument("model")
+    d.add_argument("model", help=MODEL_HELP)
     d.add_argument("--linear-blocks", default="auto", choices=["auto", "eliminate", "solver"],
                    help=LINEAR_BLOCKS_HELP)
     d.add_argument("--connections", action="store_true",
@@ -414,7 +440,7 @@ def build_parser(command=None):
                         "connections instead of the compiled structure")
     d.set_defaults(func=cmd_describe)
     s = sub.add_parser("simulate", help="simulate a shipped model and write CSV or netCDF")
-    s.add_argument("model")
+    s.add_argument("model", help=MODEL_HELP)
     s.add_argument("--t-end", type=positive_float, default=None, help="end time [s]")
     s.add_argument("--dt", type=positive_float, default=None, help="output step [s]")
     s.add_argument("--set", action="append", metavar="PATH=VALUE", help="parameter value")
@@ -430,9 +456,9 @@ def build_parser(command=None):
     s.add_argument("--variables", choices=["outputs", "all"], default="outputs",
                    help="what the file holds: the declared outputs (default), or every "
                         "variable of the model (a loader: about a thousand)")
-    s.add_argument("--scenario", metavar="NAME|MODULE:NAME",
+    s.add_argument("--scenario", metavar="NAME|FILE.py:NAME|MODULE:NAME",
                    help=f"a thesis experiment on a loader under its controller "
-                        f"({scenario_list()}), or MODULE:NAME of a "
+                        f"({scenario_list()}), or FILE.py:NAME / MODULE:NAME of a "
                         f"hydroflex.experiments.Scenario of your own")
     s.add_argument("--damping", choices=["on", "off"], help="pressure feedback (with --scenario; "
                                                             "default on)")
@@ -442,7 +468,7 @@ def build_parser(command=None):
     s.set_defaults(func=cmd_simulate)
     w = sub.add_parser("draw", help="draw a planar model's side view (--out) or a System's "
                                    "schematic (--schematic)")
-    w.add_argument("model")
+    w.add_argument("model", help=MODEL_HELP)
     w.add_argument("--out", metavar="FILE.png", help="side view image file (.png, .svg, .pdf)")
     w.add_argument("--schematic", metavar="FILE.svg",
                    help="schematic of the System (Graphviz: .svg, .png, .pdf)")

@@ -49,7 +49,7 @@ import xarray as xr
 from .core import ModelError
 from .experiments.closed_loop import FEEDBACK_GAINS as GAINS  # machine -> its feedback gain
 from .experiments.closed_loop import (BOOM_ANGLE, INIT_PREFIX, boom_angle_limits, classify_path,
-                                      closed_loop_setup, gain_path, machine_of)
+                                      closed_loop_setup, gain_path, loader_of)
 from .options import interval, nonnegative, positive, whole
 from .sweep import sweep
 
@@ -117,7 +117,7 @@ def grid_search(machine, gains, angles_deg=(-20.0,), masses=(100.0,), *, scenari
     sweep (``executor``, ``workers``, ``out`` as in :func:`hydroflex.sweep.sweep`).
     ``objective``: a scenario metric (minimised; ``zeta`` is maximised). Returns a
     :class:`GainSearch`; ``tolerance``: see :func:`analyse`."""
-    machine = machine_of(machine)
+    machine = loader_of(machine)
     gains = _values("gains", gains)
     if gains.size < 2 or np.any(np.diff(gains) <= 0):
         raise ModelError(f"grid_search: gains must be at least two increasing values, got "

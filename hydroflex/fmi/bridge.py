@@ -46,7 +46,8 @@ def _initial_values(model: CompiledModel):
 
 def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None,
                     tolerance=None) -> ExportSpec:
-    """An ExportSpec of a System or CompiledModel.
+    """An ExportSpec of a System, CompiledModel, shipped model name or model reference
+    (``FILE.py:FUNCTION``).
 
     ``outputs``: names of declared outputs and/or variable paths to expose (default: the
     declared outputs, or every state if none are declared); ``parameters``: parameter paths
@@ -55,6 +56,9 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
     values) in initialization mode for the parameters and inputs set then
     (:mod:`hydroflex.fmi.initialization`).
     """
+    if isinstance(model, str):
+        from ..model_cache import as_compiled_model
+        model = as_compiled_model(model, "export")
     if isinstance(model, Component):
         de = dict(model.__dict__.get("default_experiment", {}))
         model = compile_model(model)
@@ -111,7 +115,8 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
 
 def export_model(model, path, fmi_version="2.0", kind="both", *, outputs=None, parameters=None,
                  cs_solver=None, platform=None, **kw) -> Path:
-    """Export a System or CompiledModel as an FMU (see :func:`hydroflex.fmi.export_fmu`;
+    """Export a System, CompiledModel, shipped model name or model reference
+    (``FILE.py:FUNCTION``) as an FMU (see :func:`hydroflex.fmi.export_fmu`;
     ``cs_solver``: "bdf", "sdirk4" or None, its Co-Simulation solver; ``platform``: the
     binaries, see :func:`hydroflex.fmi.platforms.platforms`); a discrete
     :class:`~hydroflex.discrete.Controller` goes through
