@@ -43,3 +43,13 @@ autodoc_typehints = "description"
 
 html_theme = "furo" if __import__("importlib.util").util.find_spec("furo") else "alabaster"
 html_title = "hydroflex"
+
+
+def _plain_bars(app, what, name, obj, options, lines):
+    """Docstrings write absolute values and norms with bars (``p|p|``, ``|r_b - r_a|``), never
+    reStructuredText substitutions: escape the bars so they read as written."""
+    lines[:] = [line.replace("|", "\\|") for line in lines]
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _plain_bars)

@@ -1,5 +1,7 @@
 """Result files that are complete or absent, and output paths checked before the work starts.
 
+::
+
     check_output("out/run.csv", "--out")         # before the simulation: one-line ModelError
     with atomic_write("out/run.csv") as tmp:     # after it: write tmp, then rename into place
         frame.to_csv(tmp)

@@ -311,7 +311,7 @@ def scenario_list():
 
 
 def register_sweep(subparsers):
-    """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 ... --out DIR`` to an argparse parser."""
+    """Add ``hydroflex sweep MODEL --grid PATH=v1,v2 --out DIR`` to an argparse parser."""
     from .sweep.settings import EXECUTORS, KEEP
     s = subparsers.add_parser("sweep", help="sweep parameters of a shipped model; results "
                                             "stream into DIR (resumable)")

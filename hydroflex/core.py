@@ -509,7 +509,8 @@ class Component:
 
 
 class System(Component):
-    """A composition of components: ``add`` parts, ``connect`` their ports, declare ``output``s."""
+    """A composition of components: ``add`` parts, ``connect`` their ports, declare outputs
+    (``output``)."""
 
     def __init__(self, name: str = "model", *, description: str = "", **kw):
         super().__init__(name, **kw)

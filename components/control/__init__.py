@@ -1,4 +1,5 @@
-"""Signals and control: :mod:`.interfaces` (RealInput, RealOutput), :mod:`.signals`
+"""Signals and control: :mod:`~hydroflex.components.control.interfaces`
+(RealInput, RealOutput), :mod:`.signals`
 (continuous sources: Constant, Gain, Ramp), :mod:`.blocks` (the discrete-time blocks of
 :class:`hydroflex.discrete.Controller`: filters, PID, GMA, state machines, c2d).
 

@@ -1,4 +1,5 @@
-"""Hydraulic domain: :mod:`.interfaces` (the port, the two-port partial, the oil :data:`OIL`,
+"""Hydraulic domain: :mod:`~hydroflex.components.hydraulic.interfaces`
+(the port, the two-port partial, the oil :data:`OIL`,
 the low-pressure bulk modulus), :mod:`.basic` (sources, volumes, orifices and pressure valves,
 the cylinder, pumps, sensors), :mod:`.valves` (directional valves, load sensing, digital
 flow-control units, pump-motor), :mod:`.displacement` (shaft-driven pumps and motor),

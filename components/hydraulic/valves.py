@@ -393,7 +393,8 @@ class PumpMotor(Component):
     supply than the load pushes in, so when gravity cannot supply the commanded flow the
     supply pressure settles near p_fill, the flow saturates and a flow loop drives eps to its
     limit for nothing (thesis ch. 8.2.2).  ``eps_min``, ``eps_max``: the displacement limits
-    (an over-centre unit may swing less far into motoring than into pumping).
+    (an over-centre unit may swing less far into motoring than into pumping)::
+
         tau_i = (b.p - a.p) * V_max * eps / (2*pi),  tau = tau_i/eta_hm if tau_i > 0 (pumping)
               else tau_i*eta_hm (motoring: the shaft receives less than the ideal torque)
 

@@ -1,4 +1,5 @@
-"""Mechanical domain: :mod:`.interfaces` (translational and rotational flanges, the planar
+"""Mechanical domain: :mod:`~hydroflex.components.mechanical.interfaces`
+(translational and rotational flanges, the planar
 frame), :mod:`.translational`, :mod:`.rotational` (``rotational.Spring``, ...),
 :mod:`.planar` (multibody), :mod:`.beam` (the flexible GBE beam), :mod:`.vehicle` (tyre)."""
 from . import interfaces, translational, rotational, planar, beam, vehicle  # noqa: F401

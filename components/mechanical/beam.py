@@ -41,7 +41,9 @@ curvature-to-angle step, which is not where the error is: measured, it removes 1
 error and was not kept.  It assumes a clamped root (frame_a) and a tip without bending moment.
 
 Parameters (on the beam, shared by all joints, tunable at simulate time):
+
     k [N.m/rad] joint stiffness, c [N.m.s/rad] joint damping, w [-] correction weight.
+
 Geometry, masses and gravity are fixed when the beam is built (they set the Bars' parameters).
 Connectors: frame_a (root, clamp it to a parent body or a Fixed), frame_b (tip).
 

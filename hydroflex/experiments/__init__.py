@@ -17,17 +17,18 @@ controller by structure); a scenario without a controller on another machine run
 Metrics (:func:`vibration_metrics`), all after the command stops (or the load arrives) at
 ``t_stop``, on the residual r(t) = azimuth(t) - (its mean over the last second):
 
-``peak_azimuth``   max |r| [rad];       ``rms_azimuth``  RMS of r [rad];
-``zeta``           damping ratio from the logarithmic decrement of r's successive peaks;
-``settling_time``  time from t_stop until |r| stays below ``band`` [s] (default 0.05 mrad);
-``peak_tip_acc``   max |tip_acc| [m/s^2];  ``rms_tyre_front`` / ``rms_tyre_rear`` RMS of the
-                   tyre deflections about their final values [m];
-``min_pressure``   the lowest chamber pressure of the run [Pa] (cavitation risk; absolute);
-``first_swing``    max |r| in the first ``first`` s after t_stop (default 0.3 s: a period or more of
-                   the 3-8 Hz boom, pitch and oil-column modes) [rad];
-``rms_late``       RMS of r after t_stop + ``first`` [rad]: the oscillation *after* the first
-                   swing, the part the thesis says the feedback damps (ch. 8);
-``min_pB_after``   the lowest rod-side (B) pressure of lift and tilt after t_stop [Pa].
+- ``peak_azimuth``: max |r| [rad];
+- ``rms_azimuth``: RMS of r [rad];
+- ``zeta``: damping ratio from the logarithmic decrement of r's successive peaks;
+- ``settling_time``: time from t_stop until |r| stays below ``band`` [s] (default 0.05 mrad);
+- ``peak_tip_acc``: max |tip_acc| [m/s^2];
+- ``rms_tyre_front`` / ``rms_tyre_rear``: RMS of the tyre deflections about their final values [m];
+- ``min_pressure``: the lowest chamber pressure of the run [Pa] (cavitation risk; absolute);
+- ``first_swing``: max |r| in the first ``first`` s after t_stop (default 0.3 s: a period or more of
+  the 3-8 Hz boom, pitch and oil-column modes) [rad];
+- ``rms_late``: RMS of r after t_stop + ``first`` [rad]: the oscillation *after* the first
+  swing, the part the thesis says the feedback damps (ch. 8);
+- ``min_pB_after``: the lowest rod-side (B) pressure of lift and tilt after t_stop [Pa].
 
 ``rms_azimuth`` over the whole residual is dominated by the first swing (in the scenarios
 89-99.7 % of its square), so it measures mostly what the feedback does *not* damp; read it
@@ -463,15 +464,16 @@ def pump_flow_metrics(ds, t0, t1=None, prefix="digital", p_low=2e5):
     [s] (default: to the end), on the samples where a path is open (displacement control),
     from a loader-digital :func:`run_scenario` dataset:
 
-    ``disp_fraction``       the fraction of [t0, t1] in displacement control;
-    ``eps_saturated``       the fraction of those samples with |eps_cmd| at its limit 1;
-    ``p_supply_low``        the fraction with p_supply below ``p_low`` (2 bar absolute): the
-                            supply is cavitating, the pump-motor asks for more oil than the
-                            load pushes out (pump-motor lowering: gravity supplies the flow);
-    ``eps_peak``            the largest |eps_cmd| of those samples (1 = the limit);
-    ``q_cmd_rms``, ``q_err_rms``  RMS of the flow command Q_cmd = Q_ref - k_vib*HP(P_L)
-                            (eq. 6.5) and of the loop error Q_cmd - Q_meas [m^3/s];
-    ``vib_rms``             RMS of the vibration term k_vib*HP(P_L) [m^3/s].
+    - ``disp_fraction``: the fraction of [t0, t1] in displacement control;
+    - ``eps_saturated``: the fraction of those samples with |eps_cmd| at its limit 1;
+    - ``p_supply_low``: the fraction with p_supply below ``p_low`` (2 bar absolute): the
+      supply is cavitating, the pump-motor asks for more oil than the
+      load pushes out (pump-motor lowering: gravity supplies the flow);
+    - ``eps_peak``: the largest |eps_cmd| of those samples (1 = the limit);
+    - ``q_cmd_rms``, ``q_err_rms``: RMS of the flow command Q_cmd = Q_ref - k_vib*HP(P_L)
+      (eq. 6.5) and of the loop error Q_cmd - Q_meas [m^3/s];
+    - ``vib_rms``: RMS of the vibration term k_vib*HP(P_L) [m^3/s].
+
     The controller signals are the held samples (one value per Ts); NaN where there is no
     displacement control."""
     t = ds.time.values

@@ -1,10 +1,10 @@
 """Three small machines composed from the library, each with its hand calculation:
 
-``motor_drive()``       fixed pump at 1500 rpm, relief valve, 4/3 valve, hydraulic motor
-                        turning an inertia against a damper
-``accumulator_lift()``  a charged gas accumulator discharging through an orifice into a
-                        cylinder that lifts a mass
-``two_link_arm()``      a two-link planar arm whose first link a cylinder holds up
+- ``motor_drive()``: fixed pump at 1500 rpm, relief valve, 4/3 valve, hydraulic motor
+  turning an inertia against a damper
+- ``accumulator_lift()``: a charged gas accumulator discharging through an orifice into a
+  cylinder that lifts a mass
+- ``two_link_arm()``: a two-link planar arm whose first link a cylinder holds up
 
 ``EXAMPLES`` maps a name to its builder; each builder returns a fresh System, and the
 functions beside it give what a hand calculation says (tests/test_examples.py compares).

@@ -30,27 +30,28 @@ first- and total-order Sobol' indices of a per-run metric over a Saltelli sweep:
 
 Executors (results do not depend on the executor or the number of workers):
 
-``serial``     in this process, one run after another: the runs of a chunk go through the
-               integrator :func:`simulate` uses as one CasADi map, their outputs evaluated
-               without building a Dataset per run; a run that does not come out finite is
-               re-run alone through :func:`simulate`, which reports its failure.
-``threads``    in this process; the runs of a chunk integrate side by side in CasADi's thread map
-               (``Function.map(n, "thread", workers)``). A Python thread pool does not help:
-               CasADi's buffer calls hold the GIL, and its DM calls release it but are not safe
-               when two threads use one integrator. Initialisation and result evaluation stay
-               serial Python, which bounds the speed-up. Closed-loop scenario runs go one
-               after another (only their native C loop releases the GIL; the initial point
-               and the results are Python): run them in parallel with processes or Dask.
-``processes``  a spawned process pool; each process receives the compiled model once (pickled)
-               and caches it with its integrators. A worker that dies (a crash, out of
-               memory) costs only its own chunk: the pool is restarted for the others. A
-               script starts such a sweep under ``if __name__ == "__main__":``.
-``dask``       ``dask.distributed``: a LocalCluster of ``workers`` processes, or the scheduler at
-               ``scheduler`` ("tcp://host:port": a cluster of ``dask worker`` processes on
-               any machines, sized by the worker threads it has; docs/cluster.md). Each
-               worker unpickles the model once and keeps it with its closed loop for later
-               sweeps; the runs of a worker that dies are retried on another by Dask, then
-               recorded as failed, and a resume computes them.
+- ``serial``: in this process, one run after another: the runs of a chunk go through the
+  integrator :func:`simulate` uses as one CasADi map, their outputs evaluated
+  without building a Dataset per run; a run that does not come out finite is
+  re-run alone through :func:`simulate`, which reports its failure.
+- ``threads``: in this process; the runs of a chunk integrate side by side in CasADi's thread map
+  (``Function.map(n, "thread", workers)``). A Python thread pool does not help:
+  CasADi's buffer calls hold the GIL, and its DM calls release it but are not safe
+  when two threads use one integrator. Initialisation and result evaluation stay
+  serial Python, which bounds the speed-up. Closed-loop scenario runs go one
+  after another (only their native C loop releases the GIL; the initial point
+  and the results are Python): run them in parallel with processes or Dask.
+- ``processes``: a spawned process pool; each process receives the compiled model once (pickled)
+  and caches it with its integrators. A worker that dies (a crash, out of
+  memory) costs only its own chunk: the pool is restarted for the others. A
+  script starts such a sweep under ``if __name__ == "__main__":``.
+- ``dask``: ``dask.distributed``: a LocalCluster of ``workers`` processes, or the scheduler at
+  ``scheduler`` ("tcp://host:port": a cluster of ``dask worker`` processes on
+  any machines, sized by the worker threads it has; docs/cluster.md). Each
+  worker unpickles the model once and keeps it with its closed loop for later
+  sweeps; the runs of a worker that dies are retried on another by Dask, then
+  recorded as failed, and a resume computes them.
+
 An existing ``concurrent.futures`` executor or ``distributed.Client`` may be given as
 ``executor`` to reuse warm workers.
 

@@ -1,4 +1,4 @@
-"""Variance-based (Sobol') sensitivity indices of a per-run metric over a Saltelli design.
+"""Variance-based (Sobol') sensitivity indices of a per-run metric over a Saltelli design::
 
     design = saltelli_design({"load.m": (50, 200), "digital.k_vib": (1e-10, 4e-10, "log")},
                              64, seed=1)

@@ -1,5 +1,5 @@
 """A sweep's results and their storage: :func:`fingerprint` (what must match to resume),
-:class:`Store` (``out/``: sweep.json and chunks/*.nc, one compressed netCDF-4 file per finished
+:class:`Store` (``out/``: sweep.json and ``chunks/*.nc``, one compressed netCDF-4 file per finished
 chunk of runs: the one copy of the results, opened lazily at the end), :func:`chunk_dataset`
 (one chunk's runs as a Dataset), :class:`Results` (what the caller holds while the runs come
 in: which runs are done, and the chunks that are not on disk) and :func:`open_sweep`.
@@ -91,7 +91,7 @@ def chunk_encoding(ds: xr.Dataset, codec=None) -> dict:
 
 
 class Store:
-    """``out/``: sweep.json (what the sweep is) and chunks/runs-*.nc, the finished runs (each
+    """``out/``: sweep.json (what the sweep is) and ``chunks/runs-*.nc``, the finished runs (each
     file one chunk: its outputs over (run, time), its per-run scalars, its swept values; no
     second copy of them). The store is the result: :meth:`open` (and :func:`open_sweep`) opens
     it lazily, as Dask arrays.
