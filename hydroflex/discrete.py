@@ -23,7 +23,7 @@ integrates over ``[t_k, t_k + Ts]``. Two engines run that loop:
 - ``engine="native"`` (the default where it builds, :mod:`hydroflex.native`): plant,
   measurements and controller as generated C in one SUNDIALS IDA run that stops at each t_k
   and keeps its step-size and order history across samples (several times faster on the
-  loaders: docs/bench.md);
+  loaders: docs/bench_history.md);
 - ``engine="casadi"``: one CVODES/IDAS run per sample with ``m = Ts/dt`` output points as one
   MX function; ``loop="mapaccum"`` composes N of them with ``Function.mapaccum`` and makes one
   call, ``loop="python"`` calls it once per sample (slower, but it can locate a failure inside
@@ -251,7 +251,7 @@ def _loop_of(model, controller, connect, measure, table_ctrl, prof, m, dt, solve
         # the commands (and any table input that jumps) act through states only (a spool, a
         # valve opening), so the previous sample's z stays consistent: skip IDAS's search
         # for consistent initial values at every sample restart and start at a step the
-        # plant takes anyway (the same result to 1e-8, about half the time: docs/bench.md)
+        # plant takes anyway (the same result to 1e-8, about half the time: docs/bench_history.md)
         options = {"calc_ic": False, "step0": Ts / 200, **(options or {})}
     key = ("closed_loop", id(controller), controller._version, tuple(sorted(connect.items())),
            tuple(measure.items()), tuple(table_ctrl), m, dt, solver, rtol, atol,

@@ -39,7 +39,7 @@ triangular solves on ``n`` more unknowns at every step.  Per step that is about
 ``0.12 * min(rows, reads) * operations`` (Jacobian updates per step, measured: 0.11-0.14)
 against ``~20 * n``, so the block is eliminated while
 ``min(rows, reads) * operations / n <= AUTO_WORK_PER_UNKNOWN`` (170).  Calibrated on CPU
-time, the paths side by side in one process (docs/bench.md, three runs): the GBE
+time, the paths side by side in one process (docs/bench_history.md, three runs): the GBE
 cantilever's block gives 67 / 111 / 150 / 189 / 205 / 249 / 293 / 337 at n = 10 / 15 / 20 /
 25 / 27 / 30 / 35 / 40 elements, with eliminate / solver CPU time 0.7-0.8, 0.76-1.04,
 0.78-0.82 (one run 1.14), 1.03-1.16, 1.22, 1.45-1.63, 1.16-1.19, 2.0-2.7: chains up to 22

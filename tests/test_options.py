@@ -182,10 +182,12 @@ def test_the_sweep_api_checks_its_scenario_before_compiling(monkeypatch):
                             ({"t_end": 1.0, "joystick": {}}, "unknown key 'joystick'")]:
         with pytest.raises(ModelError, match=match):
             sweep("rig", scenario, grid=grid)
-    # a Scenario is a closed-loop experiment: on the rig it is refused (it ran the plant with
-    # the Scenario's t_end and without its programme)
+    # a Scenario with joystick tables needs a controller: on the rig (which has the wiring of no
+    # loader: a structure check, so the model is compiled for it) it is refused, not run as
+    # the plant with the Scenario's t_end and without its programme
+    monkeypatch.undo()
     sc = Scenario("probe", "mine", 3.0, 1.0, {"j_tilt": ([0, 100], [0, 0])})
-    with pytest.raises(ModelError, match="'rig' is none of"):
+    with pytest.raises(ModelError, match="'rig' has the wiring of none of"):
         sweep("rig", sc, grid=grid)
 
 

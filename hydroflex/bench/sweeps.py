@@ -1,7 +1,7 @@
 """Sweep throughput per executor (:func:`benchmark_sweep`, :func:`benchmark_closed_loop_sweep`)
 and the store's memory and disk (:func:`store_rows`: :func:`benchmark_sweep_memory`,
 :func:`benchmark_sweep_metrics_only`), run by :func:`hydroflex.bench.suite.case_sweep`; the
-measured numbers are in docs/bench.md and docs/sweeps.md."""
+measured numbers are in docs/bench.md, docs/bench_history.md and docs/sweeps.md."""
 from __future__ import annotations
 
 import concurrent.futures as cf
