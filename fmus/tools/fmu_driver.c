@@ -96,7 +96,7 @@ static int run2(void* lib, int cs, const char* token, int nvr, int nx, double h,
         CHECK(fmi2Terminate(c));
         fmi2FreeInstance(c);
     }
-    printf("t = %g, v[1] = %g\n", steps * h, nvr > 1 ? v[1] : 0.0);
+    printf("t = %.17g, v[1] = %.17g\n", steps * h, nvr > 1 ? v[1] : 0.0);
     free(v); free(x); free(dx); free(vr);
     return 0;
 }
@@ -166,7 +166,7 @@ static int run3(void* lib, int cs, const char* token, int nvr, int nx, double h,
         CHECK(fmi3Terminate(c));
         fmi3FreeInstance(c);
     }
-    printf("t = %g, v[1] = %g\n", steps * h, nvr > 1 ? v[1] : 0.0);
+    printf("t = %.17g, v[1] = %.17g\n", steps * h, nvr > 1 ? v[1] : 0.0);
     free(v); free(x); free(dx); free(vr);
     return 0;
 }
