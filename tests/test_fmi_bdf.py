@@ -1,6 +1,6 @@
 """The Co-Simulation FMU with the IDAS BDF solver (hydroflex/fmi/c/hf_bdf.c, export
-``cs_solver="bdf"``): self-contained (its SUNDIALS libraries in the FMU, found through the rpath
-$ORIGIN), its history kept across communication points and restarted where the state is reset,
+``cs_solver="bdf"``): self-contained (SUNDIALS and KLU linked statically into its one binary;
+the clash with a host's SUNDIALS and the exported symbols: test_fmi_static.py), its history kept across communication points and restarted where the state is reset,
 exact rollbacks and resets, against the independent scipy references of test_fmi_export (the
 CS comparisons of every test model with both solvers are test_fmi_export's
 test_co_simulation_matches_reference; its valgrind test runs both too).
@@ -8,6 +8,7 @@ test_co_simulation_matches_reference; its valgrind test runs both too).
 import os
 import subprocess
 import sys
+import tarfile
 import zipfile
 
 import numpy as np
@@ -18,6 +19,7 @@ from fmu_instance import Logged
 from test_fmi_export import SPECS, deviation, rig_reference
 
 from hydroflex.fmi.export import LIBRARY_LICENSES, bdf_libraries, export_fmu
+from hydroflex.fmi.static_libs import LGPL_SOURCES
 
 
 def _bdf_available():
@@ -28,7 +30,7 @@ def _bdf_available():
         return False
 
 
-pytestmark = pytest.mark.skipif(not _bdf_available(), reason="no SUNDIALS with KLU (pip install pybammsolvers)")
+pytestmark = pytest.mark.skipif(not _bdf_available(), reason="no static SUNDIALS/KLU build (cmake, Debian sources)")
 
 PLATFORM = {"2.0": "linux64", "3.0": "x86_64-linux"}
 # what a Linux process has anyway: the C library and the dynamic loader
@@ -49,21 +51,44 @@ def fmus(tmp_path_factory):
 
 
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
-def test_fmu_ships_its_solver_libraries_and_their_licenses(fmus, version, tmp_path):
+def test_fmu_carries_its_solver_libraries_their_licenses_and_lgpl_sources(fmus, version, tmp_path):
+    """One binary (SUNDIALS/KLU inside it), each linked library named in documentation/licenses/
+    README.txt with its upstream license file there, and what LGPL-2.1 asks for KLU and BTF: their
+    source (a real tarball of KLU's and BTF's C files) and the relinking commands, which are then
+    run here against the same archives and give a binary that exports the FMI functions only."""
     path = fmus("dae", version)
-    names = zipfile.ZipFile(path).namelist()
-    binaries = [n.split("/")[-1] for n in names if n.startswith(f"binaries/{PLATFORM[version]}/")]
-    assert "series.so" in binaries and any(b.startswith("libsundials_idas") for b in binaries)
-    assert any(b.startswith("libklu") for b in binaries)
-    assert {"sources/hf_bdf.c", "sources/sundials_api.h", "sources/hf_bdf_config.h"} <= set(names)
+    zf = zipfile.ZipFile(path)
+    names = zf.namelist()
+    assert [n for n in names if n.startswith("binaries/")] == [f"binaries/{PLATFORM[version]}/series.so"]
+    assert {"sources/hf_bdf.c", "sources/sundials_api.h", "sources/hf_bdf_config.h", "sources/hf_exports.map",
+            f"sources/thirdparty/{LGPL_SOURCES}"} <= set(names)
     licenses = {n.split("/")[-1] for n in names if n.startswith("documentation/licenses/")}
-    assert {"SUNDIALS-BSD-3-Clause.txt", "SuiteSparse-KLU-BTF-LGPL-2.1.txt", "LGPL-2.1.txt", "README.txt"} <= licenses
-    readme = zipfile.ZipFile(path).read("documentation/licenses/README.txt").decode()
-    for lib in binaries:                    # every shipped library is named with its license
-        if lib != "series.so":
-            assert lib in readme and any(lib.startswith(k) for k in LIBRARY_LICENSES)
-    sundials = zipfile.ZipFile(path).read("documentation/licenses/SUNDIALS-BSD-3-Clause.txt").decode()
+    readme = zf.read("documentation/licenses/README.txt").decode()
+    for prefix, (_, spdx, files) in LIBRARY_LICENSES.items():
+        assert prefix in readme and spdx in readme and set(files) <= licenses
+    assert not any("gomp" in n.lower() or "GPL-3" in n for n in names)
+    sundials = zf.read("documentation/licenses/SUNDIALS-LICENSE.txt").decode()
     assert "Lawrence Livermore National Security" in sundials and "BSD 3-Clause" in sundials
+    assert "GNU LESSER GENERAL PUBLIC LICENSE" in zf.read("documentation/licenses/LGPL-2.1.txt").decode()
+    zf.extractall(tmp_path)
+    with tarfile.open(tmp_path / "sources" / "thirdparty" / LGPL_SOURCES) as tf:
+        members = tf.getnames()
+    assert any(m.endswith("KLU/Source/klu_factor.c") for m in members)
+    assert any(m.endswith("BTF/Source/btf_order.c") for m in members)
+    # the relinking commands of README.txt, steps 2 and 3, against the archives of the export
+    libs = bdf_libraries().libs
+    steps = readme[readme.index("2. Compile"):readme.index("4. Put")].replace("\\\n", " ")
+    commands = [line.strip() for line in steps.splitlines() if line.strip().startswith("$CC")]
+    assert len(commands) >= 6
+    env = dict(os.environ, CC="gcc", PREFIX=str(libs.root))
+    for cmd in commands:
+        subprocess.run(["bash", "-c", cmd], cwd=tmp_path, env=env, check=True)
+    relinked = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / "series.so")], capture_output=True,
+                              text=True, check=True).stdout
+    assert {line.split()[-1] for line in relinked.splitlines()} == \
+        {line.split()[-1] for line in subprocess.run(["nm", "-D", "--defined-only",
+                                                       str(tmp_path / "binaries" / PLATFORM[version] / "series.so")],
+                                                      capture_output=True, text=True, check=True).stdout.splitlines()}
     md = read_model_description(path)
     assert md.coSimulation is not None and md.modelExchange is not None
 
@@ -84,8 +109,9 @@ np.save(sys.argv[3], np.array([res["time"], res["sensor.p"], res["sensor.x"], re
 
 
 def test_unpacked_fmu_runs_alone_in_a_fresh_process(fmus, tmp_path):
-    """The FMU directory alone: every library the model needs resolves to the FMU's binaries/
-    folder or to the C library, and a fresh process without any library path runs it right."""
+    """The FMU directory alone: the model library needs the C library only (SUNDIALS and KLU are
+    inside it: no libsundials or libklu is mapped into the process), and a fresh process without
+    any library path runs it right."""
     zipfile.ZipFile(fmus("rig", "2.0")).extractall(tmp_path / "rig")
     folder = tmp_path / "rig" / "binaries" / "linux64"
     so = folder / "rig.so"
@@ -97,14 +123,13 @@ def test_unpacked_fmu_runs_alone_in_a_fresh_process(fmus, tmp_path):
         resolved[name.split()[0]] = where.split()[0] if where and where.split() else ""
     assert not any("not found" in line for line in ldd.splitlines()), ldd
     for name, where in resolved.items():
-        assert os.path.basename(name).startswith(SYSTEM) or os.path.dirname(where) == str(folder), (name, where)
-    assert any(n.startswith("libsundials_idas") for n in resolved) and any(n.startswith("libklu") for n in resolved)
+        assert os.path.basename(name).startswith(SYSTEM), (name, where)
     out = tmp_path / "res.npy"
     run = subprocess.run([sys.executable, "-c", CHILD, str(tmp_path / "rig"), str(so), str(out)], env=env,
                          capture_output=True, text=True, cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
     mapped = next(line for line in run.stdout.splitlines() if line.startswith("MAPPED")).split()[1:]
-    assert mapped and all(os.path.dirname(m) == str(folder) for m in mapped), mapped
+    assert mapped == [], mapped
     assert "PYBAMMSOLVERS False" in run.stdout
     t, p, x, q = np.load(out)
     dev = deviation({"sensor.p": p, "sensor.x": x, "orifice.q": q}, rig_reference(t))

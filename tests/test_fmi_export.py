@@ -7,7 +7,6 @@ exact zero-order-hold discretisation.
 """
 import ctypes
 import math
-import re
 import shutil
 import subprocess
 import threading
@@ -210,7 +209,7 @@ def test_validate_fmu(fmu, model, version, kind):
 
 
 def test_binary_depends_on_libc_and_libm_only(fmu, tmp_path):
-    """The FMU with the embedded SDIRK4 (the BDF one ships its SUNDIALS: test_fmi_bdf.py)."""
+    """The FMU with the embedded SDIRK4 (the BDF one, SUNDIALS linked in: test_fmi_static.py)."""
     zipfile.ZipFile(fmu("rig", "3.0", cs_solver="sdirk4")).extractall(tmp_path)
     so = tmp_path / "binaries" / "x86_64-linux" / "rig.so"
     needed = subprocess.run(["objdump", "-p", str(so)], capture_output=True, text=True).stdout
@@ -289,7 +288,7 @@ def test_co_simulation_matches_reference(fmu, model, version, h, tol, solver):
     spec = SPECS[model]()
     kw = {"input": input_table(spec.stop_time, h)} if model == "msd" else {}
     if solver == "bdf" and not _bdf_available():
-        pytest.skip("no SUNDIALS with KLU (pip install pybammsolvers)")
+        pytest.skip("no static SUNDIALS/KLU build (cmake, Debian sources)")
     res = simulate_fmu(str(fmu(model, version, cs_solver=solver)), fmi_type="CoSimulation", step_size=h,
                        output_interval=h, **kw)
     if model == "msd":  # fmpy records the outputs before it sets the input of the new point
@@ -536,36 +535,13 @@ int main(int argc, char** argv) {
 """
 
 
-# Two reports valgrind gives for the libraries a BDF FMU ships, none of them in its code: glibc's
-# dynamic loader reads 8 bytes at a time past the end of the rpath string "$ORIGIN" it expands
-# (an optimised strncmp within the aligned word, valgrind's known false positive in ld.so), and
-# libgomp's constructor keeps 8 bytes for the process's life (dlopen of libgomp alone reports it).
-VALGRIND_SUPPRESSIONS = """
-{
-   ld.so strncmp of the rpath $ORIGIN (glibc, aligned reads)
-   Memcheck:Addr8
-   fun:strncmp
-   fun:is_dst
-}
-{
-   libgomp constructor (once per process)
-   Memcheck:Leak
-   match-leak-kinds: definite
-   fun:malloc
-   obj:*/libgomp-*.so*
-   ...
-   fun:call_init
-}
-"""
-
-
 @pytest.mark.skipif(not shutil.which("valgrind") or not shutil.which("gcc"), reason="needs valgrind and gcc")
 @pytest.mark.parametrize("solver", ["bdf", "sdirk4"])
 def test_plain_c_importer_under_valgrind(fmu, tmp_path, solver):
-    """A C importer without Python: runs, and valgrind finds no error and no leak (with the BDF
-    solver: in the FMU's code and in the SUNDIALS and KLU it ships)."""
+    """A C importer without Python: runs, and valgrind finds no error and no leak, without any
+    suppression (with the BDF solver: in the FMU's code and in the SUNDIALS and KLU inside it)."""
     if solver == "bdf" and not _bdf_available():
-        pytest.skip("no SUNDIALS with KLU (pip install pybammsolvers)")
+        pytest.skip("no static SUNDIALS/KLU build (cmake, Debian sources)")
     path = fmu("rig", "2.0", "cs", cs_solver=solver)
     zipfile.ZipFile(path).extractall(tmp_path)
     md = read_model_description(path)
@@ -574,17 +550,12 @@ def test_plain_c_importer_under_valgrind(fmu, tmp_path, solver):
     subprocess.run(["gcc", "-I", str(tmp_path / "sources"), str(tmp_path / "importer.c"), "-o",
                     str(tmp_path / "importer"), "-ldl"], check=True)
     so = tmp_path / "binaries" / "linux64" / "rig.so"
-    (tmp_path / "libs.supp").write_text(VALGRIND_SUPPRESSIONS)
     proc = subprocess.run(["valgrind", "--error-exitcode=9", "--leak-check=full", "--errors-for-leak-kinds=all",
-                           "--keep-debuginfo=yes", f"--suppressions={tmp_path / 'libs.supp'}", str(tmp_path / "importer"),
+                           "--keep-debuginfo=yes", str(tmp_path / "importer"),
                            str(so), md.guid, vr["orifice.A"], vr["sensor.p"]],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    if solver == "sdirk4":
-        assert "All heap blocks were freed" in proc.stderr
-    else:                   # nothing left but libgomp's block (suppressed, so counted apart)
-        in_use = re.search(r"in use at exit: ([\d,]+) bytes", proc.stderr).group(1)
-        assert re.search(r"suppressed: ([\d,]+) bytes", proc.stderr).group(1) == in_use
+    assert "All heap blocks were freed" in proc.stderr and "ERROR SUMMARY: 0 errors" in proc.stderr
     assert float(proc.stdout.split()[1]) > 0.1  # the piston moved
 
 

@@ -17,6 +17,7 @@ from fmpy import read_model_description
 
 from test_fmi_export import SPECS
 
+from hydroflex.fmi import static_libs
 from hydroflex.fmi.export import C_DIR, bdf_libraries, export_fmu
 
 ROOT = C_DIR.parents[2]
@@ -145,3 +146,39 @@ def test_binary_exports_fmi_functions_only_and_needs_libc_and_libm_only(fmus, ve
     names = {line.split()[0] for line in ldd.splitlines() if line.strip()}
     allowed = ("linux-vdso.so", "libc.so", "libm.so", "ld-linux-x86-64.so", "/lib64/ld-linux-x86-64.so")
     assert names and all(os.path.basename(n).startswith(allowed) for n in names), ldd
+
+
+def test_cached_archives_are_checked_before_use(fmus, tmp_path, monkeypatch):
+    """A copy of the built cache is used as it is (no make, no cmake needed); one byte changed
+    in an archive fails its SHA-256 check and sends the call to rebuild (here refused: no make)."""
+    libs = bdf_libraries().libs
+    sources = libs.root.parent / "sources"
+    cache = tmp_path / "cache"
+    shutil.copytree(libs.root, cache / "static-libs" / libs.root.name)
+    monkeypatch.setenv("HYDROFLEX_CACHE", str(cache))
+    real_which = static_libs.shutil.which
+    monkeypatch.setattr(static_libs.shutil, "which", lambda n: None if n in ("make", "cmake") else real_which(n))
+    got = static_libs.build_static_libs(libs.cc, index_bits=libs.index_bits, sources=sources)
+    assert got.root == cache / "static-libs" / libs.root.name and got.archives[0].is_file()
+    klu = got.root / "lib" / "libklu.a"
+    data = bytearray(klu.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    klu.write_bytes(bytes(data))
+    with pytest.raises(static_libs.StaticBuildError, match=r"^static SUNDIALS/KLU build: make 'make' not found"):
+        static_libs.build_static_libs(libs.cc, index_bits=libs.index_bits, sources=sources)
+    assert not got.root.exists()            # the damaged folder is gone, not used
+
+
+def test_missing_sources_and_tools_give_one_line_errors(tmp_path, monkeypatch):
+    """No sources and no apt-get, or no C compiler: StaticBuildError, one line naming the cause."""
+    monkeypatch.setenv("HYDROFLEX_CACHE", str(tmp_path))
+    real_which = static_libs.shutil.which
+    monkeypatch.setattr(static_libs.shutil, "which", lambda n: None if n == "apt-get" else real_which(n))
+    _need("gcc", real_which("gcc"))
+    with pytest.raises(static_libs.StaticBuildError, match="no sources in .* and no apt-get") as err:
+        static_libs.build_static_libs("gcc", sources=tmp_path / "none")
+    assert "\n" not in str(err.value)
+    with pytest.raises(static_libs.StaticBuildError, match="cc 'no-such-gcc' not found"):
+        static_libs.build_static_libs("no-such-gcc")
+    with pytest.raises(ValueError, match="index_bits must be 32 or 64"):
+        static_libs.build_static_libs("gcc", index_bits=16)

@@ -136,9 +136,10 @@ by hand. The build writes, for every shipped model and controller, `<name>_fmi2.
 and `<name>_fmi3.fmu` (FMI 3.0), each with Model Exchange and Co-Simulation, a linux64 /
 x86_64-linux binary built here with gcc and the C sources to rebuild it elsewhere. The plants'
 Co-Simulation runs SUNDIALS IDAS (variable-order BDF, sparse KLU LU, its history kept across
-communication points), shipped with its licenses in the FMU beside the model binary (found through
-the rpath $ORIGIN), or, where the build finds no SUNDIALS (`cs_solver="sdirk4"`), an embedded
-SDIRK4 stiff solver; a controller is its sampled part only
+communication points), linked statically into the one model binary with its symbols hidden (it
+exports the FMI functions only and needs libc and libm only, so an importer that has its own
+SUNDIALS runs it unchanged), or, where the static SUNDIALS/KLU cannot be built
+(`cs_solver="sdirk4"`), an embedded SDIRK4 stiff solver; a controller is its sampled part only
 (sample time Ts): Model Exchange with time events at t_start + k*Ts, Co-Simulation sampling inside
 doStep for any communication step, outputs discrete and held between samples (see
 `hydroflex/fmi/controller.py`). The .fmu files are not committed; the test suite
@@ -147,6 +148,16 @@ cross-checks them: the plants against the native solver (`hydroflex crosscheck M
 controllers against `Controller.simulate` (`hydroflex crosscheck prop-controller`).
 `MEASUREMENTS.md` beside this file has the cross-check table, the validation, valgrind, export-time
 and speed measurements and the commands that made them.
+
+Licenses and relinking (LGPL-2.1): a BDF FMU's `documentation/licenses/` holds the upstream license
+of each library linked into its binary (SUNDIALS 6.4.1, BSD-3-Clause; KLU and BTF, LGPL-2.1-or-later;
+AMD, COLAMD, BSD-3-Clause; SuiteSparse_config; SuiteSparse 5.12.0; all built by
+`hydroflex/fmi/static_libs.py` from Debian's source packages) and a `README.txt` that says how
+the FMU meets LGPL-2.1 for KLU and BTF: the complete source of the work that uses them
+(`sources/`: the generated model C and the hydroflex C files, with the version script
+`hf_exports.map`), the source of KLU and BTF as linked (`sources/thirdparty/SuiteSparse-KLU-BTF-src.tar.xz`),
+and the exact commands to rebuild the static archives, recompile `sources/` and relink the model
+binary against a modified KLU or BTF (`tests/test_fmi_bdf.py` runs those commands).
 
 Below, each FMU's interface as its modelDescription.xml declares it (the FMI 2.0 and 3.0 FMUs of a
 model have the same variables and value references).

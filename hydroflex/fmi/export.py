@@ -1,7 +1,8 @@
 """FMU export of an :class:`~hydroflex.fmi.spec.ExportSpec` (FMI 2.0 / 3.0, Model Exchange and Co-Simulation).
 
-The FMU is C code, built here with gcc into a self-contained shared library (libc and libm
-only; a ``cs_solver="bdf"`` FMU also ships the SUNDIALS libraries it links, see below):
+The FMU is C code, built here with gcc into one self-contained shared library that exports the
+FMI functions only and needs libc and libm only (a ``cs_solver="bdf"`` FMU has SUNDIALS and KLU
+linked statically into it, see below):
 
 * ``model_*.c`` (:data:`UNITS`): CasADi-generated ``hf_dae`` (ode, alg, out), ``hf_jac``
   (d[ode;alg]/d[x;z]), ``hf_jac_z`` (d(alg)/dz), ``hf_alg`` (alg alone), ``hf_fwd`` (forward directional derivatives),
@@ -17,16 +18,19 @@ only; a ``cs_solver="bdf"`` FMU also ships the SUNDIALS libraries it links, see 
 * ``fmi2Functions.c`` / ``fmi3Functions.c``: the FMI API and its state machine.
 
 The sources ship in ``sources/`` (with ``buildDescription.xml`` for FMI 3.0, ``<SourceFiles>``
-for FMI 2.0) so that the FMU can be rebuilt on another platform (a "bdf" FMU's then needs
-SUNDIALS 7 with KLU to link against).
+for FMI 2.0, and the linker version script ``hf_exports.map``) so that the FMU can be rebuilt on
+another platform (a "bdf" FMU's then needs SUNDIALS >= 6.2 with KLU to link against).
 
 Co-Simulation solvers (``cs_solver``): ``"sdirk4"`` needs nothing but libc and libm; ``"bdf"``
-links the SUNDIALS shared libraries of the ``pybammsolvers`` wheel (the native engine's, found by
-:func:`hydroflex.native.wheel_libraries`) and copies them, with what they need (KLU, AMD, COLAMD,
-BTF, SuiteSparse_config, libgomp), into the FMU's ``binaries/<platform>/`` beside the model
-library, which finds them through its rpath ``$ORIGIN``: the FMU runs on its own. Their licenses
-(SUNDIALS BSD-3-Clause, KLU/BTF LGPL-2.1+, AMD/COLAMD/SuiteSparse_config BSD-3-Clause, libgomp
-GPL-3.0 with the GCC Runtime Library Exception) go into ``documentation/licenses/``.
+links static PIC archives of SUNDIALS IDAS and SuiteSparse KLU (BTF, AMD, COLAMD,
+SuiteSparse_config without OpenMP), built once from Debian's source packages by
+:func:`hydroflex.fmi.static_libs.build_static_libs`, into the model library with their symbols
+hidden (``-Wl,--exclude-libs,ALL``): an importer that has its own SUNDIALS in the process's global
+namespace cannot capture the FMU's calls. Their upstream licenses go into
+``documentation/licenses/`` with a README.txt that says how the FMU meets LGPL-2.1 for KLU and
+BTF (the complete sources in ``sources/`` and ``sources/thirdparty/``, and the commands to relink).
+Where the archives cannot be built (no cmake, no sources), the default falls back to SDIRK4 with a
+one-line notice naming the cause, and ``cs_solver="bdf"`` is an error.
 """
 from __future__ import annotations
 
@@ -51,6 +55,7 @@ from ..atomic import atomic_write, check_output
 from ..progress import notice, stage
 from . import modeldescription as md
 from .spec import ExportSpec
+from .static_libs import LGPL_SOURCES, StaticLibs, build_static_libs
 
 C_DIR = Path(__file__).parent / "c"
 LICENSE_DIR = Path(__file__).parent / "licenses"
@@ -80,7 +85,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     call that yourself for other choices). A compiled plant goes through
     :func:`hydroflex.fmi.export_model`.
     fmi_version: "2.0" or "3.0"; kind: "me" (Model Exchange), "cs" (Co-Simulation) or "both".
-    cs_solver: the Co-Simulation solver, "bdf" (SUNDIALS IDAS, shipped in the FMU) or "sdirk4"
+    cs_solver: the Co-Simulation solver, "bdf" (SUNDIALS IDAS, linked into the FMU) or "sdirk4"
     (the embedded SDIRK4, libc and libm only); None: "bdf" where SUNDIALS is available
     (:func:`bdf_libraries`), else "sdirk4" with a one-line notice. A model without continuous
     states (a controller) or an FMU without Co-Simulation has no use for a solver and gets "sdirk4".
@@ -137,7 +142,9 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     if fmi_version == "3.0":
         sources["buildDescription.xml"] = md.build_description(identifier, compiled,
                                                                bdf.link_names if bdf else ())
+    sources[EXPORTS_MAP] = EXPORTS
     path = Path(path)
+    binaries = f"binaries/{_platform(fmi_version)}"
     with tempfile.TemporaryDirectory(prefix="hydroflex_fmu_") as tmp:
         src = Path(tmp) / "sources"
         src.mkdir()
@@ -146,16 +153,15 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
         binary = Path(tmp) / f"{identifier}.so"
         with stage(f"compiling the FMI {fmi_version} FMU of {spec.name} (C)"):
             _compile(src, compiled, binary, bdf.link if bdf else ())
-        shipped = _shipped_libraries(binary, bdf) if bdf else []
         with atomic_write(path) as fmu, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
             for name, text in sources.items():
                 zf.writestr(f"sources/{name}", text)
-            zf.write(binary, f"binaries/{_platform(fmi_version)}/{identifier}.so")
-            for lib in shipped:
-                zf.write(lib, f"binaries/{_platform(fmi_version)}/{lib.name}")
-            for name, text in _licenses(shipped).items():
-                zf.writestr(f"documentation/licenses/{name}", text)
+            zf.write(binary, f"{binaries}/{identifier}.so")
+            if bdf:
+                zf.write(bdf.libs.lgpl_sources, f"sources/thirdparty/{LGPL_SOURCES}")
+                for name, text in _licenses(bdf, identifier, compiled, binaries).items():
+                    zf.writestr(f"documentation/licenses/{name}", text)
     return path
 
 
@@ -175,8 +181,8 @@ def _platform(fmi_version: str) -> str:
 
 def _compile(src: Path, files: list[str], binary: Path, link=()) -> None:
     """Compile each file to an object (in parallel, the largest first; the generated files at
-    their :data:`UNITS` optimisation), then link the shared library (with ``link``: the
-    libraries of the BDF solver, found beside it through the rpath $ORIGIN)."""
+    their :data:`UNITS` optimisation), then link the shared library, exporting the FMI functions
+    only (:data:`EXPORTS`), with ``link``: the static archives of the BDF solver, hidden)."""
     from concurrent.futures import ThreadPoolExecutor
     cc = os.environ.get("CC", "gcc")
     if not shutil.which(cc):
@@ -193,8 +199,7 @@ def _compile(src: Path, files: list[str], binary: Path, link=()) -> None:
              str(src / f), "-o", str(o)] for f, o in jobs]
     with ThreadPoolExecutor(max(1, min(len(cmds), os.cpu_count() or 1))) as pool:
         list(pool.map(run, cmds))
-    rpath = ["-Wl,-rpath,$ORIGIN", "-Wl,--disable-new-dtags"] if link else []
-    run([cc, "-shared", *objects, "-o", str(binary), *link, *rpath, "-lm"])
+    run([cc, "-shared", *objects, "-o", str(binary), f"-Wl,--version-script={src / EXPORTS_MAP}", *link, "-lm"])
 
 
 def _jacobian(spec: ExportSpec):
@@ -355,19 +360,21 @@ const HFModel hf_model = {{
 # ----------------------------------------------------------------------------------- the BDF solver's libraries
 
 SUNDIALS_API = Path(__file__).resolve().parent.parent / "native" / "sundials_api.h"
-# what each shipped library is and under which license (documentation/licenses/): a library
-# the closure of the links brings in that is not named here stops the export
+EXPORTS_MAP = "hf_exports.map"
+EXPORTS = "{ global: fmi2*; fmi3*; local: *; };\n"
+"""The linker version script of every FMU binary (in its sources/): only the FMI functions are
+dynamic symbols; with ``-Wl,--exclude-libs,ALL`` nothing of the static SUNDIALS/KLU is either."""
+# what each statically linked library is, and its license file (from static_libs.LICENSES)
 LIBRARY_LICENSES = {
-    "libsundials_": ("SUNDIALS (IDAS, NVector serial, sparse matrix, KLU interface)", "SUNDIALS-BSD-3-Clause.txt"),
-    "libklu": ("KLU (SuiteSparse)", "SuiteSparse-KLU-BTF-LGPL-2.1.txt"),
-    "libbtf": ("BTF (SuiteSparse)", "SuiteSparse-KLU-BTF-LGPL-2.1.txt"),
-    "libamd": ("AMD (SuiteSparse)", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
-    "libcolamd": ("COLAMD (SuiteSparse)", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
-    "libsuitesparseconfig": ("SuiteSparse_config", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
-    "libgomp": ("libgomp, the GNU OpenMP runtime of GCC (needed by SuiteSparse_config)",
-                "libgomp-GPL-3.0-with-GCC-Runtime-Library-Exception.txt"),
+    "libsundials_": ("SUNDIALS (IDAS, NVector serial, sparse matrix, KLU interface)", "BSD-3-Clause",
+                     ("SUNDIALS-LICENSE.txt", "SUNDIALS-NOTICE.txt")),
+    "libklu": ("KLU (SuiteSparse)", "LGPL-2.1-or-later", ("KLU-License.txt", "LGPL-2.1.txt")),
+    "libbtf": ("BTF (SuiteSparse)", "LGPL-2.1-or-later", ("BTF-License.txt", "LGPL-2.1.txt")),
+    "libamd": ("AMD (SuiteSparse)", "BSD-3-Clause", ("AMD-License.txt",)),
+    "libcolamd": ("COLAMD (SuiteSparse)", "BSD-3-Clause", ("COLAMD-License.txt",)),
+    "libsuitesparseconfig": ("SuiteSparse_config (built without OpenMP)", "no licensing restrictions",
+                             ("SuiteSparse_config-notice.txt",)),
 }
-LICENSE_FILES = ("LGPL-2.1.txt", "GPL-3.0.txt")   # the full texts the notices above refer to
 BDF_DELTA_CJ = 0.0
 """IDASetDeltaCjLSetup of the BDF solver (0: SUNDIALS's 0.25). Unlike the native engine's
 closed loop (:func:`hydroflex.native.delta_cj`), 0.5 did not pay in the FMU: loader-digital
@@ -377,23 +384,23 @@ closed loop (:func:`hydroflex.native.delta_cj`), 0.5 did not pay in the FMU: loa
 
 @dataclass(frozen=True)
 class BdfLibraries:
-    """The SUNDIALS an FMU with the BDF solver links and ships."""
+    """The SUNDIALS and KLU an FMU with the BDF solver links statically (static_libs.StaticLibs)."""
 
-    folder: Path              # where the shared libraries are
-    link: tuple[str, ...]     # the linker arguments (the libraries by path)
+    libs: StaticLibs
+    link: tuple[str, ...]     # the linker arguments: the archives in order, their symbols hidden
     link_names: tuple[str, ...]  # their names, for buildDescription.xml
     index_bits: int           # SUNDIALS's sunindextype (32 or 64 bits)
-    version: str              # where they come from, for the messages and sources/hf_bdf_config.h
+    version: str              # what they are, for the messages and sources/hf_bdf_config.h
 
 
 _BDF: dict = {}
 
 
 def bdf_libraries() -> BdfLibraries:
-    """The SUNDIALS libraries (IDAS, KLU) for the BDF Co-Simulation solver: those of the
-    ``pybammsolvers`` wheel (:func:`hydroflex.native.wheel_libraries`), after a self-test (an
-    IDAS/KLU solve of y' = -y, c/hf_sundials_selftest.c) that also finds their index size.
-    Cached per process; raises RuntimeError naming the reason where there are none."""
+    """SUNDIALS IDAS and KLU for the BDF Co-Simulation solver, as static archives
+    (:func:`hydroflex.fmi.static_libs.build_static_libs` for ``$CC``, built once and cached),
+    after a self-test (an IDAS/KLU solve of y' = -y, c/hf_sundials_selftest.c, linked against
+    them). Cached per process; raises RuntimeError naming the reason where there are none."""
     if "libs" not in _BDF:
         try:
             _BDF["libs"] = _find_bdf_libraries()
@@ -406,34 +413,23 @@ def bdf_libraries() -> BdfLibraries:
 
 
 def _find_bdf_libraries() -> BdfLibraries:
-    from ..native import SELFTEST_HEADER, wheel_libraries
-    flags = wheel_libraries()
-    if not flags:
-        raise RuntimeError("the pybammsolvers wheel (SUNDIALS with KLU) is not installed: pip install pybammsolvers")
-    paths = [Path(f) for f in flags if not f.startswith("-")]
-    folder = paths[0].parent
+    from ..native import SELFTEST_HEADER
     cc = os.environ.get("CC", "gcc")
-    if not shutil.which(cc):
-        raise RuntimeError(f"C compiler {cc!r} not found (set CC)")
-    try:
-        version = f"pybammsolvers {metadata.version('pybammsolvers')}"
-    except metadata.PackageNotFoundError:
-        version = "pybammsolvers"
+    libs = build_static_libs(cc)
+    link = ("-Wl,--exclude-libs,ALL", *map(str, libs.archives))
     with tempfile.TemporaryDirectory(prefix="hydroflex_sundials_") as tmp:
         (Path(tmp) / "sundials_api.h").write_text(SUNDIALS_API.read_text())
         (Path(tmp) / "sundials_selftest.h").write_text(SELFTEST_HEADER.read_text())
-        for bits in (32, 64):
-            exe = Path(tmp) / f"selftest{bits}"
-            build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={bits}", "-I", tmp,
-                                    str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *map(str, paths),
-                                    f"-Wl,-rpath,{folder}", "-lm"], capture_output=True, text=True)
-            if build.returncode:
-                raise RuntimeError(f"linking against the SUNDIALS of {version} failed: {build.stderr.strip()[-300:]}")
-            if subprocess.run([str(exe)], capture_output=True, timeout=60).returncode == 0:
-                return BdfLibraries(folder, tuple(map(str, paths)),
-                                    tuple(p.name.split("-")[0].removeprefix("lib") for p in paths), bits, version)
-    raise RuntimeError(f"the SUNDIALS of {version} fails its self-test (IDAS/KLU on y' = -y) for 32- and 64-bit "
-                       f"indices")
+        exe = Path(tmp) / "selftest"
+        build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={libs.index_bits}", "-I", tmp,
+                                str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *link[1:], "-lm"],
+                               capture_output=True, text=True)
+        if build.returncode:
+            raise RuntimeError(f"linking against the static {libs.version} failed: {build.stderr.strip()[-300:]}")
+        if subprocess.run([str(exe)], capture_output=True, timeout=60).returncode:
+            raise RuntimeError(f"the static {libs.version} fails its self-test (IDAS/KLU on y' = -y)")
+    return BdfLibraries(libs, link, tuple(a.name.removeprefix("lib").removesuffix(".a") for a in libs.archives),
+                        libs.index_bits, libs.version)
 
 
 def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
@@ -450,45 +446,24 @@ def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
         return None
 
 
-def _shipped_libraries(binary: Path, bdf: BdfLibraries) -> list[Path]:
-    """The shared libraries that ``binary`` needs from ``bdf.folder``, directly or through one
-    another (ldd with the folder on the library path): what goes beside it in the FMU."""
-    env = dict(os.environ, LD_LIBRARY_PATH=str(bdf.folder))
-    out = subprocess.run(["ldd", str(binary)], capture_output=True, text=True, env=env)
-    if out.returncode:
-        raise RuntimeError(f"ldd {binary.name} failed: {out.stderr.strip()}")
-    libs = []
-    for line in out.stdout.splitlines():
-        parts = line.split("=>")
-        if len(parts) == 2 and parts[1].split():
-            where = Path(parts[1].split()[0])
-            if where.parent.resolve() == bdf.folder.resolve():
-                libs.append(where)
-            elif "not found" in parts[1]:
-                raise RuntimeError(f"the FMU binary needs {parts[0].strip()}, which is not found")
-    for lib in libs:
-        if not any(lib.name.startswith(prefix) for prefix in LIBRARY_LICENSES):
-            raise RuntimeError(f"the FMU binary needs {lib.name}, whose license hydroflex does not know "
-                               f"(hydroflex.fmi.export.LIBRARY_LICENSES): not shipped")
-    return sorted(libs)
-
-
-def _licenses(shipped: list[Path]) -> dict[str, str]:
-    """{file name: text} of documentation/licenses/ for the libraries shipped in the FMU."""
-    if not shipped:
-        return {}
-    rows, files = [], set()
-    for lib in shipped:
-        what, file = next(v for k, v in LIBRARY_LICENSES.items() if lib.name.startswith(k))
-        rows.append(f"  {lib.name}\n      {what}; license: {file}")
-        files.add(file)
-    notice_text = ("Third-party libraries in binaries/ of this FMU\n"
-                   "=============================================\n\n"
-                   "The model library links these shared libraries, shipped unmodified beside it (copied from\n"
-                   "the pybammsolvers wheel) and found through its rpath $ORIGIN; each may be replaced by\n"
-                   "another build of the same library. The model code itself (sources/) is MIT licensed.\n\n"
-                   + "\n".join(rows) + "\n")
-    out = {"README.txt": notice_text}
-    for name in sorted(files) + list(LICENSE_FILES):
-        out[name] = (LICENSE_DIR / name).read_text()
+def _licenses(bdf: BdfLibraries, identifier: str, compiled: list[str], platform_dir: str) -> dict[str, str]:
+    """{file name: text} of documentation/licenses/ for the libraries linked into a BDF FMU:
+    their upstream license files and README.txt (what is linked, how the FMU meets LGPL-2.1)."""
+    rows, files = [], []
+    for archive in bdf.libs.archives:
+        what, spdx, names = next(v for k, v in LIBRARY_LICENSES.items() if archive.name.startswith(k))
+        rows.append(f"  {archive.name:32s} {what}; {spdx}: {', '.join(names)}")
+        files += [n for n in names if n not in files]
+    units = {name: opt for name, _, opt in UNITS}
+    compile_lines = "\n".join(f"    $CC -c {' '.join(units.get(f, flag) if flag == '-O2' else flag for flag in CFLAGS)}"
+                               f" -I sources sources/{f}" for f in compiled)
+    text = (LICENSE_DIR / "README-static.txt").read_text().format(
+        rows="\n".join(rows), version=bdf.version,
+        build="\n".join("    " + line for line in bdf.libs.build_commands.splitlines()), compile=compile_lines,
+        archives=" ".join(f"$PREFIX/lib/{a.name}" for a in bdf.libs.archives), identifier=identifier,
+        objects=" ".join(f"{Path(f).stem}.o" for f in compiled), platform=platform_dir,
+        lgpl=LGPL_SOURCES, exports=EXPORTS_MAP)
+    out = {"README.txt": text}
+    for name in files:
+        out[name] = (bdf.libs.licenses / name).read_text(errors="replace")
     return out

@@ -325,8 +325,8 @@ def fmi3(spec, rows, run, initial, token, identifier, kinds, tool, date) -> str:
 
 
 def build_description(identifier: str, sources: list[str], libraries=()) -> str:
-    """FMI 3.0 sources/buildDescription.xml (``libraries``: the SUNDIALS libraries a BDF
-    Co-Simulation solver links, by name)."""
+    """FMI 3.0 sources/buildDescription.xml (``libraries``: the static SUNDIALS and KLU libraries
+    a BDF Co-Simulation solver links, by name)."""
     root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
     config = ET.SubElement(root, "BuildConfiguration", modelIdentifier=identifier)
     files = ET.SubElement(config, "SourceFileSet", language="C99")
@@ -334,7 +334,8 @@ def build_description(identifier: str, sources: list[str], libraries=()) -> str:
         ET.SubElement(files, "SourceFile", name=name)
     for name in libraries:
         ET.SubElement(config, "Library", name=name, external="true",
-                      description="SUNDIALS 7 with KLU, for the IDAS Co-Simulation solver (hf_bdf.c)")
+                      description="SUNDIALS >= 6.2 / SuiteSparse KLU, static, for the IDAS Co-Simulation "
+                      "solver (hf_bdf.c; documentation/licenses/README.txt)")
     ET.SubElement(config, "Library", name="m", description="libm" + ("" if libraries else
                                                                        " (the only dependency besides libc)"))
     return _tostring(root)

@@ -17,8 +17,8 @@ cache directory (:func:`hydroflex.cachedir.cache_dir`, ``static-libs/``), one fo
 compiler, index size and source version, with a manifest of each archive's SHA-256 that is
 checked before every use (a damaged cache is rebuilt).
 
-Requirements: the C compiler, ``make``, ``cmake`` (Debian's or ``pip install cmake``), ``tar``
-with xz, and for the sources ``apt-get`` with a ``deb-src`` entry or a ``sources`` folder that
+Requirements: the C compiler with its ``ar`` and ``ranlib``; to build (not to use the cache)
+``make`` and ``cmake`` (Debian's or ``pip install cmake``); and for the sources ``apt-get`` with a ``deb-src`` entry or a ``sources`` folder that
 holds the two ``.orig.tar.xz`` files. Where any is missing :class:`StaticBuildError` names it.
 """
 from __future__ import annotations
@@ -39,7 +39,7 @@ from ..progress import notice
 
 __all__ = ["StaticLibs", "StaticBuildError", "build_static_libs", "PACKAGES", "ARCHIVES"]
 
-RECIPE = 1
+RECIPE = 2
 """Bumped whenever the build commands below change (a new cache folder)."""
 PACKAGES = ("sundials", "suitesparse")
 """Debian source packages the archives are built from."""
@@ -56,6 +56,19 @@ SUNDIALS_OPTIONS = ("-DBUILD_SHARED_LIBS=OFF", "-DBUILD_STATIC_LIBS=ON", "-DCMAK
                     "-DEXAMPLES_ENABLE_C=OFF", "-DEXAMPLES_ENABLE_CXX=OFF", "-DEXAMPLES_INSTALL=OFF",
                     "-DBUILD_TESTING=OFF", "-DSUNDIALS_PRECISION=double", "-DENABLE_KLU=ON")
 HIDDEN = "-fvisibility=hidden"
+LICENSES = {"SUNDIALS-LICENSE.txt": ("sundials", "LICENSE"), "SUNDIALS-NOTICE.txt": ("sundials", "NOTICE"),
+            "KLU-License.txt": ("suitesparse", "KLU/Doc/License.txt"),
+            "BTF-License.txt": ("suitesparse", "BTF/Doc/License.txt"),
+            "AMD-License.txt": ("suitesparse", "AMD/Doc/License.txt"),
+            "COLAMD-License.txt": ("suitesparse", "COLAMD/Doc/License.txt"),
+            "LGPL-2.1.txt": ("suitesparse", "KLU/Doc/lesser.txt")}
+"""The upstream license files copied into ``licenses/`` of the build (name: (package, path in it));
+SuiteSparse_config's notice (its source's header: no licensing restrictions) goes beside them."""
+LGPL_SOURCES = "SuiteSparse-KLU-BTF-src.tar.xz"
+"""The source of the LGPL-2.1 libraries (KLU, BTF, with the SuiteSparse_config they build with),
+as built: shipped in a BDF FMU so that its user can modify them and relink (LGPL-2.1 section 6)."""
+LGPL_PARTS = ("KLU/Source", "KLU/Include", "KLU/Lib", "KLU/Doc/License.txt", "KLU/Doc/lesser.txt", "KLU/README.txt",
+              "BTF/Source", "BTF/Include", "BTF/Lib", "BTF/Doc", "BTF/README.txt", "SuiteSparse_config")
 
 
 class StaticBuildError(RuntimeError):
@@ -68,6 +81,8 @@ class StaticLibs:
 
     root: Path                     # the cache folder
     include: Path                  # SUNDIALS and SuiteSparse headers
+    licenses: Path                 # the upstream license files (:data:`LICENSES`)
+    lgpl_sources: Path             # :data:`LGPL_SOURCES`
     archives: tuple[Path, ...]     # :data:`ARCHIVES`, in link order
     index_bits: int                # SUNDIALS's sunindextype (32 or 64)
     version: str                   # e.g. "SUNDIALS 6.4.1, SuiteSparse 5.12.0 (Debian sources ...)"
@@ -89,7 +104,7 @@ def build_static_libs(cc: str = "gcc", *, index_bits: int = 64, system_name: str
     """
     if index_bits not in (32, 64):
         raise ValueError(f"build_static_libs: index_bits must be 32 or 64, not {index_bits!r}")
-    tools = _toolchain(cc)
+    tools = _toolchain(cc, ("cc", "ar", "ranlib"))
     if system_name is None and "mingw" in Path(cc).name:
         system_name = "Windows"
     top = cache_dir() / "static-libs"
@@ -108,6 +123,7 @@ def build_static_libs(cc: str = "gcc", *, index_bits: int = 64, system_name: str
         notice(f"static-libs-damaged-{key}", f"hydroflex: the cached static libraries in {root} fail their "
                                              f"SHA-256 check: rebuilding them")
         shutil.rmtree(root)
+    tools.update(_toolchain(cc, ("make", "cmake")))          # needed to build only
     top.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="build-", dir=top) as tmp:
         work = Path(tmp)
@@ -118,7 +134,7 @@ def build_static_libs(cc: str = "gcc", *, index_bits: int = 64, system_name: str
         manifest = {"version": f"SUNDIALS {versions['sundials']}, SuiteSparse {versions['suitesparse']} "
                                f"(Debian source packages: {', '.join(p.name for p in tarballs.values())})",
                     "cc": cc, "index_bits": index_bits, "commands": commands,
-                    "sha256": {a: _sha256(prefix / "lib" / a) for a in ARCHIVES}}
+                    "sha256": {str(p.relative_to(prefix)): _sha256(p) for p in _payload(prefix)}}
         (prefix / "MANIFEST.json").write_text(json.dumps(manifest, indent=1))
         try:
             os.replace(prefix, root)                     # whole or not at all
@@ -131,13 +147,15 @@ def build_static_libs(cc: str = "gcc", *, index_bits: int = 64, system_name: str
     return got
 
 
-def _toolchain(cc: str) -> dict[str, str]:
-    """The compiler, ar, ranlib, make and cmake, by path; StaticBuildError names the missing one."""
+def _toolchain(cc: str, roles) -> dict[str, str]:
+    """The tools of ``roles`` (cc, ar, ranlib of the compiler's prefix; make, cmake) by path;
+    StaticBuildError names the missing one."""
     m = re.match(r"(.*-)?(gcc|cc|clang)(-[\d.]+)?$", Path(cc).name)
     prefix = (m.group(1) or "") if m else ""
+    names = {"cc": cc, "ar": prefix + "ar", "ranlib": prefix + "ranlib", "make": "make", "cmake": "cmake"}
     out = {}
-    for role, name in (("cc", cc), ("ar", prefix + "ar"), ("ranlib", prefix + "ranlib"), ("make", "make"),
-                       ("cmake", "cmake"), ("tar", "tar")):
+    for role in roles:
+        name = names[role]
         found = shutil.which(name)
         if not found:
             hint = {"cmake": " (apt-get install cmake, or pip install cmake)", "make": " (apt-get install make)"}
@@ -204,11 +222,19 @@ def _build(tools, tarballs, work: Path, prefix: Path, index_bits: int, system_na
           "-DCMAKE_INSTALL_LIBDIR=lib", *cross, *options], "cmake configure of SUNDIALS")
     _run([tools["cmake"], "--build", str(build), f"-j{jobs}"], "cmake build of SUNDIALS")
     _run([tools["cmake"], "--install", str(build)], "cmake install of SUNDIALS")
-    log.append(" ".join(["cmake -S sundials -B build -DCMAKE_C_COMPILER=$CC", *cross, *options[:-3],
-                         f"-DSUNDIALS_INDEX_SIZE={index_bits}", "-DKLU_INCLUDE_DIR=PREFIX/include",
-                         "-DKLU_LIBRARY_DIR=PREFIX/lib", f"-DCMAKE_C_FLAGS={HIDDEN}",
-                         "-DCMAKE_INSTALL_PREFIX=PREFIX -DCMAKE_INSTALL_LIBDIR=lib"]))
+    log.append(" ".join(["cmake -S sundials -B build -DCMAKE_C_COMPILER=$CC", *cross, *SUNDIALS_OPTIONS,
+                         f"-DSUNDIALS_INDEX_SIZE={index_bits}", "-DKLU_INCLUDE_DIR=$PREFIX/include",
+                         "-DKLU_LIBRARY_DIR=$PREFIX/lib", f"-DCMAKE_C_FLAGS={HIDDEN}",
+                         "-DCMAKE_INSTALL_PREFIX=$PREFIX -DCMAKE_INSTALL_LIBDIR=lib"]))
     log.append("cmake --build build && cmake --install build")
+    (prefix / "licenses").mkdir()
+    for name, (package, path) in LICENSES.items():
+        shutil.copy2((top if package == "suitesparse" else su) / path, prefix / "licenses" / name)
+    config = (top / "SuiteSparse_config" / "SuiteSparse_config.c").read_text()
+    (prefix / "licenses" / "SuiteSparse_config-notice.txt").write_text(config[:config.index("*/") + 2] + "\n")
+    with tarfile.open(prefix / LGPL_SOURCES, "w:xz") as tf:
+        for part in LGPL_PARTS:
+            tf.add(top / part, f"{top.name}/{part}", filter=lambda m: None if m.name.endswith((".o", ".a")) else m)
     missing = [a for a in ARCHIVES if not (lib / a).is_file()]
     if missing:
         raise StaticBuildError(f"static SUNDIALS/KLU build: {', '.join(missing)} not produced in {lib}")
@@ -243,14 +269,20 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _payload(root: Path) -> list[Path]:
+    """The files of a build that its manifest hashes: the archives, licenses and LGPL sources."""
+    return [*(root / "lib" / a for a in ARCHIVES), *(root / "licenses" / n for n in LICENSES),
+            root / "licenses" / "SuiteSparse_config-notice.txt", root / LGPL_SOURCES]
+
+
 def _verified(root: Path) -> StaticLibs | None:
-    """The StaticLibs of a cache folder whose archives match its manifest, else None."""
+    """The StaticLibs of a cache folder whose files match its manifest's SHA-256, else None."""
     try:
         manifest = json.loads((root / "MANIFEST.json").read_text())
-        archives = tuple(root / "lib" / a for a in ARCHIVES)
-        if any(_sha256(p) != manifest["sha256"][p.name] for p in archives):
+        if any(_sha256(p) != manifest["sha256"][str(p.relative_to(root))] for p in _payload(root)):
             return None
-        return StaticLibs(root, root / "include", archives, manifest["index_bits"], manifest["version"],
+        return StaticLibs(root, root / "include", root / "licenses", root / LGPL_SOURCES,
+                          tuple(root / "lib" / a for a in ARCHIVES), manifest["index_bits"], manifest["version"],
                           manifest["cc"], manifest["commands"])
     except (OSError, ValueError, KeyError):
         return None

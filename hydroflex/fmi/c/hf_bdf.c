@@ -21,8 +21,9 @@
  * every step). Everything lives in the instance (its own SUNContext), so instances are
  * independent and may run in separate threads.
  *
- * The SUNDIALS libraries (IDAS, KLU and their dependencies) ship in the FMU's binaries folder
- * next to the model library, which finds them through its rpath $ORIGIN.
+ * SUNDIALS (IDAS, KLU and their dependencies, >= 6.2) is linked statically into the model
+ * library with its symbols hidden (hydroflex/fmi/static_libs.py): nothing of it is looked up
+ * in the importer's process, which may hold another SUNDIALS.
  * SPDX-License-Identifier: MIT
  */
 #include <math.h>
