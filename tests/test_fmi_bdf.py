@@ -70,6 +70,7 @@ def test_fmu_carries_its_solver_libraries_their_licenses_and_lgpl_sources(fmus, 
     sundials = zf.read("documentation/licenses/SUNDIALS-LICENSE.txt").decode()
     assert "Lawrence Livermore National Security" in sundials and "BSD 3-Clause" in sundials
     assert "GNU LESSER GENERAL PUBLIC LICENSE" in zf.read("documentation/licenses/LGPL-2.1.txt").decode()
+    assert "No licensing restrictions" in zf.read("documentation/licenses/SuiteSparse_config-notice.txt").decode()
     zf.extractall(tmp_path)
     with tarfile.open(tmp_path / "sources" / "thirdparty" / LGPL_SOURCES) as tf:
         members = tf.getnames()

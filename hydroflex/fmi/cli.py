@@ -84,8 +84,9 @@ def cmd_crosscheck(args):
         raise SystemExit(1)
 
 
-CS_SOLVER_HELP = ("Co-Simulation solver in the FMU: bdf (SUNDIALS IDAS with KLU, shipped in the FMU) or sdirk4 "
-                  "(embedded, libc and libm only); default: bdf where SUNDIALS is found, else sdirk4")
+CS_SOLVER_HELP = ("Co-Simulation solver in the FMU: bdf (SUNDIALS IDAS with KLU, linked statically into the FMU) or "
+                  "sdirk4 (embedded); default: bdf where the static SUNDIALS/KLU can be built (cmake, Debian "
+                  "sources), else sdirk4")
 
 
 def register_cli(subparsers) -> None:

@@ -39,7 +39,7 @@ from ..progress import notice
 
 __all__ = ["StaticLibs", "StaticBuildError", "build_static_libs", "PACKAGES", "ARCHIVES"]
 
-RECIPE = 2
+RECIPE = 3
 """Bumped whenever the build commands below change (a new cache folder)."""
 PACKAGES = ("sundials", "suitesparse")
 """Debian source packages the archives are built from."""
@@ -231,7 +231,9 @@ def _build(tools, tarballs, work: Path, prefix: Path, index_bits: int, system_na
     for name, (package, path) in LICENSES.items():
         shutil.copy2((top if package == "suitesparse" else su) / path, prefix / "licenses" / name)
     config = (top / "SuiteSparse_config" / "SuiteSparse_config.c").read_text()
-    (prefix / "licenses" / "SuiteSparse_config-notice.txt").write_text(config[:config.index("*/") + 2] + "\n")
+    notice_start = config.index("/* Copyright")
+    (prefix / "licenses" / "SuiteSparse_config-notice.txt").write_text(
+        config[notice_start:config.index("*/", notice_start) + 2] + "\n")
     with tarfile.open(prefix / LGPL_SOURCES, "w:xz") as tf:
         for part in LGPL_PARTS:
             tf.add(top / part, f"{top.name}/{part}", filter=lambda m: None if m.name.endswith((".o", ".a")) else m)
