@@ -3,6 +3,12 @@ SuiteSparse linked statically into it with hidden symbols (hydroflex/fmi/static_
 importer that already holds another SUNDIALS in its global namespace (Debian's libsundials 6,
 loaded RTLD_GLOBAL, as fmusim and other FMI tools link it) runs it exactly as a clean process
 does; it exports only the FMI functions and needs nothing but libc and libm.
+
+Before (SUNDIALS 7 shared libraries of the pybammsolvers wheel shipped beside the binary, found
+through the rpath $ORIGIN) the two clash tests failed on the rig FMU: under fmpy "At t = 0, the
+linear solver setup failed unrecoverably" (FMI 3; FMI 2 aborted with "double free or corruption"
+when only libsundials_cvode.so.6 and libsundials_idas.so.5 were loaded), and the C driver with
+libsundials_cvode.so.6 preloaded died of a segmentation fault (exit 139), the issue's crash.
 """
 import ctypes.util
 import os
