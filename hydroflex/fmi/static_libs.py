@@ -39,7 +39,7 @@ from ..progress import notice
 
 __all__ = ["StaticLibs", "StaticBuildError", "build_static_libs", "PACKAGES", "ARCHIVES"]
 
-RECIPE = 3
+RECIPE = 4
 """Bumped whenever the build commands below change (a new cache folder)."""
 PACKAGES = ("sundials", "suitesparse")
 """Debian source packages the archives are built from."""
@@ -214,8 +214,11 @@ def _build(tools, tarballs, work: Path, prefix: Path, index_bits: int, system_na
                                           f"(static, PIC, {index_bits}-bit indices)")
     su = _unpack(su_tar, work, None)
     build = work / "sundials-build"
+    found = {"KLU": "libklu.a", "AMD": "libamd.a", "COLAMD": "libcolamd.a", "BTF": "libbtf.a",
+             "SUITESPARSECONFIG": "libsuitesparseconfig.a"}   # by path: FindKLU's search misses them on Windows
     options = [*SUNDIALS_OPTIONS, f"-DSUNDIALS_INDEX_SIZE={index_bits}", f"-DKLU_INCLUDE_DIR={inc}",
-               f"-DKLU_LIBRARY_DIR={lib}", f"-DCMAKE_C_FLAGS={HIDDEN}"]
+               f"-DKLU_LIBRARY_DIR={lib}", *(f"-D{k}_LIBRARY={lib / a}" for k, a in found.items()),
+               f"-DCMAKE_C_FLAGS={HIDDEN}"]
     cross = [f"-DCMAKE_SYSTEM_NAME={system_name}"] if system_name else []
     _run([tools["cmake"], "-S", str(su), "-B", str(build), f"-DCMAKE_C_COMPILER={tools['cc']}",
           f"-DCMAKE_AR={tools['ar']}", f"-DCMAKE_RANLIB={tools['ranlib']}", f"-DCMAKE_INSTALL_PREFIX={prefix}",
@@ -224,7 +227,8 @@ def _build(tools, tarballs, work: Path, prefix: Path, index_bits: int, system_na
     _run([tools["cmake"], "--install", str(build)], "cmake install of SUNDIALS")
     log.append(" ".join(["cmake -S sundials -B build -DCMAKE_C_COMPILER=$CC", *cross, *SUNDIALS_OPTIONS,
                          f"-DSUNDIALS_INDEX_SIZE={index_bits}", "-DKLU_INCLUDE_DIR=$PREFIX/include",
-                         "-DKLU_LIBRARY_DIR=$PREFIX/lib", f"-DCMAKE_C_FLAGS={HIDDEN}",
+                         "-DKLU_LIBRARY_DIR=$PREFIX/lib", *(f"-D{k}_LIBRARY=$PREFIX/lib/{a}" for k, a in found.items()),
+                         f"-DCMAKE_C_FLAGS={HIDDEN}",
                          "-DCMAKE_INSTALL_PREFIX=$PREFIX -DCMAKE_INSTALL_LIBDIR=lib"]))
     log.append("cmake --build build && cmake --install build")
     (prefix / "licenses").mkdir()
@@ -261,7 +265,8 @@ def _unpack(tarball: Path, into: Path, parts: list[str] | None) -> Path:
 def _run(cmd: list[str], what: str) -> str:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode:
-        tail = (proc.stderr.strip() or proc.stdout.strip()).splitlines()[-3:]
+        lines = (proc.stderr.strip() or proc.stdout.strip()).splitlines()
+        tail = [line.strip() for line in lines if "rror" in line][:3] or lines[-3:]
         raise StaticBuildError(f"static SUNDIALS/KLU build: {what} failed (exit {proc.returncode}): "
                                + " | ".join(tail))
     return proc.stdout
