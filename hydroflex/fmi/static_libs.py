@@ -39,7 +39,7 @@ from ..progress import notice
 
 __all__ = ["StaticLibs", "StaticBuildError", "build_static_libs", "PACKAGES", "ARCHIVES"]
 
-RECIPE = 4
+RECIPE = 5
 """Bumped whenever the build commands below change (a new cache folder)."""
 PACKAGES = ("sundials", "suitesparse")
 """Debian source packages the archives are built from."""
@@ -240,7 +240,7 @@ def _build(tools, tarballs, work: Path, prefix: Path, index_bits: int, system_na
         config[notice_start:config.index("*/", notice_start) + 2] + "\n")
     with tarfile.open(prefix / LGPL_SOURCES, "w:xz") as tf:
         for part in LGPL_PARTS:
-            tf.add(top / part, f"{top.name}/{part}", filter=lambda m: None if m.name.endswith((".o", ".a")) else m)
+            tf.add(top / part, f"{top.name}/{part}", filter=_as_released)
     missing = [a for a in ARCHIVES if not (lib / a).is_file()]
     if missing:
         raise StaticBuildError(f"static SUNDIALS/KLU build: {', '.join(missing)} not produced in {lib}")
@@ -260,6 +260,18 @@ def _unpack(tarball: Path, into: Path, parts: list[str] | None) -> Path:
                 members.append(m)
         tf.extractall(into, members=members, filter="data")
     return into / top
+
+
+def _as_released(member: tarfile.TarInfo) -> tarfile.TarInfo | None:
+    """A member of the LGPL sources tarball as the release has it: no build products, no owner,
+    folders without the build's time (the same tarball from every build)."""
+    if member.name.endswith((".o", ".a")):
+        return None
+    member.uid = member.gid = 0
+    member.uname = member.gname = ""
+    if member.isdir():
+        member.mtime = 0
+    return member
 
 
 def _run(cmd: list[str], what: str) -> str:
