@@ -8,6 +8,14 @@ models' stable dynamics do not grow past 1e-8 of an output's range (measured: 4e
 Co-Simulation, 1e-16 in Model Exchange). So each traced value matches to 1e-8 of its range over
 the Linux run.
 
+The BDF Co-Simulation (IDAS with KLU, the static archives built for each platform from the same
+sources) is variable-step and variable-order: a last-bit difference in a residual changes its
+error estimates and step sizes, and the two runs then differ by up to the integration error it
+controls, a few times the relative tolerance (measured on the rig, FMI 2.0: 8.7e-7 of range at
+the default 1e-6, 5.7e-8 at 1e-8, 4.0e-10 at 1e-10; the gap opens from 1e-16 over the first
+steps). So its case is exported with tolerance 1e-10, where that bound (about 5 x 1e-10) is 20
+times below the 1e-8 asked for.
+
 Outside CI a missing cross compiler or wine64 skips with its reason; with CI=true (``.ci/run``
 installs gcc-mingw-w64-x86-64 and wine64) it fails.
 """
@@ -32,6 +40,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DRIVER = ROOT / "fmus" / "tools" / "fmu_driver.c"
 MINGW = "x86_64-w64-mingw32-gcc"
 REL = 1e-8          # of each value's range over the Linux run (see the module docstring)
+BDF_TOLERANCE = 1e-10   # the BDF case's relative tolerance: its deviation is a few times this
 
 
 def _wine():
@@ -70,9 +79,9 @@ CASES = {
             300, 1e-5, 1e-3),
     "digital-controller": (lambda path, v: export_fmu(load_controller("digital-controller"), path, v, "both",
                                                       platform="all"), 200, 5e-3, 5e-3),
-    # the BDF solver on Windows needs SUNDIALS cross-built (hydroflex.fmi.export.bdf_libraries_for)
-    "rig-bdf": (lambda path, v: export_model(load_model("rig"), path, v, "both", cs_solver="bdf", platform="all"),
-                300, 1e-5, 1e-3),
+    # the BDF solver: SUNDIALS/KLU cross-built as static archives (hydroflex.fmi.export.bdf_libraries_for)
+    "rig-bdf": (lambda path, v: export_model(load_model("rig"), path, v, "both", cs_solver="bdf", platform="all",
+                                             tolerance=BDF_TOLERANCE), 300, 1e-5, 1e-3),
 }
 
 
@@ -83,6 +92,14 @@ def _bdf_for_windows():
     except RuntimeError as err:
         return str(err)
     return None
+
+
+def _need_bdf():
+    """Skip (fail with CI=true, where .ci/run installs cmake, make and the deb-src entry) where
+    the static SUNDIALS/KLU cannot be built with the cross compiler."""
+    why = _bdf_for_windows()
+    if why:
+        _need(None, f"the Windows build of the BDF solver's libraries ({why})", "cmake make")
 
 
 @pytest.fixture(scope="module")
@@ -119,8 +136,8 @@ def _trace(cmd, env):
 @pytest.mark.parametrize("kind", ["me", "cs"])
 def test_windows_binary_under_wine_matches_the_linux_binary(tools, request, name, version, kind):
     native, exe, wine, env = tools
-    if name.endswith("-bdf") and _bdf_for_windows():
-        pytest.skip(f"not built yet: {_bdf_for_windows()}")
+    if name.endswith("-bdf"):
+        _need_bdf()
     path, unzipped = request.getfixturevalue("fmus")[name, version]
     md = read_model_description(path)
     _, steps, h_me, h_cs = CASES[name]
@@ -138,20 +155,29 @@ def test_windows_binary_under_wine_matches_the_linux_binary(tools, request, name
     assert moved[1:].max() > 0            # the run does something (not a constant trace)
     scale = np.where(moved > 0, moved, np.abs(linux).max(0))
     dev = np.abs(windows - linux)
-    assert np.all(dev <= REL * scale), {md.modelVariables[k - 1].name if k else "time": dev[k] / scale[k]
-                                        for k in np.flatnonzero(dev > REL * scale)[:8]}
+    assert np.all(dev <= REL * scale), {md.modelVariables[k - 1].name if k else "time": dev[:, k].max() / scale[k]
+                                        for k in np.flatnonzero((dev > REL * scale).any(0))[:8]}
 
 
 OBJDUMP = "x86_64-w64-mingw32-objdump"
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("name", ["rig", "rig-bdf"])
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
-def test_dll_exports_only_the_fmi_functions_and_needs_no_mingw_runtime(fmus, version):
+def test_dll_exports_only_the_fmi_functions_and_needs_no_mingw_runtime(fmus, version, name):
     """The DLL imports only KERNEL32 and the C runtime every Windows has (no libgcc_s, no
-    libwinpthread) and exports nothing but the fmi2* / fmi3* functions of the standard."""
+    libwinpthread) and exports nothing but the fmi2* / fmi3* functions of the standard; with the
+    BDF solver too, whose static SUNDIALS/KLU archives export nothing (no dllexport in them, no
+    --export-all-symbols, -Wl,--exclude-libs,ALL)."""
     _need(shutil.which(OBJDUMP), OBJDUMP, "binutils-mingw-w64-x86-64")
-    path, unzipped = fmus["rig", version]
+    if name.endswith("-bdf"):
+        _need_bdf()
+    path, unzipped = fmus[name, version]
+    if name.endswith("-bdf"):          # IDAS is inside the DLL (its error messages name its functions)
+        assert "sources/hf_bdf.c" in zipfile.ZipFile(path).namelist()
+        assert b"IDASolve" in _binary(unzipped, read_model_description(path),
+                                      "win64" if version == "2.0" else "x86_64-windows", ".dll").read_bytes()
     md = read_model_description(path)
     dll = _binary(unzipped, md, "win64" if version == "2.0" else "x86_64-windows", ".dll")
     dump = subprocess.run([OBJDUMP, "-p", str(dll)], capture_output=True, text=True, check=True).stdout
@@ -194,14 +220,27 @@ def test_the_cli_names_the_missing_compiler(monkeypatch, tmp_path, capsys):
     assert not (tmp_path / "c.fmu").exists()
 
 
-def test_the_bdf_solver_asked_for_on_windows_is_refused_naming_the_platform(monkeypatch, tmp_path):
-    # a compiler that is found (gcc stands in for mingw): the refusal comes before any build
+def test_the_bdf_solver_without_its_windows_build_is_refused_naming_the_platform(monkeypatch, tmp_path):
+    """Where the static SUNDIALS/KLU cannot be built for Windows (here: no cmake), asking for the
+    BDF solver with a Windows binary is a one-line error naming the platform and the cause,
+    before any build, and writes nothing."""
+    import hydroflex.fmi.export as export
+    from hydroflex.fmi.static_libs import StaticBuildError
+
+    # a compiler that is found (gcc stands in for mingw); the archives' build fails
     monkeypatch.setattr(plat, "WINDOWS", plat.Platform("windows", "gcc", "win64", "x86_64-windows", ".dll", (), (),
                                                         "gcc-mingw-w64-x86-64"))
+
+    def no_cmake(cc, **kw):
+        raise StaticBuildError("build_static_libs: cmake is not found (Debian package cmake, or pip install cmake)")
+    monkeypatch.setattr(export, "build_static_libs", no_cmake)
+    monkeypatch.setattr(export, "_BDF", {})                  # nothing found earlier in this process
     from hydroflex.compile import compile_model
     cm = compile_model(load_model("rig"))
-    with pytest.raises(RuntimeError, match="platform windows: the BDF solver needs SUNDIALS built with gcc"):
+    with pytest.raises(RuntimeError, match=r"^cs_solver='bdf': platform windows: build_static_libs: cmake is not "
+                                           r"found") as err:
         export_model(cm, tmp_path / "r.fmu", "3.0", "cs", cs_solver="bdf", platform="windows")
+    assert "\n" not in str(err.value)
     assert not (tmp_path / "r.fmu").exists()
     with pytest.raises((ModelError, ValueError)):
         export_model(cm, tmp_path / "r.fmu", "3.0", "cs", platform="macos")

@@ -58,7 +58,7 @@ import casadi as ca
 from ..atomic import atomic_write, check_output
 from ..progress import notice, stage
 from . import modeldescription as md
-from .platforms import Platform, platform_choice, platforms
+from .platforms import Platform, linux, platform_choice, platforms, runner
 from .spec import ExportSpec
 from .static_libs import LGPL_SOURCES, StaticLibs, build_static_libs
 
@@ -125,8 +125,8 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     platform = platform_choice(platform)
     targets = platforms(platform)
     cs_solver, targets = _solver_for_platforms(cs_solver, spec, kinds, targets, platform)
-    bdf = _use_bdf(cs_solver, spec, kinds)        # SUNDIALS found and tested, or None for SDIRK4
-    libs = {t.name: bdf_libraries_for(t) for t in targets} if bdf else {}
+    bdf = _use_bdf(cs_solver, spec, kinds, targets[0])   # SUNDIALS found and tested, or None for SDIRK4
+    libs = {t: bdf_libraries_for(t) for t in targets} if bdf else {}
     identifier = re.sub(r"\W", "_", spec.name, flags=re.ASCII)
     if not identifier or identifier[0].isdigit():
         identifier = "m_" + identifier
@@ -159,7 +159,6 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
                                                                bdf.link_names if bdf else ())
     sources[EXPORTS_MAP] = EXPORTS
     path = Path(path)
-    linux_folder = next((t.folder(fmi_version) for t in targets if t.name == "linux"), None)
     with tempfile.TemporaryDirectory(prefix="hydroflex_fmu_") as tmp:
         src = Path(tmp) / "sources"
         src.mkdir()
@@ -171,7 +170,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
             build.mkdir()
             binary = build / f"{identifier}{target.suffix}"
             with stage(f"compiling the FMI {fmi_version} FMU of {spec.name} for {target.name} (C)"):
-                _compile(src, compiled, binary, libs[target.name].link if bdf else (), target, build)
+                _compile(src, compiled, binary, libs[target].link if bdf else (), target, build)
             binaries[target.folder(fmi_version)] = binary
         with atomic_write(path) as fmu, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
@@ -181,7 +180,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
                 zf.write(binary, f"binaries/{folder}/{binary.name}")
             if bdf:
                 zf.write(bdf.libs.lgpl_sources, f"sources/thirdparty/{LGPL_SOURCES}")
-                for name, text in _licenses(bdf, identifier, compiled, f"binaries/{linux_folder}").items():
+                for name, text in _licenses(libs, identifier, compiled, fmi_version).items():
                     zf.writestr(f"documentation/licenses/{name}", text)
     return path
 
@@ -415,49 +414,66 @@ _BDF: dict = {}
 
 
 def bdf_libraries() -> BdfLibraries:
-    """SUNDIALS IDAS and KLU for the BDF Co-Simulation solver, as static archives
-    (:func:`hydroflex.fmi.static_libs.build_static_libs` for ``$CC``, built once and cached),
+    """SUNDIALS IDAS and KLU for the BDF Co-Simulation solver on the host (Linux, ``$CC``), as
+    static archives (:func:`hydroflex.fmi.static_libs.build_static_libs`, built once and cached),
     after a self-test (an IDAS/KLU solve of y' = -y, c/hf_sundials_selftest.c, linked against
     them). Cached per process; raises RuntimeError naming the reason where there are none."""
-    if "libs" not in _BDF:
+    return _cached("libs", lambda: _find_bdf_libraries(linux()))
+
+
+def _cached(key, find):
+    if key not in _BDF:
         try:
-            _BDF["libs"] = _find_bdf_libraries()
+            _BDF[key] = find()
         except RuntimeError as err:
-            _BDF["libs"] = err
-    got = _BDF["libs"]
+            _BDF[key] = err
+    got = _BDF[key]
     if isinstance(got, Exception):
         raise got
     return got
 
 
-def _find_bdf_libraries() -> BdfLibraries:
+def _find_bdf_libraries(target: Platform) -> BdfLibraries:
+    """Build (or take from the cache) the archives with ``target``'s compiler and self-test them:
+    run natively on Linux, under wine for Windows (:func:`hydroflex.fmi.platforms.runner`); where
+    wine is missing the Windows self-test is only linked, not run (a notice says so)."""
     from ..native import SELFTEST_HEADER
-    cc = os.environ.get("CC", "gcc")
-    libs = build_static_libs(cc)
+    cc = target.cc
+    try:
+        libs = build_static_libs(cc)
+    except RuntimeError as err:
+        raise (err if target.name == "linux" else RuntimeError(f"platform {target.name}: {err}")) from None
     link = ("-Wl,--exclude-libs,ALL", *map(str, libs.archives))
     with tempfile.TemporaryDirectory(prefix="hydroflex_sundials_") as tmp:
         (Path(tmp) / "sundials_api.h").write_text(SUNDIALS_API.read_text())
         (Path(tmp) / "sundials_selftest.h").write_text(SELFTEST_HEADER.read_text())
-        exe = Path(tmp) / "selftest"
+        exe = Path(tmp) / ("selftest.exe" if target.name == "windows" else "selftest")
         build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={libs.index_bits}", "-I", tmp,
-                                str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *link[1:], "-lm"],
-                               capture_output=True, text=True)
+                                str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *link[1:], *target.ldflags,
+                                "-lm"], capture_output=True, text=True)
         if build.returncode:
-            raise RuntimeError(f"linking against the static {libs.version} failed: {build.stderr.strip()[-300:]}")
-        if subprocess.run([str(exe)], capture_output=True, timeout=60).returncode:
-            raise RuntimeError(f"the static {libs.version} fails its self-test (IDAS/KLU on y' = -y)")
+            raise RuntimeError(f"platform {target.name}: linking against the static {libs.version} failed: "
+                               f"{build.stderr.strip()[-300:]}")
+        run = runner(target)
+        if run is None:
+            notice(f"bdf-selftest-{target.name}", f"hydroflex: the {target.name} build of {libs.version} is linked "
+                                                  f"but its self-test not run (no wine64 here)")
+        elif subprocess.run([*run.command, str(exe)], capture_output=True, timeout=300,
+                            env=run.env).returncode:
+            raise RuntimeError(f"platform {target.name}: the static {libs.version} fails its self-test "
+                               f"(IDAS/KLU on y' = -y)")
     return BdfLibraries(libs, link, tuple(a.name.removeprefix("lib").removesuffix(".a") for a in libs.archives),
                         libs.index_bits, libs.version)
 
 
 def bdf_libraries_for(target: Platform) -> BdfLibraries:
-    """The BDF solver's SUNDIALS for ``target``: :func:`bdf_libraries` on Linux. This is the hook
-    for a SUNDIALS built with another platform's (cross) compiler; none is built yet, so any
-    other platform raises RuntimeError naming it."""
+    """The BDF solver's SUNDIALS and KLU for ``target``: :func:`bdf_libraries` on Linux; for
+    Windows the same archives built with the mingw-w64 cross compiler (``target.cc``), cached,
+    self-tested under wine where it is found. Raises RuntimeError naming the platform and the
+    reason where they cannot be built."""
     if target.name == "linux":
         return bdf_libraries()
-    raise RuntimeError(f"platform {target.name}: the BDF solver needs SUNDIALS built with {target.cc}, which "
-                       f"hydroflex does not build yet; use cs_solver='sdirk4'")
+    return _cached(f"libs-{target.name}-{target.cc}", lambda: _find_bdf_libraries(target))
 
 
 def _needs_solver(spec, kinds) -> bool:
@@ -496,12 +512,13 @@ def _solver_for_platforms(cs_solver, spec, kinds, targets, choice):
     return "sdirk4", targets
 
 
-def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
-    """The libraries of the BDF solver if the FMU gets it, else None (SDIRK4)."""
+def _use_bdf(cs_solver, spec, kinds, target: Platform) -> BdfLibraries | None:
+    """The libraries of the BDF solver for ``target`` (the first platform) if the FMU gets it,
+    else None (SDIRK4)."""
     if cs_solver == "sdirk4" or not _needs_solver(spec, kinds):
         return None
     try:
-        return bdf_libraries()
+        return bdf_libraries_for(target)
     except RuntimeError as err:
         if cs_solver == "bdf":
             raise RuntimeError(f"cs_solver='bdf' needs SUNDIALS IDAS with KLU: {err}") from None
@@ -510,24 +527,38 @@ def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
         return None
 
 
-def _licenses(bdf: BdfLibraries, identifier: str, compiled: list[str], platform_dir: str) -> dict[str, str]:
-    """{file name: text} of documentation/licenses/ for the libraries linked into a BDF FMU:
-    their upstream license files and README.txt (what is linked, how the FMU meets LGPL-2.1)."""
+def _licenses(libs: dict, identifier: str, compiled: list[str], fmi_version: str) -> dict[str, str]:
+    """{file name: text} of documentation/licenses/ for the libraries linked into a BDF FMU
+    (``libs``: {Platform: BdfLibraries}, Linux first): their upstream license files and
+    README.txt (what is linked, how the FMU meets LGPL-2.1, each platform's relinking commands)."""
+    first = next(iter(libs.values()))
     rows, files = [], []
-    for archive in bdf.libs.archives:
+    for archive in first.libs.archives:
         what, spdx, names = next(v for k, v in LIBRARY_LICENSES.items() if archive.name.startswith(k))
         rows.append(f"  {archive.name:32s} {what}; {spdx}: {', '.join(names)}")
         files += [n for n in names if n not in files]
     units = {name: opt for name, _, opt in UNITS}
-    compile_lines = "\n".join(f"    $CC -c {' '.join(units.get(f, flag) if flag == '-O2' else flag for flag in CFLAGS)}"
-                               f" -I sources sources/{f}" for f in compiled)
+    relink = (LICENSE_DIR / "README-static-relink.txt").read_text()
+    sections = []
+    for target, bdf in libs.items():
+        def flags(f, target=target):
+            return " ".join([*target.cflags, *(units.get(f, flag) if flag == "-O2" else flag for flag in CFLAGS)])
+        prefix = target.cc.removesuffix("gcc")
+        sections.append(relink.format(
+            title="Linux x86-64" if target.name == "linux" else "Windows x86-64 (mingw-w64 cross compiler)",
+            folder=f"binaries/{target.folder(fmi_version)}", identifier=identifier, suffix=target.suffix,
+            cc=target.cc, tools=f" (its ar and ranlib: AR={prefix}ar RANLIB={prefix}ranlib)" if prefix else "",
+            lgpl=LGPL_SOURCES, build="\n".join("    " + line for line in bdf.libs.build_commands.splitlines()),
+            compile="\n".join(f"    $CC -c {flags(f)} -I sources sources/{f}" for f in compiled),
+            objects=" ".join(f"{Path(f).stem}.o" for f in compiled),
+            exports=f"-Wl,--version-script=sources/{EXPORTS_MAP} " if target.suffix == ".so" else "",
+            archives=" ".join(f"$PREFIX/lib/{a.name}" for a in bdf.libs.archives),
+            ldflags="".join(f"{f} " for f in target.ldflags)))
     text = (LICENSE_DIR / "README-static.txt").read_text().format(
-        rows="\n".join(rows), version=bdf.version,
-        build="\n".join("    " + line for line in bdf.libs.build_commands.splitlines()), compile=compile_lines,
-        archives=" ".join(f"$PREFIX/lib/{a.name}" for a in bdf.libs.archives), identifier=identifier,
-        objects=" ".join(f"{Path(f).stem}.o" for f in compiled), platform=platform_dir,
-        lgpl=LGPL_SOURCES, exports=EXPORTS_MAP)
+        binaries="\n".join(f"  binaries/{t.folder(fmi_version)}/{identifier}{t.suffix}" for t in libs),
+        rows="\n".join(rows), version=first.version, lgpl=LGPL_SOURCES, exports=EXPORTS_MAP,
+        platforms="".join(sections))
     out = {"README.txt": text}
     for name in files:
-        out[name] = (bdf.libs.licenses / name).read_text(errors="replace")
+        out[name] = (first.libs.licenses / name).read_text(errors="replace")
     return out

@@ -13,7 +13,9 @@
 default) is Linux plus every other platform whose compiler is found, ``"linux"``, ``"windows"``
 or ``"all"`` (both, each compiler required). The environment variable ``HYDROFLEX_FMU_PLATFORM``
 sets the default (the test suite sets ``linux``: its FMUs are run on the host only, and a
-Windows binary doubles an export's compile time).
+Windows binary doubles an export's compile time). :func:`runner` says how to run a target's
+executables here (natively, or under wine64 for Windows), for the self-test of the BDF solver's
+libraries.
 """
 from __future__ import annotations
 
@@ -21,6 +23,9 @@ import os
 import platform as host
 import shutil
 from dataclasses import dataclass
+from pathlib import Path
+
+from ..cachedir import cache_dir
 
 PLATFORM_CHOICES = ("auto", "linux", "windows", "all")
 
@@ -82,3 +87,33 @@ def platforms(choice: str | None = None) -> list[Platform]:
             raise RuntimeError(f"platform {target.name}: the C compiler {target.cc!r} is not found (Debian package "
                                f"{target.package}{'; or set CC' if target.name == 'linux' else ''})")
     return out
+
+
+@dataclass(frozen=True)
+class Runner:
+    """How to run an executable built for a target on this host: ``[*command, exe]`` with ``env``."""
+
+    command: tuple[str, ...]
+    env: dict | None            # None: the current environment
+
+
+def wine() -> str | None:
+    """The wine64 command (on the PATH, or Debian's ``/usr/lib/wine/wine64``), or None."""
+    for name in ("wine64", "wine"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return "/usr/lib/wine/wine64" if Path("/usr/lib/wine/wine64").is_file() else None
+
+
+def runner(target: Platform) -> Runner | None:
+    """How to run ``target``'s executables here: Linux natively; Windows under wine64 (quiet,
+    no Mono/Gecko prompts, in ``$WINEPREFIX`` or else its own prefix in the hydroflex cache);
+    None where wine64 is not found."""
+    if target.name == "linux":
+        return Runner((), None)
+    command = wine()
+    if command is None:
+        return None
+    env = dict(os.environ, WINEDEBUG="-all", WINEDLLOVERRIDES="mscoree,mshtml=")
+    env.setdefault("WINEPREFIX", str(cache_dir() / "wine"))
+    return Runner((command,), env)
