@@ -196,6 +196,60 @@ def test_dll_exports_only_the_fmi_functions_and_needs_no_mingw_runtime(fmus, ver
     assert {"linux64", "win64"} <= set(supported_platforms(str(path)))   # fmpy's names for FMI 3.0 too
 
 
+def _exports(dll):
+    dump = subprocess.run([OBJDUMP, "-p", str(dll)], capture_output=True, text=True, check=True).stdout
+    start = dump.find("[Ordinal/Name Pointer] Table")
+    table = dump[start if start >= 0 else dump.index("[Name Pointer/Ordinal] Table"):]
+    return {line.split("]")[-1].strip() for line in table.splitlines()[1:] if line.strip().startswith("[")}
+
+
+@pytest.mark.slow
+def test_the_windows_relinking_commands_of_the_licenses_readme_build_the_dll(tools, fmus, tmp_path):
+    """LGPL-2.1 relinking for the Windows binary: steps 2 and 3 of its section in
+    documentation/licenses/README.txt, run with the cross compiler against the Windows archives,
+    give a DLL with the same exports and imports as the shipped one, which runs under wine."""
+    _need(shutil.which(OBJDUMP), OBJDUMP, "binutils-mingw-w64-x86-64")
+    _need_bdf()
+    path, unzipped = fmus["rig-bdf", "2.0"]
+    readme = (unzipped / "documentation" / "licenses" / "README.txt").read_text()
+    section = readme[readme.index("Windows x86-64"):]
+    steps = section[section.index("2. Compile"):section.index("4. Put")].replace("\\\n", " ")
+    commands = [line.strip() for line in steps.splitlines() if line.strip().startswith("$CC")]
+    assert len(commands) >= 8 and "rig.dll" in commands[-1]
+    shutil.copytree(unzipped / "sources", tmp_path / "sources")
+    libs = bdf_libraries_for(plat.WINDOWS).libs
+    env = dict(os.environ, CC=MINGW, PREFIX=str(libs.root))
+    for cmd in commands:
+        subprocess.run(["bash", "-c", cmd], cwd=tmp_path, env=env, check=True)
+    shipped = unzipped / "binaries" / "win64" / "rig.dll"
+    assert _exports(tmp_path / "rig.dll") == _exports(shipped)
+    _, exe, wine, wenv = tools
+    md = read_model_description(path)
+    args = ["2", "cs", md.guid, str(len(md.modelVariables)), str(md.numberOfContinuousStates), "0.001", "50"]
+    relinked = _trace([wine, str(exe), str(tmp_path / "rig.dll"), *args], wenv)
+    assert np.allclose(relinked, _trace([wine, str(exe), str(shipped), *args], wenv), rtol=1e-12, atol=0)
+
+
+@pytest.mark.slow
+def test_the_windows_self_test_runs_under_wine_or_says_it_did_not(monkeypatch, capsys):
+    """The cross-built SUNDIALS/KLU's self-test: a failing run (here a runner that exits 1) is a
+    one-line error naming the platform; without wine64 the archives are used, linked but not run,
+    and a notice says so."""
+    import hydroflex.fmi.export as export
+    _need(shutil.which(MINGW), "the mingw-w64 cross compiler " + MINGW, "gcc-mingw-w64-x86-64")
+    _need_bdf()
+    monkeypatch.setattr(export, "_BDF", {})
+    monkeypatch.setattr(export, "runner", lambda target: plat.Runner(("false",), None))
+    with pytest.raises(RuntimeError, match=r"^platform windows: the static SUNDIALS 6\.4\.1.* fails its self-test") as err:
+        bdf_libraries_for(plat.WINDOWS)
+    assert "\n" not in str(err.value)
+    monkeypatch.setattr(export, "_BDF", {})
+    monkeypatch.setattr(export, "runner", lambda target: None)
+    capsys.readouterr()
+    assert Path(bdf_libraries_for(plat.WINDOWS).libs.cc).name == MINGW
+    assert "self-test not run (no wine64 here)" in capsys.readouterr().err
+
+
 # ----------------------------------------------------------------------------------- options (no compiler run)
 
 def test_a_windows_binary_without_its_compiler_is_a_one_line_error_naming_it(monkeypatch):

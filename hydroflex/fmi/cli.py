@@ -108,7 +108,7 @@ def register_cli(subparsers) -> None:
     e.add_argument("--platform", choices=list(PLATFORM_CHOICES), default=None,
                    help="binaries: linux (gcc), windows (mingw-w64 cross compiler x86_64-w64-mingw32-gcc), all, or "
                         "auto: linux and every platform whose compiler is found (default; $HYDROFLEX_FMU_PLATFORM "
-                        "changes it). The BDF solver has no Windows build yet")
+                        "changes it). The BDF solver's Windows binary links SUNDIALS/KLU cross-built once (cmake, make)")
     e.set_defaults(func=cmd_export)
     c = subparsers.add_parser("crosscheck", help="export, run the FMUs through fmpy and compare with the native solver")
     c.add_argument("model", help="shipped model name (hydroflex models) or controller (prop-controller, "

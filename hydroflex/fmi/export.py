@@ -19,8 +19,9 @@ linked statically into it, see below):
 
 Binaries (``platform``, :mod:`hydroflex.fmi.platforms`): the host's Linux x86-64 with gcc and, where
 the mingw-w64 cross compiler is found, Windows x86-64 (``binaries/win64`` / ``x86_64-windows``, a
-DLL that needs no MinGW runtime). The BDF solver's Windows binary needs SUNDIALS built with that
-compiler (:func:`bdf_libraries_for`, not built yet): a BDF FMU carries Linux binaries only.
+DLL that needs no MinGW runtime). The BDF solver's Windows binary links the same static archives
+built with that compiler (:func:`bdf_libraries_for`: cached, self-tested under wine64 where it is
+found); where they cannot be built, "auto" leaves Windows out of a BDF FMU (a notice).
 
 The sources ship in ``sources/`` (with ``buildDescription.xml`` for FMI 3.0, ``<SourceFiles>``
 for FMI 2.0, and the linker version script ``hf_exports.map``) so that the FMU can be rebuilt on
@@ -31,7 +32,11 @@ links static PIC archives of SUNDIALS IDAS and SuiteSparse KLU (BTF, AMD, COLAMD
 SuiteSparse_config without OpenMP), built once from Debian's source packages by
 :func:`hydroflex.fmi.static_libs.build_static_libs`, into the model library with their symbols
 hidden (``-Wl,--exclude-libs,ALL``): an importer that has its own SUNDIALS in the process's global
-namespace cannot capture the FMU's calls. Their upstream licenses go into
+namespace cannot capture the FMU's calls. On Linux the version script :data:`EXPORTS` keeps
+the FMI functions the only dynamic symbols; a Windows DLL exports only what is dllexport'ed (the
+FMI headers' ``FMI2_Export``/``FMI3_Export``), since the archives hold no dllexport and nothing
+asks for ``--export-all-symbols``, and imports only KERNEL32 and msvcrt (tests/test_fmi_windows.py
+checks both with ``x86_64-w64-mingw32-objdump -p``). Their upstream licenses go into
 ``documentation/licenses/`` with a README.txt that says how the FMU meets LGPL-2.1 for KLU and
 BTF (the complete sources in ``sources/`` and ``sources/thirdparty/``, and the commands to relink).
 Where the archives cannot be built (no cmake, no sources), the default falls back to SDIRK4 with a
@@ -96,9 +101,10 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     (:func:`bdf_libraries`), else "sdirk4" with a one-line notice. A model without continuous
     states (a controller) or an FMU without Co-Simulation has no use for a solver and gets "sdirk4".
     platform: the binaries, "auto" (None: Linux, and Windows where its cross compiler is found),
-    "linux", "windows" or "all" (:func:`hydroflex.fmi.platforms.platforms`). The BDF solver has no
-    Windows build yet: "auto" then leaves Windows out (a notice), a Windows binary asked for by name
-    makes cs_solver=None "sdirk4" and refuses cs_solver="bdf".
+    "linux", "windows" or "all" (:func:`hydroflex.fmi.platforms.platforms`). Where the BDF solver's
+    libraries cannot be built for Windows (:func:`bdf_libraries_for`), "auto" leaves Windows out
+    (a notice), a Windows binary asked for by name makes cs_solver=None "sdirk4" and refuses
+    cs_solver="bdf".
     Raises ValueError for a spec that cannot be exported (the message names the variable) and
     RuntimeError if the C compiler fails or is missing for a platform asked for, or cs_solver="bdf"
     is asked for where SUNDIALS is not found.
@@ -547,7 +553,7 @@ def _licenses(libs: dict, identifier: str, compiled: list[str], fmi_version: str
         sections.append(relink.format(
             title="Linux x86-64" if target.name == "linux" else "Windows x86-64 (mingw-w64 cross compiler)",
             folder=f"binaries/{target.folder(fmi_version)}", identifier=identifier, suffix=target.suffix,
-            cc=target.cc, tools=f" (its ar and ranlib: AR={prefix}ar RANLIB={prefix}ranlib)" if prefix else "",
+            cc=target.cc, tools=f"; each make line also takes AR={prefix}ar RANLIB={prefix}ranlib" if prefix else "",
             lgpl=LGPL_SOURCES, build="\n".join("    " + line for line in bdf.libs.build_commands.splitlines()),
             compile="\n".join(f"    $CC -c {flags(f)} -I sources sources/{f}" for f in compiled),
             objects=" ".join(f"{Path(f).stem}.o" for f in compiled),
