@@ -459,15 +459,19 @@ def _find_bdf_libraries(target: Platform) -> BdfLibraries:
                                 "-lm"], capture_output=True, text=True)
         if build.returncode:
             raise RuntimeError(f"platform {target.name}: linking against the static {libs.version} failed: "
-                               f"{build.stderr.strip()[-300:]}")
+                               f"{' | '.join(build.stderr.strip().splitlines())[-300:]}")
         run = runner(target)
         if run is None:
             notice(f"bdf-selftest-{target.name}", f"hydroflex: the {target.name} build of {libs.version} is linked "
                                                   f"but its self-test not run (no wine64 here)")
-        elif subprocess.run([*run.command, str(exe)], capture_output=True, timeout=300,
-                            env=run.env).returncode:
-            raise RuntimeError(f"platform {target.name}: the static {libs.version} fails its self-test "
-                               f"(IDAS/KLU on y' = -y)")
+        else:
+            try:
+                rc = subprocess.run([*run.command, str(exe)], capture_output=True, timeout=300, env=run.env).returncode
+            except subprocess.TimeoutExpired:
+                rc = "no answer in 300 s"
+            if rc:
+                raise RuntimeError(f"platform {target.name}: the static {libs.version} fails its self-test "
+                                   f"(IDAS/KLU on y' = -y; exit status {rc})")
     return BdfLibraries(libs, link, tuple(a.name.removeprefix("lib").removesuffix(".a") for a in libs.archives),
                         libs.index_bits, libs.version)
 
