@@ -87,8 +87,9 @@ def cmd_crosscheck(args):
         raise SystemExit(1)
 
 
-CS_SOLVER_HELP = ("Co-Simulation solver in the FMU: bdf (SUNDIALS IDAS with KLU, shipped in the FMU) or sdirk4 "
-                  "(embedded, libc and libm only); default: bdf where SUNDIALS is found, else sdirk4")
+CS_SOLVER_HELP = ("Co-Simulation solver in the FMU: bdf (SUNDIALS IDAS with KLU, linked statically into the FMU) or "
+                  "sdirk4 (embedded); default: bdf where the static SUNDIALS/KLU can be built (cmake, Debian "
+                  "sources), else sdirk4")
 
 
 def register_cli(subparsers) -> None:
@@ -108,7 +109,7 @@ def register_cli(subparsers) -> None:
     e.add_argument("--platform", choices=list(PLATFORM_CHOICES), default=None,
                    help="binaries: linux (gcc), windows (mingw-w64 cross compiler x86_64-w64-mingw32-gcc), all, or "
                         "auto: linux and every platform whose compiler is found (default; $HYDROFLEX_FMU_PLATFORM "
-                        "changes it). The BDF solver has no Windows build yet")
+                        "changes it). The BDF solver's Windows binary links SUNDIALS/KLU cross-built once (cmake, make)")
     e.set_defaults(func=cmd_export)
     c = subparsers.add_parser("crosscheck", help="export, run the FMUs through fmpy and compare with the native solver")
     c.add_argument("model", help="shipped model name (hydroflex models), model reference FILE.py:FUNCTION "

@@ -1,7 +1,8 @@
 """FMU export of an :class:`~hydroflex.fmi.spec.ExportSpec` (FMI 2.0 / 3.0, Model Exchange and Co-Simulation).
 
-The FMU is C code, built here with gcc into a self-contained shared library (libc and libm
-only; a ``cs_solver="bdf"`` FMU also ships the SUNDIALS libraries it links, see below):
+The FMU is C code, built here with gcc into one self-contained shared library that exports the
+FMI functions only and needs libc and libm only (a ``cs_solver="bdf"`` FMU has SUNDIALS and KLU
+linked statically into it, see below):
 
 * ``model_*.c`` (:data:`UNITS`): CasADi-generated ``hf_dae`` (ode, alg, out), ``hf_jac``
   (d[ode;alg]/d[x;z]), ``hf_jac_z`` (d(alg)/dz), ``hf_alg`` (alg alone), ``hf_fwd`` (forward directional derivatives),
@@ -18,20 +19,28 @@ only; a ``cs_solver="bdf"`` FMU also ships the SUNDIALS libraries it links, see 
 
 Binaries (``platform``, :mod:`hydroflex.fmi.platforms`): the host's Linux x86-64 with gcc and, where
 the mingw-w64 cross compiler is found, Windows x86-64 (``binaries/win64`` / ``x86_64-windows``, a
-DLL that needs no MinGW runtime). The BDF solver's Windows binary needs SUNDIALS built with that
-compiler (:func:`bdf_libraries_for`, not built yet): a BDF FMU carries Linux binaries only.
+DLL that needs no MinGW runtime). The BDF solver's Windows binary links the same static archives
+built with that compiler (:func:`bdf_libraries_for`: cached, self-tested under wine64 where it is
+found); where they cannot be built, "auto" leaves Windows out of a BDF FMU (a notice).
 
 The sources ship in ``sources/`` (with ``buildDescription.xml`` for FMI 3.0, ``<SourceFiles>``
-for FMI 2.0) so that the FMU can be rebuilt on another platform (a "bdf" FMU's then needs
-SUNDIALS 7 with KLU to link against).
+for FMI 2.0, and the linker version script ``hf_exports.map``) so that the FMU can be rebuilt on
+another platform (a "bdf" FMU's then needs SUNDIALS >= 6.2 with KLU to link against).
 
 Co-Simulation solvers (``cs_solver``): ``"sdirk4"`` needs nothing but libc and libm; ``"bdf"``
-links the SUNDIALS shared libraries of the ``pybammsolvers`` wheel (the native engine's, found by
-:func:`hydroflex.native.wheel_libraries`) and copies them, with what they need (KLU, AMD, COLAMD,
-BTF, SuiteSparse_config, libgomp), into the FMU's ``binaries/<platform>/`` beside the model
-library, which finds them through its rpath ``$ORIGIN``: the FMU runs on its own. Their licenses
-(SUNDIALS BSD-3-Clause, KLU/BTF LGPL-2.1+, AMD/COLAMD/SuiteSparse_config BSD-3-Clause, libgomp
-GPL-3.0 with the GCC Runtime Library Exception) go into ``documentation/licenses/``.
+links static PIC archives of SUNDIALS IDAS and SuiteSparse KLU (BTF, AMD, COLAMD,
+SuiteSparse_config without OpenMP), built once from Debian's source packages by
+:func:`hydroflex.fmi.static_libs.build_static_libs`, into the model library with their symbols
+hidden (``-Wl,--exclude-libs,ALL``): an importer that has its own SUNDIALS in the process's global
+namespace cannot capture the FMU's calls. On Linux the version script :data:`EXPORTS` keeps
+the FMI functions the only dynamic symbols; a Windows DLL exports only what is dllexport'ed (the
+FMI headers' ``FMI2_Export``/``FMI3_Export``), since the archives hold no dllexport and nothing
+asks for ``--export-all-symbols``, and imports only KERNEL32 and msvcrt (tests/test_fmi_windows.py
+checks both with ``x86_64-w64-mingw32-objdump -p``). Their upstream licenses go into
+``documentation/licenses/`` with a README.txt that says how the FMU meets LGPL-2.1 for KLU and
+BTF (the complete sources in ``sources/`` and ``sources/thirdparty/``, and the commands to relink).
+Where the archives cannot be built (no cmake, no sources), the default falls back to SDIRK4 with a
+one-line notice naming the cause, and ``cs_solver="bdf"`` is an error.
 """
 from __future__ import annotations
 
@@ -55,8 +64,9 @@ from ..atomic import atomic_write, check_output
 from ..native import compiler_reason
 from ..progress import notice, stage
 from . import modeldescription as md
-from .platforms import Platform, platform_choice, platforms
+from .platforms import Platform, linux, platform_choice, platforms, runner
 from .spec import ExportSpec
+from .static_libs import LGPL_SOURCES, StaticLibs, build_static_libs
 
 C_DIR = Path(__file__).parent / "c"
 LICENSE_DIR = Path(__file__).parent / "licenses"
@@ -87,14 +97,15 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     call that yourself for other choices). A compiled plant goes through
     :func:`hydroflex.fmi.export_model`.
     fmi_version: "2.0" or "3.0"; kind: "me" (Model Exchange), "cs" (Co-Simulation) or "both".
-    cs_solver: the Co-Simulation solver, "bdf" (SUNDIALS IDAS, shipped in the FMU) or "sdirk4"
+    cs_solver: the Co-Simulation solver, "bdf" (SUNDIALS IDAS, linked into the FMU) or "sdirk4"
     (the embedded SDIRK4, libc and libm only); None: "bdf" where SUNDIALS is available
     (:func:`bdf_libraries`), else "sdirk4" with a one-line notice. A model without continuous
     states (a controller) or an FMU without Co-Simulation has no use for a solver and gets "sdirk4".
     platform: the binaries, "auto" (None: Linux, and Windows where its cross compiler is found),
-    "linux", "windows" or "all" (:func:`hydroflex.fmi.platforms.platforms`). The BDF solver has no
-    Windows build yet: "auto" then leaves Windows out (a notice), a Windows binary asked for by name
-    makes cs_solver=None "sdirk4" and refuses cs_solver="bdf".
+    "linux", "windows" or "all" (:func:`hydroflex.fmi.platforms.platforms`). Where the BDF solver's
+    libraries cannot be built for Windows (:func:`bdf_libraries_for`), "auto" leaves Windows out
+    (a notice), a Windows binary asked for by name makes cs_solver=None "sdirk4" and refuses
+    cs_solver="bdf".
     Raises ValueError for a spec that cannot be exported (the message names the variable) and
     RuntimeError if the C compiler fails or is missing for a platform asked for, or cs_solver="bdf"
     is asked for where SUNDIALS is not found.
@@ -122,8 +133,8 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     platform = platform_choice(platform)
     targets = platforms(platform)
     cs_solver, targets = _solver_for_platforms(cs_solver, spec, kinds, targets, platform)
-    bdf = _use_bdf(cs_solver, spec, kinds)        # SUNDIALS found and tested, or None for SDIRK4
-    libs = {t.name: bdf_libraries_for(t) for t in targets} if bdf else {}
+    bdf = _use_bdf(cs_solver, spec, kinds, targets[0])   # SUNDIALS found and tested, or None for SDIRK4
+    libs = {t: bdf_libraries_for(t) for t in targets} if bdf else {}
     identifier = re.sub(r"\W", "_", spec.name, flags=re.ASCII)
     if not identifier or identifier[0].isdigit():
         identifier = "m_" + identifier
@@ -154,6 +165,7 @@ def export_fmu(spec, path, fmi_version: str = "2.0", kind: str = "both", cs_solv
     if fmi_version == "3.0":
         sources["buildDescription.xml"] = md.build_description(identifier, compiled,
                                                                bdf.link_names if bdf else ())
+    sources[EXPORTS_MAP] = EXPORTS
     path = Path(path)
     tmp = os.environ.get("TMPDIR") or tempfile.gettempdir()
     try:
@@ -174,26 +186,24 @@ def _write_fmu(path, sources, xml, compiled, identifier, spec, fmi_version, bdf,
         src.mkdir()
         for name, text in sources.items():
             (src / name).write_text(text)
-        binaries, shipped = {}, []
+        binaries = {}
         for target in targets:
             build = Path(tmp) / target.name
             build.mkdir()
             binary = build / f"{identifier}{target.suffix}"
             with stage(f"compiling the FMI {fmi_version} FMU of {spec.name} for {target.name} (C)"):
-                _compile(src, compiled, binary, libs[target.name].link if bdf else (), target, build)
-            binaries[target.folder(fmi_version)] = [binary]
-            if bdf and target.name == "linux":
-                binaries[target.folder(fmi_version)] += _shipped_libraries(binary, libs[target.name])
-                shipped += binaries[target.folder(fmi_version)][1:]
+                _compile(src, compiled, binary, libs[target].link if bdf else (), target, build)
+            binaries[target.folder(fmi_version)] = binary
         with atomic_write(path) as fmu, zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
             for name, text in sources.items():
                 zf.writestr(f"sources/{name}", text)
-            for folder, files in binaries.items():
-                for file in files:
-                    zf.write(file, f"binaries/{folder}/{file.name}")
-            for name, text in _licenses(shipped).items():
-                zf.writestr(f"documentation/licenses/{name}", text)
+            for folder, binary in binaries.items():
+                zf.write(binary, f"binaries/{folder}/{binary.name}")
+            if bdf:
+                zf.write(bdf.libs.lgpl_sources, f"sources/thirdparty/{LGPL_SOURCES}")
+                for name, text in _licenses(libs, identifier, compiled, fmi_version).items():
+                    zf.writestr(f"documentation/licenses/{name}", text)
     return path
 
 
@@ -207,8 +217,9 @@ def _version() -> str:
 def _compile(src: Path, files: list[str], binary: Path, link, target: Platform, build: Path) -> None:
     """Compile each file to an object in ``build`` with ``target``'s compiler (in parallel, the
     largest first; the generated files at their :data:`UNITS` optimisation), then link the
-    shared library (with ``link``: the libraries of the BDF solver, found beside it through the
-    rpath $ORIGIN)."""
+    shared library, exporting the FMI functions only (on Linux the version script
+    :data:`EXPORTS`; a Windows DLL exports what the FMI headers mark dllexport), with ``link``:
+    the static archives of the BDF solver, their symbols hidden."""
     from concurrent.futures import ThreadPoolExecutor
     cc = target.cc
     if not shutil.which(cc):
@@ -228,8 +239,8 @@ def _compile(src: Path, files: list[str], binary: Path, link, target: Platform, 
              "-c", str(src / f), "-o", str(o)] for f, o in jobs]
     with ThreadPoolExecutor(max(1, min(len(cmds), os.cpu_count() or 1))) as pool:
         list(pool.map(run, cmds))
-    rpath = ["-Wl,-rpath,$ORIGIN", "-Wl,--disable-new-dtags"] if link else []
-    run([cc, "-shared", *objects, "-o", str(binary), *link, *rpath, *target.ldflags, "-lm"])
+    exports = [f"-Wl,--version-script={src / EXPORTS_MAP}"] if target.suffix == ".so" else []
+    run([cc, "-shared", *objects, "-o", str(binary), *exports, *link, *target.ldflags, "-lm"])
 
 
 def _jacobian(spec: ExportSpec):
@@ -390,19 +401,21 @@ const HFModel hf_model = {{
 # ----------------------------------------------------------------------------------- the BDF solver's libraries
 
 SUNDIALS_API = Path(__file__).resolve().parent.parent / "native" / "sundials_api.h"
-# what each shipped library is and under which license (documentation/licenses/): a library
-# the closure of the links brings in that is not named here stops the export
+EXPORTS_MAP = "hf_exports.map"
+EXPORTS = "{ global: fmi2*; fmi3*; local: *; };\n"
+"""The linker version script of every FMU binary (in its sources/): only the FMI functions are
+dynamic symbols; with ``-Wl,--exclude-libs,ALL`` nothing of the static SUNDIALS/KLU is either."""
+# what each statically linked library is, and its license file (from static_libs.LICENSES)
 LIBRARY_LICENSES = {
-    "libsundials_": ("SUNDIALS (IDAS, NVector serial, sparse matrix, KLU interface)", "SUNDIALS-BSD-3-Clause.txt"),
-    "libklu": ("KLU (SuiteSparse)", "SuiteSparse-KLU-BTF-LGPL-2.1.txt"),
-    "libbtf": ("BTF (SuiteSparse)", "SuiteSparse-KLU-BTF-LGPL-2.1.txt"),
-    "libamd": ("AMD (SuiteSparse)", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
-    "libcolamd": ("COLAMD (SuiteSparse)", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
-    "libsuitesparseconfig": ("SuiteSparse_config", "SuiteSparse-AMD-COLAMD-config-BSD-3-Clause.txt"),
-    "libgomp": ("libgomp, the GNU OpenMP runtime of GCC (needed by SuiteSparse_config)",
-                "libgomp-GPL-3.0-with-GCC-Runtime-Library-Exception.txt"),
+    "libsundials_": ("SUNDIALS (IDAS, NVector serial, sparse matrix, KLU interface)", "BSD-3-Clause",
+                     ("SUNDIALS-LICENSE.txt", "SUNDIALS-NOTICE.txt")),
+    "libklu": ("KLU (SuiteSparse)", "LGPL-2.1-or-later", ("KLU-License.txt", "LGPL-2.1.txt")),
+    "libbtf": ("BTF (SuiteSparse)", "LGPL-2.1-or-later", ("BTF-License.txt", "LGPL-2.1.txt")),
+    "libamd": ("AMD (SuiteSparse)", "BSD-3-Clause", ("AMD-License.txt",)),
+    "libcolamd": ("COLAMD (SuiteSparse)", "BSD-3-Clause", ("COLAMD-License.txt",)),
+    "libsuitesparseconfig": ("SuiteSparse_config (built without OpenMP)", "no licensing restrictions",
+                             ("SuiteSparse_config-notice.txt",)),
 }
-LICENSE_FILES = ("LGPL-2.1.txt", "GPL-3.0.txt")   # the full texts the notices above refer to
 BDF_DELTA_CJ = 0.0
 """IDASetDeltaCjLSetup of the BDF solver (0: SUNDIALS's 0.25). Unlike the native engine's
 closed loop (:func:`hydroflex.native.delta_cj`), 0.5 did not pay in the FMU: loader-digital
@@ -412,73 +425,83 @@ closed loop (:func:`hydroflex.native.delta_cj`), 0.5 did not pay in the FMU: loa
 
 @dataclass(frozen=True)
 class BdfLibraries:
-    """The SUNDIALS an FMU with the BDF solver links and ships."""
+    """The SUNDIALS and KLU an FMU with the BDF solver links statically (static_libs.StaticLibs)."""
 
-    folder: Path              # where the shared libraries are
-    link: tuple[str, ...]     # the linker arguments (the libraries by path)
+    libs: StaticLibs
+    link: tuple[str, ...]     # the linker arguments: the archives in order, their symbols hidden
     link_names: tuple[str, ...]  # their names, for buildDescription.xml
     index_bits: int           # SUNDIALS's sunindextype (32 or 64 bits)
-    version: str              # where they come from, for the messages and sources/hf_bdf_config.h
+    version: str              # what they are, for the messages and sources/hf_bdf_config.h
 
 
 _BDF: dict = {}
 
 
 def bdf_libraries() -> BdfLibraries:
-    """The SUNDIALS libraries (IDAS, KLU) for the BDF Co-Simulation solver: those of the
-    ``pybammsolvers`` wheel (:func:`hydroflex.native.wheel_libraries`), after a self-test (an
-    IDAS/KLU solve of y' = -y, c/hf_sundials_selftest.c) that also finds their index size.
-    Cached per process; raises RuntimeError naming the reason where there are none."""
-    if "libs" not in _BDF:
+    """SUNDIALS IDAS and KLU for the BDF Co-Simulation solver on the host (Linux, ``$CC``), as
+    static archives (:func:`hydroflex.fmi.static_libs.build_static_libs`, built once and cached),
+    after a self-test (an IDAS/KLU solve of y' = -y, c/hf_sundials_selftest.c, linked against
+    them). Cached per process; raises RuntimeError naming the reason where there are none."""
+    return _cached("libs", lambda: _find_bdf_libraries(linux()))
+
+
+def _cached(key, find):
+    if key not in _BDF:
         try:
-            _BDF["libs"] = _find_bdf_libraries()
+            _BDF[key] = find()
         except RuntimeError as err:
-            _BDF["libs"] = err
-    got = _BDF["libs"]
+            _BDF[key] = err
+    got = _BDF[key]
     if isinstance(got, Exception):
         raise got
     return got
 
 
-def _find_bdf_libraries() -> BdfLibraries:
-    from ..native import SELFTEST_HEADER, wheel_libraries
-    flags = wheel_libraries()
-    if not flags:
-        raise RuntimeError("the pybammsolvers wheel (SUNDIALS with KLU) is not installed: pip install pybammsolvers")
-    paths = [Path(f) for f in flags if not f.startswith("-")]
-    folder = paths[0].parent
-    cc = os.environ.get("CC", "gcc")
-    if not shutil.which(cc):
-        raise RuntimeError(f"C compiler {cc!r} not found (set CC)")
+def _find_bdf_libraries(target: Platform) -> BdfLibraries:
+    """Build (or take from the cache) the archives with ``target``'s compiler and self-test them:
+    run natively on Linux, under wine for Windows (:func:`hydroflex.fmi.platforms.runner`); where
+    wine is missing the Windows self-test is only linked, not run (a notice says so)."""
+    from ..native import SELFTEST_HEADER
+    cc = target.cc
     try:
-        version = f"pybammsolvers {metadata.version('pybammsolvers')}"
-    except metadata.PackageNotFoundError:
-        version = "pybammsolvers"
+        libs = build_static_libs(cc)
+    except RuntimeError as err:
+        raise (err if target.name == "linux" else RuntimeError(f"platform {target.name}: {err}")) from None
+    link = ("-Wl,--exclude-libs,ALL", *map(str, libs.archives))
     with tempfile.TemporaryDirectory(prefix="hydroflex_sundials_") as tmp:
         (Path(tmp) / "sundials_api.h").write_text(SUNDIALS_API.read_text())
         (Path(tmp) / "sundials_selftest.h").write_text(SELFTEST_HEADER.read_text())
-        for bits in (32, 64):
-            exe = Path(tmp) / f"selftest{bits}"
-            build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={bits}", "-I", tmp,
-                                    str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *map(str, paths),
-                                    f"-Wl,-rpath,{folder}", "-lm"], capture_output=True, text=True)
-            if build.returncode:
-                raise RuntimeError(f"linking against the SUNDIALS of {version} failed: {build.stderr.strip()[-300:]}")
-            if subprocess.run([str(exe)], capture_output=True, timeout=60).returncode == 0:
-                return BdfLibraries(folder, tuple(map(str, paths)),
-                                    tuple(p.name.split("-")[0].removeprefix("lib") for p in paths), bits, version)
-    raise RuntimeError(f"the SUNDIALS of {version} fails its self-test (IDAS/KLU on y' = -y) for 32- and 64-bit "
-                       f"indices")
+        exe = Path(tmp) / ("selftest.exe" if target.name == "windows" else "selftest")
+        build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={libs.index_bits}", "-I", tmp,
+                                str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *link[1:], *target.ldflags,
+                                "-lm"], capture_output=True, text=True)
+        if build.returncode:
+            raise RuntimeError(f"platform {target.name}: linking against the static {libs.version} failed: "
+                               f"{' | '.join(build.stderr.strip().splitlines())[-300:]}")
+        run = runner(target)
+        if run is None:
+            notice(f"bdf-selftest-{target.name}", f"hydroflex: the {target.name} build of {libs.version} is linked "
+                                                  f"but its self-test not run (no wine64 here)")
+        else:
+            try:
+                rc = subprocess.run([*run.command, str(exe)], capture_output=True, timeout=300, env=run.env).returncode
+            except subprocess.TimeoutExpired:
+                rc = "no answer in 300 s"
+            if rc:
+                raise RuntimeError(f"platform {target.name}: the static {libs.version} fails its self-test "
+                                   f"(IDAS/KLU on y' = -y; exit status {rc})")
+    return BdfLibraries(libs, link, tuple(a.name.removeprefix("lib").removesuffix(".a") for a in libs.archives),
+                        libs.index_bits, libs.version)
 
 
 def bdf_libraries_for(target: Platform) -> BdfLibraries:
-    """The BDF solver's SUNDIALS for ``target``: :func:`bdf_libraries` on Linux. This is the hook
-    for a SUNDIALS built with another platform's (cross) compiler; none is built yet, so any
-    other platform raises RuntimeError naming it."""
+    """The BDF solver's SUNDIALS and KLU for ``target``: :func:`bdf_libraries` on Linux; for
+    Windows the same archives built with the mingw-w64 cross compiler (``target.cc``), cached,
+    self-tested under wine where it is found. Raises RuntimeError naming the platform and the
+    reason where they cannot be built."""
     if target.name == "linux":
         return bdf_libraries()
-    raise RuntimeError(f"platform {target.name}: the BDF solver needs SUNDIALS built with {target.cc}, which "
-                       f"hydroflex does not build yet; use cs_solver='sdirk4'")
+    return _cached(f"libs-{target.name}-{target.cc}", lambda: _find_bdf_libraries(target))
 
 
 def _needs_solver(spec, kinds) -> bool:
@@ -517,12 +540,13 @@ def _solver_for_platforms(cs_solver, spec, kinds, targets, choice):
     return "sdirk4", targets
 
 
-def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
-    """The libraries of the BDF solver if the FMU gets it, else None (SDIRK4)."""
+def _use_bdf(cs_solver, spec, kinds, target: Platform) -> BdfLibraries | None:
+    """The libraries of the BDF solver for ``target`` (the first platform) if the FMU gets it,
+    else None (SDIRK4)."""
     if cs_solver == "sdirk4" or not _needs_solver(spec, kinds):
         return None
     try:
-        return bdf_libraries()
+        return bdf_libraries_for(target)
     except RuntimeError as err:
         if cs_solver == "bdf":
             raise RuntimeError(f"cs_solver='bdf' needs SUNDIALS IDAS with KLU: {err}") from None
@@ -531,45 +555,38 @@ def _use_bdf(cs_solver, spec, kinds) -> BdfLibraries | None:
         return None
 
 
-def _shipped_libraries(binary: Path, bdf: BdfLibraries) -> list[Path]:
-    """The shared libraries that ``binary`` needs from ``bdf.folder``, directly or through one
-    another (ldd with the folder on the library path): what goes beside it in the FMU."""
-    env = dict(os.environ, LD_LIBRARY_PATH=str(bdf.folder))
-    out = subprocess.run(["ldd", str(binary)], capture_output=True, text=True, env=env)
-    if out.returncode:
-        raise RuntimeError(f"ldd {binary.name} failed: {out.stderr.strip()}")
-    libs = []
-    for line in out.stdout.splitlines():
-        parts = line.split("=>")
-        if len(parts) == 2 and parts[1].split():
-            where = Path(parts[1].split()[0])
-            if where.parent.resolve() == bdf.folder.resolve():
-                libs.append(where)
-            elif "not found" in parts[1]:
-                raise RuntimeError(f"the FMU binary needs {parts[0].strip()}, which is not found")
-    for lib in libs:
-        if not any(lib.name.startswith(prefix) for prefix in LIBRARY_LICENSES):
-            raise RuntimeError(f"the FMU binary needs {lib.name}, whose license hydroflex does not know "
-                               f"(hydroflex.fmi.export.LIBRARY_LICENSES): not shipped")
-    return sorted(libs)
-
-
-def _licenses(shipped: list[Path]) -> dict[str, str]:
-    """{file name: text} of documentation/licenses/ for the libraries shipped in the FMU."""
-    if not shipped:
-        return {}
-    rows, files = [], set()
-    for lib in shipped:
-        what, file = next(v for k, v in LIBRARY_LICENSES.items() if lib.name.startswith(k))
-        rows.append(f"  {lib.name}\n      {what}; license: {file}")
-        files.add(file)
-    notice_text = ("Third-party libraries in binaries/ of this FMU\n"
-                   "=============================================\n\n"
-                   "The model library links these shared libraries, shipped unmodified beside it (copied from\n"
-                   "the pybammsolvers wheel) and found through its rpath $ORIGIN; each may be replaced by\n"
-                   "another build of the same library. The model code itself (sources/) is MIT licensed.\n\n"
-                   + "\n".join(rows) + "\n")
-    out = {"README.txt": notice_text}
-    for name in sorted(files) + list(LICENSE_FILES):
-        out[name] = (LICENSE_DIR / name).read_text()
+def _licenses(libs: dict, identifier: str, compiled: list[str], fmi_version: str) -> dict[str, str]:
+    """{file name: text} of documentation/licenses/ for the libraries linked into a BDF FMU
+    (``libs``: {Platform: BdfLibraries}, Linux first): their upstream license files and
+    README.txt (what is linked, how the FMU meets LGPL-2.1, each platform's relinking commands)."""
+    first = next(iter(libs.values()))
+    rows, files = [], []
+    for archive in first.libs.archives:
+        what, spdx, names = next(v for k, v in LIBRARY_LICENSES.items() if archive.name.startswith(k))
+        rows.append(f"  {archive.name:32s} {what}; {spdx}: {', '.join(names)}")
+        files += [n for n in names if n not in files]
+    units = {name: opt for name, _, opt in UNITS}
+    relink = (LICENSE_DIR / "README-static-relink.txt").read_text()
+    sections = []
+    for target, bdf in libs.items():
+        def flags(f, target=target):
+            return " ".join([*target.cflags, *(units.get(f, flag) if flag == "-O2" else flag for flag in CFLAGS)])
+        prefix = target.cc.removesuffix("gcc")
+        sections.append(relink.format(
+            title="Linux x86-64" if target.name == "linux" else "Windows x86-64 (mingw-w64 cross compiler)",
+            folder=f"binaries/{target.folder(fmi_version)}", identifier=identifier, suffix=target.suffix,
+            cc=target.cc, tools=f"; each make line also takes AR={prefix}ar RANLIB={prefix}ranlib" if prefix else "",
+            lgpl=LGPL_SOURCES, build="\n".join("    " + line for line in bdf.libs.build_commands.splitlines()),
+            compile="\n".join(f"    $CC -c {flags(f)} -I sources sources/{f}" for f in compiled),
+            objects=" ".join(f"{Path(f).stem}.o" for f in compiled),
+            exports=f"-Wl,--version-script=sources/{EXPORTS_MAP} " if target.suffix == ".so" else "",
+            archives=" ".join(f"$PREFIX/lib/{a.name}" for a in bdf.libs.archives),
+            ldflags="".join(f"{f} " for f in target.ldflags)))
+    text = (LICENSE_DIR / "README-static.txt").read_text().format(
+        binaries="\n".join(f"  binaries/{t.folder(fmi_version)}/{identifier}{t.suffix}" for t in libs),
+        rows="\n".join(rows), version=first.version, lgpl=LGPL_SOURCES, exports=EXPORTS_MAP,
+        platforms="".join(sections))
+    out = {"README.txt": text}
+    for name in files:
+        out[name] = (first.libs.licenses / name).read_text(errors="replace")
     return out
