@@ -46,7 +46,10 @@ def build(m_tip=JIB["m_tip"]):
     s.output("phi", s.pivot.phi_rel, "rad", "jib angle")
     s.output("p_a", s.cyl.cyl.p_a, "Pa", "cylinder piston-side pressure")
     s.output("p_hose", s.hose.p, "Pa", "hose pressure")
-    s.default_experiment.update(t_end=1.0, dt=1e-2,
+    # tolerance: the FMUs' DefaultExperiment tolerance; at 1e-6 fmpy's CVode sits at the
+    # cross-check's 1e-4 target on p_hose (1.0e-4), at 1e-7 it passes with 2e-5 (crosscheck's
+    # own hint), as the shipped loaders carry theirs
+    s.default_experiment.update(t_end=1.0, dt=1e-2, tolerance=1e-7,
                                 init={"mode": "steady", "fix": {"pivot.phi_rel": P["phi"]}})
     return s
 
