@@ -9,15 +9,44 @@ is atomic; same suffix, so writers that choose the format by the suffix still do
 block ends the file is flushed to disk and ``os.replace``\\ d over ``path``. If the block fails
 (a full disk, a writer error) the temporary file is removed and an earlier file at ``path``
 is left as it was, the way SQLite never loses a committed write.
+
+Nothing left behind: every temporary file or directory hydroflex makes lives in a context
+manager (``atomic_write``, ``tempfile.TemporaryDirectory``) that removes it when the block
+ends, also on Ctrl-C (KeyboardInterrupt). :func:`exit_on_sigterm` (the CLI calls it) makes
+SIGTERM raise :class:`Terminated`, a KeyboardInterrupt, so a terminated run cleans up the
+same way instead of dying with its temporary files in place.
 """
 from __future__ import annotations
 
 import contextlib
 import os
 import secrets
+import signal
+import threading
 from pathlib import Path
 
 from .core import ModelError
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived (:func:`exit_on_sigterm`): unwinds like Ctrl-C, so every ``finally``
+    and context manager removes its temporary files."""
+
+
+def _terminate(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)   # a second SIGTERM ends the process at once
+    raise Terminated(f"terminated by signal {signum}")
+
+
+def exit_on_sigterm() -> bool:
+    """Make SIGTERM raise :class:`Terminated` in the main thread (once; the next SIGTERM kills
+    as usual). False where it cannot be installed (not the main thread) or SIGTERM is
+    ignored."""
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGTERM) is signal.SIG_IGN:
+        return False
+    signal.signal(signal.SIGTERM, _terminate)
+    return True
 
 
 class WriteError(OSError):

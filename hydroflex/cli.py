@@ -3,10 +3,12 @@ models."""
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 import numpy as np
 
+from .atomic import Terminated, exit_on_sigterm
 from .core import ModelError
 
 
@@ -402,6 +404,7 @@ def main(argv=None):
         argv = [a for a in argv if a != "--quiet"]
     format_warning = warnings.formatwarning
     warnings.formatwarning = _one_line_warning      # a warning is one line, as an error is
+    exit_on_sigterm()                               # SIGTERM cleans up as Ctrl-C does
     try:
         args = build_parser(first_command(argv)).parse_args(argv)
         args.func(args)
@@ -411,11 +414,12 @@ def main(argv=None):
     except (RuntimeError, OSError) as err:   # solver failures (SimulationError), a full disk
         print(f"hydroflex: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:       # Ctrl-C, or SIGTERM (Terminated): cleaned up
         out = getattr(args, "out", None) if getattr(args, "command", None) == "sweep" else None
-        print("hydroflex: interrupted" + (f"; finished chunks are kept in {out}, rerun the same "
-                                          "command to resume" if out else ""), file=sys.stderr)
-        return 130
+        what = "terminated" if isinstance(err, Terminated) else "interrupted"
+        print(f"hydroflex: {what}" + (f"; finished chunks are kept in {out}, rerun the same "
+                                      "command to resume" if out else ""), file=sys.stderr)
+        return 128 + signal.SIGTERM if isinstance(err, Terminated) else 130
     finally:
         warnings.formatwarning = format_warning
     return 0

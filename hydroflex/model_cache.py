@@ -4,8 +4,10 @@
 this process (a dict), and as a pickle in ``cache_dir()/models`` keyed by a hash of the
 hydroflex and component-library sources, the hydroflex, CasADi and Python versions and the
 model's name, so another process (``hydroflex simulate loader-prop``) loads it instead of
-compiling.  Entries are written to a temporary file and renamed (a crash never leaves half a
-file); an entry that cannot be read (truncated, another CasADi) is ignored and rebuilt.
+compiling.  Entries carry their sha256 (:mod:`hydroflex.cachedir`): it is checked before the
+pickle is read, and an entry that is damaged (a flipped byte, truncated, no hash) or cannot be
+read (another CasADi) is set aside with a one-line warning and rebuilt.  A cache that cannot
+be written (a file, read-only, full) means compiling in memory.
 ``HYDROFLEX_MODEL_CACHE=0`` turns the disk cache off.
 
 Pruning: every source change (an edit, an upgrade of hydroflex or CasADi) gives each model a
@@ -25,6 +27,7 @@ build the System (``load_model(name)``) and compile that.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import os
@@ -38,8 +41,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .atomic import atomic_write
-from .cachedir import cache_dir
+from .cachedir import cache_dir, publish, read_verified, set_aside, sidecar, usable
 from .compile import CompiledModel, check_linear_blocks, compile_model
 from .core import Component, ModelError
 from .initialize import initial_point
@@ -79,10 +81,12 @@ def source_hash() -> str:
     return _SOURCE_HASH[0]
 
 
-def cache_path(name: str, linear_blocks: str = "auto") -> Path:
+def cache_path(name: str, linear_blocks: str = "auto", folder: Path | None = None) -> Path:
     """The disk cache entry of the shipped model ``name`` compiled with ``linear_blocks`` (an
-    "auto" entry is its own: what auto resolves to is decided by the sources the key hashes)."""
-    return cache_dir() / "models" / f"{name}-{linear_blocks}-{source_hash()[:24]}.pkl"
+    "auto" entry is its own: what auto resolves to is decided by the sources the key hashes),
+    in ``folder`` (default ``cache_dir()/models``)."""
+    folder = cache_dir() / "models" if folder is None else folder
+    return folder / f"{name}-{linear_blocks}-{source_hash()[:24]}.pkl"
 
 
 def _disk_enabled() -> bool:
@@ -90,17 +94,24 @@ def _disk_enabled() -> bool:
 
 
 def _read(path: Path, name: str, linear_blocks: str) -> CompiledModel | None:
+    """The cached model at ``path``, or None. Its bytes are checked against their hash
+    (:func:`~hydroflex.cachedir.read_verified`) before anything is unpickled; an entry that
+    then fails to unpickle, or is another model's, is set aside and rebuilt."""
+    blob = read_verified(path)
+    if blob is None:
+        return None
     try:
-        with open(path, "rb") as f, ca.global_unpickle_context():
-            entry = pickle.load(f)
+        with ca.global_unpickle_context():
+            entry = pickle.loads(blob)
         if entry.get("key") != source_hash() or entry.get("name") != name or \
                 entry.get("linear_blocks") != linear_blocks:
-            return None
+            raise ValueError(f"it holds another entry than {name!r}")
         model = entry["model"]
-        return model if isinstance(model, CompiledModel) else None
-    except FileNotFoundError:
-        return None
-    except Exception:                       # corrupt or foreign: rebuilt below
+        if not isinstance(model, CompiledModel):
+            raise TypeError(f"it holds a {type(model).__name__}")
+        return model
+    except Exception as err:                # noqa: BLE001 - a verified entry of another CasADi
+        set_aside(path, f"it does not load: {' '.join(str(err).split())[:120]}")
         return None
 
 
@@ -125,17 +136,14 @@ def own_start(model: CompiledModel) -> dict:
 
 
 def _write(path: Path, name: str, linear_blocks: str, model: CompiledModel):
-    try:
-        with ca.global_pickle_context():
-            blob = pickle.dumps({"key": source_hash(), "name": name,
-                                 "linear_blocks": linear_blocks,
-                                 "model": replace(model, cache=own_start(model))},
-                                protocol=pickle.HIGHEST_PROTOCOL)
-        with atomic_write(path) as tmp:
-            tmp.write_bytes(blob)
-    except OSError as err:                  # a read-only cache costs speed, not the run
-        warnings.warn(f"hydroflex: could not write the compiled {name!r} to the cache "
-                      f"({err}); it is compiled again next time", RuntimeWarning, stacklevel=3)
+    """Store the compiled model at ``path`` with its content hash (a cache that cannot be
+    written costs speed, not the run: :func:`~hydroflex.cachedir.publish` warns once)."""
+    with ca.global_pickle_context():
+        blob = pickle.dumps({"key": source_hash(), "name": name,
+                             "linear_blocks": linear_blocks,
+                             "model": replace(model, cache=own_start(model))},
+                            protocol=pickle.HIGHEST_PROTOCOL)
+    publish(path, blob)
 
 
 def _keep() -> int:
@@ -184,7 +192,9 @@ def prune(keep: int | None = None, max_age_days: float = MAX_AGE_DAYS,
                 path.unlink()
                 removed.append(path)
             except OSError:
-                pass
+                continue
+            with contextlib.suppress(OSError):
+                sidecar(path).unlink()
     return removed
 
 
@@ -198,14 +208,15 @@ def compiled_model(name: str, linear_blocks: str = "auto") -> CompiledModel:
     if name not in MODELS:
         load_model(name)                    # the error naming the shipped models
     t0 = _time.perf_counter()
-    path = cache_path(name, linear_blocks)
-    model = _read(path, name, linear_blocks) if _disk_enabled() else None
+    folder = usable("models") if _disk_enabled() else None
+    path = cache_path(name, linear_blocks, folder) if folder else None
+    model = _read(path, name, linear_blocks) if path else None
     if model is not None:
         model.stats.update(origin="disk cache", load_seconds=_time.perf_counter() - t0)
     else:
         model = compile_model(load_model(name), linear_blocks=linear_blocks)
         model.cache.pop("source", None)     # nobody else holds its System
-        if _disk_enabled():
+        if path:
             _write(path, name, linear_blocks, model)
             prune()
         model.stats["origin"] = "compiled"

@@ -192,7 +192,14 @@ def _compile(src: Path, files: list[str], binary: Path, link=()) -> None:
     cmds = [[cc, *[level.get(f, flag) if flag == "-O2" else flag for flag in CFLAGS], "-I", str(src), "-c",
              str(src / f), "-o", str(o)] for f, o in jobs]
     with ThreadPoolExecutor(max(1, min(len(cmds), os.cpu_count() or 1))) as pool:
-        list(pool.map(run, cmds))
+        futures = [pool.submit(run, cmd) for cmd in cmds]
+        try:
+            for future in futures:
+                future.result()
+        except BaseException:               # Ctrl-C, SIGTERM, a failed file: start no more
+            for future in futures:
+                future.cancel()
+            raise
     rpath = ["-Wl,-rpath,$ORIGIN", "-Wl,--disable-new-dtags"] if link else []
     run([cc, "-shared", *objects, "-o", str(binary), *link, *rpath, "-lm"])
 

@@ -6,7 +6,8 @@ when this engine is available) hands the whole sampled-data loop to ``closed_loo
 generates C for the plant's scaled residual and its sparse Jacobian (one library per plant,
 shared by every controller) and for the controller step with its measurements (one small
 library per loop layout); gcc compiles them once, and the libraries are kept in a cache
-directory keyed by a hash of their source, so later runs and other processes load them.
+directory keyed by a hash of their source, so later runs and other processes load them (each
+with its content hash, checked before it is loaded: a damaged one is rebuilt).
 
 Why it is faster than one CasADi integrator call per sample: IDA's step-size and order
 history survive the sample instants (it stops exactly at each t_k and continues with the new
@@ -49,7 +50,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..cachedir import cache_dir
+from ..cachedir import cache_dir, publish, set_aside, usable, verified
 from ..integrate import scaled_dae
 from ..progress import stage
 
@@ -147,26 +148,41 @@ def _candidates() -> list[tuple[str, list[str]]]:
     return out
 
 
-def _build(name: str, sources: dict[str, str], link: list[str], opt: str) -> Path:
-    """Compile ``sources`` ({file name: text}) into a shared library in the cache, once,
-    linked with ``link``."""
+def _library(name: str, sources: dict[str, str], link: list[str], opt: str, accept=None):
+    """``sources`` ({file name: text}) compiled into a shared library linked with ``link``
+    and loaded (a ``ctypes.CDLL``); from the cache when a verified entry is there.
+
+    The entry ``native/NAME-HASH.so`` carries its sha256 (:mod:`hydroflex.cachedir`),
+    checked before it is loaded: a damaged one (truncated, empty, no hash) or one that
+    fails to load is set aside and rebuilt. A build happens in a private temporary
+    directory (removed afterwards, also on SIGINT/SIGTERM) and is then published to the
+    cache; without a usable cache the library is loaded from the private copy.
+    ``accept(path, marker)``: a check run before loading (the driver's self-test, in a
+    child process; ``marker`` a file where it may record its verdict, or None); if it
+    fails, None is returned."""
     cc, cflags = _flags()
     cmd_tail = [opt, *cflags, *link]
     h = hashlib.sha256(repr((cc, cmd_tail)).encode())
     for fname in sorted(sources):
         h.update(fname.encode())
         h.update(sources[fname].encode())
-    lib = cache_dir() / "native" / f"{name}-{h.hexdigest()[:20]}.so"
-    if lib.exists():
-        return lib
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+    filename = f"{name}-{h.hexdigest()[:20]}.so"
+    folder = usable("native")
+    entry = folder / filename if folder is not None else None
+    if entry is not None and verified(entry):
+        if accept is not None and not accept(entry, _marker(entry)):
+            return None
+        try:
+            return ctypes.CDLL(str(entry))
+        except OSError as err:
+            set_aside(entry, f"it does not load: {err}")
+    with tempfile.TemporaryDirectory(prefix="hydroflex_native_") as tmp:
         files = []
         for fname, text in sources.items():
             (Path(tmp) / fname).write_text(text)
             if fname.endswith(".c"):
                 files.append(str(Path(tmp) / fname))
-        out = Path(tmp) / "lib.so"
+        out = Path(tmp) / filename
         cmd = [cc, "-shared", "-fPIC", *files, "-o", str(out), *cmd_tail]
         try:
             run = subprocess.run(cmd, capture_output=True, text=True)
@@ -176,8 +192,18 @@ def _build(name: str, sources: dict[str, str], link: list[str], opt: str) -> Pat
             msg = (run.stderr or run.stdout).strip().splitlines()
             raise NativeError(f"compiling {name} failed ({cc} exit {run.returncode}): "
                               + " | ".join(msg[-4:]))
-        os.replace(out, lib)             # atomic: another process may build the same library
-    return lib
+        published = entry is not None and publish(entry, out.read_bytes())
+        marker = _marker(entry) if published else None
+        if accept is not None and not accept(out, marker):
+            return None
+        try:
+            return ctypes.CDLL(str(out))     # the mapping outlives the removed directory
+        except OSError as err:
+            raise NativeError(f"loading {name} failed: {err}") from None
+
+
+def _marker(entry: Path) -> Path:
+    return entry.with_suffix(".selftest-ok")
 
 
 _SELFTEST = """
@@ -189,16 +215,20 @@ sys.exit(0 if math.isfinite(got) and abs(got - math.exp(-1.0)) < 1e-5 else 3)
 """
 
 
-def _passes_selftest(path: Path) -> bool:
+def _passes_selftest(path: Path, marker: Path | None) -> bool:
     """The driver at ``path`` solves y' = -y with IDAS and KLU (run in a child process: a
-    SUNDIALS of another index size may crash it); the verdict is kept beside the library."""
-    marker = path.with_suffix(".selftest-ok")
-    if marker.exists():
-        return True
+    SUNDIALS of another index size may crash it); a pass is recorded in ``marker`` (beside
+    the cached library) as the library's hash, so it holds for that content only."""
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    try:
+        if marker is not None and marker.read_text().strip() == digest:
+            return True
+    except OSError:
+        pass
     run = subprocess.run([sys.executable, "-c", _SELFTEST, str(path)], capture_output=True,
                          timeout=120)
-    if run.returncode == 0:
-        marker.touch()
+    if run.returncode == 0 and marker is not None:
+        publish(marker, digest.encode())
     return run.returncode == 0
 
 
@@ -208,16 +238,13 @@ def _load_driver(link: list[str]):
     sources = {"closed_loop.c": _DRIVER.read_text(), "sundials_api.h": _HEADER.read_text(),
                "sundials_selftest.h": SELFTEST_HEADER.read_text()}
     for bits in (64, 32):
-        path = _build("closed_loop", sources, [f"-DHF_SUNDIALS_INDEX_BITS={bits}", *link], "-O2")
-        if _passes_selftest(path):
+        lib = _library("closed_loop", sources, [f"-DHF_SUNDIALS_INDEX_BITS={bits}", *link],
+                       "-O2", accept=_passes_selftest)
+        if lib is not None:
             break
     else:
         raise NativeError("the SUNDIALS self-test (y' = -y with IDAS and KLU) failed for 64- "
                           "and 32-bit indices: a SUNDIALS built with other types")
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError as err:
-        raise NativeError(f"loading the driver failed: {err}") from None
     f = lib.hf_closed_loop
     f.restype = ctypes.c_int
     f.argtypes = [ctypes.POINTER(ctypes.c_void_p)] + [ctypes.c_void_p] * 15
@@ -323,8 +350,7 @@ def _plant_library(model, sensitivities=False):
             model.cache["native_plant_dcj"] = delta_cj(res, jac)
         with stage(f"generating and compiling C for {model.name}"
                    + (" (sensitivities)" if sensitivities else "")):
-            path = _build(name, _codegen("hf_plant", funs), ["-lm"], PLANT_OPT)
-        model.cache[key] = ctypes.CDLL(str(path))
+            model.cache[key] = _library(name, _codegen("hf_plant", funs), ["-lm"], PLANT_OPT)
     return model.cache[key]
 
 
@@ -353,9 +379,8 @@ class ColumnFunction:
                         [ca.densify(o) for o in f.call(f.sx_in())])
         with stage(f"generating and compiling C for {f.name()} ({f.n_instructions()} "
                    "instructions)"):
-            path = _build(f"columns_{_safe(f.name())}", _codegen("hf_col", [g]), ["-lm"],
-                          PLANT_OPT)
-        self._lib = ctypes.CDLL(str(path))
+            self._lib = _library(f"columns_{_safe(f.name())}", _codegen("hf_col", [g]),
+                                 ["-lm"], PLANT_OPT)
         self._f, self._work = _symbol(self._lib, "hf_col"), _symbol(self._lib, "hf_col_work")
         self.sizes_in = [g.nnz_in(i) for i in range(g.n_in())]
         self.sizes_out = [g.nnz_out(i) for i in range(g.n_out())]
@@ -430,9 +455,8 @@ class NativeLoop:
         self.ctrl_fun, self.uvec_fun = ctrl, uvec
         self.ns = s.numel()
         with stage(f"generating and compiling C for {L.ctrl.name} on {md.name}"):
-            path = _build(f"loop_{_safe(md.name)}_{_safe(L.ctrl.name)}",
-                          _codegen("hf_loop", [ctrl, uvec]), ["-lm"], PLANT_OPT)
-        self.loop = ctypes.CDLL(str(path))
+            self.loop = _library(f"loop_{_safe(md.name)}_{_safe(L.ctrl.name)}",
+                                 _codegen("hf_loop", [ctrl, uvec]), ["-lm"], PLANT_OPT)
         self.funs = (ctypes.c_void_p * 9)(
             *(_symbol(self.plant, n) for n in ("hf_res", "hf_res_work", "hf_jac", "hf_jac_work",
                                                "hf_jac_sparsity_out")),
@@ -464,9 +488,8 @@ class NativeLoop:
             md = self.L.model
             plant_s = _plant_library(md, sensitivities=True)
             with stage(f"generating and compiling C for {self.L.ctrl.name}'s sensitivities"):
-                path = _build(f"loop_sens_{_safe(md.name)}_{_safe(self.L.ctrl.name)}",
-                              _codegen("hf_loop_sens", [csens, usens]), ["-lm"], PLANT_OPT)
-            lib = ctypes.CDLL(str(path))
+                lib = _library(f"loop_sens_{_safe(md.name)}_{_safe(self.L.ctrl.name)}",
+                               _codegen("hf_loop_sens", [csens, usens]), ["-lm"], PLANT_OPT)
             funs = (ctypes.c_void_p * 15)(*list(self.funs),
                                           _symbol(plant_s, "hf_sres"),
                                           _symbol(plant_s, "hf_sres_work"),
