@@ -183,8 +183,10 @@ def _compile(src: Path, files: list[str], binary: Path, link=()) -> None:
         raise RuntimeError(f"C compiler {cc!r} not found (set CC)")
     level = {name: opt for name, _, opt in UNITS}
 
+    env = {**os.environ, "TMPDIR": str(src.parent)}   # gcc's temporary files go with the build
+
     def run(cmd):
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if proc.returncode:
             raise RuntimeError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{proc.stderr}")
     objects = [src / f"{Path(f).stem}.o" for f in files]
@@ -433,7 +435,8 @@ def _find_bdf_libraries() -> BdfLibraries:
             exe = Path(tmp) / f"selftest{bits}"
             build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={bits}", "-I", tmp,
                                     str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *map(str, paths),
-                                    f"-Wl,-rpath,{folder}", "-lm"], capture_output=True, text=True)
+                                    f"-Wl,-rpath,{folder}", "-lm"], capture_output=True, text=True,
+                                   env={**os.environ, "TMPDIR": tmp})
             if build.returncode:
                 raise RuntimeError(f"linking against the SUNDIALS of {version} failed: {build.stderr.strip()[-300:]}")
             if subprocess.run([str(exe)], capture_output=True, timeout=60).returncode == 0:

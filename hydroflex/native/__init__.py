@@ -185,7 +185,8 @@ def _library(name: str, sources: dict[str, str], link: list[str], opt: str, acce
         out = Path(tmp) / filename
         cmd = [cc, "-shared", "-fPIC", *files, "-o", str(out), *cmd_tail]
         try:
-            run = subprocess.run(cmd, capture_output=True, text=True)
+            run = subprocess.run(cmd, capture_output=True, text=True,   # gcc's own temporary
+                                 env={**os.environ, "TMPDIR": tmp})   # files in there too
         except OSError as err:
             raise NativeError(f"cannot run the C compiler {cc!r}: {err}") from None
         if run.returncode:
