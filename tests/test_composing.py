@@ -116,7 +116,8 @@ def test_corrupt_cache_entry_is_ignored_and_rebuilt(model_cache):
     path = model_cache.cache_path("rig")
     path.parent.mkdir(parents=True)
     path.write_bytes(b"\x80\x05 not a pickle")
-    m = model_cache.compiled_model("rig")
+    with pytest.warns(RuntimeWarning, match="damaged .its content hash is missing"):
+        m = model_cache.compiled_model("rig")
     assert m.stats["origin"] == "compiled"
     model_cache.clear_memory()
     assert model_cache.compiled_model("rig").stats["origin"] == "disk cache"
@@ -150,8 +151,11 @@ def test_prune_keeps_the_current_and_the_newest_other_versions(model_cache, tmp_
     os.utime(young_other_model, (now - 86400, now - 86400))
     stranger = folder / "notes.txt"
     stranger.write_text("not an entry")
+    hash_file = others[5].with_name(others[5].name + ".sha256")
+    hash_file.write_text("0" * 64)
     removed = model_cache.prune(keep=3, max_age_days=30, now=now)
     assert sorted(removed) == sorted([others[3], others[5], others[40]])
+    assert not hash_file.exists()                              # an entry goes with its hash
     assert current.exists() and others[1].exists() and others[2].exists()
     assert young_other_model.exists() and stranger.exists()    # per model; non-entries stay
     # by age: with a limit of 1.5 days the 2-day-old version goes, the 1-day-old ones stay
@@ -169,7 +173,8 @@ def test_a_new_compile_prunes_the_other_versions(model_cache, tmp_path, monkeypa
         path.write_bytes(b"old version")
     monkeypatch.setenv("HYDROFLEX_MODEL_CACHE_KEEP", "1")
     model_cache.compiled_model("rig")
-    assert sorted(p.name for p in folder.iterdir()) == [model_cache.cache_path("rig").name]
+    entry = model_cache.cache_path("rig").name          # with its content hash beside it
+    assert sorted(p.name for p in folder.iterdir()) == [entry, entry + ".sha256"]
 
 
 # ----------------------------------------------------------------------------- low pressure
