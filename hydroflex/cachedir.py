@@ -45,7 +45,9 @@ def _reason(err: OSError) -> str:
     return err.strerror or str(err) or type(err).__name__
 
 
-def _warn_once(key, message: str) -> None:
+def _warn_once(message: str) -> None:
+    """One notice per process and cache directory that it cannot be used or written."""
+    key = str(cache_dir())
     if key not in _NOTICED:
         _NOTICED.add(key)
         warnings.warn(message, CacheWarning, stacklevel=3)
@@ -63,8 +65,7 @@ def usable(sub: str) -> Path | None:
             f.flush()
             os.fsync(f.fileno())
     except OSError as err:
-        _warn_once(("unusable", str(folder)),
-                   f"hydroflex: the cache {folder} cannot be used ({_reason(err)}); "
+        _warn_once(f"hydroflex: the cache {folder} cannot be used ({_reason(err)}); "
                    "running without it (HYDROFLEX_CACHE moves it)")
         return None
     finally:
@@ -166,7 +167,6 @@ def publish(path: Path, data: bytes) -> bool:
             for p in (path, sidecar(path)):
                 with contextlib.suppress(OSError):
                     p.unlink()
-        _warn_once(("write", str(path.parent)),
-                   f"hydroflex: could not write {path.name} to the cache {path.parent} "
+        _warn_once(f"hydroflex: could not write {path.name} to the cache {path.parent} "
                    f"({_reason(err)}); it is built again next time")
         return False
