@@ -65,7 +65,7 @@ def usable(sub: str) -> Path | None:
             f.flush()
             os.fsync(f.fileno())
     except OSError as err:
-        _warn_once(f"hydroflex: the cache {folder} cannot be used ({_reason(err)}); "
+        _warn_once(f"the cache {folder} cannot be used ({_reason(err)}); "
                    "running without it (HYDROFLEX_CACHE moves it)")
         return None
     finally:
@@ -133,7 +133,7 @@ def set_aside(path: Path, why: str) -> None:
             path.unlink()
     with contextlib.suppress(OSError):
         sidecar(path).unlink()
-    warnings.warn(f"hydroflex: the cache entry {path} is damaged ({why}); set aside and "
+    warnings.warn(f"the cache entry {path} is damaged ({why}); set aside and "
                   "rebuilt", CacheWarning, stacklevel=3)
 
 
@@ -167,6 +167,6 @@ def publish(path: Path, data: bytes) -> bool:
             for p in (path, sidecar(path)):
                 with contextlib.suppress(OSError):
                     p.unlink()
-        _warn_once(f"hydroflex: could not write {path.name} to the cache {path.parent} "
+        _warn_once(f"could not write {path.name} to the cache {path.parent} "
                    f"({_reason(err)}); it is built again next time")
         return False
