@@ -222,6 +222,10 @@ def tmpfs(path, options):
         subprocess.run(["umount", str(path)], capture_output=True)
 
 
+KINDS = ["a regular file", pytest.param("read-only", marks=pytest.mark.slow),
+         pytest.param("full", marks=pytest.mark.slow)]
+
+
 @contextlib.contextmanager
 def unusable_cache(kind, tmp_path):
     if kind == "a regular file":
@@ -245,11 +249,8 @@ def unusable_cache(kind, tmp_path):
             yield cache
 
 
-KINDS = ["a regular file", pytest.param("read-only", marks=pytest.mark.slow),
-         pytest.param("full", marks=pytest.mark.slow)]
 
-
-@pytest.mark.parametrize("kind", ["a regular file", "read-only", "full"])
+@pytest.mark.parametrize("kind", KINDS)
 def test_an_unusable_cache_means_compiling_in_memory(warm, tmp_path, kind):
     """Before: the rig ran (with a warning), but see the native case below."""
     with unusable_cache(kind, tmp_path) as cache:
@@ -292,7 +293,7 @@ def _signal_when(cmd, env, pattern_root, pattern, sig):
 
 
 EXIT = {signal.SIGTERM: 143, signal.SIGINT: 130}
-SIGNALS = [signal.SIGTERM, signal.SIGINT]
+SIGNALS = [signal.SIGTERM, pytest.param(signal.SIGINT, marks=pytest.mark.slow)]
 
 
 @needs_native
@@ -335,7 +336,7 @@ def test_a_signal_mid_demo_leaves_no_temporary_files(tmp_path, sig):
     assert not list(out.glob("*.png"))            # the figure was never completed
 
 
-def test_flipping_every_region_of_an_entry_never_crashes(warm, tmp_path):
+def test_every_flipped_byte_is_caught_by_the_hash_before_unpickling(warm, tmp_path):
     """Many flips, one process each would be slow: here in-process, the check alone. Every
     single flipped byte changes the sha256 (a collision is out of reach), so no flip is
     unpickled: read_verified returns None and sets the entry aside each time."""
