@@ -26,6 +26,7 @@ __all__ = ["cache_dir", "usable", "verified", "read_verified", "publish", "set_a
            "sidecar", "CacheWarning"]
 
 _NOTICED: set = set()
+_USABLE: set = set()
 
 
 class CacheWarning(RuntimeWarning):
@@ -57,13 +58,13 @@ def usable(sub: str) -> Path | None:
     """``cache_dir()/sub``, created, if a file can be written in it; else None (the caller
     then runs without the cache) after one warning per process naming the directory."""
     folder = cache_dir() / sub
+    if folder in _USABLE:                   # checked once per process (a write that fails
+        return folder                       # later is handled by publish)
     probe = folder / f".probe-{secrets.token_hex(4)}"
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with open(probe, "xb") as f:
+        with open(probe, "xb", buffering=0) as f:
             f.write(b"0" * 512)             # a full disk refuses data, not always a name
-            f.flush()
-            os.fsync(f.fileno())
     except OSError as err:
         _warn_once(f"the cache {folder} cannot be used ({_reason(err)}); "
                    "running without it (HYDROFLEX_CACHE moves it)")
@@ -71,6 +72,7 @@ def usable(sub: str) -> Path | None:
     finally:
         with contextlib.suppress(OSError):
             probe.unlink()
+    _USABLE.add(folder)
     return folder
 
 
