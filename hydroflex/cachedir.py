@@ -11,6 +11,8 @@ A reader checks the hash *before* it unpickles or loads anything (:func:`read_ve
 aside as ``NAME.bad-<unix time>`` (:func:`set_aside`, with a one-line warning) and rebuilt.
 A cache that cannot be used (``HYDROFLEX_CACHE`` a file, a read-only or full file system):
 :func:`usable` returns None and the caller works without it (one line of notice per process).
+Two processes writing one entry at once: a reader that comes between an entry's rename and its
+hash's finds no hash and rebuilds (a needless warning, never an unverified load).
 """
 from __future__ import annotations
 
