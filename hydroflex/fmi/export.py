@@ -227,8 +227,10 @@ def _compile(src: Path, files: list[str], binary: Path, link, target: Platform, 
                            f"{target.package})")
     level = {name: opt for name, _, opt in UNITS}
 
+    env = {**os.environ, "TMPDIR": str(src.parent)}   # gcc's temporary files go with the build
+
     def run(cmd):
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if proc.returncode:
             raise RuntimeError(f"compiling the FMU failed ({cmd[0]} exit {proc.returncode} on "
                                f"{cmd[-3] if '-c' in cmd else cmd[-1]}): "
@@ -238,7 +240,14 @@ def _compile(src: Path, files: list[str], binary: Path, link, target: Platform, 
     cmds = [[cc, *target.cflags, *[level.get(f, flag) if flag == "-O2" else flag for flag in CFLAGS], "-I", str(src),
              "-c", str(src / f), "-o", str(o)] for f, o in jobs]
     with ThreadPoolExecutor(max(1, min(len(cmds), os.cpu_count() or 1))) as pool:
-        list(pool.map(run, cmds))
+        futures = [pool.submit(run, cmd) for cmd in cmds]
+        try:
+            for future in futures:
+                future.result()
+        except BaseException:               # Ctrl-C, SIGTERM, a failed file: start no more
+            for future in futures:
+                future.cancel()
+            raise
     exports = [f"-Wl,--version-script={src / EXPORTS_MAP}"] if target.suffix == ".so" else []
     run([cc, "-shared", *objects, "-o", str(binary), *exports, *link, *target.ldflags, "-lm"])
 
@@ -474,7 +483,8 @@ def _find_bdf_libraries(target: Platform) -> BdfLibraries:
         exe = Path(tmp) / ("selftest.exe" if target.name == "windows" else "selftest")
         build = subprocess.run([cc, f"-DHF_SUNDIALS_INDEX_BITS={libs.index_bits}", "-I", tmp,
                                 str(C_DIR / "hf_sundials_selftest.c"), "-o", str(exe), *link[1:], *target.ldflags,
-                                "-lm"], capture_output=True, text=True)
+                                "-lm"], capture_output=True, text=True,
+                               env={**os.environ, "TMPDIR": tmp})     # gcc's own files too
         if build.returncode:
             raise RuntimeError(f"platform {target.name}: linking against the static {libs.version} failed: "
                                f"{' | '.join(build.stderr.strip().splitlines())[-300:]}")
