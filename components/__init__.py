@@ -34,7 +34,10 @@ from .hydraulic import (OIL, P_ATM, Accumulator, CheckValve, Cylinder, DigitalFl
                         PressureSensor, PressureSource, ProportionalValve43, Pump, PumpMotor,
                         ReliefValve, ShuttleValve, SignalFlowSource, SignalPressureSource, Tank,
                         VariableOrifice, VariablePump, Volume, bulk_modulus, pressure_floor)
-from .hydraulic import accumulator, actuators, displacement, valves
+from .hydraulic import (CounterbalanceValve, DirectionalValve43, FlowControlValve, LSSection,
+                        PilotCheckValve, PressureCompensator, ReducingRelievingValve,
+                        ReducingValve, SequenceValve, TwoStageReliefValve)
+from .hydraulic import accumulator, actuators, control_valves, directional, displacement, valves
 from .control import signals
 from .deprecation import deprecated_names
 

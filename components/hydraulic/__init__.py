@@ -1,7 +1,9 @@
 """Hydraulic domain: :mod:`.interfaces` (the port, the two-port partial, the oil :data:`OIL`,
 the low-pressure bulk modulus), :mod:`.basic` (sources, volumes, orifices and pressure valves,
 the cylinder, pumps, sensors), :mod:`.valves` (directional valves, load sensing, digital
-flow-control units, pump-motor), :mod:`.displacement` (shaft-driven pumps and motor),
+flow-control units, pump-motor), :mod:`.control_valves` (load-holding, pressure- and
+flow-control valves, the LS section), :mod:`.directional` (4/3 valve with selectable centre),
+:mod:`.displacement` (shaft-driven pumps and motor),
 :mod:`.accumulator`, :mod:`.actuators` (the cylinder between planar frames)."""
 from .interfaces import (OIL, P_ATM, Fluid, FluidProperty, HydraulicPort, HydraulicTwoPort,
                          OilParams, bulk_modulus, pressure_floor)
@@ -11,6 +13,10 @@ from .basic import (CheckValve, Cylinder, DisplacementParams, FlowSensor, FlowSo
                     Tank, VariableOrifice, Volume)
 from .valves import (DigitalFlowControlUnit, DigitalValveSystem4, MaxSelect, OnOffValve,
                      ProportionalValve43, PumpMotor, ShuttleValve)
+from .control_valves import (CounterbalanceValve, FlowControlValve, LSSection, PilotCheckValve,
+                             PressureCompensator, ReducingRelievingValve, ReducingValve,
+                             SequenceValve, TwoStageReliefValve)
+from .directional import DirectionalValve43
 from .displacement import FixedPump, HydraulicMotor, VariablePump
 from .accumulator import Accumulator
 from .actuators import PlanarCylinder
