@@ -67,12 +67,13 @@ class CounterbalanceValve(_ValveParams, HydraulicTwoPort):
 
     Main poppet a -> b (spring chamber vented to b, the usual non-vented valve):
 
-        p_open = (a.p - b.p) + ratio*(pilot.p - b.p)
+        p_open = (a.p - b.p) + ratio*max(pilot.p - b.p, 0)
         s_main = cubic_step((p_open - p_set)/p_band)
         q_main = Cd*A*(leak + (1 - leak)*s_main)*sqrt(2/rho)*reg_root(a.p - b.p, dp_t)
 
     so the valve holds the load until p_load + ratio*p_pilot (both over the valve port)
-    reaches the setting p_set (cracking: opening starts), fully open at p_set + p_band.
+    reaches the setting p_set (cracking: opening starts), fully open at p_set + p_band (the
+    pilot piston only pushes: a pilot below b.p adds nothing).
     Set p_set ~1.3x the highest load-holding pressure; with the pilot the load is lowered at
     a pilot pressure of (p_set - p_load)/ratio.
     Check b -> a (free flow to lift the load), the CheckValve law:
@@ -98,8 +99,8 @@ class CounterbalanceValve(_ValveParams, HydraulicTwoPort):
     q_check = Var(0.0, unit="m^3/s", doc="check flow b -> a", nominal=1e-4)
 
     def opening_pressure(self):
-        """Pressure [Pa] that opens the main poppet: (a.p - b.p) + ratio*(pilot.p - b.p)."""
-        return self.dp + self.ratio * (self.pilot.p - self.b.p)
+        """Pressure [Pa] that opens the main poppet: (a.p - b.p) + ratio*max(pilot.p - b.p, 0)."""
+        return self.dp + self.ratio * ca.fmax(self.pilot.p - self.b.p, 0)
 
     def flow(self):
         s = cubic_step((self.opening_pressure() - self.p_set) / self.p_band)
@@ -115,11 +116,11 @@ class PilotCheckValve(_ValveParams, HydraulicTwoPort):
 
     One poppet, opened by the pressure over it and by the pilot piston (Simscape's form):
 
-        p_open = (a.p - b.p) + ratio*(pilot.p - a.p)
+        p_open = (a.p - b.p) + ratio*max(pilot.p - a.p, 0)
         q = Cd*A*(leak + (1 - leak)*cubic_step((p_open - p_crack)/p_band))
             *sqrt(2/rho)*reg_root(a.p - b.p, dp_t)
 
-    Unpiloted (pilot.p = a.p) it is a check valve cracking at p_crack.  To release a load at
+    The pilot piston only pushes (max(., 0)).  Unpiloted (pilot.p <= a.p) it is a check valve cracking at p_crack.  To release a load at
     b (b.p > a.p) the pilot must reach a.p + (b.p - a.p + p_crack)/ratio: the pilot ratio is
     pilot-piston area over seat area.  Connectors: a (valve side), b (load), pilot (no flow).
     """
@@ -131,8 +132,8 @@ class PilotCheckValve(_ValveParams, HydraulicTwoPort):
     ratio = Param(3.0, unit="1", min=0, doc="pilot ratio (pilot piston area / seat area)")
 
     def opening_pressure(self):
-        """Pressure [Pa] that opens the poppet: (a.p - b.p) + ratio*(pilot.p - a.p)."""
-        return self.dp + self.ratio * (self.pilot.p - self.a.p)
+        """Pressure [Pa] that opens the poppet: (a.p - b.p) + ratio*max(pilot.p - a.p, 0)."""
+        return self.dp + self.ratio * ca.fmax(self.pilot.p - self.a.p, 0)
 
     def flow(self):
         s = cubic_step((self.opening_pressure() - self.p_crack) / self.p_band)
@@ -258,8 +259,8 @@ class FlowControlValve(_ValveParams, HydraulicTwoPort):
     """Pressure-compensated 2-way flow-control valve a -> b: a compensator spool (normally
     open) in series before a metering orifice of area A_m, holding the metering dp at dp_c.
 
-        q = law(a.p - p_m, A_c*(leak + (1 - leak)*(1 - cubic_step((p_m - b.p - dp_c)/p_band))))
-          = law(p_m - b.p, A_m)               (p_m: the pressure between the two, algebraic)
+        q = law(a.p - p_m, A_c*(leak + (1 - leak)*(1 - cubic_step((dp_m - dp_c)/p_band))))
+          = law(dp_m, A_m),  dp_m = p_m - b.p   (p_m: the pressure between the two)
 
     Above the minimum drop (about dp_c plus the open compensator's own drop) the flow is
     held at Cd*A_m*sqrt(2*dp_m/rho) with dp_m between dp_c and dp_c + p_band, whatever the
@@ -271,13 +272,14 @@ class FlowControlValve(_ValveParams, HydraulicTwoPort):
     A_c = Param(4e-5, unit="m^2", min=0, doc="compensator area fully open")
     dp_c = Param(10e5, unit="Pa", min=0, doc="compensator setting (metering dp held)")
     p_band = Param(1e5, unit="Pa", min=1, doc="metering dp rise from closing start to closed")
-    p_m = Var(P_ATM, unit="Pa", doc="pressure between compensator and metering orifice",
-              nominal=1e6)
+    # the unknown is the metering drop, not p_m: its start (the setting's default) is a
+    # guess near the regulating point whatever the circuit's pressure level
+    dp_m = Var(10e5, unit="Pa", doc="metering-orifice drop p_m - b.p", nominal=1e6)
 
     def flow(self):
-        s = 1 - cubic_step((self.p_m - self.b.p - self.dp_c) / self.p_band)
-        yield self.q == self.law(self.a.p - self.p_m, self.open_area(self.A_c, s))
-        yield self.q == self.law(self.p_m - self.b.p, self.A_m)
+        s = 1 - cubic_step((self.dp_m - self.dp_c) / self.p_band)
+        yield self.q == self.law(self.dp - self.dp_m, self.open_area(self.A_c, s))
+        yield self.q == self.law(self.dp_m, self.A_m)
 
 
 class PressureCompensator(_ValveParams, HydraulicTwoPort):
