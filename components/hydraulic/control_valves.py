@@ -9,12 +9,12 @@ pre-compensator.  The directional 4/3 valve with a selectable centre is in
 
 Sign convention as everywhere in hydroflex: absolute pressures [Pa], a port's flow ``q``
 positive *into* the component.  Every flow path is the orifice law of
-:class:`~hydroflex.components.hydraulic.Orifice`,
+:class:`~hydroflex.components.hydraulic.Orifice`::
 
     q = Cd * A_open * sqrt(2/rho) * dp / (dp^2 + dp_t^2)^(1/4),
 
 and every pressure-set opening the C1 cubic step of
-:class:`~hydroflex.components.hydraulic.PressureValve`:
+:class:`~hydroflex.components.hydraulic.PressureValve`::
 
     s(p) = 3u^2 - 2u^3,  u = clip((p - p_set)/p_band, 0, 1),   A_open = A*(leak + (1 - leak)*s)
 
@@ -65,7 +65,7 @@ class CounterbalanceValve(_ValveParams, HydraulicTwoPort):
     """Counterbalance (over-centre) valve with its check: a = load port (cylinder), b = valve
     port (to the directional valve), pilot = pilot port (the opposite cylinder line).
 
-    Main poppet a -> b (spring chamber vented to b, the usual non-vented valve):
+    Main poppet a -> b (spring chamber vented to b, the usual non-vented valve)::
 
         p_open = (a.p - b.p) + ratio*max(pilot.p - b.p, 0)
         s_main = cubic_step((p_open - p_set)/p_band)
@@ -76,7 +76,7 @@ class CounterbalanceValve(_ValveParams, HydraulicTwoPort):
     pilot piston only pushes: a pilot below b.p adds nothing).
     Set p_set ~1.3x the highest load-holding pressure; with the pilot the load is lowered at
     a pilot pressure of (p_set - p_load)/ratio.
-    Check b -> a (free flow to lift the load), the CheckValve law:
+    Check b -> a (free flow to lift the load), the CheckValve law::
 
         q_check = Cd*A_check*(leak + (1 - leak)*cubic_step((b.p - a.p - p_check)/p_check_band))
                   *sqrt(2/rho)*reg_root(b.p - a.p, dp_t)
@@ -114,7 +114,7 @@ class CounterbalanceValve(_ValveParams, HydraulicTwoPort):
 class PilotCheckValve(_ValveParams, HydraulicTwoPort):
     """Pilot-operated check valve: free flow a -> b, b -> a only when piloted open.
 
-    One poppet, opened by the pressure over it and by the pilot piston (Simscape's form):
+    One poppet, opened by the pressure over it and by the pilot piston (Simscape's form)::
 
         p_open = (a.p - b.p) + ratio*max(pilot.p - a.p, 0)
         q = Cd*A*(leak + (1 - leak)*cubic_step((p_open - p_crack)/p_band))
@@ -144,7 +144,7 @@ class PilotCheckValve(_ValveParams, HydraulicTwoPort):
 # ----------------------------------------------------------------------------- pressure control
 class ReducingValve(_ValveParams, HydraulicTwoPort):
     """2-way pressure-reducing valve, a = inlet, b = reduced outlet; normally open, the spring
-    chamber drained to p_drain (tank, absolute):
+    chamber drained to p_drain (tank, absolute)::
 
         s = 1 - cubic_step((b.p - p_drain - p_set)/p_band)
         q = Cd*A*(leak + (1 - leak)*s)*sqrt(2/rho)*reg_root(a.p - b.p, dp_t)
@@ -169,7 +169,7 @@ class ReducingValve(_ValveParams, HydraulicTwoPort):
 
 class ReducingRelievingValve(ReducingValve):
     """3-way pressure-reducing/relieving valve: a = inlet (P), b = reduced outlet (A),
-    t = tank (T, also the spring chamber's drain).
+    t = tank (T, also the spring chamber's drain)::
 
         s_PA = 1 - cubic_step((b.p - t.p - p_set)/p_band)
         s_AT = cubic_step((b.p - t.p - p_set - p_band - p_lap)/p_band)
@@ -201,7 +201,7 @@ class ReducingRelievingValve(ReducingValve):
 class SequenceValve(_ValveParams, HydraulicTwoPort):
     """Sequence valve, a = primary (inlet), b = secondary: internally piloted from a, the
     spring chamber drained externally to p_drain, so the secondary's pressure does not shift
-    the setting (what sets it apart from a relief valve):
+    the setting (what sets it apart from a relief valve)::
 
         s = cubic_step((a.p - p_drain - p_set)/p_band)
         q = Cd*A*(leak + (1 - leak)*s)*sqrt(2/rho)*reg_root(a.p - b.p, dp_t)
@@ -225,7 +225,7 @@ class TwoStageReliefValve(_ValveParams, HydraulicTwoPort):
 
     The pilot stage (a small direct relief of area A_pilot) opens with a.p - b.p over its
     setting p_set; the pilot flow's pressure drop over the main spool's orifice lifts the
-    main spool, which follows the pilot's opening with the time constant tau:
+    main spool, which follows the pilot's opening with the time constant tau::
 
         s_p = cubic_step((a.p - b.p - p_set)/p_band)                   (pilot opening)
         tau * x' = s_p - x                                              (main spool, 0..1)
@@ -257,7 +257,7 @@ class TwoStageReliefValve(_ValveParams, HydraulicTwoPort):
 # ----------------------------------------------------------------------------- flow control
 class FlowControlValve(_ValveParams, HydraulicTwoPort):
     """Pressure-compensated 2-way flow-control valve a -> b: a compensator spool (normally
-    open) in series before a metering orifice of area A_m, holding the metering dp at dp_c.
+    open) in series before a metering orifice of area A_m, holding the metering dp at dp_c::
 
         q = law(a.p - p_m, A_c*(leak + (1 - leak)*(1 - cubic_step((dp_m - dp_c)/p_band))))
           = law(dp_m, A_m),  dp_m = p_m - b.p   (p_m: the pressure between the two)
@@ -285,7 +285,7 @@ class FlowControlValve(_ValveParams, HydraulicTwoPort):
 class PressureCompensator(_ValveParams, HydraulicTwoPort):
     """Load-sensing pre-compensator (individual pressure compensator before a section's
     metering edge), a = from the pump, b = to the directional valve's P port; p_LS = the
-    section's load pressure (the valve's LS output):
+    section's load pressure (the valve's LS output)::
 
         s = 1 - cubic_step((b.p - p_LS - dp_c)/p_band)
         q = Cd*A*(leak + (1 - leak)*s)*sqrt(2/rho)*reg_root(a.p - b.p, dp_t)

@@ -24,9 +24,9 @@ class DirectionalValve43(ProportionalValve43):
     2*zeta*w_n*x'; ``order=1``: x' = w_n*(clip(cmd, -1, 1) - x), w_n = 2*pi*f_n (a lag of time
     constant 1/w_n).  Side positions: the metering edges of ProportionalValve43 (overlap x_lap,
     A_PA_max*o+ + A_leak, ...).  Centre passages, open in the middle and closed as the spool
-    crosses the overlap:
+    crosses the overlap::
 
-        o_c = clip(1 - |x|/x_lap, 0, 1),  A_centre = A_c_max*o_c
+        o_c = clip(1 - abs(x)/x_lap, 0, 1),  A_centre = A_c_max*o_c
 
     centre="closed": none (ProportionalValve43); "open": P-T, A-T, B-T (all four ports
     joined); "tandem": P-T (pump unloaded, A and B blocked); "float": A-T, B-T (P blocked, the
