@@ -9,11 +9,12 @@ import pytest
 from scipy.optimize import brentq
 
 from hydroflex import ModelError, System, simulate
-from hydroflex.components import (P_ATM, CounterbalanceValve, DirectionalValve43, FlowControlValve,
-                                  FlowSource, LoadSensingPump, LSSection, MaxSelect, Orifice,
-                                  PilotCheckValve, PressureSource, ReducingRelievingValve,
-                                  ReducingValve, ReliefValve, SequenceValve, SignalPressureSource,
-                                  Tank, TwoStageReliefValve, Volume)
+from hydroflex.components import (P_ATM, Constant, CounterbalanceValve, DirectionalValve43,
+                                  FlowControlValve, FlowSource, LoadSensingPump, LSSection,
+                                  MaxSelect, Orifice, PilotCheckValve, PressureCompensator,
+                                  PressureSource, ReducingRelievingValve, ReducingValve,
+                                  ReliefValve, SequenceValve, SignalPressureSource, Tank,
+                                  TwoStageReliefValve, Volume)
 
 CD, RHO, DP_T, LEAK = 0.7, 850.0, 1e5, 1e-6
 # the pressures solved by init="steady" are converged to the Newton tolerance of a few 1e-9
@@ -229,6 +230,38 @@ def test_compensated_flow_control_valve_holds_its_flow_above_the_minimum_drop():
         if dp >= 13e5:
             assert q_lo <= q <= q_hi
     assert flows[0] < 0.5 * q_lo                   # below the minimum drop: two orifices
+
+
+def compensator_rig(p_supply, p_load):
+    """Supply -> pre-compensator -> metering orifice (1.1e-5 m^2) -> load, the compensator
+    sensing the load pressure (a Constant signal: what the spool's LS port reads)."""
+    s = System("comp")
+    s.add(src=PressureSource(p=p_supply), comp=PressureCompensator(),
+          mid=Volume(V=1e-5, start={"p": p_load}), meter=Orifice(A=1.1e-5),
+          load=PressureSource(p=p_load), sense=Constant(k=p_load))
+    s.connect(s.src.port, s.comp.a)
+    s.connect(s.comp.b, s.mid.port, s.meter.a)
+    s.connect(s.meter.b, s.load.port)
+    s.connect(s.sense.y, s.comp.p_LS)
+    return s
+
+
+@pytest.mark.parametrize("p_supply, p_load", [(150e5, 50e5), (150e5, 120e5), (250e5, 20e5)])
+def test_pressure_compensator_holds_the_metering_drop(p_supply, p_load):
+    """Started at the load pressure, the node between compensator and metering edge settles
+    (within 50 ms: its time constant is well under 1 ms) where both laws pass the same flow
+    (brentq), the metering drop in the 10..11 bar band whatever the load.  Tolerance: the
+    solver's rtol 1e-6 times 10."""
+    r = simulate(compensator_rig(p_supply, p_load), t_end=0.05, dt=1e-3,
+                 init="start").isel(time=-1)
+
+    def balance(p):
+        s = 1 - cubic((p - p_load - 10e5) / 1e5)
+        return law(p_supply - p, area(4e-5, s)) - law(p - p_load, 1.1e-5)
+
+    p_ref = brentq(balance, p_load, p_supply, xtol=1e-3, rtol=1e-14)
+    assert float(r["mid.p"]) == pytest.approx(p_ref, rel=1e-5)
+    assert 10e5 <= p_ref - p_load <= 11e5
 
 
 def ls_rig(p1=50e5, p2=120e5):
