@@ -289,8 +289,6 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
         raise ModelError(f"chunk must be a whole number of runs >= 1 (None: chosen per "
                          f"executor), not {chunk!r}")
-    grid = s.grid
-    nt, times = grid.size, kept.times(grid)
     names = () if kept.what == "metrics" else s.outputs
     attrs = dict(attrs, swept=json.dumps(paths), outputs=json.dumps(list(names)),
                  parameters=json.dumps(dict(s.params), default=str), runs=len(rows),
@@ -300,6 +298,20 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
         check_output(out, "out", directory=True)
         store = Store(out, fingerprint, {"model": model.name, "parameters": paths,
                                           "runs": len(rows)}, attrs)
+    try:
+        return _run_stored(model, s, meta, paths, values, rows, attrs, metrics, executor,
+                           workers, scheduler, chunk, progress, kept, kind, store)
+    finally:
+        if store is not None:
+            store.close()           # the lock: the next sweep may use out/
+
+
+def _run_stored(model, s, meta, paths, values, rows, attrs, metrics, executor, workers,
+                scheduler, chunk, progress, kept, kind, store):
+    """:func:`_run_sweep` once the store (if any) is held: load, compute the rest, assemble."""
+    grid = s.grid
+    nt, times = grid.size, kept.times(grid)
+    names = () if kept.what == "metrics" else s.outputs
     results = Results(len(rows), store)
     for part in store.load(paths, values, times, names) if store else []:
         results.add_chunk(part)

@@ -14,9 +14,12 @@ large store faster (one metadata read instead of one file open per chunk), which
 once at its end."""
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
 import json
 import os
+import shutil
 import threading
 import warnings
 from dataclasses import dataclass
@@ -28,11 +31,12 @@ import netCDF4
 import numpy as np
 import xarray as xr
 
-from ..atomic import atomic_write
+from ..atomic import WriteError, atomic_write
 from ..core import ModelError
 from ..experiments import METRIC_SI, scenario
 from ..experiments.closed_loop import ClosedLoop
 from ..inputs import input_profile
+from .lock import StoreLock
 from .settings import SUMMARIES, RunResult
 
 
@@ -104,20 +108,41 @@ class Store:
         except OSError as err:
             raise ModelError(f"out {self.dir}: cannot create {self.chunks} ({err.strerror})") \
                 from None
+        self.lock = StoreLock(self.dir)                 # one sweep at a time in out/
+        try:
+            self._check_manifest()
+            remove_stale_temporaries(self.dir)
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self):
+        """Release the store (its lock); the chunk files stay readable."""
+        self.lock.release()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _check_manifest(self):
         path = self.dir / "sweep.json"
-        if path.exists():
-            try:
-                old = json.loads(path.read_text())
-            except (ValueError, UnicodeDecodeError) as err:
-                self._set_aside(path, err)
-                return
-            if old.get("fingerprint") != fingerprint:
-                differ = [k for k in manifest if old.get(k) != manifest[k]]
-                raise ModelError(f"{self.dir} holds a different sweep ("
-                                 + (", ".join(f"{k}: {old.get(k)!r} there, {manifest[k]!r} here"
-                                              for k in differ) if differ else
-                                    "the values, settings or model differ")
-                                 + "); give another out directory or remove it")
+        if not path.exists():
+            return
+        try:
+            old = read_manifest(path)
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:   # not JSON at all
+            self._set_aside(path, err)
+            return
+        if old.get("fingerprint") != self.fingerprint:
+            manifest = self.manifest
+            differ = [k for k in manifest if old.get(k) != manifest[k]]
+            raise ModelError(f"{self.dir} holds a different sweep ("
+                             + (", ".join(f"{k}: {old.get(k)!r} there, {manifest[k]!r} here"
+                                          for k in differ) if differ else
+                                "the values, settings or model differ")
+                             + "); give another out directory or remove it")
 
     def _set_aside(self, path, err):
         aside = path.with_name(path.name + ".corrupt")
@@ -130,48 +155,24 @@ class Store:
                       f"as {aside.name}, its runs are computed again", RuntimeWarning,
                       stacklevel=4)
 
-    def _mismatch(self, part, there, paths, values, times, names) -> str | None:
-        """Why the chunk ``part`` (its scalars, :func:`read_chunk`; ``there``: its output
-        times) is not runs of this sweep (None if it is); ``times``: the kept output times,
-        ``names``: the outputs it must hold."""
-        fp = part.attrs.get("sweep_fingerprint")
-        if fp is not None and fp != self.fingerprint:
-            return "its runs have another model, settings or parameter table"
-        idx = part["run"].values.astype(int)
-        if idx.size and (idx.min() < 0 or idx.max() >= len(values)):
-            return f"it holds run {int(idx.max())}, this sweep has {len(values)} runs"
-        swept = {c for c in part.coords if part[c].dims == ("run",)} - {"run"}
-        if swept != set(paths):
-            return (f"it sweeps {sorted(swept)}, this sweep {sorted(paths)}")
-        for k, p in enumerate(paths):
-            got = part[p].values.astype(float)
-            if not np.array_equal(got, values[idx, k]):
-                j = int(np.flatnonzero(got != values[idx, k])[0])
-                return f"its run {int(idx[j])} has {p} = {got[j]:g}, this sweep's " \
-                       f"{values[idx[j], k]:g}"
-        if there.size != times.size or not np.allclose(there, times, rtol=1e-12, atol=0):
-            return "its time grid differs"
-        missing = [n for n in (*names, "status", "error", "warning") if n not in part]
-        if missing:
-            return f"it lacks {missing[0]!r}"
-        return None
-
     @staticmethod
     def chunk_files(out) -> list[Path]:
         """The chunk files of the store ``out``, in run order."""
         return sorted((Path(out) / "chunks").glob(CHUNK_GLOB))
 
     def load(self, paths, values, times, names) -> list[Chunk]:
-        """The chunks of this sweep already in the store (ModelError for another sweep's):
-        their scalars read, their trajectories left on disk (:func:`read_chunk`)."""
-        parts = []
+        """The chunks of this sweep already in the store (ModelError naming the file for one
+        that is another sweep's or overlaps another chunk): their scalars read, their
+        trajectories left on disk (:func:`read_chunk`)."""
+        parts, seen = [], {}
         for f in self.chunk_files(self.dir):
             try:
                 part, there = read_chunk(f)
             except Exception as err:            # truncated, garbage: not a chunk at all
                 self._set_aside(f, err)
                 continue
-            why = self._mismatch(part, there, paths, values, times, names)
+            why = mismatch(f, part, there, self.fingerprint, paths, len(values), values,
+                           times, names) or overlap(f, part, seen)
             if why:
                 raise ModelError(f"{f} is not a chunk of this sweep ({why}); give another out "
                                  f"directory or remove {self.chunks}")
@@ -193,12 +194,96 @@ class Store:
             with atomic_write(path) as tmp:
                 ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds))
         except OSError as err:
+            short = space_short(self.chunks, ds.nbytes)
+            if short:           # netCDF says "HDF error" (and its retry "Permission denied")
+                raise WriteError(errno.ENOSPC, f"cannot write {path}: No space left on device "
+                                 f"({short})", str(path)) from err
             if CODEC is ZLIB or not isinstance(err.__cause__, RuntimeError):
                 raise
             # blosc refuses a buffer it cannot shrink (an HDF error): zlib stores it anyway
             with atomic_write(path) as tmp:
                 ds.to_netcdf(tmp, engine="netcdf4", encoding=chunk_encoding(ds, ZLIB))
         return Chunk.of(ds, path)
+
+
+def space_short(folder, nbytes) -> str | None:
+    """Why ``folder`` lacks room for a file of up to ``nbytes`` (None if it has it)."""
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        return None
+    return f"{free / 1024:.0f} kB free in {folder}, the chunk needs up to " \
+           f"{nbytes / 1024:.0f} kB" if free < nbytes else None
+
+
+def remove_stale_temporaries(out):
+    """Remove the temporary files a killed sweep left in the store ``out`` (a chunk or
+    sweep.json being written: ``chunks/.runs-*.tmp.nc``, ``.sweep.json.*.tmp.json``); only
+    the holder of the store's lock may call it."""
+    out = Path(out)
+    for f in [*(out / "chunks").glob(".runs-*.tmp.nc"), *out.glob(".sweep.json.*.tmp.json")]:
+        with contextlib.suppress(OSError):
+            f.unlink()
+
+
+def read_manifest(path) -> dict:
+    """The store's sweep.json at ``path``: JSONDecodeError or UnicodeDecodeError if it is
+    not JSON, ModelError naming the
+    file if it is JSON but not a sweep store's own object (a mapping with its fingerprint)."""
+    info = json.loads(Path(path).read_text())
+    if not isinstance(info, dict) or not isinstance(info.get("fingerprint"), str):
+        raise ModelError(f"{path} is not the sweep.json of a hydroflex sweep store (it holds "
+                         f"{json.dumps(info)[:60]}, not a mapping with the sweep's "
+                         "fingerprint); remove it or give another out directory")
+    return info
+
+
+def mismatch(f, part, there, fingerprint, paths, n_runs, values=None, times=None,
+             names=None) -> str | None:
+    """Why the chunk file ``f`` (its scalars ``part``, :func:`read_chunk`; ``there``: its
+    output times) is not runs of the sweep with ``fingerprint`` over ``paths`` and
+    ``n_runs`` runs (None if it is). Given, also checked: the parameter table ``values``,
+    the kept output ``times`` and the outputs ``names`` it must hold."""
+    fp = part.attrs.get("sweep_fingerprint")
+    if fp is not None and fingerprint is not None and fp != fingerprint:
+        return "its runs have another model, settings or parameter table"
+    idx = part["run"].values.astype(int)
+    if idx.size and (idx.min() < 0 or idx.max() >= n_runs):
+        return f"it holds run {int(idx.max() if idx.max() >= n_runs else idx.min())}, " \
+               f"this sweep has {n_runs} runs"
+    if not idx.size:
+        return "it holds no runs"
+    if Path(f).name != f"runs-{idx.min():07d}-{idx.max():07d}.nc":
+        return f"it holds runs {int(idx.min())} to {int(idx.max())}"
+    swept = {c for c in part.coords if part[c].dims == ("run",)} - {"run"}
+    if swept != set(paths):
+        return f"it sweeps {sorted(swept)}, this sweep {sorted(paths)}"
+    for k, p in enumerate(paths if values is not None else ()):
+        got = part[p].values.astype(float)
+        if not np.array_equal(got, values[idx, k]):
+            j = int(np.flatnonzero(got != values[idx, k])[0])
+            return f"its run {int(idx[j])} has {p} = {got[j]:g}, this sweep's " \
+                   f"{values[idx[j], k]:g}"
+    if times is not None and (there.size != times.size
+                              or not np.allclose(there, times, rtol=1e-12, atol=0)):
+        return "its time grid differs"
+    missing = [n for n in (*(names or ()), "status", "error", "warning") if n not in part]
+    if missing:
+        return f"it lacks {missing[0]!r}"
+    return None
+
+
+def overlap(f, part, seen: dict) -> str | None:
+    """Why the chunk file ``f`` overlaps the chunks before it (``seen``: {run: file}, updated)
+    or holds a run twice (None if neither)."""
+    idx = part["run"].values.astype(int)
+    if np.unique(idx).size != idx.size:
+        return "it holds a run twice"
+    for i in idx:
+        if int(i) in seen:
+            return f"its run {int(i)} is also in {seen[int(i)]}"
+    seen.update(dict.fromkeys(map(int, idx), Path(f).name))
+    return None
 
 
 # netCDF-C and HDF5 are not thread-safe: Dask's threads read chunk files one at a time
@@ -310,20 +395,49 @@ def assemble(chunks, times) -> xr.Dataset:
 def open_sweep(out) -> xr.Dataset:
     """The sweep stored in ``out`` (by ``sweep(..., out=out)`` or ``hydroflex sweep --out``):
     its per-run scalars read, its trajectories as Dask arrays over the chunk files; the runs
-    not computed yet are absent. A single file of it, if one is wanted:
-    ``open_sweep(out).to_netcdf("sweep.nc")`` (written block by block)."""
+    not computed yet are absent. Every chunk is checked against sweep.json (its fingerprint,
+    swept parameters, run indices, no run in two chunks; without sweep.json, against the first
+    chunk): one that does not belong is refused (ModelError naming the file). A single file
+    of it, if one is wanted: ``open_sweep(out).to_netcdf("sweep.nc")`` (written block by
+    block)."""
     out = Path(out)
-    parts, times = [], None
+    path = out / "sweep.json"
+    info = None
+    if path.exists():
+        try:
+            info = read_manifest(path)
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:   # not JSON at all
+            raise ModelError(f"{path} is unreadable ({type(err).__name__}: "
+                             f"{' '.join(str(err).split())[:120]}); a resume sets it aside") \
+                from None
+    fp = info["fingerprint"] if info else None
+    paths = info.get("parameters") if info else None
+    n_runs = info.get("runs") if info else None
+    names = None
+    if info and isinstance(info.get("attrs"), dict) and "outputs" in info["attrs"]:
+        names = json.loads(info["attrs"]["outputs"])
+    parts, times, seen = [], None, {}
     for f in Store.chunk_files(out):
-        part, there = read_chunk(f)
+        try:
+            part, there = read_chunk(f)
+        except Exception as err:
+            raise ModelError(f"{f} is not a readable chunk ({type(err).__name__}: "
+                             f"{' '.join(str(err).split())[:120]}); a resume sets it aside") \
+                from None
+        if times is None:           # without sweep.json the first chunk is the reference
+            times = there
+            fp = fp or part.attrs.get("sweep_fingerprint")
+            paths = paths if paths is not None else \
+                sorted({c for c in part.coords if part[c].dims == ("run",)} - {"run"})
+        why = mismatch(f, part, there, fp, paths, n_runs if n_runs is not None else 2 ** 62,
+                       None, times, names) or overlap(f, part, seen)
+        if why:
+            raise ModelError(f"{f} is not a chunk of the sweep in {out} ({why}); remove it")
         parts.append(Chunk.of(part))
-        times = there if times is None else times
     if not parts:
         raise ModelError(f"{out} holds no sweep results (no chunks/{CHUNK_GLOB})")
     ds = assemble(parts, times)
-    path = out / "sweep.json"
-    if path.exists():
-        info = json.loads(path.read_text())
+    if info:
         ds.attrs.update(info.get("attrs", {}), model=info.get("model", ""),
                         runs=info.get("runs", ds.sizes["run"]))
     return ds
