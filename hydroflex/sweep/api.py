@@ -22,7 +22,7 @@ from ..progress import bar as progress_bar
 from ..results import output_meta
 from ..integrate import check_result_size, check_tolerances, output_steps, result_bytes
 from .designs import Design
-from .executors import execute, executor_kind, worker_count
+from .executors import execute, executor_kind, probe_scheduler, worker_count
 from .settings import KEEP, SCENARIO_KEYS, SIMULATE_OPTIONS, Keep, Settings
 from .store import Results, Store, chunk_dataset, fingerprint
 
@@ -283,6 +283,8 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     each chunk reduced to what is kept, given the user's metrics and written to the store as
     it ends; then the store opened as the result."""
     kind = executor_kind(executor, scheduler)        # before anything is written to out
+    if scheduler is not None:
+        probe_scheduler(scheduler)                   # a Dask scheduler answers there
     if workers is not None and not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ModelError(f"workers must be a whole number >= 1 (None: the CPU count), "
                          f"not {workers!r}")

@@ -255,16 +255,120 @@ def _lost(piece, err, s, on_done) -> str:
     return msg
 
 
-def connect(address, timeout=60.0):
-    """A ``distributed.Client`` of the Dask scheduler at ``address`` ("tcp://host:port");
-    ModelError naming the address and how to start one if it cannot be reached."""
-    from distributed import Client
+SCHEMES = ("tcp", "tls")
+HANDSHAKE_BYTES = 1 << 16       # a scheduler's handshake is ~60 bytes: a bound, not a guess
+
+
+def connect_timeout() -> float:
+    """Dask's connect timeout [s] (``distributed.comm.timeouts.connect``, 30 s by default;
+    ``DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT`` sets it)."""
+    import dask
+    from dask.utils import parse_timedelta
+    return float(parse_timedelta(dask.config.get("distributed.comm.timeouts.connect", "30s")))
+
+
+def split_address(address) -> tuple[str, str, int]:
+    """(scheme, host, port) of a scheduler address "tcp://host:port" (or "host:port", or
+    tls://); ModelError naming the address for anything else."""
+    text = str(address).strip()
+    scheme, sep, rest = text.rpartition("://")
+    scheme = scheme if sep else "tcp"
+    host, colon, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if scheme not in SCHEMES or not colon or not host or not port.isdigit() \
+            or not 0 < int(port) < 65536:
+        raise ModelError(f"scheduler {text!r} is not a Dask scheduler address: give "
+                         f"tcp://HOST:PORT (or tls://HOST:PORT), e.g. tcp://10.0.0.5:8786")
+    return scheme, host, int(port)
+
+
+def _read(sock, n, deadline, address) -> bytes:
+    """Exactly ``n`` bytes from ``sock`` before ``deadline`` (time.monotonic)."""
+    import socket
+    import time
+    got = b""
+    while len(got) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        try:
+            part = sock.recv(n - len(got))
+        except socket.timeout:
+            raise TimeoutError from None
+        if not part:
+            raise ModelError(f"scheduler {address!r} closed the connection before a Dask "
+                             "handshake: not a Dask scheduler")
+        got += part
+    return got
+
+
+def probe_scheduler(address, timeout=None):
+    """Check that a Dask scheduler answers at ``address`` before a Client is made: a plain
+    socket connects within ``timeout`` s (default :func:`connect_timeout`) and reads the
+    handshake a scheduler sends first (an 8-byte length, at most HANDSHAKE_BYTES, then a
+    msgpack mapping), every read bounded. ModelError in one line otherwise: an address that
+    is none, nothing listening, a silent server or an HTTP one (no handshake in time), a
+    banner (not a handshake). tls:// is checked up to the connection only."""
+    import socket
+    import struct
+    import time
+
+    import msgpack
+    from distributed.protocol.utils import unpack_frames
+    scheme, host, port = split_address(address)
+    timeout = connect_timeout() if timeout is None else float(timeout)
+    hint = "start one with `dask scheduler` and its workers with `dask worker ADDRESS` " \
+           "(docs/cluster.md)"
+    deadline = time.monotonic() + timeout
     try:
-        return Client(address, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError) as err:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except OSError as err:
+        reason = err.strerror or str(err) or type(err).__name__
+        raise ModelError(f"cannot reach the Dask scheduler at {address!r} ({reason}); "
+                         f"{hint}") from None
+    with sock:
+        if scheme != "tcp":
+            return
+        try:
+            (n,) = struct.unpack("<Q", _read(sock, 8, deadline, address))
+            if not 0 < n <= HANDSHAKE_BYTES:
+                raise ValueError(f"a message of {n} bytes")
+            frames, _ = unpack_frames(memoryview(_read(sock, n, deadline, address)),
+                                      partial=True)
+            info = msgpack.loads(bytes(frames[0])) if frames else None
+            if not (isinstance(info, dict) and "python" in info):
+                raise ValueError("no handshake in its first message")
+        except TimeoutError:
+            raise ModelError(f"no Dask handshake from {address!r} within {timeout:g} s: it "
+                             f"is not a Dask scheduler (a silent or an HTTP server?); "
+                             f"{hint}") from None
+        except (ValueError, IndexError, struct.error, msgpack.UnpackException) as err:
+            raise ModelError(f"{address!r} is not a Dask scheduler (it sent "
+                             f"{' '.join(str(err).split())[:80]}, not a Dask handshake); "
+                             f"{hint}") from None
+
+
+def connect(address, timeout=None):
+    """A ``distributed.Client`` of the Dask scheduler at ``address`` ("tcp://host:port"),
+    :func:`probe_scheduler` first; ModelError naming the address and how to start one if it
+    cannot be reached. A Client that fails to connect is closed here (left to its
+    ``__del__``, it would block the process's exit)."""
+    from distributed import Client
+    timeout = connect_timeout() if timeout is None else float(timeout)
+    probe_scheduler(address, timeout)
+    client = Client.__new__(Client)
+    try:
+        client.__init__(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as err:
+        try:
+            client.close(timeout=min(timeout, 5.0))
+        except Exception:           # noqa: BLE001 - half made: close what there is
+            pass
         raise ModelError(f"cannot reach the Dask scheduler at {address!r} ({err}); start one "
                          f"with `dask scheduler` and its workers with `dask worker ADDRESS` "
                          "(docs/cluster.md)") from None
+    return client
 
 
 def cluster_threads(client, wait=60.0) -> int:
