@@ -8,6 +8,7 @@ import sys
 import numpy as np
 
 from .core import ModelError
+from .integrate import check_result_size
 
 
 def parse_assignments(items, option="--set", many=False):
@@ -25,6 +26,10 @@ def parse_assignments(items, option="--set", many=False):
         try:
             if many and text.count(":") == 2:           # lo:hi:n, n values evenly spaced
                 lo, hi, num = text.split(":")
+                if int(num) < 1:
+                    raise ModelError(f"{option} {path}: {text!r} needs n >= 1 values (lo:hi:n)")
+                check_result_size(f"{option} {path}={text}: {int(num)} values", 64 * int(num),
+                                  "give fewer values")
                 out[path.strip()] = list(np.linspace(float(lo), float(hi), int(num)))
             elif many:
                 out[path.strip()] = [float(v) for v in text.split(",")]

@@ -209,16 +209,16 @@ SMALL_RESULT = 16 << 20
 is never what exhausts a process's memory; reading /proc costs a short run ~5 %)."""
 
 
-def check_result_size(what, nbytes):
+def check_result_size(what, nbytes, advice="use a larger dt, a shorter t_end or fewer "
+                                            "outputs"):
     """ModelError if ``nbytes`` will not fit in :func:`available_memory` (not checked below
-    :data:`SMALL_RESULT`)."""
+    :data:`SMALL_RESULT`); ``what`` names the option and the size, ``advice`` what to do."""
     if nbytes < SMALL_RESULT:
         return
     free = available_memory()
     if nbytes > free:
         raise ModelError(f"{what} would need about {_size(nbytes)} of memory, more than the "
-                         f"{_size(free)} available: use a larger dt, a shorter t_end or fewer "
-                         "outputs")
+                         f"{_size(free)} available: {advice}")
 
 
 def failure(head, err, partial, t_reached, bad, out, fast) -> SimulationError:

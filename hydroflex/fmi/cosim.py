@@ -140,6 +140,16 @@ def read_table(path) -> dict:
     return {c: (t, table[c].to_numpy(float)) for c in table.columns if c != "time"}
 
 
+def check_cosim_size(n, columns, span, step):
+    """ModelError naming t_end and step if a co-simulation of ``n`` communication steps over
+    ``span`` [s] recording ``columns`` variables would not fit in memory (its table, the
+    time axis and the Dataset's copy of both: 2 x 8 bytes a value)."""
+    from ..integrate import check_result_size
+    check_result_size(f"cosimulate: {n + 1:.4g} communication points (t_end - t_start = "
+                      f"{span:g} s at step = {step:g} s) of {columns} variable{'s' * (columns != 1)}",
+                      16 * (n + 1) * (columns + 1), "use a larger step or a shorter t_end")
+
+
 def cosimulate(fmus: dict, connections=(), t_end: float | None = None, step: float = 1e-3, *,
                inputs: dict | None = None, start_values: dict | None = None, method="gauss-seidel",
                order=None, t_start: float = 0.0, tolerance: float | None = None, record=()) -> xr.Dataset:
@@ -160,6 +170,9 @@ def cosimulate(fmus: dict, connections=(), t_end: float | None = None, step: flo
     n = whole_steps(t_end - t_start, step, f"t_end - t_start = {t_end - t_start:g} s must be a "
                     f"positive whole number of communication steps (step = {step:g} s)",
                     1e-9 * max(1.0, abs(t_end)))
+    # at least the time and one value a communication point per FMU and recorded variable,
+    # before an FMU is opened; _run checks the exact table before it is allocated
+    check_cosim_size(n, len(fmus) + len(record), t_end - t_start, step)
     order = list(order or fmus)
     if sorted(order) != sorted(fmus):
         raise ModelError(f"order {order} must name every FMU once: {list(fmus)}")
@@ -265,6 +278,7 @@ def _run(slaves, order, connections, inputs, start_values, method, t0, h, n, tol
     for s in slaves.values():
         call(s, "exitInitializationMode", s.fmu.exitInitializationMode)
         get(s)
+    check_cosim_size(n, len(names), n * h, h)
     data = np.full((n + 1, len(names)), np.nan)
     wall = _time.perf_counter()
     in_cols = {name: [(key, j) for key, j in cols.items() if key[0] == name and key[1] not in read.get(name, [])]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import warnings
 
 import numpy as np
@@ -21,7 +22,7 @@ from ..model_cache import as_compiled_model
 from ..progress import bar as progress_bar
 from ..results import output_meta
 from ..integrate import check_result_size, check_tolerances, output_steps, result_bytes
-from .designs import Design
+from .designs import Design, table_bytes
 from .executors import execute, executor_kind, probe_scheduler, worker_count
 from .settings import KEEP, SCENARIO_KEYS, SIMULATE_OPTIONS, Keep, Settings
 from .store import Results, Store, chunk_dataset, fingerprint
@@ -57,7 +58,14 @@ def _table(model, grid, samples, check=None):
 
     if grid is not None:
         paths = list(grid)
-        values = list(itertools.product(*[numbers("grid", p, grid[p]) for p in paths]))
+        axes = [numbers("grid", p, grid[p]) for p in paths]
+        sizes = [a.size for a in axes]
+        n_runs = math.prod(sizes)       # checked before the product is built
+        check_result_size("grid (--grid): " + " x ".join(f"{n} values of {p}" for n, p in
+                                                            zip(sizes, paths))
+                          + f" = {n_runs:.4g} runs", table_bytes(n_runs, len(paths)),
+                          "sweep fewer values (or sample the space: --range with --samples)")
+        values = list(itertools.product(*axes))
     else:
         if isinstance(samples, Design):                  # latin_hypercube, saltelli_design, ...
             samples = samples.samples()
@@ -75,6 +83,9 @@ def _table(model, grid, samples, check=None):
         if len({c.size for c in cols}) > 1:
             raise ModelError("samples: every parameter needs the same number of values (got "
                              + ", ".join(f"{p}: {c.size}" for p, c in zip(paths, cols)) + ")")
+        check_result_size(f"samples: {cols[0].size if cols else 0:.4g} runs over {len(paths)} "
+                          "parameters", table_bytes(cols[0].size if cols else 0, len(paths)),
+                          "take fewer samples")
         values = list(zip(*cols))
     for p in paths:
         (check or model.param_index)(p)          # names the parameter if there is none

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import ModelError
+from ..integrate import check_result_size
 
 DESIGNS = ("lhs", "sobol", "saltelli")
 SCALES = ("linear", "log")
@@ -86,9 +87,27 @@ def parse_ranges(ranges) -> tuple[ParameterRange, ...]:
     return tuple(out)
 
 
-def _check_count(n, kind):
+TABLE_ROW_BYTES = 320
+"""Bytes a run of a sweep holds in Python beside its values (its row {path: value}, the run's
+tuple and index; measured with sys.getsizeof, rounded up): :func:`table_bytes`."""
+
+
+def table_bytes(n_runs, d) -> int:
+    """An estimate of the memory a parameter table of ``n_runs`` runs over ``d`` parameters
+    takes while a sweep builds it [bytes]: the values in the unit cube, mapped and as a table
+    (3 x 8 bytes a value), each run's row of Python floats (56 bytes a value) and the rest."""
+    return int(n_runs) * (TABLE_ROW_BYTES + (3 * 8 + 56) * int(d))
+
+
+def _check_count(n, kind, d=1, per=1):
+    """``n`` as a whole number >= 1; a design of ``n * per`` runs over ``d`` parameters that
+    could not fit in memory is refused before a point is drawn."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ModelError(f"a {kind} design needs a whole number of samples >= 1, not {n!r}")
+    runs = int(n) * per
+    check_result_size(f"a {kind} design of n = {int(n)} samples (--samples) over {d} "
+                      f"parameter{'s' if d != 1 else ''}, {runs:.4g} runs,", table_bytes(runs, d),
+                      "take fewer samples")
     return int(n)
 
 
@@ -170,7 +189,8 @@ def latin_hypercube(ranges, n, seed=None) -> Design:
     """n points of a Latin hypercube (``scipy.stats.qmc.LatinHypercube``): each of the n equal
     bins of every parameter's range (in its scale) holds exactly one point."""
     from scipy.stats import qmc
-    ranges, n, seed = parse_ranges(ranges), _check_count(n, "lhs"), _check_seed(seed)
+    ranges = parse_ranges(ranges)
+    n, seed = _check_count(n, "lhs", len(ranges)), _check_seed(seed)
     unit = qmc.LatinHypercube(d=len(ranges), seed=np.random.default_rng(seed)).random(n)
     return Design("lhs", ranges, n, seed, unit)
 
@@ -178,7 +198,8 @@ def latin_hypercube(ranges, n, seed=None) -> Design:
 def sobol_design(ranges, n, seed=None) -> Design:
     """The first n points of a scrambled Sobol' sequence (``scipy.stats.qmc.Sobol``); for n
     not a power of 2 a warning names the nearest powers (the sequence is balanced only there)."""
-    ranges, n, seed = parse_ranges(ranges), _check_count(n, "sobol"), _check_seed(seed)
+    ranges = parse_ranges(ranges)
+    n, seed = _check_count(n, "sobol", len(ranges)), _check_seed(seed)
     if not is_power_of_two(n):
         lo = 2 ** int(math.floor(math.log2(n)))
         warnings.warn(f"a Sobol' design of {n} points is not balanced (its low discrepancy holds "
@@ -192,7 +213,9 @@ def saltelli_design(ranges, n, seed=None) -> Design:
     total-order indices: base size n (a power of 2), n (d + 2) runs in blocks A, B, AB_1..AB_d.
     A and B are the two halves of one scrambled Sobol' sequence in 2d dimensions, as scipy
     samples them."""
-    ranges, n, seed = parse_ranges(ranges), _check_count(n, "saltelli"), _check_seed(seed)
+    ranges = parse_ranges(ranges)
+    d = len(ranges)
+    n, seed = _check_count(n, "saltelli", d, d + 2), _check_seed(seed)
     if not is_power_of_two(n):
         lo = 2 ** int(math.floor(math.log2(n)))
         raise ModelError(f"a Saltelli design needs a power-of-2 base size (scipy's Sobol' "
