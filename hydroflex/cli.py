@@ -26,18 +26,20 @@ def parse_assignments(items, option="--set", many=False):
         try:
             if many and text.count(":") == 2:           # lo:hi:n, n values evenly spaced
                 lo, hi, num = text.split(":")
-                if int(num) < 1:
-                    raise ModelError(f"{option} {path}: {text!r} needs n >= 1 values (lo:hi:n)")
-                check_result_size(f"{option} {path}={text}: {int(num)} values", 64 * int(num),
-                                  "give fewer values")
-                out[path.strip()] = list(np.linspace(float(lo), float(hi), int(num)))
+                lo, hi, num = float(lo), float(hi), int(num)
             elif many:
                 out[path.strip()] = [float(v) for v in text.split(",")]
+                continue
             else:
                 out[path.strip()] = float(text)
+                continue
         except ValueError:
             raise ModelError(f"{option} {path}: {text!r} is not a number"
                              + (" list" if many else "")) from None
+        if num < 1:
+            raise ModelError(f"{option} {path}: {text!r} needs n >= 1 values (lo:hi:n)")
+        check_result_size(f"{option} {path}={text}: {num} values", 64 * num, "give fewer values")
+        out[path.strip()] = list(np.linspace(lo, hi, num))
     return out
 
 
