@@ -304,8 +304,9 @@ def test_an_address_that_is_none_is_refused_at_once(address):
         hx.connect(address, timeout=2)
 
 
-@pytest.mark.parametrize("kind", ["garbage", "http-scheme", "refused", "silent", "http",
-                                  "banner"])
+@pytest.mark.parametrize("kind", [pytest.param(k, marks=pytest.mark.slow) for k in
+                                  ("garbage", "http-scheme", "refused")]
+                         + ["silent", "http", "banner"])
 def test_the_cli_fails_in_one_line_and_exits(tmp_path, kind):
     """The command line in a subprocess with Dask's connect timeout at 3 s; before, every one
     of these printed its error (or nothing) and then never exited: a hang is what the

@@ -152,6 +152,9 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     The result has the outputs over (run, time), the swept parameters as coordinates along
     ``run``, ``status`` ("ok", "failed", "metrics_failed"), ``error`` and ``warning`` per run.
     """
+    if scheduler is not None:       # a Dask scheduler answers there, before any other work
+        executor_kind(executor, scheduler)
+        probe_scheduler(scheduler)
     if isinstance(scenario, str):
         if inputs is not None:
             raise ModelError("a named scenario sets the inputs; drop inputs=")
@@ -294,8 +297,6 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     each chunk reduced to what is kept, given the user's metrics and written to the store as
     it ends; then the store opened as the result."""
     kind = executor_kind(executor, scheduler)        # before anything is written to out
-    if scheduler is not None:
-        probe_scheduler(scheduler)                   # a Dask scheduler answers there
     if workers is not None and not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ModelError(f"workers must be a whole number >= 1 (None: the CPU count), "
                          f"not {workers!r}")
