@@ -25,6 +25,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import dask
 import dask.array as da
 import netCDF4
@@ -40,8 +41,21 @@ from .lock import StoreLock
 from .settings import SUMMARIES, RunResult
 
 
+def equations_digest(model) -> str:
+    """sha256 of the compiled model's equations: its ODE, algebraic and output expressions as
+    one CasADi Function of fresh symbols t, x, z, u, p, serialised (the model's own symbols
+    carry per-process names; these do not, so the digest is the same in every process, and
+    a changed equation with the same names changes it)."""
+    f = ca.Function("dae", [model.t, model.x, model.z, model.u, model.p],
+                    [model.ode, model.alg, model.out_exprs])
+    args = [ca.SX.sym(n, f.size1_in(k)) for k, n in enumerate("txzup")]
+    g = ca.Function("dae", args, f(*args), list("txzup"), ["ode", "alg", "out"])
+    return hashlib.sha256(g.serialize().encode()).hexdigest()
+
+
 def fingerprint(model, s, paths, values, extra=None) -> str:
-    """What must match for ``out/`` to be resumed: model structure, the settings (an open-loop
+    """What must match for ``out/`` to be resumed: model structure and equations
+    (:func:`equations_digest`), the settings (an open-loop
     :class:`Settings` with its inputs, or a closed-loop :class:`ClosedLoop` with its controller
     and scenario), the parameter table and ``extra`` (what is kept and the user's metrics, when
     not the defaults)."""
@@ -49,7 +63,8 @@ def fingerprint(model, s, paths, values, extra=None) -> str:
         ctrl = s.controller()[0]
         cl = s
         desc = {"model": [model.name, [(fv.path, fv.start) for fv in model.params],
-                          [fv.path for fv in model.states], [fv.path for fv in model.algebraics]],
+                          [fv.path for fv in model.states], [fv.path for fv in model.algebraics],
+                          equations_digest(model)],
                 "controller": [ctrl.name, ctrl.Ts, [(q["path"], q["value"]) for q in ctrl.params],
                                [s["path"] for s in ctrl.states], list(ctrl.outputs)],
                 "scenario": repr(scenario(cl.scenario)),
@@ -62,7 +77,7 @@ def fingerprint(model, s, paths, values, extra=None) -> str:
     U = np.concatenate([a.ravel() for a in input_profile(model, s.inputs, grid)])
     desc = {"model": [model.name, [(fv.path, fv.start) for fv in model.params],
                       [fv.path for fv in model.states], [fv.path for fv in model.algebraics],
-                      [o[0] for o in model.outputs]],
+                      [o[0] for o in model.outputs], equations_digest(model)],
             "settings": [s.t_end, s.dt, list(s.outputs), s.variables, sorted(s.params.items()),
                          json.dumps(s.sim, sort_keys=True, default=repr)],
             "inputs": hashlib.sha256(U.tobytes()).hexdigest(),
