@@ -165,31 +165,39 @@ def test_cli_keep_metrics(tmp_path, capsys):
 @pytest.mark.slow
 def test_a_sweep_killed_with_sigkill_resumes_from_its_store_bit_for_bit(rig, tmp_path):
     """kill -9 of the command line mid-sweep: the chunk files already renamed into place are
-    complete, a resume computes the rest, and the result equals an uninterrupted sweep."""
+    complete, a resume computes the rest (and removes what the killed process was writing),
+    and the result equals an uninterrupted sweep. The command line runs in a real second
+    process (tests/blocking_sweep.py) that blocks before its third chunk until it is killed,
+    so exactly two chunks are on disk whatever the machine's speed."""
     import os
     import signal
     import subprocess
     import sys
     import time
-    out = tmp_path / "k"
-    argv = [sys.executable, "-m", "hydroflex.cli", "sweep", "rig", "--grid",
-            "orifice.A=5e-6:2e-5:96", "--t-end", "1", "--dt", "1e-3", "--out", str(out)]
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    from pathlib import Path
+    out, ready = tmp_path / "k", tmp_path / "ready"
+    argv = [sys.executable, str(Path(__file__).with_name("blocking_sweep.py")), "2", str(ready),
+            "sweep", "rig", "--grid", "orifice.A=5e-6:2e-5:96", "--t-end", "1", "--dt", "1e-3",
+            "--out", str(out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline and proc.poll() is None:
-            if len(list((out / "chunks").glob("runs-*.nc"))) >= 2:
-                break
-            time.sleep(0.02)
-        assert proc.poll() is None, "the sweep ended before it could be killed"
+        deadline = time.monotonic() + 600          # a hang, not a speed limit
+        while not ready.exists():
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "the sweep never reached its third chunk"
+            time.sleep(0.05)
         os.kill(proc.pid, signal.SIGKILL)
     finally:
-        proc.wait()
-    kept = len(list((out / "chunks").glob("runs-*.nc")))
-    assert 2 <= kept < 6                                     # 16 runs a chunk, 6 chunks
+        proc.communicate()
+    assert proc.returncode == -signal.SIGKILL
+    chunks = sorted(f.name for f in (out / "chunks").glob("runs-*.nc"))
+    assert chunks == ["runs-0000000-0000015.nc", "runs-0000016-0000031.nc"]   # 16 a chunk
+    half = out / "chunks" / ".runs-0000032-0000047.nc.0badc0de.tmp.nc"        # as if killed
+    half.write_bytes(b"CDF\x01 half written")                                 # mid-write
     ds = sweep(rig, grid={"orifice.A": np.linspace(5e-6, 2e-5, 96)}, t_end=1.0, dt=1e-3,
                out=out, progress=False)
-    assert ds.attrs["runs_loaded"] == 16 * kept and ds.attrs["runs_computed"] == 96 - 16 * kept
+    assert ds.attrs["runs_loaded"] == 32 and ds.attrs["runs_computed"] == 64
+    assert not half.exists()
     fresh = sweep(rig, grid={"orifice.A": np.linspace(5e-6, 2e-5, 96)}, t_end=1.0, dt=1e-3,
                   progress=False)
     for name in ("x", "v", "p", "status"):
