@@ -14,13 +14,17 @@ without flock (some network file systems) the sweep goes on unlocked after a one
 from __future__ import annotations
 
 import errno
-import fcntl
 import os
 import socket
 import warnings
 from pathlib import Path
 
 from ..core import ModelError
+
+try:
+    import fcntl
+except ImportError:         # not a POSIX system: no flock, the sweep goes on unlocked
+    fcntl = None
 
 LOCK_NAME = "sweep.lock"
 
@@ -45,6 +49,11 @@ class StoreLock:
         self.dir = Path(out)
         self.path = self.dir / LOCK_NAME
         self.fd = None
+        if fcntl is None:
+            warnings.warn(f"sweep: {self.dir} cannot be locked on this system (no fcntl); make "
+                          "sure no other sweep writes there at the same time", RuntimeWarning,
+                          stacklevel=3)
+            return
         for _ in range(100):        # the path re-created by a releasing holder: try again
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -97,4 +106,7 @@ class StoreLock:
         self.release()
 
     def __del__(self):
-        self.release()
+        try:
+            self.release()
+        except Exception:           # noqa: BLE001 - at interpreter exit os may be gone
+            pass
