@@ -329,26 +329,36 @@ def test_the_cli_fails_in_one_line_and_exits(tmp_path, kind):
 
 
 # ------------------------------------------------------------------ sizes before the work
-def test_sizes_are_refused_before_anything_is_allocated(tmp_path, capsys, monkeypatch):
+def _limited(args, limit=3 * 10 ** 9):
+    """The command line in a subprocess under ``ulimit -v`` (3 GB): were a size no longer
+    checked, the test fails there (MemoryError, or killed) instead of taking the machine's
+    memory."""
+    import resource
+    return subprocess.run([sys.executable, "-m", "hydroflex.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=HANG, preexec_fn=lambda:
+                          resource.setrlimit(resource.RLIMIT_AS, (limit, limit)))
+
+
+def test_sizes_are_refused_before_anything_is_allocated(tmp_path, capsys):
     """--samples 1e11 (before: MemoryError for 745 GiB), three 3000-value grid axes (before:
     itertools.product ran out of memory) and cosimulate(t_end=1e9) (before: 21.8 TiB):
     one line naming the option and the size. Independent lower bounds of what they would
-    need: 8 bytes a sampled value, 8 a grid table value, 8 a co-simulation value."""
+    need: 8 bytes a sampled value, 8 a grid table value."""
     out = tmp_path / "s"
-    rc, _, err = cli(capsys, "sweep", "rig", "--range", "orifice.A=1e-5:2e-5", "--samples",
-                     "100000000000", "--out", out)
-    assert rc == 2
-    line = one_error_line(err, "--samples", "n = 100000000000", "TiB of memory")
+    r = _limited(["sweep", "rig", "--range", "orifice.A=1e-5:2e-5", "--samples",
+                  "100000000000", "--out", out])
+    assert r.returncode == 2
+    line = one_error_line(r.stderr, "--samples", "n = 100000000000", "TiB of memory")
     assert float(line.split("about ")[1].split(" TiB")[0]) * 2 ** 40 >= 8 * 1e11
-    rc, _, err = cli(capsys, "sweep", "rig", "--grid", "orifice.A=1e-5:2e-5:3000", "--grid",
-                     "load.m=100:200:3000", "--grid", "orifice.Cd=0.6:0.7:3000", "--out", out)
-    assert rc == 2
-    line = one_error_line(err, "--grid", "2.7e+10 runs", "TiB of memory")
+    r = _limited(["sweep", "rig", "--grid", "orifice.A=1e-5:2e-5:3000", "--grid",
+                  "load.m=100:200:3000", "--grid", "orifice.Cd=0.6:0.7:3000", "--out", out])
+    assert r.returncode == 2
+    line = one_error_line(r.stderr, "--grid", "2.7e+10 runs", "TiB of memory")
     assert float(line.split("about ")[1].split(" TiB")[0]) * 2 ** 40 >= 8 * 3 * 2.7e10
     from hydroflex.fmi import cosimulate
     with pytest.raises(ModelError, match=r"cosimulate: 1e\+12 communication points .*t_end - "
                                          r"t_start = 1e\+09 s at step = 0.001 s.*TiB"):
-        cosimulate({"a": tmp_path / "not-opened.fmu"}, t_end=1e9, step=1e-3)
+        cosimulate({"a": tmp_path / "not-opened.fmu"}, t_end=1e9, step=1e-3)   # not opened
     rc, _, err = cli(capsys, "sweep", "rig", "--grid", "orifice.A=1e-5:2e-5:100000000000",
                      "--out", out)
     assert rc == 2
