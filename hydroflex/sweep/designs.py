@@ -88,15 +88,17 @@ def parse_ranges(ranges) -> tuple[ParameterRange, ...]:
 
 
 TABLE_ROW_BYTES = 320
-"""Bytes a run of a sweep holds in Python beside its values (its row {path: value}, the run's
-tuple and index; measured with sys.getsizeof, rounded up): :func:`table_bytes`."""
+"""Bytes a run of a sweep holds in Python beside its values: its row dict (184), the grid's
+tuple (48), the (index, row) pair (56) and two list slots (16), by sys.getsizeof on CPython
+3.11, rounded up: :func:`table_bytes`."""
 
 
 def table_bytes(n_runs, d) -> int:
     """An estimate of the memory a parameter table of ``n_runs`` runs over ``d`` parameters
     takes while a sweep builds it [bytes]: the values in the unit cube, mapped and as a table
-    (3 x 8 bytes a value), each run's row of Python floats (56 bytes a value) and the rest."""
-    return int(n_runs) * (TABLE_ROW_BYTES + (3 * 8 + 56) * int(d))
+    (3 x 8 bytes a value), each value as a NumPy scalar in the grid's tuple and a Python float
+    in the row (32 + 24 + 8 bytes) and the rest of the run (TABLE_ROW_BYTES)."""
+    return int(n_runs) * (TABLE_ROW_BYTES + (3 * 8 + 64) * int(d))
 
 
 def _check_count(n, kind, d=1, per=1):
