@@ -10,6 +10,7 @@ import numpy as np
 
 from .atomic import Terminated, exit_on_sigterm
 from .core import ModelError
+from .integrate import check_result_size
 from .options import (nonnegative_float, nonnegative_int, positive_float, positive_int,
                       positive_number, relative_tolerance)
 
@@ -29,14 +30,20 @@ def parse_assignments(items, option="--set", many=False):
         try:
             if many and text.count(":") == 2:           # lo:hi:n, n values evenly spaced
                 lo, hi, num = text.split(":")
-                out[path.strip()] = list(np.linspace(float(lo), float(hi), int(num)))
+                lo, hi, num = float(lo), float(hi), int(num)
             elif many:
                 out[path.strip()] = [float(v) for v in text.split(",")]
+                continue
             else:
                 out[path.strip()] = float(text)
+                continue
         except ValueError:
             raise ModelError(f"{option} {path}: {text!r} is not a number"
                              + (" list" if many else "")) from None
+        if num < 1:
+            raise ModelError(f"{option} {path}: {text!r} needs n >= 1 values (lo:hi:n)")
+        check_result_size(f"{option} {path}={text}: {num} values", 64 * num, "give fewer values")
+        out[path.strip()] = list(np.linspace(lo, hi, num))
     return out
 
 

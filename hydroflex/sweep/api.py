@@ -6,6 +6,7 @@ from __future__ import annotations
 import inspect
 import itertools
 import json
+import math
 import warnings
 from collections.abc import Mapping
 
@@ -24,8 +25,8 @@ from ..models import parse_reference, reference_digest
 from ..progress import bar as progress_bar
 from ..results import output_meta
 from ..integrate import check_result_size, check_tolerances, output_steps, result_bytes
-from .designs import Design
-from .executors import execute, executor_kind, worker_count
+from .designs import Design, table_bytes
+from .executors import execute, executor_kind, probe_scheduler, worker_count
 from .settings import KEEP, SCENARIO_KEYS, SIMULATE_OPTIONS, Keep, Settings
 from .store import Results, Store, chunk_dataset, fingerprint
 
@@ -153,7 +154,14 @@ def _table(model, grid, samples, check=None):
 
     if grid is not None:
         paths = list(grid)
-        values = list(itertools.product(*[numbers("grid", p, grid[p]) for p in paths]))
+        axes = [numbers("grid", p, grid[p]) for p in paths]
+        sizes = [a.size for a in axes]
+        n_runs = math.prod(sizes)       # checked before the product is built
+        check_result_size("grid (--grid): " + " x ".join(f"{n} values of {p}" for n, p in
+                                                            zip(sizes, paths))
+                          + f" = {n_runs:.4g} runs", table_bytes(n_runs, len(paths)),
+                          "sweep fewer values (or sample the space: --range with --samples)")
+        values = list(itertools.product(*axes))
     else:
         if isinstance(samples, Design):                  # latin_hypercube, saltelli_design, ...
             samples = samples.samples()
@@ -171,6 +179,9 @@ def _table(model, grid, samples, check=None):
         if len({c.size for c in cols}) > 1:
             raise ModelError("samples: every parameter needs the same number of values (got "
                              + ", ".join(f"{p}: {c.size}" for p, c in zip(paths, cols)) + ")")
+        check_result_size(f"samples: {cols[0].size if cols else 0:.4g} runs over {len(paths)} "
+                          "parameters", table_bytes(cols[0].size if cols else 0, len(paths)),
+                          "take fewer samples")
         values = list(zip(*cols))
     for p in paths:
         (check or model.param_index)(p)          # names the parameter if there is none
@@ -244,6 +255,9 @@ def sweep(model, scenario=None, *, grid=None, samples=None, outputs=None, t_end=
     ``run``, ``status`` ("ok", "failed", "metrics_failed"), ``error`` and ``warning`` per run.
     """
     check_scenario(scenario)                # a bad object refused before any work
+    if scheduler is not None:       # a Dask scheduler answers there, before any other work
+        executor_kind(executor, scheduler)
+        probe_scheduler(scheduler)
     scenario = _scenario_object(model, scenario)
     if isinstance(scenario, (str, Scenario)):
         if inputs is not None:
@@ -393,8 +407,6 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
     if chunk is not None and not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
         raise ModelError(f"chunk must be a whole number of runs >= 1 (None: chosen per "
                          f"executor), not {chunk!r}")
-    grid = s.grid
-    nt, times = grid.size, kept.times(grid)
     names = () if kept.what == "metrics" else s.outputs
     attrs = dict(attrs, swept=json.dumps(paths), outputs=json.dumps(list(names)),
                  parameters=json.dumps(dict(s.params), default=str), runs=len(rows),
@@ -404,6 +416,20 @@ def _run_sweep(model, s, meta, paths, values, rows, fingerprint, attrs, metrics,
         check_output(out, "out", directory=True)
         store = Store(out, fingerprint, {"model": model.name, "parameters": paths,
                                           "runs": len(rows)}, attrs)
+    try:
+        return _run_stored(model, s, meta, paths, values, rows, attrs, metrics, executor,
+                           workers, scheduler, chunk, progress, kept, kind, store)
+    finally:
+        if store is not None:
+            store.close()           # the lock: the next sweep may use out/
+
+
+def _run_stored(model, s, meta, paths, values, rows, attrs, metrics, executor, workers,
+                scheduler, chunk, progress, kept, kind, store):
+    """:func:`_run_sweep` once the store (if any) is held: load, compute the rest, assemble."""
+    grid = s.grid
+    nt, times = grid.size, kept.times(grid)
+    names = () if kept.what == "metrics" else s.outputs
     results = Results(len(rows), store)
     for part in store.load(paths, values, times, names) if store else []:
         results.add_chunk(part)
