@@ -2,7 +2,6 @@
 browsed in headless Chromium: every page loads without a JavaScript error, every internal link
 and anchor resolves, nothing is fetched from outside the site, and the notebook 04 page shows
 its figures (screenshot in ``docs/_build/screenshots/``)."""
-import os
 import shutil
 from html.parser import HTMLParser
 from pathlib import Path
@@ -10,20 +9,14 @@ from urllib.parse import unquote, urlparse
 
 import pytest
 
+from prerequisites import require
+
 pytestmark = pytest.mark.slow
 SITE = Path(__file__).resolve().parents[1] / "docs" / "_build" / "html"
 BUILD = "python3 -m sphinx -W -b html docs docs/_build/html"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update",
                  "--disable-sync"]
-
-
-def _require(ok, why):
-    """Outside CI a missing prerequisite skips with its reason; in CI (CI=true) it fails."""
-    if not ok:
-        if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
-            pytest.fail(why)
-        pytest.skip(why)
 
 
 class _Anchors(HTMLParser):
@@ -57,7 +50,7 @@ def _pages():
 
 @pytest.fixture(scope="module")
 def site():
-    _require((SITE / "index.html").is_file(), f"the site is not built: {BUILD}")
+    require((SITE / "index.html").is_file(), f"the site is not built: {BUILD}")
     return SITE
 
 
@@ -89,11 +82,11 @@ def test_nothing_fetched_from_outside(site):
 
 def test_pages_load_without_javascript_errors_and_the_notebook_shows_figures(site):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    _require(chromium is not None, "Debian's chromium is not installed (apt-get install chromium)")
+    require(chromium is not None, "Debian's chromium is not installed (apt-get install chromium)")
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
-        _require(False, "playwright is not installed (the docs extra: pip install -e '.[docs]')")
+        require(False, "playwright is not installed (the docs extra: pip install -e '.[docs]')")
     errors = []
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)

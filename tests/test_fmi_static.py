@@ -19,6 +19,8 @@ import zipfile
 
 import numpy as np
 import pytest
+
+from prerequisites import require
 from fmpy import read_model_description
 
 from test_fmi_export import SPECS
@@ -48,10 +50,7 @@ def _host_sundials() -> list[str]:
 
 def _need(what, present):
     """Skip where a tool is absent outside CI; in CI (CI=true) a missing tool fails."""
-    if not present:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"{what} is missing in CI (.ci/run installs it)")
-        pytest.skip(f"{what} is not available here")
+    require(present, f"{what} is not available here")
 
 
 @pytest.fixture(scope="module")

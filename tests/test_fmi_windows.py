@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from prerequisites import require
 from fmpy import read_model_description, supported_platforms
 from fmpy.validation import validate_fmu
 
@@ -51,12 +53,7 @@ def _wine():
 
 
 def _need(tool, what, package):
-    if tool:
-        return tool
-    reason = f"{what} not found (Debian package {package})"
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"CI: {reason}; .ci/run installs it")
-    pytest.skip(reason)
+    return require(tool, f"{what} not found (Debian package {package})")
 
 
 @pytest.fixture(scope="module")

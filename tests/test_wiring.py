@@ -2,13 +2,14 @@
 connections once each, the unconnected ports flagged; dir() and repr() of a component show
 its ports; a schematic (Graphviz) with one node per component and one edge per two-port
 connection in the domain's colour; the CLI prints and draws them."""
-import os
 import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
 import pytest
+
+from prerequisites import require
 
 from hydroflex import System
 from hydroflex.components import Cylinder, Hose, Mass, PressureSensor, PressureSource, Tank
@@ -66,10 +67,7 @@ def test_dir_and_repr_show_the_ports():
 
 
 def _need_dot():
-    if shutil.which("dot") is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("Graphviz's dot is missing in CI (.ci/run installs graphviz)")
-        pytest.skip("Graphviz's dot is not installed (Debian package graphviz)")
+    require(shutil.which("dot"), "Graphviz's dot is not installed (Debian package graphviz)")
 
 
 def _svg_counts(text):

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from prerequisites import require
+
 THIRDPARTY = Path(__file__).resolve().parents[1] / ".." / "shared" / "thirdparty-fmus"
 needs_thirdparty = pytest.mark.usefixtures("thirdparty_fmus")
 
@@ -18,8 +20,5 @@ def check_thirdparty(folder=THIRDPARTY, environ=os.environ):
     """Skip (outside CI) or fail (``CI=true``) unless ``folder`` holds Controller.fmu."""
     if (Path(folder) / "Controller.fmu").exists():
         return Path(folder)
-    why = f"the third-party FMUs ({Path(folder).name}/Controller.fmu, ../shared/thirdparty-fmus " \
-          f"beside the repository) are missing"
-    if environ.get("CI", "").lower() == "true":
-        pytest.fail(f"{why}; CI=true: they must be there", pytrace=False)
-    pytest.skip(why)
+    return require(None, f"the third-party FMUs ({Path(folder).name}/Controller.fmu, "
+                         f"../shared/thirdparty-fmus beside the repository) are missing", environ)
