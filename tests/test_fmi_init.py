@@ -178,3 +178,30 @@ def test_crosscheck_names_the_tolerance_of_a_failed_run_and_the_one_that_passes(
     fixed = crosscheck(compile_model(rig), fmi_versions=("3.0",), kinds=("me",), t_end=0.5, dt=1e-3)
     assert fixed["ok"] and "hints" not in fixed, fixed.get("hints")
     assert fixed["results"]["3.0"]["me"]["tolerance"] == passes
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_steady_start_of_a_machine_in_steady_motion(tmp_path, version):
+    """A closed-circuit transmission (tests/test_steady_start.py) with ``init="steady"``: its
+    motor shaft angle is a cyclic state, so the FMU's steady start leaves it out, as the native
+    one does (before, its initialization demanded der(shaft.phi) = 0 and failed), and holds it at
+    its start value; the speed is the hand value, also for a damper set in the FMU."""
+    from test_steady_start import hst, hst_hand
+    s = hst()
+    s.output("w", s.shaft.w, "rad/s", "motor speed")
+    s.output("phi", s.shaft.phi, "rad", "motor shaft angle")
+    s.default_experiment.update(t_end=0.2, dt=1e-2, init="steady")
+    path = export_model(compile_model(s), tmp_path / f"hst{version[0]}.fmu", version, "me")
+    md = read_model_description(str(path))
+    assert {v.name: v for v in md.modelVariables}["shaft.phi"].initial == "exact"
+    for d in (0.05, 0.08):
+        res = simulate_fmu(str(path), fmi_type="ModelExchange", start_values={"load.d": d},
+                           stop_time=0.2, output_interval=1e-2, output=["w", "phi"])
+        # the FMU's solve stops at 1e-11 of each row's scale, the hand bisection at 1e-14:
+        # 1e-6 relative is a wide bound; steady motion keeps that speed over the run
+        assert res["w"][0] == pytest.approx(hst_hand(d), rel=1e-6)
+        assert np.max(np.abs(res["w"] - hst_hand(d))) <= 1e-6 * hst_hand(d)
+        # the cyclic state kept its start 0 (held by its row to the solve's 1e-11 of its scale)
+        assert abs(res["phi"][0]) <= 1e-11
+        # the angle turns at that speed (fmpy's CVode at the FMU's tolerance 1e-6 relative)
+        assert res["phi"][-1] == pytest.approx(0.2 * hst_hand(d), rel=1e-5)

@@ -43,8 +43,9 @@ carries a flow and decides p_B); the motor turns an inertia against a damper."""
     return s
 
 
-def hst_hand():
-    """Motor speed at steady motion: pump flow = motor flow + leakage + relief leakage,
+def hst_hand(d=HST["d"]):
+    """Motor speed at steady motion (damper ``d`` [N.m.s]): pump flow = motor flow + leakage
+    + relief leakage,
     Q_p = eps*D_max*n = D_m*w/(2 pi) + C_leak*dp + q_relief(dp), with the damper's torque
     d*w = dp*D_m/(2 pi), so dp = 2 pi d w / D_m; the relief (closed) passes its leakage
     area leak*A by the orifice law.  Solved for w by bisection."""
@@ -54,7 +55,7 @@ def hst_hand():
     Qp = P["eps"] * P["D_max"] * P["n"]
 
     def balance(w):
-        dp = 2 * math.pi * P["d"] * w / P["D_m"]
+        dp = 2 * math.pi * d * w / P["D_m"]
         q_rel = 0.7 * leak_area * math.sqrt(2 / P["rho"]) * dp / (dp * dp + dp_t ** 2) ** 0.25
         return P["D_m"] * w / (2 * math.pi) + P["C_leak"] * dp + q_rel - Qp
 

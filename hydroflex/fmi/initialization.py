@@ -19,7 +19,8 @@ equations leave free (a closed chamber's oil volume) keeps the value it had, as
 ``hydroflex.initialize`` (scaled the same way):
 
 * steady: ``alg``; ``(v - fix) / scale`` for every held variable; ``ode_k / scale_k`` for every
-  state that is not free;
+  state that is neither free nor cyclic (:func:`hydroflex.initialize.cyclic_states`: a shaft
+  angle in steady motion); ``(x_k - x_entry_k) / scale_k`` for a cyclic state not held;
 * start: ``alg``; ``(v - start) / scale`` for every variable with a given start value that is not
   a state itself (a state's own given start is its FMU start value: ``x_k - x_entry_k``, so an
   importer's start value is honoured); every state that these rows leave undetermined held at its
@@ -37,7 +38,7 @@ import casadi as ca
 
 from .. import graph
 from ..core import ModelError
-from ..initialize import model_initialization
+from ..initialize import cyclic_states, model_initialization
 from .spec import Initialization
 
 
@@ -90,9 +91,18 @@ def initialization_of(model, substitute=lambda e: e) -> Initialization | None:
         free = {k for k, fv in enumerate(model.states) if any(fnmatch.fnmatchcase(fv.path, p) for p in patterns)}
         if patterns and not free:
             raise ModelError(f"model {model.name!r}: no state matches free={patterns}")
-        keep = [k for k in range(nx) if k not in free]
+        # a cyclic state (a shaft angle, in no equation but its own derivative's) is left out
+        # of the steady conditions and held at its value on entry, as hydroflex.initialize does
+        # (its derivative is a constant speed, not zero)
+        cyclic = {k for k, fv in enumerate(model.states) if fv.path in cyclic_states(model)} - free
+        keep = [k for k in range(nx) if k not in free and k not in cyclic]
         rows += [model.ode[k] / model.states[k].scale for k in keep]
         labels += [f"der({model.states[k].path}) = 0" for k in keep]
+        for k in sorted(cyclic):
+            if model.states[k].path not in held:
+                rows.append((x[k] - x_entry[k]) / model.states[k].scale)
+                labels.append(f"cyclic state {model.states[k].path} held at its start value")
+                computed[k] = False
     else:
         # as hydroflex.initialize: a held row determines a state it depends on directly or through
         # z (any state in the algebraic equations); the states left over stay at their entry value
