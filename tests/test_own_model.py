@@ -119,6 +119,53 @@ def test_export_spec_of_a_reference():
     assert spec.stop_time == 1.0                        # the file's default experiment
 
 
+def test_export_refuses_an_output_of_a_name_the_fmu_declares(tmp_path):
+    """A state's path as an FMU output would be a second variable of the state's name (before:
+    a ValueError from the model description's check): a one-line error naming the output, what
+    it is and what to do, from Python and from the CLI, and no file written."""
+    from hydroflex.fmi import spec_from_model
+    match = (r"model 'own_jib': output 'pivot.phi_rel' is a state the FMU declares already "
+             r"\(readable under that name\); to have it as an output, declare one of another name "
+             r"\(System.output\('phi_rel', ...\)\)")
+    with pytest.raises(ModelError, match=match):
+        spec_from_model(REF, outputs=["pivot.phi_rel"])
+    with pytest.raises(ModelError, match="'throttle.A' is a parameter"):
+        spec_from_model(REF, outputs=["phi", "throttle.A"])
+    out = tmp_path / "jib.fmu"
+    proc = cli("export", REF, "--fmi", "2", "--kind", "me", "--output", "pivot.phi_rel", "--out",
+               out, check=False)
+    assert proc.returncode == 2 and re.search(match, proc.stderr), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_export_of_a_model_without_outputs_keeps_its_states_readable(tmp_path):
+    """A System with no declared outputs (the transmission of tests/test_steady_start.py)
+    exports with none (before: every state as an output of the state's own name, refused by
+    the model description's check); fmpy reads its states as the native run has them, and
+    ``crosscheck`` compares them."""
+    fmpy = pytest.importorskip("fmpy")
+    from test_steady_start import hst
+    from hydroflex.fmi import export_model
+    from hydroflex.fmi.crosscheck import TARGETS
+    model = hf.compile_model(hst())
+    assert len(model.outputs) == 0
+    path = export_model(model, tmp_path / "hst.fmu", "2.0", "me")
+    md = fmpy.read_model_description(str(path))
+    assert [v.name for v in md.modelVariables if v.causality == "output"] == []
+    res = fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", stop_time=0.5,
+                            output_interval=0.01, output=["shaft.w"])
+    ref = hf.simulate(model, t_end=0.5, dt=0.01, rtol=1e-8, atol=1e-8, variables="all")
+    got = np.interp(ref.time.values, res["time"], res["shaft.w"])
+    w = ref["shaft.w"].values
+    # the cross-check's bound for Model Exchange: 1e-4 of the variable's range (the spin-up)
+    assert np.max(np.abs(got - w)) <= TARGETS["me"] * np.ptp(w) and np.ptp(w) > 1.0
+    # crosscheck compares such a model's states (before: its export failed as above)
+    from hydroflex.fmi import crosscheck
+    summary = crosscheck(model, fmi_versions=("2.0",), kinds=("me",), t_end=0.5, dt=0.01)
+    me = summary["results"]["2.0"]["me"]
+    assert summary["ok"] and set(me["deviation"]) == {fv.path for fv in model.states}
+
+
 def test_cli_crosscheck_passes(tmp_path):
     pytest.importorskip("fmpy")
     summary = tmp_path / "x.json"

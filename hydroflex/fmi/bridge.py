@@ -50,7 +50,8 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
     (``FILE.py:FUNCTION``).
 
     ``outputs``: names of declared outputs and/or variable paths to expose (default: the
-    declared outputs, or every state if none are declared); ``parameters``: parameter paths
+    declared outputs; the states, algebraics, inputs and parameters are FMU variables of their
+    own names already, so a path of one of them is refused); ``parameters``: parameter paths
     to expose as tunable (default: all). Inputs are the model's inputs. The FMU solves the
     model's own initialization (``default_experiment["init"]``: the steady state, or the start
     values) in initialization mode for the parameters and inputs set then
@@ -67,10 +68,19 @@ def spec_from_model(model, *, outputs=None, parameters=None, t_end=None, dt=None
     assert isinstance(model, CompiledModel)
     declared = {n: (model.out_exprs[k], u, d) for k, (n, u, d) in enumerate(model.outputs)}
     by_path = {fv.path: (k, fv) for k, fv in enumerate(model.variables)}
-    names = list(outputs) if outputs is not None else (list(declared) or
-                                                        [fv.path for fv in model.states])
+    names = list(outputs) if outputs is not None else list(declared)
+    # the FMU declares every state, algebraic, input and parameter under its own name: an output
+    # of the same name would be a second variable of that name
+    taken = {**{fv.path: "a state" for fv in model.states},
+             **{_algebraic_name(fv.path, model): "an algebraic variable" for fv in model.algebraics},
+             **{fv.path: "an input" for fv in model.inputs},
+             **{fv.path: "a parameter" for fv in model.params}}
     out_exprs, out_info = [], []
     for name in names:
+        if name in taken:
+            raise ModelError(f"model {model.name!r}: output {name!r} is {taken[name]} the FMU declares "
+                             f"already (readable under that name); to have it as an output, declare one of "
+                             f"another name (System.output('{name.rpartition('.')[2]}', ...))")
         if name in declared:
             e, unit, doc = declared[name]
             out_info.append(VariableInfo(name, unit, doc or name))

@@ -152,10 +152,12 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
     unknown = set(params) - {fv.path for fv in cm.params}
     if unknown:
         raise ModelError(f"model {cm.name!r} has no parameter {sorted(unknown)[0]!r}")
-    names = [n for n, _, _ in cm.outputs] or [fv.path for fv in cm.states]
+    declared = [n for n, _, _ in cm.outputs]
+    names = declared or [fv.path for fv in cm.states]      # compared: the outputs, else the states
 
     native_in = {p: {"t": t, "v": v, "hold": True} for p, (t, v) in tables.items()}
-    kw = dict(params=params, inputs=native_in, rtol=rtol, atol=rtol, variables="outputs")
+    kw = dict(params=params, inputs=native_in, rtol=rtol, atol=rtol,
+              variables="outputs" if declared else "all")
     simulate(cm, t_end, dt, **kw)                     # build and cache the integrator
     ds = simulate(cm, t_end, dt, **kw)
     grid = ds.time.values
@@ -180,7 +182,7 @@ def crosscheck(model, fmi_versions=("2.0", "3.0"), kinds=("me", "cs"), cs_step=1
             else:
                 t0 = _time.perf_counter()
                 path = export_model(cm, root / f"{cm.name}_fmi{version[0]}.fmu", version, "both",
-                                    outputs=names, t_end=t_end, dt=dt, cs_solver=cs_solver,
+                                    outputs=declared, t_end=t_end, dt=dt, cs_solver=cs_solver,
                                     platform="linux")   # the host's binary is what is run
                 entry["export_time"] = _time.perf_counter() - t0
             progress.update()
