@@ -6,7 +6,9 @@ per domain, each with its connectors in one ``interfaces`` module:
   ``DisplacementParams``), directional and digital valves, motor, accumulator;
 - :mod:`.mechanical`: translational, rotational (``rotational.Spring``, ``rotational.Fixed``,
   ...), planar multibody, the flexible beam, the tyre;
-- :mod:`.control`: signal connectors and sources, the discrete-time controller blocks.
+- :mod:`.control`: signal connectors and sources, the continuous blocks a System contains
+  (``LimPID``, ``FirstOrder``, ...), the discrete-time controller blocks;
+- lines (:mod:`.hydraulic.lines`) and the engine (:mod:`.mechanical.engine`).
 
 The everyday names are importable from here; the domain modules also under their short
 paths (``hydroflex.components.rotational``, ``.translational``, ``.planar``, ``.valves``,
@@ -19,7 +21,8 @@ import sys as _sys
 
 from . import control, hydraulic, mechanical
 from .control.interfaces import RealInput, RealOutput
-from .control.signals import Constant, Gain, Ramp
+from .control.signals import Constant, Gain, Pulse, Ramp, Sine, Step, TimeTable
+from .control.continuous import DeadZone, FirstOrder, LimPID, Limiter, SlewRateLimiter
 from .mechanical.interfaces import Flange, Frame, RotationalFlange
 from .mechanical.translational import (Compliant, Damper, Fixed, Force, ForceSensor, Mass,
                                        PositionSensor, Rod, SpeedSensor, Spring, SpringDamper)
@@ -27,6 +30,7 @@ from .mechanical import beam, planar, rotational, translational, vehicle
 from .mechanical.rotational import (AngleSensor, AngularSpeedSensor, Inertia, Torque,
                                     TorqueSensor)
 from .mechanical.vehicle import Tyre
+from .mechanical.engine import Engine
 from .hydraulic import (OIL, P_ATM, Accumulator, CheckValve, Cylinder, DigitalFlowControlUnit,
                         DigitalValveSystem4, FixedPump, FlowSensor, FlowSource, Fluid, Hose,
                         HydraulicMotor, HydraulicPort, HydraulicTwoPort, LoadSensingPump,
@@ -35,7 +39,10 @@ from .hydraulic import (OIL, P_ATM, Accumulator, CheckValve, Cylinder, DigitalFl
                         ReliefValve, ShuttleValve, SignalFlowSource, SignalPressureSource, Tank,
                         VariableOrifice, VariablePump, Volume, bulk_modulus, pressure_floor)
 from .hydraulic import accumulator, actuators, displacement, valves
-from .control import signals
+from .hydraulic import lines
+from .hydraulic.lines import Line, LineSegment
+from .control import continuous, signals
+from .mechanical import engine
 from .deprecation import deprecated_names
 
 # the module paths of hydroflex 0.1 (one module per domain file) resolve to their new homes

@@ -1,12 +1,14 @@
 """Signals and control: :mod:`.interfaces` (RealInput, RealOutput), :mod:`.signals`
-(continuous sources: Constant, Gain, Ramp), :mod:`.blocks` (the discrete-time blocks of
+(continuous sources: Constant, Gain, Ramp, Step, Sine, Pulse, TimeTable), :mod:`.continuous`
+(continuous blocks a System contains: LimPID, FirstOrder, SlewRateLimiter, Limiter,
+DeadZone), :mod:`.blocks` (the discrete-time blocks of
 :class:`hydroflex.discrete.Controller`: filters, PID, GMA, state machines, c2d).
 
 ``hydroflex.components.control.PID`` (any name of :mod:`.blocks`) still works as before the
 domains: the blocks load on first use, since they need :mod:`hydroflex.discrete`."""
 from importlib import import_module
 
-from . import interfaces, signals  # noqa: F401
+from . import continuous, interfaces, signals  # noqa: F401
 
 
 def __getattr__(name):

@@ -2,7 +2,8 @@
 the low-pressure bulk modulus), :mod:`.basic` (sources, volumes, orifices and pressure valves,
 the cylinder, pumps, sensors), :mod:`.valves` (directional valves, load sensing, digital
 flow-control units, pump-motor), :mod:`.displacement` (shaft-driven pumps and motor),
-:mod:`.accumulator`, :mod:`.actuators` (the cylinder between planar frames)."""
+:mod:`.accumulator`, :mod:`.actuators` (the cylinder between planar frames),
+:mod:`.lines` (the line in N segments with friction and inertance)."""
 from .interfaces import (OIL, P_ATM, Fluid, FluidProperty, HydraulicPort, HydraulicTwoPort,
                          OilParams, bulk_modulus, pressure_floor)
 from .basic import (CheckValve, Cylinder, DisplacementParams, FlowSensor, FlowSource, Hose,
@@ -14,3 +15,4 @@ from .valves import (DigitalFlowControlUnit, DigitalValveSystem4, MaxSelect, OnO
 from .displacement import FixedPump, HydraulicMotor, VariablePump
 from .accumulator import Accumulator
 from .actuators import PlanarCylinder
+from .lines import Line, LineSegment

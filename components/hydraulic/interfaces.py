@@ -82,7 +82,9 @@ OIL = Fluid("ISO VG 46 mineral oil",
             rho=FluidProperty(850.0, "kg/m^3", "oil density (ISO VG 46 mineral oil)", min=1),
             B_o=FluidProperty(1.5e9, "Pa", "oil bulk modulus", min=1e6),
             alpha_air=FluidProperty(1e-3, "1", "entrained air volume fraction at atmospheric "
-                                    "pressure", min=1e-12, max=0.5))
+                                    "pressure", min=1e-12, max=0.5),
+            nu=FluidProperty(46e-6, "m^2/s", "kinematic viscosity (ISO VG 46 at 40 degC)",
+                             min=1e-9))
 """The oil of every hydroflex component (thesis ch. 4.2, eq. 4.4)."""
 
 

@@ -1,4 +1,5 @@
 """Mechanical domain: :mod:`.interfaces` (translational and rotational flanges, the planar
 frame), :mod:`.translational`, :mod:`.rotational` (``rotational.Spring``, ...),
-:mod:`.planar` (multibody), :mod:`.beam` (the flexible GBE beam), :mod:`.vehicle` (tyre)."""
-from . import interfaces, translational, rotational, planar, beam, vehicle  # noqa: F401
+:mod:`.planar` (multibody), :mod:`.beam` (the flexible GBE beam), :mod:`.vehicle` (tyre),
+:mod:`.engine` (the diesel engine: a droop speed source with a torque limit)."""
+from . import interfaces, translational, rotational, planar, beam, vehicle, engine  # noqa: F401
