@@ -205,3 +205,43 @@ def test_pid_closed_loop_against_scipy():
                     t_eval=res["time"].values)
     np.testing.assert_allclose(res["y"].values, ref.y[1], atol=1e-5)
     assert res["pid.v"].values.max() > hi       # the limit was active: anti-windup exercised
+
+
+def test_signal_system_as_fmu_through_fmpy(tmp_path):
+    """Sine -> FirstOrder -> Limiter, plus a Pulse, exported as an FMI 2.0 FMU and run by
+    fmpy (Model Exchange with its CVode, Co-Simulation with the FMU's own solver): the lag's
+    output against the analytic response kA/(1+(wT)^2) (sin wt - wT cos wt + wT e^(-t/T)),
+    the limited and the pulse outputs against their laws.  Tolerance 1e-4: relative
+    tolerance 1e-6 asked of both solvers on signals of size 1; measured 0.9e-5 (ME) and
+    1.5e-5 (CS), so a margin of about 7 over the measured error."""
+    from fmpy import simulate_fmu
+
+    from hydroflex.fmi import export_model
+    A, f, T, k = 1.0, 2.0, 0.05, 1.5
+    m = System("sigs")
+    m.add(src=Sine(amplitude=A, f=f), lag=FirstOrder(T=T, k=k), lim=Limiter(y_min=-1.0, y_max=1.0),
+          pulse=Pulse(amplitude=1.0, period=0.25, width=0.1, t_rise=1e-3))
+    m.connect(m.src.y, m.lag.u)
+    m.connect(m.lag.y, m.lim.u)
+    m.output("lag", m.lag.y.u)
+    m.output("lim", m.lim.y.u)
+    m.output("pulse", m.pulse.y.u)
+    m.default_experiment = {"t_end": 1.0, "dt": 1e-3}
+    path = export_model(m, tmp_path / "sigs.fmu", "2.0", "both")
+    w = 2 * np.pi * f
+
+    def lag(t):
+        return k * A / (1 + (w * T) ** 2) * (np.sin(w * t) - w * T * np.cos(w * t)
+                                              + w * T * np.exp(-t / T))
+    for kind in ("ModelExchange", "CoSimulation"):
+        res = simulate_fmu(str(path), fmi_type=kind, stop_time=1.0, output_interval=1e-3,
+                           step_size=1e-3, relative_tolerance=1e-6,
+                           output=["lag", "lim", "pulse"])
+        t = res["time"]
+        np.testing.assert_allclose(res["lag"], lag(t), atol=1e-4, err_msg=kind)
+        np.testing.assert_allclose(res["lim"], np.clip(lag(t), -1, 1), atol=1e-4, err_msg=kind)
+        phase = np.mod(t, 0.25)
+        inside = (phase > 0.002) & (phase < 0.099)
+        between = (phase > 0.102) & (phase < 0.249)
+        np.testing.assert_allclose(res["pulse"][inside], 1.0, atol=1e-9, err_msg=kind)
+        np.testing.assert_allclose(res["pulse"][between], 0.0, atol=1e-9, err_msg=kind)
