@@ -38,8 +38,11 @@ def friction_drop(q, l, d, rho, nu, re_lam=2000.0, re_turb=4000.0):
     v = q / A
     re = ca.fabs(v) * d / nu
     dp_lam = 128 * rho * nu * l * q / (math.pi * d ** 4)
-    # Blasius written without Re^-0.25 at v = 0: 0.3164 (nu/d)^0.25 l/d rho/2 * v |v|^0.75
-    dp_turb = 0.3164 * (nu / d) ** 0.25 * l / d * rho / 2 * v * ca.fabs(v) ** 0.75
+    # Blasius as 0.3164 (nu/d)^0.25 l/d rho/2 * v |v|^0.75, |v| taken as sqrt(v^2 + v_1^2)
+    # with v_1 = nu/d (Re = 1) so its slope stays finite at v = 0: relative error below
+    # 0.375/Re^2 (< 3e-8 where Blasius counts, Re > re_turb)
+    v1 = nu / d
+    dp_turb = 0.3164 * v1 ** 0.25 * l / d * rho / 2 * v * (v * v + v1 * v1) ** 0.375
     s = cubic_step((re - re_lam) / (re_turb - re_lam))
     return (1 - s) * dp_lam + s * dp_turb
 
