@@ -190,6 +190,9 @@ class Hose(Component):
     """Hose: a constant volume followed by an orifice-type loss (thesis ch. 4.2).
 
     Parameters: V [m^3], A [m^2] loss area, B_h [Pa] hose bulk modulus.  Connectors: a, b.
+    Where the hose's length matters (its wave resonance, friction along it, the oil's
+    inertance) use :class:`hydroflex.components.Line`, of which this is the one-segment,
+    inertia-free simplification.
     """
 
     def __init__(self, name=None, *, V=2e-4, A=1e-4, B_h=5e8, **kw):
