@@ -2,7 +2,10 @@
 
 Connect its ``flange`` to a pump's ``shaft`` (:class:`~hydroflex.components.FixedPump`,
 ``VariablePump``, ``HydraulicMotor``: the displacement machines of
-:mod:`hydroflex.components.hydraulic.displacement` built *without* ``speed=``).
+:mod:`hydroflex.components.hydraulic.displacement` built *without* ``speed=``).  The
+thesis's ``Pump``, ``LoadSensingPump`` and ``PumpMotor`` run at their speed parameter ``n``
+and have no shaft (the shipped loaders use them so; they are left as they are): to let an
+engine's speed sag reach the flow, use ``FixedPump`` or ``VariablePump``.
 """
 from __future__ import annotations
 
