@@ -80,6 +80,9 @@ def test_time_table_bad_input_names_the_table():
         TimeTable("speed", times=[0, 1, 1], values=[0, 1, 2])
     with pytest.raises(ModelError, match="same number of points"):
         TimeTable("speed", times=[0, 1], values=[0, 1, 2])
+    with pytest.raises(ModelError, match="closer than t_rise = 0.01 s"):
+        TimeTable("speed", times=[0, 1, 1.005], values=[0, 1, 2], interpolation="hold",
+                  t_rise=0.01)
     with pytest.raises(ModelError, match="interpolation 'cubic'"):
         TimeTable("speed", times=[0, 1], values=[0, 1], interpolation="cubic")
 

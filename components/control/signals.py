@@ -144,9 +144,10 @@ class TimeTable(Component):
     - "hold" (zero-order hold): y = y_0 + sum_k>=1 (y_k - y_k-1) * cubic_step((time - t_k)/
       t_rise): each value from its time on, the jumps smoothed over t_rise (module docstring).
 
-    The times must increase strictly (and, for "hold", be at least t_rise apart).  For a
-    table driving a *model input* from outside, ``simulate(inputs=...)`` restarts the solver
-    at each breakpoint instead.  Connectors: y (output).
+    The times must increase strictly (and, for "hold", be at least t_rise apart).  The
+    expression grows with the points: for long measured tables (thousands of points) drive
+    a *model input* with ``simulate(inputs=...)`` instead, which also restarts the solver at
+    each breakpoint.  Connectors: y (output).
     """
 
     y = RealOutput()
@@ -168,6 +169,10 @@ class TimeTable(Component):
             k = int(np.argmax(np.diff(t) <= 0))
             raise ModelError(f"{label}: times must increase strictly; t_{k + 1} = {t[k + 1]:g} "
                              f"s follows t_{k} = {t[k]:g} s")
+        rise = self._decls["t_rise"].value
+        if interpolation == "hold" and t.size > 1 and np.min(np.diff(t)) < rise:
+            raise ModelError(f"{label}: points {np.min(np.diff(t)):g} s apart are closer than "
+                             f"t_rise = {rise:g} s; give a smaller t_rise")
         self.__dict__["_interpolation"] = interpolation
         self.__dict__["_points"] = t.size
         for k in range(t.size):
