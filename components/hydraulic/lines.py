@@ -88,8 +88,12 @@ class Line(Component):
     relative (N = 10: 4.9 %, N = 20: 2.5 %).  Steady flow: the pressure drop of
     :func:`friction_drop` over L.
 
-    The constructor's values are given to every segment and volume; a swept value
-    addresses one segment (``"line.seg3.d"``).  Connectors: a, b (hydraulic).
+    Arguments: L [m] length; d [m] inner diameter; N [-] number of segments (N >= 1);
+    B_h [Pa] the hose wall's bulk modulus (None: a rigid pipe); p_start [Pa] the volumes'
+    start guess.  The oil's rho, nu, B_o, alpha_air are each segment's and volume's
+    parameters (:data:`~hydroflex.components.OIL`).  The constructor's values are given to
+    every segment and volume; a swept value addresses one segment (``"line.seg3.d"``).
+    Connectors: a, b (hydraulic).
     """
 
     def __init__(self, name=None, *, L=5.0, d=0.02, N=10, B_h=None, p_start=P_ATM, **kw):
