@@ -176,8 +176,8 @@ LAW = {
     "SlewRateLimiter": "der(y) = clip((u - y)/T, falling, rising)",
     "Engine": "tau = clip(k_droop (w_set - w), 0, min(tau_peak, P_max/w)), J der(w) = tau + "
               "flange.tau",
-    "Line": "N segments: volumes A L/N (dp/dt = B/V sum q) and branches rho (L/N)/A der(q) = "
-            "dp - friction (Hagen-Poiseuille/Blasius)",
+    "Line": "N segments rho (L/N)/A der(q) = dp - friction (Hagen-Poiseuille/Blasius) between "
+            "N+1 volumes (dp/dt = B/V sum q; half volumes at the ends)",
     "LineSegment": "rho l/A der(q) = dp - friction_drop(q) (Hagen-Poiseuille laminar, Blasius "
                    "turbulent)",
     "PistonVolume": "V = V0 + A s, dp/dt = B/V (q - A der(s)), flange.f = -(p - P_ATM) A",

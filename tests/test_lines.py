@@ -15,37 +15,54 @@ from hydroflex.linearize import linearize, modes
 RHO, B_O = 850.0, 1.5e9
 
 
-def closed_line(N, L=10.0, d=0.02, nu=1e-8):
-    """A line pressurised at a (100 bar) and closed at b; nearly inviscid (nu = 1e-8 m^2/s)
-    and without entrained air (alpha_air = 1e-12), so the wave speed is sqrt(B_o/rho)."""
+def held_line(N, L=10.0, d=0.02, nu=1e-8, both=False):
+    """A line held at 100 bar at a (and at b too with ``both``), else closed at b; nearly
+    inviscid (nu = 1e-8 m^2/s) and without entrained air (alpha_air = 1e-12), so the wave
+    speed is sqrt(B_o/rho)."""
     m = System("line")
     m.add(src=PressureSource(p=100e5), line=Line(L=L, d=d, N=N, p_start=100e5))
     m.connect(m.src.port, m.line.a)
-    params = {}
-    for k in range(1, N + 1):
-        params[f"line.seg{k}.nu"] = nu
-        params[f"line.vol{k}.alpha_air"] = 1e-12
+    if both:
+        m.add(src_b=PressureSource(p=100e5))
+        m.connect(m.src_b.port, m.line.b)
+    params = {f"line.seg{k}.nu": nu for k in range(1, N + 1)}
+    params.update({f"line.vol{k}.alpha_air": 1e-12 for k in range(N + 1)})
     return m, params
+
+
+def first_mode(m, params):
+    md = modes(linearize(m, params=params))
+    return md.frequency[np.argmin(np.where(md.frequency > 1.0, md.frequency, np.inf))]
 
 
 @pytest.mark.parametrize("N", [5, 10, 20])
 def test_first_resonance_is_the_quarter_wave(N):
-    """Lowest mode of the linearised line within the stated bound of c/(4L):
-    1 - f1/f_wave in [0, 1/(2N+1) + (pi/(4N+2))^2/6]; and equal to the exact frequency of
-    the N-section chain, (2cN/(2 pi L)) sin(pi/(2(2N+1))), to 1e-6 (the entrained air at
+    """Held at a, closed at b: the lowest mode of the linearised line within the stated
+    bound of c/(4L), 1 - f1/f_wave in [0, (pi/(4N))^2/6]; and equal to the exact frequency
+    of the N-segment chain, (2cN/(2 pi L)) sin(pi/(4N)), to 1e-6 (the entrained air at
     1e-12 and the friction at nu = 1e-8 shift it by less than 1e-8)."""
     L = 10.0
-    m, params = closed_line(N, L)
-    ss = linearize(m, params=params)
-    md = modes(ss)
-    f1 = md.frequency[np.argmin(np.where(md.frequency > 1.0, md.frequency, np.inf))]
+    f1 = first_mode(*held_line(N, L))
     c = math.sqrt(B_O / RHO)
     f_wave = c / (4 * L)
     assert f_wave == pytest.approx(Line.quarter_wave(L, B_O, RHO))
-    bound = 1 / (2 * N + 1) + (math.pi / (4 * N + 2)) ** 2 / 6
+    bound = (math.pi / (4 * N)) ** 2 / 6
     assert 0 <= 1 - f1 / f_wave <= bound, (f1, f_wave, bound)
-    chain = 2 * c * N / (2 * math.pi * L) * math.sin(math.pi / (2 * (2 * N + 1)))
+    chain = 2 * c * N / (2 * math.pi * L) * math.sin(math.pi / (4 * N))
     assert f1 == pytest.approx(chain, rel=1e-6)
+
+
+@pytest.mark.parametrize("N", [4, 10])
+def test_first_resonance_is_the_half_wave_with_both_ends_held(N):
+    """Held at both ends: c/(2L) within (pi/(2N))^2/6, and the chain's exact
+    (2cN/(2 pi L)) sin(pi/(2N)) to 1e-6."""
+    L = 6.0
+    f1 = first_mode(*held_line(N, L, both=True))
+    c = math.sqrt(B_O / RHO)
+    f_wave = c / (2 * L)
+    assert 0 <= 1 - f1 / f_wave <= (math.pi / (2 * N)) ** 2 / 6
+    assert f1 == pytest.approx(2 * c * N / (2 * math.pi * L) * math.sin(math.pi / (2 * N)),
+                               rel=1e-6)
 
 
 def flowing_line(Q, L=4.0, d=0.012, N=4):

@@ -71,22 +71,23 @@ class LineSegment(HydraulicTwoPort):
 
 
 class Line(Component):
-    """Pipe or hose of length L and inner diameter d in N lumped segments (volume +
-    inertance/friction branches):
+    """Pipe or hose of length L and inner diameter d in N lumped segments (volumes +
+    inertance/friction branches, the staggered "pi" arrangement):
 
-    a -[seg1]- vol1 -[seg2]- vol2 ... -[segN]- volN = b
+    a = vol0 -[seg1]- vol1 -[seg2]- ... -[segN]- volN = b
 
     each segment a :class:`LineSegment` of length L/N (inertance rho*(L/N)/A, wall friction
-    over L/N), each volume a :class:`Volume` of A*L/N (dp/dt = B/V * sum q, the oil's B
-    with entrained air, and the wall's B_h when ``B_h`` is given: a hose).  Port ``a`` is a
-    branch end (it takes a pressure: connect a pressure source, a pump's volume); port ``b``
-    is a volume node (connect an orifice, a valve, or leave it closed).
+    over L/N), each volume a :class:`Volume` (dp/dt = B/V * sum q, the oil's B with entrained
+    air, and the wall's B_h when ``B_h`` is given: a hose) of A*L/N inside and half that at
+    the two ends, so the line holds A*L.  Both ports are volume nodes: connect a pressure
+    source, a pump, a valve, a cylinder or another volume at either end, or leave one closed.
 
-    Waves: c = sqrt(B/rho).  Pressure-driven at a and closed at b, the continuous line's
-    first resonance is the quarter wave f = c/(4L); the N-segment chain's is exactly
-    f_N = (2cN/(2*pi*L)) * sin(pi/(2(2N+1))), low by at most 1/(2N+1) + (pi/(4N+2))^2/6
-    relative (N = 10: 4.9 %, N = 20: 2.5 %).  Steady flow: the pressure drop of
-    :func:`friction_drop` over L.
+    Waves: c = sqrt(B/rho).  The continuous line's first resonance is the quarter wave
+    f = c/(4L) when one end is held at a pressure and the other closed, the half wave
+    f = c/(2L) with both ends held (or both closed).  The N-segment chain's are exactly
+    f_N = (2cN/(2*pi*L)) * sin(pi/(4N)) and (2cN/(2*pi*L)) * sin(pi/(2N)): low by at most
+    (pi/(4N))^2/6 and (pi/(2N))^2/6 relative (sin x >= x - x^3/6; N = 10: 0.10 % and
+    0.41 %).  Steady flow: the pressure drop of :func:`friction_drop` over L.
 
     Arguments: L [m] length; d [m] inner diameter; N [-] number of segments (N >= 1);
     B_h [Pa] the hose wall's bulk modulus (None: a rigid pipe); p_start [Pa] the volumes'
@@ -107,22 +108,26 @@ class Line(Component):
             if not isinstance(val, int | float) or not val > 0 or not math.isfinite(val):
                 raise ModelError(f"{label}: {key} = {val!r} must be a positive number [m]")
         V = math.pi * d * d / 4 * L / N
-        hose = {} if B_h is None else {"V_h": V, "B_h": B_h}
-        prev = None
+
+        def volume(k):
+            share = V / 2 if k in (0, N) else V
+            hose = {} if B_h is None else {"V_h": share, "B_h": B_h}
+            vol = self.add(f"vol{k}", Volume(V=share, **hose))
+            vol.set_start(fixed=False, p=p_start)
+            return vol.port
+
+        prev = volume(0)
+        self.expose("a", prev)
         for k in range(1, N + 1):
             seg = self.add(f"seg{k}", LineSegment(l=L / N, d=d))
-            vol = self.add(f"vol{k}", Volume(V=V, **hose))
-            vol.set_start(fixed=False, p=p_start)
-            if prev is None:
-                self.expose("a", seg.a)
-            else:
-                self.connect(prev, seg.a)
-            self.connect(seg.b, vol.port)
-            prev = vol.port
+            self.connect(prev, seg.a)
+            prev = volume(k)
+            self.connect(seg.b, prev)
         self.expose("b", prev)
 
     @staticmethod
     def quarter_wave(L, B, rho) -> float:
-        """c/(4L) [Hz], c = sqrt(B/rho): the first resonance of a line of length L [m]
-        driven by a pressure at one end and closed at the other."""
+        """c/(4L) [Hz], c = sqrt(B/rho) (B [Pa], rho [kg/m^3]): the first resonance of a
+        line of length L [m] held at a pressure at one end and closed at the other (twice
+        that, c/(2L), with both ends alike)."""
         return math.sqrt(B / rho) / (4 * L)
