@@ -12,11 +12,16 @@ from hydroflex import simulate
 from hydroflex.components import (Constant, DeadZone, FirstOrder, LimPID, Limiter, Pulse, Ramp,
                                   Sine, SlewRateLimiter, Step, TimeTable)
 from hydroflex.core import ModelError, System
-from hydroflex.smooth import cubic_step
 
 # The integrators' error: rtol = atol = 1e-8 on unit-size signals below; the tolerances
 # say 1e-5 (a margin of 1000 on the requested tolerance, well above the noise floor).
 TOL = dict(rtol=1e-8, atol=1e-8)
+
+
+def smoothstep(x):
+    """3u^2 - 2u^3 with u = clip(x, 0, 1): the C1 rise the stepped sources document."""
+    u = np.clip(x, 0, 1)
+    return u * u * (3 - 2 * u)
 
 
 def source_system(src, name="src"):
@@ -32,7 +37,7 @@ def test_sources_follow_their_laws():
         (Sine(amplitude=2.0, f=3.0, phase=0.4, offset=1.0, t_start=0.1),
          lambda t: 1.0 + 2.0 * np.sin(2 * np.pi * 3.0 * np.maximum(t - 0.1, 0) + 0.4)),
         (Step(offset=0.5, height=2.0, t_start=0.3, t_rise=0.05),
-         lambda t: 0.5 + 2.0 * np.array([cubic_step((x - 0.3) / 0.05) for x in t], float)),
+         lambda t: 0.5 + 2.0 * smoothstep((t - 0.3) / 0.05)),
         (Ramp(offset=1.0, height=-2.0, t_start=0.2, duration=0.4),
          lambda t: 1.0 - 2.0 * np.clip((t - 0.2) / 0.4, 0, 1)),
     ]
