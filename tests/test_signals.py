@@ -142,7 +142,8 @@ def test_limiter_and_dead_zone_on_a_sine():
 def test_slew_rate_limiter_rises_at_its_rate():
     """A step of 1 at 0.1 s into a SlewRateLimiter (rising 4/s, falling -2/s): y = 4*(t - 0.1)
     until it is within rising*T of the input, then back down at -2/s after a step to -1 at
-    0.6 s (hand values; tolerance: rising*T + t_rise, the tracking band and the edge)."""
+    0.6 s (hand values; tolerance: rate*t_rise, the time the input's edge takes, plus the
+    integrator's 1e-6); settled at 1 by 0.5 s (within the tracking band rising*T)."""
     m = System("slew")
     m.add(src=TimeTable(times=[0.0, 0.1, 0.6], values=[0.0, 1.0, -1.0], interpolation="hold",
                         t_rise=1e-4), slew=SlewRateLimiter(rising=4.0, falling=-2.0, T=1e-3))
