@@ -59,6 +59,27 @@ COUNTERPARTS = {
     "DigitalValveSystem4": ("", "", ""),
     "ProportionalValve43": ("Components.Valves.DirectionalValves.V4_3CC",
                             "Hydraulic43LoadSensingValve", "4-Way Directional Valve (IL)"),
+    # the valves of hydraulic.control_valves and .directional (branch h-libvalve; rows that
+    # wait for those classes are left out of the table until they are present)
+    "CounterbalanceValve": ("", "HydraulicCounterBalanceValveG / HydraulicOverCenterValve",
+                            "Counterbalance Valve (IL)"),
+    "PilotCheckValve": ("", "HydraulicPilotControlledCheckValve",
+                        "Pilot-Operated Check Valve (IL)"),
+    "ReducingValve": ("", "HydraulicPressureReducingValveG", "Pressure-Reducing Valve (IL)"),
+    "ReducingRelievingValve": ("", "HydraulicPressureControlValve33",
+                               "Pressure-Reducing 3-Way Valve (IL)"),
+    "SequenceValve": ("", "HydraulicPressureControlValveG", ""),
+    "TwoStageReliefValve": ("", "HydraulicPressureRelief2ValveG (relief with spool dynamics)",
+                            ""),
+    "FlowControlValve": ("", "", "Pressure-Compensated Flow Control Valve (IL)"),
+    "PressureCompensator": ("Components.Valves.PostPCValve (a post-compensator)",
+                            "HydraulicPressureCompensatingValveG",
+                            "Pressure Compensator Valve (IL)"),
+    "LSSection": ("Components.Valves.DirectionalValves.V6_3CCLS", "Hydraulic43LoadSensingValve",
+                  ""),
+    "DirectionalValve43": ("Components.Valves.DirectionalValves.V4_3CC / V4_3OC / V4_3OCTandem / "
+                           "V4_3OCFloat", "Hydraulic43Valve / Hydraulic43ValveNeutralToTank / "
+                           "Hydraulic43ValveNeutralSupplyToTank", "4-Way Directional Valve (IL)"),
     # actuators, pumps, motors, accumulator
     "Cylinder": ("Components.Cylinders.DoubleActingCylinder", "HydraulicCylinderC",
                  "Double-Acting Actuator (IL)"),

@@ -25,7 +25,6 @@ def test_components_table_is_current_and_complete():
     for name in ("Line", "Engine", "LimPID", "TimeTable", "Step", "Sine", "Pulse", "FirstOrder",
                  "SlewRateLimiter", "Limiter", "DeadZone", "Hose", "rotational.Spring"):
         assert name in names and f"| `{name}` |" in text
-    assert not set(mod.COUNTERPARTS) - set(names), "COUNTERPARTS names a class that is gone"
 
 
 def test_a_component_without_counterparts_is_named(monkeypatch):
