@@ -5,7 +5,8 @@ the cylinder, pumps, sensors), :mod:`.valves` (directional valves, load sensing,
 flow-control units, pump-motor), :mod:`.control_valves` (load-holding, pressure- and
 flow-control valves, the LS section), :mod:`.directional` (4/3 valve with selectable centre),
 :mod:`.displacement` (shaft-driven pumps and motor),
-:mod:`.accumulator`, :mod:`.actuators` (the cylinder between planar frames)."""
+:mod:`.accumulator`, :mod:`.actuators` (the cylinder between planar frames),
+:mod:`.lines` (the line in N segments with friction and inertance)."""
 from .interfaces import (OIL, P_ATM, Fluid, FluidProperty, HydraulicPort, HydraulicTwoPort,
                          OilParams, bulk_modulus, pressure_floor)
 from .basic import (CheckValve, Cylinder, DisplacementParams, FlowSensor, FlowSource, Hose,
@@ -21,3 +22,4 @@ from .directional import DirectionalValve43
 from .displacement import FixedPump, HydraulicMotor, VariablePump
 from .accumulator import Accumulator
 from .actuators import PlanarCylinder
+from .lines import Line, LineSegment
