@@ -136,6 +136,12 @@ def test_dymola_controller_fmu_drives_a_hydroflex_plant():
     k, Ti, Ni, y_max = (float(md[f"PI.{n}"].start) for n in ("k", "Ti", "Ni", "yMax"))
     J, load = 3.0, 10.0
     table = read_table(THIRDPARTY / "ControlledDrivetrain_in.csv")["w_ref"]
+    # the table starts after the run's start: held at its first value from t = 0, as np.interp
+    # (the reference below) holds it, now written out (hydroflex refuses a table that does not
+    # cover the start)
+    t_tab, v_tab = map(np.asarray, table)
+    if t_tab[0] > 0:
+        table = (np.r_[0.0, t_tab], np.r_[v_tab[0], v_tab])
     ctrl = FMUController(THIRDPARTY / "Controller.fmu", Ts=1e-3)
     assert ctrl.outputs == ["y"] and {i["name"] for i in ctrl.inputs} == {"u_s", "u_m"}
     ds = simulate_closed_loop(inertia(J, load), ctrl, 6.0, 1e-3, connect={"y": "act.f.u"}, measure={"u_m": "w"},

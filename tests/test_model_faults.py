@@ -200,12 +200,16 @@ def test_native_build_on_a_full_tmpdir_gives_gccs_reason(full_tmpfs):
     assert not reason.startswith("|") and "| }" not in reason
 
 
-def test_export_on_a_full_tmpdir_names_the_path(full_tmpfs, tmp_path):
+def test_export_with_a_full_tmpdir_builds_where_it_can_and_leaves_nothing(full_tmpfs, tmp_path):
+    """TMPDIR on a full disk: Python's tempfile takes the next usable temporary directory for
+    the build, and gcc writes its own temporary files into that private build directory
+    (hydroflex.fmi.export), so the export succeeds; the full disk gets nothing. (Where the
+    FMU itself cannot be written, the error names its path: test_faults.)"""
     code, _, err = _cli("--quiet", "export", "rig", "--out", str(tmp_path / "rig.fmu"),
                         env={"TMPDIR": str(full_tmpfs)})
-    assert code == 1 and len(err.strip().splitlines()) == 1
-    assert "No space left on device" in err and str(full_tmpfs) in err
-    assert not (tmp_path / "rig.fmu").exists()
+    assert code == 0, err
+    assert (tmp_path / "rig.fmu").is_file()
+    assert not [p for p in full_tmpfs.iterdir() if p.name.startswith(("hydroflex_", "cc"))]
 
 
 def test_capture_takes_c_level_and_python_writes_and_restores_fd_2():

@@ -333,8 +333,11 @@ def test_closed_loop_scenario_sweep_matches_single_runs_on_every_executor(prop_p
     from hydroflex import experiments as E
     from hydroflex.machines.loader import GEOMETRY
     carry = GEOMETRY["boom_angle0"]
+    # the tool held at 2.5 rad (143 deg) in run 2: no static equilibrium holds it there (a boom
+    # angle outside the lift stroke is refused before the sweep, by name)
     samples = {"prop.k_PL": [0.0, 2.4e-7, 2.4e-7],
-               "init.boom_joint.phi_rel": [carry, carry, 1.2]}    # 69 deg: above the lift stroke
+               "init.boom_joint.phi_rel": [carry, carry, carry],
+               "init.attachment.phi": [GEOMETRY["att_angle0"], GEOMETRY["att_angle0"], 2.5]}
     kw = dict(samples=samples, t_end=5.0, outputs=["azimuth", "tilt_pA", "prop.tilt_spool"],
               progress=False)
     ds = sweep("loader-prop", "lift-tilt", **kw)
