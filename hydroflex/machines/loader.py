@@ -434,8 +434,10 @@ def loader_prop():
     hold_inputs(s, ["lift_valve.cmd.u", "tilt_valve.cmd.u"])        # spools centred
     # tolerance: the FMUs' DefaultExperiment tolerance; fmpy's CVode missed the 1e-4 cross-
     # check target on the nearly still lift velocity at 1e-6, and at 1e-7 once the pairs
-    # carried twice one cylinder's friction (1.12e-4; 1.8e-5 at 1e-8, crosscheck's hint)
-    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init(), tolerance=1e-8,
+    # carried twice one cylinder's friction (1.12e-4; 1.8e-5 at 1e-8); with CasADi 3.8.1 and
+    # fmpy 0.3.32 it misses it at 1e-8 too (3.3e-4 on lift_v, the same on the code of
+    # 2026-12-17), and passes at 1e-9 (2.7e-6): crosscheck's hint
+    s.default_experiment.update(t_end=10.0, dt=1e-3, init=static_init(), tolerance=1e-9,
                               check_inputs=_zoh(tilt_step_inputs(s.name)))
     return s
 
