@@ -351,7 +351,8 @@ def test_closed_loop_scenario_sweep_matches_single_runs_on_every_executor(prop_p
     expect = E.vibration_metrics(ref, E.SCENARIOS["lift-tilt"].t_stop)
     for name in ("rms_azimuth", "peak_azimuth", "zeta", "min_pressure"):
         assert float(ds[name][1]) == pytest.approx(expect[name], rel=1e-9), name
-    assert json.loads(ds.attrs["swept"]) == ["prop.k_PL", "init.boom_joint.phi_rel"]
+    assert json.loads(ds.attrs["swept"]) == ["prop.k_PL", "init.boom_joint.phi_rel",
+                                             "init.attachment.phi"]
     # pressure feedback damps the residual oscillation (thesis ch. 8)
     assert float(ds["rms_azimuth"][1]) < 0.8 * float(ds["rms_azimuth"][0])
     other = sweep("loader-prop", "lift-tilt", executor="processes", workers=2, chunk=1, **kw)

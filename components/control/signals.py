@@ -139,8 +139,9 @@ class TimeTable(Component):
     every point becomes two parameters, ``t_k`` [s] and ``y_k`` (changeable at simulate time
     like any other; the number of points is fixed when the component is made).
 
-    - "linear": y = y_0 + sum_k (s_k - s_k-1) * max(time - t_k, 0), s_k the slope of segment
-      k (s_-1 = s_n-1 = 0): linear interpolation between the points, exact, kinks only;
+    - "linear": ``y = y_0 + sum_k (s_k - s_k-1) * max(time - t_k, 0)``, ``s_k`` the slope of
+      segment k (``s_-1 = s_n-1 = 0``): linear interpolation between the points, exact, kinks
+      only;
     - "hold" (zero-order hold): y = y_0 + sum_k>=1 (y_k - y_k-1) * cubic_step((time - t_k)/
       t_rise): each value from its time on, the jumps smoothed over t_rise (module docstring).
 
