@@ -22,7 +22,7 @@ def test_summary_values_are_the_runs_own_numbers():
     assert rows["loader-prop + controller, lift-tilt 10 s, whole call"] == \
         "56.1 ms, RTF 178 (native)"
     # the range over the scenarios run, the CasADi engine's rows not among them
-    assert rows["every scenario, loader-prop"] == "RTF 150-178"
+    assert rows["every scenario, loader-prop"] == "RTF 150-178 over 2 scenarios"
     # loader-digital's figures were not produced: its rows are left out, not filled in
     assert not any("loader-digital" in label for label in rows)
 

@@ -30,7 +30,9 @@ def _scenario_rtf(r, machine):
     rtf = [v for k, v in r.items()
            if k.startswith(f"{machine}.") and k.endswith(".real_time_factor")
            and ".casadi." not in k]
-    return f"RTF {min(rtf):.0f}-{max(rtf):.0f}" if rtf else None
+    # one scenario only (--quick): the lift-tilt row says it already
+    return f"RTF {min(rtf):.0f}-{max(rtf):.0f} over {len(rtf)} scenarios" if len(rtf) > 1 \
+        else None
 
 
 def _dict_row(d, fmt):
@@ -74,9 +76,9 @@ ROWS = [
     ("closed_loop", "first C build of a closed loop (empty cache), prop / digital",
      lambda r: f"{_ms(r['loader-prop.native_build_s'])} / "
                f"{_ms(r['loader-digital.native_build_s'])}"),
-    ("gbe_scaling", "GBE cantilever n = 5 / 10 / 20 / 40, 2 s",
-     lambda r: " / ".join(_ms(r[f"n{n}.simulate_2s_s"]) for n in (5, 10, 20, 40)
-                          if f"n{n}.simulate_2s_s" in r)),
+    ("gbe_scaling", "GBE cantilever, 2 s, by its number of elements n",
+     lambda r: ", ".join(f"n = {n}: {_ms(r[f'n{n}.simulate_2s_s'])}" for n in (5, 10, 20, 40)
+                         if f"n{n}.simulate_2s_s" in r)),
     ("fmu", "rig FMU 10 s under fmpy: ME / CS (native run)",
      lambda r: f"{_ms(r['rig.me.fmpy_wall_s'])} / {_ms(r['rig.cs.fmpy_wall_s'])} "
                f"({_ms(r['rig.native_wall_s'])})"),
