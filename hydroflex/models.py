@@ -220,18 +220,26 @@ def resolve_model(ref):
     parsed = parse_reference(ref)
     if parsed is None:
         return load_model(ref)
-    obj = resolve_object(parsed, "function")
-    if isinstance(obj, Component):
+    return built_object(parsed, Component, "System")
+
+
+def built_object(ref, cls, what: str):
+    """The ``cls`` instance a reference names: the object itself, or what calling it (a
+    function of no arguments) returns; ModelError naming the reference and ``what`` for
+    anything else, or for an exception while building (with its last frame)."""
+    ref = parse_reference(ref) if isinstance(ref, str) else ref
+    obj = resolve_object(ref, "function")
+    if isinstance(obj, cls):
         return obj
     if not callable(obj):
-        raise ModelError(f"{parsed.text}: {parsed.name} is a {type(obj).__name__}, not a "
-                         "function returning a System nor a System")
+        raise ModelError(f"{ref.text}: {ref.name} is a {type(obj).__name__}, not a "
+                         f"function returning a {what} nor a {what}")
     try:
-        system = obj()
+        built = obj()
     except Exception as err:
-        raise ModelError(f"{parsed.text}: {parsed.name}() raised {type(err).__name__}: {err}"
+        raise ModelError(f"{ref.text}: {ref.name}() raised {type(err).__name__}: {err}"
                          f"{last_frame(err)}") from None
-    if not isinstance(system, Component):
-        raise ModelError(f"{parsed.text}: {parsed.name}() returned a {type(system).__name__}, "
-                         "not a System")
-    return system
+    if not isinstance(built, cls):
+        raise ModelError(f"{ref.text}: {ref.name}() returned a {type(built).__name__}, "
+                         f"not a {what}")
+    return built

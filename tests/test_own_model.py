@@ -289,7 +289,8 @@ def test_errors_name_the_file_and_the_function(tmp_path, body, call, match):
 
 def test_scenario_reference_errors(tmp_path):
     (tmp_path / "s.py").write_text("not_a_scenario = {'t_end': 1.0}\n")
-    with pytest.raises(ModelError, match=r"s\.py:not_a_scenario: dict is not a "
+    with pytest.raises(ModelError, match=r"s\.py:not_a_scenario: not_a_scenario is a dict, "
+                                         r"not a function returning a "
                                          r"hydroflex\.experiments\.Scenario"):
         scenario(f"{tmp_path}/s.py:not_a_scenario")
     with pytest.raises(ModelError, match="no model 'not-shipped'; shipped models"):

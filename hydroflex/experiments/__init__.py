@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import ModelError
-from ..models import last_frame, parse_reference, resolve_object
+from ..models import built_object, parse_reference
 from ..options import positive
 
 MACHINES = ("loader-prop", "loader-digital")
@@ -225,17 +225,7 @@ def scenario(name) -> Scenario:
     if isinstance(name, Scenario):
         return name
     if parse_reference(name) is not None:
-        got = resolve_object(name, "scenario")
-        if callable(got) and not isinstance(got, Scenario):
-            try:
-                got = got()
-            except Exception as err:
-                raise ModelError(f"{name}: building the scenario raised "
-                                 f"{type(err).__name__}: {err}{last_frame(err)}") from None
-        if not isinstance(got, Scenario):
-            raise ModelError(f"{name}: {type(got).__name__} is not a "
-                             "hydroflex.experiments.Scenario")
-        return got
+        return built_object(name, Scenario, "hydroflex.experiments.Scenario")
     name = ALIASES.get(name, name)
     try:
         return SCENARIOS[name] if name in SCENARIOS else EXTRA_SCENARIOS[name]
