@@ -209,22 +209,16 @@ def load_scenario(spec, option="--scenario"):
     :class:`hydroflex.experiments.Scenario` (closed loop) or a mapping or object of
     ``hydroflex.sweep.SCENARIO_KEYS`` (a plant sweep); anything else (a function, a number, a
     module) is refused in one line saying what was found, before any work."""
-    import importlib
-
-    from .models import parse_reference, resolve_object
+    from .models import resolve_object
     from .sweep.api import check_scenario
     mod, _, name = spec.partition(":")
     if not mod or not name:
         raise ModelError(f"{option} {spec}: expected a scenario name, FILE.py:NAME or "
                          "MODULE:NAME")
-    try:
-        obj = resolve_object(spec, "scenario") if parse_reference(spec).kind == "file" else \
-            getattr(importlib.import_module(mod), name)
-    except (ImportError, AttributeError) as err:
-        raise ModelError(f"{option} {spec}: {err}") from None
-    except Exception as err:            # the module itself fails on import
-        raise ModelError(f"{option} {spec}: importing {mod} failed: {type(err).__name__}: "
-                         f"{err}") from None
+    try:                # the file loaded or the module imported, the errors naming them
+        obj = resolve_object(spec, "scenario")
+    except ModelError as err:
+        raise ModelError(f"{option} {err}") from None
     check_scenario(obj, f"{option} {spec}", callables=False)
     return obj
 

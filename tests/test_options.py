@@ -114,7 +114,7 @@ def user_module(tmp_path):
     ("os:path", ["--scenario os:path", "a module", "not a scenario"]),
     ("my_scenarios:factory", ["my_scenarios:factory", "factory(model)", "named, not called"]),
     ("my_scenarios:TYPO", ["my_scenarios:TYPO", "unknown key 't_stop'"]),
-    ("my_scenarios:NOTHING", ["my_scenarios:NOTHING", "has no attribute 'NOTHING'"]),
+    ("my_scenarios:NOTHING", ["my_scenarios:NOTHING", "has no scenario 'NOTHING'"]),
     ("no_such_module:X", ["no_such_module:X", "No module named 'no_such_module'"])])
 def test_a_scenario_reference_that_names_no_scenario_is_refused(tmp_path, user_module, ref,
                                                                 names):
