@@ -111,10 +111,12 @@ def choose_solver(model, solver):
     return solver
 
 
-def call_dense(f: ca.Function, *args, stats: dict | None = None):
+def call_dense(f: ca.Function, *args, stats: dict | None = None, capture: bool = True):
     """Evaluate a CasADi function on numpy arrays without DM copies (dense in- and outputs).
 
-    ``stats``, if given, receives the function's statistics (solver counters).
+    ``stats``, if given, receives the function's statistics (solver counters). With
+    ``capture`` what the solver prints goes into the SolverFailure (or a SolverOutputWarning);
+    ``capture=False`` for a caller that captures once around many calls (a per-sample loop).
     """
     buf, run = f.buffer()
     keep = []
@@ -125,18 +127,21 @@ def call_dense(f: ca.Function, *args, stats: dict | None = None):
     outs = [np.empty((f.size1_out(k), f.size2_out(k)), order="F") for k in range(f.n_out())]
     for k, o in enumerate(outs):
         buf.set_res(k, memoryview(o.ravel(order="K")))
-    failed = None
-    with captured() as printed:     # SUNDIALS's and CasADi's lines: into the error
-        try:
-            run()
-        except RuntimeError as err:
-            failed = err
-    lines = relevant(printed.text)
-    if failed is not None:
-        raise SolverFailure(str(failed), lines) from None
-    if lines:
-        warnings.warn(f"{f.name()}: the solver printed: {' | '.join(lines)}",
-                      SolverOutputWarning, stacklevel=2)
+    if not capture:
+        run()
+    else:
+        failed = None
+        with captured() as printed:     # SUNDIALS's and CasADi's lines: into the error
+            try:
+                run()
+            except RuntimeError as err:
+                failed = err
+        lines = relevant(printed.text)
+        if failed is not None:
+            raise SolverFailure(str(failed), lines) from None
+        if lines:
+            warnings.warn(f"{f.name()}: the solver printed: {' | '.join(lines)}",
+                          SolverOutputWarning, stacklevel=2)
     if stats is not None:
         stats.update(buf.stats())
     return outs

@@ -18,6 +18,7 @@ from .core import ModelError
 from .integrate import (SolverFailure, SolverOutputWarning, call_dense, integrator_for,
                         scaled_dae)
 from .progress import notice
+from .solver_output import captured, relevant
 
 
 def _plant_value_exprs(model: CompiledModel, path: str):
@@ -332,29 +333,38 @@ class CasadiEngine(LoopEngine):
         S = np.zeros((len(L.ctrl.signals), N))
         fail, a, done_k = None, acc0, 0
         P, PC = np.repeat(p[:, None], N, axis=1), np.repeat(pc[:, None], N, axis=1)
-        for k0, n, cut in chunks:
-            if loop == "mapaccum" and not cut and n > 1:
-                try:
-                    out = call_dense(L.mapped(n), a, D[:, k0:k0 + n], P[:, :n], PC[:, :n])
-                    ACC[:, k0:k0 + n], TRAJ[:, k0:k0 + n], S[:, k0:k0 + n] = out
-                    a, done_k = ACC[:, k0 + n - 1], k0 + n
-                    continue
-                except RuntimeError:           # rerun sample by sample to locate the failure
-                    meta["loop_fallback"] = ("mapaccum failed; rerun per sample to locate the "
-                                             "failure")
-            F = L.sample_function(cut)
-            for k in range(k0, k0 + n):
-                try:
-                    outs = call_dense(F, a, D[:, k], p, pc)
-                except RuntimeError as err:
-                    fail = (k, err)
+        # what SUNDIALS prints, captured once around the whole loop (not per sample call)
+        with captured() as printed:
+            for k0, n, cut in chunks:
+                if loop == "mapaccum" and not cut and n > 1:
+                    try:
+                        out = call_dense(L.mapped(n), a, D[:, k0:k0 + n], P[:, :n], PC[:, :n],
+                                         capture=False)
+                        ACC[:, k0:k0 + n], TRAJ[:, k0:k0 + n], S[:, k0:k0 + n] = out
+                        a, done_k = ACC[:, k0 + n - 1], k0 + n
+                        continue
+                    except RuntimeError:       # rerun sample by sample to locate the failure
+                        meta["loop_fallback"] = ("mapaccum failed; rerun per sample to locate "
+                                                 "the failure")
+                F = L.sample_function(cut)
+                for k in range(k0, k0 + n):
+                    try:
+                        outs = call_dense(F, a, D[:, k], p, pc, capture=False)
+                    except RuntimeError as err:
+                        fail = (k, err)
+                        break
+                    ACC[:, k], TRAJ[:, k], S[:, k] = (o.ravel() for o in outs)
+                    a, done_k = ACC[:, k], k + 1
+                    if not np.isfinite(a).all():
+                        break
+                if fail is not None or not np.isfinite(a).all():
                     break
-                ACC[:, k], TRAJ[:, k], S[:, k] = (o.ravel() for o in outs)
-                a, done_k = ACC[:, k], k + 1
-                if not np.isfinite(a).all():
-                    break
-            if fail is not None or not np.isfinite(a).all():
-                break
+        lines = relevant(printed.text)
+        if fail is not None:
+            fail = (fail[0], SolverFailure(str(fail[1]), lines))
+        elif lines:
+            warnings.warn(f"{L.model.name}: the solver printed: {' | '.join(lines)}",
+                          SolverOutputWarning, stacklevel=2)
         return LoopRun(ACC, TRAJ, S, fail, done_k, {"solver_calls": self.solver_calls})
 
 
